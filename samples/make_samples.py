@@ -1,0 +1,145 @@
+"""Regenerate the sample scenes in this folder: ``python samples/make_samples.py``.
+
+Each sample shows one feature and simulates in seconds on the CPU:
+- flag.usda: a flag pinned at two corners of its pole side (a centimetre, Y-up stage).
+- tablecloth.usda: a tablecloth dropping onto a table (Cube) and a ball (Sphere),
+  over a ground Plane (a metre, Z-up stage).
+- curtain.usda: a curtain pinned along a rod (Capsule), released at an angle so it
+  swings; solver settings on a PhysicsScene with ClothSceneAPI.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+import usdcloth  # noqa: F401  (registers the schema)
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+
+HERE = Path(__file__).resolve().parent
+
+
+def grid(columns: int, rows: int, width: float, height: float):
+    """A (columns x rows)-point grid of quads in the local XY plane, centred on the origin.
+    Returns (points, faceVertexCounts, faceVertexIndices); point index = row * columns + column."""
+    u = np.linspace(-width / 2, width / 2, columns)
+    v = np.linspace(-height / 2, height / 2, rows)
+    uu, vv = np.meshgrid(u, v)
+    points = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], axis=1)
+    quads = []
+    for r in range(rows - 1):
+        for c in range(columns - 1):
+            a = r * columns + c
+            quads.append((a, a + 1, a + columns + 1, a + columns))
+    return points, [4] * len(quads), np.array(quads).ravel().tolist()
+
+
+def new_stage(name: str, meters_per_unit: float, up_axis: str, frames: tuple[int, int], doc: str):
+    stage = Usd.Stage.CreateNew(str(HERE / name))
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    UsdGeom.SetStageUpAxis(stage, up_axis)
+    stage.SetStartTimeCode(frames[0])
+    stage.SetEndTimeCode(frames[1])
+    stage.SetTimeCodesPerSecond(24)
+    stage.SetFramesPerSecond(24)
+    stage.GetRootLayer().documentation = doc
+    world = UsdGeom.Xform.Define(stage, "/World")
+    stage.SetDefaultPrim(world.GetPrim())
+    return stage
+
+
+def add_cloth(stage, path: str, columns: int, rows: int, width: float, height: float, pinned, **attributes):
+    points, counts, indices = grid(columns, rows, width, height)
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
+    mesh.CreateFaceVertexCountsAttr(counts)
+    mesh.CreateFaceVertexIndicesAttr(indices)
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateDoubleSidedAttr(True)
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    mesh.CreateExtentAttr([Gf.Vec3f(*lo), Gf.Vec3f(*hi)])
+    prim = mesh.GetPrim()
+    prim.ApplyAPI("ClothAPI")
+    prim.GetAttribute("cloth:pinnedPoints").Set(list(pinned))
+    for name, value in attributes.items():
+        prim.GetAttribute(f"cloth:{name}").Set(value)
+    return mesh
+
+
+def set_substeps(stage, substeps: int):
+    """Solver settings on a ClothSceneAPI prim: vertex-only XPBD with one
+    iteration needs small substeps where few points carry a lot of weight."""
+    settings = UsdGeom.Scope.Define(stage, "/World/ClothSettings").GetPrim()
+    settings.ApplyAPI("ClothSceneAPI")
+    settings.GetAttribute("cloth:substeps").Set(substeps)
+
+
+def make_flag():
+    stage = new_stage("flag.usda", 0.01, "Y", (1, 96),
+                      "A 150 x 100 cm flag pinned at the two corners of its pole side; it sags and swings.")
+    columns, rows = 30, 20
+    flag = add_cloth(stage, "/World/Flag", columns, rows, 150.0, 100.0,
+                     pinned=[0, (rows - 1) * columns], density=0.12, bendCompliance=2.0)
+    flag.AddTranslateOp().Set(Gf.Vec3d(75.0, 200.0, 0.0))
+    set_substeps(stage, 40)
+    pole = UsdGeom.Cylinder.Define(stage, "/World/Pole")
+    pole.CreateAxisAttr("Y")
+    pole.CreateRadiusAttr(2.0)
+    pole.CreateHeightAttr(260.0)
+    pole.AddTranslateOp().Set(Gf.Vec3d(-3.0, 130.0, 0.0))
+    stage.GetRootLayer().Save()
+
+
+def make_tablecloth():
+    stage = new_stage("tablecloth.usda", 1.0, "Z", (1, 72),
+                      "A 1.6 m tablecloth dropping onto a table (a solid Cube) with a ball (Sphere) on it, over a ground Plane.")
+    cloth = add_cloth(stage, "/World/Tablecloth", 48, 48, 1.6, 1.6, pinned=[], density=0.2, friction=0.4)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 1.05))
+    set_substeps(stage, 40)
+    table = UsdGeom.Cube.Define(stage, "/World/Table")
+    table.CreateSizeAttr(1.0)
+    # A solid block: vertex-only contacts cannot stop an edge wrapping a thin slab.
+    table.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 0.375))
+    table.AddScaleOp().Set(Gf.Vec3f(1.0, 1.0, 0.75))
+    ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    ball.CreateRadiusAttr(0.15)
+    ball.AddTranslateOp().Set(Gf.Vec3d(0.15, -0.1, 0.9))
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Z")
+    ground.CreateWidthAttr(4.0)
+    ground.CreateLengthAttr(4.0)
+    for prim in (table.GetPrim(), ball.GetPrim(), ground.GetPrim()):
+        prim.ApplyAPI("ClothColliderAPI")
+    ball.GetPrim().GetAttribute("cloth:collider:friction").Set(0.8)
+    stage.GetRootLayer().Save()
+
+
+def make_curtain():
+    stage = new_stage("curtain.usda", 1.0, "Y", (1, 96),
+                      "A 1.2 x 0.9 m curtain pinned along its rod, released 40 degrees from hanging so it swings.")
+    columns, rows = 40, 30
+    curtain = add_cloth(stage, "/World/Curtain", columns, rows, 1.2, 0.9,
+                        pinned=range((rows - 1) * columns, rows * columns), density=0.25, bendCompliance=0.5)
+    # Rotate about the rod (the top edge, local y = +0.45) by 40 degrees towards +Z.
+    curtain.AddTranslateOp().Set(Gf.Vec3d(0.0, 2.0, 0.0))
+    curtain.AddRotateXOp().Set(-40.0)
+    curtain.AddTranslateOp(opSuffix="pivot").Set(Gf.Vec3d(0.0, -0.45, 0.0))
+    rod = UsdGeom.Capsule.Define(stage, "/World/Rod")
+    rod.CreateAxisAttr("X")
+    rod.CreateRadiusAttr(0.015)
+    rod.CreateHeightAttr(1.4)
+    rod.AddTranslateOp().Set(Gf.Vec3d(0.0, 2.0, -0.03))
+    rod.GetPrim().ApplyAPI("ClothColliderAPI")
+    physics = UsdPhysics.Scene.Define(stage, "/World/PhysicsScene")
+    physics.CreateGravityDirectionAttr(Gf.Vec3f(0.0, -1.0, 0.0))
+    physics.CreateGravityMagnitudeAttr(9.81)
+    physics.GetPrim().ApplyAPI("ClothSceneAPI")
+    physics.GetPrim().GetAttribute("cloth:substeps").Set(20)
+    stage.GetRootLayer().Save()
+
+
+if __name__ == "__main__":
+    for make in (make_flag, make_tablecloth, make_curtain):
+        make()
+        print(f"wrote {make.__name__[5:]}.usda")

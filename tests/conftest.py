@@ -1,0 +1,75 @@
+"""Shared fixtures: small stages written to a temporary folder, and the CLI."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import usdcloth  # noqa: F401  (registers the schema before any stage opens)
+from pxr import Gf, Usd, UsdGeom
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+SAMPLES = REPO_ROOT / "samples"
+
+
+def grid_mesh(columns: int, rows: int, width: float, height: float):
+    """Quad grid in the local XY plane centred on the origin: (points, counts, indices)."""
+    u = np.linspace(-width / 2, width / 2, columns)
+    v = np.linspace(-height / 2, height / 2, rows)
+    uu, vv = np.meshgrid(u, v)
+    points = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], axis=1)
+    quads = [(r * columns + c, r * columns + c + 1, (r + 1) * columns + c + 1, (r + 1) * columns + c)
+             for r in range(rows - 1) for c in range(columns - 1)]
+    return points, [4] * len(quads), np.array(quads).ravel().tolist()
+
+
+def new_stage(path: Path, *, meters_per_unit: float = 1.0, up_axis: str = "Y", frames=(1, 24), fps: float = 24):
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageMetersPerUnit(stage, meters_per_unit)
+    UsdGeom.SetStageUpAxis(stage, up_axis)
+    if frames is not None:
+        stage.SetStartTimeCode(frames[0])
+        stage.SetEndTimeCode(frames[1])
+    stage.SetTimeCodesPerSecond(fps)
+    return stage
+
+
+def add_mesh(stage, path: str, points, counts, indices, *, cloth: bool = True, **cloth_attributes):
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr([Gf.Vec3f(*map(float, p)) for p in points])
+    mesh.CreateFaceVertexCountsAttr(list(counts))
+    mesh.CreateFaceVertexIndicesAttr(list(indices))
+    if cloth:
+        mesh.GetPrim().ApplyAPI("ClothAPI")
+        for name, value in cloth_attributes.items():
+            mesh.GetPrim().GetAttribute(f"cloth:{name}").Set(value)
+    return mesh
+
+
+def add_grid_cloth(stage, path: str = "/Cloth", columns: int = 6, rows: int = 6, size: float = 1.0, **attributes):
+    points, counts, indices = grid_mesh(columns, rows, size, size)
+    return add_mesh(stage, path, points, counts, indices, **attributes)
+
+
+@pytest.fixture
+def run_cli(capsys):
+    """Run ``usdcloth`` in-process: returns (exit code, stdout, stderr)."""
+    from usdcloth.cli import main
+
+    def run(*args):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:  # argparse exits on bad flags
+            code = exc.code
+        out, err = capsys.readouterr()
+        return code, out, err
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def python_executable():
+    return sys.executable

@@ -1,0 +1,104 @@
+"""Model building: masses, constraints and their colouring."""
+
+import numpy as np
+import pytest
+
+from usdcloth.colouring import colour_constraints, colour_offsets
+from usdcloth.model import BEND, STRETCH, build_model, edges_and_bends, vertex_masses
+from usdcloth.reader import triangulate
+from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
+
+
+def grid_triangles(columns, rows):
+    counts = [4] * ((columns - 1) * (rows - 1))
+    quads = [(r * columns + c, r * columns + c + 1, (r + 1) * columns + c + 1, (r + 1) * columns + c)
+             for r in range(rows - 1) for c in range(columns - 1)]
+    return triangulate(np.array(counts), np.array(quads).ravel())
+
+
+def grid_scene(columns=9, rows=7, width=2.0, height=1.5, density=0.2, pinned=(0,)):
+    u, v = np.meshgrid(np.linspace(0, width, columns), np.linspace(0, height, rows))
+    points = np.stack([u.ravel(), v.ravel(), np.zeros(u.size)], axis=1)
+    cloth = ClothMesh(path="/Cloth", points=points, velocities=np.zeros_like(points),
+                      triangles=grid_triangles(columns, rows), pinned_points=np.array(pinned, dtype=np.int32),
+                      density=density, stretch_compliance=1e-6, bend_compliance=0.5, damping=0.0,
+                      thickness=0.005, friction=0.5)
+    return Scene(stage=StageInfo("mem.usda", 1.0, "Y", 24.0, (1, 10)), settings=SolverSettings(),
+                 cloths=[cloth], colliders=[])
+
+
+def test_fan_triangulation_of_mixed_polygons():
+    # A triangle, a quad and a pentagon: 1 + 2 + 3 triangles, fanned from each face's first vertex.
+    tris = triangulate(np.array([3, 4, 5]), np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]))
+    assert tris.tolist() == [[0, 1, 2], [3, 4, 5], [3, 5, 6], [7, 8, 9], [7, 9, 10], [7, 10, 11]]
+
+
+def test_total_mass_is_density_times_area():
+    scene = grid_scene(density=0.2, width=2.0, height=1.5)
+    model = build_model(scene)
+    assert model.particle_mass.sum() == pytest.approx(0.2 * 2.0 * 1.5, rel=1e-12)
+
+
+def test_vertex_masses_are_summed_then_inverted():
+    # Two triangles sharing an edge: the shared vertices get a third of both areas.
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], dtype=float)
+    triangles = np.array([[0, 1, 2], [1, 3, 2]])
+    masses = vertex_masses(points, triangles, density=3.0)
+    assert masses.tolist() == pytest.approx([0.5, 1.0, 1.0, 0.5])
+
+
+def test_pinned_points_have_zero_inverse_mass_and_others_one_over_mass():
+    model = build_model(grid_scene(pinned=(0, 8)))
+    assert model.particle_inv_mass[[0, 8]].tolist() == [0.0, 0.0]
+    free = np.ones(model.particle_count, dtype=bool)
+    free[[0, 8]] = False
+    np.testing.assert_allclose(model.particle_inv_mass[free], 1.0 / model.particle_mass[free])
+
+
+def test_grid_edges_and_bends_counts():
+    columns, rows = 5, 4
+    edges, bends = edges_and_bends(grid_triangles(columns, rows))
+    quads = (columns - 1) * (rows - 1)
+    # Each quad adds a diagonal; boundary edges are shared by one triangle only.
+    assert len(edges) == rows * (columns - 1) + columns * (rows - 1) + quads
+    boundary = 2 * (columns - 1) + 2 * (rows - 1)
+    assert len(bends) == len(edges) - boundary
+    assert len({tuple(e) for e in edges.tolist()}) == len(edges)
+
+
+def test_rest_lengths_come_from_the_input_mesh():
+    model = build_model(grid_scene(columns=5, rows=5, width=1.0, height=1.0))
+    positions = model.particle_position
+    lengths = np.linalg.norm(positions[model.constraint_points[:, 0]] - positions[model.constraint_points[:, 1]],
+                             axis=1)
+    np.testing.assert_allclose(model.constraint_rest_length, lengths)
+    stretch_edges, rest = model.stretch_constraints()
+    assert set(np.round(rest, 9)) == {0.25, round(0.25 * np.sqrt(2), 9)}
+    assert (model.constraint_kind == BEND).sum() > 0 and (model.constraint_kind == STRETCH).sum() == len(rest)
+
+
+def test_colouring_never_puts_two_constraints_on_one_point_in_a_pass():
+    model = build_model(grid_scene(columns=20, rows=15))
+    for start, end in zip(model.colour_offsets[:-1], model.colour_offsets[1:]):
+        points = model.constraint_points[start:end].ravel()
+        assert len(np.unique(points)) == len(points)
+
+
+def test_colouring_is_balanced_and_near_the_degree_bound():
+    triangles = grid_triangles(40, 40)
+    edges, bends = edges_and_bends(triangles)
+    constraints = np.concatenate([edges, bends])
+    colours = colour_constraints(constraints)
+    sizes = np.bincount(colours)
+    degree = np.bincount(constraints.ravel()).max()
+    assert degree <= len(sizes) <= degree + 2  # greedy needs at least the max point degree
+    assert sizes.max() / sizes.min() <= 1.25
+    order, offsets = colour_offsets(colours)
+    assert (np.diff(colours[order]) >= 0).all() and offsets[-1] == len(constraints)
+
+
+def test_constraints_between_two_pinned_points_are_dropped():
+    model = build_model(grid_scene(columns=3, rows=3, pinned=(0, 1)))
+    pinned_pair = (model.particle_inv_mass[model.constraint_points[:, 0]] == 0) & (
+        model.particle_inv_mass[model.constraint_points[:, 1]] == 0)
+    assert not pinned_pair.any()

@@ -1,0 +1,159 @@
+"""The XPBD solver against closed-form results, on the CPU."""
+
+import numpy as np
+import pytest
+
+from usdcloth.model import particle_model
+from usdcloth.scene import Collider, ColliderShape
+from usdcloth.solver import Solver
+
+G = np.array([0.0, -9.81, 0.0])
+FLOAT32_EPS = np.finfo(np.float32).eps
+
+
+def run(model, frames, **solver_options):
+    options = dict(frame_dt=1 / 24, substeps=10, iterations=1, device="cpu")
+    options.update(solver_options)
+    solver = Solver(model, **options)
+    for _ in range(frames):
+        solver.step_frame()
+    return solver
+
+
+def test_free_fall_is_exact_to_float32_round_off():
+    x0 = np.array([[0.0, 2.0, 0.0], [1.0, -3.0, 0.5]])
+    v0 = np.array([[1.0, 4.0, 0.0], [0.0, 0.0, -2.0]])
+    model = particle_model(x0, masses=[1.0, 0.2], velocities=v0, gravity=G)
+    frames, substeps = 24, 10
+    solver = run(model, frames, substeps=substeps)
+    t = frames / 24
+    expected = x0 + v0 * t + 0.5 * G * t * t
+    # Round-off grows with the step count: one float32 rounding of |x| per substep.
+    tolerance = frames * substeps * FLOAT32_EPS * np.abs(expected).max() * 4
+    np.testing.assert_allclose(solver.positions(), expected, atol=tolerance)
+    np.testing.assert_allclose(solver.velocities(), v0 + G * t, atol=1e-4)
+
+
+def test_stiff_distance_constraint_reaches_rest_length_in_one_substep():
+    # Two free particles 1 m apart with rest length 0.6 m, no gravity: one
+    # Gauss-Seidel pass of a compliance-0 constraint lands exactly on the rest length.
+    model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[1.0, 3.0], constraints=[[0, 1]], rest_lengths=[0.6],
+                           gravity=(0, 0, 0))
+    solver = run(model, 1, substeps=1)
+    x = solver.positions()
+    assert np.linalg.norm(x[1] - x[0]) == pytest.approx(0.6, abs=1e-6)
+    # Corrections are weighted by inverse mass: the centre of mass does not move.
+    centre = (1.0 * x[0] + 3.0 * x[1]) / 4.0
+    np.testing.assert_allclose(centre, [0.75, 0, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["gaussSeidel", "jacobi"])
+def test_hanging_mass_settles_at_xpbd_stretch_alpha_m_g(method):
+    # Pinned point above a mass m on a compliant constraint: the steady state stretch is alpha m g.
+    mass, compliance, length = 0.5, 2e-3, 1.0
+    model = particle_model([[0, 0, 0], [0, -length, 0]], masses=[0.0, mass], constraints=[[0, 1]],
+                           compliance=compliance, gravity=G, damping=2.0)
+    solver = run(model, 240, method=method)
+    stretch = -solver.positions()[1, 1] - length
+    assert stretch == pytest.approx(compliance * mass * 9.81, rel=1e-3)
+
+
+def test_pinned_points_never_move():
+    positions = np.array([[0, 0, 0], [0.1, 0, 0], [0.2, 0, 0], [0.3, 0, 0]], dtype=float)
+    model = particle_model(positions, masses=[0.0, 0.1, 0.1, 0.0], constraints=[[0, 1], [1, 2], [2, 3]],
+                           gravity=G)
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    for _ in range(48):
+        solver.step_frame()
+        x = solver.positions()
+        assert (x[[0, 3]] == positions[[0, 3]].astype(np.float32)).all()
+    assert x[1, 1] < -0.01  # the free points sag
+
+
+def test_pendulum_released_horizontal_reaches_the_bottom_after_a_quarter_period():
+    # Large-amplitude pendulum: T/4 = K(sin(45 deg)) sqrt(L / g) = 1.85407 sqrt(L / g) from 90 degrees.
+    length = 1.0
+    model = particle_model([[0, 0, 0], [length, 0, 0]], masses=[0.0, 1.0], constraints=[[0, 1]], gravity=G)
+    solver = Solver(model, frame_dt=1 / 240, substeps=4, device="cpu")
+    frame = 0
+    while solver.positions()[1, 0] > 0.0 and frame < 480:
+        solver.step_frame()
+        frame += 1
+        assert np.linalg.norm(solver.positions()[1]) == pytest.approx(length, abs=1e-4)
+    assert frame / 240 == pytest.approx(1.85407 * np.sqrt(length / 9.81), abs=2 / 240)
+
+
+def sphere(radius=0.5, centre=(0, 0, 0), thickness=0.0, friction=0.0):
+    return Collider("/Ball", ColliderShape.SPHERE, np.eye(3), np.array(centre, float),
+                    np.array([radius, 0, 0]), thickness, friction)
+
+
+@pytest.mark.parametrize("collider, start, surface_distance", [
+    (sphere(0.5), [0.1, 0.6, 0.0], lambda x: np.linalg.norm(x) - 0.5),
+    (Collider("/Box", ColliderShape.BOX, np.eye(3), np.zeros(3), np.array([0.5, 0.2, 0.5]), 0.0, 0.0),
+     [0.1, 0.25, 0.0], lambda x: x[1] - 0.2),
+    (Collider("/Ground", ColliderShape.PLANE, np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]]), np.zeros(3),
+              np.zeros(3), 0.01, 0.0), [0.3, 0.05, 0.2], lambda x: x[1]),
+    (Collider("/Rod", ColliderShape.CAPSULE, np.array([[0, 0, 1], [1, 0, 0], [0, 1, 0.0]]), np.zeros(3),
+              np.array([0.1, 0.5, 0]), 0.0, 0.0), [0.2, 0.3, 0.0], lambda x: np.hypot(x[1], x[2]) - 0.1),
+    (Collider("/Post", ColliderShape.CYLINDER, np.eye(3), np.zeros(3), np.array([0.3, 1.0, 0]), 0.0, 0.0),
+     [0.0, 0.0, 1.2], lambda x: x[2] - 1.0),
+])
+def test_falling_point_rests_on_each_shape_at_its_thickness(collider, start, surface_distance):
+    cloth_thickness = 0.02
+    model = particle_model([start], masses=[1.0], gravity=(0, -9.81, 0) if collider.path != "/Post" else
+                           (0, 0, -9.81), thickness=cloth_thickness, colliders=[collider])
+    solver = run(model, 24)
+    x = solver.positions()[0].astype(float)
+    assert surface_distance(x) == pytest.approx(cloth_thickness + collider.thickness, abs=2e-4)
+
+
+def test_point_starting_inside_a_sphere_is_pushed_out():
+    model = particle_model([[0.0, 0.1, 0.0]], masses=[1.0], gravity=(0, 0, 0), thickness=0.01,
+                           colliders=[sphere(0.5)])
+    x = run(model, 1).positions()[0]
+    assert np.linalg.norm(x) == pytest.approx(0.51, abs=1e-5)
+
+
+def test_thin_box_is_not_crossed_to_its_far_side():
+    # A fast point hits a 2 cm slab from above and must stay on top of it.
+    slab = Collider("/Slab", ColliderShape.BOX, np.eye(3), np.zeros(3), np.array([1.0, 0.01, 1.0]), 0.0, 0.5)
+    model = particle_model([[0.0, 0.1, 0.0]], masses=[1.0], velocities=[[0.0, -30.0, 0.0]], gravity=G,
+                           thickness=0.0, colliders=[slab])
+    x = run(model, 2).positions()[0]
+    assert x[1] == pytest.approx(0.01, abs=1e-5)
+
+
+def test_friction_stops_a_slide_at_the_coulomb_distance():
+    # A point sliding at v0 on a plane with friction mu decelerates at mu g: it stops after v0^2 / (2 mu g).
+    mu, v0 = 0.5, 2.0
+    ground = Collider("/Ground", ColliderShape.PLANE, np.array([[1, 0, 0], [0, 0, 1], [0, -1, 0.0]]),
+                      np.zeros(3), np.zeros(3), 0.0, mu)
+    model = particle_model([[0.0, 0.0, 0.0]], masses=[1.0], velocities=[[v0, 0.0, 0.0]], gravity=G,
+                           thickness=0.0, friction=mu, colliders=[ground])
+    x = run(model, 24, substeps=40).positions()[0]
+    assert x[0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
+
+
+def test_a_scene_without_colliders_compiles_no_collision_kernels():
+    from usdcloth.kernels import collide, constraints, integrate, jacobi
+
+    plain = Solver(particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]]), frame_dt=0.04,
+                   device="cpu")
+    assert plain.kernel_modules() == [integrate, constraints]
+    falling = Solver(particle_model([[0, 0, 0]], masses=[1]), frame_dt=0.04, device="cpu")
+    assert falling.kernel_modules() == [integrate]
+    both = Solver(particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]],
+                                 colliders=[sphere()]), frame_dt=0.04, method="jacobi", device="cpu")
+    assert both.kernel_modules() == [integrate, jacobi, collide]
+
+
+@pytest.mark.parametrize("method, iterations", [("gaussSeidel", 10), ("jacobi", 40)])
+def test_hanging_chain_settles_at_its_compliant_sag(method, iterations):
+    # Link k carries the weight of the (5 - k) masses below it: total sag = alpha m g (5 + 4 + 3 + 2 + 1).
+    compliance, mass = 1e-3, 0.1
+    positions = np.stack([np.zeros(6), -0.1 * np.arange(6), np.zeros(6)], axis=1)
+    model = particle_model(positions, masses=[0.0] + [mass] * 5, constraints=[[i, i + 1] for i in range(5)],
+                           compliance=compliance, gravity=G, damping=5.0)
+    bottom = run(model, 96, method=method, iterations=iterations).positions()[5, 1]
+    assert -bottom - 0.5 == pytest.approx(compliance * mass * 9.81 * 15, rel=0.01)

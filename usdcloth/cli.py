@@ -1,0 +1,145 @@
+"""The ``usdcloth`` command line: ``simulate`` and ``inspect``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import UsdClothError
+from .scene import SolverMethod
+
+EXIT_USER_ERROR = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad flag in one line (no usage dump)."""
+
+    def error(self, message):
+        self.exit(EXIT_USER_ERROR, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _frame_range(text: str) -> tuple[int, int]:
+    parts = text.split(":")
+    try:
+        first, last = (int(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected FIRST:LAST whole frames, got {text!r}") from None
+    if last <= first:
+        raise argparse.ArgumentTypeError(f"the last frame must follow the first, got {text!r}")
+    return first, last
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def _prim_paths(text: str) -> tuple[str, ...]:
+    return tuple(p for p in text.split(",") if p)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="usdcloth", description="XPBD cloth simulation for USD stages (NVIDIA Warp).")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    def add_stage_options(sub):
+        sub.add_argument("input", metavar="IN", help="USD stage (.usda, .usdc, .usd)")
+        sub.add_argument("--frames", type=_frame_range, metavar="A:B",
+                         help="first and last frame (default: the stage's start and end time codes)")
+        sub.add_argument("--substeps", type=_positive_int, metavar="N", help="substeps per frame")
+        sub.add_argument("--iterations", type=_positive_int, metavar="N", help="constraint passes per substep")
+        sub.add_argument("--solver", choices=SolverMethod.ALL, help="constraint solver")
+        sub.add_argument("--prims", type=_prim_paths, metavar="PATHS",
+                         help="comma-separated prim paths: compose only these subtrees (a population mask)")
+
+    simulate = commands.add_parser("simulate", help="simulate the cloth of a stage into a cache layer")
+    add_stage_options(simulate)
+    simulate.add_argument("-o", "--output", required=True, metavar="OUT",
+                          help="output layer (.usda text or .usdc binary); sublayers IN")
+    simulate.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N (default: cuda if present)")
+    simulate.add_argument("--velocities", action="store_true", help="also write time-sampled velocities")
+    simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
+    add_stage_options(inspect)
+    return parser
+
+
+def _read_options(args):
+    from .reader import ReadOptions
+
+    return ReadOptions(frames=args.frames, substeps=args.substeps, iterations=args.iterations,
+                       method=args.solver, prim_paths=args.prims)
+
+
+class _Progress:
+    """A progress bar on a terminal: tqdm when installed, else a plain counter."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled and sys.stderr.isatty()
+        self.bar = None
+
+    def __call__(self, done: int, total: int):
+        if not self.enabled:
+            return
+        if self.bar is None:
+            try:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, unit="frame", leave=False)
+            except ImportError:
+                self.bar = False
+        if self.bar:
+            self.bar.update(1)
+        else:
+            sys.stderr.write(f"\rframe {done}/{total}")
+            sys.stderr.flush()
+
+    def close(self):
+        if self.bar:
+            self.bar.close()
+        elif self.bar is False:
+            sys.stderr.write("\r\033[K")
+
+
+def _run(args) -> int:
+    if args.command == "inspect":
+        from .inspection import inspect_report
+
+        report, ok = inspect_report(args.input, _read_options(args))
+        print(report)
+        return 0 if ok else 1
+    from .simulate import simulate
+
+    progress = _Progress(not args.no_progress)
+    try:
+        result = simulate(args.input, args.output, options=_read_options(args), device=args.device,
+                          write_velocities=args.velocities, progress=progress)
+    finally:
+        progress.close()
+    for warning in result.warnings:
+        print(f"usdcloth: warning: {warning}", file=sys.stderr)
+    print(result.summary())
+    return 0
+
+
+def main(argv=None) -> int:
+    """Entry point of the ``usdcloth`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except UsdClothError as exc:
+        print(f"usdcloth: error: {exc}", file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print("usdcloth: interrupted; no output written", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,33 @@
+"""The one exception type for a user's mistake (bad file, prim, attribute or flag)."""
+
+from __future__ import annotations
+
+
+class UsdClothError(Exception):
+    """A problem with the user's input, reported as one line and a non-zero exit.
+
+    ``where`` names the file, prim and attribute (as far as known); the message
+    says what is wrong and, where it helps, what to do.
+    """
+
+    def __init__(self, message: str, *, file: str | None = None, prim: str | None = None,
+                 attribute: str | None = None):
+        self.message = message
+        self.file = file
+        self.prim = prim
+        self.attribute = attribute
+        super().__init__(str(self))
+
+    @property
+    def where(self) -> str:
+        place = ""
+        if self.prim:
+            place = f"<{self.prim}>"
+            if self.attribute:
+                place += f".{self.attribute}"
+        elif self.attribute:
+            place = self.attribute
+        return ": ".join(part for part in (self.file, place) if part)
+
+    def __str__(self) -> str:
+        return f"{self.where}: {self.message}" if self.where else self.message

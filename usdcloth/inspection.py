@@ -1,0 +1,62 @@
+"""``usdcloth inspect``: what a stage will simulate, and what is wrong with it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import UsdClothError
+from .model import build_model
+from .reader import ReadOptions, read_stage
+from .scene import Collider, ColliderShape, Scene
+
+_DIMENSION_NAMES = {
+    ColliderShape.PLANE: (),
+    ColliderShape.SPHERE: ("radius",),
+    ColliderShape.BOX: ("half x", "half y", "half z"),
+    ColliderShape.CAPSULE: ("radius", "half spine"),
+    ColliderShape.CYLINDER: ("radius", "half height"),
+}
+
+
+def _describe_collider(collider: Collider) -> str:
+    names = _DIMENSION_NAMES[collider.shape]
+    dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
+    centre = ", ".join(f"{v:.4g}" for v in collider.translation)
+    return (f"  collider {collider.path}: {collider.shape.name.lower()} at ({centre}) m"
+            f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
+
+
+def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, bool]:
+    """Return (report text, ok). ``ok`` is False when the stage has problems."""
+    options = options or ReadOptions()
+    options.strict = False
+    scene: Scene = read_stage(path, options)
+    info, settings = scene.stage, scene.settings
+    gravity = ", ".join(f"{g:.4g}" for g in settings.gravity)
+    lines = [
+        f"stage {info.path}: metersPerUnit {info.meters_per_unit:g}, upAxis {info.up_axis}",
+        f"  frames {info.frames[0]}:{info.frames[1]} at {info.time_codes_per_second:g} fps; "
+        f"{settings.substeps} substeps x {settings.iterations} iterations ({settings.method}); "
+        f"gravity ({gravity}) m/s^2",
+    ]
+    for cloth in scene.cloths:
+        lines.append(
+            f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles, "
+            f"{len(cloth.pinned_points)} pinned; density {cloth.density:g} kg/m^2, "
+            f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
+            f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}")
+    lines.extend(_describe_collider(c) for c in scene.colliders)
+    problems = list(scene.problems)
+    if scene.cloths and not problems:
+        try:
+            model = build_model(scene)
+            sizes = np.diff(model.colour_offsets)
+            lines.append(f"  model: {model.particle_count} points, {model.constraint_count} constraints in "
+                         f"{model.colour_count} colours ({sizes.min()}..{sizes.max()} each), "
+                         f"mass {model.particle_mass.sum():.4g} kg")
+        except UsdClothError as exc:
+            problems.append(str(exc))
+    lines.extend(f"  warning: {w}" for w in scene.warnings)
+    lines.extend(f"  problem: {p}" for p in problems)
+    lines.append(f"  {len(problems)} problem{'s' if len(problems) != 1 else ''}")
+    return "\n".join(lines), not problems

@@ -1,0 +1,189 @@
+"""Cloth points against rigid analytic colliders (plane, sphere, box, capsule,
+cylinder), with thickness and Coulomb friction.
+
+Each collider is given in its canonical frame (shape axis on local +Z):
+world = R local + t. Signed distance functions return (distance, outward
+normal) in that frame; the response projects the point to the surface offset
+by the combined thickness and removes tangential motion up to mu times the
+penetration depth (Macklin et al. 2014, "Unified Particle Physics", sec. 6.1).
+"""
+
+import warp as wp
+
+SHAPE_PLANE = wp.constant(0)
+SHAPE_SPHERE = wp.constant(1)
+SHAPE_BOX = wp.constant(2)
+SHAPE_CAPSULE = wp.constant(3)
+SHAPE_CYLINDER = wp.constant(4)
+
+
+@wp.func
+def radial_normal(p: wp.vec3):
+    """Unit vector from the Z axis towards p (x if p is on the axis)."""
+    r = wp.sqrt(p[0] * p[0] + p[1] * p[1])
+    if r == 0.0:
+        return wp.vec3(1.0, 0.0, 0.0)
+    return wp.vec3(p[0] / r, p[1] / r, 0.0)
+
+
+@wp.func
+def sdf_sphere(p: wp.vec3, radius: float):
+    """d = |p| - r, n = p / |p|."""
+    length = wp.length(p)
+    n = wp.vec3(0.0, 0.0, 1.0)
+    if length > 0.0:
+        n = p / length
+    return length - radius, n
+
+
+@wp.func
+def sdf_box(p: wp.vec3, half: wp.vec3):
+    """Box of half extents h: q = |p| - h; outside d = |max(q, 0)|, inside
+    d = max(q) (the nearest face). n is the gradient."""
+    q = wp.vec3(wp.abs(p[0]) - half[0], wp.abs(p[1]) - half[1], wp.abs(p[2]) - half[2])
+    s = wp.vec3(wp.sign(p[0]), wp.sign(p[1]), wp.sign(p[2]))
+    outside = wp.vec3(wp.max(q[0], 0.0), wp.max(q[1], 0.0), wp.max(q[2], 0.0))
+    outside_length = wp.length(outside)
+    if outside_length > 0.0:
+        return outside_length, wp.cw_mul(outside, s) / outside_length
+    axis = 0
+    if q[1] > q[axis]:
+        axis = 1
+    if q[2] > q[axis]:
+        axis = 2
+    n = wp.vec3(0.0)
+    n[axis] = s[axis]
+    if s[axis] == 0.0:
+        n[axis] = 1.0
+    return q[axis], n
+
+
+@wp.func
+def sdf_capsule(p: wp.vec3, radius: float, half_height: float):
+    """Distance to the spine segment z in [-h, h], minus r."""
+    z = wp.clamp(p[2], -half_height, half_height)
+    d, n = sdf_sphere(p - wp.vec3(0.0, 0.0, z), radius)
+    if wp.length(p - wp.vec3(0.0, 0.0, z)) == 0.0:
+        n = radial_normal(p)
+    return d, n
+
+
+@wp.func
+def sdf_cylinder(p: wp.vec3, radius: float, half_height: float):
+    """Capped cylinder: dr = sqrt(x^2 + y^2) - r, dz = |z| - h;
+    d = |(max(dr, 0), max(dz, 0))| + min(max(dr, dz), 0)."""
+    radial = radial_normal(p)
+    dr = wp.sqrt(p[0] * p[0] + p[1] * p[1]) - radius
+    dz = wp.abs(p[2]) - half_height
+    axial = wp.vec3(0.0, 0.0, 1.0)
+    if p[2] < 0.0:
+        axial = wp.vec3(0.0, 0.0, -1.0)
+    if dr > 0.0 and dz > 0.0:
+        d = wp.sqrt(dr * dr + dz * dz)
+        return d, (radial * dr + axial * dz) / d
+    if dr > dz:
+        return dr, radial
+    return dz, axial
+
+
+@wp.func
+def collider_signed_distance(shape: int, p: wp.vec3, dims: wp.vec3):
+    """Signed distance and outward normal of point p (canonical frame) to a shape."""
+    if shape == SHAPE_SPHERE:
+        return sdf_sphere(p, dims[0])
+    if shape == SHAPE_BOX:
+        return sdf_box(p, dims)
+    if shape == SHAPE_CAPSULE:
+        return sdf_capsule(p, dims[0], dims[1])
+    if shape == SHAPE_CYLINDER:
+        return sdf_cylinder(p, dims[0], dims[1])
+    return p[2], wp.vec3(0.0, 0.0, 1.0)
+
+
+@wp.func
+def friction_correction(displacement: wp.vec3, normal: wp.vec3, depth: float, mu: float):
+    """Position-based Coulomb friction: the tangential part dt of the substep's
+    motion is removed entirely if |dt| < mu * depth (static), else shortened by
+    mu * depth (kinetic). Returns the correction to add."""
+    tangential = displacement - normal * wp.dot(displacement, normal)
+    length = wp.length(tangential)
+    limit = mu * depth
+    if length <= limit:
+        return -tangential
+    return -tangential * (limit / length)
+
+
+@wp.func
+def contact_push(
+    x: wp.vec3, x_previous: wp.vec3, shape: int, rotation: wp.mat33, translation: wp.vec3, dims: wp.vec3,
+    margin: float,
+):
+    """Return (pushed position, push of the start position, normal, depth);
+    depth <= 0 means no contact.
+
+    Every shape is convex, so the tangent plane at the point's start-of-substep
+    position bounds it: a point that started outside (or on the surface) is
+    pushed back along that start normal n by margin - (d_prev + (x - x_prev) . n),
+    and a thin box is never crossed to its far side. A curved surface may still
+    hold the point, so the signed distance is checked again. A point that
+    started inside goes out along the nearest surface's normal, and its start
+    position moves with it, so that leaving an intersection adds no velocity.
+    """
+    transpose = wp.transpose(rotation)
+    d_prev, n_prev_local = collider_signed_distance(shape, transpose * (x_previous - translation), dims)
+    depth = float(0.0)
+    n = rotation * n_prev_local
+    started_inside = d_prev < -1.0e-6
+    if not started_inside:
+        depth = margin - (d_prev + wp.dot(x - x_previous, n))
+        if depth > 0.0:
+            x = x + n * depth
+    d, n_local = collider_signed_distance(shape, transpose * (x - translation), dims)
+    previous_push = wp.vec3(0.0)
+    if d < margin:
+        n = rotation * n_local
+        depth = wp.max(depth, 0.0) + (margin - d)
+        x = x + n * (margin - d)
+        if started_inside:
+            previous_push = n * (margin - d)
+    return x, previous_push, n, depth
+
+
+@wp.kernel
+def collide_analytic(
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    particle_friction: wp.array(dtype=float),
+    collider_shape: wp.array(dtype=int),
+    collider_rotation: wp.array(dtype=wp.mat33),
+    collider_translation: wp.array(dtype=wp.vec3),
+    collider_dimensions: wp.array(dtype=wp.vec3),
+    collider_thickness: wp.array(dtype=float),
+    collider_friction: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+):
+    """Push each movable point out of every collider to distance (cloth + collider
+    thickness) from its surface, then apply friction. A depenetration push of
+    a point that started inside moves its start and predicted positions too."""
+    tid = wp.tid()
+    if particle_inv_mass[tid] == 0.0:
+        return
+    x = particle_position[tid]
+    x_previous = particle_previous[tid]
+    x_predicted = particle_predicted[tid]
+    for c in range(collider_shape.shape[0]):
+        margin = particle_thickness[tid] + collider_thickness[c]
+        x, previous_push, n, depth = contact_push(
+            x, x_previous, collider_shape[c], collider_rotation[c], collider_translation[c],
+            collider_dimensions[c], margin,
+        )
+        x_previous = x_previous + previous_push
+        x_predicted = x_predicted + previous_push
+        if depth > 0.0:
+            mu = 0.5 * (particle_friction[tid] + collider_friction[c])
+            x = x + friction_correction(x - x_previous, n, depth, mu)
+    particle_position[tid] = x
+    particle_previous[tid] = x_previous
+    particle_predicted[tid] = x_predicted

@@ -1,0 +1,53 @@
+"""Substep prediction and velocity update (the PBD loop's preSolve and postSolve)."""
+
+import warp as wp
+
+
+@wp.func
+def damped_velocity(velocity: wp.vec3, gravity: wp.vec3, damping: float, dt: float):
+    """v' = v max(0, 1 - c dt) + g dt, with damping rate c [1/s]. Damping acts on
+    the velocity only, so a resting point still feels all of gravity."""
+    return velocity * wp.max(0.0, 1.0 - damping * dt) + gravity * dt
+
+
+@wp.kernel
+def predict_positions(
+    particle_velocity: wp.array(dtype=wp.vec3),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_damping: wp.array(dtype=float),
+    gravity: wp.vec3,
+    dt: float,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+):
+    """Remember x, then x <- x + v' dt with v' the damped velocity after gravity.
+
+    Velocities are held at half steps (leapfrog), so with no constraints the
+    trajectory is exactly x0 + v0 t + g t^2 / 2.
+    """
+    tid = wp.tid()
+    x = particle_position[tid]
+    particle_previous[tid] = x
+    if particle_inv_mass[tid] == 0.0:
+        particle_predicted[tid] = x
+        return
+    v = damped_velocity(particle_velocity[tid], gravity, particle_damping[tid], dt)
+    particle_velocity[tid] = v
+    x_predicted = x + v * dt
+    particle_predicted[tid] = x_predicted
+    particle_position[tid] = x_predicted
+
+
+@wp.kernel
+def update_velocities(
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+    inv_dt: float,
+    particle_velocity: wp.array(dtype=wp.vec3),
+):
+    """v = (x - x_prev) / dt, computed as v' + (x - x_predicted) / dt: the same
+    value, but a point no constraint moved keeps v' bit for bit instead of
+    picking up the round-off of x / dt (float32 free fall stays exact)."""
+    tid = wp.tid()
+    particle_velocity[tid] = particle_velocity[tid] + (particle_position[tid] - particle_predicted[tid]) * inv_dt

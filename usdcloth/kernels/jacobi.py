@@ -1,0 +1,52 @@
+"""Jacobi XPBD distance constraints: all constraints at once, corrections summed
+atomically and averaged per point (for comparison with coloured Gauss-Seidel).
+
+Averaging is folded into each constraint: its Delta lambda is scaled by
+1 / max(n_i, n_j), with n the number of constraints on a point, so that a
+point's summed correction is at most the mean of its constraints' full
+corrections (Müller et al. 2014's averaging) and lambda stays the sum of what
+was really applied, which keeps XPBD's fixed point C = -alpha~ lambda.
+"""
+
+import warp as wp
+
+from .constraints import distance_delta_lambda, distance_direction
+
+
+@wp.kernel
+def accumulate_distance(
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    constraint_compliance: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_constraint_count: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    inv_dt2: float,
+    constraint_lambda: wp.array(dtype=float),
+    particle_delta: wp.array(dtype=wp.vec3),
+):
+    """Each constraint adds its averaged corrections w dl n / max(n_i, n_j) to its points' sums."""
+    c = wp.tid()
+    ij = constraint_points[c]
+    i = ij[0]
+    j = ij[1]
+    xi = particle_position[i]
+    xj = particle_position[j]
+    wi = particle_inv_mass[i]
+    wj = particle_inv_mass[j]
+    dl = distance_delta_lambda(
+        xi, xj, wi, wj, constraint_rest_length[c], constraint_compliance[c] * inv_dt2, constraint_lambda[c]
+    )
+    dl = dl / wp.max(particle_constraint_count[i], particle_constraint_count[j])
+    n = distance_direction(xi, xj)
+    constraint_lambda[c] = constraint_lambda[c] + dl
+    wp.atomic_add(particle_delta, i, n * (wi * dl))
+    wp.atomic_add(particle_delta, j, -n * (wj * dl))
+
+
+@wp.kernel
+def apply_delta(particle_delta: wp.array(dtype=wp.vec3), particle_position: wp.array(dtype=wp.vec3)):
+    """x += sum of corrections, then clear the sum for the next pass."""
+    tid = wp.tid()
+    particle_position[tid] = particle_position[tid] + particle_delta[tid]
+    particle_delta[tid] = wp.vec3(0.0)

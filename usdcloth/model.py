@@ -1,0 +1,209 @@
+"""Model builder: a ``Scene`` -> the flat, static, host-side ``Model`` (numpy).
+
+Generates what the origin demo's OBJ converter made offline: vertex masses from
+areal density, a stretch constraint on every edge, a bending constraint on every
+interior edge (the distance between the two vertices opposite it, as in Müller's
+Ten Minute Physics), pins, and a colouring of all constraints. The model never
+changes during a run; the per-step state lives in the solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .colouring import colour_constraints, colour_offsets
+from .errors import UsdClothError
+from .scene import Collider, Scene
+
+STRETCH = 0
+BEND = 1
+
+
+@dataclass
+class ClothRange:
+    """Where one cloth prim's points sit in the model's particle arrays."""
+
+    path: str
+    start: int
+    count: int
+
+
+@dataclass
+class Model:
+    """Static simulation data for all cloth prims, concatenated. SI units.
+
+    Constraints are distance constraints C = |x_i - x_j| - L sorted by colour:
+    colour c is ``constraint_points[colour_offsets[c]:colour_offsets[c+1]]``.
+    """
+
+    particle_position: np.ndarray  # (n, 3) initial positions [m]
+    particle_velocity: np.ndarray  # (n, 3) initial velocities [m/s]
+    particle_mass: np.ndarray  # (n,) [kg], pinned points included
+    particle_inv_mass: np.ndarray  # (n,) [1/kg], 0 for pinned points
+    particle_damping: np.ndarray  # (n,) [1/s]
+    particle_thickness: np.ndarray  # (n,) [m]
+    particle_friction: np.ndarray  # (n,) [-]
+    constraint_points: np.ndarray  # (m, 2) int32
+    constraint_rest_length: np.ndarray  # (m,) [m]
+    constraint_compliance: np.ndarray  # (m,) [m/N]
+    constraint_kind: np.ndarray  # (m,) STRETCH or BEND
+    colour_offsets: np.ndarray  # (colours + 1,)
+    colliders: list[Collider]
+    gravity: np.ndarray  # (3,) [m/s^2]
+    cloths: list[ClothRange]
+
+    @property
+    def particle_count(self) -> int:
+        return len(self.particle_position)
+
+    @property
+    def constraint_count(self) -> int:
+        return len(self.constraint_points)
+
+    @property
+    def colour_count(self) -> int:
+        return len(self.colour_offsets) - 1
+
+    def stretch_constraints(self) -> tuple[np.ndarray, np.ndarray]:
+        """(points (s, 2), rest lengths (s,)) of the stretch constraints, for strain metrics."""
+        mask = self.constraint_kind == STRETCH
+        return self.constraint_points[mask], self.constraint_rest_length[mask]
+
+
+def triangle_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """Area of each triangle, 0.5 |(b - a) x (c - a)| [m^2]."""
+    a, b, c = (points[triangles[:, k]] for k in range(3))
+    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+
+
+def vertex_masses(points: np.ndarray, triangles: np.ndarray, density: float) -> np.ndarray:
+    """Lumped masses: each triangle gives density * area / 3 to each of its vertices [kg].
+
+    Masses are summed first and inverted later (not inverse masses summed).
+    """
+    mass = np.zeros(len(points))
+    share = np.repeat(density * triangle_areas(points, triangles) / 3.0, 3)
+    np.add.at(mass, triangles.reshape(-1), share)
+    return mass
+
+
+def edges_and_bends(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique edges (e, 2) and, for every interior edge shared by exactly two
+    triangles, the pair of vertices opposite it (b, 2). Found by sorting half-edges."""
+    triangles = np.asarray(triangles, dtype=np.int64)
+    half_a = triangles.reshape(-1)
+    half_b = np.roll(triangles, -1, axis=1).reshape(-1)
+    opposite = np.roll(triangles, -2, axis=1).reshape(-1)
+    lo, hi = np.minimum(half_a, half_b), np.maximum(half_a, half_b)
+    order = np.lexsort((hi, lo))
+    lo, hi, opposite = lo[order], hi[order], opposite[order]
+    new_edge = np.ones(lo.size, dtype=bool)
+    new_edge[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
+    edges = np.stack([lo[new_edge], hi[new_edge]], axis=1)
+    # An edge shared by exactly two triangles: its run of half-edges has length 2.
+    run_start = np.flatnonzero(new_edge)
+    run_length = np.diff(np.append(run_start, lo.size))
+    pairs = run_start[run_length == 2]
+    bends = np.stack([opposite[pairs], opposite[pairs + 1]], axis=1)
+    bends = bends[bends[:, 0] != bends[:, 1]]
+    return edges.astype(np.int32), bends.astype(np.int32)
+
+
+def build_model(scene: Scene) -> Model:
+    """Concatenate the scene's cloth prims into one Model with coloured constraints."""
+    positions, velocities, masses, inv_masses = [], [], [], []
+    damping, thickness, friction = [], [], []
+    constraint_points, rest_lengths, compliances, kinds = [], [], [], []
+    ranges = []
+    offset = 0
+    for cloth in scene.cloths:
+        count = len(cloth.points)
+        mass = vertex_masses(cloth.points, cloth.triangles, cloth.density)
+        if not np.any(mass > 0):
+            raise UsdClothError("all triangles have zero area, so the cloth has no mass",
+                                file=scene.stage.path, prim=cloth.path, attribute="points")
+        # Points in no triangle (or only zero-area ones) get the cloth's mean mass
+        # so that they still move and never divide by zero.
+        mass = np.where(mass > 0, mass, mass[mass > 0].mean())
+        inv_mass = 1.0 / mass
+        inv_mass[cloth.pinned_points] = 0.0
+        edges, bends = edges_and_bends(cloth.triangles)
+        for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
+                                        (BEND, bends, cloth.bend_compliance)):
+            rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
+            constraint_points.append(pairs + offset)
+            rest_lengths.append(rest)
+            compliances.append(np.full(len(pairs), compliance))
+            kinds.append(np.full(len(pairs), kind, dtype=np.int8))
+        positions.append(cloth.points)
+        velocities.append(cloth.velocities)
+        masses.append(mass)
+        inv_masses.append(inv_mass)
+        damping.append(np.full(count, cloth.damping))
+        thickness.append(np.full(count, cloth.thickness))
+        friction.append(np.full(count, cloth.friction))
+        ranges.append(ClothRange(cloth.path, offset, count))
+        offset += count
+
+    points = np.concatenate(constraint_points).astype(np.int32)
+    rest = np.concatenate(rest_lengths)
+    compliance = np.concatenate(compliances)
+    kind = np.concatenate(kinds)
+    # Constraints with both ends pinned can never move anything: drop them.
+    inv_mass_all = np.concatenate(inv_masses)
+    movable = (inv_mass_all[points[:, 0]] + inv_mass_all[points[:, 1]]) > 0
+    points, rest, compliance, kind = points[movable], rest[movable], compliance[movable], kind[movable]
+    order, offsets = colour_offsets(colour_constraints(points))
+    return Model(
+        particle_position=np.concatenate(positions),
+        particle_velocity=np.concatenate(velocities),
+        particle_mass=np.concatenate(masses),
+        particle_inv_mass=inv_mass_all,
+        particle_damping=np.concatenate(damping),
+        particle_thickness=np.concatenate(thickness),
+        particle_friction=np.concatenate(friction),
+        constraint_points=points[order],
+        constraint_rest_length=rest[order],
+        constraint_compliance=compliance[order],
+        constraint_kind=kind[order],
+        colour_offsets=offsets,
+        colliders=list(scene.colliders),
+        gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
+        cloths=ranges,
+    )
+
+
+def particle_model(positions, *, masses, constraints=(), rest_lengths=None, compliance=0.0, velocities=None,
+                   gravity=(0.0, -9.81, 0.0), damping=0.0, thickness=0.005, friction=0.5, colliders=()) -> Model:
+    """A Model of free particles and distance constraints, without a mesh (tests, benchmarks).
+
+    ``masses`` [kg] per particle, 0 for pinned; ``constraints`` (m, 2) point pairs
+    with ``rest_lengths`` [m] (default: the distances at ``positions``).
+    """
+    positions = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    masses = np.asarray(masses, dtype=np.float64)
+    n = len(positions)
+    inv_mass = np.divide(1.0, masses, out=np.zeros(n), where=masses > 0)
+    pairs = np.asarray(constraints, dtype=np.int32).reshape(-1, 2)
+    if rest_lengths is None:
+        rest_lengths = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+    order, offsets = colour_offsets(colour_constraints(pairs))
+    return Model(
+        particle_position=positions,
+        particle_velocity=np.zeros_like(positions) if velocities is None else np.asarray(velocities, float),
+        particle_mass=masses,
+        particle_inv_mass=inv_mass,
+        particle_damping=np.full(n, float(damping)),
+        particle_thickness=np.full(n, float(thickness)),
+        particle_friction=np.full(n, float(friction)),
+        constraint_points=pairs[order],
+        constraint_rest_length=np.asarray(rest_lengths, dtype=np.float64)[order],
+        constraint_compliance=np.full(len(pairs), float(compliance)),
+        constraint_kind=np.full(len(pairs), STRETCH, dtype=np.int8),
+        colour_offsets=offsets,
+        colliders=list(colliders),
+        gravity=np.asarray(gravity, dtype=np.float64),
+        cloths=[ClothRange("/particles", 0, n)],
+    )

@@ -1,0 +1,418 @@
+"""Stage reader: a USD file -> a ``Scene`` of cloth meshes and colliders in SI units.
+
+Reads the composed stage at the start frame. Only prims the schema marks are
+converted (triangulated, baked to world space, scaled to metres); everything
+else is left alone. ``prim_paths`` restricts the stage to a population mask so
+that unrelated heavy subtrees are not even composed.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import register_schema
+from .errors import UsdClothError
+from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
+
+CLOTH_API = "ClothAPI"
+COLLIDER_API = "ClothColliderAPI"
+SCENE_API = "ClothSceneAPI"
+PHYSICS_COLLISION_API = "PhysicsCollisionAPI"
+
+DEFAULT_CLOTH_THICKNESS_M = 0.005
+EARTH_GRAVITY = 9.81  # [m/s^2]
+DEFAULT_FRAME_COUNT = 48  # frames simulated when the stage authors no time range
+_COLLIDER_TYPES = {
+    "Plane": ColliderShape.PLANE,
+    "Sphere": ColliderShape.SPHERE,
+    "Cube": ColliderShape.BOX,
+    "Capsule": ColliderShape.CAPSULE,
+    "Cylinder": ColliderShape.CYLINDER,
+}
+# Row order that turns the shape's own axis into the canonical frame's Z, keeping it right-handed.
+_AXIS_ROWS = {"X": (1, 2, 0), "Y": (2, 0, 1), "Z": (0, 1, 2)}
+
+
+@dataclass
+class ReadOptions:
+    """Command-line overrides; None means "take it from the stage"."""
+
+    frames: tuple[int, int] | None = None
+    substeps: int | None = None
+    iterations: int | None = None
+    method: str | None = None
+    prim_paths: tuple[str, ...] | None = None
+    strict: bool = True  # raise on the first problem; else record it and skip the prim
+
+
+def open_stage(path: str, prim_paths=None):
+    """Open ``path`` as a USD stage, or raise UsdClothError with one clear line."""
+    from pxr import Sdf, Tf, Usd
+
+    register_schema()
+    if not os.path.exists(path):
+        raise UsdClothError("no such file", file=path)
+    if os.path.isdir(path):
+        raise UsdClothError("is a folder, not a USD file", file=path)
+    try:
+        if prim_paths:
+            mask = Usd.StagePopulationMask()
+            for prim_path in prim_paths:
+                if not Sdf.Path.IsValidPathString(prim_path):
+                    raise UsdClothError(f"not a prim path: {prim_path!r}", file=path)
+                mask.Add(Sdf.Path(prim_path))
+            stage = Usd.Stage.OpenMasked(path, mask)
+        else:
+            stage = Usd.Stage.Open(path)
+    except Tf.ErrorException as exc:
+        first = str(exc).strip().splitlines()
+        detail = first[-1].strip() if first else "unknown error"
+        raise UsdClothError(f"cannot open as USD ({detail})", file=path) from None
+    if stage is None:
+        raise UsdClothError("cannot open as USD", file=path)
+    return stage
+
+
+def _matrix(gf_matrix) -> np.ndarray:
+    return np.array(gf_matrix, dtype=np.float64).reshape(4, 4)
+
+
+def _transform_points(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """Row-vector USD convention: p' = [p, 1] @ M."""
+    return points @ matrix[:3, :3] + matrix[3, :3]
+
+
+class _PrimReader:
+    """Reads and validates one prim's attributes, naming file, prim and attribute on error."""
+
+    def __init__(self, file: str, prim, time):
+        self.file = file
+        self.prim = prim
+        self.path = str(prim.GetPath())
+        self.time = time
+
+    def error(self, message: str, attribute: str | None = None) -> UsdClothError:
+        return UsdClothError(message, file=self.file, prim=self.path, attribute=attribute)
+
+    def value(self, name: str):
+        attr = self.prim.GetAttribute(name)
+        return attr.Get(self.time) if attr else None
+
+    def number(self, name: str, *, minimum: float | None = None, exclusive: bool = False) -> float:
+        value = self.value(name)
+        if value is None:
+            raise self.error("has no value", name)
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.error(f"must be finite, got {value}", name)
+        if minimum is not None and (value <= minimum if exclusive else value < minimum):
+            relation = ">" if exclusive else ">="
+            raise self.error(f"must be {relation} {minimum:g}, got {value:g}", name)
+        return value
+
+
+def _read_mesh_geometry(reader: _PrimReader):
+    """Return (points, triangles) in stage units and local space, validated."""
+    from pxr import UsdGeom
+
+    mesh = UsdGeom.Mesh(reader.prim)
+    points = mesh.GetPointsAttr().Get(reader.time)
+    if points is None or len(points) == 0:
+        raise reader.error("mesh has no points", "points")
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
+    if bad.size:
+        raise reader.error(f"point {bad[0]} is NaN or infinite ({bad.size} such points)", "points")
+    counts = mesh.GetFaceVertexCountsAttr().Get(reader.time)
+    indices = mesh.GetFaceVertexIndicesAttr().Get(reader.time)
+    counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
+    indices = np.asarray(indices if indices is not None else [], dtype=np.int64)
+    if counts.size == 0:
+        raise reader.error("mesh has no faces", "faceVertexCounts")
+    small = np.flatnonzero(counts < 3)
+    if small.size:
+        raise reader.error(f"face {small[0]} has {counts[small[0]]} vertices; faces need at least 3",
+                           "faceVertexCounts")
+    if counts.sum() != indices.size:
+        raise reader.error(f"faceVertexCounts add up to {counts.sum()} but there are {indices.size} indices",
+                           "faceVertexIndices")
+    out_of_range = np.flatnonzero((indices < 0) | (indices >= len(points)))
+    if out_of_range.size:
+        k = out_of_range[0]
+        raise reader.error(f"index {indices[k]} at position {k} is out of range for {len(points)} points",
+                           "faceVertexIndices")
+    triangles = triangulate(counts, indices)
+    if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
+        triangles = triangles[:, [0, 2, 1]]
+    return points, triangles
+
+
+def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray) -> np.ndarray:
+    """Fan-triangulate polygons: face (v0, v1, ..., vk) -> (v0, vi, vi+1) for i = 1..k-1.
+
+    Returns a (T, 3) int32 array, T = sum(count - 2). Exact for convex faces.
+    """
+    counts = np.asarray(face_vertex_counts, dtype=np.int64)
+    indices = np.asarray(face_vertex_indices, dtype=np.int64)
+    face_start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    tris_per_face = counts - 2
+    face_of_tri = np.repeat(np.arange(counts.size), tris_per_face)
+    first_tri = np.concatenate([[0], np.cumsum(tris_per_face)[:-1]])
+    corner = np.arange(face_of_tri.size) - first_tri[face_of_tri]
+    base = face_start[face_of_tri]
+    tris = np.stack([indices[base], indices[base + corner + 1], indices[base + corner + 2]], axis=1)
+    return tris.astype(np.int32)
+
+
+def _world_matrices(prim, time_codes) -> np.ndarray:
+    from pxr import UsdGeom
+
+    xformable = UsdGeom.Xformable(prim)
+    return np.stack([_matrix(xformable.ComputeLocalToWorldTransform(t)) for t in time_codes])
+
+
+def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes) -> ClothMesh:
+    from pxr import UsdGeom
+
+    if not reader.prim.IsA(UsdGeom.Mesh):
+        type_name = reader.prim.GetTypeName() or "typeless prim"
+        raise reader.error(f"{CLOTH_API} is applied to a {type_name}; cloth must be a Mesh")
+    local_points, triangles = _read_mesh_geometry(reader)
+    world_from_local = _world_matrices(reader.prim, time_codes)
+    start_matrix = world_from_local[0]
+    points = _transform_points(local_points, start_matrix) * meters_per_unit
+    velocities = np.zeros_like(points)
+    authored_velocities = UsdGeom.Mesh(reader.prim).GetVelocitiesAttr().Get(reader.time)
+    if authored_velocities is not None and len(authored_velocities) == len(points):
+        local_velocities = np.asarray(authored_velocities, dtype=np.float64).reshape(-1, 3)
+        if not np.isfinite(local_velocities).all():
+            raise reader.error("velocities are NaN or infinite", "velocities")
+        velocities = local_velocities @ start_matrix[:3, :3] * meters_per_unit
+
+    pinned = np.asarray(reader.value("cloth:pinnedPoints") or [], dtype=np.int64)
+    bad_pins = pinned[(pinned < 0) | (pinned >= len(points))]
+    if bad_pins.size:
+        raise reader.error(f"index {bad_pins[0]} is out of range for {len(points)} points", "cloth:pinnedPoints")
+    thickness = reader.number("cloth:thickness")
+    return ClothMesh(
+        path=reader.path,
+        points=points,
+        velocities=velocities,
+        triangles=triangles,
+        pinned_points=np.unique(pinned).astype(np.int32),
+        density=reader.number("cloth:density", minimum=0.0, exclusive=True),
+        stretch_compliance=reader.number("cloth:stretchCompliance", minimum=0.0),
+        bend_compliance=reader.number("cloth:bendCompliance", minimum=0.0),
+        damping=reader.number("cloth:damping", minimum=0.0),
+        thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
+        friction=reader.number("cloth:friction", minimum=0.0),
+        self_collision=bool(reader.value("cloth:selfCollision")),
+        world_from_local=world_from_local,
+    )
+
+
+def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
+    """Split a world matrix into rotation (columns = canonical axes), translation and per-axis scale.
+
+    The canonical frame puts the shape's ``axis`` on +Z. Shear is not supported.
+    """
+    linear = matrix[:3, :3]
+    scale = np.linalg.norm(linear, axis=1)
+    if np.any(scale < 1e-12):
+        raise reader.error("has a zero scale", "xformOpOrder")
+    rows = linear / scale[:, None]
+    if np.abs(rows @ rows.T - np.eye(3)).max() > 1e-5:
+        warnings.append(f"{reader.path}: sheared transform; the collider uses its nearest rotation")
+        u, _, vt = np.linalg.svd(rows)
+        rows = u @ vt
+    if np.linalg.det(rows) < 0:
+        raise reader.error("has a mirroring (negative) scale; colliders need a proper rotation", "xformOpOrder")
+    order = _AXIS_ROWS[axis]
+    return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)]
+
+
+def _read_collider(reader: _PrimReader, meters_per_unit: float, warnings: list[str]) -> Collider | None:
+    from pxr import UsdGeom
+
+    type_name = reader.prim.GetTypeName()
+    shape = _COLLIDER_TYPES.get(type_name)
+    if shape is None:
+        warnings.append(f"{reader.path}: {type_name or 'typeless prim'} colliders are not supported yet; skipped")
+        return None
+    if reader.prim.HasAPI(COLLIDER_API):
+        thickness = reader.number("cloth:collider:thickness", minimum=0.0)
+        friction = reader.number("cloth:collider:friction", minimum=0.0)
+    else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
+        thickness, friction = 0.0, 0.5
+    axis = reader.value("axis") or "Z"
+    if shape == ColliderShape.BOX:
+        axis = "Z"
+    matrix = _matrix(UsdGeom.Xformable(reader.prim).ComputeLocalToWorldTransform(reader.time))
+    rotation, translation, scale = _canonical_frame(matrix, axis, reader, warnings)
+    scale = scale * meters_per_unit
+
+    def radial_scale():
+        if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
+            warnings.append(f"{reader.path}: non-uniform scale across the axis; the radius uses the larger one")
+        return max(scale[0], scale[1])
+
+    if shape == ColliderShape.SPHERE:
+        if np.ptp(scale) > 1e-6 * scale.max():
+            warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
+        dimensions = (reader.number("radius", minimum=0.0, exclusive=True) * scale.max(), 0.0, 0.0)
+    elif shape == ColliderShape.BOX:
+        dimensions = 0.5 * reader.number("size", minimum=0.0, exclusive=True) * scale
+    elif shape in (ColliderShape.CAPSULE, ColliderShape.CYLINDER):
+        radius = reader.number("radius", minimum=0.0, exclusive=True)
+        height = reader.number("height", minimum=0.0)
+        dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
+    else:
+        dimensions = (0.0, 0.0, 0.0)
+    return Collider(
+        path=reader.path,
+        shape=shape,
+        rotation=rotation,
+        translation=translation * meters_per_unit,
+        dimensions=np.asarray(dimensions, dtype=np.float64),
+        thickness=thickness * meters_per_unit,
+        friction=friction,
+    )
+
+
+def _resolve_frames(stage, file: str, options: ReadOptions) -> tuple[int, int]:
+    if options.frames is not None:
+        first, last = options.frames
+    elif stage.HasAuthoredTimeCodeRange() and stage.GetEndTimeCode() > stage.GetStartTimeCode():
+        first, last = stage.GetStartTimeCode(), stage.GetEndTimeCode()
+    else:
+        first = stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else 1
+        last = first + DEFAULT_FRAME_COUNT - 1
+    if int(first) != first or int(last) != last:
+        raise UsdClothError(f"frame range {first}:{last} must be whole time codes", file=file)
+    if last <= first:
+        raise UsdClothError(f"frame range {first:g}:{last:g} is empty; the last frame must follow the first",
+                            file=file)
+    return int(first), int(last)
+
+
+def _resolve_gravity(stage, file: str, meters_per_unit: float, up_axis: str) -> np.ndarray:
+    from pxr import UsdPhysics
+
+    up = np.array([0.0, 1.0, 0.0]) if up_axis == "Y" else np.array([0.0, 0.0, 1.0])
+    for prim in stage.Traverse():
+        if prim.IsA(UsdPhysics.Scene):
+            physics_scene = UsdPhysics.Scene(prim)
+            direction = np.array(physics_scene.GetGravityDirectionAttr().Get(), dtype=np.float64)
+            magnitude = physics_scene.GetGravityMagnitudeAttr().Get()
+            if not np.isfinite(direction).all():
+                raise UsdClothError("must be finite", file=file, prim=str(prim.GetPath()),
+                                    attribute="physics:gravityDirection")
+            norm = np.linalg.norm(direction)
+            unit = direction / norm if norm > 0 else -up
+            # -inf is UsdPhysics' sentinel for "earth gravity".
+            if magnitude is None or (math.isinf(magnitude) and magnitude < 0):
+                magnitude_si = EARTH_GRAVITY
+            elif not math.isfinite(magnitude):
+                raise UsdClothError("must be finite", file=file, prim=str(prim.GetPath()),
+                                    attribute="physics:gravityMagnitude")
+            else:
+                magnitude_si = magnitude * meters_per_unit
+            return unit * magnitude_si + 0.0  # + 0.0: no negative zeros in reports
+    return -up * EARTH_GRAVITY + 0.0
+
+
+def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravity) -> SolverSettings:
+    settings = SolverSettings(gravity=gravity)
+    if len(scene_prims) > 1:
+        raise UsdClothError(f"{SCENE_API} is applied to {len(scene_prims)} prims "
+                            f"({', '.join(str(p.GetPath()) for p in scene_prims[:3])}); apply it to one",
+                            file=file)
+    if scene_prims:
+        reader = _PrimReader(file, scene_prims[0], stage.GetStartTimeCode())
+        settings.substeps = int(reader.number("cloth:substeps", minimum=1))
+        settings.iterations = int(reader.number("cloth:iterations", minimum=1))
+        method = reader.value("cloth:solver")
+        if method not in SolverMethod.ALL:
+            raise reader.error(f"must be one of {', '.join(SolverMethod.ALL)}, got {method!r}", "cloth:solver")
+        settings.method = str(method)
+    for name in ("substeps", "iterations", "method"):
+        override = getattr(options, name)
+        if override is not None:
+            setattr(settings, name, override)
+    return settings
+
+
+def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
+    """Read the cloth scene of the USD file at ``path``.
+
+    Raises UsdClothError naming the file, prim and attribute of the first problem,
+    or, with ``options.strict`` off, records each problem in ``Scene.problems``
+    and skips that prim.
+    """
+    from pxr import UsdGeom
+
+    options = options or ReadOptions()
+    path = str(path)
+    stage = open_stage(path, options.prim_paths)
+    meters_per_unit = UsdGeom.GetStageMetersPerUnit(stage)
+    up_axis = str(UsdGeom.GetStageUpAxis(stage))
+    if not (meters_per_unit > 0 and math.isfinite(meters_per_unit)):
+        raise UsdClothError(f"metersPerUnit must be > 0, got {meters_per_unit}", file=path)
+    frames = _resolve_frames(stage, path, options)
+    time_codes_per_second = stage.GetTimeCodesPerSecond()
+    if not time_codes_per_second > 0:
+        raise UsdClothError(f"timeCodesPerSecond must be > 0, got {time_codes_per_second}", file=path)
+    time_codes = np.arange(frames[0], frames[1] + 1, dtype=np.float64)
+    start = float(frames[0])
+
+    cloths, colliders, scene_prims = [], [], []
+    warnings: list[str] = []
+    problems: list[str] = []
+
+    def attempt(read):
+        try:
+            return read()
+        except UsdClothError as exc:
+            if options.strict:
+                raise
+            problems.append(str(exc))
+            return None
+
+    for prim in stage.Traverse():
+        applied = prim.GetAppliedSchemas()
+        reader = _PrimReader(path, prim, start)
+        if SCENE_API in applied:
+            scene_prims.append(prim)
+        if CLOTH_API in applied:
+            cloth = attempt(lambda: _read_cloth(reader, meters_per_unit, time_codes))
+            if cloth is not None:
+                cloths.append(cloth)
+        elif COLLIDER_API in applied or PHYSICS_COLLISION_API in applied:
+            if PHYSICS_COLLISION_API in applied and COLLIDER_API not in applied:
+                enabled = prim.GetAttribute("physics:collisionEnabled")
+                if enabled and enabled.Get() is False:
+                    continue
+            collider = attempt(lambda: _read_collider(reader, meters_per_unit, warnings))
+            if collider is not None:
+                colliders.append(collider)
+
+    if not cloths and not problems:
+        message = f"no prim has {CLOTH_API}; apply it to a Mesh to simulate it as cloth"
+        if options.strict:
+            raise UsdClothError(message, file=path)
+        problems.append(f"{path}: {message}")
+    for cloth in cloths:
+        if cloth.self_collision:
+            warnings.append(f"{cloth.path}: cloth:selfCollision is on, but self-collision is not simulated yet")
+
+    gravity = _resolve_gravity(stage, path, meters_per_unit, up_axis)
+    settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
+        gravity=gravity)
+    info = StageInfo(path=path, meters_per_unit=meters_per_unit, up_axis=up_axis,
+                     time_codes_per_second=time_codes_per_second, frames=frames)
+    return Scene(stage=info, settings=settings, cloths=cloths, colliders=colliders, warnings=warnings,
+                 problems=problems)

@@ -1,0 +1,102 @@
+"""What the stage reader hands on: cloth meshes, colliders and settings, in SI units.
+
+Everything here is in metres, seconds and kilograms, in the stage's world axes
+(the reader converts stage units and derives gravity from upAxis); the stage
+units live on only in ``StageInfo`` for the writer to convert back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import IntEnum
+
+import numpy as np
+
+
+class ColliderShape(IntEnum):
+    """Analytic collider kinds; the values are the codes the collision kernel reads."""
+
+    PLANE = 0
+    SPHERE = 1
+    BOX = 2
+    CAPSULE = 3
+    CYLINDER = 4
+
+
+class SolverMethod:
+    GAUSS_SEIDEL = "gaussSeidel"
+    JACOBI = "jacobi"
+    ALL = (GAUSS_SEIDEL, JACOBI)
+
+
+@dataclass
+class ClothMesh:
+    """One cloth prim, triangulated and baked to world space at the start frame."""
+
+    path: str
+    points: np.ndarray  # (n, 3) float64 world positions [m]
+    velocities: np.ndarray  # (n, 3) float64 world velocities [m/s]
+    triangles: np.ndarray  # (t, 3) int32 point indices, right-handed winding
+    pinned_points: np.ndarray  # (p,) int32 indices of points that do not move
+    density: float  # [kg/m^2]
+    stretch_compliance: float  # [m/N]
+    bend_compliance: float  # [m/N]
+    damping: float  # [1/s]
+    thickness: float  # [m]
+    friction: float  # [-]
+    self_collision: bool = False
+    # World-from-local matrix (row-vector convention, stage units) at each output frame.
+    world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
+
+
+@dataclass
+class Collider:
+    """A rigid analytic collider in its canonical frame: the shape's axis is local +Z.
+
+    ``rotation`` has the canonical frame's axes as columns (world = R @ local + t).
+    ``dimensions`` by shape: sphere (radius, 0, 0); box (half extents);
+    capsule (radius, half spine length, 0); cylinder (radius, half height, 0);
+    plane (0, 0, 0), the half-space z <= 0.
+    """
+
+    path: str
+    shape: ColliderShape
+    rotation: np.ndarray  # (3, 3)
+    translation: np.ndarray  # (3,) [m]
+    dimensions: np.ndarray  # (3,) [m]
+    thickness: float  # [m]
+    friction: float  # [-]
+
+
+@dataclass
+class StageInfo:
+    """Stage facts the writer needs to convert results back to stage conventions."""
+
+    path: str
+    meters_per_unit: float
+    up_axis: str
+    time_codes_per_second: float
+    frames: tuple[int, int]  # first and last frame (time codes), inclusive
+
+
+@dataclass
+class SolverSettings:
+    substeps: int = 10
+    iterations: int = 1
+    method: str = SolverMethod.GAUSS_SEIDEL
+    gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
+
+
+@dataclass
+class Scene:
+    stage: StageInfo
+    settings: SolverSettings
+    cloths: list[ClothMesh]
+    colliders: list[Collider]
+    warnings: list[str] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)  # filled only when not strict
+
+    @property
+    def frame_dt(self) -> float:
+        """Seconds per frame (one time code)."""
+        return 1.0 / self.stage.time_codes_per_second

@@ -1,0 +1,258 @@
+"""XPBD solver: the static ``Model`` on a Warp device, the per-step ``State``,
+and the substep loop (predict, coloured constraint passes, collisions,
+velocities). Nothing is allocated inside a step; on CUDA one frame is captured
+as a CUDA graph and replayed.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import UsdClothError
+from .model import Model
+from .scene import SolverMethod
+
+_warp_ready = False
+
+
+def init_warp():
+    """Import and initialise Warp quietly; returns the module.
+
+    Warp's native library prints a driver warning on machines without a GPU;
+    on the CPU path that is expected, so it is filtered out of stderr.
+    """
+    import warp as wp
+
+    global _warp_ready
+    if not _warp_ready:
+        wp.config.log_level = wp.LOG_ERROR  # no banner or per-module compile lines in CLI output
+        wp.config.enable_backward = False  # forward simulation only: no adjoints, faster compiles
+        with tempfile.TemporaryFile(mode="w+") as captured:
+            sys.stderr.flush()
+            saved = os.dup(2)
+            os.dup2(captured.fileno(), 2)
+            try:
+                wp.init()
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+            captured.seek(0)
+            for line in captured:
+                if "CUDA driver" not in line:
+                    sys.stderr.write(line)
+        _warp_ready = True
+    return wp
+
+
+def resolve_device(name: str | None) -> str:
+    """'cpu', 'cuda', 'cuda:N', or None for CUDA when present, else the CPU."""
+    wp = init_warp()
+    if name is None:
+        return "cuda" if wp.is_cuda_available() else "cpu"
+    if name != "cpu" and not name.startswith("cuda"):
+        raise UsdClothError(f"--device must be cpu, cuda or cuda:N, got {name!r}")
+    if name.startswith("cuda"):
+        if not wp.is_cuda_available():
+            raise UsdClothError(f"--device {name}: no CUDA device is available here; use --device cpu")
+        try:
+            wp.get_device(name)
+        except (RuntimeError, ValueError):
+            raise UsdClothError(f"--device {name}: no such device") from None
+    return name
+
+
+@dataclass
+class DeviceModel:
+    """The Model's arrays on a Warp device (read-only during a run)."""
+
+    particle_inv_mass: object
+    particle_damping: object
+    particle_thickness: object
+    particle_friction: object
+    constraint_points: object
+    constraint_rest_length: object
+    constraint_compliance: object
+    collider_shape: object
+    collider_rotation: object
+    collider_translation: object
+    collider_dimensions: object
+    collider_thickness: object
+    collider_friction: object
+
+
+@dataclass
+class State:
+    """Per-step data: positions and (half-step) velocities, plus solver scratch."""
+
+    particle_position: object
+    particle_velocity: object
+    particle_previous: object  # positions at the substep's start
+    particle_predicted: object  # positions after prediction, before constraints
+    constraint_lambda: object
+
+
+class Solver:
+    """Steps a Model frame by frame.
+
+    ``frame_dt`` [s] is split into ``substeps`` substeps of ``iterations``
+    constraint passes each. ``method`` is gaussSeidel (coloured passes) or
+    jacobi (atomic accumulation and averaging).
+    """
+
+    def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
+                 method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None):
+        wp = init_warp()
+        self.wp = wp
+        self.model = model
+        self.device = wp.get_device(resolve_device(device))
+        self.substeps = int(substeps)
+        self.iterations = int(iterations)
+        self.method = method
+        self.dt = frame_dt / self.substeps
+        self.gravity = wp.vec3(*model.gravity.astype(np.float32))
+        self.colour_ranges = [(int(a), int(b - a)) for a, b in zip(model.colour_offsets[:-1],
+                                                                      model.colour_offsets[1:]) if b > a]
+        self.has_colliders = len(model.colliders) > 0
+        self._graph = None
+        self._allocate()
+
+    # ---- set-up (allocates; never called from a step) ------------------------
+    def _allocate(self):
+        wp, model, device = self.wp, self.model, self.device
+
+        def array(values, dtype):
+            return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
+
+        colliders = model.colliders
+        self.device_model = DeviceModel(
+            particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
+            particle_damping=array(model.particle_damping.astype(np.float32), float),
+            particle_thickness=array(model.particle_thickness.astype(np.float32), float),
+            particle_friction=array(model.particle_friction.astype(np.float32), float),
+            constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
+            constraint_rest_length=array(model.constraint_rest_length.astype(np.float32), float),
+            constraint_compliance=array(model.constraint_compliance.astype(np.float32), float),
+            collider_shape=array(np.array([int(c.shape) for c in colliders], dtype=np.int32), int),
+            collider_rotation=array(np.array([c.rotation for c in colliders], dtype=np.float32).reshape(-1, 3, 3),
+                                    wp.mat33),
+            collider_translation=array(np.array([c.translation for c in colliders], dtype=np.float32)
+                                       .reshape(-1, 3), wp.vec3),
+            collider_dimensions=array(np.array([c.dimensions for c in colliders], dtype=np.float32)
+                                      .reshape(-1, 3), wp.vec3),
+            collider_thickness=array(np.array([c.thickness for c in colliders], dtype=np.float32), float),
+            collider_friction=array(np.array([c.friction for c in colliders], dtype=np.float32), float),
+        )
+        # Velocities live at half steps: v(-dt/2) = v0 - g dt / 2 makes free fall exact.
+        free = (model.particle_inv_mass > 0)[:, None]
+        half_step_velocity = np.where(free, model.particle_velocity - 0.5 * self.dt * model.gravity, 0.0)
+        n = model.particle_count
+        self.state = State(
+            particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
+            particle_velocity=array(half_step_velocity.astype(np.float32), wp.vec3),
+            particle_previous=wp.zeros(n, dtype=wp.vec3, device=device),
+            particle_predicted=wp.zeros(n, dtype=wp.vec3, device=device),
+            constraint_lambda=wp.zeros(model.constraint_count, dtype=float, device=device),
+        )
+        if self.method == SolverMethod.JACOBI:
+            self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
+            counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
+            self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
+        self._host_position = wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
+
+    # ---- the substep ---------------------------------------------------------
+    def _solve_constraints(self, inv_dt2: float):
+        wp, m, s = self.wp, self.device_model, self.state
+        if self.method == SolverMethod.JACOBI:
+            from .kernels import jacobi
+
+            wp.launch(jacobi.accumulate_distance, dim=self.model.constraint_count,
+                      inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
+                              m.particle_inv_mass, self.particle_constraint_count, s.particle_position, inv_dt2],
+                      outputs=[s.constraint_lambda, self.particle_delta], device=self.device)
+            wp.launch(jacobi.apply_delta, dim=self.model.particle_count, inputs=[self.particle_delta],
+                      outputs=[s.particle_position], device=self.device)
+            return
+        from .kernels import constraints
+
+        for start, count in self.colour_ranges:
+            wp.launch(constraints.solve_distance_colour, dim=count,
+                      inputs=[start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
+                              m.particle_inv_mass, inv_dt2],
+                      outputs=[s.constraint_lambda, s.particle_position], device=self.device)
+
+    def _substep(self):
+        from .kernels import integrate
+
+        wp, m, s, dt = self.wp, self.device_model, self.state, self.dt
+        n = self.model.particle_count
+        wp.launch(integrate.predict_positions, dim=n,
+                  inputs=[s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, dt],
+                  outputs=[s.particle_position, s.particle_previous, s.particle_predicted], device=self.device)
+        if self.model.constraint_count:
+            s.constraint_lambda.zero_()
+            for _ in range(self.iterations):
+                self._solve_constraints(1.0 / (dt * dt))
+        if self.has_colliders:
+            from .kernels import collide
+
+            wp.launch(collide.collide_analytic, dim=n,
+                      inputs=[m.particle_inv_mass, m.particle_thickness, m.particle_friction,
+                              m.collider_shape, m.collider_rotation, m.collider_translation,
+                              m.collider_dimensions, m.collider_thickness, m.collider_friction],
+                      outputs=[s.particle_position, s.particle_previous, s.particle_predicted],
+                      device=self.device)
+        wp.launch(integrate.update_velocities, dim=n,
+                  inputs=[s.particle_position, s.particle_predicted, 1.0 / dt],
+                  outputs=[s.particle_velocity], device=self.device)
+
+    def _simulate_frame(self):
+        for _ in range(self.substeps):
+            self._substep()
+
+    def kernel_modules(self) -> list:
+        """The Warp modules this scene needs (only the features it uses)."""
+        from .kernels import collide, constraints, integrate, jacobi
+
+        modules = [integrate]
+        if self.model.constraint_count:
+            modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
+        if self.has_colliders:
+            modules.append(collide)
+        return modules
+
+    # ---- public --------------------------------------------------------------
+    def step_frame(self):
+        """Advance one frame (all substeps). On CUDA, the first call captures a
+        CUDA graph of the frame and every call replays it."""
+        wp = self.wp
+        if not self.device.is_cuda:
+            self._simulate_frame()
+            return
+        if self._graph is None:
+            for module in self.kernel_modules():
+                wp.load_module(module, device=self.device)
+            with wp.ScopedCapture(device=self.device) as capture:
+                self._simulate_frame()
+            self._graph = capture.graph
+        wp.capture_launch(self._graph)
+
+    def positions(self) -> np.ndarray:
+        """Current positions [m], (n, 3) float32 host copy."""
+        self.wp.copy(self._host_position, self.state.particle_position)
+        self.wp.synchronize_device(self.device)
+        return self._host_position.numpy().copy()
+
+    def velocities(self) -> np.ndarray:
+        """Current velocities [m/s] at the frame's end, (n, 3) float32 host copy.
+
+        The solver holds half-step velocities; adding g dt / 2 for free points
+        gives the end-of-substep velocity."""
+        velocity = self.state.particle_velocity.numpy()
+        free = (self.model.particle_inv_mass > 0)[:, None]
+        return np.where(free, velocity + 0.5 * self.dt * self.model.gravity.astype(np.float32), 0.0).astype(
+            np.float32)

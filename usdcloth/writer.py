@@ -1,0 +1,118 @@
+"""Cache writer: simulated frames -> a new USD layer of time samples.
+
+The layer sublayers the input and authors ``over``s on each cloth prim:
+time-sampled ``points`` (prim-local space, stage units), ``extent`` and,
+optionally, ``velocities``. The input file is never touched, and the output is
+written to a temporary file beside it and renamed, so a failed run leaves none.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UsdClothError
+from .model import Model
+from .scene import Scene
+
+OUTPUT_SUFFIXES = (".usda", ".usdc", ".usd")
+# Root-layer metadata that must carry over for the output stage to mean the same.
+_CARRIED_METADATA = ("metersPerUnit", "upAxis", "kilogramsPerUnit", "defaultPrim")
+
+
+def check_output_path(output_path: str, input_path: str) -> Path:
+    """Validate where the cache goes: a USD suffix, an existing folder, not the input."""
+    out = Path(output_path)
+    if out.suffix.lower() not in OUTPUT_SUFFIXES:
+        raise UsdClothError(f"output must end in {', '.join(OUTPUT_SUFFIXES)}", file=output_path)
+    if not out.parent.resolve().is_dir():
+        raise UsdClothError(f"folder {out.parent} does not exist", file=output_path)
+    if out.exists() and out.resolve() == Path(input_path).resolve():
+        raise UsdClothError("output would overwrite the input; choose another file", file=output_path)
+    return out
+
+
+class CacheWriter:
+    """Collects frames into an in-memory layer; ``commit`` writes it atomically."""
+
+    def __init__(self, scene: Scene, model: Model, output_path: str, *, write_velocities: bool = False):
+        from pxr import Sdf
+
+        self.scene = scene
+        self.model = model
+        self.output_path = check_output_path(output_path, scene.stage.path)
+        self.write_velocities = write_velocities
+        self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
+        self._author_layer_metadata()
+        self._attributes = [self._author_prim(cloth.path) for cloth in scene.cloths]
+
+    def _author_layer_metadata(self):
+        from pxr import Sdf
+
+        info = self.scene.stage
+        source = Sdf.Layer.FindOrOpen(info.path)
+        for key in _CARRIED_METADATA:
+            if source is not None and source.pseudoRoot.HasInfo(key):
+                self.layer.pseudoRoot.SetInfo(key, source.pseudoRoot.GetInfo(key))
+        self.layer.pseudoRoot.SetInfo("metersPerUnit", info.meters_per_unit)
+        self.layer.pseudoRoot.SetInfo("upAxis", info.up_axis)
+        relative = os.path.relpath(os.path.abspath(info.path), os.path.abspath(self.output_path.parent))
+        self.layer.subLayerPaths.append(Path(relative).as_posix())
+        self.layer.startTimeCode, self.layer.endTimeCode = info.frames
+        self.layer.timeCodesPerSecond = info.time_codes_per_second
+        self.layer.framesPerSecond = info.time_codes_per_second
+        self.layer.comment = "usdcloth simulation cache"
+
+    def _author_prim(self, path: str):
+        from pxr import Sdf
+
+        prim_spec = Sdf.CreatePrimInLayer(self.layer, path)
+        prim_spec.specifier = Sdf.SpecifierOver
+        names = {"points": Sdf.ValueTypeNames.Point3fArray, "extent": Sdf.ValueTypeNames.Float3Array}
+        if self.write_velocities:
+            names["velocities"] = Sdf.ValueTypeNames.Vector3fArray
+        return {name: Sdf.AttributeSpec(prim_spec, name, type_name).path for name, type_name in names.items()}
+
+    def write_frame(self, frame_index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
+        """Author frame ``frame_index`` (0 = the first frame of the range) from world
+        positions [m] (and velocities [m/s]) of all particles."""
+        from pxr import Vt
+
+        info = self.scene.stage
+        time = float(info.frames[0] + frame_index)
+        to_units = 1.0 / info.meters_per_unit
+        for cloth, cloth_range, attributes in zip(self.scene.cloths, self.model.cloths, self._attributes):
+            span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
+            world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
+            local_from_world = np.linalg.inv(world_from_local)
+            world = positions[span].astype(np.float64) * to_units
+            local = world @ local_from_world[:3, :3] + local_from_world[3, :3]
+            local32 = np.ascontiguousarray(local, dtype=np.float32)
+            self.layer.SetTimeSample(attributes["points"], time, Vt.Vec3fArray.FromNumpy(local32))
+            extent = np.stack([local32.min(axis=0), local32.max(axis=0)])
+            self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(extent))
+            if self.write_velocities and velocities is not None:
+                local_velocity = velocities[span].astype(np.float64) * to_units @ local_from_world[:3, :3]
+                self.layer.SetTimeSample(attributes["velocities"], time,
+                                         Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(local_velocity,
+                                                                                      dtype=np.float32)))
+
+    def commit(self) -> Path:
+        """Write the layer: a temporary file in the output's folder, then a rename."""
+        out = self.output_path
+        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
+        os.close(handle)
+        try:
+            if not self.layer.Export(temporary):
+                raise UsdClothError("could not write the cache", file=str(out))
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; a cache is an ordinary file
+            os.replace(temporary, out)
+        finally:
+            if os.path.exists(temporary):
+                os.remove(temporary)
+        return out
