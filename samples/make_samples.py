@@ -1,7 +1,8 @@
 """Regenerate the sample scenes in this folder: ``python samples/make_samples.py``.
 
 Each sample shows one feature and simulates in seconds on the CPU:
-- flag.usda: a flag pinned at two corners of its pole side (a centimetre, Y-up stage).
+- flag.usda: a flag pinned at two corners of its pole side, set swinging by initial
+  velocities (a centimetre, Y-up stage).
 - tablecloth.usda: a tablecloth dropping onto a table (Cube) and a ball (Sphere),
   over a ground Plane (a metre, Z-up stage).
 - curtain.usda: a curtain pinned along a rod (Capsule), released at an angle so it
@@ -77,11 +78,15 @@ def set_substeps(stage, substeps: int):
 
 def make_flag():
     stage = new_stage("flag.usda", 0.01, "Y", (1, 96),
-                      "A 150 x 100 cm flag pinned at the two corners of its pole side; it sags and swings.")
+                      "A 150 x 100 cm flag pinned at the two corners of its pole side, thrown sideways by a gust (initial velocities).")
     columns, rows = 30, 20
     flag = add_cloth(stage, "/World/Flag", columns, rows, 150.0, 100.0,
                      pinned=[0, (rows - 1) * columns], density=0.12, bendCompliance=2.0)
     flag.AddTranslateOp().Set(Gf.Vec3d(75.0, 200.0, 0.0))
+    # A gust as initial velocities: up to 4 m/s across the flag, growing away from the pole.
+    points = np.array(flag.GetPointsAttr().Get())
+    reach = (points[:, 0] - points[:, 0].min()) / np.ptp(points[:, 0])
+    flag.CreateVelocitiesAttr([Gf.Vec3f(0.0, 0.0, 400.0 * float(r)) for r in reach])
     set_substeps(stage, 40)
     pole = UsdGeom.Cylinder.Define(stage, "/World/Pole")
     pole.CreateAxisAttr("Y")
@@ -95,7 +100,7 @@ def make_tablecloth():
     stage = new_stage("tablecloth.usda", 1.0, "Z", (1, 72),
                       "A 1.6 m tablecloth dropping onto a table (a solid Cube) with a ball (Sphere) on it, over a ground Plane.")
     cloth = add_cloth(stage, "/World/Tablecloth", 48, 48, 1.6, 1.6, pinned=[], density=0.2, friction=0.4)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 1.05))
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 1.15))
     set_substeps(stage, 40)
     table = UsdGeom.Cube.Define(stage, "/World/Table")
     table.CreateSizeAttr(1.0)

@@ -102,3 +102,25 @@ def test_constraints_between_two_pinned_points_are_dropped():
     pinned_pair = (model.particle_inv_mass[model.constraint_points[:, 0]] == 0) & (
         model.particle_inv_mass[model.constraint_points[:, 1]] == 0)
     assert not pinned_pair.any()
+
+
+def test_nearest_pins_follow_mesh_paths():
+    from usdcloth.model import nearest_pins
+
+    # A path 0-1-2-3-4 with pins at both ends, and a shortcut-free geometry: the
+    # middle point is 2 edges from either pin; ties go to whichever pin reached it first.
+    points = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0.0]])
+    edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
+    anchor, distance = nearest_pins(points, edges, np.array([0, 4]))
+    assert anchor[[0, 1, 3, 4]].tolist() == [0, 0, 4, 4] and anchor[2] in (0, 4)
+    assert distance.tolist() == [0, 1, 2, 1, 0]
+
+
+def test_every_free_point_of_a_pinned_cloth_is_tethered_at_its_path_length():
+    model = build_model(grid_scene(columns=5, rows=4, width=4.0, height=3.0, pinned=(0,)))
+    assert sorted(model.tether_point.tolist()) == list(range(1, 20))
+    assert (model.tether_anchor == 0).all()
+    # Point 19 is the far corner (4, 3): 3 diagonals of sqrt(2) and one edge of 1 along the mesh.
+    far = model.tether_length[model.tether_point.tolist().index(19)]
+    assert far == pytest.approx(3 * np.sqrt(2) + 1)
+    assert len(build_model(grid_scene(pinned=())).tether_point) == 0

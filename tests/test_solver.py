@@ -157,3 +157,23 @@ def test_hanging_chain_settles_at_its_compliant_sag(method, iterations):
                            compliance=compliance, gravity=G, damping=5.0)
     bottom = run(model, 96, method=method, iterations=iterations).positions()[5, 1]
     assert -bottom - 0.5 == pytest.approx(compliance * mass * 9.81 * 15, rel=0.01)
+
+
+def test_tethers_hold_a_soft_chain_to_its_path_length():
+    # A very compliant chain would sag far; the long-range attachment keeps the
+    # bottom within the chain's rest length of the pin.
+    from usdcloth.model import nearest_pins
+
+    positions = np.stack([np.zeros(5), -0.1 * np.arange(5), np.zeros(5)], axis=1)
+    pairs = np.array([[i, i + 1] for i in range(4)])
+    model = particle_model(positions, masses=[0.0] + [0.1] * 4, constraints=pairs, compliance=1.0, gravity=G,
+                           damping=5.0)
+    free = run(model, 48).positions()
+    assert -free[4, 1] > 0.6  # sags 50% without tethers
+    anchor, length = nearest_pins(positions, pairs, np.array([0]))
+    model.tether_point, model.tether_anchor, model.tether_length = np.arange(1, 5), anchor[1:], length[1:]
+    solver = run(model, 48)
+    np.testing.assert_allclose(np.linalg.norm(solver.positions()[1:] - positions[0], axis=1), length[1:], rtol=1e-5)
+    from usdcloth.kernels import constraints, integrate, tethers
+
+    assert solver.kernel_modules() == [integrate, constraints, tethers]

@@ -9,7 +9,9 @@ changes during a run; the per-step state lives in the solver.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+
+import heapq
 
 import numpy as np
 
@@ -53,6 +55,11 @@ class Model:
     colliders: list[Collider]
     gravity: np.ndarray  # (3,) [m/s^2]
     cloths: list[ClothRange]
+    # Long-range attachments: point tether_point[k] stays within tether_length[k]
+    # of pin tether_anchor[k] (its nearest pin along the mesh). Empty without pins.
+    tether_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    tether_anchor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    tether_length: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [m]
 
     @property
     def particle_count(self) -> int:
@@ -111,11 +118,54 @@ def edges_and_bends(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return edges.astype(np.int32), bends.astype(np.int32)
 
 
+def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Multi-source Dijkstra over the mesh edges: for every point, the nearest pin
+    along the mesh and the path length to it [m] (-1 and inf where no pin is reachable).
+
+    The edge-path length is never shorter than the true geodesic, so a tether of
+    that length never pulls on a cloth that is not stretched.
+    """
+    count = len(points)
+    distance = np.full(count, np.inf)
+    anchor = np.full(count, -1, dtype=np.int64)
+    if len(pins) == 0:
+        return anchor, distance
+    lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    # Adjacency in CSR form: neighbours of v are target[start[v]:start[v + 1]].
+    source = np.concatenate([edges[:, 0], edges[:, 1]])
+    target = np.concatenate([edges[:, 1], edges[:, 0]])
+    weight = np.concatenate([lengths, lengths])
+    order = np.argsort(source, kind="stable")
+    target, weight = target[order].tolist(), weight[order].tolist()
+    start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))]).tolist()
+    distance_list = distance.tolist()
+    anchor_list = anchor.tolist()
+    heap = []
+    for pin in pins.tolist():
+        distance_list[pin] = 0.0
+        anchor_list[pin] = pin
+        heap.append((0.0, pin))
+    heapq.heapify(heap)
+    while heap:
+        d, v = heapq.heappop(heap)
+        if d > distance_list[v]:
+            continue
+        for k in range(start[v], start[v + 1]):
+            u = target[k]
+            candidate = d + weight[k]
+            if candidate < distance_list[u]:
+                distance_list[u] = candidate
+                anchor_list[u] = anchor_list[v]
+                heapq.heappush(heap, (candidate, u))
+    return np.array(anchor_list, dtype=np.int64), np.array(distance_list)
+
+
 def build_model(scene: Scene) -> Model:
     """Concatenate the scene's cloth prims into one Model with coloured constraints."""
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction = [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
+    tether_points, tether_anchors, tether_lengths = [], [], []
     ranges = []
     offset = 0
     for cloth in scene.cloths:
@@ -130,6 +180,12 @@ def build_model(scene: Scene) -> Model:
         inv_mass = 1.0 / mass
         inv_mass[cloth.pinned_points] = 0.0
         edges, bends = edges_and_bends(cloth.triangles)
+        if len(cloth.pinned_points):
+            anchor, path_length = nearest_pins(cloth.points, edges, cloth.pinned_points)
+            tethered = np.flatnonzero((anchor >= 0) & (inv_mass > 0))
+            tether_points.append(tethered + offset)
+            tether_anchors.append(anchor[tethered] + offset)
+            tether_lengths.append(path_length[tethered])
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
@@ -172,6 +228,9 @@ def build_model(scene: Scene) -> Model:
         colliders=list(scene.colliders),
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
+        tether_point=np.concatenate(tether_points or [np.zeros(0)]).astype(np.int32),
+        tether_anchor=np.concatenate(tether_anchors or [np.zeros(0)]).astype(np.int32),
+        tether_length=np.concatenate(tether_lengths or [np.zeros(0)]),
     )
 
 

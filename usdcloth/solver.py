@@ -83,6 +83,9 @@ class DeviceModel:
     collider_dimensions: object
     collider_thickness: object
     collider_friction: object
+    tether_point: object
+    tether_anchor: object
+    tether_length: object
 
 
 @dataclass
@@ -118,6 +121,7 @@ class Solver:
         self.colour_ranges = [(int(a), int(b - a)) for a, b in zip(model.colour_offsets[:-1],
                                                                       model.colour_offsets[1:]) if b > a]
         self.has_colliders = len(model.colliders) > 0
+        self.has_tethers = len(model.tether_point) > 0
         self._graph = None
         self._allocate()
 
@@ -146,6 +150,9 @@ class Solver:
                                       .reshape(-1, 3), wp.vec3),
             collider_thickness=array(np.array([c.thickness for c in colliders], dtype=np.float32), float),
             collider_friction=array(np.array([c.friction for c in colliders], dtype=np.float32), float),
+            tether_point=array(model.tether_point.astype(np.int32), int),
+            tether_anchor=array(model.tether_anchor.astype(np.int32), int),
+            tether_length=array(model.tether_length.astype(np.float32), float),
         )
         # Velocities live at half steps: v(-dt/2) = v0 - g dt / 2 makes free fall exact.
         free = (model.particle_inv_mass > 0)[:, None]
@@ -193,10 +200,16 @@ class Solver:
         wp.launch(integrate.predict_positions, dim=n,
                   inputs=[s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, dt],
                   outputs=[s.particle_position, s.particle_previous, s.particle_predicted], device=self.device)
-        if self.model.constraint_count:
+        if self.model.constraint_count or self.has_tethers:
             s.constraint_lambda.zero_()
             for _ in range(self.iterations):
                 self._solve_constraints(1.0 / (dt * dt))
+                if self.has_tethers:
+                    from .kernels import tethers
+
+                    wp.launch(tethers.solve_tethers, dim=len(self.model.tether_point),
+                              inputs=[m.tether_point, m.tether_anchor, m.tether_length],
+                              outputs=[s.particle_position], device=self.device)
         if self.has_colliders:
             from .kernels import collide
 
@@ -216,11 +229,13 @@ class Solver:
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import collide, constraints, integrate, jacobi
+        from .kernels import collide, constraints, integrate, jacobi, tethers
 
         modules = [integrate]
         if self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
+        if self.has_tethers:
+            modules.append(tethers)
         if self.has_colliders:
             modules.append(collide)
         return modules

@@ -1,0 +1,167 @@
+"""The command line: end-to-end runs, and one clear line for every bad input."""
+
+import subprocess
+import sys
+
+import pytest
+from conftest import SAMPLES, add_grid_cloth, add_mesh, new_stage
+from pxr import Gf, UsdGeom
+
+
+def good_stage(tmp_path):
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 4))
+    add_grid_cloth(stage, "/World/Cloth", 4, 4, pinnedPoints=[0])
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+def test_simulate_prints_a_one_line_summary(tmp_path, run_cli):
+    code, out, err = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "out.usdc", "--device", "cpu")
+    assert code == 0, err
+    line, = out.strip().splitlines()
+    assert line.startswith("simulated 3 frames of 1 cloth prim (16 points) on cpu:")
+    assert "ms/frame" in line and "max strain" in line and line.endswith("out.usdc")
+    assert (tmp_path / "out.usdc").is_file()
+
+
+def test_flags_override_the_stage(tmp_path, run_cli):
+    code, out, _ = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "out.usda", "--frames", "2:9",
+                           "--substeps", "3", "--iterations", "2", "--solver", "jacobi", "--device", "cpu")
+    assert code == 0 and out.startswith("simulated 7 frames")
+    from pxr import Usd
+
+    stage = Usd.Stage.Open(str(tmp_path / "out.usda"))
+    samples = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth")).GetPointsAttr().GetTimeSamples()
+    assert samples == [float(t) for t in range(2, 10)]
+
+
+def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
+    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda")
+    assert code == 0
+    assert "cloth /World/Tablecloth: 2304 points" in out
+    assert "collider /World/Table: box" in out and "collider /World/Ball: sphere" in out
+    assert "40 substeps x 1 iterations (gaussSeidel)" in out and "0 problems" in out
+
+
+def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):
+    stage = new_stage(tmp_path / "bad.usda")
+    add_grid_cloth(stage, "/A", density=0.0)
+    add_grid_cloth(stage, "/B", pinnedPoints=[99])
+    stage.GetRootLayer().Save()
+    code, out, _ = run_cli("inspect", tmp_path / "bad.usda")
+    assert code == 1
+    assert "problem: " in out and "</A>.cloth:density" in out and "</B>.cloth:pinnedPoints" in out
+    assert "2 problems" in out
+
+
+def test_the_console_script_runs_a_sample_end_to_end(tmp_path):
+    out = tmp_path / "curtain.usdc"
+    result = subprocess.run([sys.executable, "-m", "usdcloth", "simulate", str(SAMPLES / "curtain.usda"), "-o",
+                             str(out), "--frames", "1:6", "--device", "cpu"], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("simulated 5 frames") and out.is_file()
+    assert result.stderr == ""
+
+
+def write(path, text):
+    path.write_text(text)
+    return path
+
+
+def bad_stage(tmp_path, make):
+    stage = new_stage(tmp_path / "in.usda")
+    make(stage)
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+def sphere_with_cloth_api(stage):
+    UsdGeom.Sphere.Define(stage, "/Ball").GetPrim().AddAppliedSchema("ClothAPI")
+
+
+def mesh_without_faces(stage):
+    add_mesh(stage, "/Cloth", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [], [])
+
+
+def mesh_with_nan(stage):
+    add_mesh(stage, "/Cloth", [(0, 0, 0), (1, 0, 0), (float("nan"), 1, 0)], [3], [0, 1, 2])
+
+
+def mesh_with_bad_index(stage):
+    add_mesh(stage, "/Cloth", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 7])
+
+
+def mesh_with_zero_density(stage):
+    add_grid_cloth(stage, "/Cloth", density=0.0)
+
+
+def mesh_with_inf_velocity(stage):
+    cloth = add_grid_cloth(stage, "/Cloth", 2, 2)
+    cloth.CreateVelocitiesAttr([Gf.Vec3f(0, float("inf"), 0)] * 4)
+
+
+def no_cloth(stage):
+    UsdGeom.Sphere.Define(stage, "/Ball")
+
+
+@pytest.mark.parametrize("make, expected", [
+    (sphere_with_cloth_api, "in.usda: </Ball>: ClothAPI is applied to a Sphere; cloth must be a Mesh"),
+    (mesh_without_faces, "in.usda: </Cloth>.faceVertexCounts: mesh has no faces"),
+    (mesh_with_nan, "in.usda: </Cloth>.points: point 2 is NaN or infinite"),
+    (mesh_with_bad_index, "in.usda: </Cloth>.faceVertexIndices: index 7 at position 2 is out of range for 3 points"),
+    (mesh_with_zero_density, "in.usda: </Cloth>.cloth:density: must be > 0, got 0"),
+    (mesh_with_inf_velocity, "in.usda: </Cloth>.velocities: velocities are NaN or infinite"),
+    (no_cloth, "in.usda: no prim has ClothAPI"),
+])
+def test_bad_stage_gets_one_line_and_no_output(tmp_path, run_cli, make, expected):
+    path = bad_stage(tmp_path, make)
+    code, out, err = run_cli("simulate", path, "-o", tmp_path / "out.usdc", "--device", "cpu")
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()
+    assert line.startswith("usdcloth: error: ") and expected in line
+    assert not (tmp_path / "out.usdc").exists()
+
+
+@pytest.mark.parametrize("input_name, content, expected", [
+    ("missing.usda", None, "missing.usda: no such file"),
+    ("garbage.usda", "#usda 1.0\ndef Mesh \"A\" {{{ oops\n", "garbage.usda: cannot open as USD"),
+    ("empty.usdc", "", "empty.usdc: cannot open as USD"),
+])
+def test_unreadable_files_get_one_line(tmp_path, run_cli, input_name, content, expected):
+    if content is not None:
+        write(tmp_path / input_name, content)
+    code, out, err = run_cli("simulate", tmp_path / input_name, "-o", tmp_path / "out.usdc")
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()
+    assert expected in line
+    assert not (tmp_path / "out.usdc").exists()
+
+
+@pytest.mark.parametrize("flags, expected", [
+    (["--substeps", "0"], "argument --substeps: expected a whole number >= 1, got '0'"),
+    (["--iterations", "many"], "argument --iterations: expected a whole number >= 1, got 'many'"),
+    (["--frames", "9:3"], "argument --frames: the last frame must follow the first, got '9:3'"),
+    (["--frames", "1-10"], "argument --frames: expected FIRST:LAST whole frames, got '1-10'"),
+    (["--solver", "newton"], "argument --solver: invalid choice: 'newton'"),
+    (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
+    (["--wind", "3"], "unrecognized arguments: --wind 3"),
+])
+def test_nonsense_flags_get_one_line_and_no_output(tmp_path, run_cli, flags, expected):
+    code, out, err = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "out.usdc", *flags)
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()
+    assert expected in line
+    assert not (tmp_path / "out.usdc").exists()
+
+
+@pytest.mark.parametrize("output, expected", [
+    ("out.txt", "out.txt: output must end in .usda, .usdc, .usd"),
+    ("nowhere/out.usdc", "folder", ),
+    ("in.usda", "output would overwrite the input"),
+])
+def test_bad_output_paths_get_one_line(tmp_path, run_cli, output, expected):
+    source = good_stage(tmp_path)
+    before = source.read_bytes()
+    code, _, err = run_cli("simulate", source, "-o", tmp_path / output, "--device", "cpu")
+    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1
+    assert source.read_bytes() == before

@@ -1,0 +1,146 @@
+"""Stage reader: units, axes, transforms, settings and the population mask."""
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, add_mesh, grid_mesh, new_stage
+from pxr import Gf, UsdGeom, UsdPhysics
+
+from usdcloth.errors import UsdClothError
+from usdcloth.reader import DEFAULT_CLOTH_THICKNESS_M, DEFAULT_FRAME_COUNT, ReadOptions, read_stage
+from usdcloth.scene import ColliderShape
+
+
+def test_transforms_are_baked_and_units_converted(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
+    parent = UsdGeom.Xform.Define(stage, "/Rig")
+    parent.AddTranslateOp().Set(Gf.Vec3d(100.0, 0.0, 0.0))
+    parent.AddRotateZOp().Set(90.0)
+    cloth = add_grid_cloth(stage, "/Rig/Cloth", 3, 3, size=50.0)
+    cloth.AddScaleOp().Set(Gf.Vec3f(2.0, 2.0, 2.0))
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    local = np.array(cloth.GetPointsAttr().Get(), dtype=float)
+    # Scale by 2, rotate 90 degrees about Z, then translate 100 cm; then cm -> m.
+    expected = (np.stack([-2 * local[:, 1], 2 * local[:, 0], 2 * local[:, 2]], axis=1) + [100.0, 0, 0]) * 0.01
+    np.testing.assert_allclose(scene.cloths[0].points, expected, atol=1e-12)
+    assert scene.cloths[0].thickness == DEFAULT_CLOTH_THICKNESS_M  # unauthored: 5 mm in a cm stage too
+
+
+def test_authored_distances_are_in_stage_units(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01, up_axis="Z")
+    add_grid_cloth(stage, thickness=0.5)
+    ball = UsdGeom.Sphere.Define(stage, "/Ball")
+    ball.CreateRadiusAttr(20.0)
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    ball.GetPrim().GetAttribute("cloth:collider:thickness").Set(1.0)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.cloths[0].thickness == pytest.approx(0.005)
+    collider = scene.colliders[0]
+    assert collider.shape == ColliderShape.SPHERE
+    assert collider.dimensions[0] == pytest.approx(0.2) and collider.thickness == pytest.approx(0.01)
+    np.testing.assert_allclose(scene.settings.gravity, [0, 0, -9.81])
+
+
+def test_gravity_comes_from_a_physics_scene_in_stage_units(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
+    add_grid_cloth(stage)
+    physics = UsdPhysics.Scene.Define(stage, "/Physics")
+    physics.CreateGravityDirectionAttr(Gf.Vec3f(1.0, 0.0, 0.0))
+    physics.CreateGravityMagnitudeAttr(500.0)  # cm/s^2
+    stage.GetRootLayer().Save()
+    np.testing.assert_allclose(read_stage(tmp_path / "s.usda").settings.gravity, [5.0, 0, 0])
+
+
+def test_physics_scene_fallbacks_mean_earth_gravity_down_the_up_axis(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01, up_axis="Z")
+    add_grid_cloth(stage)
+    UsdPhysics.Scene.Define(stage, "/Physics")
+    stage.GetRootLayer().Save()
+    np.testing.assert_allclose(read_stage(tmp_path / "s.usda").settings.gravity, [0, 0, -9.81])
+
+
+def test_frame_range_and_rate_come_from_the_stage_and_flags_override(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", frames=(10, 40), fps=30)
+    add_grid_cloth(stage)
+    settings = stage.DefinePrim("/Settings", "Scope")
+    settings.ApplyAPI("ClothSceneAPI")
+    settings.GetAttribute("cloth:substeps").Set(7)
+    settings.GetAttribute("cloth:solver").Set("jacobi")
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.stage.frames == (10, 40) and scene.frame_dt == pytest.approx(1 / 30)
+    assert (scene.settings.substeps, scene.settings.iterations, scene.settings.method) == (7, 1, "jacobi")
+    scene = read_stage(tmp_path / "s.usda", ReadOptions(frames=(12, 20), substeps=3, method="gaussSeidel"))
+    assert scene.stage.frames == (12, 20) and scene.settings.substeps == 3
+    assert scene.settings.method == "gaussSeidel"
+
+
+def test_a_stage_without_a_time_range_simulates_the_default_frame_count(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", frames=None)
+    add_grid_cloth(stage)
+    stage.GetRootLayer().Save()
+    assert read_stage(tmp_path / "s.usda").stage.frames == (1, DEFAULT_FRAME_COUNT)
+
+
+def test_physics_collision_api_makes_a_collider_with_the_fallbacks(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    box = UsdGeom.Cube.Define(stage, "/Box")
+    box.CreateSizeAttr(2.0)
+    box.AddScaleOp().Set(Gf.Vec3f(1.0, 0.5, 3.0))
+    UsdPhysics.CollisionAPI.Apply(box.GetPrim())
+    disabled = UsdGeom.Sphere.Define(stage, "/Disabled")
+    UsdPhysics.CollisionAPI.Apply(disabled.GetPrim()).CreateCollisionEnabledAttr(False)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert [c.path for c in scene.colliders] == ["/Box"]
+    np.testing.assert_allclose(scene.colliders[0].dimensions, [1.0, 0.5, 3.0])
+    assert (scene.colliders[0].thickness, scene.colliders[0].friction) == (0.0, 0.5)
+
+
+def test_capsule_axis_becomes_the_canonical_z(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    rod = UsdGeom.Capsule.Define(stage, "/Rod")
+    rod.CreateAxisAttr("X")
+    rod.CreateRadiusAttr(0.1)
+    rod.CreateHeightAttr(2.0)
+    rod.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    collider = read_stage(tmp_path / "s.usda").colliders[0]
+    np.testing.assert_allclose(collider.rotation[:, 2], [1, 0, 0])  # canonical Z is world X
+    assert np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    np.testing.assert_allclose(collider.dimensions[:2], [0.1, 1.0])
+
+
+def test_mesh_colliders_are_skipped_with_a_warning(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    points, counts, indices = grid_mesh(3, 3, 1.0, 1.0)
+    ground = add_mesh(stage, "/Ground", points, counts, indices, cloth=False)
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.colliders == [] and any("/Ground" in w for w in scene.warnings)
+
+
+def test_population_mask_reads_only_the_named_subtrees(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage, "/A/Cloth")
+    add_grid_cloth(stage, "/B/Cloth", density=-1.0)  # broken, but outside the mask
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda", ReadOptions(prim_paths=("/A",)))
+    assert [c.path for c in scene.cloths] == ["/A/Cloth"]
+    with pytest.raises(UsdClothError, match="cloth:density"):
+        read_stage(tmp_path / "s.usda")
+
+
+def test_pinned_points_and_initial_velocities_are_read(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
+    cloth = add_grid_cloth(stage, columns=3, rows=3, pinnedPoints=[8, 0, 0])
+    cloth.CreateVelocitiesAttr([Gf.Vec3f(0, 100.0, 0)] * 9)
+    stage.GetRootLayer().Save()
+    cloth = read_stage(tmp_path / "s.usda").cloths[0]
+    assert cloth.pinned_points.tolist() == [0, 8]
+    np.testing.assert_allclose(cloth.velocities, np.tile([0, 1.0, 0], (9, 1)))

@@ -1,0 +1,114 @@
+"""Cache writer round trip, and the same scene in a cm/Y-up and an m/Z-up stage."""
+
+import hashlib
+import os
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, new_stage
+from pxr import Gf, Usd, UsdGeom
+
+from usdcloth.errors import UsdClothError
+from usdcloth.simulate import simulate
+
+
+def world_points(stage, path, time):
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(path))
+    local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
+    matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+    return local @ matrix[:3, :3] + matrix[3, :3]
+
+
+def landing_stage(path, *, meters_per_unit, up_axis):
+    """A flat 1 m cloth 0.3 m above a box whose top is at height 0, authored in the
+    stage's units and axes (Z-up maps Y-up (x, y, z) to (x, -z, y)). It lands flat,
+    so no buckling makes the two runs part ways."""
+    scale = 1.0 / meters_per_unit
+    to_stage = (lambda v: Gf.Vec3d(*v)) if up_axis == "Y" else (lambda v: Gf.Vec3d(v[0], -v[2], v[1]))
+    stage = new_stage(path, meters_per_unit=meters_per_unit, up_axis=up_axis, frames=(1, 12))
+    cloth = add_grid_cloth(stage, "/World/Cloth", 8, 8, size=1.0 * scale)
+    cloth.AddTranslateOp().Set(to_stage(np.array([0.0, 0.3, 0.0]) * scale))
+    if up_axis == "Y":
+        cloth.AddRotateXOp().Set(-90.0)  # the grid's local XY plane lies horizontal
+    box = UsdGeom.Cube.Define(stage, "/World/Table")
+    box.CreateSizeAttr(2.0 * scale)
+    box.AddTranslateOp().Set(to_stage(np.array([0.0, -1.0, 0.0]) * scale))
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    return stage
+
+
+def test_cm_y_up_and_m_z_up_stages_move_the_same(tmp_path):
+    landing_stage(tmp_path / "cm.usda", meters_per_unit=0.01, up_axis="Y")
+    landing_stage(tmp_path / "m.usda", meters_per_unit=1.0, up_axis="Z")
+    simulate(str(tmp_path / "cm.usda"), str(tmp_path / "cm_out.usdc"), device="cpu")
+    simulate(str(tmp_path / "m.usda"), str(tmp_path / "m_out.usdc"), device="cpu")
+    cm = Usd.Stage.Open(str(tmp_path / "cm_out.usdc"))
+    m = Usd.Stage.Open(str(tmp_path / "m_out.usdc"))
+    for time in (1, 4, 8, 12):
+        y_up = world_points(cm, "/World/Cloth", time) * 0.01
+        z_up = world_points(m, "/World/Cloth", time)
+        np.testing.assert_allclose(np.stack([y_up[:, 0], -y_up[:, 2], y_up[:, 1]], axis=1), z_up, atol=2e-5)
+    # Landed and resting at the default 5 mm thickness, in both stages.
+    np.testing.assert_allclose(world_points(m, "/World/Cloth", 12)[:, 2], 0.005, atol=1e-4)
+
+
+@pytest.fixture
+def small_stage(tmp_path):
+    path = tmp_path / "in.usda"
+    stage = new_stage(path, meters_per_unit=0.01, frames=(5, 15))
+    group = UsdGeom.Xform.Define(stage, "/World")
+    group.AddTranslateOp().Set(Gf.Vec3d(0.0, 100.0, 0.0))
+    cloth = add_grid_cloth(stage, "/World/Cloth", 5, 5, size=40.0, pinnedPoints=[0, 4])
+    cloth.AddRotateYOp().Set(30.0)
+    cloth.AddRotateXOp().Set(-90.0)  # horizontal: it swings down from its pinned edge
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.mark.parametrize("suffix", [".usda", ".usdc"])
+def test_round_trip_samples_local_points_extents_and_untouched_input(small_stage, tmp_path, suffix):
+    digest = hashlib.sha256(small_stage.read_bytes()).hexdigest()
+    out = tmp_path / f"cache{suffix}"
+    result = simulate(str(small_stage), str(out), device="cpu", write_velocities=True)
+    assert hashlib.sha256(small_stage.read_bytes()).hexdigest() == digest
+    assert result.frames == 10
+    stage = Usd.Stage.Open(str(out))
+    layer = stage.GetRootLayer()
+    assert list(layer.subLayerPaths) == ["in.usda"]
+    assert (layer.startTimeCode, layer.endTimeCode, layer.timeCodesPerSecond) == (5, 15, 24)
+    assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01 and UsdGeom.GetStageUpAxis(stage) == "Y"
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    assert mesh.GetPointsAttr().GetTimeSamples() == [float(t) for t in range(5, 16)]
+    assert len(mesh.GetVelocitiesAttr().GetTimeSamples()) == 11
+    source = Usd.Stage.Open(str(small_stage))
+    rest_local = np.array(UsdGeom.Mesh(source.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get())
+    np.testing.assert_allclose(np.array(mesh.GetPointsAttr().Get(5)), rest_local, atol=1e-4)
+    for time in (5, 10, 15):
+        local = np.array(mesh.GetPointsAttr().Get(time))
+        np.testing.assert_allclose(np.array(mesh.GetExtentAttr().Get(time)),
+                                   [local.min(axis=0), local.max(axis=0)])
+    # The pinned corners stay put in world space while the rest falls.
+    first, last = world_points(stage, "/World/Cloth", 5), world_points(stage, "/World/Cloth", 15)
+    np.testing.assert_allclose(last[[0, 4]], first[[0, 4]], atol=1e-4)
+    assert last[:, 1].min() < first[:, 1].min() - 20.0  # cm
+
+
+def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch):
+    from usdcloth import solver as solver_module
+
+    calls = {"n": 0}
+    real_positions = solver_module.Solver.positions
+
+    def blow_up(self):
+        calls["n"] += 1
+        positions = real_positions(self)
+        if calls["n"] == 3:
+            positions[7] = np.nan
+        return positions
+
+    monkeypatch.setattr(solver_module.Solver, "positions", blow_up)
+    out = tmp_path / "cache.usdc"
+    with pytest.raises(UsdClothError, match=r"frame 8.*</World/Cloth>|</World/Cloth>.*frame 8"):
+        simulate(str(small_stage), str(out), device="cpu")
+    assert sorted(os.listdir(tmp_path)) == ["in.usda"]
