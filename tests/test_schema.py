@@ -72,3 +72,27 @@ def test_cloth_applies_only_to_meshes_and_colliders_only_to_gprims():
     assert not sphere.CanApplyAPI("ClothAPI")
     assert sphere.CanApplyAPI("ClothColliderAPI")
     assert not xform.CanApplyAPI("ClothColliderAPI")
+
+
+def test_a_plain_install_carries_the_plugin_inside_the_package(tmp_path):
+    """From outside the source tree, usdcloth must find its plugin in the installed package."""
+    import subprocess
+    import sys
+    from importlib import metadata
+
+    try:
+        distribution = metadata.distribution("usdcloth")
+    except metadata.PackageNotFoundError:
+        pytest.skip("usdcloth is not installed")
+    direct_url = json.loads(distribution.read_text("direct_url.json") or "{}")
+    if direct_url.get("dir_info", {}).get("editable"):
+        pytest.skip("editable install: the plugin is read from the source tree")
+    files = {str(f).replace("\\", "/") for f in distribution.files or ()}
+    assert {"usdcloth/usd_plugin/plugInfo.json", "usdcloth/usd_plugin/generatedSchema.usda"} <= files
+    probe = ("import usdcloth; from pxr import Usd; "
+             "print(usdcloth.plugin_dir()); "
+             "print(Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('ClothAPI') is not None)")
+    result = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
+                            check=True)
+    plugin, registered = result.stdout.split()
+    assert plugin.replace("\\", "/").endswith("usdcloth/usd_plugin") and registered == "True"
