@@ -75,24 +75,17 @@ def test_cloth_applies_only_to_meshes_and_colliders_only_to_gprims():
 
 
 def test_a_plain_install_carries_the_plugin_inside_the_package(tmp_path):
-    """From outside the source tree, usdcloth must find its plugin in the installed package."""
+    """Run from outside the source tree, an installed usdcloth finds its plugin in the package."""
     import subprocess
     import sys
-    from importlib import metadata
+    from pathlib import Path
 
-    try:
-        distribution = metadata.distribution("usdcloth")
-    except metadata.PackageNotFoundError:
-        pytest.skip("usdcloth is not installed")
-    direct_url = json.loads(distribution.read_text("direct_url.json") or "{}")
-    if direct_url.get("dir_info", {}).get("editable"):
-        pytest.skip("editable install: the plugin is read from the source tree")
-    files = {str(f).replace("\\", "/") for f in distribution.files or ()}
-    assert {"usdcloth/usd_plugin/plugInfo.json", "usdcloth/usd_plugin/generatedSchema.usda"} <= files
-    probe = ("import usdcloth; from pxr import Usd; "
-             "print(usdcloth.plugin_dir()); "
+    probe = ("import usdcloth; from pxr import Usd; print(usdcloth.__file__); print(usdcloth.plugin_dir()); "
              "print(Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('ClothAPI') is not None)")
     result = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, capture_output=True, text=True,
                             check=True)
-    plugin, registered = result.stdout.split()
-    assert plugin.replace("\\", "/").endswith("usdcloth/usd_plugin") and registered == "True"
+    package_file, plugin, registered = result.stdout.split()
+    package_dir = Path(package_file).parent
+    if package_dir == REPO_ROOT / "usdcloth":
+        pytest.skip("editable install: the plugin is read from the source tree's plugins/usd")
+    assert Path(plugin) == package_dir / "usd_plugin" and registered == "True"
