@@ -16,24 +16,10 @@ from pathlib import Path
 import numpy as np
 
 import usdcloth  # noqa: F401  (registers the schema)
+from usdcloth.grid import quad_grid
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
 HERE = Path(__file__).resolve().parent
-
-
-def grid(columns: int, rows: int, width: float, height: float):
-    """A (columns x rows)-point grid of quads in the local XY plane, centred on the origin.
-    Returns (points, faceVertexCounts, faceVertexIndices); point index = row * columns + column."""
-    u = np.linspace(-width / 2, width / 2, columns)
-    v = np.linspace(-height / 2, height / 2, rows)
-    uu, vv = np.meshgrid(u, v)
-    points = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], axis=1)
-    quads = []
-    for r in range(rows - 1):
-        for c in range(columns - 1):
-            a = r * columns + c
-            quads.append((a, a + 1, a + columns + 1, a + columns))
-    return points, [4] * len(quads), np.array(quads).ravel().tolist()
 
 
 def new_stage(name: str, meters_per_unit: float, up_axis: str, frames: tuple[int, int], doc: str):
@@ -51,11 +37,11 @@ def new_stage(name: str, meters_per_unit: float, up_axis: str, frames: tuple[int
 
 
 def add_cloth(stage, path: str, columns: int, rows: int, width: float, height: float, pinned, **attributes):
-    points, counts, indices = grid(columns, rows, width, height)
+    points, counts, indices = quad_grid(columns, rows, width, height)
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
-    mesh.CreateFaceVertexCountsAttr(counts)
-    mesh.CreateFaceVertexIndicesAttr(indices)
+    mesh.CreateFaceVertexCountsAttr(counts.tolist())
+    mesh.CreateFaceVertexIndicesAttr(indices.tolist())
     mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
     mesh.CreateDoubleSidedAttr(True)
     lo, hi = points.min(axis=0), points.max(axis=0)

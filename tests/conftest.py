@@ -11,19 +11,10 @@ import pytest
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
 from pxr import Gf, Usd, UsdGeom
 
+from usdcloth.grid import quad_grid
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = REPO_ROOT / "samples"
-
-
-def grid_mesh(columns: int, rows: int, width: float, height: float):
-    """Quad grid in the local XY plane centred on the origin: (points, counts, indices)."""
-    u = np.linspace(-width / 2, width / 2, columns)
-    v = np.linspace(-height / 2, height / 2, rows)
-    uu, vv = np.meshgrid(u, v)
-    points = np.stack([uu.ravel(), vv.ravel(), np.zeros(uu.size)], axis=1)
-    quads = [(r * columns + c, r * columns + c + 1, (r + 1) * columns + c + 1, (r + 1) * columns + c)
-             for r in range(rows - 1) for c in range(columns - 1)]
-    return points, [4] * len(quads), np.array(quads).ravel().tolist()
 
 
 def new_stage(path: Path, *, meters_per_unit: float = 1.0, up_axis: str = "Y", frames=(1, 24), fps: float = 24):
@@ -40,8 +31,8 @@ def new_stage(path: Path, *, meters_per_unit: float = 1.0, up_axis: str = "Y", f
 def add_mesh(stage, path: str, points, counts, indices, *, cloth: bool = True, **cloth_attributes):
     mesh = UsdGeom.Mesh.Define(stage, path)
     mesh.CreatePointsAttr([Gf.Vec3f(*map(float, p)) for p in points])
-    mesh.CreateFaceVertexCountsAttr(list(counts))
-    mesh.CreateFaceVertexIndicesAttr(list(indices))
+    mesh.CreateFaceVertexCountsAttr([int(c) for c in counts])
+    mesh.CreateFaceVertexIndicesAttr([int(i) for i in indices])
     if cloth:
         mesh.GetPrim().ApplyAPI("ClothAPI")
         for name, value in cloth_attributes.items():
@@ -50,7 +41,7 @@ def add_mesh(stage, path: str, points, counts, indices, *, cloth: bool = True, *
 
 
 def add_grid_cloth(stage, path: str = "/Cloth", columns: int = 6, rows: int = 6, size: float = 1.0, **attributes):
-    points, counts, indices = grid_mesh(columns, rows, size, size)
+    points, counts, indices = quad_grid(columns, rows, size, size)
     return add_mesh(stage, path, points, counts, indices, **attributes)
 
 

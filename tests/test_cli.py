@@ -165,3 +165,13 @@ def test_bad_output_paths_get_one_line(tmp_path, run_cli, output, expected):
     code, _, err = run_cli("simulate", source, "-o", tmp_path / output, "--device", "cpu")
     assert code == 2 and expected in err and len(err.strip().splitlines()) == 1
     assert source.read_bytes() == before
+
+
+def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 3))
+    add_grid_cloth(stage, "/World/Cloth", 3, 3, selfCollision=True)
+    stage.GetRootLayer().Save()
+    code, out, err = run_cli("simulate", tmp_path / "in.usda", "-o", tmp_path / "out.usda", "--device", "cpu")
+    assert code == 0 and out.startswith("simulated 2 frames")
+    assert err.strip() == ("usdcloth: warning: /World/Cloth: cloth:selfCollision is on, "
+                           "but self-collision is not simulated yet")

@@ -4,21 +4,20 @@ import numpy as np
 import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
+from usdcloth.grid import quad_grid
 from usdcloth.model import BEND, STRETCH, build_model, edges_and_bends, vertex_masses
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
 
 def grid_triangles(columns, rows):
-    counts = [4] * ((columns - 1) * (rows - 1))
-    quads = [(r * columns + c, r * columns + c + 1, (r + 1) * columns + c + 1, (r + 1) * columns + c)
-             for r in range(rows - 1) for c in range(columns - 1)]
-    return triangulate(np.array(counts), np.array(quads).ravel())
+    _, counts, indices = quad_grid(columns, rows, 1.0, 1.0)
+    return triangulate(counts, indices)
 
 
 def grid_scene(columns=9, rows=7, width=2.0, height=1.5, density=0.2, pinned=(0,)):
-    u, v = np.meshgrid(np.linspace(0, width, columns), np.linspace(0, height, rows))
-    points = np.stack([u.ravel(), v.ravel(), np.zeros(u.size)], axis=1)
+    """A grid from (0, 0) to (width, height); point 0 is the corner at the origin."""
+    points = quad_grid(columns, rows, width, height)[0] + [width / 2, height / 2, 0.0]
     cloth = ClothMesh(path="/Cloth", points=points, velocities=np.zeros_like(points),
                       triangles=grid_triangles(columns, rows), pinned_points=np.array(pinned, dtype=np.int32),
                       density=density, stretch_compliance=1e-6, bend_compliance=0.5, damping=0.0,

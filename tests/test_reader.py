@@ -2,10 +2,11 @@
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, add_mesh, grid_mesh, new_stage
+from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, UsdGeom, UsdPhysics
 
 from usdcloth.errors import UsdClothError
+from usdcloth.grid import quad_grid
 from usdcloth.reader import DEFAULT_CLOTH_THICKNESS_M, DEFAULT_FRAME_COUNT, ReadOptions, read_stage
 from usdcloth.scene import ColliderShape
 
@@ -117,7 +118,7 @@ def test_capsule_axis_becomes_the_canonical_z(tmp_path):
 def test_mesh_colliders_are_skipped_with_a_warning(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage)
-    points, counts, indices = grid_mesh(3, 3, 1.0, 1.0)
+    points, counts, indices = quad_grid(3, 3, 1.0, 1.0)
     ground = add_mesh(stage, "/Ground", points, counts, indices, cloth=False)
     ground.GetPrim().ApplyAPI("ClothColliderAPI")
     stage.GetRootLayer().Save()

@@ -119,11 +119,10 @@ def _run(args) -> int:
     progress = _Progress(not args.no_progress)
     try:
         result = simulate(args.input, args.output, options=_read_options(args), device=args.device,
-                          write_velocities=args.velocities, progress=progress)
+                          write_velocities=args.velocities, progress=progress,
+                          warn=lambda message: print(f"usdcloth: warning: {message}", file=sys.stderr))
     finally:
         progress.close()
-    for warning in result.warnings:
-        print(f"usdcloth: warning: {warning}", file=sys.stderr)
     print(result.summary())
     return 0
 

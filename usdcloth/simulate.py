@@ -48,14 +48,18 @@ def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int)
 
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
-             device: str | None = None, write_velocities: bool = False, progress=None) -> SimulationResult:
+             device: str | None = None, write_velocities: bool = False, progress=None,
+             warn=None) -> SimulationResult:
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
-    ``progress(done, total)`` is called after each frame. Raises UsdClothError
-    for a user's mistake; no output file is left behind on any failure.
+    ``warn(message)`` is called for each reader warning before stepping starts,
+    ``progress(done, total)`` after each frame. Raises UsdClothError for a
+    user's mistake; no output file is left behind on any failure.
     """
     check_output_path(output_path, input_path)
     scene = read_stage(input_path, options)
+    for message in scene.warnings if warn is not None else ():
+        warn(message)
     model = build_model(scene)
     settings = scene.settings
     solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,

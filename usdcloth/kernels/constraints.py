@@ -30,6 +30,30 @@ def distance_direction(xi: wp.vec3, xj: wp.vec3):
     return d / length
 
 
+@wp.func
+def distance_constraint_step(
+    c: int,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    constraint_compliance: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    inv_dt2: float,
+    constraint_lambda: wp.array(dtype=float),
+):
+    """Constraint c's points i, j, their inverse masses, its Delta lambda and its
+    direction n; the caller applies x_i += w_i dl n, x_j -= w_j dl n, lambda += dl."""
+    ij = constraint_points[c]
+    xi = particle_position[ij[0]]
+    xj = particle_position[ij[1]]
+    wi = particle_inv_mass[ij[0]]
+    wj = particle_inv_mass[ij[1]]
+    dl = distance_delta_lambda(
+        xi, xj, wi, wj, constraint_rest_length[c], constraint_compliance[c] * inv_dt2, constraint_lambda[c]
+    )
+    return ij[0], ij[1], wi, wj, dl, distance_direction(xi, xj)
+
+
 @wp.kernel
 def solve_distance_colour(
     colour_start: int,
@@ -41,20 +65,12 @@ def solve_distance_colour(
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """One colour of constraints: no two share a point, so the updates do not race.
-    x_i += w_i dl n, x_j -= w_j dl n, lambda += dl."""
+    """One colour of constraints: no two share a point, so the updates do not race."""
     c = colour_start + wp.tid()
-    ij = constraint_points[c]
-    i = ij[0]
-    j = ij[1]
-    xi = particle_position[i]
-    xj = particle_position[j]
-    wi = particle_inv_mass[i]
-    wj = particle_inv_mass[j]
-    dl = distance_delta_lambda(
-        xi, xj, wi, wj, constraint_rest_length[c], constraint_compliance[c] * inv_dt2, constraint_lambda[c]
+    i, j, wi, wj, dl, n = distance_constraint_step(
+        c, constraint_points, constraint_rest_length, constraint_compliance, particle_inv_mass,
+        particle_position, inv_dt2, constraint_lambda,
     )
-    n = distance_direction(xi, xj)
     constraint_lambda[c] = constraint_lambda[c] + dl
-    particle_position[i] = xi + n * (wi * dl)
-    particle_position[j] = xj - n * (wj * dl)
+    particle_position[i] = particle_position[i] + n * (wi * dl)
+    particle_position[j] = particle_position[j] - n * (wj * dl)
