@@ -177,3 +177,20 @@ def test_tethers_hold_a_soft_chain_to_its_path_length():
     from usdcloth.kernels import constraints, integrate, tethers
 
     assert solver.kernel_modules() == [integrate, constraints, tethers]
+
+
+@pytest.mark.parametrize("method", ["gaussSeidel", "jacobi"])
+def test_a_captured_frame_graph_replays_the_eager_frame_bit_for_bit(method):
+    # The frame graph (CUDA graph on a GPU, Warp's CPU graph here) runs the same launches.
+    positions = np.stack([np.linspace(0, 1, 6), np.zeros(6), np.zeros(6)], axis=1)
+    pairs = [[i, i + 1] for i in range(5)]
+    results = []
+    for use_graph in (False, True):
+        model = particle_model(positions, masses=[0.0] + [0.1] * 5, constraints=pairs, gravity=G,
+                               colliders=[sphere(0.3, centre=(0.5, -0.5, 0.0))])
+        model.tether_point, model.tether_anchor, model.tether_length = np.arange(1, 6), np.zeros(5, int), \
+            np.linspace(0.2, 1.0, 5)
+        solver = run(model, 12, method=method, use_graph=use_graph, iterations=2)
+        assert (solver._graph is not None) == use_graph
+        results.append(solver.positions())
+    assert np.array_equal(results[0], results[1])

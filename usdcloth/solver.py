@@ -108,7 +108,7 @@ class Solver:
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
-                 method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None):
+                 method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -123,6 +123,7 @@ class Solver:
         self.has_colliders = len(model.colliders) > 0
         self.has_tethers = len(model.tether_point) > 0
         self._graph = None
+        self.use_graph = use_graph
         self._allocate()
 
     # ---- set-up (allocates; never called from a step) ------------------------
@@ -242,19 +243,20 @@ class Solver:
 
     # ---- public --------------------------------------------------------------
     def step_frame(self):
-        """Advance one frame (all substeps). On CUDA, the first call captures a
-        CUDA graph of the frame and every call replays it."""
+        """Advance one frame (all substeps). The first call captures the frame as a
+        graph (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp
+        has one) and every call replays it; nothing is allocated per frame."""
         wp = self.wp
-        if not self.device.is_cuda:
-            self._simulate_frame()
-            return
-        if self._graph is None:
+        if self._graph is None and self.use_graph:
             for module in self.kernel_modules():
                 wp.load_module(module, device=self.device)
             with wp.ScopedCapture(device=self.device) as capture:
                 self._simulate_frame()
             self._graph = capture.graph
-        wp.capture_launch(self._graph)
+        if self._graph is not None:
+            wp.capture_launch(self._graph)
+        else:
+            self._simulate_frame()
 
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy."""
