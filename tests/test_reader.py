@@ -115,15 +115,46 @@ def test_capsule_axis_becomes_the_canonical_z(tmp_path):
     np.testing.assert_allclose(collider.dimensions[:2], [0.1, 1.0])
 
 
-def test_mesh_colliders_are_skipped_with_a_warning(tmp_path):
-    stage = new_stage(tmp_path / "s.usda")
+def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
     add_grid_cloth(stage)
-    points, counts, indices = quad_grid(3, 3, 1.0, 1.0)
+    points, counts, indices = quad_grid(3, 3, 100.0, 100.0)
     ground = add_mesh(stage, "/Ground", points, counts, indices, cloth=False)
+    ground.AddTranslateOp().Set(Gf.Vec3d(0.0, 50.0, 0.0))
+    ground.AddRotateXOp().Set(-90.0)
+    ground.AddScaleOp().Set(Gf.Vec3f(2.0, 2.0, 1.0))
     ground.GetPrim().ApplyAPI("ClothColliderAPI")
     stage.GetRootLayer().Save()
+    collider, = read_stage(tmp_path / "s.usda").colliders
+    assert collider.shape == ColliderShape.MESH and not collider.animated
+    np.testing.assert_allclose(collider.mesh_points, points * [0.02, 0.02, 0.01], atol=1e-12)
+    np.testing.assert_allclose(collider.translation, [0, 0.5, 0])
+    world = collider.mesh_points @ collider.rotation.T + collider.translation
+    np.testing.assert_allclose(world[:, 1], 0.5, atol=1e-12)  # the rotated grid lies flat at 50 cm
+    assert len(collider.mesh_triangles) == 8
+
+
+def test_animated_collider_poses_are_sampled_at_every_substep(tmp_path):
+    stage = new_stage(tmp_path / "s.usda", frames=(1, 3))
+    add_grid_cloth(stage)
+    ball = UsdGeom.Sphere.Define(stage, "/Ball")
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    move = ball.AddTranslateOp()
+    move.Set(Gf.Vec3d(0, 0, 0), 1)
+    move.Set(Gf.Vec3d(2.0, 0, 0), 3)
+    stage.GetRootLayer().Save()
+    collider, = read_stage(tmp_path / "s.usda", ReadOptions(substeps=4)).colliders
+    assert collider.animated and len(collider.rotations) == 2 * 4 + 1
+    np.testing.assert_allclose(collider.translations[:, 0], np.linspace(0.0, 2.0, 9))
+
+
+def test_unsupported_collider_types_are_skipped_with_a_warning(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    UsdPhysics.CollisionAPI.Apply(UsdGeom.Xform.Define(stage, "/Group").GetPrim())
+    stage.GetRootLayer().Save()
     scene = read_stage(tmp_path / "s.usda")
-    assert scene.colliders == [] and any("/Ground" in w for w in scene.warnings)
+    assert scene.colliders == [] and any("/Group" in w for w in scene.warnings)
 
 
 def test_population_mask_reads_only_the_named_subtrees(tmp_path):

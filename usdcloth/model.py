@@ -9,7 +9,7 @@ changes during a run; the per-step state lives in the solver.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import heapq
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from .colouring import colour_constraints, colour_offsets
 from .errors import UsdClothError
-from .scene import Collider, Scene
+from .scene import Collider, ColliderShape, Scene
 
 STRETCH = 0
 BEND = 1
@@ -52,7 +52,7 @@ class Model:
     constraint_compliance: np.ndarray  # (m,) [m/N]
     constraint_kind: np.ndarray  # (m,) STRETCH or BEND
     colour_offsets: np.ndarray  # (colours + 1,)
-    colliders: list[Collider]
+    colliders: list[Collider]  # analytic and mesh, static or with a pose per substep boundary
     gravity: np.ndarray  # (3,) [m/s^2]
     cloths: list[ClothRange]
     # Long-range attachments: point tether_point[k] stays within tether_length[k]
@@ -72,6 +72,14 @@ class Model:
     @property
     def colour_count(self) -> int:
         return len(self.colour_offsets) - 1
+
+    @property
+    def analytic_colliders(self) -> list[Collider]:
+        return [c for c in self.colliders if c.shape != ColliderShape.MESH]
+
+    @property
+    def mesh_colliders(self) -> list[Collider]:
+        return [c for c in self.colliders if c.shape == ColliderShape.MESH]
 
     def stretch_constraints(self) -> tuple[np.ndarray, np.ndarray]:
         """(points (s, 2), rest lengths (s,)) of the stretch constraints, for strain metrics."""
@@ -160,6 +168,21 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tup
     return np.array(anchor_list, dtype=np.int64), np.array(distance_list)
 
 
+def is_closed_mesh(triangles: np.ndarray) -> bool:
+    """True when every edge is shared by exactly two triangles (a watertight surface)."""
+    triangles = np.asarray(triangles, dtype=np.int64)
+    lo = np.minimum(triangles, np.roll(triangles, -1, axis=1)).reshape(-1)
+    hi = np.maximum(triangles, np.roll(triangles, -1, axis=1)).reshape(-1)
+    _, counts = np.unique(lo * (int(triangles.max()) + 1) + hi, return_counts=True)
+    return bool(len(counts)) and bool((counts == 2).all())
+
+
+def _with_mesh_facts(collider: Collider) -> Collider:
+    if collider.shape != ColliderShape.MESH:
+        return collider
+    return replace(collider, mesh_closed=is_closed_mesh(collider.mesh_triangles))
+
+
 def build_model(scene: Scene) -> Model:
     """Concatenate the scene's cloth prims into one Model with coloured constraints."""
     positions, velocities, masses, inv_masses = [], [], [], []
@@ -225,7 +248,7 @@ def build_model(scene: Scene) -> Model:
         constraint_compliance=compliance[order],
         constraint_kind=kind[order],
         colour_offsets=offsets,
-        colliders=list(scene.colliders),
+        colliders=[_with_mesh_facts(c) for c in scene.colliders],
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
         tether_point=np.concatenate(tether_points or [np.zeros(0)]).astype(np.int32),
@@ -262,7 +285,7 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
         constraint_compliance=np.full(len(pairs), float(compliance)),
         constraint_kind=np.full(len(pairs), STRETCH, dtype=np.int8),
         colour_offsets=offsets,
-        colliders=list(colliders),
+        colliders=[_with_mesh_facts(c) for c in colliders],
         gravity=np.asarray(gravity, dtype=np.float64),
         cloths=[ClothRange("/particles", 0, n)],
     )

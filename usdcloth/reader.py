@@ -32,6 +32,7 @@ _COLLIDER_TYPES = {
     "Cube": ColliderShape.BOX,
     "Capsule": ColliderShape.CAPSULE,
     "Cylinder": ColliderShape.CYLINDER,
+    "Mesh": ColliderShape.MESH,
 }
 # Row order that turns the shape's own axis into the canonical frame's Z, keeping it right-handed.
 _AXIS_ROWS = {"X": (1, 2, 0), "Y": (2, 0, 1), "Z": (0, 1, 2)}
@@ -235,31 +236,38 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
     return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)]
 
 
-def _read_collider(reader: _PrimReader, meters_per_unit: float, warnings: list[str]) -> Collider | None:
-    from pxr import UsdGeom
-
+def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.ndarray,
+                   warnings: list[str]) -> Collider | None:
+    """Read a collider; its pose is sampled at every substep boundary in
+    ``pose_times`` (USD interpolates between time samples) and kept as one pose
+    when it does not move."""
     type_name = reader.prim.GetTypeName()
     shape = _COLLIDER_TYPES.get(type_name)
     if shape is None:
-        warnings.append(f"{reader.path}: {type_name or 'typeless prim'} colliders are not supported yet; skipped")
+        warnings.append(f"{reader.path}: {type_name or 'typeless prim'} colliders are not supported; skipped")
         return None
     if reader.prim.HasAPI(COLLIDER_API):
         thickness = reader.number("cloth:collider:thickness", minimum=0.0)
         friction = reader.number("cloth:collider:friction", minimum=0.0)
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
-    axis = reader.value("axis") or "Z"
-    if shape == ColliderShape.BOX:
-        axis = "Z"
-    matrix = _matrix(UsdGeom.Xformable(reader.prim).ComputeLocalToWorldTransform(reader.time))
-    rotation, translation, scale = _canonical_frame(matrix, axis, reader, warnings)
-    scale = scale * meters_per_unit
+    axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
+    matrices = _world_matrices(reader.prim, pose_times)
+    if np.abs(matrices - matrices[0]).max() == 0.0:
+        matrices = matrices[:1]
+    frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
+    rotations = np.stack([f[0] for f in frames])
+    translations = np.stack([f[1] for f in frames]) * meters_per_unit
+    scale = frames[0][2] * meters_per_unit
+    if any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max() for f in frames):
+        warnings.append(f"{reader.path}: animated scale; the collider keeps its start-frame scale")
 
     def radial_scale():
         if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
             warnings.append(f"{reader.path}: non-uniform scale across the axis; the radius uses the larger one")
         return max(scale[0], scale[1])
 
+    mesh_points = mesh_triangles = None
     if shape == ColliderShape.SPHERE:
         if np.ptp(scale) > 1e-6 * scale.max():
             warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
@@ -270,16 +278,22 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, warnings: list[s
         radius = reader.number("radius", minimum=0.0, exclusive=True)
         height = reader.number("height", minimum=0.0)
         dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
+    elif shape == ColliderShape.MESH:
+        local_points, mesh_triangles = _read_mesh_geometry(reader)
+        mesh_points = local_points * scale  # canonical frame = local axes, scale baked in
+        dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)
     return Collider(
         path=reader.path,
         shape=shape,
-        rotation=rotation,
-        translation=translation * meters_per_unit,
+        rotations=rotations,
+        translations=translations,
         dimensions=np.asarray(dimensions, dtype=np.float64),
         thickness=thickness * meters_per_unit,
         friction=friction,
+        mesh_points=mesh_points,
+        mesh_triangles=mesh_triangles,
     )
 
 
@@ -369,7 +383,20 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     time_codes = np.arange(frames[0], frames[1] + 1, dtype=np.float64)
     start = float(frames[0])
 
-    cloths, colliders, scene_prims = [], [], []
+    cloth_prims, collider_prims, scene_prims = [], [], []
+    for prim in stage.Traverse():
+        applied = prim.GetAppliedSchemas()
+        if SCENE_API in applied:
+            scene_prims.append(prim)
+        if CLOTH_API in applied:
+            cloth_prims.append(prim)
+        elif COLLIDER_API in applied or PHYSICS_COLLISION_API in applied:
+            if PHYSICS_COLLISION_API in applied and COLLIDER_API not in applied:
+                enabled = prim.GetAttribute("physics:collisionEnabled")
+                if enabled and enabled.Get() is False:
+                    continue
+            collider_prims.append(prim)
+
     warnings: list[str] = []
     problems: list[str] = []
 
@@ -382,23 +409,16 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             problems.append(str(exc))
             return None
 
-    for prim in stage.Traverse():
-        applied = prim.GetAppliedSchemas()
-        reader = _PrimReader(path, prim, start)
-        if SCENE_API in applied:
-            scene_prims.append(prim)
-        if CLOTH_API in applied:
-            cloth = attempt(lambda: _read_cloth(reader, meters_per_unit, time_codes))
-            if cloth is not None:
-                cloths.append(cloth)
-        elif COLLIDER_API in applied or PHYSICS_COLLISION_API in applied:
-            if PHYSICS_COLLISION_API in applied and COLLIDER_API not in applied:
-                enabled = prim.GetAttribute("physics:collisionEnabled")
-                if enabled and enabled.Get() is False:
-                    continue
-            collider = attempt(lambda: _read_collider(reader, meters_per_unit, warnings))
-            if collider is not None:
-                colliders.append(collider)
+    gravity = _resolve_gravity(stage, path, meters_per_unit, up_axis)
+    settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
+        gravity=gravity)
+    # Collider poses at every substep boundary of the run.
+    pose_times = frames[0] + np.arange((frames[1] - frames[0]) * settings.substeps + 1) / settings.substeps
+    cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes))
+                          for prim in cloth_prims) if c is not None]
+    colliders = [c for c in (attempt(lambda: _read_collider(_PrimReader(path, prim, start), meters_per_unit,
+                                                            pose_times, warnings))
+                             for prim in collider_prims) if c is not None]
 
     if not cloths and not problems:
         message = f"no prim has {CLOTH_API}; apply it to a Mesh to simulate it as cloth"
@@ -409,9 +429,6 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
         if cloth.self_collision:
             warnings.append(f"{cloth.path}: cloth:selfCollision is on, but self-collision is not simulated yet")
 
-    gravity = _resolve_gravity(stage, path, meters_per_unit, up_axis)
-    settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
-        gravity=gravity)
     info = StageInfo(path=path, meters_per_unit=meters_per_unit, up_axis=up_axis,
                      time_codes_per_second=time_codes_per_second, frames=frames)
     return Scene(stage=info, settings=settings, cloths=cloths, colliders=colliders, warnings=warnings,

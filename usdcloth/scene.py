@@ -21,6 +21,7 @@ class ColliderShape(IntEnum):
     BOX = 2
     CAPSULE = 3
     CYLINDER = 4
+    MESH = 5  # a triangle mesh, queried through a BVH (its own kernel)
 
 
 class SolverMethod:
@@ -51,21 +52,47 @@ class ClothMesh:
 
 @dataclass
 class Collider:
-    """A rigid analytic collider in its canonical frame: the shape's axis is local +Z.
+    """A rigid collider in its canonical frame: an analytic shape's axis is local +Z.
 
-    ``rotation`` has the canonical frame's axes as columns (world = R @ local + t).
+    Poses: ``rotations[k]`` has the canonical axes as columns and
+    world = R_k @ local + t_k, at every substep boundary k of the run
+    (k = frame_offset * substeps + substep), or a single pose for a static collider.
     ``dimensions`` by shape: sphere (radius, 0, 0); box (half extents);
     capsule (radius, half spine length, 0); cylinder (radius, half height, 0);
-    plane (0, 0, 0), the half-space z <= 0.
+    plane (0, 0, 0), the half-space z <= 0; mesh (0, 0, 0).
+    A mesh collider has ``mesh_points`` in its canonical frame (scale baked in)
+    and ``mesh_triangles``; ``mesh_closed`` when every edge has two triangles.
     """
 
     path: str
     shape: ColliderShape
-    rotation: np.ndarray  # (3, 3)
-    translation: np.ndarray  # (3,) [m]
+    rotations: np.ndarray  # (K, 3, 3)
+    translations: np.ndarray  # (K, 3) [m]
     dimensions: np.ndarray  # (3,) [m]
     thickness: float  # [m]
     friction: float  # [-]
+    mesh_points: np.ndarray | None = None  # (V, 3) [m]
+    mesh_triangles: np.ndarray | None = None  # (T, 3) int32
+    mesh_closed: bool = False
+
+    def __post_init__(self):
+        # A single pose may be given as (3, 3) and (3,).
+        self.rotations = np.asarray(self.rotations, dtype=np.float64).reshape(-1, 3, 3)
+        self.translations = np.asarray(self.translations, dtype=np.float64).reshape(-1, 3)
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """Canonical axes (columns) at the start frame."""
+        return self.rotations[0]
+
+    @property
+    def translation(self) -> np.ndarray:
+        """Canonical origin at the start frame [m]."""
+        return self.translations[0]
+
+    @property
+    def animated(self) -> bool:
+        return len(self.rotations) > 1
 
 
 @dataclass

@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import UsdClothError
 from .model import Model
+from .colliders import DeviceColliders
 from .scene import SolverMethod
 
 _warp_ready = False
@@ -77,12 +78,6 @@ class DeviceModel:
     constraint_points: object
     constraint_rest_length: object
     constraint_compliance: object
-    collider_shape: object
-    collider_rotation: object
-    collider_translation: object
-    collider_dimensions: object
-    collider_thickness: object
-    collider_friction: object
     tether_point: object
     tether_anchor: object
     tether_length: object
@@ -133,7 +128,6 @@ class Solver:
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
 
-        colliders = model.colliders
         self.device_model = DeviceModel(
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
@@ -142,15 +136,6 @@ class Solver:
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(model.constraint_rest_length.astype(np.float32), float),
             constraint_compliance=array(model.constraint_compliance.astype(np.float32), float),
-            collider_shape=array(np.array([int(c.shape) for c in colliders], dtype=np.int32), int),
-            collider_rotation=array(np.array([c.rotation for c in colliders], dtype=np.float32).reshape(-1, 3, 3),
-                                    wp.mat33),
-            collider_translation=array(np.array([c.translation for c in colliders], dtype=np.float32)
-                                       .reshape(-1, 3), wp.vec3),
-            collider_dimensions=array(np.array([c.dimensions for c in colliders], dtype=np.float32)
-                                      .reshape(-1, 3), wp.vec3),
-            collider_thickness=array(np.array([c.thickness for c in colliders], dtype=np.float32), float),
-            collider_friction=array(np.array([c.friction for c in colliders], dtype=np.float32), float),
             tether_point=array(model.tether_point.astype(np.int32), int),
             tether_anchor=array(model.tether_anchor.astype(np.int32), int),
             tether_length=array(model.tether_length.astype(np.float32), float),
@@ -170,6 +155,8 @@ class Solver:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
+        self.colliders = DeviceColliders(wp, model, self.substeps, device) if self.has_colliders else None
+        self._frame_index = 0
         self._host_position = wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
 
     # ---- the substep ---------------------------------------------------------
@@ -193,7 +180,7 @@ class Solver:
                               m.particle_inv_mass, inv_dt2],
                       outputs=[s.constraint_lambda, s.particle_position], device=self.device)
 
-    def _substep(self):
+    def _substep(self, substep: int):
         from .kernels import integrate
 
         wp, m, s, dt = self.wp, self.device_model, self.state, self.dt
@@ -212,25 +199,18 @@ class Solver:
                               inputs=[m.tether_point, m.tether_anchor, m.tether_length],
                               outputs=[s.particle_position], device=self.device)
         if self.has_colliders:
-            from .kernels import collide
-
-            wp.launch(collide.collide_analytic, dim=n,
-                      inputs=[m.particle_inv_mass, m.particle_thickness, m.particle_friction,
-                              m.collider_shape, m.collider_rotation, m.collider_translation,
-                              m.collider_dimensions, m.collider_thickness, m.collider_friction],
-                      outputs=[s.particle_position, s.particle_previous, s.particle_predicted],
-                      device=self.device)
+            self.colliders.collide(substep, self.device_model, s)
         wp.launch(integrate.update_velocities, dim=n,
                   inputs=[s.particle_position, s.particle_predicted, 1.0 / dt],
                   outputs=[s.particle_velocity], device=self.device)
 
     def _simulate_frame(self):
-        for _ in range(self.substeps):
-            self._substep()
+        for substep in range(self.substeps):
+            self._substep(substep)
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import collide, constraints, integrate, jacobi, tethers
+        from .kernels import constraints, integrate, jacobi, tethers
 
         modules = [integrate]
         if self.model.constraint_count:
@@ -238,7 +218,7 @@ class Solver:
         if self.has_tethers:
             modules.append(tethers)
         if self.has_colliders:
-            modules.append(collide)
+            modules.extend(self.colliders.kernel_modules())
         return modules
 
     # ---- public --------------------------------------------------------------
@@ -247,6 +227,9 @@ class Solver:
         graph (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp
         has one) and every call replays it; nothing is allocated per frame."""
         wp = self.wp
+        if self.has_colliders:
+            self.colliders.upload_frame(self._frame_index)
+        self._frame_index += 1
         if self._graph is None and self.use_graph:
             for module in self.kernel_modules():
                 wp.load_module(module, device=self.device)

@@ -2,10 +2,12 @@
 cylinder), with thickness and Coulomb friction.
 
 Each collider is given in its canonical frame (shape axis on local +Z):
-world = R local + t. Signed distance functions return (distance, outward
-normal) in that frame; the response projects the point to the surface offset
-by the combined thickness and removes tangential motion up to mu times the
-penetration depth (Macklin et al. 2014, "Unified Particle Physics", sec. 6.1).
+world = R local + t, with a pose for every substep boundary, so colliders may
+move. Signed distance functions return (distance, outward normal) in that
+frame; the response projects the point to the surface offset by the combined
+thickness and removes tangential motion relative to the collider up to mu
+times the penetration depth (Macklin et al. 2014, "Unified Particle Physics",
+sec. 6.1).
 """
 
 import warp as wp
@@ -114,39 +116,36 @@ def friction_correction(displacement: wp.vec3, normal: wp.vec3, depth: float, mu
 
 
 @wp.func
-def contact_push(
-    x: wp.vec3, x_previous: wp.vec3, shape: int, rotation: wp.mat33, translation: wp.vec3, dims: wp.vec3,
-    margin: float,
-):
-    """Return (pushed position, push of the start position, normal, depth);
-    depth <= 0 means no contact.
+def contact_push_local(p: wp.vec3, p_previous: wp.vec3, shape: int, dims: wp.vec3, margin: float):
+    """In the collider's canonical frame: return (pushed p, push of the start
+    position, outward normal, depth); depth <= 0 means no contact.
 
-    Every shape is convex, so the tangent plane at the point's start-of-substep
-    position bounds it: a point that started outside (or on the surface) is
-    pushed back along that start normal n by margin - (d_prev + (x - x_prev) . n),
+    ``p_previous`` is the point's start-of-substep position in the collider's
+    start-of-substep frame, so p - p_previous is the motion relative to the
+    collider, moving or not. Every shape is convex, so the tangent plane at the
+    start position bounds it: a point that started outside (or on the surface)
+    is pushed back along that start normal n by margin - (d_prev + (p - p_prev) . n),
     and a thin box is never crossed to its far side. A curved surface may still
     hold the point, so the signed distance is checked again. A point that
     started inside goes out along the nearest surface's normal, and its start
     position moves with it, so that leaving an intersection adds no velocity.
     """
-    transpose = wp.transpose(rotation)
-    d_prev, n_prev_local = collider_signed_distance(shape, transpose * (x_previous - translation), dims)
+    d_prev, n = collider_signed_distance(shape, p_previous, dims)
     depth = float(0.0)
-    n = rotation * n_prev_local
     started_inside = d_prev < -1.0e-6
     if not started_inside:
-        depth = margin - (d_prev + wp.dot(x - x_previous, n))
+        depth = margin - (d_prev + wp.dot(p - p_previous, n))
         if depth > 0.0:
-            x = x + n * depth
-    d, n_local = collider_signed_distance(shape, transpose * (x - translation), dims)
+            p = p + n * depth
+    d, n_now = collider_signed_distance(shape, p, dims)
     previous_push = wp.vec3(0.0)
     if d < margin:
-        n = rotation * n_local
+        n = n_now
         depth = wp.max(depth, 0.0) + (margin - d)
-        x = x + n * (margin - d)
+        p = p + n * (margin - d)
         if started_inside:
             previous_push = n * (margin - d)
-    return x, previous_push, n, depth
+    return p, previous_push, n, depth
 
 
 @wp.kernel
@@ -155,18 +154,23 @@ def collide_analytic(
     particle_thickness: wp.array(dtype=float),
     particle_friction: wp.array(dtype=float),
     collider_shape: wp.array(dtype=int),
-    collider_rotation: wp.array(dtype=wp.mat33),
-    collider_translation: wp.array(dtype=wp.vec3),
+    collider_rotation: wp.array2d(dtype=wp.mat33),
+    collider_translation: wp.array2d(dtype=wp.vec3),
     collider_dimensions: wp.array(dtype=wp.vec3),
     collider_thickness: wp.array(dtype=float),
     collider_friction: wp.array(dtype=float),
+    substep: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
 ):
     """Push each movable point out of every collider to distance (cloth + collider
-    thickness) from its surface, then apply friction. A depenetration push of
-    a point that started inside moves its start and predicted positions too."""
+    thickness) from its surface, then apply friction against the collider's motion.
+
+    Collider poses are rows ``substep`` (start of the substep) and ``substep + 1``
+    (its end) of the frame's pose table: world = R local + t. A depenetration
+    push of a point that started inside moves its start and predicted positions too.
+    """
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -174,16 +178,20 @@ def collide_analytic(
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
     for c in range(collider_shape.shape[0]):
+        rotation = collider_rotation[substep + 1, c]
+        translation = collider_translation[substep + 1, c]
+        p = wp.transpose(rotation) * (x - translation)
+        p_previous = wp.transpose(collider_rotation[substep, c]) * (x_previous - collider_translation[substep, c])
         margin = particle_thickness[tid] + collider_thickness[c]
-        x, previous_push, n, depth = contact_push(
-            x, x_previous, collider_shape[c], collider_rotation[c], collider_translation[c],
-            collider_dimensions[c], margin,
-        )
-        x_previous = x_previous + previous_push
-        x_predicted = x_predicted + previous_push
+        p, previous_push, n, depth = contact_push_local(p, p_previous, collider_shape[c], collider_dimensions[c],
+                                                        margin)
         if depth > 0.0:
             mu = 0.5 * (particle_friction[tid] + collider_friction[c])
-            x = x + friction_correction(x - x_previous, n, depth, mu)
+            p = p + friction_correction(p - p_previous, n, depth, mu)
+            x = rotation * p + translation
+            push = rotation * previous_push
+            x_previous = x_previous + push
+            x_predicted = x_predicted + push
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted

@@ -1,0 +1,126 @@
+"""Triangle-mesh colliders: closest point, inside/outside, sidedness, and fast motion."""
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, add_mesh, new_stage
+from pxr import Gf, Usd, UsdGeom
+
+from usdcloth.grid import quad_grid
+from usdcloth.model import is_closed_mesh, particle_model
+from usdcloth.reader import triangulate
+from usdcloth.scene import Collider, ColliderShape
+from usdcloth.simulate import simulate
+from usdcloth.solver import Solver
+
+G = np.array([0.0, -9.81, 0.0])
+
+
+def box_mesh(half=(0.5, 0.5, 0.5)):
+    """A closed box: 8 points, 6 outward-facing quads -> (points, counts, indices)."""
+    h = np.asarray(half, dtype=float)
+    points = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float) * h
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    return points, [4] * 6, np.array(quads).ravel()
+
+
+def mesh_collider(points, counts, indices, thickness=0.0, friction=0.0, translation=(0, 0, 0)):
+    return Collider("/Mesh", ColliderShape.MESH, np.eye(3), np.asarray(translation, float), np.zeros(3),
+                    thickness, friction, mesh_points=np.asarray(points, float),
+                    mesh_triangles=triangulate(np.asarray(counts), np.asarray(indices)))
+
+
+def settle(start, collider, frames=24, velocity=(0, 0, 0), gravity=G, thickness=0.02):
+    model = particle_model([start], masses=[1.0], velocities=[velocity], gravity=gravity, thickness=thickness,
+                           colliders=[collider])
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    for _ in range(frames):
+        solver.step_frame()
+    return solver.positions()[0].astype(float), model
+
+
+def test_box_mesh_is_closed_and_a_grid_is_not():
+    points, counts, indices = box_mesh()
+    assert is_closed_mesh(triangulate(np.array(counts), indices))
+    _, counts, indices = quad_grid(4, 4, 1.0, 1.0)
+    assert not is_closed_mesh(triangulate(counts, indices))
+
+
+def test_point_falling_on_a_closed_box_mesh_rests_at_its_thickness_above_the_top():
+    x, model = settle([0.1, 1.0, -0.2], mesh_collider(*box_mesh()))
+    assert model.colliders[0].mesh_closed
+    np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.2], atol=2e-4)
+
+
+@pytest.mark.parametrize("start, expected", [
+    ([0.1, 0.3, 0.0], [0.1, 0.5 + 0.02, 0.0]),   # nearest face: the top
+    ([-0.45, 0.0, 0.1], [-0.5 - 0.02, 0.0, 0.1]),  # nearest face: -x
+])
+def test_point_starting_inside_a_closed_mesh_leaves_through_the_nearest_face_without_velocity(start, expected):
+    x, _ = settle(start, mesh_collider(*box_mesh()), frames=1, gravity=(0, 0, 0))
+    np.testing.assert_allclose(x, expected, atol=1e-5)
+    x, _ = settle(start, mesh_collider(*box_mesh()), frames=6, gravity=(0, 0, 0))
+    np.testing.assert_allclose(x, expected, atol=1e-5)  # and it stays there: no velocity was added
+
+
+def test_open_mesh_keeps_each_point_on_the_side_it_started_on():
+    points, counts, indices = quad_grid(5, 5, 2.0, 2.0)
+    sheet = points[:, [0, 2, 1]]  # the grid laid flat in XZ at y = 0; its normal points down
+    above, _ = settle([0.2, 0.5, 0.1], mesh_collider(sheet, counts, indices))
+    np.testing.assert_allclose(above, [0.2, 0.02, 0.1], atol=2e-4)
+    # Thrown up from below at 20 m/s: it must not pass through the sheet.
+    below, _ = settle([0.2, -0.3, 0.1], mesh_collider(sheet, counts, indices), frames=3, velocity=(0, 20.0, 0))
+    assert below[1] < -0.02 + 1e-4
+
+
+def test_fast_point_never_tunnels_through_a_thin_closed_mesh():
+    slab = mesh_collider(*box_mesh((1.0, 0.005, 1.0)))
+    x, _ = settle([0.0, 0.5, 0.0], slab, frames=4, velocity=(0, -60.0, 0), thickness=0.0)
+    assert x[1] == pytest.approx(0.005, abs=1e-5)
+
+
+def test_friction_on_a_mesh_stops_a_slide_at_the_coulomb_distance():
+    mu, v0 = 0.5, 2.0
+    points, counts, indices = quad_grid(3, 3, 10.0, 10.0)
+    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, mu,
+                      mesh_points=points[:, [0, 2, 1]] * [1, 1, 1],
+                      mesh_triangles=triangulate(counts, indices)[:, [0, 2, 1]])
+    model = particle_model([[0.0, 0.0, 0.0]], masses=[1.0], velocities=[[v0, 0, 0]], gravity=G, thickness=0.0,
+                           friction=mu, colliders=[ground])
+    solver = Solver(model, frame_dt=1 / 24, substeps=40, device="cpu")
+    for _ in range(24):
+        solver.step_frame()
+    assert solver.positions()[0, 0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
+
+
+def hanging_cloth_and_moving_box(tmp_path, mesh: bool):
+    """A 1 m cloth pinned along its top edge, and a 0.3 m box crossing it at 20 m/s."""
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 6))
+    add_grid_cloth(stage, "/Cloth", 16, 16, size=1.0, pinnedPoints=list(range(240, 256)))
+    if mesh:
+        box = add_mesh(stage, "/Box", *box_mesh((0.15, 0.15, 0.15)), cloth=False)
+    else:
+        box = UsdGeom.Cube.Define(stage, "/Box")
+        box.CreateSizeAttr(0.3)
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    move = box.AddTranslateOp()
+    move.Set(Gf.Vec3d(0.0, 0.0, -1.0), 1)  # 20 m/s along +z: 0.833 m a frame
+    move.Set(Gf.Vec3d(0.0, 0.0, -1.0 + 20.0 * 5 / 24), 6)
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+@pytest.mark.parametrize("mesh", [False, True], ids=["cube", "mesh"])
+def test_a_box_at_20_m_per_s_leaves_no_vertex_inside_it_at_any_frame_end(tmp_path, mesh):
+    source = hanging_cloth_and_moving_box(tmp_path, mesh)
+    simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
+    stage = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    cloth = UsdGeom.Mesh(stage.GetPrimAtPath("/Cloth"))
+    box = UsdGeom.Xformable(stage.GetPrimAtPath("/Box"))
+    hit = False
+    for time in range(1, 7):
+        points = np.array(cloth.GetPointsAttr().Get(time), dtype=float)
+        centre = np.array(box.ComputeLocalToWorldTransform(time)).reshape(4, 4)[3, :3]
+        inside = np.all(np.abs(points - centre) < 0.15 - 1e-4, axis=1)
+        assert not inside.any(), f"frame {time}: {inside.sum()} points inside the box"
+        hit |= bool(np.abs(points[:, 2]).max() > 0.05)
+    assert hit  # the box really went through the cloth and dragged it

@@ -1,0 +1,117 @@
+"""Colliders on the device: shape and mesh arrays, per-frame pose tables, and the
+collision passes of a substep.
+
+A frame's pose table holds every collider's pose at the frame's substep
+boundaries (substeps + 1 rows). Animated colliders refill it from pinned host
+memory before each frame, outside the frame's graph; the graph reads it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import Collider
+
+
+class PoseTable:
+    """(substeps + 1, colliders) rotations and translations on the device."""
+
+    def __init__(self, wp, colliders: list[Collider], substeps: int, device):
+        self.wp = wp
+        self.colliders = colliders
+        self.substeps = substeps
+        self.animated = any(c.animated for c in colliders)
+        rows, count = substeps + 1, len(colliders)
+        self._host_rotation = wp.empty((rows, count), dtype=wp.mat33, device="cpu", pinned=device.is_cuda)
+        self._host_translation = wp.empty((rows, count), dtype=wp.vec3, device="cpu", pinned=device.is_cuda)
+        self.rotation = wp.zeros((rows, count), dtype=wp.mat33, device=device)
+        self.translation = wp.zeros((rows, count), dtype=wp.vec3, device=device)
+        self.upload(0)
+
+    def upload(self, frame_index: int):
+        """Fill the table with the poses of frame ``frame_index`` (0 = the first step)."""
+        rows = np.arange(self.substeps + 1) + frame_index * self.substeps
+        rotation = self._host_rotation.numpy()
+        translation = self._host_translation.numpy()
+        for c, collider in enumerate(self.colliders):
+            k = np.minimum(rows, len(collider.rotations) - 1)
+            rotation[:, c] = collider.rotations[k]
+            translation[:, c] = collider.translations[k]
+        self.wp.copy(self.rotation, self._host_rotation)
+        self.wp.copy(self.translation, self._host_translation)
+
+
+class DeviceColliders:
+    """Everything the collision passes read; built once per run."""
+
+    def __init__(self, wp, model, substeps: int, device):
+        self.wp = wp
+        self.device = device
+        self.analytic = model.analytic_colliders
+        self.meshes = model.mesh_colliders
+
+        def array(values, dtype):
+            return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
+
+        def floats(colliders, name):
+            return array(np.array([getattr(c, name) for c in colliders], dtype=np.float32), float)
+
+        if self.analytic:
+            self.shape = array(np.array([int(c.shape) for c in self.analytic], dtype=np.int32), int)
+            self.dimensions = array(np.array([c.dimensions for c in self.analytic], dtype=np.float32), wp.vec3)
+            self.thickness = floats(self.analytic, "thickness")
+            self.friction = floats(self.analytic, "friction")
+            self.poses = PoseTable(wp, self.analytic, substeps, device)
+        if self.meshes:
+            # wp.Mesh objects own the BVHs; keep them (and their point arrays) alive.
+            self.mesh_objects = [
+                wp.Mesh(points=array(c.mesh_points.astype(np.float32), wp.vec3),
+                        indices=array(c.mesh_triangles.astype(np.int32).reshape(-1), wp.int32))
+                for c in self.meshes
+            ]
+            self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
+            self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
+            self.mesh_lower = array(np.array([c.mesh_points.min(axis=0) for c in self.meshes], dtype=np.float32),
+                                    wp.vec3)
+            self.mesh_upper = array(np.array([c.mesh_points.max(axis=0) for c in self.meshes], dtype=np.float32),
+                                    wp.vec3)
+            self.mesh_thickness = floats(self.meshes, "thickness")
+            self.mesh_friction = floats(self.meshes, "friction")
+            self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
+
+    @property
+    def animated(self) -> bool:
+        return any(c.animated for c in self.analytic + self.meshes)
+
+    def kernel_modules(self) -> list:
+        from .kernels import collide, mesh_collide
+
+        return ([collide] if self.analytic else []) + ([mesh_collide] if self.meshes else [])
+
+    def upload_frame(self, frame_index: int):
+        """Poses of frame ``frame_index`` for animated colliders (call before the frame runs)."""
+        for table in (getattr(self, "poses", None), getattr(self, "mesh_poses", None)):
+            if table is not None and table.animated:
+                table.upload(frame_index)
+
+    def collide(self, substep: int, model_arrays, state):
+        """The collision passes of substep ``substep`` (0-based within the frame)."""
+        wp = self.wp
+        n = len(state.particle_position)
+        outputs = [state.particle_position, state.particle_previous, state.particle_predicted]
+        particle = [model_arrays.particle_inv_mass, model_arrays.particle_thickness, model_arrays.particle_friction]
+        if self.analytic:
+            from .kernels import collide
+
+            wp.launch(collide.collide_analytic, dim=n,
+                      inputs=particle + [self.shape, self.poses.rotation, self.poses.translation, self.dimensions,
+                                         self.thickness, self.friction, substep],
+                      outputs=outputs, device=self.device)
+        if self.meshes:
+            from .kernels import mesh_collide
+
+            wp.launch(mesh_collide.collide_meshes, dim=n,
+                      inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
+                                         self.mesh_poses.rotation, self.mesh_poses.translation,
+                                         self.mesh_thickness, self.mesh_friction, substep],
+                      outputs=outputs, device=self.device)

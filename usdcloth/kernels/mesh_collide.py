@@ -1,0 +1,146 @@
+"""Cloth points against triangle-mesh colliders, through each mesh's BVH (wp.Mesh).
+
+Meshes are queried in their own canonical frame (world = R local + t, a pose
+per substep boundary), so a rigidly moving mesh needs no refit: the point's
+start and end positions are taken into the mesh's start and end frames and
+the relative motion is what is tested. Per point and mesh:
+
+1. Swept test: a ray along the relative motion p_prev -> p. Hitting the front
+   of a face (or either side of an open mesh) within the motion means the point
+   crossed the surface: it is put back on the side it came from, onto the
+   face's plane offset by ``margin``, keeping its tangential motion. Nothing
+   tunnels, however fast the collider.
+2. Proximity: the closest point c within ``margin``; the point is pushed to
+   distance ``margin`` along the outward direction (for a closed mesh, the
+   side is the mesh's inside/outside sign; for an open mesh, the side the
+   point started on).
+3. Inside a closed mesh (a point that started intersecting, inside the mesh's
+   bounds): the closest point with the ray-vote sign; the point goes out to
+   ``margin`` and its start position moves with it, adding no velocity.
+
+Friction acts on the motion relative to the mesh, as for analytic colliders.
+"""
+
+import warp as wp
+
+from .collide import friction_correction
+
+NO_HIT = wp.constant(1.0e30)
+# The swept ray starts this far [m] behind the start position, so that a point
+# resting exactly on the surface still sees the face it is about to cross.
+SWEEP_BACKOFF = wp.constant(1.0e-4)
+
+
+@wp.func
+def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float):
+    """Unit vector from the surface towards the point's side: (p - c) / |p - c| when it
+    agrees with the side of the face normal, else the face normal times that side."""
+    d = p - closest
+    length = wp.length(d)
+    if length > 1.0e-9:
+        n = d / length
+        if wp.dot(n, face_normal) * side > 0.0:
+            return n
+    return face_normal * side
+
+
+@wp.func
+def mesh_contact_local(
+    mesh: wp.uint64, closed: int, bounds_lower: wp.vec3, bounds_upper: wp.vec3, p: wp.vec3, p_previous: wp.vec3,
+    margin: float,
+):
+    """In the mesh's frame: return (pushed p, push of the start position, normal, depth)."""
+    depth = float(0.0)
+    normal = wp.vec3(0.0)
+    previous_push = wp.vec3(0.0)
+    motion = p - p_previous
+    travel = wp.length(motion)
+    crossed = False
+    if travel > 0.0:
+        direction = motion / travel
+        ray = wp.mesh_query_ray(mesh, p_previous - direction * SWEEP_BACKOFF, direction, travel + SWEEP_BACKOFF)
+        if ray.result and (ray.sign > 0.0 or closed == 0):
+            side = wp.sign(ray.sign)
+            normal = ray.normal * side
+            # Back onto the crossed face's plane, margin off it; the tangential
+            # motion stays, for friction to judge.
+            hit = p_previous + direction * (ray.t - SWEEP_BACKOFF)
+            depth = margin - wp.dot(p - hit, normal)
+            p = p + normal * depth
+            crossed = True
+    if not crossed:
+        query = wp.mesh_query_point_sign_normal(mesh, p, margin)
+        if query.result:
+            closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
+            face_normal = wp.mesh_eval_face_normal(mesh, query.face)
+            side = query.sign
+            if closed == 0:
+                # An open surface has no inside: keep the side the point started on.
+                side = wp.sign(wp.dot(p_previous - closest, face_normal))
+                if side == 0.0:
+                    side = 1.0
+            normal = outward_direction(p, closest, face_normal, side)
+            separation = wp.dot(p - closest, normal)
+            if separation < margin:
+                depth = margin - separation
+                p = p + normal * depth
+                if closed != 0 and query.sign < 0.0:
+                    previous_push = normal * depth
+        elif closed != 0:
+            inside_bounds = (p[0] > bounds_lower[0] and p[1] > bounds_lower[1] and p[2] > bounds_lower[2]
+                             and p[0] < bounds_upper[0] and p[1] < bounds_upper[1] and p[2] < bounds_upper[2])
+            if inside_bounds:
+                deep = wp.mesh_query_point(mesh, p, NO_HIT)
+                if deep.result and deep.sign < 0.0:
+                    closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
+                    normal = outward_direction(closest, p, wp.mesh_eval_face_normal(mesh, deep.face), 1.0)
+                    depth = wp.length(closest - p) + margin
+                    p = closest + normal * margin
+                    previous_push = normal * depth
+    return p, previous_push, normal, depth
+
+
+@wp.kernel
+def collide_meshes(
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    particle_friction: wp.array(dtype=float),
+    mesh_id: wp.array(dtype=wp.uint64),
+    mesh_closed: wp.array(dtype=int),
+    mesh_bounds_lower: wp.array(dtype=wp.vec3),
+    mesh_bounds_upper: wp.array(dtype=wp.vec3),
+    mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3),
+    mesh_thickness: wp.array(dtype=float),
+    mesh_friction: wp.array(dtype=float),
+    substep: int,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+):
+    """Push each movable point out of every mesh collider, then apply friction."""
+    tid = wp.tid()
+    if particle_inv_mass[tid] == 0.0:
+        return
+    x = particle_position[tid]
+    x_previous = particle_previous[tid]
+    x_predicted = particle_predicted[tid]
+    for c in range(mesh_id.shape[0]):
+        rotation = mesh_rotation[substep + 1, c]
+        translation = mesh_translation[substep + 1, c]
+        p = wp.transpose(rotation) * (x - translation)
+        p_previous = wp.transpose(mesh_rotation[substep, c]) * (x_previous - mesh_translation[substep, c])
+        margin = particle_thickness[tid] + mesh_thickness[c]
+        p, previous_push, n, depth = mesh_contact_local(
+            mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin
+        )
+        if depth > 0.0:
+            mu = 0.5 * (particle_friction[tid] + mesh_friction[c])
+            p = p + friction_correction(p - p_previous - previous_push, n, depth, mu)
+            x = rotation * p + translation
+            push = rotation * previous_push
+            x_previous = x_previous + push
+            x_predicted = x_predicted + push
+    particle_position[tid] = x
+    particle_previous[tid] = x_previous
+    particle_predicted[tid] = x_predicted
