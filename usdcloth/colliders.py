@@ -10,18 +10,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scene import Collider
 
 
 class PoseTable:
-    """(substeps + 1, colliders) rotations and translations on the device."""
+    """(substeps + 1, items) rotations and translations on the device, for items
+    with ``rotations`` (K, 3, 3) and ``translations`` (K, 3) at every substep boundary."""
 
-    def __init__(self, wp, colliders: list[Collider], substeps: int, device):
+    def __init__(self, wp, items: list, substeps: int, device):
         self.wp = wp
-        self.colliders = colliders
+        self.items = items
         self.substeps = substeps
-        self.animated = any(c.animated for c in colliders)
-        rows, count = substeps + 1, len(colliders)
+        self.animated = any(len(item.rotations) > 1 for item in items)
+        rows, count = substeps + 1, len(items)
         self._host_rotation = wp.empty((rows, count), dtype=wp.mat33, device="cpu", pinned=device.is_cuda)
         self._host_translation = wp.empty((rows, count), dtype=wp.vec3, device="cpu", pinned=device.is_cuda)
         self.rotation = wp.zeros((rows, count), dtype=wp.mat33, device=device)
@@ -33,10 +33,10 @@ class PoseTable:
         rows = np.arange(self.substeps + 1) + frame_index * self.substeps
         rotation = self._host_rotation.numpy()
         translation = self._host_translation.numpy()
-        for c, collider in enumerate(self.colliders):
-            k = np.minimum(rows, len(collider.rotations) - 1)
-            rotation[:, c] = collider.rotations[k]
-            translation[:, c] = collider.translations[k]
+        for c, item in enumerate(self.items):
+            k = np.minimum(rows, len(item.rotations) - 1)
+            rotation[:, c] = item.rotations[k]
+            translation[:, c] = item.translations[k]
         self.wp.copy(self.rotation, self._host_rotation)
         self.wp.copy(self.translation, self._host_translation)
 

@@ -33,6 +33,19 @@ class ClothRange:
 
 
 @dataclass
+class AttachmentTarget:
+    """A prim that attached points follow: its pose at every substep boundary."""
+
+    path: str
+    rotations: np.ndarray  # (K, 3, 3), columns = the target's axes
+    translations: np.ndarray  # (K, 3) [m]
+
+    @property
+    def animated(self) -> bool:
+        return len(self.rotations) > 1
+
+
+@dataclass
 class Model:
     """Static simulation data for all cloth prims, concatenated. SI units.
 
@@ -60,6 +73,12 @@ class Model:
     tether_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     tether_anchor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     tether_length: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [m]
+    # Attached points (inverse mass 0) follow attachment_targets[attachment_target[k]]:
+    # x = R l + t with l = attachment_local[k], their offset in the target's start frame.
+    attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    attachment_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # [m]
+    attachment_target: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    attachment_targets: list[AttachmentTarget] = field(default_factory=list)
 
     @property
     def particle_count(self) -> int:
@@ -189,6 +208,7 @@ def build_model(scene: Scene) -> Model:
     damping, thickness, friction = [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
     tether_points, tether_anchors, tether_lengths = [], [], []
+    attached_points, attached_local, attached_target, targets = [], [], [], []
     ranges = []
     offset = 0
     for cloth in scene.cloths:
@@ -202,9 +222,18 @@ def build_model(scene: Scene) -> Model:
         mass = np.where(mass > 0, mass, mass[mass > 0].mean())
         inv_mass = 1.0 / mass
         inv_mass[cloth.pinned_points] = 0.0
+        inv_mass[cloth.attached_points] = 0.0  # kinematic: they follow their target
+        if len(cloth.attached_points):
+            rotation, translation = cloth.attachment_rotations[0], cloth.attachment_translations[0]
+            attached_points.append(cloth.attached_points + offset)
+            attached_local.append((cloth.points[cloth.attached_points] - translation) @ rotation)
+            attached_target.append(np.full(len(cloth.attached_points), len(targets)))
+            targets.append(AttachmentTarget(cloth.attachment_target, cloth.attachment_rotations,
+                                            cloth.attachment_translations))
         edges, bends = edges_and_bends(cloth.triangles)
-        if len(cloth.pinned_points):
-            anchor, path_length = nearest_pins(cloth.points, edges, cloth.pinned_points)
+        anchors = np.union1d(cloth.pinned_points, cloth.attached_points).astype(np.int64)
+        if len(anchors):
+            anchor, path_length = nearest_pins(cloth.points, edges, anchors)
             tethered = np.flatnonzero((anchor >= 0) & (inv_mass > 0))
             tether_points.append(tethered + offset)
             tether_anchors.append(anchor[tethered] + offset)
@@ -254,6 +283,10 @@ def build_model(scene: Scene) -> Model:
         tether_point=np.concatenate(tether_points or [np.zeros(0)]).astype(np.int32),
         tether_anchor=np.concatenate(tether_anchors or [np.zeros(0)]).astype(np.int32),
         tether_length=np.concatenate(tether_lengths or [np.zeros(0)]),
+        attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
+        attachment_local=np.concatenate(attached_local or [np.zeros((0, 3))]),
+        attachment_target=np.concatenate(attached_target or [np.zeros(0)]).astype(np.int32),
+        attachment_targets=targets,
     )
 
 

@@ -176,7 +176,52 @@ def _world_matrices(prim, time_codes) -> np.ndarray:
     return np.stack([_matrix(xformable.ComputeLocalToWorldTransform(t)) for t in time_codes])
 
 
-def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes) -> ClothMesh:
+def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarray:
+    indices = np.asarray(reader.value(name) or [], dtype=np.int64)
+    bad = indices[(indices < 0) | (indices >= point_count)]
+    if bad.size:
+        raise reader.error(f"index {bad[0]} is out of range for {point_count} points", name)
+    return np.unique(indices).astype(np.int32)
+
+
+def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, warnings: list[str],
+                 axis: str = "Z"):
+    """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit])
+    of a prim's canonical frame (``axis`` on +Z) at ``pose_times``; a single pose when
+    it does not move. An animated scale is not followed (a warning says so)."""
+    matrices = _world_matrices(prim, pose_times)
+    if np.abs(matrices - matrices[0]).max() == 0.0:
+        matrices = matrices[:1]
+    frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
+    scale = frames[0][2] * meters_per_unit
+    if any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max() for f in frames):
+        warnings.append(f"{reader.path}: animated scale; only its start-frame scale is used")
+    return np.stack([f[0] for f in frames]), np.stack([f[1] for f in frames]) * meters_per_unit, scale
+
+
+def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_per_unit: float,
+                     warnings: list[str]):
+    """(attached points, target path, rotations, translations) of a cloth prim, or None."""
+    from pxr import UsdGeom
+
+    attached = _point_indices(reader, "cloth:attachedPoints", point_count)
+    relationship = reader.prim.GetRelationship("cloth:attachmentTarget")
+    targets = relationship.GetForwardedTargets() if relationship else []
+    if attached.size == 0:
+        return None
+    if len(targets) != 1:
+        raise reader.error(f"cloth:attachedPoints needs exactly one target here, found {len(targets)}",
+                           "cloth:attachmentTarget")
+    target = reader.prim.GetStage().GetPrimAtPath(targets[0])
+    if not target or not target.IsA(UsdGeom.Xformable):
+        raise reader.error(f"target <{targets[0]}> is not an xformable prim on the stage", "cloth:attachmentTarget")
+    target_reader = _PrimReader(reader.file, target, reader.time)
+    rotations, translations, _ = _rigid_poses(target, pose_times, meters_per_unit, target_reader, warnings)
+    return attached, str(target.GetPath()), rotations, translations
+
+
+def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
+                warnings: list[str]) -> ClothMesh:
     from pxr import UsdGeom
 
     if not reader.prim.IsA(UsdGeom.Mesh):
@@ -194,17 +239,15 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes) -> Clot
             raise reader.error("velocities are NaN or infinite", "velocities")
         velocities = local_velocities @ start_matrix[:3, :3] * meters_per_unit
 
-    pinned = np.asarray(reader.value("cloth:pinnedPoints") or [], dtype=np.int64)
-    bad_pins = pinned[(pinned < 0) | (pinned >= len(points))]
-    if bad_pins.size:
-        raise reader.error(f"index {bad_pins[0]} is out of range for {len(points)} points", "cloth:pinnedPoints")
+    pinned = _point_indices(reader, "cloth:pinnedPoints", len(points))
+    attachment = _read_attachment(reader, len(points), pose_times, meters_per_unit, warnings)
     thickness = reader.number("cloth:thickness")
-    return ClothMesh(
+    cloth = ClothMesh(
         path=reader.path,
         points=points,
         velocities=velocities,
         triangles=triangles,
-        pinned_points=np.unique(pinned).astype(np.int32),
+        pinned_points=pinned,
         density=reader.number("cloth:density", minimum=0.0, exclusive=True),
         stretch_compliance=reader.number("cloth:stretchCompliance", minimum=0.0),
         bend_compliance=reader.number("cloth:bendCompliance", minimum=0.0),
@@ -214,6 +257,10 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes) -> Clot
         self_collision=bool(reader.value("cloth:selfCollision")),
         world_from_local=world_from_local,
     )
+    if attachment is not None:
+        (cloth.attached_points, cloth.attachment_target, cloth.attachment_rotations,
+         cloth.attachment_translations) = attachment
+    return cloth
 
 
 def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
@@ -252,15 +299,8 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
-    matrices = _world_matrices(reader.prim, pose_times)
-    if np.abs(matrices - matrices[0]).max() == 0.0:
-        matrices = matrices[:1]
-    frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
-    rotations = np.stack([f[0] for f in frames])
-    translations = np.stack([f[1] for f in frames]) * meters_per_unit
-    scale = frames[0][2] * meters_per_unit
-    if any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max() for f in frames):
-        warnings.append(f"{reader.path}: animated scale; the collider keeps its start-frame scale")
+    rotations, translations, scale = _rigid_poses(reader.prim, pose_times, meters_per_unit, reader, warnings,
+                                                  axis)
 
     def radial_scale():
         if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
@@ -414,7 +454,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
         gravity=gravity)
     # Collider poses at every substep boundary of the run.
     pose_times = frames[0] + np.arange((frames[1] - frames[0]) * settings.substeps + 1) / settings.substeps
-    cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes))
+    cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
+                                                      pose_times, warnings))
                           for prim in cloth_prims) if c is not None]
     colliders = [c for c in (attempt(lambda: _read_collider(_PrimReader(path, prim, start), meters_per_unit,
                                                             pose_times, warnings))

@@ -46,6 +46,12 @@ class ClothMesh:
     thickness: float  # [m]
     friction: float  # [-]
     self_collision: bool = False
+    # Points that follow attachment_target rigidly, with the target's pose
+    # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
+    attached_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    attachment_target: str | None = None
+    attachment_rotations: np.ndarray = field(default_factory=lambda: np.eye(3)[None])
+    attachment_translations: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
     # World-from-local matrix (row-vector convention, stage units) at each output frame.
     world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
 

@@ -25,7 +25,7 @@ GENERATED_COMMENT = (
 )
 # Property fields that carry meaning into the generated schema; customData and
 # everything usdGenSchema-specific stays behind.
-_ATTRIBUTE_FIELDS = ("documentation", "allowedTokens", "displayName", "displayGroup", "hidden")
+_PROPERTY_FIELDS = ("documentation", "allowedTokens", "displayName", "displayGroup", "hidden")
 _SCHEMA_KINDS = {"singleApply": "singleApplyAPI", "multipleApply": "multipleApplyAPI"}
 
 
@@ -49,13 +49,17 @@ def generated_schema_text(source: Sdf.Layer) -> str:
         if spec.documentation:
             class_spec.documentation = spec.documentation
         for prop in spec.properties:
-            if not isinstance(prop, Sdf.AttributeSpec):
-                raise ValueError(f"{source.identifier}: {prop.path}: only attributes are supported")
+            if isinstance(prop, Sdf.RelationshipSpec):
+                rel = Sdf.RelationshipSpec(class_spec, prop.name, prop.custom, prop.variability)
+                for field in _PROPERTY_FIELDS:
+                    if prop.HasInfo(field):
+                        rel.SetInfo(field, prop.GetInfo(field))
+                continue
             attr = Sdf.AttributeSpec(class_spec, prop.name, prop.typeName, prop.variability, prop.custom)
             if prop.HasDefaultValue():
                 # Through the typed property, so a float stays a float.
                 attr.default = prop.default
-            for field in _ATTRIBUTE_FIELDS:
+            for field in _PROPERTY_FIELDS:
                 if prop.HasInfo(field):
                     attr.SetInfo(field, prop.GetInfo(field))
     return out.ExportToString()

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import UsdClothError
 from .model import Model
-from .colliders import DeviceColliders
+from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 
 _warp_ready = False
@@ -117,6 +117,7 @@ class Solver:
                                                                       model.colour_offsets[1:]) if b > a]
         self.has_colliders = len(model.colliders) > 0
         self.has_tethers = len(model.tether_point) > 0
+        self.has_attachments = len(model.attachment_point) > 0
         self._graph = None
         self.use_graph = use_graph
         self._allocate()
@@ -156,6 +157,11 @@ class Solver:
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
         self.colliders = DeviceColliders(wp, model, self.substeps, device) if self.has_colliders else None
+        if self.has_attachments:
+            self.attachment_point = array(model.attachment_point, int)
+            self.attachment_local = array(model.attachment_local.astype(np.float32), wp.vec3)
+            self.attachment_target = array(model.attachment_target, int)
+            self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
         self._frame_index = 0
         self._host_position = wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
 
@@ -188,6 +194,13 @@ class Solver:
         wp.launch(integrate.predict_positions, dim=n,
                   inputs=[s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, dt],
                   outputs=[s.particle_position, s.particle_previous, s.particle_predicted], device=self.device)
+        if self.has_attachments:
+            from .kernels import attachments
+
+            wp.launch(attachments.follow_targets, dim=len(self.model.attachment_point),
+                      inputs=[self.attachment_point, self.attachment_local, self.attachment_target,
+                              self.attachment_poses.rotation, self.attachment_poses.translation, substep + 1],
+                      outputs=[s.particle_position], device=self.device)
         if self.model.constraint_count or self.has_tethers:
             s.constraint_lambda.zero_()
             for _ in range(self.iterations):
@@ -210,13 +223,15 @@ class Solver:
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import constraints, integrate, jacobi, tethers
+        from .kernels import attachments, constraints, integrate, jacobi, tethers
 
         modules = [integrate]
         if self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.has_tethers:
             modules.append(tethers)
+        if self.has_attachments:
+            modules.append(attachments)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())
         return modules
@@ -229,6 +244,8 @@ class Solver:
         wp = self.wp
         if self.has_colliders:
             self.colliders.upload_frame(self._frame_index)
+        if self.has_attachments and self.attachment_poses.animated:
+            self.attachment_poses.upload(self._frame_index)
         self._frame_index += 1
         if self._graph is None and self.use_graph:
             for module in self.kernel_modules():

@@ -1,0 +1,72 @@
+"""Cloth points attached to an animated prim follow it."""
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, new_stage
+from pxr import Gf, Sdf, Usd, UsdGeom
+
+from usdcloth.errors import UsdClothError
+from usdcloth.reader import read_stage
+from usdcloth.simulate import simulate
+
+
+def world(stage, path, time):
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(path))
+    local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
+    matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+    return local @ matrix[:3, :3] + matrix[3, :3]
+
+
+def cape_stage(tmp_path, *, target="/Rig/Shoulders", attached=range(90, 100)):
+    stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 12))
+    rig = UsdGeom.Xform.Define(stage, "/Rig")
+    turn, hop = rig.AddRotateYOp(), rig.AddTranslateOp()
+    for time, angle, height in ((1, 0.0, 0.0), (6, 45.0, 30.0), (12, 90.0, 0.0)):
+        turn.Set(angle, time)
+        hop.Set(Gf.Vec3d(0.0, height, 0.0), time)
+    shoulders = UsdGeom.Capsule.Define(stage, "/Rig/Shoulders")
+    shoulders.CreateAxisAttr("X")
+    shoulders.CreateRadiusAttr(8.0)
+    shoulders.CreateHeightAttr(30.0)
+    shoulders.AddTranslateOp().Set(Gf.Vec3d(0.0, 150.0, 0.0))
+    shoulders.GetPrim().ApplyAPI("ClothColliderAPI")
+    cape = add_grid_cloth(stage, "/Cape", 10, 10, size=50.0)
+    cape.AddTranslateOp().Set(Gf.Vec3d(0.0, 135.0, -12.0))
+    prim = cape.GetPrim()
+    prim.GetAttribute("cloth:attachedPoints").Set(list(attached))  # the top row
+    if target:
+        prim.GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path(target)])
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millimetre(tmp_path):
+    source = cape_stage(tmp_path)
+    simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
+    out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    target = UsdGeom.Xformable(out.GetPrimAtPath("/Rig/Shoulders"))
+    start = world(out, "/Cape", 1)[90:100]
+    start_matrix = np.array(target.ComputeLocalToWorldTransform(1)).reshape(4, 4)
+    local = (np.c_[start, np.ones(10)] @ np.linalg.inv(start_matrix))[:, :3]
+    for time in range(1, 13):
+        matrix = np.array(target.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+        expected = local @ matrix[:3, :3] + matrix[3, :3]
+        # cm stage: 1e-4 m is 0.01 cm.
+        np.testing.assert_allclose(world(out, "/Cape", time)[90:100], expected, atol=0.01)
+    free = world(out, "/Cape", 12)[:90]
+    assert np.linalg.norm(free - world(out, "/Cape", 1)[:90], axis=1).min() > 5.0  # the rest was carried along
+
+
+def test_attached_points_without_a_target_are_an_error(tmp_path):
+    with pytest.raises(UsdClothError, match=r"</Cape>\.cloth:attachmentTarget: .*exactly one target"):
+        read_stage(cape_stage(tmp_path, target=None))
+
+
+def test_an_attachment_target_must_exist(tmp_path):
+    with pytest.raises(UsdClothError, match=r"target </Nowhere> is not an xformable prim"):
+        read_stage(cape_stage(tmp_path, target="/Nowhere"))
+
+
+def test_attached_point_indices_are_checked(tmp_path):
+    with pytest.raises(UsdClothError, match=r"cloth:attachedPoints: index 100 is out of range for 100 points"):
+        read_stage(cape_stage(tmp_path, attached=[5, 100]))
