@@ -1,4 +1,4 @@
-"""The ``usdcloth`` command line: ``simulate`` and ``inspect``."""
+"""The ``usdcloth`` command line: ``simulate``, ``inspect`` and ``import-obj``."""
 
 from __future__ import annotations
 
@@ -67,6 +67,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
     add_stage_options(inspect)
+
+    obj = commands.add_parser("import-obj", help="convert a Wavefront OBJ to a USD stage of meshes")
+    obj.add_argument("input", metavar="IN.obj")
+    obj.add_argument("-o", "--output", required=True, metavar="OUT", help="output stage (.usda or .usdc)")
+    marks = obj.add_mutually_exclusive_group()
+    marks.add_argument("--cloth", action="store_const", const="cloth", dest="mark", help="apply ClothAPI")
+    marks.add_argument("--collider", action="store_const", const="collider", dest="mark",
+                       help="apply ClothColliderAPI")
+    obj.add_argument("--up-axis", choices=("Y", "Z"), default="Y", help="the stage's upAxis (default Y)")
+    obj.add_argument("--meters-per-unit", type=float, default=1.0, metavar="F",
+                     help="the stage's metersPerUnit: what one OBJ unit is in metres (default 1)")
     return parser
 
 
@@ -108,6 +119,13 @@ class _Progress:
 
 
 def _run(args) -> int:
+    if args.command == "import-obj":
+        from .obj_import import import_obj
+
+        paths = import_obj(args.input, args.output, mark=args.mark, up_axis=args.up_axis,
+                           meters_per_unit=args.meters_per_unit)
+        print(f"wrote {len(paths)} mesh{'es' if len(paths) != 1 else ''} ({', '.join(paths)}) -> {args.output}")
+        return 0
     if args.command == "inspect":
         from .inspection import inspect_report
 

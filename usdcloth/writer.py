@@ -102,17 +102,23 @@ class CacheWriter:
 
     def commit(self) -> Path:
         """Write the layer: a temporary file in the output's folder, then a rename."""
-        out = self.output_path
-        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
-        os.close(handle)
-        try:
-            if not self.layer.Export(temporary):
-                raise UsdClothError("could not write the cache", file=str(out))
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; a cache is an ordinary file
-            os.replace(temporary, out)
-        finally:
-            if os.path.exists(temporary):
-                os.remove(temporary)
-        return out
+        return export_layer_atomically(self.layer, self.output_path)
+
+
+def export_layer_atomically(layer, out: Path) -> Path:
+    """Export ``layer`` to ``out`` through a temporary file in the same folder and a
+    rename, so that a failure leaves neither a partial file nor a temporary one."""
+    out = Path(out)
+    handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
+    os.close(handle)
+    try:
+        if not layer.Export(temporary):
+            raise UsdClothError("could not write the file", file=str(out))
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
+        os.replace(temporary, out)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+    return out
