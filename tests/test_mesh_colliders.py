@@ -124,3 +124,72 @@ def test_a_box_at_20_m_per_s_leaves_no_vertex_inside_it_at_any_frame_end(tmp_pat
         assert not inside.any(), f"frame {time}: {inside.sum()} points inside the box"
         hit |= bool(np.abs(points[:, 2]).max() > 0.05)
     assert hit  # the box really went through the cloth and dragged it
+
+
+def rising_floor_stage(tmp_path, name, *, deform: bool):
+    """A cloth resting on a floor mesh that rises 0.3 m over 6 frames, either by its
+    transform (rigid) or by time-sampled points (deforming)."""
+    stage = new_stage(tmp_path / name, frames=(1, 7))
+    cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.01, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    points, counts, indices = quad_grid(3, 3, 2.0, 2.0)
+    flat = points[:, [0, 2, 1]] * [1, 1, -1]  # XZ plane, normal up
+    floor = add_mesh(stage, "/Floor", flat, counts, indices, cloth=False)
+    floor.GetPrim().ApplyAPI("ClothColliderAPI")
+    for time in range(1, 8):
+        lift = 0.3 * min(time - 1, 6) / 6
+        if deform:
+            floor.GetPointsAttr().Set([Gf.Vec3f(*(p + [0, lift, 0])) for p in flat], time)
+        else:
+            floor.AddTranslateOp() if time == 1 else None
+            floor.GetPrim().GetAttribute("xformOp:translate").Set(Gf.Vec3d(0, lift, 0), time)
+    stage.GetRootLayer().Save()
+    return tmp_path / name
+
+
+def test_a_deforming_mesh_moves_cloth_like_the_same_motion_as_a_transform(tmp_path):
+    results = {}
+    for deform in (False, True):
+        source = rising_floor_stage(tmp_path, f"floor_{deform}.usda", deform=deform)
+        out = tmp_path / f"out_{deform}.usdc"
+        simulate(str(source), str(out), device="cpu")
+        stage = Usd.Stage.Open(str(out))
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/Cloth"))
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(7)).reshape(4, 4)
+        results[deform] = np.array(mesh.GetPointsAttr().Get(7)) @ matrix[:3, :3] + matrix[3, :3]
+    # Carried up by the floor to 0.3 m, resting at the 5 mm thickness above it, both ways.
+    np.testing.assert_allclose(results[False][:, 1], 0.305, atol=2e-3)
+    np.testing.assert_allclose(results[True], results[False], atol=2e-3)
+
+
+def test_a_refit_bvh_answers_like_a_rebuilt_one():
+    import warp as wp
+
+    from usdcloth.solver import init_warp
+
+    init_warp()
+    points, counts, indices = box_mesh()
+    triangles = triangulate(np.array(counts), indices).reshape(-1).astype(np.int32)
+    moved = (points * [1.5, 0.5, 1.0] + [0.2, 0.1, 0.0]).astype(np.float32)
+    refit = wp.Mesh(points=wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+                    indices=wp.array(triangles, dtype=wp.int32, device="cpu"))
+    refit.points.assign(moved)
+    refit.refit()
+    rebuilt = wp.Mesh(points=wp.array(moved, dtype=wp.vec3, device="cpu"),
+                      indices=wp.array(triangles, dtype=wp.int32, device="cpu"))
+
+    @wp.kernel
+    def closest(mesh: wp.uint64, queries: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3)):
+        tid = wp.tid()
+        q = wp.mesh_query_point_no_sign(mesh, queries[tid], 100.0)
+        out[tid] = wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+
+    queries = wp.array(np.random.default_rng(1).uniform(-2, 2, (200, 3)).astype(np.float32), dtype=wp.vec3,
+                       device="cpu")
+    answers = []
+    for mesh in (refit, rebuilt):
+        out = wp.zeros(200, dtype=wp.vec3, device="cpu")
+        wp.launch(closest, dim=200, inputs=[mesh.id, queries], outputs=[out], device="cpu")
+        answers.append(out.numpy())
+    np.testing.assert_allclose(answers[0], answers[1], atol=1e-6)

@@ -44,9 +44,11 @@ class PoseTable:
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
-    def __init__(self, wp, model, substeps: int, device):
+    def __init__(self, wp, model, substeps: int, device, frame_dt: float):
         self.wp = wp
         self.device = device
+        self.substeps = substeps
+        self.frame_dt = frame_dt
         self.analytic = model.analytic_colliders
         self.meshes = model.mesh_colliders
 
@@ -66,15 +68,21 @@ class DeviceColliders:
             # wp.Mesh objects own the BVHs; keep them (and their point arrays) alive.
             self.mesh_objects = [
                 wp.Mesh(points=array(c.mesh_points.astype(np.float32), wp.vec3),
-                        indices=array(c.mesh_triangles.astype(np.int32).reshape(-1), wp.int32))
+                        indices=array(c.mesh_triangles.astype(np.int32).reshape(-1), wp.int32),
+                        velocities=wp.zeros(len(c.mesh_points), dtype=wp.vec3, device=device))
                 for c in self.meshes
             ]
+            self.mesh_deforming = array(np.array([int(c.deforming) for c in self.meshes], dtype=np.int32), int)
+            # Per deforming mesh: its points at the frame's start and end, staged in (pinned) host memory.
+            self.deforming = [(mesh, c, wp.empty_like(mesh.points), wp.empty_like(mesh.points),
+                               wp.empty(len(c.mesh_points), dtype=wp.vec3, device="cpu", pinned=device.is_cuda))
+                              for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
-            self.mesh_lower = array(np.array([c.mesh_points.min(axis=0) for c in self.meshes], dtype=np.float32),
-                                    wp.vec3)
-            self.mesh_upper = array(np.array([c.mesh_points.max(axis=0) for c in self.meshes], dtype=np.float32),
-                                    wp.vec3)
+            # Bounds over the whole run: where a point can be inside the mesh at all.
+            every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
+            self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
+            self.mesh_upper = array(np.array([p.max(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
             self.mesh_thickness = floats(self.meshes, "thickness")
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
@@ -82,6 +90,11 @@ class DeviceColliders:
     @property
     def animated(self) -> bool:
         return any(c.animated for c in self.analytic + self.meshes)
+
+    @property
+    def has_deforming(self) -> bool:
+        """Deforming meshes refit their BVH every substep, outside any graph."""
+        return bool(getattr(self, "deforming", None))
 
     def kernel_modules(self) -> list:
         from .kernels import collide, mesh_collide
@@ -93,6 +106,11 @@ class DeviceColliders:
         for table in (getattr(self, "poses", None), getattr(self, "mesh_poses", None)):
             if table is not None and table.animated:
                 table.upload(frame_index)
+        for _, collider, start, end, staging in getattr(self, "deforming", ()):
+            last = len(collider.mesh_point_frames) - 1
+            for index, target in ((frame_index, start), (frame_index + 1, end)):
+                staging.numpy()[:] = collider.mesh_point_frames[min(index, last)]
+                self.wp.copy(target, staging)
 
     def collide(self, substep: int, model_arrays, state):
         """The collision passes of substep ``substep`` (0-based within the frame)."""
@@ -110,8 +128,14 @@ class DeviceColliders:
         if self.meshes:
             from .kernels import mesh_collide
 
+            for mesh, _, start, end, _ in getattr(self, "deforming", ()):
+                wp.launch(mesh_collide.interpolate_mesh_points, dim=len(start),
+                          inputs=[start, end, (substep + 1) / self.substeps, 1.0 / self.frame_dt],
+                          outputs=[mesh.points, mesh.velocities], device=self.device)
+                mesh.refit()
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
-                                         self.mesh_thickness, self.mesh_friction, substep],
+                                         self.mesh_thickness, self.mesh_friction, self.mesh_deforming, substep,
+                                         self.frame_dt / self.substeps],
                       outputs=outputs, device=self.device)

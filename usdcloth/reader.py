@@ -283,8 +283,29 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
     return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)]
 
 
+def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, scale: np.ndarray):
+    """A mesh collider's points at every frame ([m], canonical frame), or None when they
+    are not animated. The topology must not change."""
+    from pxr import UsdGeom
+
+    attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
+    if attribute.GetNumTimeSamples() < 2:
+        return None
+    frames = []
+    for time in frame_times:
+        points = attribute.Get(time)
+        points = np.asarray(points if points is not None else [], dtype=np.float64).reshape(-1, 3)
+        if len(frames) and len(points) != len(frames[0]):
+            raise reader.error(f"the point count changes at time {time:g} ({len(frames[0])} -> {len(points)}); "
+                               "a deforming collider needs a fixed topology", "points")
+        if not np.isfinite(points).all():
+            raise reader.error(f"NaN or infinite points at time {time:g}", "points")
+        frames.append(points * scale)
+    return np.stack(frames)
+
+
 def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.ndarray,
-                   warnings: list[str]) -> Collider | None:
+                   warnings: list[str], frame_times: np.ndarray | None = None) -> Collider | None:
     """Read a collider; its pose is sampled at every substep boundary in
     ``pose_times`` (USD interpolates between time samples) and kept as one pose
     when it does not move."""
@@ -307,7 +328,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
             warnings.append(f"{reader.path}: non-uniform scale across the axis; the radius uses the larger one")
         return max(scale[0], scale[1])
 
-    mesh_points = mesh_triangles = None
+    mesh_points = mesh_triangles = mesh_point_frames = None
     if shape == ColliderShape.SPHERE:
         if np.ptp(scale) > 1e-6 * scale.max():
             warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
@@ -321,6 +342,8 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     elif shape == ColliderShape.MESH:
         local_points, mesh_triangles = _read_mesh_geometry(reader)
         mesh_points = local_points * scale  # canonical frame = local axes, scale baked in
+        if frame_times is not None:
+            mesh_point_frames = _deforming_points(reader, frame_times, scale)
         dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)
@@ -334,6 +357,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         friction=friction,
         mesh_points=mesh_points,
         mesh_triangles=mesh_triangles,
+        mesh_point_frames=mesh_point_frames,
     )
 
 
@@ -458,7 +482,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                                                       pose_times, warnings))
                           for prim in cloth_prims) if c is not None]
     colliders = [c for c in (attempt(lambda: _read_collider(_PrimReader(path, prim, start), meters_per_unit,
-                                                            pose_times, warnings))
+                                                            pose_times, warnings, time_codes))
                              for prim in collider_prims) if c is not None]
 
     if not cloths and not problems:

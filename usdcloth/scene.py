@@ -80,6 +80,9 @@ class Collider:
     mesh_points: np.ndarray | None = None  # (V, 3) [m]
     mesh_triangles: np.ndarray | None = None  # (T, 3) int32
     mesh_closed: bool = False
+    # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
+    # (frames + 1, V, 3); None when only the pose moves.
+    mesh_point_frames: np.ndarray | None = None
 
     def __post_init__(self):
         # A single pose may be given as (3, 3) and (3,).
@@ -99,6 +102,10 @@ class Collider:
     @property
     def animated(self) -> bool:
         return len(self.rotations) > 1
+
+    @property
+    def deforming(self) -> bool:
+        return self.mesh_point_frames is not None
 
 
 @dataclass

@@ -156,7 +156,10 @@ class Solver:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
-        self.colliders = DeviceColliders(wp, model, self.substeps, device) if self.has_colliders else None
+        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps) \
+            if self.has_colliders else None
+        if self.colliders is not None and self.colliders.has_deforming:
+            self.use_graph = False  # a BVH refit per substep is not captured
         if self.has_attachments:
             self.attachment_point = array(model.attachment_point, int)
             self.attachment_local = array(model.attachment_local.astype(np.float32), wp.vec3)

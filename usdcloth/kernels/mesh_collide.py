@@ -18,7 +18,11 @@ the relative motion is what is tested. Per point and mesh:
    bounds): the closest point with the ray-vote sign; the point goes out to
    ``margin`` and its start position moves with it, adding no velocity.
 
-Friction acts on the motion relative to the mesh, as for analytic colliders.
+A deforming mesh (time-sampled points) is interpolated between its frame
+samples at every substep and its BVH refit, not rebuilt; a point's start
+position is carried with the velocity of the surface nearest to it, so the
+tests above see the motion relative to the surface. Friction acts on the
+motion relative to the mesh, as for analytic colliders.
 """
 
 import warp as wp
@@ -101,6 +105,24 @@ def mesh_contact_local(
 
 
 @wp.kernel
+def interpolate_mesh_points(
+    frame_start: wp.array(dtype=wp.vec3),
+    frame_end: wp.array(dtype=wp.vec3),
+    alpha: float,
+    inv_frame_dt: float,
+    mesh_points: wp.array(dtype=wp.vec3),
+    mesh_velocities: wp.array(dtype=wp.vec3),
+):
+    """A deforming mesh at a substep's end: x = a + alpha (b - a), v = (b - a) / frame_dt,
+    between the frame's two time samples a and b."""
+    tid = wp.tid()
+    a = frame_start[tid]
+    b = frame_end[tid]
+    mesh_points[tid] = a + (b - a) * alpha
+    mesh_velocities[tid] = (b - a) * inv_frame_dt
+
+
+@wp.kernel
 def collide_meshes(
     particle_inv_mass: wp.array(dtype=float),
     particle_thickness: wp.array(dtype=float),
@@ -113,7 +135,9 @@ def collide_meshes(
     mesh_translation: wp.array2d(dtype=wp.vec3),
     mesh_thickness: wp.array(dtype=float),
     mesh_friction: wp.array(dtype=float),
+    mesh_deforming: wp.array(dtype=int),
     substep: int,
+    dt: float,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
@@ -130,6 +154,12 @@ def collide_meshes(
         translation = mesh_translation[substep + 1, c]
         p = wp.transpose(rotation) * (x - translation)
         p_previous = wp.transpose(mesh_rotation[substep, c]) * (x_previous - mesh_translation[substep, c])
+        if mesh_deforming[c] != 0:
+            # Carry the start position with the surface it was nearest, so that
+            # p - p_previous is the motion relative to the deforming mesh.
+            nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, NO_HIT)
+            if nearest.result:
+                p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
         margin = particle_thickness[tid] + mesh_thickness[c]
         p, previous_push, n, depth = mesh_contact_local(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin
