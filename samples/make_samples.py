@@ -7,6 +7,10 @@ Each sample shows one feature and simulates in seconds on the CPU:
   over a ground Plane (a metre, Z-up stage).
 - curtain.usda: a curtain pinned along a rod (Capsule), released at an angle so it
   swings; solver settings on a PhysicsScene with ClothSceneAPI.
+- cape.usda: a cape attached to the shoulders of an animated capsule rig that turns
+  and hops (animated colliders, attachments).
+- rock.usda: a cloth dropped onto a static 11,760-triangle mesh collider, kept in
+  assets/rock.usdc and brought in as a payload.
 """
 
 from __future__ import annotations
@@ -16,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 import usdcloth  # noqa: F401  (registers the schema)
-from usdcloth.grid import quad_grid
-from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
+from usdcloth.shapes import lumpy_sphere, quad_grid
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
 HERE = Path(__file__).resolve().parent
 
@@ -130,7 +134,74 @@ def make_curtain():
     stage.GetRootLayer().Save()
 
 
+def make_cape():
+    stage = new_stage("cape.usda", 1.0, "Y", (1, 96),
+                      "A cape attached to the shoulders of a capsule rig that turns and hops.")
+    set_substeps(stage, 20)
+    rig = UsdGeom.Xform.Define(stage, "/World/Rig")
+    hop, turn = rig.AddTranslateOp(), rig.AddRotateYOp()
+    for time, height, angle in ((1, 0.0, 0.0), (12, 0.0, 0.0), (24, 0.25, 45.0), (36, 0.0, 90.0),
+                                (60, 0.0, 90.0), (72, 0.25, 45.0), (84, 0.0, 0.0), (96, 0.0, 0.0)):
+        hop.Set(Gf.Vec3d(0.0, height, 0.0), time)
+        turn.Set(angle, time)
+
+    def capsule(name, axis, radius, height, position):
+        shape = UsdGeom.Capsule.Define(stage, f"/World/Rig/{name}")
+        shape.CreateAxisAttr(axis)
+        shape.CreateRadiusAttr(radius)
+        shape.CreateHeightAttr(height)
+        shape.AddTranslateOp().Set(Gf.Vec3d(*position))
+        shape.GetPrim().ApplyAPI("ClothColliderAPI")
+        return shape
+
+    capsule("Body", "Y", 0.18, 0.6, (0.0, 1.0, 0.0))
+    capsule("Shoulders", "X", 0.08, 0.34, (0.0, 1.38, 0.0))
+    head = UsdGeom.Sphere.Define(stage, "/World/Rig/Head")
+    head.CreateRadiusAttr(0.12)
+    head.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.6, 0.0))
+    head.GetPrim().ApplyAPI("ClothColliderAPI")
+    columns, rows = 24, 32
+    cape = add_cloth(stage, "/World/Cape", columns, rows, 0.6, 0.8, pinned=[], density=0.2, bendCompliance=2.0)
+    cape.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.0, -0.2))
+    prim = cape.GetPrim()
+    prim.GetAttribute("cloth:attachedPoints").Set(list(range((rows - 1) * columns, rows * columns)))
+    prim.GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path("/World/Rig/Shoulders")])
+    stage.GetRootLayer().Save()
+
+
+def make_rock():
+    asset = Usd.Stage.CreateNew(str(HERE / "assets" / "rock.usdc"))
+    UsdGeom.SetStageUpAxis(asset, "Y")
+    UsdGeom.SetStageMetersPerUnit(asset, 1.0)
+    points, counts, indices = lumpy_sphere(120, 50, 0.5, bumpiness=0.12)
+    rock = UsdGeom.Mesh.Define(asset, "/Rock")
+    rock.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    rock.CreateFaceVertexCountsAttr(counts.tolist())
+    rock.CreateFaceVertexIndicesAttr(indices.tolist())
+    rock.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    rock.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    asset.SetDefaultPrim(rock.GetPrim())
+    asset.GetRootLayer().Save()
+
+    stage = new_stage("rock.usda", 1.0, "Y", (1, 72),
+                      "A 1.2 m cloth dropped onto a rock, a static 11,760-triangle mesh collider (a payload).")
+    set_substeps(stage, 20)
+    # A typeless def: the Mesh type comes with the payload.
+    placed = stage.DefinePrim("/World/Rock")
+    placed.GetPayloads().AddPayload("./assets/rock.usdc")
+    UsdGeom.Xformable(placed).AddTranslateOp().Set(Gf.Vec3d(0.0, 0.55, 0.0))
+    placed.ApplyAPI("ClothColliderAPI")
+    cloth = add_cloth(stage, "/World/Cloth", 48, 48, 1.2, 1.2, pinned=[], density=0.15, friction=0.6)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.1, 1.35, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Y")
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
-    for make in (make_flag, make_tablecloth, make_curtain):
+    (HERE / "assets").mkdir(exist_ok=True)
+    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock):
         make()
         print(f"wrote {make.__name__[5:]}.usda")

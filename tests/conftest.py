@@ -11,7 +11,7 @@ import pytest
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
 from pxr import Gf, Usd, UsdGeom
 
-from usdcloth.grid import quad_grid
+from usdcloth.shapes import quad_grid
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 SAMPLES = REPO_ROOT / "samples"

@@ -5,7 +5,7 @@ import pytest
 from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, Usd, UsdGeom
 
-from usdcloth.grid import quad_grid
+from usdcloth.shapes import quad_grid
 from usdcloth.model import is_closed_mesh, particle_model
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape

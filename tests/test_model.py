@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
-from usdcloth.grid import quad_grid
+from usdcloth.shapes import quad_grid
 from usdcloth.model import BEND, STRETCH, build_model, edges_and_bends, vertex_masses
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo

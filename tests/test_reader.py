@@ -6,7 +6,7 @@ from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, UsdGeom, UsdPhysics
 
 from usdcloth.errors import UsdClothError
-from usdcloth.grid import quad_grid
+from usdcloth.shapes import quad_grid
 from usdcloth.reader import DEFAULT_CLOTH_THICKNESS_M, DEFAULT_FRAME_COUNT, ReadOptions, read_stage
 from usdcloth.scene import ColliderShape
 

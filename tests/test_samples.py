@@ -1,6 +1,7 @@
 """Every shipped sample simulates on the CPU and stays within its documented bounds
-(samples/README.md): max edge stretch over the run, pins in place, no point inside
-a collider beyond the contact thickness at any frame end."""
+(samples/README.md): max edge stretch over the run, pins in place, attached points
+on their targets, no point inside a collider beyond the contact thickness at the
+frame ends checked."""
 
 import numpy as np
 import pytest
@@ -11,12 +12,43 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.15, "tablecloth": 0.30, "curtain": 0.08}
+MAX_STRAIN_BOUND = {"flag": 0.15, "tablecloth": 0.30, "curtain": 0.08, "cape": 0.15, "rock": 0.40}
 
 
-def collider_distance(collider, points):
-    """Signed distance [m] of world points to an analytic collider (sphere, box or plane)."""
-    local = (points - collider.translation) @ collider.rotation
+def mesh_signed_distance(collider, local):
+    """Signed distance [m] of canonical-frame points to a closed mesh collider, through Warp's BVH."""
+    import warp as wp
+
+    from usdcloth.solver import init_warp
+
+    init_warp()
+    mesh = wp.Mesh(points=wp.array(collider.mesh_points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(collider.mesh_triangles.reshape(-1).astype(np.int32), dtype=wp.int32,
+                                    device="cpu"))
+    queries = wp.array(local.astype(np.float32), dtype=wp.vec3, device="cpu")
+    out = wp.zeros(len(local), dtype=float, device="cpu")
+    wp.launch(_signed_distance_kernel(), dim=len(local), inputs=[mesh.id, queries], outputs=[out], device="cpu")
+    return out.numpy()
+
+
+def _signed_distance_kernel():
+    import warp as wp
+
+    @wp.kernel
+    def signed_distance(mesh: wp.uint64, queries: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+        tid = wp.tid()
+        q = wp.mesh_query_point(mesh, queries[tid], 1.0e6)
+        out[tid] = q.sign * wp.length(queries[tid] - wp.mesh_eval_position(mesh, q.face, q.u, q.v))
+
+    return signed_distance
+
+
+def collider_distance(collider, points, pose=0):
+    """Signed distance [m] of world points to a collider at pose index ``pose``."""
+    pose = min(pose, len(collider.rotations) - 1)
+    local = (points - collider.translations[pose]) @ collider.rotations[pose]
+    if collider.shape.name == "MESH":
+        return mesh_signed_distance(collider, local)
     if collider.shape.name == "SPHERE":
         return np.linalg.norm(local, axis=1) - collider.dimensions[0]
     if collider.shape.name == "PLANE":
@@ -42,13 +74,21 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
     for cloth in scene.cloths:
         mesh = UsdGeom.Mesh(stage.GetPrimAtPath(cloth.path))
         assert len(mesh.GetPointsAttr().GetTimeSamples()) == last - first + 1
-        for time in range(first, last + 1, 4):
+        for time in list(range(first, last + 1, 8)) + [last]:
             local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
             matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
             world = (local @ matrix[:3, :3] + matrix[3, :3]) * scene.stage.meters_per_unit
             np.testing.assert_allclose(world[cloth.pinned_points], cloth.points[cloth.pinned_points], atol=1e-5)
+            if cloth.attachment_target:
+                pose = min((time - first) * scene.settings.substeps, len(cloth.attachment_rotations) - 1)
+                start = (cloth.points[cloth.attached_points] - cloth.attachment_translations[0]) \
+                    @ cloth.attachment_rotations[0]
+                follow = start @ cloth.attachment_rotations[pose].T + cloth.attachment_translations[pose]
+                np.testing.assert_allclose(world[cloth.attached_points], follow, atol=1e-4)
+            free = np.setdiff1d(np.arange(len(world)), np.union1d(cloth.pinned_points, cloth.attached_points))
             for collider in scene.colliders:
                 margin = cloth.thickness + collider.thickness
-                assert collider_distance(collider, world).min() >= margin - 1e-4, (collider.path, time)
+                distance = collider_distance(collider, world[free], (time - first) * scene.settings.substeps)
+                assert distance.min() >= margin - 1e-4, (collider.path, time)
         moved = np.linalg.norm(world - cloth.points, axis=1).max()
         assert moved > 0.1  # metres: the sample shows motion

@@ -72,6 +72,8 @@ class DeviceColliders:
                         velocities=wp.zeros(len(c.mesh_points), dtype=wp.vec3, device=device))
                 for c in self.meshes
             ]
+            # 1 during the first frame: look for points that start inside a closed mesh.
+            self.deep_check = array(np.ones(1, dtype=np.int32), int)
             self.mesh_deforming = array(np.array([int(c.deforming) for c in self.meshes], dtype=np.int32), int)
             # Per deforming mesh: its points at the frame's start and end, staged in (pinned) host memory.
             self.deforming = [(mesh, c, wp.empty_like(mesh.points), wp.empty_like(mesh.points),
@@ -103,6 +105,8 @@ class DeviceColliders:
 
     def upload_frame(self, frame_index: int):
         """Poses of frame ``frame_index`` for animated colliders (call before the frame runs)."""
+        if frame_index == 1 and self.meshes:
+            self.deep_check.zero_()  # the first frame has pushed out every point that started inside
         for table in (getattr(self, "poses", None), getattr(self, "mesh_poses", None)):
             if table is not None and table.animated:
                 table.upload(frame_index)
@@ -136,6 +140,7 @@ class DeviceColliders:
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
-                                         self.mesh_thickness, self.mesh_friction, self.mesh_deforming, substep,
+                                         self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
+                                         self.deep_check, substep,
                                          self.frame_dt / self.substeps],
                       outputs=outputs, device=self.device)

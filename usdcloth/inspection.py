@@ -15,6 +15,7 @@ _DIMENSION_NAMES = {
     ColliderShape.BOX: ("half x", "half y", "half z"),
     ColliderShape.CAPSULE: ("radius", "half spine"),
     ColliderShape.CYLINDER: ("radius", "half height"),
+    ColliderShape.MESH: (),
 }
 
 
@@ -22,7 +23,10 @@ def _describe_collider(collider: Collider) -> str:
     names = _DIMENSION_NAMES[collider.shape]
     dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
     centre = ", ".join(f"{v:.4g}" for v in collider.translation)
-    return (f"  collider {collider.path}: {collider.shape.name.lower()} at ({centre}) m"
+    if collider.shape == ColliderShape.MESH:
+        dims = f"{len(collider.mesh_triangles)} triangles"
+    motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
+    return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
 
 
@@ -44,7 +48,9 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles, "
             f"{len(cloth.pinned_points)} pinned; density {cloth.density:g} kg/m^2, "
             f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
-            f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}")
+            f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"
+            + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
+               else ""))
     lines.extend(_describe_collider(c) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:

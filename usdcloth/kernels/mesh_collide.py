@@ -14,9 +14,11 @@ the relative motion is what is tested. Per point and mesh:
    distance ``margin`` along the outward direction (for a closed mesh, the
    side is the mesh's inside/outside sign; for an open mesh, the side the
    point started on).
-3. Inside a closed mesh (a point that started intersecting, inside the mesh's
-   bounds): the closest point with the ray-vote sign; the point goes out to
-   ``margin`` and its start position moves with it, adding no velocity.
+3. Inside a closed mesh: only a point that starts the run intersecting can be
+   there (afterwards the swept test stops every crossing), so in the first
+   frame a point inside the mesh's bounds and not near its surface gets the
+   closest point with the ray-vote sign; if inside, it goes out to ``margin``
+   and its start position moves with it, adding no velocity.
 
 A deforming mesh (time-sampled points) is interpolated between its frame
 samples at every substep and its BVH refit, not rebuilt; a point's start
@@ -51,7 +53,7 @@ def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: 
 @wp.func
 def mesh_contact_local(
     mesh: wp.uint64, closed: int, bounds_lower: wp.vec3, bounds_upper: wp.vec3, p: wp.vec3, p_previous: wp.vec3,
-    margin: float,
+    margin: float, deep_check: int,
 ):
     """In the mesh's frame: return (pushed p, push of the start position, normal, depth)."""
     depth = float(0.0)
@@ -90,7 +92,7 @@ def mesh_contact_local(
                 p = p + normal * depth
                 if closed != 0 and query.sign < 0.0:
                     previous_push = normal * depth
-        elif closed != 0:
+        elif closed != 0 and deep_check != 0:
             inside_bounds = (p[0] > bounds_lower[0] and p[1] > bounds_lower[1] and p[2] > bounds_lower[2]
                              and p[0] < bounds_upper[0] and p[1] < bounds_upper[1] and p[2] < bounds_upper[2])
             if inside_bounds:
@@ -136,6 +138,7 @@ def collide_meshes(
     mesh_thickness: wp.array(dtype=float),
     mesh_friction: wp.array(dtype=float),
     mesh_deforming: wp.array(dtype=int),
+    deep_check: wp.array(dtype=int),
     substep: int,
     dt: float,
     particle_position: wp.array(dtype=wp.vec3),
@@ -162,7 +165,8 @@ def collide_meshes(
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
         margin = particle_thickness[tid] + mesh_thickness[c]
         p, previous_push, n, depth = mesh_contact_local(
-            mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin
+            mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
+            deep_check[0],
         )
         if depth > 0.0:
             mu = 0.5 * (particle_friction[tid] + mesh_friction[c])
