@@ -116,6 +116,17 @@ class DeviceColliders:
                 staging.numpy()[:] = collider.mesh_point_frames[min(index, last)]
                 self.wp.copy(target, staging)
 
+    def prepare_substep(self, substep: int):
+        """Deforming meshes take their shape at the end of substep ``substep`` (interpolated
+        between the frame's samples) and refit their BVHs; call it first in the substep."""
+        from .kernels import mesh_collide
+
+        for mesh, _, start, end, _ in getattr(self, "deforming", ()):
+            self.wp.launch(mesh_collide.interpolate_mesh_points, dim=len(start),
+                           inputs=[start, end, (substep + 1) / self.substeps, 1.0 / self.frame_dt],
+                           outputs=[mesh.points, mesh.velocities], device=self.device)
+            mesh.refit()
+
     def collide(self, substep: int, model_arrays, state):
         """The collision passes of substep ``substep`` (0-based within the frame)."""
         wp = self.wp
@@ -132,11 +143,6 @@ class DeviceColliders:
         if self.meshes:
             from .kernels import mesh_collide
 
-            for mesh, _, start, end, _ in getattr(self, "deforming", ()):
-                wp.launch(mesh_collide.interpolate_mesh_points, dim=len(start),
-                          inputs=[start, end, (substep + 1) / self.substeps, 1.0 / self.frame_dt],
-                          outputs=[mesh.points, mesh.velocities], device=self.device)
-                mesh.refit()
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,

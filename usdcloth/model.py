@@ -79,6 +79,11 @@ class Model:
     attachment_local: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # [m]
     attachment_target: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     attachment_targets: list[AttachmentTarget] = field(default_factory=list)
+    # Points attached to a deforming mesh collider follow its surface instead:
+    # surface_attachment_mesh[k] indexes mesh_colliders; the solver binds each to
+    # the closest face and barycentrics at the start.
+    surface_attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    surface_attachment_mesh: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
 
     @property
     def particle_count(self) -> int:
@@ -209,6 +214,9 @@ def build_model(scene: Scene) -> Model:
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
     tether_points, tether_anchors, tether_lengths = [], [], []
     attached_points, attached_local, attached_target, targets = [], [], [], []
+    surface_points, surface_meshes = [], []
+    deforming_meshes = {c.path: k for k, c in enumerate(c for c in scene.colliders if c.shape == ColliderShape.MESH)
+                        if c.deforming}
     ranges = []
     offset = 0
     for cloth in scene.cloths:
@@ -223,7 +231,10 @@ def build_model(scene: Scene) -> Model:
         inv_mass = 1.0 / mass
         inv_mass[cloth.pinned_points] = 0.0
         inv_mass[cloth.attached_points] = 0.0  # kinematic: they follow their target
-        if len(cloth.attached_points):
+        if len(cloth.attached_points) and cloth.attachment_target in deforming_meshes:
+            surface_points.append(cloth.attached_points + offset)
+            surface_meshes.append(np.full(len(cloth.attached_points), deforming_meshes[cloth.attachment_target]))
+        elif len(cloth.attached_points):
             rotation, translation = cloth.attachment_rotations[0], cloth.attachment_translations[0]
             attached_points.append(cloth.attached_points + offset)
             attached_local.append((cloth.points[cloth.attached_points] - translation) @ rotation)
@@ -287,6 +298,8 @@ def build_model(scene: Scene) -> Model:
         attachment_local=np.concatenate(attached_local or [np.zeros((0, 3))]),
         attachment_target=np.concatenate(attached_target or [np.zeros(0)]).astype(np.int32),
         attachment_targets=targets,
+        surface_attachment_point=np.concatenate(surface_points or [np.zeros(0)]).astype(np.int32),
+        surface_attachment_mesh=np.concatenate(surface_meshes or [np.zeros(0)]).astype(np.int32),
     )
 
 

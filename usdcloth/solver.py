@@ -118,6 +118,7 @@ class Solver:
         self.has_colliders = len(model.colliders) > 0
         self.has_tethers = len(model.tether_point) > 0
         self.has_attachments = len(model.attachment_point) > 0
+        self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
         self.use_graph = use_graph
         self._allocate()
@@ -165,8 +166,25 @@ class Solver:
             self.attachment_local = array(model.attachment_local.astype(np.float32), wp.vec3)
             self.attachment_target = array(model.attachment_target, int)
             self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
+        if self.has_surface_attachments:
+            self._bind_surface_attachments(array)
         self._frame_index = 0
         self._host_position = wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
+
+    def _bind_surface_attachments(self, array):
+        from .kernels import attachments
+
+        wp, c, model = self.wp, self.colliders, self.model
+        count = len(model.surface_attachment_point)
+        self.surface_point = array(model.surface_attachment_point, int)
+        self.surface_slot = array(model.surface_attachment_mesh, int)
+        self.binding_face = wp.zeros(count, dtype=int, device=self.device)
+        self.binding_uv = wp.zeros(count, dtype=wp.vec2, device=self.device)
+        self.binding_offset = wp.zeros(count, dtype=float, device=self.device)
+        wp.launch(attachments.bind_to_surfaces, dim=count,
+                  inputs=[self.surface_point, self.surface_slot, c.mesh_id, c.mesh_poses.rotation,
+                          c.mesh_poses.translation, self.state.particle_position],
+                  outputs=[self.binding_face, self.binding_uv, self.binding_offset], device=self.device)
 
     # ---- the substep ---------------------------------------------------------
     def _solve_constraints(self, inv_dt2: float):
@@ -194,6 +212,8 @@ class Solver:
 
         wp, m, s, dt = self.wp, self.device_model, self.state, self.dt
         n = self.model.particle_count
+        if self.has_colliders:
+            self.colliders.prepare_substep(substep)
         wp.launch(integrate.predict_positions, dim=n,
                   inputs=[s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, dt],
                   outputs=[s.particle_position, s.particle_previous, s.particle_predicted], device=self.device)
@@ -203,6 +223,14 @@ class Solver:
             wp.launch(attachments.follow_targets, dim=len(self.model.attachment_point),
                       inputs=[self.attachment_point, self.attachment_local, self.attachment_target,
                               self.attachment_poses.rotation, self.attachment_poses.translation, substep + 1],
+                      outputs=[s.particle_position], device=self.device)
+        if self.has_surface_attachments:
+            from .kernels import attachments
+
+            c = self.colliders
+            wp.launch(attachments.follow_surfaces, dim=len(self.model.surface_attachment_point),
+                      inputs=[self.surface_point, self.surface_slot, c.mesh_id, self.binding_face, self.binding_uv,
+                              self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
                       outputs=[s.particle_position], device=self.device)
         if self.model.constraint_count or self.has_tethers:
             s.constraint_lambda.zero_()
@@ -233,7 +261,7 @@ class Solver:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.has_tethers:
             modules.append(tethers)
-        if self.has_attachments:
+        if self.has_attachments or self.has_surface_attachments:
             modules.append(attachments)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())

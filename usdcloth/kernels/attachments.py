@@ -18,3 +18,51 @@ def follow_targets(
     a = wp.tid()
     t = attachment_target[a]
     particle_position[attachment_point[a]] = target_rotation[row, t] * attachment_local[a] + target_translation[row, t]
+
+
+@wp.kernel
+def bind_to_surfaces(
+    attachment_point: wp.array(dtype=int),
+    attachment_slot: wp.array(dtype=int),
+    mesh_id: wp.array(dtype=wp.uint64),
+    mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3),
+    particle_position: wp.array(dtype=wp.vec3),
+    binding_face: wp.array(dtype=int),
+    binding_uv: wp.array(dtype=wp.vec2),
+    binding_offset: wp.array(dtype=float),
+):
+    """Bind each point to its closest location on a deforming mesh at the start:
+    face f, barycentrics (u, v) and the signed distance d along the face normal."""
+    a = wp.tid()
+    slot = attachment_slot[a]
+    mesh = mesh_id[slot]
+    p = wp.transpose(mesh_rotation[0, slot]) * (particle_position[attachment_point[a]] - mesh_translation[0, slot])
+    query = wp.mesh_query_point_no_sign(mesh, p, 1.0e30)
+    binding_face[a] = query.face
+    binding_uv[a] = wp.vec2(query.u, query.v)
+    closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
+    binding_offset[a] = wp.dot(p - closest, wp.mesh_eval_face_normal(mesh, query.face))
+
+
+@wp.kernel
+def follow_surfaces(
+    attachment_point: wp.array(dtype=int),
+    attachment_slot: wp.array(dtype=int),
+    mesh_id: wp.array(dtype=wp.uint64),
+    binding_face: wp.array(dtype=int),
+    binding_uv: wp.array(dtype=wp.vec2),
+    binding_offset: wp.array(dtype=float),
+    mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3),
+    row: int,
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """x = R (c(f, u, v) + d n_f) + t on the deforming mesh as it is now."""
+    a = wp.tid()
+    slot = attachment_slot[a]
+    mesh = mesh_id[slot]
+    face = binding_face[a]
+    uv = binding_uv[a]
+    local = wp.mesh_eval_position(mesh, face, uv[0], uv[1]) + wp.mesh_eval_face_normal(mesh, face) * binding_offset[a]
+    particle_position[attachment_point[a]] = mesh_rotation[row, slot] * local + mesh_translation[row, slot]
