@@ -116,6 +116,36 @@ def friction_correction(displacement: wp.vec3, normal: wp.vec3, depth: float, mu
 
 
 @wp.func
+def into_collider_frame(
+    x: wp.vec3, x_previous: wp.vec3, pose_rotation: wp.array2d(dtype=wp.mat33),
+    pose_translation: wp.array2d(dtype=wp.vec3), substep: int, c: int,
+):
+    """Collider c's end-of-substep pose (R, t), the point's end position in that frame,
+    p = R^T (x - t), and its start position in the start-of-substep frame; returns
+    (R, t, p, p_previous). p - p_previous is the motion relative to the collider."""
+    rotation = pose_rotation[substep + 1, c]
+    translation = pose_translation[substep + 1, c]
+    p = wp.transpose(rotation) * (x - translation)
+    p_previous = wp.transpose(pose_rotation[substep, c]) * (x_previous - pose_translation[substep, c])
+    return rotation, translation, p, p_previous
+
+
+@wp.func
+def respond_in_collider_frame(
+    p: wp.vec3, p_previous: wp.vec3, previous_push: wp.vec3, normal: wp.vec3, depth: float, mu: float,
+    rotation: wp.mat33, translation: wp.vec3, x: wp.vec3, x_previous: wp.vec3, x_predicted: wp.vec3,
+):
+    """After a contact push in a collider's frame (depth > 0): friction on the motion
+    relative to the collider, back to world space x = R p + t, and the depenetration
+    push carried to the start and predicted positions. Returns (x, x_previous, x_predicted)."""
+    if depth <= 0.0:
+        return x, x_previous, x_predicted
+    p = p + friction_correction(p - p_previous - previous_push, normal, depth, mu)
+    push = rotation * previous_push
+    return rotation * p + translation, x_previous + push, x_predicted + push
+
+
+@wp.func
 def contact_push_local(p: wp.vec3, p_previous: wp.vec3, shape: int, dims: wp.vec3, margin: float):
     """In the collider's canonical frame: return (pushed p, push of the start
     position, outward normal, depth); depth <= 0 means no contact.
@@ -178,20 +208,16 @@ def collide_analytic(
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
     for c in range(collider_shape.shape[0]):
-        rotation = collider_rotation[substep + 1, c]
-        translation = collider_translation[substep + 1, c]
-        p = wp.transpose(rotation) * (x - translation)
-        p_previous = wp.transpose(collider_rotation[substep, c]) * (x_previous - collider_translation[substep, c])
+        rotation, translation, p, p_previous = into_collider_frame(
+            x, x_previous, collider_rotation, collider_translation, substep, c
+        )
         margin = particle_thickness[tid] + collider_thickness[c]
         p, previous_push, n, depth = contact_push_local(p, p_previous, collider_shape[c], collider_dimensions[c],
                                                         margin)
-        if depth > 0.0:
-            mu = 0.5 * (particle_friction[tid] + collider_friction[c])
-            p = p + friction_correction(p - p_previous, n, depth, mu)
-            x = rotation * p + translation
-            push = rotation * previous_push
-            x_previous = x_previous + push
-            x_predicted = x_predicted + push
+        mu = 0.5 * (particle_friction[tid] + collider_friction[c])
+        x, x_previous, x_predicted = respond_in_collider_frame(
+            p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
+        )
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted

@@ -29,7 +29,7 @@ motion relative to the mesh, as for analytic colliders.
 
 import warp as wp
 
-from .collide import friction_correction
+from .collide import into_collider_frame, respond_in_collider_frame
 
 NO_HIT = wp.constant(1.0e30)
 # The swept ray starts this far [m] behind the start position, so that a point
@@ -153,10 +153,9 @@ def collide_meshes(
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
     for c in range(mesh_id.shape[0]):
-        rotation = mesh_rotation[substep + 1, c]
-        translation = mesh_translation[substep + 1, c]
-        p = wp.transpose(rotation) * (x - translation)
-        p_previous = wp.transpose(mesh_rotation[substep, c]) * (x_previous - mesh_translation[substep, c])
+        rotation, translation, p, p_previous = into_collider_frame(
+            x, x_previous, mesh_rotation, mesh_translation, substep, c
+        )
         if mesh_deforming[c] != 0:
             # Carry the start position with the surface it was nearest, so that
             # p - p_previous is the motion relative to the deforming mesh.
@@ -168,13 +167,10 @@ def collide_meshes(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
             deep_check[0],
         )
-        if depth > 0.0:
-            mu = 0.5 * (particle_friction[tid] + mesh_friction[c])
-            p = p + friction_correction(p - p_previous - previous_push, n, depth, mu)
-            x = rotation * p + translation
-            push = rotation * previous_push
-            x_previous = x_previous + push
-            x_predicted = x_predicted + push
+        mu = 0.5 * (particle_friction[tid] + mesh_friction[c])
+        x, x_previous, x_predicted = respond_in_collider_frame(
+            p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
+        )
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted
