@@ -2,8 +2,8 @@
 collision passes of a substep.
 
 A frame's pose table holds every collider's pose at the frame's substep
-boundaries (substeps + 1 rows). Animated colliders refill it from pinned host
-memory before each frame, outside the frame's graph; the graph reads it.
+boundaries (substeps + 1 rows). Animated colliders refill it from host memory
+before each frame, outside the frame's graph; the graph reads it.
 """
 
 from __future__ import annotations
@@ -22,8 +22,10 @@ class PoseTable:
         self.substeps = substeps
         self.animated = any(len(item.rotations) > 1 for item in items)
         rows, count = substeps + 1, len(items)
-        self._host_rotation = wp.empty((rows, count), dtype=wp.mat33, device="cpu", pinned=device.is_cuda)
-        self._host_translation = wp.empty((rows, count), dtype=wp.vec3, device="cpu", pinned=device.is_cuda)
+        # Pageable (not pinned) staging: a copy from pageable memory has read it when
+        # it returns, so the next frame may overwrite it while the GPU is still busy.
+        self._host_rotation = wp.empty((rows, count), dtype=wp.mat33, device="cpu")
+        self._host_translation = wp.empty((rows, count), dtype=wp.vec3, device="cpu")
         self.rotation = wp.zeros((rows, count), dtype=wp.mat33, device=device)
         self.translation = wp.zeros((rows, count), dtype=wp.vec3, device=device)
         self.upload(0)
@@ -75,9 +77,9 @@ class DeviceColliders:
             # 1 during the first frame: look for points that start inside a closed mesh.
             self.deep_check = array(np.ones(1, dtype=np.int32), int)
             self.mesh_deforming = array(np.array([int(c.deforming) for c in self.meshes], dtype=np.int32), int)
-            # Per deforming mesh: its points at the frame's start and end, staged in (pinned) host memory.
+            # Per deforming mesh: its points at the frame's start and end, staged in pageable host memory.
             self.deforming = [(mesh, c, wp.empty_like(mesh.points), wp.empty_like(mesh.points),
-                               wp.empty(len(c.mesh_points), dtype=wp.vec3, device="cpu", pinned=device.is_cuda))
+                               wp.empty(len(c.mesh_points), dtype=wp.vec3, device="cpu"))
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
