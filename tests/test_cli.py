@@ -175,3 +175,13 @@ def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
     assert code == 0 and out.startswith("simulated 2 frames")
     assert err.strip() == ("usdcloth: warning: /World/Cloth: cloth:selfCollision is on, "
                            "but self-collision is not simulated yet")
+
+
+def test_an_unwritable_output_gets_one_line_and_leaves_nothing(tmp_path, run_cli):
+    source = good_stage(tmp_path)
+    blocker = tmp_path / "out.usdc"
+    blocker.mkdir()  # a folder where the file should go: the final rename fails
+    code, out, err = run_cli("simulate", source, "-o", blocker, "--device", "cpu")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert "out.usdc: could not write the file" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda", "out.usdc"]

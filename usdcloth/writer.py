@@ -108,8 +108,13 @@ class CacheWriter:
 def export_layer_atomically(layer, out: Path) -> Path:
     """Export ``layer`` to ``out`` through a temporary file in the same folder and a
     rename, so that a failure leaves neither a partial file nor a temporary one."""
+    from pxr import Tf
+
     out = Path(out)
-    handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
+    except OSError as exc:
+        raise UsdClothError(f"cannot write there ({exc.strerror})", file=str(out)) from None
     os.close(handle)
     try:
         if not layer.Export(temporary):
@@ -118,6 +123,9 @@ def export_layer_atomically(layer, out: Path) -> Path:
         os.umask(umask)
         os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
         os.replace(temporary, out)
+    except (OSError, Tf.ErrorException) as exc:
+        detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
+        raise UsdClothError(f"could not write the file ({detail})", file=str(out)) from None
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
