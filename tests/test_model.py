@@ -5,7 +5,7 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import BEND, STRETCH, build_model, edges_and_bends, vertex_masses
+from usdcloth.model import BEND, STRETCH, build_model, dihedral_angles, edges_and_hinges, vertex_masses
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -56,7 +56,8 @@ def test_pinned_points_have_zero_inverse_mass_and_others_one_over_mass():
 
 def test_grid_edges_and_bends_counts():
     columns, rows = 5, 4
-    edges, bends = edges_and_bends(grid_triangles(columns, rows))
+    edges, hinges = edges_and_hinges(grid_triangles(columns, rows))
+    bends = hinges[:, 2:]
     quads = (columns - 1) * (rows - 1)
     # Each quad adds a diagonal; boundary edges are shared by one triangle only.
     assert len(edges) == rows * (columns - 1) + columns * (rows - 1) + quads
@@ -85,8 +86,8 @@ def test_colouring_never_puts_two_constraints_on_one_point_in_a_pass():
 
 def test_colouring_is_balanced_and_near_the_degree_bound():
     triangles = grid_triangles(40, 40)
-    edges, bends = edges_and_bends(triangles)
-    constraints = np.concatenate([edges, bends])
+    edges, hinges = edges_and_hinges(triangles)
+    constraints = np.concatenate([edges, hinges[:, 2:]])
     colours = colour_constraints(constraints)
     sizes = np.bincount(colours)
     degree = np.bincount(constraints.ravel()).max()
@@ -123,3 +124,16 @@ def test_every_free_point_of_a_pinned_cloth_is_tethered_at_its_path_length():
     far = model.tether_length[model.tether_point.tolist().index(19)]
     assert far == pytest.approx(3 * np.sqrt(2) + 1)
     assert len(build_model(grid_scene(pinned=())).tether_point) == 0
+
+
+def test_dihedral_angle_of_a_folded_hinge():
+    # Two triangles on the edge (0, 1) along x; the second folded up by 60 degrees.
+    fold = np.radians(60.0)
+    points = np.array([[0, 0, 0], [1, 0, 0], [0.5, -1, 0], [0.5, np.cos(fold), np.sin(fold)]])
+    hinge = np.array([[0, 1, 2, 3]])
+    flat = points.copy()
+    flat[3] = [0.5, 1, 0]
+    assert dihedral_angles(flat, hinge)[0] == pytest.approx(0.0, abs=1e-12)
+    assert abs(dihedral_angles(points, hinge)[0]) == pytest.approx(fold)
+    mirrored = points * [1, 1, -1]
+    assert dihedral_angles(mirrored, hinge)[0] == pytest.approx(-dihedral_angles(points, hinge)[0])

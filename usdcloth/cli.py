@@ -63,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                           help="output layer (.usda text or .usdc binary); sublayers IN")
     simulate.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N (default: cuda if present)")
     simulate.add_argument("--velocities", action="store_true", help="also write time-sampled velocities")
+    simulate.add_argument("--metrics", metavar="JSON", help="also write per-frame accuracy metrics to this JSON file")
     simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
@@ -138,7 +139,8 @@ def _run(args) -> int:
     try:
         result = simulate(args.input, args.output, options=_read_options(args), device=args.device,
                           write_velocities=args.velocities, progress=progress,
-                          warn=lambda message: print(f"usdcloth: warning: {message}", file=sys.stderr))
+                          warn=lambda message: print(f"usdcloth: warning: {message}", file=sys.stderr),
+                          metrics_path=args.metrics)
     finally:
         progress.close()
     print(result.summary())

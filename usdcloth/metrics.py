@@ -1,19 +1,126 @@
-"""Per-frame accuracy figures computed from host positions."""
+"""Per-frame accuracy metrics, computed on the solver's device.
+
+Each frame: edge strain (mean, max, 99th percentile), bending-angle error
+(mean, max, against the rest dihedral angles), penetration (count of free
+points closer to a collider than the contact thickness, and the deepest),
+kinetic and potential energy, and the RMS XPBD constraint residual
+C + alpha~ lambda. ``MetricsProbe.measure`` launches a handful of reduction
+kernels and reads back one small array.
+"""
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
+
 import numpy as np
 
-
-def edge_strain(positions: np.ndarray, edge_points: np.ndarray, rest_length: np.ndarray) -> np.ndarray:
-    """Strain of each edge, (|x_i - x_j| - L) / L [-] (positive when stretched)."""
-    if len(edge_points) == 0:
-        return np.zeros(0)
-    length = np.linalg.norm(positions[edge_points[:, 0]] - positions[edge_points[:, 1]], axis=1)
-    return (length - rest_length) / np.maximum(rest_length, 1e-12)
+SLOTS = 9
+# Strain histogram: bin 0 for strain <= 1e-7 (and compression), then 24 bins per
+# decade up to 1e3 (percentiles good to about 10%).
+_LOWEST_LOG10, _BINS_PER_DECADE, _BINS = -7.0, 24.0, 1 + 24 * 10
 
 
-def max_stretch(positions: np.ndarray, edge_points: np.ndarray, rest_length: np.ndarray) -> float:
-    """Largest edge stretch (|x_i - x_j| - L) / L, 0 if no edge is stretched [-]."""
-    strain = edge_strain(positions, edge_points, rest_length)
-    return float(max(strain.max(initial=0.0), 0.0))
+@dataclass
+class FrameMetrics:
+    frame: int
+    strain_mean: float  # [-]
+    strain_max: float  # [-]
+    strain_p99: float  # [-], upper edge of the histogram bin
+    bend_error_mean: float  # [rad]
+    bend_error_max: float  # [rad]
+    penetration_count: int  # free points closer to a collider than the contact thickness
+    penetration_max: float  # [m]
+    kinetic_energy: float  # [J]
+    potential_energy: float  # [J], -m g . x summed over moving points
+    residual_rms: float  # [m]
+
+    @property
+    def total_energy(self) -> float:
+        return self.kinetic_energy + self.potential_energy
+
+    def as_dict(self) -> dict:
+        row = asdict(self)
+        row["total_energy"] = self.total_energy
+        return row
+
+
+def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
+    """Upper edge of the strain bin holding the ``fraction`` quantile (0 if all in bin 0)."""
+    total = histogram.sum()
+    if total == 0:
+        return 0.0
+    index = int(np.searchsorted(np.cumsum(histogram), fraction * total))
+    if index == 0:
+        return 0.0
+    return float(10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE))
+
+
+class MetricsProbe:
+    """Measures a Solver's current state; allocates everything at construction."""
+
+    def __init__(self, solver):
+        wp = solver.wp
+        self.solver = solver
+        self.wp = wp
+        model, device = solver.model, solver.device
+        edges, rest = model.stretch_constraints()
+        self.edge_count = len(edges)
+        self.edge_points = wp.array(edges.astype(np.int32), dtype=wp.vec2i, device=device)
+        self.edge_rest = wp.array(rest.astype(np.float32), dtype=float, device=device)
+        self.hinge_count = len(model.hinge_points)
+        self.hinge_points = wp.array(model.hinge_points.astype(np.int32), dtype=wp.vec4i, device=device)
+        self.hinge_rest = wp.array(model.hinge_rest_angle.astype(np.float32), dtype=float, device=device)
+        self.mass = wp.array(model.particle_mass.astype(np.float32), dtype=float, device=device)
+        self.results = wp.zeros(SLOTS, dtype=float, device=device)
+        self.histogram = wp.zeros(_BINS, dtype=int, device=device)
+
+    def measure(self, frame: int) -> FrameMetrics:
+        from .kernels import metrics as k
+
+        wp, solver = self.wp, self.solver
+        s, m, device = solver.state, solver.device_model, solver.device
+        self.results.zero_()
+        self.histogram.zero_()
+        if self.edge_count:
+            wp.launch(k.stretch_metrics, dim=self.edge_count,
+                      inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
+                      outputs=[self.results, self.histogram], device=device)
+        if self.hinge_count:
+            wp.launch(k.bending_metrics, dim=self.hinge_count,
+                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position], outputs=[self.results],
+                      device=device)
+        n = solver.model.particle_count
+        wp.launch(k.energy_metrics, dim=n,
+                  inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
+                          0.5 * solver.dt], outputs=[self.results], device=device)
+        if solver.model.constraint_count:
+            wp.launch(k.residual_metrics, dim=solver.model.constraint_count,
+                      inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
+                              s.constraint_lambda, 1.0 / solver.dt ** 2, s.particle_position],
+                      outputs=[self.results], device=device)
+        colliders, row = solver.colliders, solver.substeps  # the frame's end pose
+        if colliders is not None and colliders.analytic:
+            wp.launch(k.analytic_penetration, dim=n,
+                      inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.shape,
+                              colliders.poses.rotation, colliders.poses.translation, colliders.dimensions,
+                              colliders.thickness, row], outputs=[self.results], device=device)
+        if colliders is not None and colliders.meshes:
+            wp.launch(k.mesh_penetration, dim=n,
+                      inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
+                              colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
+                              colliders.mesh_thickness, row], outputs=[self.results], device=device)
+        values = self.results.numpy()
+        histogram = self.histogram.numpy()
+        return FrameMetrics(
+            frame=frame,
+            strain_mean=float(values[1] / max(self.edge_count, 1)),
+            strain_max=float(max(values[0], 0.0)),
+            strain_p99=percentile_from_histogram(histogram, 0.99),
+            bend_error_mean=float(values[3] / max(self.hinge_count, 1)),
+            bend_error_max=float(values[2]),
+            penetration_count=int(round(values[4])),
+            penetration_max=float(values[5]),
+            kinetic_energy=float(values[6]),
+            potential_energy=float(values[7]),
+            residual_rms=float(np.sqrt(values[8] / max(solver.model.constraint_count, 1))),
+        )

@@ -84,6 +84,9 @@ class Model:
     # the closest face and barycentrics at the start.
     surface_attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     surface_attachment_mesh: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    # For the bending metric: every interior edge's hinge (i, j, k, l) and its rest dihedral angle [rad].
+    hinge_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 4), dtype=np.int32))
+    hinge_rest_angle: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def particle_count(self) -> int:
@@ -128,9 +131,10 @@ def vertex_masses(points: np.ndarray, triangles: np.ndarray, density: float) -> 
     return mass
 
 
-def edges_and_bends(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique edges (e, 2) and, for every interior edge shared by exactly two
-    triangles, the pair of vertices opposite it (b, 2). Found by sorting half-edges."""
+    triangles, its hinge (i, j, k, l): the edge's points i, j and the points k, l
+    opposite it in its two triangles (h, 4). Found by sorting half-edges."""
     triangles = np.asarray(triangles, dtype=np.int64)
     half_a = triangles.reshape(-1)
     half_b = np.roll(triangles, -1, axis=1).reshape(-1)
@@ -145,9 +149,20 @@ def edges_and_bends(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     run_start = np.flatnonzero(new_edge)
     run_length = np.diff(np.append(run_start, lo.size))
     pairs = run_start[run_length == 2]
-    bends = np.stack([opposite[pairs], opposite[pairs + 1]], axis=1)
-    bends = bends[bends[:, 0] != bends[:, 1]]
-    return edges.astype(np.int32), bends.astype(np.int32)
+    hinges = np.stack([lo[pairs], hi[pairs], opposite[pairs], opposite[pairs + 1]], axis=1)
+    hinges = hinges[hinges[:, 2] != hinges[:, 3]]
+    return edges.astype(np.int32), hinges.astype(np.int32)
+
+
+def dihedral_angles(points: np.ndarray, hinges: np.ndarray) -> np.ndarray:
+    """Signed angle between the two triangles of each hinge (i, j, k, l) [rad], 0 when flat:
+    theta = atan2((n1 x n2) . e, n1 . n2), n1 = (x_j - x_i) x (x_k - x_i),
+    n2 = (x_l - x_i) x (x_j - x_i), e = (x_j - x_i) / |x_j - x_i|."""
+    xi, xj, xk, xl = (points[hinges[:, c]] for c in range(4))
+    e = xj - xi
+    n1, n2 = np.cross(e, xk - xi), np.cross(xl - xi, e)
+    e_unit = e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-30)
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e_unit), np.einsum("ij,ij->i", n1, n2))
 
 
 def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,6 +230,7 @@ def build_model(scene: Scene) -> Model:
     tether_points, tether_anchors, tether_lengths = [], [], []
     attached_points, attached_local, attached_target, targets = [], [], [], []
     surface_points, surface_meshes = [], []
+    hinge_points, hinge_rest_angles = [], []
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in scene.colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
     ranges = []
@@ -241,7 +257,10 @@ def build_model(scene: Scene) -> Model:
             attached_target.append(np.full(len(cloth.attached_points), len(targets)))
             targets.append(AttachmentTarget(cloth.attachment_target, cloth.attachment_rotations,
                                             cloth.attachment_translations))
-        edges, bends = edges_and_bends(cloth.triangles)
+        edges, hinges = edges_and_hinges(cloth.triangles)
+        bends = hinges[:, 2:]
+        hinge_points.append(hinges + offset)
+        hinge_rest_angles.append(dihedral_angles(cloth.points, hinges))
         anchors = np.union1d(cloth.pinned_points, cloth.attached_points).astype(np.int64)
         if len(anchors):
             anchor, path_length = nearest_pins(cloth.points, edges, anchors)
@@ -300,6 +319,8 @@ def build_model(scene: Scene) -> Model:
         attachment_targets=targets,
         surface_attachment_point=np.concatenate(surface_points or [np.zeros(0)]).astype(np.int32),
         surface_attachment_mesh=np.concatenate(surface_meshes or [np.zeros(0)]).astype(np.int32),
+        hinge_points=np.concatenate(hinge_points).astype(np.int32).reshape(-1, 4),
+        hinge_rest_angle=np.concatenate(hinge_rest_angles),
     )
 
 

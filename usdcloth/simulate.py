@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import json
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .errors import UsdClothError
-from .metrics import max_stretch
+from .metrics import FrameMetrics, MetricsProbe
 from .model import Model, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Scene
@@ -24,18 +27,32 @@ class SimulationResult:
     point_count: int
     cloth_count: int
     seconds: float  # wall time of the stepping and writing loop [s]
-    max_strain: float  # largest edge stretch over all frames [-]
-    max_strain_per_frame: list[float] = field(default_factory=list)
+    metrics: list[FrameMetrics] = field(default_factory=list)  # one per simulated frame
     warnings: list[str] = field(default_factory=list)
+
+    @property
+    def max_strain(self) -> float:
+        """Largest edge stretch over all frames [-]."""
+        return max((m.strain_max for m in self.metrics), default=0.0)
+
+    @property
+    def max_penetration(self) -> tuple[int, float]:
+        """(most points inside a collider's contact distance in any frame, deepest [m])."""
+        return (max((m.penetration_count for m in self.metrics), default=0),
+                max((m.penetration_max for m in self.metrics), default=0.0))
 
     @property
     def ms_per_frame(self) -> float:
         return 1000.0 * self.seconds / max(self.frames, 1)
 
     def summary(self) -> str:
+        p99 = max((m.strain_p99 for m in self.metrics), default=0.0)
+        count, depth = self.max_penetration
+        inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
-                f"{self.ms_per_frame:.1f} ms/frame, max strain {100 * self.max_strain:.2f}% -> {self.output_path}")
+                f"{self.ms_per_frame:.1f} ms/frame, max strain {100 * self.max_strain:.2f}% "
+                f"(p99 {100 * p99:.2f}%){inside} -> {self.output_path}")
 
 
 def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int):
@@ -49,11 +66,12 @@ def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int)
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
              device: str | None = None, write_velocities: bool = False, progress=None,
-             warn=None) -> SimulationResult:
+             warn=None, metrics_path: str | None = None) -> SimulationResult:
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
     ``warn(message)`` is called for each reader warning before stepping starts,
-    ``progress(done, total)`` after each frame. Raises UsdClothError for a
+    ``progress(done, total)`` after each frame. With ``metrics_path``, the
+    per-frame metrics are written there as JSON too. Raises UsdClothError for a
     user's mistake; no output file is left behind on any failure.
     """
     check_output_path(output_path, input_path)
@@ -65,23 +83,44 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,
                     method=settings.method, device=device)
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
-    edges, rest = model.stretch_constraints()
+    probe = MetricsProbe(solver)
     first, last = scene.stage.frames
     total = last - first
     writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
-    strains = []
+    metrics = []
     started = time.perf_counter()
     for index in range(1, total + 1):
         solver.step_frame()
         positions = solver.positions()
         _check_finite(positions, model, scene, first + index)
-        strains.append(max_stretch(positions, edges, rest))
+        metrics.append(probe.measure(first + index))
         writer.write_frame(index, positions, solver.velocities() if write_velocities else None)
         if progress is not None:
             progress(index, total)
+    if metrics_path is not None:
+        write_metrics_json(metrics_path, scene, metrics)
     out = writer.commit()
     seconds = time.perf_counter() - started
     return SimulationResult(output_path=str(out), device=str(solver.device), frames=total,
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
-                            max_strain=max(strains, default=0.0), max_strain_per_frame=strains,
-                            warnings=scene.warnings)
+                            metrics=metrics, warnings=scene.warnings)
+
+
+def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
+    """Write the per-frame metrics as JSON (atomically): units in the keys' docs, see FrameMetrics."""
+    document = {
+        "stage": scene.stage.path,
+        "substeps": scene.settings.substeps,
+        "iterations": scene.settings.iterations,
+        "solver": scene.settings.method,
+        "units": {"strain": "-", "bend_error": "rad", "penetration_max": "m", "energy": "J", "residual_rms": "m"},
+        "frames": [m.as_dict() for m in metrics],
+    }
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=".metrics.", suffix=".json", dir=folder)
+        with os.fdopen(handle, "w") as stream:
+            json.dump(document, stream, indent=1)
+        os.replace(temporary, path)
+    except OSError as exc:
+        raise UsdClothError(f"cannot write the metrics ({exc.strerror})", file=path) from None

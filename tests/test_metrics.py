@@ -1,0 +1,99 @@
+"""Per-frame metrics, reduced on the device, against values known in closed form."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, new_stage
+
+from usdcloth.metrics import MetricsProbe, percentile_from_histogram
+from usdcloth.model import build_model, particle_model
+from usdcloth.scene import Collider, ColliderShape
+from usdcloth.solver import Solver
+
+G = np.array([0.0, -9.81, 0.0])
+
+
+def probe_for(model, positions=None, **options):
+    solver = Solver(model, frame_dt=1 / 24, substeps=options.pop("substeps", 10), device="cpu", **options)
+    if positions is not None:
+        solver.state.particle_position.assign(np.asarray(positions, dtype=np.float32))
+    return solver, MetricsProbe(solver)
+
+
+def test_strain_mean_max_and_percentile():
+    # Five links of rest length 1, stretched by 0, 1, 2, 3 and 50 percent.
+    stretch = np.array([0.0, 0.01, 0.02, 0.03, 0.5])
+    x = np.concatenate([[0.0], np.cumsum(1.0 + stretch)])
+    rest = np.stack([np.arange(6.0), np.zeros(6), np.zeros(6)], axis=1)
+    model = particle_model(rest, masses=[1.0] * 6, constraints=[[i, i + 1] for i in range(5)])
+    _, probe = probe_for(model, np.stack([x, np.zeros(6), np.zeros(6)], axis=1))
+    metrics = probe.measure(1)
+    assert metrics.strain_max == pytest.approx(0.5, rel=1e-5)
+    assert metrics.strain_mean == pytest.approx(stretch.mean(), rel=1e-5)
+    assert 0.5 <= metrics.strain_p99 <= 0.5 * 10 ** (1 / 24) * 1.0001  # the bin holding the largest
+
+
+def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
+    assert percentile_from_histogram(np.zeros(10, dtype=int), 0.99) == 0.0
+    assert percentile_from_histogram(np.array([5, 0, 0]), 0.99) == 0.0
+
+
+def test_free_fall_energy_is_conserved_and_kinetic_energy_is_half_m_v_squared():
+    model = particle_model([[0.0, 10.0, 0.0]], masses=[2.0], velocities=[[3.0, 0.0, 0.0]], gravity=G)
+    solver, probe = probe_for(model)
+    start = probe.measure(0)
+    assert start.kinetic_energy == pytest.approx(0.5 * 2.0 * 9.0, rel=1e-5)
+    assert start.potential_energy == pytest.approx(2.0 * 9.81 * 10.0, rel=1e-6)
+    for _ in range(12):
+        solver.step_frame()
+    end = probe.measure(12)
+    v = np.array([3.0, -9.81 * 0.5, 0.0])
+    assert end.kinetic_energy == pytest.approx(0.5 * 2.0 * v @ v, rel=1e-4)
+    assert end.total_energy == pytest.approx(start.total_energy, rel=1e-5)
+
+
+def test_bend_error_is_the_fold_angle():
+    from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
+
+    points = np.array([[0, 0, 0], [1, 0, 0], [0.5, -1, 0], [0.5, 1, 0]], dtype=float)
+    cloth = ClothMesh("/C", points, np.zeros_like(points), np.array([[0, 1, 3], [1, 0, 2]], dtype=np.int32),
+                      np.zeros(0, dtype=np.int32), 0.1, 0.0, 1.0, 0.0, 0.005, 0.5)
+    model = build_model(Scene(StageInfo("m", 1, "Y", 24, (1, 2)), SolverSettings(), [cloth], []))
+    folded = points.copy()
+    folded[3] = [0.5, np.cos(np.radians(30)), np.sin(np.radians(30))]
+    _, probe = probe_for(model, folded)
+    metrics = probe.measure(1)
+    assert metrics.bend_error_max == pytest.approx(np.radians(30), rel=1e-4)
+    assert metrics.bend_error_mean == pytest.approx(np.radians(30), rel=1e-4)
+
+
+def test_penetration_counts_points_inside_the_contact_distance():
+    ball = Collider("/Ball", ColliderShape.SPHERE, np.eye(3), np.zeros(3), np.array([0.5, 0, 0]), 0.0, 0.5)
+    model = particle_model([[0, 0.4, 0], [0, 0.503, 0], [0, 2, 0]], masses=[1, 1, 1], thickness=0.005,
+                           colliders=[ball])
+    _, probe = probe_for(model)
+    metrics = probe.measure(0)
+    assert metrics.penetration_count == 2  # 0.105 m and 0.002 m inside the 5 mm contact distance
+    assert metrics.penetration_max == pytest.approx(0.105, rel=1e-4)
+
+
+def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_violation():
+    model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]], rest_lengths=[1.0])
+    _, probe = probe_for(model)
+    assert probe.measure(0).residual_rms == pytest.approx(0.0, abs=1e-7)
+    _, probe = probe_for(model, [[0, 0, 0], [1.2, 0, 0]])
+    assert probe.measure(0).residual_rms == pytest.approx(0.2, rel=1e-5)
+
+
+def test_cli_writes_a_metrics_sidecar(tmp_path, run_cli):
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 5))
+    add_grid_cloth(stage, "/Cloth", 4, 4, pinnedPoints=[0])
+    stage.GetRootLayer().Save()
+    code, out, _ = run_cli("simulate", tmp_path / "in.usda", "-o", tmp_path / "out.usdc", "--metrics",
+                           tmp_path / "out.json", "--device", "cpu")
+    assert code == 0 and "(p99 " in out
+    document = json.loads((tmp_path / "out.json").read_text())
+    assert [f["frame"] for f in document["frames"]] == [2, 3, 4, 5]
+    assert document["units"]["penetration_max"] == "m"
+    assert all(f["strain_max"] >= f["strain_p99"] * 10 ** (-1 / 24) - 1e-9 for f in document["frames"])

@@ -1,0 +1,181 @@
+"""Per-frame accuracy figures, reduced on the device with atomics into one small
+results array (read back once a frame).
+
+Slots of ``results``: see usdcloth.metrics.SLOTS. Strains also fill a histogram
+of log-spaced bins, from which percentiles are read to within a bin.
+"""
+
+import warp as wp
+
+from .collide import collider_signed_distance
+
+STRAIN_MAX = wp.constant(0)
+STRAIN_SUM = wp.constant(1)
+BEND_MAX = wp.constant(2)
+BEND_SUM = wp.constant(3)
+PENETRATION_COUNT = wp.constant(4)
+PENETRATION_MAX = wp.constant(5)
+KINETIC = wp.constant(6)
+POTENTIAL = wp.constant(7)
+RESIDUAL_SQUARED = wp.constant(8)
+# Depth [m] below which a point counts as resting on a surface, not inside it.
+PENETRATION_TOLERANCE = wp.constant(1.0e-5)
+
+
+@wp.func
+def strain_bin(strain: float, lowest_log10: float, bins_per_decade: float, bins: int):
+    """Histogram bin of a strain: bin 0 holds strain <= 10^lowest_log10 (compression too)."""
+    if strain <= 0.0:
+        return 0
+    b = int((wp.log10(strain) - lowest_log10) * bins_per_decade) + 1
+    return wp.clamp(b, 0, bins - 1)
+
+
+@wp.kernel
+def stretch_metrics(
+    edge_points: wp.array(dtype=wp.vec2i),
+    edge_rest_length: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    lowest_log10: float,
+    bins_per_decade: float,
+    results: wp.array(dtype=float),
+    histogram: wp.array(dtype=int),
+):
+    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram."""
+    e = wp.tid()
+    ij = edge_points[e]
+    rest = edge_rest_length[e]
+    strain = (wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - rest) / rest
+    wp.atomic_max(results, STRAIN_MAX, strain)
+    wp.atomic_add(results, STRAIN_SUM, strain)
+    wp.atomic_add(histogram, strain_bin(strain, lowest_log10, bins_per_decade, histogram.shape[0]), 1)
+
+
+@wp.func
+def dihedral_angle(xi: wp.vec3, xj: wp.vec3, xk: wp.vec3, xl: wp.vec3):
+    """atan2((n1 x n2) . e, n1 . n2) with n1 = e x (x_k - x_i), n2 = (x_l - x_i) x e, e = x_j - x_i."""
+    e = xj - xi
+    n1 = wp.cross(e, xk - xi)
+    n2 = wp.cross(xl - xi, e)
+    return wp.atan2(wp.dot(wp.cross(n1, n2), wp.normalize(e)), wp.dot(n1, n2))
+
+
+@wp.kernel
+def bending_metrics(
+    hinge_points: wp.array(dtype=wp.vec4i),
+    hinge_rest_angle: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    results: wp.array(dtype=float),
+):
+    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad]."""
+    h = wp.tid()
+    p = hinge_points[h]
+    theta = dihedral_angle(particle_position[p[0]], particle_position[p[1]], particle_position[p[2]],
+                           particle_position[p[3]])
+    error = wp.abs(theta - hinge_rest_angle[h])
+    if error > wp.pi:
+        error = 2.0 * wp.pi - error
+    wp.atomic_max(results, BEND_MAX, error)
+    wp.atomic_add(results, BEND_SUM, error)
+
+
+@wp.kernel
+def energy_metrics(
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_velocity: wp.array(dtype=wp.vec3),
+    particle_mass: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    gravity: wp.vec3,
+    half_dt: float,
+    results: wp.array(dtype=float),
+):
+    """Kinetic m |v|^2 / 2 (v at the substep's end: the half-step velocity + g dt / 2)
+    and potential -m g . x energy of the moving points [J]."""
+    i = wp.tid()
+    if particle_inv_mass[i] == 0.0:
+        return
+    m = particle_mass[i]
+    v = particle_velocity[i] + gravity * half_dt
+    wp.atomic_add(results, KINETIC, 0.5 * m * wp.dot(v, v))
+    wp.atomic_add(results, POTENTIAL, -m * wp.dot(gravity, particle_position[i]))
+
+
+@wp.kernel
+def residual_metrics(
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    constraint_compliance: wp.array(dtype=float),
+    constraint_lambda: wp.array(dtype=float),
+    inv_dt2: float,
+    particle_position: wp.array(dtype=wp.vec3),
+    results: wp.array(dtype=float),
+):
+    """XPBD residual of each constraint after the last substep, C + alpha~ lambda [m]: sum of squares."""
+    c = wp.tid()
+    ij = constraint_points[c]
+    C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - constraint_rest_length[c]
+    r = C + constraint_compliance[c] * inv_dt2 * constraint_lambda[c]
+    wp.atomic_add(results, RESIDUAL_SQUARED, r * r)
+
+
+@wp.func
+def record_penetration(depth: float, results: wp.array(dtype=float)):
+    if depth > PENETRATION_TOLERANCE:
+        wp.atomic_add(results, PENETRATION_COUNT, 1.0)
+        wp.atomic_max(results, PENETRATION_MAX, depth)
+
+
+@wp.kernel
+def analytic_penetration(
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    collider_shape: wp.array(dtype=int),
+    collider_rotation: wp.array2d(dtype=wp.mat33),
+    collider_translation: wp.array2d(dtype=wp.vec3),
+    collider_dimensions: wp.array(dtype=wp.vec3),
+    collider_thickness: wp.array(dtype=float),
+    row: int,
+    results: wp.array(dtype=float),
+):
+    """Points closer to an analytic collider than cloth + collider thickness, at pose ``row``."""
+    i = wp.tid()
+    if particle_inv_mass[i] == 0.0:
+        return
+    for c in range(collider_shape.shape[0]):
+        rotation = collider_rotation[row, c]
+        p = wp.transpose(rotation) * (particle_position[i] - collider_translation[row, c])
+        d, n = collider_signed_distance(collider_shape[c], p, collider_dimensions[c])
+        record_penetration(particle_thickness[i] + collider_thickness[c] - d, results)
+
+
+@wp.kernel
+def mesh_penetration(
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    mesh_id: wp.array(dtype=wp.uint64),
+    mesh_closed: wp.array(dtype=int),
+    mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3),
+    mesh_thickness: wp.array(dtype=float),
+    row: int,
+    results: wp.array(dtype=float),
+):
+    """Points closer to a mesh than the contact thickness, or inside a closed mesh (ray-vote sign)."""
+    i = wp.tid()
+    if particle_inv_mass[i] == 0.0:
+        return
+    for c in range(mesh_id.shape[0]):
+        p = wp.transpose(mesh_rotation[row, c]) * (particle_position[i] - mesh_translation[row, c])
+        margin = particle_thickness[i] + mesh_thickness[c]
+        if mesh_closed[c] != 0:
+            query = wp.mesh_query_point(mesh_id[c], p, 1.0e30)
+            if query.result:
+                closest = wp.mesh_eval_position(mesh_id[c], query.face, query.u, query.v)
+                record_penetration(margin - query.sign * wp.length(p - closest), results)
+        else:
+            open_query = wp.mesh_query_point_no_sign(mesh_id[c], p, margin)
+            if open_query.result:
+                closest = wp.mesh_eval_position(mesh_id[c], open_query.face, open_query.u, open_query.v)
+                record_penetration(margin - wp.length(p - closest), results)
