@@ -1,6 +1,7 @@
 """Per-frame accuracy metrics, computed on the solver's device.
 
-Each frame: edge strain (mean, max, 99th percentile), bending-angle error
+Each frame: edge strain (mean, max, 99th percentile; edges under 1 um long are
+left out, float32 cannot resolve their strain), bending-angle error
 (mean, max, against the rest dihedral angles), penetration (count of free
 points closer to a collider than the contact thickness, and the deepest),
 kinetic and potential energy, and the RMS XPBD constraint residual
@@ -15,6 +16,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 SLOTS = 9
+MIN_MEASURABLE_LENGTH = 1e-6  # [m] shorter edges (duplicate points, needles) are left out of strain figures
 # Strain histogram: bin 0 for strain <= 1e-7 (and compression), then 24 bins per
 # decade up to 1e3 (percentiles good to about 10%).
 _LOWEST_LOG10, _BINS_PER_DECADE, _BINS = -7.0, 24.0, 1 + 24 * 10
@@ -64,6 +66,9 @@ class MetricsProbe:
         self.wp = wp
         model, device = solver.model, solver.device
         edges, rest = model.stretch_constraints()
+        # Edges shorter than float32 can resolve at cloth scale have no meaningful strain.
+        measurable = rest >= MIN_MEASURABLE_LENGTH
+        edges, rest = edges[measurable], rest[measurable]
         self.edge_count = len(edges)
         self.edge_points = wp.array(edges.astype(np.int32), dtype=wp.vec2i, device=device)
         self.edge_rest = wp.array(rest.astype(np.float32), dtype=float, device=device)

@@ -241,9 +241,11 @@ def build_model(scene: Scene) -> Model:
         if not np.any(mass > 0):
             raise UsdClothError("all triangles have zero area, so the cloth has no mass",
                                 file=scene.stage.path, prim=cloth.path, attribute="points")
-        # Points in no triangle (or only zero-area ones) get the cloth's mean mass
-        # so that they still move and never divide by zero.
+        # Points in no triangle (or only zero-area ones) get the cloth's mean mass so
+        # that they still move and never divide by zero; needle-thin triangles leave
+        # points nearly massless, so no point weighs less than 1% of the mean.
         mass = np.where(mass > 0, mass, mass[mass > 0].mean())
+        mass = np.maximum(mass, 0.01 * mass.mean())
         inv_mass = 1.0 / mass
         inv_mass[cloth.pinned_points] = 0.0
         inv_mass[cloth.attached_points] = 0.0  # kinematic: they follow their target
@@ -261,7 +263,12 @@ def build_model(scene: Scene) -> Model:
         bends = hinges[:, 2:]
         hinge_points.append(hinges + offset)
         hinge_rest_angles.append(dihedral_angles(cloth.points, hinges))
-        anchors = np.union1d(cloth.pinned_points, cloth.attached_points).astype(np.int64)
+        # Tethers need anchors that move as one (all pinned, or all attached to one
+        # target): anchors pulled apart would tear one row of edges instead of
+        # stretching the cloth evenly, so a cloth both pinned and attached gets none.
+        anchors = cloth.attached_points if len(cloth.attached_points) else cloth.pinned_points
+        if len(cloth.attached_points) and len(cloth.pinned_points):
+            anchors = np.zeros(0, dtype=np.int64)
         if len(anchors):
             anchor, path_length = nearest_pins(cloth.points, edges, anchors)
             tethered = np.flatnonzero((anchor >= 0) & (inv_mass > 0))

@@ -55,12 +55,16 @@ class SimulationResult:
                 f"(p99 {100 * p99:.2f}%){inside} -> {self.output_path}")
 
 
+BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
+
+
 def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int):
-    bad = ~np.isfinite(positions).all(axis=1)
+    """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE."""
+    bad = ~np.isfinite(positions).all(axis=1) | (np.abs(positions).max(axis=1) > BLOW_UP_DISTANCE)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         prim = next(c.path for c in model.cloths if c.start <= first < c.start + c.count)
-        raise UsdClothError(f"simulation blew up at frame {frame} (NaN or infinite points); "
+        raise UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
                             "try more substeps or larger compliance", file=scene.stage.path, prim=prim)
 
 

@@ -38,10 +38,14 @@ SWEEP_BACKOFF = wp.constant(1.0e-4)
 
 
 @wp.func
-def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float):
-    """Unit vector from the surface towards the point's side: (p - c) / |p - c| when it
-    agrees with the side of the face normal, else the face normal times that side."""
+def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float, on_side: bool):
+    """Unit vector from the surface towards the side the point belongs on (``side``
+    times the face normal): the direction between the point and its closest point
+    (flipped when the point is on the wrong side) where that agrees with the face,
+    else the face normal times ``side`` (at edges and for points on the surface)."""
     d = p - closest
+    if not on_side:
+        d = -d
     length = wp.length(d)
     if length > 1.0e-9:
         n = d / length
@@ -79,13 +83,16 @@ def mesh_contact_local(
         if query.result:
             closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
             face_normal = wp.mesh_eval_face_normal(mesh, query.face)
-            side = query.sign
+            # A closed mesh's points belong outside; an open surface has no inside,
+            # so a point belongs on the side it started on.
+            side = float(1.0)
+            on_side = query.sign > 0.0
             if closed == 0:
-                # An open surface has no inside: keep the side the point started on.
                 side = wp.sign(wp.dot(p_previous - closest, face_normal))
                 if side == 0.0:
                     side = 1.0
-            normal = outward_direction(p, closest, face_normal, side)
+                on_side = wp.dot(p - closest, face_normal) * side >= 0.0
+            normal = outward_direction(p, closest, face_normal, side, on_side)
             separation = wp.dot(p - closest, normal)
             if separation < margin:
                 depth = margin - separation
@@ -99,7 +106,7 @@ def mesh_contact_local(
                 deep = wp.mesh_query_point(mesh, p, NO_HIT)
                 if deep.result and deep.sign < 0.0:
                     closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
-                    normal = outward_direction(closest, p, wp.mesh_eval_face_normal(mesh, deep.face), 1.0)
+                    normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False)
                     depth = wp.length(closest - p) + margin
                     p = closest + normal * margin
                     previous_push = normal * depth
