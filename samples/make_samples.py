@@ -11,6 +11,8 @@ Each sample shows one feature and simulates in seconds on the CPU:
   and hops (animated colliders, attachments).
 - rock.usda: a cloth dropped onto a static 11,760-triangle mesh collider, kept in
   assets/rock.usdc and brought in as a payload.
+- hanging_grid.usda: the accuracy benchmark, a cloth pinned along one edge swinging
+  from horizontal, with no colliders (for ``usdcloth report``).
 """
 
 from __future__ import annotations
@@ -200,8 +202,20 @@ def make_rock():
     stage.GetRootLayer().Save()
 
 
+def make_hanging_grid():
+    stage = new_stage("hanging_grid.usda", 1.0, "Y", (1, 49),
+                      "The accuracy benchmark: a 1 m, 32 x 32 cloth pinned along one edge, released horizontal "
+                      "to swing for 2 s. No colliders, so `usdcloth report` can compare it with its float64 "
+                      "reference.")
+    columns = rows = 32
+    cloth = add_cloth(stage, "/World/Cloth", columns, rows, 1.0, 1.0, pinned=range(columns), density=0.2)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.5, 0.0))
+    cloth.AddRotateXOp().Set(90.0)  # horizontal; row 0 (the pinned edge) at z = -0.5
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
-    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock):
+    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_hanging_grid):
         make()
         print(f"wrote {make.__name__[5:]}.usda")

@@ -12,7 +12,8 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.15, "tablecloth": 0.30, "curtain": 0.08, "cape": 0.15, "rock": 0.40}
+MAX_STRAIN_BOUND = {"flag": 0.15, "tablecloth": 0.30, "curtain": 0.08, "cape": 0.15, "rock": 0.40,
+                    "hanging_grid": 0.30}
 
 
 def mesh_signed_distance(collider, local):

@@ -1,4 +1,4 @@
-"""The ``usdcloth`` command line: ``simulate``, ``inspect`` and ``import-obj``."""
+"""The ``usdcloth`` command line: ``simulate``, ``inspect``, ``report`` and ``import-obj``."""
 
 from __future__ import annotations
 
@@ -39,6 +39,10 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _positive_ints(text: str) -> list[int]:
+    return [_positive_int(part) for part in text.split(",") if part]
+
+
 def _prim_paths(text: str) -> tuple[str, ...]:
     return tuple(p for p in text.split(",") if p)
 
@@ -68,6 +72,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
     add_stage_options(inspect)
+
+    report = commands.add_parser("report", help="speed against error for a sweep of substeps and iterations")
+    report.add_argument("input", metavar="IN", help="USD stage with cloth (no colliders or attachments)")
+    report.add_argument("--substeps", type=_positive_ints, default=[1, 2, 5, 10, 20], metavar="LIST",
+                        help="comma-separated substep counts (default 1,2,5,10,20)")
+    report.add_argument("--iterations", type=_positive_ints, default=[1, 2, 5], metavar="LIST",
+                        help="comma-separated iteration counts (default 1,2,5)")
+    report.add_argument("--reference-substeps", type=_positive_int, metavar="N",
+                        help="substeps of the float64 reference (default 16 x the largest in --substeps)")
+    report.add_argument("--frames", type=_frame_range, metavar="A:B", help="frame range (default: the stage's)")
+    report.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
+    report.add_argument("-o", "--output", default="report", metavar="FOLDER",
+                        help="where report.md, report.json and report.png go (default ./report)")
 
     obj = commands.add_parser("import-obj", help="convert a Wavefront OBJ to a USD stage of meshes")
     obj.add_argument("input", metavar="IN.obj")
@@ -120,6 +137,16 @@ class _Progress:
 
 
 def _run(args) -> int:
+    if args.command == "report":
+        from .report import markdown_table, run_report, write_report
+
+        results, facts = run_report(args.input, args.substeps, args.iterations, device=args.device,
+                                    reference_substeps=args.reference_substeps, frames=args.frames,
+                                    progress=lambda line: print(line, file=sys.stderr))
+        written = write_report(results, facts, args.output)
+        print(markdown_table(results, facts), end="")
+        print("wrote " + ", ".join(str(p) for p in written))
+        return 0
     if args.command == "import-obj":
         from .obj_import import import_obj
 

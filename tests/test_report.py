@@ -1,0 +1,70 @@
+"""The float64 reference and ``usdcloth report``."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, new_stage
+from pxr import Usd, UsdGeom
+
+from usdcloth.errors import UsdClothError
+from usdcloth.model import build_model
+from usdcloth.reader import read_stage
+from usdcloth.reference import ReferenceSolver
+from usdcloth.report import SettingResult, pareto_front, run_report
+from usdcloth.solver import Solver
+
+
+def swinging_stage(tmp_path, columns=8, frames=(1, 13)):
+    stage = new_stage(tmp_path / "grid.usda", frames=frames)
+    cloth = add_grid_cloth(stage, "/Cloth", columns, columns, size=0.5, pinnedPoints=list(range(columns)))
+    cloth.AddRotateXOp().Set(90.0)
+    stage.GetRootLayer().Save()
+    return tmp_path / "grid.usda"
+
+
+def test_the_float64_reference_mirrors_the_solver_to_float32_round_off(tmp_path):
+    model = build_model(read_stage(swinging_stage(tmp_path)))
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=2, device="cpu")
+    reference = ReferenceSolver(model, frame_dt=1 / 24, substeps=10, iterations=2)
+    for _ in range(12):
+        solver.step_frame()
+        reference.step_frame()
+    np.testing.assert_allclose(solver.positions(), reference.positions(), atol=1e-4)
+
+
+def test_the_report_refuses_colliders(tmp_path):
+    source = swinging_stage(tmp_path)
+    stage = Usd.Stage.Open(str(source))
+    UsdGeom.Sphere.Define(stage, "/Ball").GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match="without colliders"):
+        run_report(str(source), [1], [1])
+
+
+def result(ms, error, s=1, i=1):
+    return SettingResult(s, i, ms, error, error, error, error, 0, 0, 0, 0, 0)
+
+
+def test_pareto_front_keeps_only_the_undominated_settings():
+    results = [result(1.0, 5.0), result(2.0, 3.0), result(2.5, 4.0), result(4.0, 1.0), result(4.0, 2.0)]
+    pareto_front(results)
+    assert [r.pareto for r in results] == [True, True, False, True, False]
+
+
+def test_report_errors_fall_with_substeps_and_files_are_written(tmp_path, run_cli):
+    code, out, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "1,4,16", "--iterations", "1",
+                             "--reference-substeps", "64", "--device", "cpu", "-o", tmp_path / "report")
+    assert code == 0, err
+    document = json.loads((tmp_path / "report" / "report.json").read_text())
+    errors = [s["rms_error_m"] for s in document["settings"]]
+    assert errors[0] > errors[1] > errors[2] > 0
+    assert document["facts"]["reference_substeps"] == 64
+    assert "| 16 x 1 |" in out and (tmp_path / "report" / "report.md").read_text().count("\n| ") >= 4
+    png = tmp_path / "report" / "report.png"
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_flags_are_checked(tmp_path, run_cli):
+    code, _, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "1,zero")
+    assert code == 2 and "argument --substeps: expected a whole number >= 1, got 'zero'" in err

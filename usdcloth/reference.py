@@ -1,0 +1,82 @@
+"""A float64 reference of the same model: the solver's substep loop in numpy.
+
+It mirrors the Warp kernels step for step (predict with damping, coloured
+Gauss-Seidel XPBD distance constraints, long-range attachments, velocities)
+in double precision, so that running it with many more substeps than a
+setting under test gives a converged trajectory of our own model to measure
+that setting's error against. Colliders and attachments are not mirrored:
+``ReferenceSolver`` refuses scenes that have them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import UsdClothError
+from .model import Model
+
+
+class ReferenceSolver:
+    """Float64 Gauss-Seidel XPBD on the host: ``step_frame`` and ``positions`` like Solver."""
+
+    def __init__(self, model: Model, *, frame_dt: float, substeps: int, iterations: int = 1):
+        if model.colliders or len(model.attachment_point) or len(model.surface_attachment_point):
+            raise UsdClothError("the float64 reference handles cloth, pins and tethers only (no colliders or "
+                                "attachments)")
+        self.model = model
+        self.substeps, self.iterations = int(substeps), int(iterations)
+        self.dt = frame_dt / self.substeps
+        self.gravity = np.asarray(model.gravity, dtype=np.float64)
+        self.free = model.particle_inv_mass > 0
+        self.x = model.particle_position.astype(np.float64).copy()
+        # Half-step velocities, as in the solver: v(-dt/2) = v0 - g dt / 2.
+        self.v = np.where(self.free[:, None], model.particle_velocity - 0.5 * self.dt * self.gravity, 0.0)
+        self.colours = [slice(int(a), int(b)) for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
+
+    def _solve_colour(self, span: slice, lam: np.ndarray, inv_dt2: float):
+        """Delta lambda = (-C - alpha~ lambda) / (w_i + w_j + alpha~) on one colour."""
+        m = self.model
+        i, j = m.constraint_points[span, 0], m.constraint_points[span, 1]
+        wi, wj = m.particle_inv_mass[i], m.particle_inv_mass[j]
+        d = self.x[i] - self.x[j]
+        length = np.linalg.norm(d, axis=1)
+        alpha = m.constraint_compliance[span] * inv_dt2
+        denominator = wi + wj + alpha
+        ok = (denominator > 0) & (length > 0)
+        dl = np.zeros_like(length)
+        dl[ok] = (-(length[ok] - m.constraint_rest_length[span][ok]) - alpha[ok] * lam[span][ok]) / denominator[ok]
+        n = np.zeros_like(d)
+        n[ok] = d[ok] / length[ok, None]
+        lam[span] += dl
+        self.x[i] += n * (wi * dl)[:, None]
+        self.x[j] -= n * (wj * dl)[:, None]
+
+    def _solve_tethers(self):
+        m = self.model
+        if not len(m.tether_point):
+            return
+        d = self.x[m.tether_point] - self.x[m.tether_anchor]
+        length = np.linalg.norm(d, axis=1)
+        over = length > m.tether_length
+        scale = np.ones_like(length)
+        scale[over] = m.tether_length[over] / length[over]
+        self.x[m.tether_point] = self.x[m.tether_anchor] + d * scale[:, None]
+
+    def step_frame(self):
+        m, dt = self.model, self.dt
+        free = self.free[:, None]
+        for _ in range(self.substeps):
+            keep = np.maximum(0.0, 1.0 - m.particle_damping * dt)[:, None]
+            self.v = np.where(free, self.v * keep + self.gravity * dt, 0.0)
+            predicted = np.where(free, self.x + self.v * dt, self.x)
+            self.x = predicted.copy()
+            lam = np.zeros(m.constraint_count)
+            for _ in range(self.iterations):
+                for span in self.colours:
+                    self._solve_colour(span, lam, 1.0 / (dt * dt))
+                self._solve_tethers()
+            self.v = np.where(free, self.v + (self.x - predicted) / dt, 0.0)
+
+    def positions(self) -> np.ndarray:
+        """Current positions [m], (n, 3) float64."""
+        return self.x.copy()
