@@ -153,12 +153,14 @@ def test_a_1_mm_thin_collider_stops_a_falling_cloth(shape):
 
 
 def test_a_thousand_undamped_frames_gain_less_than_one_percent_energy():
+    # Energy is measured against the swing's own scale, the potential energy it trades
+    # (the cloth starts level with the pins, so its start energy is about zero).
     cloth = grid_cloth(8, 8, size=0.5, pinned=[0, 7], damping=0.0)
-    _, history, _ = run(cloth, 1000, measure_every=50)
+    _, history, _ = run(cloth, 1000, measure_every=10)
     start = history[0].total_energy
-    swing = max(m.potential_energy for m in history) - min(m.potential_energy for m in history)
-    assert swing > 0.05 * abs(start)  # it really swings
-    assert max(m.total_energy for m in history) - start < 0.01 * abs(start)
+    scale = max(m.potential_energy for m in history) - min(m.potential_energy for m in history)
+    assert scale > 0.05  # J: it really swings (0.05 kg falling about 0.3 m)
+    assert max(m.total_energy for m in history) - start < 0.01 * scale
 
 
 def test_nan_in_the_input_is_a_clear_error(tmp_path):
