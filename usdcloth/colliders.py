@@ -21,6 +21,10 @@ class PoseTable:
         self.items = items
         self.substeps = substeps
         self.animated = any(len(item.rotations) > 1 for item in items)
+        for item in items:
+            if len(item.rotations) > 1 and (len(item.rotations) - 1) % substeps:
+                raise ValueError(f"{item.path}: {len(item.rotations)} poses were sampled for another substep "
+                                 f"count than {substeps}; read the stage with the solver's substeps")
         rows, count = substeps + 1, len(items)
         # Pageable (not pinned) staging: a copy from pageable memory has read it when
         # it returns, so the next frame may overwrite it while the GPU is still busy.
