@@ -5,7 +5,7 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import BEND, STRETCH, build_model, dihedral_angles, edges_and_hinges, vertex_masses
+from usdcloth.model import BEND, LONG_RANGE, STRETCH, build_model, dihedral_angles, edges_and_hinges, vertex_masses
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -71,7 +71,10 @@ def test_rest_lengths_come_from_the_input_mesh():
     positions = model.particle_position
     lengths = np.linalg.norm(positions[model.constraint_points[:, 0]] - positions[model.constraint_points[:, 1]],
                              axis=1)
-    np.testing.assert_allclose(model.constraint_rest_length, lengths)
+    mesh = model.constraint_kind != LONG_RANGE
+    np.testing.assert_allclose(model.constraint_rest_length[mesh], lengths[mesh])
+    # A long-range attachment's length is the path along the mesh: never shorter than straight.
+    assert (model.constraint_rest_length[~mesh] >= lengths[~mesh] - 1e-12).all() and (~mesh).any()
     stretch_edges, rest = model.stretch_constraints()
     assert set(np.round(rest, 9)) == {0.25, round(0.25 * np.sqrt(2), 9)}
     assert (model.constraint_kind == BEND).sum() > 0 and (model.constraint_kind == STRETCH).sum() == len(rest)
@@ -111,7 +114,7 @@ def test_nearest_pins_follow_mesh_paths():
     # middle point is 2 edges from either pin; ties go to whichever pin reached it first.
     points = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0.0]])
     edges = np.array([[0, 1], [1, 2], [2, 3], [3, 4]])
-    anchor, distance = nearest_pins(points, edges, np.array([0, 4]))
+    anchor, distance, parent = nearest_pins(points, edges, np.array([0, 4]))
     assert anchor[[0, 1, 3, 4]].tolist() == [0, 0, 4, 4] and anchor[2] in (0, 4)
     assert distance.tolist() == [0, 1, 2, 1, 0]
 
@@ -137,3 +140,16 @@ def test_dihedral_angle_of_a_folded_hinge():
     assert abs(dihedral_angles(points, hinge)[0]) == pytest.approx(fold)
     mirrored = points * [1, 1, -1]
     assert dihedral_angles(mirrored, hinge)[0] == pytest.approx(-dihedral_angles(points, hinge)[0])
+
+
+def test_long_range_pairs_climb_the_tree_in_powers_of_two():
+    from usdcloth.model import long_range_pairs
+
+    # A path 0 (the anchor) - 1 - 2 - ... - 9 with unit edges: point v pairs with v - 2,
+    # v - 4 and v - 8 while those are not the anchor itself.
+    parent = np.array([0, 0, 1, 2, 3, 4, 5, 6, 7, 8])
+    distance = np.arange(10.0)
+    pairs, lengths = long_range_pairs(parent, distance)
+    expected = sorted([(v, v - k) for k in (2, 4, 8) for v in range(10) if v - k >= 1])
+    assert sorted(map(tuple, pairs.tolist())) == expected
+    np.testing.assert_allclose(lengths, pairs[:, 0] - pairs[:, 1])

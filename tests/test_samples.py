@@ -12,8 +12,8 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.15, "tablecloth": 0.30, "curtain": 0.08, "cape": 0.15, "rock": 0.40,
-                    "hanging_grid": 0.30}
+MAX_STRAIN_BOUND = {"flag": 0.13, "tablecloth": 0.30, "curtain": 0.015, "cape": 0.13, "rock": 0.40,
+                    "hanging_grid": 0.08}
 
 
 def mesh_signed_distance(collider, local):

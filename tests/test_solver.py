@@ -170,7 +170,7 @@ def test_tethers_hold_a_soft_chain_to_its_path_length():
                            damping=5.0)
     free = run(model, 48).positions()
     assert -free[4, 1] > 0.6  # sags 50% without tethers
-    anchor, length = nearest_pins(positions, pairs, np.array([0]))
+    anchor, length, _ = nearest_pins(positions, pairs, np.array([0]))
     model.tether_point, model.tether_anchor, model.tether_length = np.arange(1, 5), anchor[1:], length[1:]
     solver = run(model, 48)
     np.testing.assert_allclose(np.linalg.norm(solver.positions()[1:] - positions[0], axis=1), length[1:], rtol=1e-5)
@@ -194,3 +194,14 @@ def test_a_captured_frame_graph_replays_the_eager_frame_bit_for_bit(method):
         assert (solver._graph is not None) == use_graph
         results.append(solver.positions())
     assert np.array_equal(results[0], results[1])
+
+
+def test_a_long_range_attachment_holds_when_stretched_and_lets_go_when_slack():
+    from usdcloth.model import LONG_RANGE
+
+    for start, expected in ((1.5, 1.0), (0.5, 0.5)):  # stretched: pulled to 1 m; slack: left alone
+        model = particle_model([[0, 0, 0], [start, 0, 0]], masses=[1.0, 1.0], constraints=[[0, 1]],
+                               rest_lengths=[1.0], gravity=(0, 0, 0))
+        model.constraint_kind[:] = LONG_RANGE
+        x = run(model, 1, substeps=1).positions()
+        assert np.linalg.norm(x[1] - x[0]) == pytest.approx(expected, abs=1e-6)

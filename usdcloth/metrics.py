@@ -101,7 +101,8 @@ class MetricsProbe:
         if solver.model.constraint_count:
             wp.launch(k.residual_metrics, dim=solver.model.constraint_count,
                       inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              s.constraint_lambda, 1.0 / solver.dt ** 2, s.particle_position],
+                              m.constraint_unilateral, s.constraint_lambda, 1.0 / solver.dt ** 2,
+                              s.particle_position],
                       outputs=[self.results], device=device)
         colliders, row = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:

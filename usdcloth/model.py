@@ -21,6 +21,7 @@ from .scene import Collider, ColliderShape, Scene
 
 STRETCH = 0
 BEND = 1
+LONG_RANGE = 2  # unilateral: acts only when stretched beyond its length
 
 
 @dataclass
@@ -165,9 +166,10 @@ def dihedral_angles(points: np.ndarray, hinges: np.ndarray) -> np.ndarray:
     return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e_unit), np.einsum("ij,ij->i", n1, n2))
 
 
-def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
     """Multi-source Dijkstra over the mesh edges: for every point, the nearest pin
-    along the mesh and the path length to it [m] (-1 and inf where no pin is reachable).
+    along the mesh, the path length to it [m] and its parent on that shortest path
+    (-1, inf and -1 where no pin is reachable; a pin is its own parent).
 
     The edge-path length is never shorter than the true geodesic, so a tether of
     that length never pulls on a cloth that is not stretched.
@@ -176,7 +178,7 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tup
     distance = np.full(count, np.inf)
     anchor = np.full(count, -1, dtype=np.int64)
     if len(pins) == 0:
-        return anchor, distance
+        return anchor, distance, anchor.copy()
     lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     # Adjacency in CSR form: neighbours of v are target[start[v]:start[v + 1]].
     source = np.concatenate([edges[:, 0], edges[:, 1]])
@@ -187,10 +189,12 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tup
     start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))]).tolist()
     distance_list = distance.tolist()
     anchor_list = anchor.tolist()
+    parent_list = anchor.tolist()
     heap = []
     for pin in pins.tolist():
         distance_list[pin] = 0.0
         anchor_list[pin] = pin
+        parent_list[pin] = pin
         heap.append((0.0, pin))
     heapq.heapify(heap)
     while heap:
@@ -203,8 +207,38 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray) -> tup
             if candidate < distance_list[u]:
                 distance_list[u] = candidate
                 anchor_list[u] = anchor_list[v]
+                parent_list[u] = v
                 heapq.heappush(heap, (candidate, u))
-    return np.array(anchor_list, dtype=np.int64), np.array(distance_list)
+    return np.array(anchor_list, dtype=np.int64), np.array(distance_list), np.array(parent_list, dtype=np.int64)
+
+
+def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Hierarchical long-range attachments: every point paired with its ancestors
+    2, 4, 8, ... edges up the shortest-path tree to the anchors (not the anchor
+    itself, which its tether covers), with the path length between them as the
+    most they may be apart [m].
+
+    Unilateral like the tethers, they carry a load up the tree in log2(depth)
+    hops instead of one edge per pass. Returns (pairs (m, 2), max lengths (m,)).
+    """
+    reachable = parent >= 0
+    safe_parent = np.where(reachable, parent, np.arange(len(parent)))
+    points = np.flatnonzero(reachable & (safe_parent != np.arange(len(parent))))
+    ancestor = safe_parent[safe_parent]  # two edges up
+    pairs, lengths = [], []
+    while True:
+        above = ancestor[points]
+        # Keep pairs whose ancestor is not yet an anchor (anchors are their own parent).
+        keep = safe_parent[above] != above
+        if not keep.any():
+            break
+        chosen = points[keep]
+        pairs.append(np.stack([chosen, above[keep]], axis=1))
+        lengths.append(distance[chosen] - distance[above[keep]])
+        ancestor = ancestor[ancestor]  # twice as far up
+    if not pairs:
+        return np.zeros((0, 2), dtype=np.int32), np.zeros(0)
+    return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths)
 
 
 def is_closed_mesh(triangles: np.ndarray) -> bool:
@@ -270,11 +304,16 @@ def build_model(scene: Scene) -> Model:
         if len(cloth.attached_points) and len(cloth.pinned_points):
             anchors = np.zeros(0, dtype=np.int64)
         if len(anchors):
-            anchor, path_length = nearest_pins(cloth.points, edges, anchors)
+            anchor, path_length, parent = nearest_pins(cloth.points, edges, anchors)
             tethered = np.flatnonzero((anchor >= 0) & (inv_mass > 0))
             tether_points.append(tethered + offset)
             tether_anchors.append(anchor[tethered] + offset)
             tether_lengths.append(path_length[tethered])
+            pairs, limits = long_range_pairs(parent, path_length)
+            constraint_points.append(pairs + offset)
+            rest_lengths.append(limits)
+            compliances.append(np.zeros(len(pairs)))
+            kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)

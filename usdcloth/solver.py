@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import UsdClothError
-from .model import Model
+from .model import LONG_RANGE, Model
 from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 
@@ -78,6 +78,7 @@ class DeviceModel:
     constraint_points: object
     constraint_rest_length: object
     constraint_compliance: object
+    constraint_unilateral: object  # 1 for long-range attachments
     tether_point: object
     tether_anchor: object
     tether_length: object
@@ -138,6 +139,7 @@ class Solver:
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(model.constraint_rest_length.astype(np.float32), float),
             constraint_compliance=array(model.constraint_compliance.astype(np.float32), float),
+            constraint_unilateral=array((model.constraint_kind == LONG_RANGE).astype(np.int32), int),
             tether_point=array(model.tether_point.astype(np.int32), int),
             tether_anchor=array(model.tether_anchor.astype(np.int32), int),
             tether_length=array(model.tether_length.astype(np.float32), float),
@@ -194,7 +196,8 @@ class Solver:
 
             wp.launch(jacobi.accumulate_distance, dim=self.model.constraint_count,
                       inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              m.particle_inv_mass, self.particle_constraint_count, s.particle_position, inv_dt2],
+                              m.constraint_unilateral, m.particle_inv_mass, self.particle_constraint_count,
+                              s.particle_position, inv_dt2],
                       outputs=[s.constraint_lambda, self.particle_delta], device=self.device)
             wp.launch(jacobi.apply_delta, dim=self.model.particle_count, inputs=[self.particle_delta],
                       outputs=[s.particle_position], device=self.device)
@@ -204,7 +207,7 @@ class Solver:
         for start, count in self.colour_ranges:
             wp.launch(constraints.solve_distance_colour, dim=count,
                       inputs=[start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              m.particle_inv_mass, inv_dt2],
+                              m.constraint_unilateral, m.particle_inv_mass, inv_dt2],
                       outputs=[s.constraint_lambda, s.particle_position], device=self.device)
 
     def _substep(self, substep: int):
