@@ -1,4 +1,4 @@
-"""The ``usdcloth`` command line: ``simulate``, ``inspect``, ``report`` and ``import-obj``."""
+"""The ``usdcloth`` command line: ``simulate``, ``inspect``, ``report``, ``bench`` and ``import-obj``."""
 
 from __future__ import annotations
 
@@ -43,6 +43,17 @@ def _positive_ints(text: str) -> list[int]:
     return [_positive_int(part) for part in text.split(",") if part]
 
 
+def _choices(*allowed):
+    def parse(text: str) -> list[str]:
+        names = [part for part in text.split(",") if part]
+        unknown = [n for n in names if n not in allowed]
+        if unknown or not names:
+            raise argparse.ArgumentTypeError(f"expected some of {', '.join(allowed)}, got {text!r}")
+        return names
+
+    return parse
+
+
 def _prim_paths(text: str) -> tuple[str, ...]:
     return tuple(p for p in text.split(",") if p)
 
@@ -85,6 +96,23 @@ def build_parser() -> argparse.ArgumentParser:
     report.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
     report.add_argument("-o", "--output", default="report", metavar="FOLDER",
                         help="where report.md, report.json and report.png go (default ./report)")
+
+    bench = commands.add_parser("bench", help="time built-in scenes per stage, with their accuracy")
+    bench.add_argument("--scene", type=_choices("hanging", "sphere", "mesh"), default=["hanging"], metavar="LIST",
+                       help="comma-separated: hanging, sphere, mesh (default hanging)")
+    bench.add_argument("--sizes", type=_positive_ints, default=[32, 64, 128], metavar="LIST",
+                       help="cloth points per side (default 32,64,128)")
+    bench.add_argument("--collider-triangles", type=_positive_ints, default=[10000], metavar="LIST",
+                       help="triangles of the mesh scene's collider (default 10000)")
+    bench.add_argument("--block-dims", type=_positive_ints, default=[256], metavar="LIST",
+                       help="CUDA threads per block (default 256)")
+    bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
+    bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
+    bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
+    bench.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
+    bench.add_argument("--json", default="bench.json", metavar="PATH")
+    bench.add_argument("--csv", default="bench.csv", metavar="PATH")
+    bench.add_argument("--plot", metavar="PNG", help="also plot (needs matplotlib)")
 
     obj = commands.add_parser("import-obj", help="convert a Wavefront OBJ to a USD stage of meshes")
     obj.add_argument("input", metavar="IN.obj")
@@ -137,6 +165,24 @@ class _Progress:
 
 
 def _run(args) -> int:
+    if args.command == "bench":
+        from .bench import run_bench, write_bench
+        from .solver import resolve_device
+
+        device = resolve_device(args.device)
+
+        def show(row):
+            stages = ", ".join(f"{stage} {ms:.3f}" for stage, ms in row.stage_ms.items())
+            print(f"{row.scene} {row.points} points, {row.collider_triangles} collider triangles, "
+                  f"{row.substeps}x{row.iterations}, block {row.block_dim}: {row.ms_per_frame:.3f} ms/frame "
+                  f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
+                  f"{stages} ms; max strain {100 * row.strain_max:.2f}%, {row.penetration_count} inside; "
+                  f"{row.device_bytes_per_point:.0f} B/point", flush=True)
+
+        rows = run_bench(args.scene, args.sizes, args.collider_triangles, args.block_dims, args.substeps,
+                         args.iterations, device=device, frames=args.frames, progress=show)
+        print("wrote " + ", ".join(write_bench(rows, args.json, args.csv, args.plot)))
+        return 0
     if args.command == "report":
         from .report import markdown_table, run_report, write_report
 

@@ -50,8 +50,9 @@ class PoseTable:
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
-    def __init__(self, wp, model, substeps: int, device, frame_dt: float):
+    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int = 256):
         self.wp = wp
+        self.block_dim = block_dim
         self.device = device
         self.substeps = substeps
         self.frame_dt = frame_dt
@@ -130,7 +131,8 @@ class DeviceColliders:
         for mesh, _, start, end, _ in getattr(self, "deforming", ()):
             self.wp.launch(mesh_collide.interpolate_mesh_points, dim=len(start),
                            inputs=[start, end, (substep + 1) / self.substeps, 1.0 / self.frame_dt],
-                           outputs=[mesh.points, mesh.velocities], device=self.device)
+                           outputs=[mesh.points, mesh.velocities], device=self.device,
+                           block_dim=self.block_dim)
             mesh.refit()
 
     def collide(self, substep: int, model_arrays, state):
@@ -145,7 +147,7 @@ class DeviceColliders:
             wp.launch(collide.collide_analytic, dim=n,
                       inputs=particle + [self.shape, self.poses.rotation, self.poses.translation, self.dimensions,
                                          self.thickness, self.friction, substep],
-                      outputs=outputs, device=self.device)
+                      outputs=outputs, device=self.device, block_dim=self.block_dim)
         if self.meshes:
             from .kernels import mesh_collide
 
@@ -155,4 +157,4 @@ class DeviceColliders:
                                          self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
                                          self.deep_check, substep,
                                          self.frame_dt / self.substeps],
-                      outputs=outputs, device=self.device)
+                      outputs=outputs, device=self.device, block_dim=self.block_dim)

@@ -6,6 +6,7 @@ as a CUDA graph and replayed.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 import tempfile
@@ -104,7 +105,8 @@ class Solver:
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
-                 method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True):
+                 method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
+                 block_dim: int = 256):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -122,6 +124,8 @@ class Solver:
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
         self.use_graph = use_graph
+        self.block_dim = int(block_dim)  # threads per block of every step launch (CUDA)
+        self.stage_clock = None  # set by the benchmark: times each stage of a substep
         self._allocate()
 
     # ---- set-up (allocates; never called from a step) ------------------------
@@ -159,8 +163,8 @@ class Solver:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
-        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps) \
-            if self.has_colliders else None
+        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps,
+                                         self.block_dim) if self.has_colliders else None
         if self.colliders is not None and self.colliders.has_deforming:
             self.use_graph = False  # a BVH refit per substep is not captured
         if self.has_attachments:
@@ -189,67 +193,83 @@ class Solver:
                   outputs=[self.binding_face, self.binding_uv, self.binding_offset], device=self.device)
 
     # ---- the substep ---------------------------------------------------------
+    def _stage(self, name: str):
+        """A context that times stage ``name`` when a benchmark set a stage clock."""
+        return self.stage_clock(name) if self.stage_clock is not None else contextlib.nullcontext()
+
     def _solve_constraints(self, inv_dt2: float):
-        wp, m, s = self.wp, self.device_model, self.state
+        m, s = self.device_model, self.state
         if self.method == SolverMethod.JACOBI:
             from .kernels import jacobi
 
-            wp.launch(jacobi.accumulate_distance, dim=self.model.constraint_count,
-                      inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              m.constraint_unilateral, m.particle_inv_mass, self.particle_constraint_count,
-                              s.particle_position, inv_dt2],
-                      outputs=[s.constraint_lambda, self.particle_delta], device=self.device)
-            wp.launch(jacobi.apply_delta, dim=self.model.particle_count, inputs=[self.particle_delta],
-                      outputs=[s.particle_position], device=self.device)
+            self._launch(jacobi.accumulate_distance, self.model.constraint_count,
+                         [m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
+                          m.constraint_unilateral, m.particle_inv_mass, self.particle_constraint_count,
+                          s.particle_position, inv_dt2],
+                         [s.constraint_lambda, self.particle_delta])
+            self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
         from .kernels import constraints
 
         for start, count in self.colour_ranges:
-            wp.launch(constraints.solve_distance_colour, dim=count,
-                      inputs=[start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              m.constraint_unilateral, m.particle_inv_mass, inv_dt2],
-                      outputs=[s.constraint_lambda, s.particle_position], device=self.device)
+            self._launch(constraints.solve_distance_colour, count,
+                         [start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
+                          m.constraint_unilateral, m.particle_inv_mass, inv_dt2],
+                         [s.constraint_lambda, s.particle_position])
+
+    def _launch(self, kernel, dim: int, inputs, outputs):
+        self.wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device, block_dim=self.block_dim)
+
+    def _predict(self, substep: int):
+        """Prediction, then the attached points moved onto their targets' poses."""
+        from .kernels import attachments, integrate
+
+        m, s = self.device_model, self.state
+        self._launch(integrate.predict_positions, self.model.particle_count,
+                     [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
+                     [s.particle_position, s.particle_previous, s.particle_predicted])
+        if self.has_attachments:
+            self._launch(attachments.follow_targets, len(self.model.attachment_point),
+                         [self.attachment_point, self.attachment_local, self.attachment_target,
+                          self.attachment_poses.rotation, self.attachment_poses.translation, substep + 1],
+                         [s.particle_position])
+        if self.has_surface_attachments:
+            c = self.colliders
+            self._launch(attachments.follow_surfaces, len(self.model.surface_attachment_point),
+                         [self.surface_point, self.surface_slot, c.mesh_id, self.binding_face, self.binding_uv,
+                          self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
+                         [s.particle_position])
+
+    def _project(self):
+        """``iterations`` passes of the distance constraints, each followed by the tethers."""
+        from .kernels import tethers
+
+        m, s = self.device_model, self.state
+        s.constraint_lambda.zero_()
+        for _ in range(self.iterations):
+            self._solve_constraints(1.0 / (self.dt * self.dt))
+            if self.has_tethers:
+                self._launch(tethers.solve_tethers, len(self.model.tether_point),
+                             [m.tether_point, m.tether_anchor, m.tether_length], [s.particle_position])
 
     def _substep(self, substep: int):
         from .kernels import integrate
 
-        wp, m, s, dt = self.wp, self.device_model, self.state, self.dt
-        n = self.model.particle_count
+        s = self.state
         if self.has_colliders:
-            self.colliders.prepare_substep(substep)
-        wp.launch(integrate.predict_positions, dim=n,
-                  inputs=[s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, dt],
-                  outputs=[s.particle_position, s.particle_previous, s.particle_predicted], device=self.device)
-        if self.has_attachments:
-            from .kernels import attachments
-
-            wp.launch(attachments.follow_targets, dim=len(self.model.attachment_point),
-                      inputs=[self.attachment_point, self.attachment_local, self.attachment_target,
-                              self.attachment_poses.rotation, self.attachment_poses.translation, substep + 1],
-                      outputs=[s.particle_position], device=self.device)
-        if self.has_surface_attachments:
-            from .kernels import attachments
-
-            c = self.colliders
-            wp.launch(attachments.follow_surfaces, dim=len(self.model.surface_attachment_point),
-                      inputs=[self.surface_point, self.surface_slot, c.mesh_id, self.binding_face, self.binding_uv,
-                              self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
-                      outputs=[s.particle_position], device=self.device)
+            with self._stage("collider update"):
+                self.colliders.prepare_substep(substep)
+        with self._stage("prediction"):
+            self._predict(substep)
         if self.model.constraint_count or self.has_tethers:
-            s.constraint_lambda.zero_()
-            for _ in range(self.iterations):
-                self._solve_constraints(1.0 / (dt * dt))
-                if self.has_tethers:
-                    from .kernels import tethers
-
-                    wp.launch(tethers.solve_tethers, dim=len(self.model.tether_point),
-                              inputs=[m.tether_point, m.tether_anchor, m.tether_length],
-                              outputs=[s.particle_position], device=self.device)
+            with self._stage("constraints"):
+                self._project()
         if self.has_colliders:
-            self.colliders.collide(substep, self.device_model, s)
-        wp.launch(integrate.update_velocities, dim=n,
-                  inputs=[s.particle_position, s.particle_predicted, 1.0 / dt],
-                  outputs=[s.particle_velocity], device=self.device)
+            with self._stage("collisions"):
+                self.colliders.collide(substep, self.device_model, s)
+        with self._stage("velocities"):
+            self._launch(integrate.update_velocities, self.model.particle_count,
+                         [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
 
     def _simulate_frame(self):
         for substep in range(self.substeps):

@@ -1,0 +1,40 @@
+"""``usdcloth bench`` on the CPU: the figures it reports are there and consistent."""
+
+import csv
+import json
+
+from usdcloth.bench import STAGES, build_scene
+from usdcloth.model import build_model
+
+
+def test_built_in_scenes_have_what_they_say():
+    hanging = build_model(build_scene("hanging", 8, 0, 10, 1))
+    assert hanging.particle_count == 64 and (hanging.particle_inv_mass == 0).sum() == 8 and not hanging.colliders
+    sphere = build_model(build_scene("sphere", 8, 0, 10, 1))
+    assert [c.shape.name for c in sphere.colliders] == ["SPHERE"] and (sphere.particle_inv_mass > 0).all()
+    mesh = build_model(build_scene("mesh", 8, 1000, 10, 1))
+    triangles = len(mesh.mesh_colliders[0].mesh_triangles)
+    assert 800 <= triangles <= 1200 and mesh.mesh_colliders[0].mesh_closed
+
+
+def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_cli):
+    code, out, err = run_cli("bench", "--scene", "hanging,mesh", "--sizes", "8", "--collider-triangles", "200",
+                             "--frames", "3", "--device", "cpu", "--json", tmp_path / "b.json", "--csv",
+                             tmp_path / "b.csv")
+    assert code == 0, err
+    rows = json.loads((tmp_path / "b.json").read_text())
+    assert [r["scene"] for r in rows] == ["hanging", "mesh"]
+    for row in rows:
+        assert row["ms_per_frame"] > 0 and row["ms_per_frame_with_output"] >= row["ms_per_frame"]
+        assert 0 < row["output_share"] < 1 and row["device_bytes_per_point"] > 0
+        assert set(row["stage_ms"]) <= set(STAGES) and {"prediction", "constraints"} <= set(row["stage_ms"])
+        assert row["strain_max"] >= row["strain_mean"]
+    assert "collisions" in rows[1]["stage_ms"] and "collisions" not in rows[0]["stage_ms"]
+    with open(tmp_path / "b.csv") as handle:
+        table = list(csv.DictReader(handle))
+    assert len(table) == 2 and float(table[1]["collisions ms"]) > 0
+
+
+def test_bench_rejects_an_unknown_scene(run_cli):
+    code, _, err = run_cli("bench", "--scene", "flag")
+    assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err

@@ -1,0 +1,256 @@
+"""``usdcloth bench``: built-in scenes, per-stage timing, sweeps, accuracy from the same run.
+
+Scenes (a 1 m cloth of N x N points): ``hanging`` (pinned along one edge,
+released horizontal), ``sphere`` (dropped onto a 0.3 m sphere) and ``mesh``
+(dropped onto a closed rock-like mesh of about T triangles). For every
+combination of size, collider triangles, block size, substeps and iterations:
+
+- end-to-end ms/frame of the frame graph (warm-up frames excluded), and with
+  the read-back and the writing of each frame into a USD layer, and that
+  share of the wall time;
+- the time of each stage (collider update, prediction, constraints,
+  collisions, velocities) from eager frames: Warp's CUDA activity timing
+  (device time per kernel) on a GPU, wall time between synchronisations on
+  the CPU;
+- max and mean edge strain and the most points inside a collider, from the
+  same run; device bytes the run allocated per cloth point.
+
+Results go to JSON and CSV; ``--plot`` draws ms/frame against points and the
+stage split (matplotlib, the ``plot`` extra).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import json
+import time
+from dataclasses import asdict, dataclass
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import MetricsProbe
+from .model import build_model
+from .reader import triangulate
+from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
+from .shapes import lumpy_sphere, quad_grid
+from .solver import Solver
+
+SCENES = ("hanging", "sphere", "mesh")
+STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities")
+# Kernel name prefixes -> stage, for the CUDA activity timing.
+_KERNEL_STAGES = {
+    "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",
+    "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
+    "solve_distance_colour": "constraints", "accumulate_distance": "constraints", "apply_delta": "constraints",
+    "solve_tethers": "constraints", "memset": "constraints",
+    "collide_analytic": "collisions", "collide_meshes": "collisions",
+    "update_velocities": "velocities",
+}
+
+
+@dataclass
+class BenchRow:
+    scene: str
+    points: int
+    constraints: int
+    colours: int
+    collider_triangles: int
+    block_dim: int
+    substeps: int
+    iterations: int
+    device: str
+    build_seconds: float
+    ms_per_frame: float  # the frame graph alone
+    ms_per_frame_with_output: float  # plus read-back and writing into a USD layer
+    output_share: float  # read-back and writing / wall time
+    stage_ms: dict  # per frame
+    strain_max: float
+    strain_mean: float
+    penetration_count: int
+    device_bytes_per_point: float
+
+
+def build_scene(scene: str, size: int, collider_triangles: int, substeps: int, iterations: int) -> Scene:
+    grid, counts, indices = quad_grid(size, size, 1.0, 1.0)
+    points = grid[:, [0, 2, 1]]  # horizontal, in XZ
+    colliders, pinned = [], np.zeros(0, dtype=np.int32)
+    if scene == "hanging":
+        pinned = np.arange(size, dtype=np.int32)
+        points = points + [0.0, 1.0, 0.0]
+    else:
+        points = points + [0.0, 0.6, 0.0]
+        if scene == "sphere":
+            colliders.append(Collider("/Sphere", ColliderShape.SPHERE, np.eye(3), np.zeros(3),
+                                      np.array([0.3, 0.0, 0.0]), 0.0, 0.5))
+        else:
+            # 2 s (r - 1) triangles: pick s = 2r for a round mesh near the asked count.
+            rings = max(3, int(round(np.sqrt(collider_triangles / 4.0))))
+            mesh_points, mesh_counts, mesh_indices = lumpy_sphere(2 * rings, rings, 0.3)
+            colliders.append(Collider("/Rock", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.5,
+                                      mesh_points=mesh_points,
+                                      mesh_triangles=triangulate(mesh_counts, mesh_indices)))
+    cloth = ClothMesh("/Cloth", points, np.zeros_like(points), triangulate(counts, indices), pinned, 0.2, 0.0, 1.0,
+                      0.1, 0.005, 0.5)
+    return Scene(StageInfo("bench", 1.0, "Y", 24.0, (1, 1000)),
+                 SolverSettings(substeps=substeps, iterations=iterations), [cloth], colliders)
+
+
+def _device_bytes(solver) -> int:
+    """Bytes of the run's own device arrays (model, state, colliders; not the BVH nodes)."""
+    wp = solver.wp
+    seen, total = set(), 0
+    stack = [solver.device_model.__dict__, solver.state.__dict__, solver.__dict__]
+    if solver.colliders is not None:
+        stack.append(solver.colliders.__dict__)
+    for namespace in stack:
+        for value in namespace.values():
+            arrays = value.values() if isinstance(value, dict) else [value]
+            for array in arrays:
+                if isinstance(array, wp.array) and array.device == solver.device and id(array) not in seen:
+                    seen.add(id(array))
+                    total += array.capacity
+    return total
+
+
+def _stage_times(solver, frames: int) -> dict:
+    """Per-frame ms of each stage over ``frames`` eager frames."""
+    wp = solver.wp
+    totals = {stage: 0.0 for stage in STAGES}
+    solver.use_graph, graph = False, solver._graph
+    solver._graph = None
+    if solver.device.is_cuda:
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET)
+        for _ in range(frames):
+            solver.step_frame()
+        for result in wp.timing_end():
+            name = result.name.split(" ", 2)[-1]
+            stage = next((s for prefix, s in _KERNEL_STAGES.items() if prefix in name), "other")
+            totals[stage] = totals.get(stage, 0.0) + result.elapsed
+    else:
+        @contextlib.contextmanager
+        def clock(stage):
+            started = time.perf_counter()
+            yield
+            totals[stage] += 1000.0 * (time.perf_counter() - started)
+
+        solver.stage_clock = clock
+        for _ in range(frames):
+            solver.step_frame()
+        solver.stage_clock = None
+    solver.use_graph, solver._graph = True, graph
+    return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
+
+
+def bench_one(scene_name: str, size: int, collider_triangles: int, block_dim: int, substeps: int, iterations: int,
+              device: str | None, frames: int, warmup: int = 2) -> BenchRow:
+    from pxr import Sdf, Vt
+
+    scene = build_scene(scene_name, size, collider_triangles, substeps, iterations)
+    started = time.perf_counter()
+    model = build_model(scene)
+    build_seconds = time.perf_counter() - started
+    solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
+                    block_dim=block_dim)
+    wp = solver.wp
+    probe = MetricsProbe(solver)
+    for _ in range(warmup):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    started = time.perf_counter()
+    for _ in range(frames):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    graph_ms = 1000.0 * (time.perf_counter() - started) / frames
+    layer = Sdf.Layer.CreateAnonymous(".usdc")
+    attribute = Sdf.AttributeSpec(Sdf.CreatePrimInLayer(layer, "/Cloth"), "points", Sdf.ValueTypeNames.Point3fArray)
+    strains, means, inside, output_seconds = [], [], [], 0.0
+    started = time.perf_counter()
+    for frame in range(frames):
+        solver.step_frame()
+        tic = time.perf_counter()
+        layer.SetTimeSample(attribute.path, float(frame), Vt.Vec3fArray.FromNumpy(solver.positions()))
+        output_seconds += time.perf_counter() - tic
+        metrics = probe.measure(frame)
+        strains.append(metrics.strain_max)
+        means.append(metrics.strain_mean)
+        inside.append(metrics.penetration_count)
+    wall = time.perf_counter() - started
+    stage_ms = _stage_times(solver, frames)
+    triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
+    return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
+                    colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, substeps=substeps,
+                    iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
+                    ms_per_frame=graph_ms, ms_per_frame_with_output=1000.0 * (graph_ms / 1000.0 + output_seconds / frames),
+                    output_share=output_seconds / wall, stage_ms=stage_ms, strain_max=max(strains),
+                    strain_mean=float(np.mean(means)), penetration_count=max(inside),
+                    device_bytes_per_point=_device_bytes(solver) / model.particle_count)
+
+
+def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
+              progress=None) -> list[BenchRow]:
+    rows = []
+    for scene, size, triangles, block, s, i in product(scenes, sizes, collider_triangles, block_dims, substeps,
+                                                        iterations):
+        if scene != "mesh" and triangles != collider_triangles[0]:
+            continue  # collider size only matters for the mesh scene
+        row = bench_one(scene, size, triangles, block, s, i, device, frames)
+        rows.append(row)
+        if progress is not None:
+            progress(row)
+    return rows
+
+
+def write_bench(rows: list[BenchRow], json_path: str | None, csv_path: str | None, plot_path: str | None) -> list:
+    written = []
+    if json_path:
+        Path(json_path).write_text(json.dumps([asdict(r) for r in rows], indent=1))
+        written.append(json_path)
+    if csv_path:
+        with open(csv_path, "w", newline="") as handle:
+            fields = [f for f in asdict(rows[0]) if f != "stage_ms"] + [f"{s} ms" for s in STAGES]
+            writer = csv.DictWriter(handle, fieldnames=fields)
+            writer.writeheader()
+            for r in rows:
+                row = {k: v for k, v in asdict(r).items() if k != "stage_ms"}
+                row.update({f"{s} ms": r.stage_ms.get(s, 0.0) for s in STAGES})
+                writer.writerow(row)
+        written.append(csv_path)
+    if plot_path and _plot(rows, plot_path):
+        written.append(plot_path)
+    return written
+
+
+def _plot(rows: list[BenchRow], path: str) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    figure, (left, right) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for scene in sorted({r.scene for r in rows}):
+        mine = sorted((r for r in rows if r.scene == scene), key=lambda r: r.points)
+        left.plot([r.points for r in mine], [r.ms_per_frame for r in mine], marker="o", label=scene)
+    left.set_xscale("log")
+    left.set_yscale("log")
+    left.set_xlabel("cloth points")
+    left.set_ylabel(f"ms per frame ({rows[0].device})")
+    left.grid(True, which="both", alpha=0.3)
+    left.legend()
+    labels = [f"{r.scene} {int(np.sqrt(r.points))}^2" for r in rows]
+    bottom = np.zeros(len(rows))
+    for stage in STAGES:
+        values = np.array([r.stage_ms.get(stage, 0.0) for r in rows])
+        right.bar(labels, values, bottom=bottom, label=stage)
+        bottom += values
+    right.set_ylabel("ms per frame, eager frames")
+    right.tick_params(axis="x", rotation=60, labelsize=7)
+    right.legend(fontsize=7)
+    figure.tight_layout()
+    figure.savefig(path, dpi=110)
+    plt.close(figure)
+    return True
