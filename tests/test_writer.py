@@ -98,17 +98,28 @@ def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch):
     from usdcloth import solver as solver_module
 
     calls = {"n": 0}
-    real_positions = solver_module.Solver.positions
+    real_readback = solver_module.Solver.finish_readback
 
-    def blow_up(self):
+    def blow_up(self, slot):
         calls["n"] += 1
-        positions = real_positions(self)
+        positions = real_readback(self, slot)
         if calls["n"] == 3:
             positions[7] = np.nan
         return positions
 
-    monkeypatch.setattr(solver_module.Solver, "positions", blow_up)
+    monkeypatch.setattr(solver_module.Solver, "finish_readback", blow_up)
     out = tmp_path / "cache.usdc"
     with pytest.raises(UsdClothError, match=r"frame 8.*</World/Cloth>|</World/Cloth>.*frame 8"):
         simulate(str(small_stage), str(out), device="cpu")
     assert sorted(os.listdir(tmp_path)) == ["in.usda"]
+
+
+def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_stage, tmp_path):
+    # Writing velocities reads each frame back before the next runs; points alone are pipelined.
+    simulate(str(small_stage), str(tmp_path / "piped.usdc"), device="cpu")
+    simulate(str(small_stage), str(tmp_path / "waited.usdc"), device="cpu", write_velocities=True)
+    piped, waited = Usd.Stage.Open(str(tmp_path / "piped.usdc")), Usd.Stage.Open(str(tmp_path / "waited.usdc"))
+    for time in range(5, 16):
+        a = np.array(UsdGeom.Mesh(piped.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
+        b = np.array(UsdGeom.Mesh(waited.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
+        assert np.array_equal(a, b), time

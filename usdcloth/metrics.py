@@ -58,9 +58,10 @@ def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
 
 
 class MetricsProbe:
-    """Measures a Solver's current state; allocates everything at construction."""
+    """Measures a Solver's current state into row ``k`` of device tables (``capacity``
+    rows), read back together by ``collect``; allocates everything at construction."""
 
-    def __init__(self, solver):
+    def __init__(self, solver, capacity: int = 1):
         wp = solver.wp
         self.solver = solver
         self.wp = wp
@@ -76,47 +77,65 @@ class MetricsProbe:
         self.hinge_points = wp.array(model.hinge_points.astype(np.int32), dtype=wp.vec4i, device=device)
         self.hinge_rest = wp.array(model.hinge_rest_angle.astype(np.float32), dtype=float, device=device)
         self.mass = wp.array(model.particle_mass.astype(np.float32), dtype=float, device=device)
-        self.results = wp.zeros(SLOTS, dtype=float, device=device)
-        self.histogram = wp.zeros(_BINS, dtype=int, device=device)
+        self.capacity = int(capacity)
+        self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
+        self.histogram_table = wp.zeros((self.capacity, _BINS), dtype=int, device=device)
+        self.frames = [None] * self.capacity
 
     def measure(self, frame: int) -> FrameMetrics:
+        """Measure now and read the result back (waits for the device)."""
+        self.record(0, frame)
+        return self.collect()[0]
+
+    def record(self, row: int, frame: int):
+        """Queue the measurement of the current state into table row ``row`` (no waiting)."""
         from .kernels import metrics as k
 
         wp, solver = self.wp, self.solver
         s, m, device = solver.state, solver.device_model, solver.device
-        self.results.zero_()
-        self.histogram.zero_()
+        self.frames[row] = frame
+        results, histogram = self.results_table[row], self.histogram_table[row]
+        results.zero_()
+        histogram.zero_()
         if self.edge_count:
             wp.launch(k.stretch_metrics, dim=self.edge_count,
                       inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
-                      outputs=[self.results, self.histogram], device=device)
+                      outputs=[results, histogram], device=device)
         if self.hinge_count:
             wp.launch(k.bending_metrics, dim=self.hinge_count,
-                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position], outputs=[self.results],
+                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position], outputs=[results],
                       device=device)
         n = solver.model.particle_count
         wp.launch(k.energy_metrics, dim=n,
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
-                          0.5 * solver.dt], outputs=[self.results], device=device)
+                          0.5 * solver.dt], outputs=[results], device=device)
         if solver.model.constraint_count:
             wp.launch(k.residual_metrics, dim=solver.model.constraint_count,
                       inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
                               m.constraint_unilateral, s.constraint_lambda, 1.0 / solver.dt ** 2,
                               s.particle_position],
-                      outputs=[self.results], device=device)
-        colliders, row = solver.colliders, solver.substeps  # the frame's end pose
+                      outputs=[results], device=device)
+        colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:
             wp.launch(k.analytic_penetration, dim=n,
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.shape,
                               colliders.poses.rotation, colliders.poses.translation, colliders.dimensions,
-                              colliders.thickness, row], outputs=[self.results], device=device)
+                              colliders.thickness, end_pose], outputs=[results], device=device)
         if colliders is not None and colliders.meshes:
             wp.launch(k.mesh_penetration, dim=n,
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
                               colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
-                              colliders.mesh_thickness, row], outputs=[self.results], device=device)
-        values = self.results.numpy()
-        histogram = self.histogram.numpy()
+                              colliders.mesh_thickness, end_pose], outputs=[results], device=device)
+
+    def collect(self) -> list[FrameMetrics]:
+        """Read back every recorded row, in row order."""
+        values_table = self.results_table.numpy()
+        histogram_table = self.histogram_table.numpy()
+        return [self._metrics(frame, values_table[row], histogram_table[row])
+                for row, frame in enumerate(self.frames) if frame is not None]
+
+    def _metrics(self, frame, values, histogram) -> FrameMetrics:
+        constraint_count = self.solver.model.constraint_count
         return FrameMetrics(
             frame=frame,
             strain_mean=float(values[1] / max(self.edge_count, 1)),
@@ -128,5 +147,5 @@ class MetricsProbe:
             penetration_max=float(values[5]),
             kinetic_energy=float(values[6]),
             potential_energy=float(values[7]),
-            residual_rms=float(np.sqrt(values[8] / max(solver.model.constraint_count, 1))),
+            residual_rms=float(np.sqrt(values[8] / max(constraint_count, 1))),
         )

@@ -87,20 +87,36 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,
                     method=settings.method, device=device)
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
-    probe = MetricsProbe(solver)
     first, last = scene.stage.frames
     total = last - first
+    probe = MetricsProbe(solver, capacity=total)
     writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
-    metrics = []
     started = time.perf_counter()
-    for index in range(1, total + 1):
-        solver.step_frame()
-        positions = solver.positions()
+
+    def finish(index: int, slot: int):
+        positions = solver.finish_readback(slot)
         _check_finite(positions, model, scene, first + index)
-        metrics.append(probe.measure(first + index))
         writer.write_frame(index, positions, solver.velocities() if write_velocities else None)
         if progress is not None:
             progress(index, total)
+
+    # Pipelined: frame k's positions copy back while frame k + 1 runs and the
+    # host writes frame k - 1; metrics stay on the device until the end.
+    # Velocities are read from the live state, so writing them is not pipelined.
+    pending = None
+    for index in range(1, total + 1):
+        solver.step_frame()
+        probe.record(index - 1, first + index)
+        slot = solver.begin_readback()
+        if write_velocities:
+            finish(index, slot)
+            continue
+        if pending is not None:
+            finish(*pending)
+        pending = (index, slot)
+    if pending is not None:
+        finish(*pending)
+    metrics = probe.collect()
     if metrics_path is not None:
         write_metrics_json(metrics_path, scene, metrics)
     out = writer.commit()

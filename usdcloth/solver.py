@@ -175,7 +175,11 @@ class Solver:
         if self.has_surface_attachments:
             self._bind_surface_attachments(array)
         self._frame_index = 0
-        self._host_position = wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
+        # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
+        self._host_positions = [wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
+                                for _ in range(2)]
+        self._readback_events = [None, None]
+        self._readback_slot = 0
 
     def _bind_surface_attachments(self, array):
         from .kernels import attachments
@@ -312,11 +316,27 @@ class Solver:
         else:
             self._simulate_frame()
 
+    def begin_readback(self) -> int:
+        """Queue a copy of the current positions into a pinned host buffer and return its
+        slot for ``finish_readback``. On CUDA it does not wait: the host can write the
+        previous frame while this one is copied and the next one runs."""
+        wp = self.wp
+        slot = self._readback_slot
+        self._readback_slot ^= 1
+        wp.copy(self._host_positions[slot], self.state.particle_position)
+        if self.device.is_cuda:
+            self._readback_events[slot] = wp.record_event()
+        return slot
+
+    def finish_readback(self, slot: int) -> np.ndarray:
+        """Positions [m] of the frame queued in ``slot``, (n, 3) float32 host copy."""
+        if self.device.is_cuda:
+            self.wp.synchronize_event(self._readback_events[slot])
+        return self._host_positions[slot].numpy().copy()
+
     def positions(self) -> np.ndarray:
-        """Current positions [m], (n, 3) float32 host copy."""
-        self.wp.copy(self._host_position, self.state.particle_position)
-        self.wp.synchronize_device(self.device)
-        return self._host_position.numpy().copy()
+        """Current positions [m], (n, 3) float32 host copy (waits for the device)."""
+        return self.finish_readback(self.begin_readback())
 
     def velocities(self) -> np.ndarray:
         """Current velocities [m/s] at the frame's end, (n, 3) float32 host copy.
