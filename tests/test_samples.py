@@ -93,3 +93,14 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
                 assert distance.min() >= margin - 1e-4, (collider.path, time)
         moved = np.linalg.norm(world - cloth.points, axis=1).max()
         assert moved > 0.1  # metres: the sample shows motion
+    assert validation_errors(stage) == []
+
+
+def validation_errors(stage):
+    """Every USD validator (what usdchecker runs) on the composed output: the errors found."""
+    from pxr import UsdValidation
+
+    validators = UsdValidation.ValidationRegistry().GetOrLoadAllValidators()
+    found = UsdValidation.ValidationContext(validators).Validate(stage)
+    return [f"{e.GetName()}: {e.GetMessage()}" for e in found
+            if e.GetType() == UsdValidation.ValidationErrorType.Error]

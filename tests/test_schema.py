@@ -89,3 +89,22 @@ def test_a_plain_install_carries_the_plugin_inside_the_package(tmp_path):
     if package_dir == REPO_ROOT / "usdcloth":
         pytest.skip("editable install: the plugin is read from the source tree's plugins/usd")
     assert Path(plugin) == package_dir / "usd_plugin" and registered == "True"
+
+
+def test_usdcloth_env_lets_a_plain_usd_process_find_the_schema(tmp_path, run_cli):
+    import os
+    import subprocess
+    import sys
+
+    code, out, _ = run_cli("env")
+    assert code == 0 and out.startswith('export PXR_PLUGINPATH_NAME="')
+    # A process that never imports usdcloth, like usdview: the printed setting registers the schema.
+    environment = dict(os.environ)
+    environment.pop("PXR_PLUGINPATH_NAME", None)
+    probe = "from pxr import Usd; print(Usd.SchemaRegistry().FindAppliedAPIPrimDefinition('ClothAPI') is not None)"
+    shell = f"{out.strip()}; {sys.executable} -c \"{probe}\""
+    result = subprocess.run(["bash", "-c", shell], cwd=tmp_path, env=environment, capture_output=True, text=True)
+    assert result.stdout.strip() == "True", result.stderr
+    without = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=environment, capture_output=True,
+                             text=True)
+    assert without.stdout.strip() == "False"

@@ -84,6 +84,11 @@ def build_parser() -> argparse.ArgumentParser:
     inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
     add_stage_options(inspect)
 
+    env = commands.add_parser("env", help="print the environment setting that lets usdview and other USD "
+                                          "applications load the cloth schema")
+    env.add_argument("--shell", choices=("sh", "fish", "powershell", "cmd"), default="sh",
+                     help="the syntax to print (default sh)")
+
     report = commands.add_parser("report", help="speed against error for a sweep of substeps and iterations")
     report.add_argument("input", metavar="IN", help="USD stage with cloth (no colliders or attachments)")
     report.add_argument("--substeps", type=_positive_ints, default=[1, 2, 5, 10, 20], metavar="LIST",
@@ -164,7 +169,23 @@ class _Progress:
             sys.stderr.write("\r\033[K")
 
 
+def _env_line(shell: str) -> str:
+    from ._plugin import plugin_dir
+
+    folder = str(plugin_dir())
+    variable = "PXR_PLUGINPATH_NAME"
+    return {
+        "sh": f'export {variable}="{folder}${{{variable}:+:${variable}}}"',
+        "fish": f'set -gx {variable} "{folder}" ${variable}',
+        "powershell": f'$env:{variable} = "{folder};" + $env:{variable}',
+        "cmd": f'set "{variable}={folder};%{variable}%"',
+    }[shell]
+
+
 def _run(args) -> int:
+    if args.command == "env":
+        print(_env_line(args.shell))
+        return 0
     if args.command == "bench":
         from .bench import run_bench, write_bench
         from .solver import resolve_device
