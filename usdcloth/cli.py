@@ -89,6 +89,14 @@ def build_parser() -> argparse.ArgumentParser:
     env.add_argument("--shell", choices=("sh", "fish", "powershell", "cmd"), default="sh",
                      help="the syntax to print (default sh)")
 
+    show = commands.add_parser("preview", help="render a simulated stage headless to a .png or .gif")
+    show.add_argument("input", metavar="OUT", help="a usdcloth cache (or any stage with ClothAPI meshes)")
+    show.add_argument("-o", "--output", required=True, metavar="IMAGE", help="preview.png (last frame) or .gif")
+    show.add_argument("--frames", type=_frame_range, metavar="A:B", help="frame range (default: the stage's)")
+    show.add_argument("--every", type=_positive_int, default=1, metavar="N", help="every Nth frame in a GIF")
+    show.add_argument("--size", default="480x360", metavar="WxH", help="image size in pixels (default 480x360)")
+    show.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
+
     report = commands.add_parser("report", help="speed against error for a sweep of substeps and iterations")
     report.add_argument("input", metavar="IN", help="USD stage with cloth (no colliders or attachments)")
     report.add_argument("--substeps", type=_positive_ints, default=[1, 2, 5, 10, 20], metavar="LIST",
@@ -182,7 +190,25 @@ def _env_line(shell: str) -> str:
     }[shell]
 
 
+def _image_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise UsdClothError(f"--size must be WIDTHxHEIGHT, got {text!r}") from None
+    if not (8 <= width <= 8192 and 8 <= height <= 8192):
+        raise UsdClothError(f"--size must be between 8x8 and 8192x8192, got {text!r}")
+    return width, height
+
+
 def _run(args) -> int:
+    if args.command == "preview":
+        from .preview import preview
+
+        width, height = _image_size(args.size)
+        times = preview(args.input, args.output, frames=args.frames, every=args.every, width=width,
+                        height=height, device=args.device)
+        print(f"rendered {len(times)} frame{'s' if len(times) != 1 else ''} -> {args.output}")
+        return 0
     if args.command == "env":
         print(_env_line(args.shell))
         return 0
