@@ -169,10 +169,25 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray)
     return tris.astype(np.int32)
 
 
+def _transform_might_vary(prim) -> bool:
+    """Whether the prim's or any ancestor's xformOps are time-sampled."""
+    from pxr import UsdGeom
+
+    while prim and not prim.IsPseudoRoot():
+        xformable = UsdGeom.Xformable(prim)
+        if xformable and xformable.TransformMightBeTimeVarying():
+            return True
+        prim = prim.GetParent()
+    return False
+
+
 def _world_matrices(prim, time_codes) -> np.ndarray:
+    """World-from-local matrices at ``time_codes`` (one, repeated, when nothing animates)."""
     from pxr import UsdGeom
 
     xformable = UsdGeom.Xformable(prim)
+    if not _transform_might_vary(prim):
+        return np.repeat(_matrix(xformable.ComputeLocalToWorldTransform(time_codes[0]))[None], len(time_codes), 0)
     return np.stack([_matrix(xformable.ComputeLocalToWorldTransform(t)) for t in time_codes])
 
 
