@@ -35,6 +35,8 @@ def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_c
     assert len(table) == 2 and float(table[1]["collisions ms"]) > 0
 
 
-def test_bench_rejects_an_unknown_scene(run_cli):
+def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     code, _, err = run_cli("bench", "--scene", "flag")
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err
+    code, _, err = run_cli("bench", "--sizes", "1")
+    assert code == 2 and "a cloth needs at least 2 points a side, got '1'" in err

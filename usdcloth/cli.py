@@ -43,6 +43,13 @@ def _positive_ints(text: str) -> list[int]:
     return [_positive_int(part) for part in text.split(",") if part]
 
 
+def _grid_sizes(text: str) -> list[int]:
+    sizes = _positive_ints(text)
+    if any(size < 2 for size in sizes):
+        raise argparse.ArgumentTypeError(f"a cloth needs at least 2 points a side, got {text!r}")
+    return sizes
+
+
 def _choices(*allowed):
     def parse(text: str) -> list[str]:
         names = [part for part in text.split(",") if part]
@@ -113,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench = commands.add_parser("bench", help="time built-in scenes per stage, with their accuracy")
     bench.add_argument("--scene", type=_choices("hanging", "sphere", "mesh"), default=["hanging"], metavar="LIST",
                        help="comma-separated: hanging, sphere, mesh (default hanging)")
-    bench.add_argument("--sizes", type=_positive_ints, default=[32, 64, 128], metavar="LIST",
+    bench.add_argument("--sizes", type=_grid_sizes, default=[32, 64, 128], metavar="LIST",
                        help="cloth points per side (default 32,64,128)")
     bench.add_argument("--collider-triangles", type=_positive_ints, default=[10000], metavar="LIST",
                        help="triangles of the mesh scene's collider (default 10000)")
