@@ -87,6 +87,8 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--velocities", action="store_true", help="also write time-sampled velocities")
     simulate.add_argument("--metrics", metavar="JSON", help="also write per-frame accuracy metrics to this JSON file")
     simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
+    simulate.add_argument("--progress-lines", action="store_true",
+                          help="report progress as 'progress DONE/TOTAL' lines on stderr (for DCC plugins)")
 
     inspect = commands.add_parser("inspect", help="list cloth, colliders and settings; report problems")
     add_stage_options(inspect)
@@ -155,13 +157,18 @@ def _read_options(args):
 
 
 class _Progress:
-    """A progress bar on a terminal: tqdm when installed, else a plain counter."""
+    """A progress bar on a terminal: tqdm when installed, else a plain counter; or, for
+    a plugin reading stderr, one 'progress DONE/TOTAL' line a frame."""
 
-    def __init__(self, enabled: bool):
-        self.enabled = enabled and sys.stderr.isatty()
+    def __init__(self, enabled: bool, lines: bool = False):
+        self.lines = lines
+        self.enabled = enabled and sys.stderr.isatty() and not lines
         self.bar = None
 
     def __call__(self, done: int, total: int):
+        if self.lines:
+            print(f"progress {done}/{total}", file=sys.stderr, flush=True)
+            return
         if not self.enabled:
             return
         if self.bar is None:
@@ -262,7 +269,7 @@ def _run(args) -> int:
         return 0 if ok else 1
     from .simulate import simulate
 
-    progress = _Progress(not args.no_progress)
+    progress = _Progress(not args.no_progress, args.progress_lines)
     try:
         result = simulate(args.input, args.output, options=_read_options(args), device=args.device,
                           write_velocities=args.velocities, progress=progress,

@@ -1,0 +1,327 @@
+"""usdcloth for Blender: mark meshes as cloth or colliders, simulate with the usdcloth
+command line through USD, and play the result back with a Mesh Sequence Cache.
+
+Simulate Cloth exports the scene with Blender's own USD exporter; an export hook
+(Blender's bundled pxr) writes the marks as usdcloth's schema (ClothAPI,
+ClothColliderAPI, ClothSceneAPI). The configured usdcloth executable (and only
+it) then runs in a subprocess; each cloth object gets a Mesh Sequence Cache
+modifier reading the result.
+"""
+
+import os
+import subprocess
+import threading
+
+import bpy
+from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+
+MODIFIER_NAME = "usdcloth"
+ROLES = [("NONE", "None", "Not simulated by usdcloth"), ("CLOTH", "Cloth", "Simulated as cloth"),
+         ("COLLIDER", "Collider", "Cloth collides with it")]
+
+
+def stretch_compliance(stiffness: float) -> float:
+    """Artist stiffness 0..1 -> XPBD compliance [m/N]: 1 is inextensible, 0.5 is 1e-3 m/N."""
+    return 0.0 if stiffness >= 1.0 else 1e-3 * (1.0 - stiffness) / max(stiffness, 1e-6)
+
+
+def bend_compliance(stiffness: float) -> float:
+    """Artist stiffness 0..1 -> XPBD compliance [m/N] of usdcloth's bending constraints."""
+    return 10.0 * (1.0 - stiffness) / max(stiffness, 1e-6)
+
+
+class UsdClothPreferences(bpy.types.AddonPreferences):
+    bl_idname = __package__
+    executable: StringProperty(name="usdcloth executable", subtype="FILE_PATH", default="usdcloth",
+                               description="The usdcloth command line to run (nothing else is ever run)")
+
+    def draw(self, context):
+        self.layout.prop(self, "executable")
+
+
+class UsdClothObjectSettings(bpy.types.PropertyGroup):
+    role: EnumProperty(name="usdcloth", items=ROLES, default="NONE")
+    density: FloatProperty(name="Density", default=0.15, min=1e-4, description="Areal density, kg/m^2")
+    stretch_stiffness: FloatProperty(name="Stretch stiffness", default=1.0, min=0.0, max=1.0)
+    bend_stiffness: FloatProperty(name="Bend stiffness", default=0.9, min=0.0, max=1.0)
+    damping: FloatProperty(name="Damping", default=0.1, min=0.0, description="1/s")
+    thickness: FloatProperty(name="Thickness", default=0.005, min=0.0, unit="LENGTH")
+    friction: FloatProperty(name="Friction", default=0.5, min=0.0)
+    pin_group: StringProperty(name="Pin group", description="Vertex group of points that do not move")
+
+
+class UsdClothSceneSettings(bpy.types.PropertyGroup):
+    substeps: IntProperty(name="Substeps", default=10, min=1)
+    device: EnumProperty(name="Device", items=[("AUTO", "Auto", "CUDA when present"), ("cpu", "CPU", ""),
+                                              ("cuda", "CUDA", "")], default="AUTO")
+
+
+def cache_folder(scene) -> str:
+    base = bpy.path.abspath("//") if bpy.data.filepath else bpy.app.tempdir
+    folder = os.path.join(base, "usdcloth_cache")
+    os.makedirs(folder, exist_ok=True)
+    return folder
+
+
+class UsdClothExportHook(bpy.types.USDHook):
+    """Writes the usdcloth marks into the exported stage as the usdcloth schema."""
+
+    bl_idname = "usdcloth_export_hook"
+    bl_label = "usdcloth"
+    active = False  # only while Simulate Cloth exports
+
+    @staticmethod
+    def on_export(export_context):
+        if not UsdClothExportHook.active:
+            return True
+        from pxr import Sdf, Usd, UsdGeom
+
+        stage = export_context.get_stage()
+        scene = bpy.context.scene
+        stage.SetStartTimeCode(scene.frame_start)
+        stage.SetEndTimeCode(scene.frame_end)
+        stage.SetTimeCodesPerSecond(scene.render.fps / scene.render.fps_base)
+        by_name = {}
+        for prim in stage.Traverse():
+            name = prim.GetAttribute("userProperties:blender:object_name")
+            if name and name.Get():
+                by_name[name.Get()] = prim
+        uniform = Sdf.VariabilityUniform
+        for obj in scene.objects:
+            settings = obj.usdcloth
+            xform = by_name.get(obj.name)
+            if settings.role == "NONE" or xform is None:
+                continue
+            meshes = [c for c in xform.GetChildren() if c.IsA(UsdGeom.Mesh)]
+            if not meshes:
+                continue
+            prim = meshes[0]
+            prim.SetCustomDataByKey("usdcloth:blenderObject", obj.name)
+
+            def author(name, type_name, value):
+                prim.CreateAttribute(name, type_name, False, uniform).Set(value)
+
+            if settings.role == "CLOTH":
+                prim.AddAppliedSchema("ClothAPI")
+                author("cloth:density", Sdf.ValueTypeNames.Float, settings.density)
+                author("cloth:stretchCompliance", Sdf.ValueTypeNames.Float,
+                       stretch_compliance(settings.stretch_stiffness))
+                author("cloth:bendCompliance", Sdf.ValueTypeNames.Float, bend_compliance(settings.bend_stiffness))
+                author("cloth:damping", Sdf.ValueTypeNames.Float, settings.damping)
+                author("cloth:thickness", Sdf.ValueTypeNames.Float, settings.thickness)
+                author("cloth:friction", Sdf.ValueTypeNames.Float, settings.friction)
+                group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
+                if group is not None:
+                    pinned = [v.index for v in obj.data.vertices
+                              if any(g.group == group.index and g.weight > 0.5 for g in v.groups)]
+                    author("cloth:pinnedPoints", Sdf.ValueTypeNames.IntArray, pinned)
+            else:
+                prim.AddAppliedSchema("ClothColliderAPI")
+                author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, 0.0)
+                author("cloth:collider:friction", Sdf.ValueTypeNames.Float, settings.friction)
+        settings_prim = stage.DefinePrim("/usdcloth_settings", "Scope")
+        settings_prim.AddAppliedSchema("ClothSceneAPI")
+        settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
+            scene.usdcloth.substeps)
+        _ = Usd
+        return True
+
+
+def cloth_objects(scene):
+    return [o for o in scene.objects if o.type == "MESH" and o.usdcloth.role == "CLOTH"]
+
+
+def clear_cache(obj):
+    modifier = obj.modifiers.get(MODIFIER_NAME)
+    if modifier is not None:
+        cache = modifier.cache_file
+        obj.modifiers.remove(modifier)
+        if cache is not None and cache.users == 0:
+            bpy.data.cache_files.remove(cache)
+
+
+def attach_cache(scene, output: str):
+    """A Mesh Sequence Cache modifier on each cloth object, reading its prim from ``output``
+    (an earlier cache is removed first: re-simulating replaces it)."""
+    for obj in cloth_objects(scene):
+        clear_cache(obj)
+    before = set(bpy.data.cache_files)
+    bpy.ops.cachefile.open(filepath=output)
+    cache = next(iter(set(bpy.data.cache_files) - before))
+    cache.is_sequence = False
+    for obj in cloth_objects(scene):
+        modifier = obj.modifiers.new(MODIFIER_NAME, "MESH_SEQUENCE_CACHE")
+        modifier.cache_file = cache
+        modifier.object_path = f"/root/{bpy.path.clean_name(obj.name)}/{bpy.path.clean_name(obj.data.name)}"
+
+
+def export_scene(scene, path: str):
+    UsdClothExportHook.active = True
+    try:
+        for obj in cloth_objects(scene):
+            modifier = obj.modifiers.get(MODIFIER_NAME)
+            if modifier is not None:
+                modifier.show_viewport = modifier.show_render = False  # export the rest shape
+        bpy.ops.wm.usd_export(filepath=path, export_animation=True, export_custom_properties=True,
+                              selected_objects_only=False)
+    finally:
+        UsdClothExportHook.active = False
+
+
+def command(context, source: str, output: str) -> list:
+    executable = context.preferences.addons[__package__].preferences.executable
+    arguments = [bpy.path.abspath(executable), "simulate", source, "-o", output, "--progress-lines"]
+    if context.scene.usdcloth.device != "AUTO":
+        arguments += ["--device", context.scene.usdcloth.device]
+    return arguments
+
+
+class USDCLOTH_OT_simulate(bpy.types.Operator):
+    """Export to USD, simulate with usdcloth, and attach the cache to the cloth objects"""
+
+    bl_idname = "usdcloth.simulate"
+    bl_label = "Simulate Cloth"
+
+    _process = None
+    _timer = None
+
+    def _start(self, context):
+        scene = context.scene
+        if not cloth_objects(scene):
+            self.report({"ERROR"}, "usdcloth: no object is marked as cloth")
+            return False
+        folder = cache_folder(scene)
+        self.source = os.path.join(folder, f"{bpy.path.clean_name(scene.name)}_input.usdc")
+        self.output = os.path.join(folder, f"{bpy.path.clean_name(scene.name)}_cloth.usdc")
+        export_scene(scene, self.source)
+        self.lines = []
+        try:
+            self._process = subprocess.Popen(command(context, self.source, self.output), stdout=subprocess.PIPE,
+                                             stderr=subprocess.PIPE, text=True)
+        except OSError as error:
+            self.report({"ERROR"}, f"usdcloth: cannot run the executable ({error.strerror}); set it in the "
+                                   "add-on preferences")
+            return False
+        self._reader = threading.Thread(target=self._read_progress, daemon=True)
+        self._reader.start()
+        return True
+
+    def _read_progress(self):
+        for line in self._process.stderr:
+            self.lines.append(line.rstrip())
+
+    def _progress(self):
+        for line in reversed(self.lines):
+            if line.startswith("progress "):
+                done, total = line.split()[1].split("/")
+                return int(done), int(total)
+        return 0, 1
+
+    def _finish(self, context):
+        self._reader.join(timeout=5)
+        errors = [line for line in self.lines if not line.startswith("progress ")]
+        if self._process.returncode != 0:
+            self.report({"ERROR"}, errors[-1] if errors else f"usdcloth exited with {self._process.returncode}")
+            return {"CANCELLED"}
+        attach_cache(context.scene, self.output)
+        self.report({"INFO"}, self._process.stdout.read().strip() or "usdcloth: done")
+        return {"FINISHED"}
+
+    def execute(self, context):
+        # Headless (tests, render farms): run to the end here.
+        if not self._start(context):
+            return {"CANCELLED"}
+        self._process.wait()
+        return self._finish(context)
+
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)
+        if not self._start(context):
+            return {"CANCELLED"}
+        self._timer = context.window_manager.event_timer_add(0.2, window=context.window)
+        context.window_manager.progress_begin(0, 100)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if event.type == "ESC":
+            self._process.terminate()
+            self._process.wait()
+            self._end(context)
+            self.report({"WARNING"}, "usdcloth: cancelled; the previous cache is kept")
+            return {"CANCELLED"}
+        if event.type == "TIMER":
+            done, total = self._progress()
+            context.window_manager.progress_update(int(100 * done / max(total, 1)))
+            context.workspace.status_text_set(f"usdcloth: frame {done}/{total} (Esc cancels)")
+            if self._process.poll() is not None:
+                self._end(context)
+                return self._finish(context)
+        return {"PASS_THROUGH"}
+
+    def _end(self, context):
+        context.window_manager.event_timer_remove(self._timer)
+        context.window_manager.progress_end()
+        context.workspace.status_text_set(None)
+
+
+class USDCLOTH_OT_clear_cache(bpy.types.Operator):
+    """Remove the usdcloth cache from the cloth objects"""
+
+    bl_idname = "usdcloth.clear_cache"
+    bl_label = "Clear Cache"
+
+    def execute(self, context):
+        for obj in cloth_objects(context.scene):
+            clear_cache(obj)
+        return {"FINISHED"}
+
+
+class USDCLOTH_PT_physics(bpy.types.Panel):
+    bl_label = "usdcloth"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "physics"
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type == "MESH"
+
+    def draw(self, context):
+        layout, settings = self.layout, context.object.usdcloth
+        layout.prop(settings, "role")
+        if settings.role == "CLOTH":
+            for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction"):
+                layout.prop(settings, name)
+            layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
+        elif settings.role == "COLLIDER":
+            layout.prop(settings, "thickness")
+            layout.prop(settings, "friction")
+        scene = context.scene.usdcloth
+        box = layout.box()
+        box.label(text=f"Frames {context.scene.frame_start}-{context.scene.frame_end}")
+        box.prop(scene, "substeps")
+        box.prop(scene, "device")
+        row = box.row()
+        row.operator(USDCLOTH_OT_simulate.bl_idname)
+        row.operator(USDCLOTH_OT_clear_cache.bl_idname)
+
+
+CLASSES = (UsdClothPreferences, UsdClothObjectSettings, UsdClothSceneSettings, UsdClothExportHook,
+           USDCLOTH_OT_simulate, USDCLOTH_OT_clear_cache, USDCLOTH_PT_physics)
+
+
+def register():
+    bpy.utils.expose_bundled_modules() if hasattr(bpy.utils, "expose_bundled_modules") else None
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    bpy.types.Object.usdcloth = PointerProperty(type=UsdClothObjectSettings)
+    bpy.types.Scene.usdcloth = PointerProperty(type=UsdClothSceneSettings)
+
+
+def unregister():
+    del bpy.types.Scene.usdcloth
+    del bpy.types.Object.usdcloth
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)

@@ -1,0 +1,59 @@
+"""Runs inside Blender's Python (the bpy package): installs the usdcloth extension zip,
+marks a plane as cloth (pinned edge) and a sphere as a collider, runs Simulate Cloth
+against the usdcloth executable, and reports what the evaluated meshes and the cache hold.
+
+    BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
+"""
+
+import json
+import sys
+
+import bpy
+import numpy as np
+
+zip_path, executable, report_path = sys.argv[1:4]
+bpy.ops.wm.read_factory_settings(use_empty=True)
+bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default", enable_on_install=True)
+addon = next(name for name in bpy.context.preferences.addons.keys() if name.endswith("usdcloth"))
+bpy.context.preferences.addons[addon].preferences.executable = executable
+
+scene = bpy.context.scene
+scene.frame_start, scene.frame_end = 1, 24
+bpy.ops.mesh.primitive_grid_add(x_subdivisions=15, y_subdivisions=15, size=1.0, location=(0.0, 0.0, 1.0))
+plane = bpy.context.active_object
+edge = [v.index for v in plane.data.vertices if v.co.y < -0.49]
+group = plane.vertex_groups.new(name="pin")
+group.add(edge, 1.0, "REPLACE")
+plane.usdcloth.role = "CLOTH"
+plane.usdcloth.pin_group = "pin"
+bpy.ops.mesh.primitive_uv_sphere_add(radius=0.25, location=(0.0, 0.1, 0.55))
+sphere = bpy.context.active_object
+sphere.usdcloth.role = "COLLIDER"
+scene.usdcloth.device = "cpu"
+
+result = bpy.ops.usdcloth.simulate()
+modifier = plane.modifiers.get("usdcloth")
+frames, world = {}, {}
+for frame in (1, 12, 24):
+    scene.frame_set(frame)
+    evaluated = plane.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    frames[frame] = [tuple(v.co) for v in evaluated.data.vertices]
+    world[frame] = [tuple(plane.matrix_world @ v.co) for v in evaluated.data.vertices]
+
+bpy.utils.expose_bundled_modules()
+from pxr import Usd, UsdGeom  # noqa: E402  (Blender's own USD, exposed above)
+
+output = bpy.path.abspath(modifier.cache_file.filepath) if modifier else ""
+object_path = modifier.object_path if modifier else None
+stage = Usd.Stage.Open(output) if output else None
+cached = {}
+if stage:
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(object_path))
+    cached = {frame: np.asarray(mesh.GetPointsAttr().Get(frame)).tolist() for frame in (1, 12, 24)}
+modifier = None  # the modifier goes away with the cache
+cleared = bpy.ops.usdcloth.clear_cache()
+with open(report_path, "w") as handle:
+    json.dump({"result": sorted(result), "object_path": object_path, "output": output, "pinned": edge,
+               "evaluated": frames, "world": world, "cached": cached, "sphere_centre": list(sphere.location),
+               "sphere_radius": 0.25, "cleared": sorted(cleared),
+               "modifiers_after_clear": [m.name for m in plane.modifiers]}, handle)
