@@ -40,6 +40,8 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
     data = json.loads(report.read_text())
     assert data["result"] == ["FINISHED"] and data["object_path"] == "/root/Grid/Grid"
+    assert data["again"] == ["FINISHED"]  # simulating again replaces the cache
+    assert data["modifiers_after_second_run"] == ["usdcloth"] and data["cache_files_after_second_run"] == 1
     for frame in ("1", "12", "24"):  # the timeline plays exactly the cached samples
         np.testing.assert_allclose(np.array(data["evaluated"][frame]), np.array(data["cached"][frame]), atol=1e-6)
     start, end = np.array(data["world"]["1"]), np.array(data["world"]["24"])
@@ -51,3 +53,6 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert distance.min() > data["sphere_radius"] - 0.006  # nothing inside the sphere
     assert distance.min() < data["sphere_radius"] + 0.02  # but lying on it
     assert data["cleared"] == ["FINISHED"] and data["modifiers_after_clear"] == []
+    # The second run's files replaced the first's; Clear Cache removed them too.
+    assert data["files_before_clear"] == ["Scene_0002_cloth.usdc", "Scene_0002_input.usdc"]
+    assert data["files_after_clear"] == []

@@ -32,6 +32,8 @@ sphere.usdcloth.role = "COLLIDER"
 scene.usdcloth.device = "cpu"
 
 result = bpy.ops.usdcloth.simulate()
+again = bpy.ops.usdcloth.simulate()  # re-simulating replaces the cache
+caches_after_second_run = [m.name for m in plane.modifiers], len(bpy.data.cache_files)
 modifier = plane.modifiers.get("usdcloth")
 frames, world = {}, {}
 for frame in (1, 12, 24):
@@ -51,9 +53,17 @@ if stage:
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath(object_path))
     cached = {frame: np.asarray(mesh.GetPointsAttr().Get(frame)).tolist() for frame in (1, 12, 24)}
 modifier = None  # the modifier goes away with the cache
+import os  # noqa: E402
+
+cache_folder = os.path.dirname(output)
+files_before_clear = sorted(os.listdir(cache_folder))
 cleared = bpy.ops.usdcloth.clear_cache()
+files_after_clear = sorted(os.listdir(cache_folder))
 with open(report_path, "w") as handle:
-    json.dump({"result": sorted(result), "object_path": object_path, "output": output, "pinned": edge,
+    json.dump({"result": sorted(result), "again": sorted(again), "modifiers_after_second_run":
+               caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
+               "object_path": object_path, "output": output, "pinned": edge,
                "evaluated": frames, "world": world, "cached": cached, "sphere_centre": list(sphere.location),
                "sphere_radius": 0.25, "cleared": sorted(cleared),
-               "modifiers_after_clear": [m.name for m in plane.modifiers]}, handle)
+               "modifiers_after_clear": [m.name for m in plane.modifiers],
+               "files_before_clear": files_before_clear, "files_after_clear": files_after_clear}, handle)

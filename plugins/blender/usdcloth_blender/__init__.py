@@ -16,6 +16,7 @@ import bpy
 from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 MODIFIER_NAME = "usdcloth"
+EXPORTED_PATHS = {}  # object name -> its mesh prim's path in the last export
 ROLES = [("NONE", "None", "Not simulated by usdcloth"), ("CLOTH", "Cloth", "Simulated as cloth"),
          ("COLLIDER", "Collider", "Cloth collides with it")]
 
@@ -45,13 +46,18 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
     stretch_stiffness: FloatProperty(name="Stretch stiffness", default=1.0, min=0.0, max=1.0)
     bend_stiffness: FloatProperty(name="Bend stiffness", default=0.9, min=0.0, max=1.0)
     damping: FloatProperty(name="Damping", default=0.1, min=0.0, description="1/s")
-    thickness: FloatProperty(name="Thickness", default=0.005, min=0.0, unit="LENGTH")
+    thickness: FloatProperty(name="Thickness", default=0.005, min=0.0, unit="LENGTH",
+                             description="Distance the cloth keeps from colliders")
+    collider_thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, unit="LENGTH",
+                                      description="Extra distance kept from this collider")
     friction: FloatProperty(name="Friction", default=0.5, min=0.0)
     pin_group: StringProperty(name="Pin group", description="Vertex group of points that do not move")
 
 
 class UsdClothSceneSettings(bpy.types.PropertyGroup):
     substeps: IntProperty(name="Substeps", default=10, min=1)
+    # Each run writes new files: USD keeps a loaded layer open, so a path is never rewritten.
+    run: IntProperty(name="Run", default=0, options={"HIDDEN"})
     device: EnumProperty(name="Device", items=[("AUTO", "Auto", "CUDA when present"), ("cpu", "CPU", ""),
                                               ("cuda", "CUDA", "")], default="AUTO")
 
@@ -74,7 +80,7 @@ class UsdClothExportHook(bpy.types.USDHook):
     def on_export(export_context):
         if not UsdClothExportHook.active:
             return True
-        from pxr import Sdf, Usd, UsdGeom
+        from pxr import Sdf, UsdGeom
 
         stage = export_context.get_stage()
         scene = bpy.context.scene
@@ -96,7 +102,7 @@ class UsdClothExportHook(bpy.types.USDHook):
             if not meshes:
                 continue
             prim = meshes[0]
-            prim.SetCustomDataByKey("usdcloth:blenderObject", obj.name)
+            EXPORTED_PATHS[obj.name] = str(prim.GetPath())
 
             def author(name, type_name, value):
                 prim.CreateAttribute(name, type_name, False, uniform).Set(value)
@@ -117,14 +123,27 @@ class UsdClothExportHook(bpy.types.USDHook):
                     author("cloth:pinnedPoints", Sdf.ValueTypeNames.IntArray, pinned)
             else:
                 prim.AddAppliedSchema("ClothColliderAPI")
-                author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, 0.0)
+                author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, settings.collider_thickness)
                 author("cloth:collider:friction", Sdf.ValueTypeNames.Float, settings.friction)
         settings_prim = stage.DefinePrim("/usdcloth_settings", "Scope")
         settings_prim.AddAppliedSchema("ClothSceneAPI")
         settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
             scene.usdcloth.substeps)
-        _ = Usd
         return True
+
+
+def run_files(scene, run: int) -> tuple[str, str]:
+    """(exported input, simulated cache) of run number ``run``."""
+    stem = os.path.join(cache_folder(scene), f"{bpy.path.clean_name(scene.name)}_{run:04d}")
+    return f"{stem}_input.usdc", f"{stem}_cloth.usdc"
+
+
+def remove_files(paths):
+    for path in paths:
+        try:
+            os.remove(path)
+        except OSError:
+            pass
 
 
 def cloth_objects(scene):
@@ -132,12 +151,15 @@ def cloth_objects(scene):
 
 
 def clear_cache(obj):
+    """Remove the object's usdcloth modifier and, once nothing else uses it, its cache file."""
     modifier = obj.modifiers.get(MODIFIER_NAME)
     if modifier is not None:
         cache = modifier.cache_file
         obj.modifiers.remove(modifier)
-        if cache is not None and cache.users == 0:
-            bpy.data.cache_files.remove(cache)
+        still_used = any(m.type == "MESH_SEQUENCE_CACHE" and m.cache_file == cache
+                         for o in bpy.data.objects for m in o.modifiers)
+        if cache is not None and not still_used:
+            bpy.data.batch_remove(ids=[cache])  # CacheFile collections have no remove()
 
 
 def attach_cache(scene, output: str):
@@ -152,20 +174,24 @@ def attach_cache(scene, output: str):
     for obj in cloth_objects(scene):
         modifier = obj.modifiers.new(MODIFIER_NAME, "MESH_SEQUENCE_CACHE")
         modifier.cache_file = cache
-        modifier.object_path = f"/root/{bpy.path.clean_name(obj.name)}/{bpy.path.clean_name(obj.data.name)}"
+        modifier.object_path = EXPORTED_PATHS[obj.name]
 
 
 def export_scene(scene, path: str):
+    """Export the scene as it is without the usdcloth caches (the cloth's rest shape)."""
     UsdClothExportHook.active = True
+    EXPORTED_PATHS.clear()
+    caches = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
+    shown = [(m.show_viewport, m.show_render) for m in caches]
     try:
-        for obj in cloth_objects(scene):
-            modifier = obj.modifiers.get(MODIFIER_NAME)
-            if modifier is not None:
-                modifier.show_viewport = modifier.show_render = False  # export the rest shape
+        for modifier in caches:
+            modifier.show_viewport = modifier.show_render = False
         bpy.ops.wm.usd_export(filepath=path, export_animation=True, export_custom_properties=True,
                               selected_objects_only=False)
     finally:
         UsdClothExportHook.active = False
+        for modifier, (viewport, render) in zip(caches, shown):
+            modifier.show_viewport, modifier.show_render = viewport, render
 
 
 def command(context, source: str, output: str) -> list:
@@ -191,8 +217,9 @@ class USDCLOTH_OT_simulate(bpy.types.Operator):
             self.report({"ERROR"}, "usdcloth: no object is marked as cloth")
             return False
         folder = cache_folder(scene)
-        self.source = os.path.join(folder, f"{bpy.path.clean_name(scene.name)}_input.usdc")
-        self.output = os.path.join(folder, f"{bpy.path.clean_name(scene.name)}_cloth.usdc")
+        self.previous = run_files(scene, scene.usdcloth.run) if scene.usdcloth.run else ()
+        scene.usdcloth.run += 1
+        self.source, self.output = run_files(scene, scene.usdcloth.run)
         export_scene(scene, self.source)
         self.lines = []
         try:
@@ -223,7 +250,12 @@ class USDCLOTH_OT_simulate(bpy.types.Operator):
         if self._process.returncode != 0:
             self.report({"ERROR"}, errors[-1] if errors else f"usdcloth exited with {self._process.returncode}")
             return {"CANCELLED"}
+        missing = [o.name for o in cloth_objects(context.scene) if o.name not in EXPORTED_PATHS]
+        if missing:
+            self.report({"ERROR"}, f"usdcloth: {', '.join(missing)} did not export as a mesh")
+            return {"CANCELLED"}
         attach_cache(context.scene, self.output)
+        remove_files(self.previous)  # the replaced cache
         self.report({"INFO"}, self._process.stdout.read().strip() or "usdcloth: done")
         return {"FINISHED"}
 
@@ -273,8 +305,11 @@ class USDCLOTH_OT_clear_cache(bpy.types.Operator):
     bl_label = "Clear Cache"
 
     def execute(self, context):
-        for obj in cloth_objects(context.scene):
+        scene = context.scene
+        for obj in cloth_objects(scene):
             clear_cache(obj)
+        if scene.usdcloth.run:
+            remove_files(run_files(scene, scene.usdcloth.run))
         return {"FINISHED"}
 
 
@@ -296,7 +331,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
         elif settings.role == "COLLIDER":
-            layout.prop(settings, "thickness")
+            layout.prop(settings, "collider_thickness")
             layout.prop(settings, "friction")
         scene = context.scene.usdcloth
         box = layout.box()
