@@ -335,7 +335,9 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
             layout.prop(settings, "friction")
         scene = context.scene.usdcloth
         box = layout.box()
-        box.label(text=f"Frames {context.scene.frame_start}-{context.scene.frame_end}")
+        frames = box.row(align=True)
+        frames.prop(context.scene, "frame_start", text="Start")
+        frames.prop(context.scene, "frame_end", text="End")
         box.prop(scene, "substeps")
         box.prop(scene, "device")
         row = box.row()
