@@ -1,0 +1,42 @@
+"""First checks on a GPU machine: every sample on the CPU and on CUDA (same kernels, so the
+results should agree to float32 round-off), the CUDA frame graph against eager frames, and the
+mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
+
+    python benchmarks/gpu_smoke.py
+"""
+import os, sys, time, json, subprocess
+import numpy as np
+import usdcloth
+from pxr import Usd, UsdGeom
+from usdcloth.simulate import simulate
+from usdcloth.model import build_model
+from usdcloth.solver import Solver
+from usdcloth.reader import read_stage
+import warp as wp
+out = os.environ.get("OUT", "/tmp")
+print("device:", wp.get_device("cuda").name, flush=True)
+for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
+    finals = {}
+    for dev in ["cpu", "cuda"]:
+        path = f"/tmp/{s}_{dev}.usdc"
+        r = simulate(f"samples/{s}.usda", path, device=dev)
+        print(s, dev, r.summary(), flush=True)
+        st = Usd.Stage.Open(path)
+        scene = read_stage(f"samples/{s}.usda")
+        m = UsdGeom.Mesh(st.GetPrimAtPath(scene.cloths[0].path))
+        finals[dev] = np.array(m.GetPointsAttr().Get(scene.stage.frames[1]))
+    print(s, "cpu vs cuda, last frame max |dx| (stage units):", float(np.abs(finals["cpu"] - finals["cuda"]).max()), flush=True)
+# graph replay vs eager on cuda
+model = build_model(read_stage("samples/curtain.usda"))
+for use_graph in (True, False):
+    solver = Solver(model, frame_dt=1/24, substeps=20, device="cuda", use_graph=use_graph)
+    solver.step_frame(); solver.positions()
+    wp.synchronize()
+    t = time.perf_counter()
+    for _ in range(100): solver.step_frame()
+    wp.synchronize()
+    print("curtain 1200 pts 20x1 graph" if use_graph else "curtain eager", "captured:", solver._graph is not None,
+          "ms/frame: %.3f" % ((time.perf_counter() - t) * 10), flush=True)
+subprocess.run([sys.executable, "benchmarks/mesh_collider_scaling.py", "--device", "cuda", "--passes", "200",
+                "--json", f"{out}/mesh_scaling_cuda.json"], check=False)
+subprocess.run([sys.executable, "benchmarks/mesh_collider_scaling.py", "--device", "cpu", "--passes", "20"], check=False)
