@@ -4,7 +4,7 @@ mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
 
     python benchmarks/gpu_smoke.py
 """
-import os, sys, time, json, subprocess
+import os, sys, time, subprocess
 import numpy as np
 import usdcloth
 from pxr import Usd, UsdGeom

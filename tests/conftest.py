@@ -5,7 +5,6 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
