@@ -76,7 +76,7 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
     """A cloth lying on a box mesh whose points stretch 1.5x along x and rise 0.2 m:
     the attached row, bound to the top face by barycentrics, stretches and rises with it."""
     from conftest import add_mesh
-    from test_mesh_colliders import box_mesh
+    from usdcloth.shapes import box_mesh
 
     stage = new_stage(tmp_path / "in.usda", frames=(1, 7))
     points, counts, indices = box_mesh((0.5, 0.1, 0.5))

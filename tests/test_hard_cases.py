@@ -10,7 +10,7 @@ from usdcloth.metrics import MetricsProbe
 from usdcloth.model import build_model
 from usdcloth.reader import read_stage
 from usdcloth.scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
-from usdcloth.shapes import quad_grid
+from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.reader import triangulate
 from usdcloth.simulate import simulate
 from usdcloth.solver import Solver
@@ -141,8 +141,6 @@ def test_a_1_mm_thin_collider_stops_a_falling_cloth(shape):
         slab = Collider("/Slab", ColliderShape.BOX, np.eye(3), np.array([0.0, -0.3, 0.0]),
                         np.array([1.0, 0.0005, 1.0]), 0.0, 0.5)
     else:
-        from test_mesh_colliders import box_mesh
-
         points, counts, indices = box_mesh((1.0, 0.0005, 1.0))
         slab = Collider("/Slab", ColliderShape.MESH, np.eye(3), np.array([0.0, -0.3, 0.0]), np.zeros(3), 0.0, 0.5,
                         mesh_points=points, mesh_triangles=triangulate(np.array(counts), indices))

@@ -5,7 +5,7 @@ import pytest
 from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, Usd, UsdGeom
 
-from usdcloth.shapes import quad_grid
+from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.model import is_closed_mesh, particle_model
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
@@ -13,14 +13,6 @@ from usdcloth.simulate import simulate
 from usdcloth.solver import Solver
 
 G = np.array([0.0, -9.81, 0.0])
-
-
-def box_mesh(half=(0.5, 0.5, 0.5)):
-    """A closed box: 8 points, 6 outward-facing quads -> (points, counts, indices)."""
-    h = np.asarray(half, dtype=float)
-    points = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float) * h
-    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
-    return points, [4] * 6, np.array(quads).ravel()
 
 
 def mesh_collider(points, counts, indices, thickness=0.0, friction=0.0, translation=(0, 0, 0)):

@@ -34,6 +34,11 @@ class PoseTable:
         self.translation = wp.zeros((rows, count), dtype=wp.vec3, device=device)
         self.upload(0)
 
+    def refresh(self, frame_index: int):
+        """Poses of frame ``frame_index`` where anything moves (static tables keep row 0's)."""
+        if self.animated:
+            self.upload(frame_index)
+
     def upload(self, frame_index: int):
         """Fill the table with the poses of frame ``frame_index`` (0 = the first step)."""
         rows = np.arange(self.substeps + 1) + frame_index * self.substeps
@@ -97,10 +102,6 @@ class DeviceColliders:
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
 
     @property
-    def animated(self) -> bool:
-        return any(c.animated for c in self.analytic + self.meshes)
-
-    @property
     def has_deforming(self) -> bool:
         """Deforming meshes refit their BVH every substep, outside any graph."""
         return bool(getattr(self, "deforming", None))
@@ -115,8 +116,8 @@ class DeviceColliders:
         if frame_index == 1 and self.meshes:
             self.deep_check.zero_()  # the first frame has pushed out every point that started inside
         for table in (getattr(self, "poses", None), getattr(self, "mesh_poses", None)):
-            if table is not None and table.animated:
-                table.upload(frame_index)
+            if table is not None:
+                table.refresh(frame_index)
         for _, collider, start, end, staging in getattr(self, "deforming", ()):
             last = len(collider.mesh_point_frames) - 1
             for index, target in ((frame_index, start), (frame_index + 1, end)):

@@ -41,10 +41,6 @@ class AttachmentTarget:
     rotations: np.ndarray  # (K, 3, 3), columns = the target's axes
     translations: np.ndarray  # (K, 3) [m]
 
-    @property
-    def animated(self) -> bool:
-        return len(self.rotations) > 1
-
 
 @dataclass
 class Model:

@@ -20,7 +20,7 @@ import numpy as np
 from .errors import UsdClothError
 from .reader import ReadOptions, read_stage, triangulate
 from .scene import ColliderShape
-from .shapes import lumpy_sphere, quad_grid
+from .shapes import box_mesh, lumpy_sphere, quad_grid
 
 CLOTH_COLOUR = (0.93, 0.45, 0.15)
 COLLIDER_COLOUR = (0.62, 0.64, 0.68)
@@ -62,12 +62,6 @@ def frame_camera(points: np.ndarray, up: np.ndarray, aspect: float, fov_degrees:
     return Camera(eye, forward, right, np.cross(right, forward), half_height * aspect, half_height)
 
 
-def _box():
-    corners = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float)
-    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
-    return corners, triangulate(np.full(6, 4), np.array(quads).ravel())
-
-
 def _tube(radius: float, half_height: float, caps: str, segments: int = 32):
     """A cylinder or capsule around canonical Z as triangles."""
     if caps == "sphere":
@@ -98,8 +92,8 @@ def collider_triangles(collider, pose: int, floor_size: float):
         points, counts, indices = lumpy_sphere(32, 16, dims[0], bumpiness=0.0)
         triangles = triangulate(counts, indices)
     elif collider.shape == ColliderShape.BOX:
-        points, triangles = _box()
-        points = points * dims
+        points, counts, indices = box_mesh(dims)
+        triangles = triangulate(counts, indices)
     elif collider.shape in (ColliderShape.CAPSULE, ColliderShape.CYLINDER):
         points, triangles = _tube(dims[0], dims[1], "sphere" if collider.shape == ColliderShape.CAPSULE else "flat")
     else:  # an infinite plane: a floor patch

@@ -19,6 +19,14 @@ def quad_grid(columns: int, rows: int, width: float, height: float):
     return points, np.full(len(quads), 4, dtype=np.int64), quads.ravel()
 
 
+def box_mesh(half=(0.5, 0.5, 0.5)):
+    """A closed box centred on the origin with half extents ``half``: 8 points and 6
+    outward-facing quads -> (points, faceVertexCounts, faceVertexIndices)."""
+    points = np.array([[x, y, z] for z in (-1, 1) for y in (-1, 1) for x in (-1, 1)], dtype=float)
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    return points * np.asarray(half, dtype=float), np.full(6, 4, dtype=np.int64), np.array(quads).ravel()
+
+
 def lumpy_sphere(segments: int, rings: int, radius: float, bumpiness: float = 0.1):
     """A closed, outward-wound UV sphere whose radius varies smoothly with direction
     (a rock-like collider): 2 * segments * (rings - 1) triangles.

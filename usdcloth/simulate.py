@@ -137,6 +137,7 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         "frames": [m.as_dict() for m in metrics],
     }
     folder = os.path.dirname(os.path.abspath(path))
+    temporary = None
     try:
         handle, temporary = tempfile.mkstemp(prefix=".metrics.", suffix=".json", dir=folder)
         with os.fdopen(handle, "w") as stream:
@@ -144,3 +145,6 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         os.replace(temporary, path)
     except OSError as exc:
         raise UsdClothError(f"cannot write the metrics ({exc.strerror})", file=path) from None
+    finally:
+        if temporary is not None and os.path.exists(temporary):
+            os.remove(temporary)

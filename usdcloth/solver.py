@@ -302,8 +302,8 @@ class Solver:
         wp = self.wp
         if self.has_colliders:
             self.colliders.upload_frame(self._frame_index)
-        if self.has_attachments and self.attachment_poses.animated:
-            self.attachment_poses.upload(self._frame_index)
+        if self.has_attachments:
+            self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
         if self._graph is None and self.use_graph:
             for module in self.kernel_modules():
