@@ -2,7 +2,7 @@
 results should agree to float32 round-off), the CUDA frame graph against eager frames, and the
 mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
 
-    python benchmarks/gpu_smoke.py
+    python benchmarks/gpu_smoke.py [--quick]    (--quick: no mesh-collider scaling)
 """
 import os, sys, time, subprocess
 import numpy as np
@@ -37,6 +37,8 @@ for use_graph in (True, False):
     wp.synchronize()
     print("curtain 1200 pts 20x1 graph" if use_graph else "curtain eager", "captured:", solver._graph is not None,
           "ms/frame: %.3f" % ((time.perf_counter() - t) * 10), flush=True)
+if "--quick" in sys.argv:  # gpu_session.py times the mesh colliders itself
+    sys.exit(0)
 subprocess.run([sys.executable, "benchmarks/mesh_collider_scaling.py", "--device", "cuda", "--passes", "200",
                 "--json", f"{out}/mesh_scaling_cuda.json"], check=False)
 subprocess.run([sys.executable, "benchmarks/mesh_collider_scaling.py", "--device", "cpu", "--passes", "20"], check=False)

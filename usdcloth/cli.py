@@ -133,7 +133,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
     bench.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
     bench.add_argument("--json", default="bench.json", metavar="PATH")
-    bench.add_argument("--csv", default="bench.csv", metavar="PATH")
+    bench.add_argument("--csv", metavar="PATH")
     bench.add_argument("--plot", metavar="PNG", help="also plot (needs matplotlib)")
 
     obj = commands.add_parser("import-obj", help="convert a Wavefront OBJ to a USD stage of meshes")
@@ -242,7 +242,9 @@ def _run(args) -> int:
 
         rows = run_bench(args.scene, args.sizes, args.collider_triangles, args.block_dims, args.substeps,
                          args.iterations, device=device, frames=args.frames, progress=show)
-        print("wrote " + ", ".join(write_bench(rows, args.json, args.csv, args.plot)))
+        written = write_bench(rows, args.json, args.csv, args.plot)
+        if written:
+            print("wrote " + ", ".join(written))
         return 0
     if args.command == "report":
         from .report import markdown_table, run_report, write_report

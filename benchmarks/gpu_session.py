@@ -1,0 +1,110 @@
+"""One GPU benchmark session in one command: everything BENCHMARKS.md reports from a GPU.
+
+Steps (each a subprocess with its own time limit, so one slow step cannot cost the rest):
+  1. device facts and the device-to-device copy bandwidth (bytes read + written / time);
+  2. the CPU-vs-CUDA agreement of the samples and the CUDA frame graph (gpu_smoke.py --quick);
+  3. ``usdcloth bench`` hanging grid 64^2 .. 1024^2 at 10 x 1 (stage split, bytes/point, linear fit);
+  4. block sizes 32 .. 1024 at 64^2 and 1024^2;
+  5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
+  6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2, 256^2, 1024^2.
+
+    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6]
+
+Writes under $OUT (at most 8 files come back from the device machine): session.log and one
+JSON per step.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+OUT = os.environ.get("OUT", "/tmp/gpu_session")
+
+
+def bandwidth() -> dict:
+    """Device facts and copy bandwidth of a 1 GiB device-to-device copy (best of 10)."""
+    import warp as wp
+
+    wp.init()
+    device = wp.get_device("cuda")
+    n = (1 << 30) // 4
+    source = wp.ones(n, dtype=float, device=device)
+    target = wp.empty(n, dtype=float, device=device)
+    best = float("inf")
+    for _ in range(10):
+        start, end = wp.Event(device, enable_timing=True), wp.Event(device, enable_timing=True)
+        wp.record_event(start)
+        wp.copy(target, source)
+        wp.record_event(end)
+        wp.synchronize_device(device)
+        best = min(best, wp.get_event_elapsed_time(start, end))
+    facts = {"device": device.name, "sm_count": device.sm_count, "total_memory_gib": device.total_memory / 2**30,
+             "warp": wp.config.version, "copy_gib": 1.0, "copy_ms": best,
+             "copy_gb_per_s": 2 * n * 4 / (best / 1000.0) / 1e9}
+    return facts
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--budget", type=float, default=560.0, help="seconds for the whole session")
+    parser.add_argument("--steps", default="1,2,3,4,5,6")
+    args = parser.parse_args()
+    os.makedirs(OUT, exist_ok=True)
+    log = open(os.path.join(OUT, "session.log"), "a")
+    started = time.perf_counter()
+
+    def say(*parts):
+        line = " ".join(str(p) for p in parts)
+        print(line, flush=True)
+        log.write(line + "\n")
+        log.flush()
+
+    def run(name: str, command: list[str], share: float):
+        """Run one step with a limit of ``share`` of what is left of the budget."""
+        left = args.budget - (time.perf_counter() - started)
+        limit = max(10.0, share * left)
+        say(f"== {name} (limit {limit:.0f} s): {' '.join(command)}")
+        tic = time.perf_counter()
+        try:
+            done = subprocess.run(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                                  timeout=limit)
+            output, status = done.stdout, done.returncode
+        except subprocess.TimeoutExpired as expired:
+            output = expired.stdout.decode() if isinstance(expired.stdout, bytes) else (expired.stdout or "")
+            status = "timeout"
+        say(output.rstrip())
+        say(f"== {name}: exit {status} after {time.perf_counter() - tic:.0f} s")
+
+    steps = set(args.steps.split(","))
+    py = sys.executable
+    bench = [py, "-m", "usdcloth", "bench", "--device", "cuda"]
+    if "1" in steps:
+        facts = bandwidth()
+        json.dump(facts, open(os.path.join(OUT, "device.json"), "w"), indent=1)
+        say("device:", json.dumps(facts))
+    if "2" in steps:
+        run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10)
+    if "3" in steps:
+        run("hanging sizes", bench + ["--scene", "hanging", "--sizes", "64,128,256,362,512,724,1024",
+                                      "--json", f"{OUT}/hanging.json"], 0.25)
+    if "4" in steps:
+        run("block sizes", bench + ["--scene", "hanging", "--sizes", "64,1024", "--block-dims",
+                                    "32,64,128,256,512,1024", "--json", f"{OUT}/blocks.json"], 0.2)
+    if "5" in steps:
+        run("mesh colliders", bench + ["--scene", "mesh", "--sizes", "256", "--collider-triangles",
+                                       "100,10000,100000,1000000", "--json", f"{OUT}/mesh.json"], 0.2)
+        run("mesh 1024", bench + ["--scene", "mesh", "--sizes", "1024", "--collider-triangles", "100000",
+                                  "--json", f"{OUT}/mesh1024.json"], 0.2)
+    if "6" in steps:
+        left = args.budget - (time.perf_counter() - started)
+        run("newton", [py, "benchmarks/newton_compare.py", "--sizes", "64,256,1024", "--device", "cuda",
+                       "--budget-seconds", str(max(10.0, 0.85 * left)), "--json", f"{OUT}/newton.json"], 0.95)
+    say(f"session: {time.perf_counter() - started:.0f} s")
+
+
+if __name__ == "__main__":
+    main()
