@@ -149,7 +149,21 @@ def test_long_range_pairs_climb_the_tree_in_powers_of_two():
     # v - 4 and v - 8 while those are not the anchor itself.
     parent = np.array([0, 0, 1, 2, 3, 4, 5, 6, 7, 8])
     distance = np.arange(10.0)
-    pairs, lengths = long_range_pairs(parent, distance)
+    pairs, lengths, levels = long_range_pairs(parent, distance)
     expected = sorted([(v, v - k) for k in (2, 4, 8) for v in range(10) if v - k >= 1])
     assert sorted(map(tuple, pairs.tolist())) == expected
     np.testing.assert_allclose(lengths, pairs[:, 0] - pairs[:, 1])
+    np.testing.assert_array_equal(2 ** levels, pairs[:, 0] - pairs[:, 1])
+
+
+def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
+    model = build_model(grid_scene(columns=6, rows=20, width=1.0, height=4.0, pinned=tuple(range(6))))
+    colour_kinds = [set(model.constraint_kind[a:b].tolist())
+                    for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
+    assert all(len(kinds) == 1 or LONG_RANGE not in kinds for kinds in colour_kinds)  # no colour mixes
+    first_mesh = next(c for c, kinds in enumerate(colour_kinds) if LONG_RANGE not in kinds)
+    assert all(LONG_RANGE in kinds for kinds in colour_kinds[:first_mesh])
+    assert not any(LONG_RANGE in kinds for kinds in colour_kinds[first_mesh:])
+    spans = [model.constraint_rest_length[a:b].max()
+             for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
+    assert (np.diff(spans) <= 1e-12).all() and spans[0] > 3 * spans[-1]  # several colours per level

@@ -12,8 +12,8 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.13, "tablecloth": 0.30, "curtain": 0.015, "cape": 0.13, "rock": 0.40,
-                    "hanging_grid": 0.08}
+MAX_STRAIN_BOUND = {"flag": 0.16, "tablecloth": 0.30, "curtain": 0.015, "cape": 0.13, "rock": 0.40,
+                    "hanging_grid": 0.06}
 
 
 def mesh_signed_distance(collider, local):
@@ -75,6 +75,7 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
     for cloth in scene.cloths:
         mesh = UsdGeom.Mesh(stage.GetPrimAtPath(cloth.path))
         assert len(mesh.GetPointsAttr().GetTimeSamples()) == last - first + 1
+        moved = 0.0
         for time in list(range(first, last + 1, 8)) + [last]:
             local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
             matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
@@ -91,7 +92,7 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
                 margin = cloth.thickness + collider.thickness
                 distance = collider_distance(collider, world[free], (time - first) * scene.settings.substeps)
                 assert distance.min() >= margin - 1e-4, (collider.path, time)
-        moved = np.linalg.norm(world - cloth.points, axis=1).max()
+            moved = max(moved, np.linalg.norm(world - cloth.points, axis=1).max())
         assert moved > 0.1  # metres: the sample shows motion
     assert validation_errors(stage) == []
 

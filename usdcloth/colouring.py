@@ -49,3 +49,23 @@ def colour_offsets(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     counts = np.bincount(colours, minlength=int(colours.max()) + 1 if colours.size else 0)
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return order, offsets
+
+
+def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Colour each group of constraints on its own and run the groups in ascending
+    ``group`` order: (order, offsets) as ``colour_offsets`` gives them, with every
+    colour inside one group. Gauss-Seidel then solves a whole group before the next
+    (coarse long-range levels before fine ones, say) at the cost of a few colours."""
+    constraint_points = np.asarray(constraint_points)
+    group = np.asarray(group)
+    orders, offsets = [], [np.zeros(1, dtype=np.int64)]
+    done = 0
+    for key in np.unique(group):
+        members = np.flatnonzero(group == key)
+        order, group_offsets = colour_offsets(colour_constraints(constraint_points[members]))
+        orders.append(members[order])
+        offsets.append(done + group_offsets[1:])
+        done += len(members)
+    if not orders:
+        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64)
+    return np.concatenate(orders), np.concatenate(offsets)

@@ -15,7 +15,7 @@ import heapq
 
 import numpy as np
 
-from .colouring import colour_constraints, colour_offsets
+from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .scene import Collider, ColliderShape, Scene
 
@@ -208,20 +208,22 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
     return np.array(anchor_list, dtype=np.int64), np.array(distance_list), np.array(parent_list, dtype=np.int64)
 
 
-def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hierarchical long-range attachments: every point paired with its ancestors
     2, 4, 8, ... edges up the shortest-path tree to the anchors (not the anchor
     itself, which its tether covers), with the path length between them as the
     most they may be apart [m].
 
     Unilateral like the tethers, they carry a load up the tree in log2(depth)
-    hops instead of one edge per pass. Returns (pairs (m, 2), max lengths (m,)).
+    hops instead of one edge per pass. Returns (pairs (m, 2) as (point, ancestor),
+    max lengths (m,), levels (m,): k for a pair 2^k edges apart).
     """
     reachable = parent >= 0
     safe_parent = np.where(reachable, parent, np.arange(len(parent)))
     points = np.flatnonzero(reachable & (safe_parent != np.arange(len(parent))))
     ancestor = safe_parent[safe_parent]  # two edges up
-    pairs, lengths = [], []
+    pairs, lengths, levels = [], [], []
+    level = 1
     while True:
         above = ancestor[points]
         # Keep pairs whose ancestor is not yet an anchor (anchors are their own parent).
@@ -231,10 +233,12 @@ def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarr
         chosen = points[keep]
         pairs.append(np.stack([chosen, above[keep]], axis=1))
         lengths.append(distance[chosen] - distance[above[keep]])
+        levels.append(np.full(len(chosen), level))
         ancestor = ancestor[ancestor]  # twice as far up
+        level += 1
     if not pairs:
-        return np.zeros((0, 2), dtype=np.int32), np.zeros(0)
-    return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths)
+        return np.zeros((0, 2), dtype=np.int32), np.zeros(0), np.zeros(0, dtype=np.int64)
+    return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths), np.concatenate(levels)
 
 
 def is_closed_mesh(triangles: np.ndarray) -> bool:
@@ -257,6 +261,7 @@ def build_model(scene: Scene) -> Model:
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction = [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
+    solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
     tether_points, tether_anchors, tether_lengths = [], [], []
     attached_points, attached_local, attached_target, targets = [], [], [], []
     surface_points, surface_meshes = [], []
@@ -305,11 +310,12 @@ def build_model(scene: Scene) -> Model:
             tether_points.append(tethered + offset)
             tether_anchors.append(anchor[tethered] + offset)
             tether_lengths.append(path_length[tethered])
-            pairs, limits = long_range_pairs(parent, path_length)
+            pairs, limits, levels = long_range_pairs(parent, path_length)
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
             compliances.append(np.zeros(len(pairs)))
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
+            solve_groups.append(-levels)  # coarse levels first
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
@@ -317,6 +323,7 @@ def build_model(scene: Scene) -> Model:
             rest_lengths.append(rest)
             compliances.append(np.full(len(pairs), compliance))
             kinds.append(np.full(len(pairs), kind, dtype=np.int8))
+            solve_groups.append(np.zeros(len(pairs), dtype=np.int64))
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
         masses.append(mass)
@@ -331,11 +338,15 @@ def build_model(scene: Scene) -> Model:
     rest = np.concatenate(rest_lengths)
     compliance = np.concatenate(compliances)
     kind = np.concatenate(kinds)
+    group = np.concatenate(solve_groups)
     # Constraints with both ends pinned can never move anything: drop them.
     inv_mass_all = np.concatenate(inv_masses)
     movable = (inv_mass_all[points[:, 0]] + inv_mass_all[points[:, 1]]) > 0
-    points, rest, compliance, kind = points[movable], rest[movable], compliance[movable], kind[movable]
-    order, offsets = colour_offsets(colour_constraints(points))
+    points, rest, compliance, kind, group = (points[movable], rest[movable], compliance[movable], kind[movable],
+                                             group[movable])
+    # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
+    # V-cycle's way down, each level starts from one its ancestors already settled.
+    order, offsets = colour_in_groups(points, group)
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
