@@ -112,7 +112,7 @@ class MetricsProbe:
         if solver.model.constraint_count:
             wp.launch(k.residual_metrics, dim=solver.model.constraint_count,
                       inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              m.constraint_unilateral, s.constraint_lambda, 1.0 / solver.dt ** 2,
+                              s.constraint_lambda, 1.0 / solver.dt ** 2,
                               s.particle_position],
                       outputs=[results], device=device)
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose

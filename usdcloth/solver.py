@@ -77,9 +77,8 @@ class DeviceModel:
     particle_thickness: object
     particle_friction: object
     constraint_points: object
-    constraint_rest_length: object
+    constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
     constraint_compliance: object
-    constraint_unilateral: object  # 1 for long-range attachments
     tether_point: object
     tether_anchor: object
     tether_length: object
@@ -141,9 +140,9 @@ class Solver:
             particle_thickness=array(model.particle_thickness.astype(np.float32), float),
             particle_friction=array(model.particle_friction.astype(np.float32), float),
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
-            constraint_rest_length=array(model.constraint_rest_length.astype(np.float32), float),
+            constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
+                                         * model.constraint_rest_length.astype(np.float32), float),
             constraint_compliance=array(model.constraint_compliance.astype(np.float32), float),
-            constraint_unilateral=array((model.constraint_kind == LONG_RANGE).astype(np.int32), int),
             tether_point=array(model.tether_point.astype(np.int32), int),
             tether_anchor=array(model.tether_anchor.astype(np.int32), int),
             tether_length=array(model.tether_length.astype(np.float32), float),
@@ -208,7 +207,7 @@ class Solver:
 
             self._launch(jacobi.accumulate_distance, self.model.constraint_count,
                          [m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                          m.constraint_unilateral, m.particle_inv_mass, self.particle_constraint_count,
+                          m.particle_inv_mass, self.particle_constraint_count,
                           s.particle_position, inv_dt2],
                          [s.constraint_lambda, self.particle_delta])
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
@@ -218,7 +217,7 @@ class Solver:
         for start, count in self.colour_ranges:
             self._launch(constraints.solve_distance_colour, count,
                          [start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                          m.constraint_unilateral, m.particle_inv_mass, inv_dt2],
+                          m.particle_inv_mass, inv_dt2],
                          [s.constraint_lambda, s.particle_position])
 
     def _launch(self, kernel, dim: int, inputs, outputs):

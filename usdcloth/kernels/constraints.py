@@ -36,7 +36,6 @@ def distance_constraint_step(
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     constraint_compliance: wp.array(dtype=float),
-    constraint_unilateral: wp.array(dtype=int),
     particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     inv_dt2: float,
@@ -44,16 +43,18 @@ def distance_constraint_step(
 ):
     """Constraint c's points i, j, their inverse masses, its Delta lambda and its
     direction n; the caller applies x_i += w_i dl n, x_j -= w_j dl n, lambda += dl.
-    A unilateral constraint (a long-range attachment, C <= 0) does nothing while
-    its points are no further apart than its length."""
+    A negative length -L marks a unilateral constraint (a long-range attachment,
+    C = |x_i - x_j| - L <= 0): it does nothing while its points are no further
+    apart than L. (The sign saves a flag array: 4 bytes a constraint.)"""
     ij = constraint_points[c]
     xi = particle_position[ij[0]]
     xj = particle_position[ij[1]]
     wi = particle_inv_mass[ij[0]]
     wj = particle_inv_mass[ij[1]]
-    rest = constraint_rest_length[c]
+    signed_rest = constraint_rest_length[c]
+    rest = wp.abs(signed_rest)
     dl = float(0.0)
-    if constraint_unilateral[c] == 0 or wp.length(xi - xj) > rest:
+    if signed_rest >= 0.0 or wp.length(xi - xj) > rest:
         dl = distance_delta_lambda(xi, xj, wi, wj, rest, constraint_compliance[c] * inv_dt2, constraint_lambda[c])
     return ij[0], ij[1], wi, wj, dl, distance_direction(xi, xj)
 
@@ -64,7 +65,6 @@ def solve_distance_colour(
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     constraint_compliance: wp.array(dtype=float),
-    constraint_unilateral: wp.array(dtype=int),
     particle_inv_mass: wp.array(dtype=float),
     inv_dt2: float,
     constraint_lambda: wp.array(dtype=float),
@@ -73,8 +73,8 @@ def solve_distance_colour(
     """One colour of constraints: no two share a point, so the updates do not race."""
     c = colour_start + wp.tid()
     i, j, wi, wj, dl, n = distance_constraint_step(
-        c, constraint_points, constraint_rest_length, constraint_compliance, constraint_unilateral,
-        particle_inv_mass, particle_position, inv_dt2, constraint_lambda,
+        c, constraint_points, constraint_rest_length, constraint_compliance, particle_inv_mass,
+        particle_position, inv_dt2, constraint_lambda,
     )
     constraint_lambda[c] = constraint_lambda[c] + dl
     particle_position[i] = particle_position[i] + n * (wi * dl)

@@ -18,7 +18,6 @@ def accumulate_distance(
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     constraint_compliance: wp.array(dtype=float),
-    constraint_unilateral: wp.array(dtype=int),
     particle_inv_mass: wp.array(dtype=float),
     particle_constraint_count: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
@@ -29,8 +28,8 @@ def accumulate_distance(
     """Each constraint adds its averaged corrections w dl n / max(n_i, n_j) to its points' sums."""
     c = wp.tid()
     i, j, wi, wj, dl, n = distance_constraint_step(
-        c, constraint_points, constraint_rest_length, constraint_compliance, constraint_unilateral,
-        particle_inv_mass, particle_position, inv_dt2, constraint_lambda,
+        c, constraint_points, constraint_rest_length, constraint_compliance, particle_inv_mass,
+        particle_position, inv_dt2, constraint_lambda,
     )
     dl = dl / wp.max(particle_constraint_count[i], particle_constraint_count[j])
     constraint_lambda[c] = constraint_lambda[c] + dl

@@ -105,18 +105,18 @@ def residual_metrics(
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     constraint_compliance: wp.array(dtype=float),
-    constraint_unilateral: wp.array(dtype=int),
     constraint_lambda: wp.array(dtype=float),
     inv_dt2: float,
     particle_position: wp.array(dtype=wp.vec3),
     results: wp.array(dtype=float),
 ):
     """XPBD residual of each constraint after the last substep, C + alpha~ lambda [m]: sum
-    of squares (a slack unilateral constraint, C <= 0, has none)."""
+    of squares (a slack unilateral constraint, negative length -L and C <= 0, has none)."""
     c = wp.tid()
     ij = constraint_points[c]
-    C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - constraint_rest_length[c]
-    if constraint_unilateral[c] != 0 and C <= 0.0:
+    signed_rest = constraint_rest_length[c]
+    C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
+    if signed_rest < 0.0 and C <= 0.0:
         return
     r = C + constraint_compliance[c] * inv_dt2 * constraint_lambda[c]
     wp.atomic_add(results, RESIDUAL_SQUARED, r * r)
