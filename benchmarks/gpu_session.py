@@ -6,12 +6,13 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   3. ``usdcloth bench`` hanging grid 64^2 .. 1024^2 at 10 x 1 (stage split, bytes/point, linear fit);
   4. block sizes 32 .. 1024 at 64^2 and 1024^2;
   5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
-  6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2, 256^2, 1024^2.
+  6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2 and 256^2;
+  7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3).
 
-    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6]
+    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7]
 
 Writes under $OUT (at most 8 files come back from the device machine): session.log and one
-JSON per step.
+JSON per step; run it as two calls (--steps 1,2,3,4 and --steps 5,6,7) to stay inside 10 minutes.
 """
 from __future__ import annotations
 
@@ -51,7 +52,7 @@ def bandwidth() -> dict:
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--budget", type=float, default=560.0, help="seconds for the whole session")
-    parser.add_argument("--steps", default="1,2,3,4,5,6")
+    parser.add_argument("--steps", default="1,2,3,4,5,6,7")
     args = parser.parse_args()
     os.makedirs(OUT, exist_ok=True)
     log = open(os.path.join(OUT, "session.log"), "a")
@@ -101,8 +102,14 @@ def main():
                                   "--json", f"{OUT}/mesh1024.json"], 0.2)
     if "6" in steps:
         left = args.budget - (time.perf_counter() - started)
-        run("newton", [py, "benchmarks/newton_compare.py", "--sizes", "64,256,1024", "--device", "cuda",
+        run("newton", [py, "benchmarks/newton_compare.py", "--sizes", "64,256", "--device", "cuda",
                        "--budget-seconds", str(max(10.0, 0.85 * left)), "--json", f"{OUT}/newton.json"], 0.95)
+    if "7" in steps:  # 1M points: one stiffness, fewer settings (a Newton build alone takes over a minute)
+        left = args.budget - (time.perf_counter() - started)
+        run("newton 1024", [py, "benchmarks/newton_compare.py", "--sizes", "1024", "--device", "cuda",
+                            "--solvers", "usdcloth,vbd", "--vbd-stiffness", "1e3", "--settings",
+                            "10x1,20x1,40x1,10x5,10x10", "--budget-seconds", str(max(10.0, 0.85 * left)),
+                            "--json", f"{OUT}/newton1024.json"], 0.95)
     say(f"session: {time.perf_counter() - started:.0f} s")
 
 

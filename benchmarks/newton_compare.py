@@ -78,25 +78,42 @@ def run_usdcloth(size: int, substeps: int, iterations: int, device: str) -> dict
     return {"ms_per_frame": ms, "strain_max": max_strain(solver.positions(), edges, rest)}
 
 
+_newton_models: dict = {}
+
+
+def newton_model(size: int, solver_name: str, stiffness: float, device: str):
+    """(model, rest positions) of Newton's grid, built once per size, solver and stiffness
+    (building 1M particles in Newton's ModelBuilder takes over a minute)."""
+    import warp as wp
+
+    import newton
+
+    key = (size, solver_name, stiffness, device)
+    if key not in _newton_models:
+        _newton_models.clear()
+        cell = 1.0 / (size - 1)
+        builder = newton.ModelBuilder()
+        grid = dict(pos=wp.vec3(0.0, 0.0, 1.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
+                    dim_x=size - 1, dim_y=size - 1, cell_x=cell, cell_y=cell, mass=TOTAL_MASS / (size * size),
+                    fix_left=True, particle_radius=0.0)  # no particle contacts: none in this scene
+        if solver_name == "vbd":
+            builder.add_cloth_grid(**grid, tri_ke=stiffness, tri_ka=stiffness, tri_kd=1.0e-3 * stiffness,
+                                   edge_ke=1.0e-3)
+            builder.color(include_bending=True)
+        else:
+            builder.add_cloth_grid(**grid, add_springs=True, spring_ke=stiffness, spring_kd=0.0, edge_ke=1.0e-3,
+                                   tri_ke=0.0, tri_ka=0.0, tri_kd=0.0)  # springs alone
+        _newton_models[key] = (builder.finalize(device=device), np.array(builder.particle_q, dtype=np.float64))
+    return _newton_models[key]
+
+
 def run_newton(size: int, substeps: int, iterations: int, device: str, solver_name: str, stiffness: float) -> dict:
     import warp as wp
 
     import newton
 
-    cell = 1.0 / (size - 1)
-    builder = newton.ModelBuilder()
-    grid = dict(pos=wp.vec3(0.0, 0.0, 1.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
-                dim_x=size - 1, dim_y=size - 1, cell_x=cell, cell_y=cell, mass=TOTAL_MASS / (size * size),
-                fix_left=True, particle_radius=0.0)  # no particle contacts: none in this scene
-    if solver_name == "vbd":
-        builder.add_cloth_grid(**grid, tri_ke=stiffness, tri_ka=stiffness, tri_kd=1.0e-3 * stiffness,
-                               edge_ke=1.0e-3)
-        builder.color(include_bending=True)
-    else:
-        builder.add_cloth_grid(**grid, add_springs=True, spring_ke=stiffness, spring_kd=0.0, edge_ke=1.0e-3,
-                               tri_ke=0.0, tri_ka=0.0, tri_kd=0.0)  # springs alone: XPBD solves no membrane
+    model, rest_points = newton_model(size, solver_name, stiffness, device)
     with wp.ScopedDevice(device):
-        model = builder.finalize()
         if solver_name == "vbd":
             solver = newton.solvers.SolverVBD(model, iterations=iterations)
         else:
@@ -120,9 +137,7 @@ def run_newton(size: int, substeps: int, iterations: int, device: str, solver_na
 
         frames = int(round(SECONDS / FRAME_DT))
         ms = timed_frames(wp, wp.get_device(device), lambda: wp.capture_launch(graph), frames - 1)
-        triangles = model.tri_indices.numpy()
-        edges = unique_edges(triangles)
-        rest_points = np.array(builder.particle_q, dtype=np.float64)
+        edges = unique_edges(model.tri_indices.numpy())
         rest = np.linalg.norm(rest_points[edges[:, 0]] - rest_points[edges[:, 1]], axis=1)
         return {"ms_per_frame": ms, "strain_max": max_strain(states[0].particle_q.numpy(), edges, rest)}
 
