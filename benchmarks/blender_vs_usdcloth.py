@@ -26,7 +26,7 @@ from usdcloth.bench import build_scene
 from usdcloth.model import build_model
 from usdcloth.solver import Solver
 
-SETTINGS = [(10, 1), (20, 1), (20, 2), (40, 2), (40, 5)]
+SETTINGS = [(10, 1), (15, 1), (20, 1), (20, 2), (40, 2), (40, 5)]
 
 
 def grid_edge_strain(positions: np.ndarray, n: int) -> float:
