@@ -167,3 +167,22 @@ def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
     spans = [model.constraint_rest_length[a:b].max()
              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
     assert (np.diff(spans) <= 1e-12).all() and spans[0] > 3 * spans[-1]  # several colours per level
+
+
+def test_compiled_colouring_gives_the_python_colouring(monkeypatch):
+    from usdcloth import colouring
+
+    edges, hinges = edges_and_hinges(grid_triangles(30, 30))
+    constraints = np.concatenate([edges, hinges[:, 2:]])
+    compiled = colouring._colour_compiled(constraints)
+    monkeypatch.setattr(colouring, "COMPILED_FROM", 10 ** 12)
+    np.testing.assert_array_equal(compiled, colour_constraints(constraints))
+
+
+def test_colouring_past_64_colours_falls_back_to_python(monkeypatch):
+    from usdcloth import colouring
+
+    star = np.stack([np.zeros(70, dtype=np.int32), np.arange(1, 71, dtype=np.int32)], axis=1)  # 70 on point 0
+    assert colouring._colour_compiled(star) is None
+    monkeypatch.setattr(colouring, "COMPILED_FROM", 1)
+    assert sorted(colour_constraints(star).tolist()) == list(range(70))

@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# From this many constraints on, the same greedy loop runs compiled (a Warp CPU kernel);
+# below it the Python loop is done before the kernel would load.
+COMPILED_FROM = 200_000
+
 
 def colour_constraints(constraint_points: np.ndarray) -> np.ndarray:
     """Greedy balanced colouring: each constraint takes, among the colours none
@@ -19,6 +23,10 @@ def colour_constraints(constraint_points: np.ndarray) -> np.ndarray:
     constraint_points = np.asarray(constraint_points)
     if constraint_points.size == 0:
         return np.zeros(0, dtype=np.int32)
+    if len(constraint_points) >= COMPILED_FROM:
+        colours = _colour_compiled(constraint_points)
+        if colours is not None:
+            return colours
     point_masks: dict[int, int] = {}  # bit c set: the point has a constraint of colour c
     sizes: list[int] = []
     colours = np.empty(len(constraint_points), dtype=np.int32)
@@ -40,6 +48,25 @@ def colour_constraints(constraint_points: np.ndarray) -> np.ndarray:
         for point in points:
             point_masks[point] = point_masks.get(point, 0) | bit
     return colours
+
+
+def _colour_compiled(constraint_points: np.ndarray) -> np.ndarray | None:
+    """``colour_constraints`` through kernels/colouring.py; None past its 64 colours."""
+    from .kernels import colouring
+    from .solver import init_warp
+
+    wp = init_warp()
+    points = wp.array(np.ascontiguousarray(constraint_points, dtype=np.int32), dtype=wp.int32, device="cpu")
+    point_count = int(constraint_points.max()) + 1
+    point_mask = wp.zeros(point_count, dtype=wp.int64, device="cpu")
+    colour_size = wp.zeros(64, dtype=wp.int32, device="cpu")
+    colours = wp.zeros(len(constraint_points), dtype=wp.int32, device="cpu")
+    overflow = wp.zeros(1, dtype=wp.int32, device="cpu")
+    wp.launch(colouring.greedy_balanced_colour, dim=1, inputs=[points, point_mask, colour_size],
+              outputs=[colours, overflow], device="cpu")
+    if overflow.numpy()[0]:
+        return None
+    return colours.numpy()
 
 
 def colour_offsets(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
