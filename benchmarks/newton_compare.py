@@ -30,10 +30,12 @@ SECONDS = 2.0
 TOTAL_MASS = 0.2  # kg, as the bench scene's density 0.2 kg/m^2 over 1 m^2
 
 
-def unique_edges(triangles: np.ndarray) -> np.ndarray:
-    """(E, 2) sorted vertex pairs of a triangle list's edges, each once."""
-    pairs = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
-    return np.unique(np.sort(pairs, axis=1), axis=0)
+def grid_edges(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The triangle list's edges, each once (usdcloth's own edge list), and their rest lengths [m]."""
+    from usdcloth.model import edges_and_hinges
+
+    edges = edges_and_hinges(np.asarray(triangles, dtype=np.int64))[0]
+    return edges, np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
 
 
 def max_strain(positions: np.ndarray, edges: np.ndarray, rest: np.ndarray) -> float:
@@ -55,64 +57,54 @@ def timed_frames(wp, device, step_frame, frames: int) -> float:
     return 1000.0 * (time.perf_counter() - started) / (frames - 1)
 
 
-_models: dict = {}
-
-
-def run_usdcloth(size: int, substeps: int, iterations: int, device: str) -> dict:
+def build_usdcloth(size: int):
+    """(model, rest points, triangles) of usdcloth's hanging grid (the settings do not enter the model)."""
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
+
+    scene = build_scene("hanging", size, 0, 10, 1)
+    return build_model(scene), scene.cloths[0].points, scene.cloths[0].triangles
+
+
+def build_newton(size: int, solver_name: str, stiffness: float, device: str):
+    """(model, rest points, triangles) of the same grid in Newton."""
+    import warp as wp
+
+    import newton
+
+    cell = 1.0 / (size - 1)
+    builder = newton.ModelBuilder()
+    grid = dict(pos=wp.vec3(0.0, 0.0, 1.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
+                dim_x=size - 1, dim_y=size - 1, cell_x=cell, cell_y=cell, mass=TOTAL_MASS / (size * size),
+                fix_left=True, particle_radius=0.0)  # no particle contacts: none in this scene
+    if solver_name == "vbd":
+        builder.add_cloth_grid(**grid, tri_ke=stiffness, tri_ka=stiffness, tri_kd=1.0e-3 * stiffness,
+                               edge_ke=1.0e-3)
+        builder.color(include_bending=True)
+    else:
+        builder.add_cloth_grid(**grid, add_springs=True, spring_ke=stiffness, spring_kd=0.0, edge_ke=1.0e-3,
+                               tri_ke=0.0, tri_ka=0.0, tri_kd=0.0)  # springs alone
+    model = builder.finalize(device=device)
+    return model, np.array(builder.particle_q, dtype=np.float64), model.tri_indices.numpy()
+
+
+def run_usdcloth(model, substeps: int, iterations: int, device: str) -> tuple[float, np.ndarray]:
+    """(ms/frame, positions at the end) of usdcloth's solver on ``model``."""
     from usdcloth.solver import Solver
 
-    scene = build_scene("hanging", size, 0, substeps, iterations)
-    if size not in _models:  # the model does not depend on the settings; 1M points take ~40 s to build
-        _models.clear()
-        _models[size] = build_model(scene)
-    model = _models[size]
     solver = Solver(model, frame_dt=FRAME_DT, substeps=substeps, iterations=iterations, device=device)
-    wp = solver.wp
-    frames = int(round(SECONDS / FRAME_DT))
-    ms = timed_frames(wp, solver.device, solver.step_frame, frames)
-    edges = unique_edges(scene.cloths[0].triangles)
-    rest_points = scene.cloths[0].points
-    rest = np.linalg.norm(rest_points[edges[:, 0]] - rest_points[edges[:, 1]], axis=1)
-    return {"ms_per_frame": ms, "strain_max": max_strain(solver.positions(), edges, rest)}
+    ms = timed_frames(solver.wp, solver.device, solver.step_frame, int(round(SECONDS / FRAME_DT)))
+    return ms, solver.positions()
 
 
-_newton_models: dict = {}
-
-
-def newton_model(size: int, solver_name: str, stiffness: float, device: str):
-    """(model, rest positions) of Newton's grid, built once per size, solver and stiffness
-    (building 1M particles in Newton's ModelBuilder takes over a minute)."""
+def run_newton(model, solver_name: str, substeps: int, iterations: int, device: str) -> tuple[float, np.ndarray]:
+    """(ms/frame, positions at the end) of Newton's SolverVBD or SolverXPBD on ``model``."""
     import warp as wp
 
     import newton
 
-    key = (size, solver_name, stiffness, device)
-    if key not in _newton_models:
-        _newton_models.clear()
-        cell = 1.0 / (size - 1)
-        builder = newton.ModelBuilder()
-        grid = dict(pos=wp.vec3(0.0, 0.0, 1.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
-                    dim_x=size - 1, dim_y=size - 1, cell_x=cell, cell_y=cell, mass=TOTAL_MASS / (size * size),
-                    fix_left=True, particle_radius=0.0)  # no particle contacts: none in this scene
-        if solver_name == "vbd":
-            builder.add_cloth_grid(**grid, tri_ke=stiffness, tri_ka=stiffness, tri_kd=1.0e-3 * stiffness,
-                                   edge_ke=1.0e-3)
-            builder.color(include_bending=True)
-        else:
-            builder.add_cloth_grid(**grid, add_springs=True, spring_ke=stiffness, spring_kd=0.0, edge_ke=1.0e-3,
-                                   tri_ke=0.0, tri_ka=0.0, tri_kd=0.0)  # springs alone
-        _newton_models[key] = (builder.finalize(device=device), np.array(builder.particle_q, dtype=np.float64))
-    return _newton_models[key]
-
-
-def run_newton(size: int, substeps: int, iterations: int, device: str, solver_name: str, stiffness: float) -> dict:
-    import warp as wp
-
-    import newton
-
-    model, rest_points = newton_model(size, solver_name, stiffness, device)
+    if substeps % 2:
+        raise ValueError("an odd substep count would swap the captured states")
     with wp.ScopedDevice(device):
         if solver_name == "vbd":
             solver = newton.solvers.SolverVBD(model, iterations=iterations)
@@ -128,18 +120,13 @@ def run_newton(size: int, substeps: int, iterations: int, device: str, solver_na
                 solver.step(states[0], states[1], control, None, dt)
                 states[0], states[1] = states[1], states[0]
 
-        if substeps % 2:
-            raise ValueError("an odd substep count would swap the captured states")
         simulate()  # frame 1 eagerly: loads every module before the capture
         with wp.ScopedCapture() as capture:
             simulate()
         graph = capture.graph
-
         frames = int(round(SECONDS / FRAME_DT))
         ms = timed_frames(wp, wp.get_device(device), lambda: wp.capture_launch(graph), frames - 1)
-        edges = unique_edges(model.tri_indices.numpy())
-        rest = np.linalg.norm(rest_points[edges[:, 0]] - rest_points[edges[:, 1]], axis=1)
-        return {"ms_per_frame": ms, "strain_max": max_strain(states[0].particle_q.numpy(), edges, rest)}
+        return ms, states[0].particle_q.numpy()
 
 
 def main():
@@ -161,19 +148,30 @@ def main():
             stiffnesses = {"usdcloth": [None], "vbd": [float(k) for k in args.vbd_stiffness.split(",")],
                            "xpbd": [float(k) for k in args.xpbd_stiffness.split(",")]}[solver_name]
             for stiffness in stiffnesses:
+                built, build_error = None, None
+                try:  # built once for every setting: a 1M-point build takes seconds (usdcloth) or minutes (Newton)
+                    model, points, triangles = (build_usdcloth(size) if solver_name == "usdcloth"
+                                                else build_newton(size, solver_name, stiffness, args.device))
+                    built = (model, *grid_edges(points, triangles))
+                except Exception as error:  # a peer's failure is a result, not a crash of the sweep
+                    build_error = f"{type(error).__name__}: {error}"
                 for substeps, iterations in settings:
                     if time.perf_counter() - started > args.budget_seconds:
                         print("budget spent: skipping", size, solver_name, stiffness, substeps, iterations, flush=True)
                         continue
                     row = {"size": size, "solver": solver_name, "stiffness": stiffness, "substeps": substeps,
                            "iterations": iterations, "device": args.device}
-                    try:
-                        if solver_name == "usdcloth":
-                            row.update(run_usdcloth(size, substeps, iterations, args.device))
-                        else:
-                            row.update(run_newton(size, substeps, iterations, args.device, solver_name, stiffness))
-                    except Exception as error:  # a peer's failure is a result, not a crash of the sweep
-                        row["error"] = f"{type(error).__name__}: {error}"
+                    if built is None:
+                        row["error"] = build_error
+                    else:
+                        model, edges, rest = built
+                        try:
+                            ms, positions = (run_usdcloth(model, substeps, iterations, args.device)
+                                             if solver_name == "usdcloth"
+                                             else run_newton(model, solver_name, substeps, iterations, args.device))
+                            row.update(ms_per_frame=ms, strain_max=max_strain(positions, edges, rest))
+                        except Exception as error:
+                            row["error"] = f"{type(error).__name__}: {error}"
                     rows.append(row)
                     strain = row.get("strain_max", math.nan)
                     print(f"{size}^2 {solver_name:8s} k={stiffness} {substeps}x{iterations}: "

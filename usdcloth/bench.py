@@ -144,22 +144,12 @@ def _stage_times(solver, frames: int) -> dict:
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 
-def bench_one(scene_name: str, size: int, collider_triangles: int, block_dim: int, substeps: int, iterations: int,
-              device: str | None, frames: int, warmup: int = 2, model_cache: dict | None = None) -> BenchRow:
-    """One benchmark row. ``model_cache`` keeps built models between rows that differ only in
-    solver settings (the model does not depend on them; a 1M-point build takes tens of seconds)."""
+def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, substeps: int, iterations: int,
+              device: str | None, frames: int, warmup: int = 2) -> BenchRow:
+    """One benchmark row: ``model`` (built from ``build_scene(scene_name, ...)`` in
+    ``build_seconds``) stepped at one block size and setting."""
     from pxr import Sdf, Vt
 
-    key = (scene_name, size, collider_triangles)
-    cached = model_cache.get(key) if model_cache is not None else None
-    if cached is None:
-        scene = build_scene(scene_name, size, collider_triangles, substeps, iterations)
-        started = time.perf_counter()
-        cached = (build_model(scene), time.perf_counter() - started)
-        if model_cache is not None:
-            model_cache.clear()  # one model at a time: a 1M-point model holds ~1 GB of host arrays
-            model_cache[key] = cached
-    model, build_seconds = cached
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim)
     wp = solver.wp
@@ -199,15 +189,20 @@ def bench_one(scene_name: str, size: int, collider_triangles: int, block_dim: in
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
               progress=None) -> list[BenchRow]:
-    rows, model_cache = [], {}
-    for scene, size, triangles, block, s, i in product(scenes, sizes, collider_triangles, block_dims, substeps,
-                                                        iterations):
+    rows = []
+    for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
             continue  # collider size only matters for the mesh scene
-        row = bench_one(scene, size, triangles, block, s, i, device, frames, model_cache=model_cache)
-        rows.append(row)
-        if progress is not None:
-            progress(row)
+        # One build per cloth and collider: the model does not depend on the solver
+        # settings, and a 1M-point build takes seconds.
+        started = time.perf_counter()
+        model = build_model(build_scene(scene, size, triangles, substeps[0], iterations[0]))
+        build_seconds = time.perf_counter() - started
+        for block, s, i in product(block_dims, substeps, iterations):
+            row = bench_one(scene, model, build_seconds, block, s, i, device, frames)
+            rows.append(row)
+            if progress is not None:
+                progress(row)
     return rows
 
 
