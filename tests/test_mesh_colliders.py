@@ -158,7 +158,7 @@ def test_a_deforming_mesh_moves_cloth_like_the_same_motion_as_a_transform(tmp_pa
 def test_a_refit_bvh_answers_like_a_rebuilt_one():
     import warp as wp
 
-    from usdcloth.solver import init_warp
+    from usdcloth.warp_runtime import init_warp
 
     init_warp()
     points, counts, indices = box_mesh()

@@ -20,7 +20,7 @@ def mesh_signed_distance(collider, local):
     """Signed distance [m] of canonical-frame points to a closed mesh collider, through Warp's BVH."""
     import warp as wp
 
-    from usdcloth.solver import init_warp
+    from usdcloth.warp_runtime import init_warp
 
     init_warp()
     mesh = wp.Mesh(points=wp.array(collider.mesh_points.astype(np.float32), dtype=wp.vec3, device="cpu"),

@@ -228,7 +228,7 @@ def _run(args) -> int:
         return 0
     if args.command == "bench":
         from .bench import run_bench, write_bench
-        from .solver import resolve_device
+        from .warp_runtime import resolve_device
 
         device = resolve_device(args.device)
 

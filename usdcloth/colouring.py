@@ -53,7 +53,7 @@ def colour_constraints(constraint_points: np.ndarray) -> np.ndarray:
 def _colour_compiled(constraint_points: np.ndarray) -> np.ndarray | None:
     """``colour_constraints`` through kernels/colouring.py; None past its 64 colours."""
     from .kernels import colouring
-    from .solver import init_warp
+    from .warp_runtime import init_warp
 
     wp = init_warp()
     points = wp.array(np.ascontiguousarray(constraint_points, dtype=np.int32), dtype=wp.int32, device="cpu")

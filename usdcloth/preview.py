@@ -122,7 +122,7 @@ class Previewer:
     def __init__(self, path: str, width: int = 480, height: int = 360, device: str | None = None):
         from pxr import Usd, UsdGeom
 
-        from .solver import init_warp, resolve_device
+        from .warp_runtime import init_warp, resolve_device
 
         self.wp = init_warp()
         self.device = resolve_device(device)
