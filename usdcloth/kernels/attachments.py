@@ -2,6 +2,8 @@
 
 import warp as wp
 
+from .collide import pose_local
+
 
 @wp.kernel
 def follow_targets(
@@ -37,7 +39,7 @@ def bind_to_surfaces(
     a = wp.tid()
     slot = attachment_slot[a]
     mesh = mesh_id[slot]
-    p = wp.transpose(mesh_rotation[0, slot]) * (particle_position[attachment_point[a]] - mesh_translation[0, slot])
+    p = pose_local(particle_position[attachment_point[a]], mesh_rotation, mesh_translation, 0, slot)
     query = wp.mesh_query_point_no_sign(mesh, p, 1.0e30)
     binding_face[a] = query.face
     binding_uv[a] = wp.vec2(query.u, query.v)

@@ -116,6 +116,15 @@ def friction_correction(displacement: wp.vec3, normal: wp.vec3, depth: float, mu
 
 
 @wp.func
+def pose_local(
+    x: wp.vec3, pose_rotation: wp.array2d(dtype=wp.mat33), pose_translation: wp.array2d(dtype=wp.vec3),
+    row: int, c: int,
+):
+    """World point x in the frame of pose (row, c) of a pose table: p = R^T (x - t)."""
+    return wp.transpose(pose_rotation[row, c]) * (x - pose_translation[row, c])
+
+
+@wp.func
 def into_collider_frame(
     x: wp.vec3, x_previous: wp.vec3, pose_rotation: wp.array2d(dtype=wp.mat33),
     pose_translation: wp.array2d(dtype=wp.vec3), substep: int, c: int,
@@ -126,7 +135,7 @@ def into_collider_frame(
     rotation = pose_rotation[substep + 1, c]
     translation = pose_translation[substep + 1, c]
     p = wp.transpose(rotation) * (x - translation)
-    p_previous = wp.transpose(pose_rotation[substep, c]) * (x_previous - pose_translation[substep, c])
+    p_previous = pose_local(x_previous, pose_rotation, pose_translation, substep, c)
     return rotation, translation, p, p_previous
 
 

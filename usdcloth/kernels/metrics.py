@@ -7,7 +7,7 @@ of log-spaced bins, from which percentiles are read to within a bin.
 
 import warp as wp
 
-from .collide import collider_signed_distance
+from .collide import collider_signed_distance, pose_local
 
 STRAIN_MAX = wp.constant(0)
 STRAIN_SUM = wp.constant(1)
@@ -147,8 +147,7 @@ def analytic_penetration(
     if particle_inv_mass[i] == 0.0:
         return
     for c in range(collider_shape.shape[0]):
-        rotation = collider_rotation[row, c]
-        p = wp.transpose(rotation) * (particle_position[i] - collider_translation[row, c])
+        p = pose_local(particle_position[i], collider_rotation, collider_translation, row, c)
         d, n = collider_signed_distance(collider_shape[c], p, collider_dimensions[c])
         record_penetration(particle_thickness[i] + collider_thickness[c] - d, results)
 
@@ -171,7 +170,7 @@ def mesh_penetration(
     if particle_inv_mass[i] == 0.0:
         return
     for c in range(mesh_id.shape[0]):
-        p = wp.transpose(mesh_rotation[row, c]) * (particle_position[i] - mesh_translation[row, c])
+        p = pose_local(particle_position[i], mesh_rotation, mesh_translation, row, c)
         margin = particle_thickness[i] + mesh_thickness[c]
         if mesh_closed[c] != 0:
             query = wp.mesh_query_point(mesh_id[c], p, 1.0e30)
