@@ -1,6 +1,8 @@
 """Per-frame metrics, reduced on the device, against values known in closed form."""
 
 import json
+import os
+import stat
 
 import numpy as np
 import pytest
@@ -97,3 +99,8 @@ def test_cli_writes_a_metrics_sidecar(tmp_path, run_cli):
     assert [f["frame"] for f in document["frames"]] == [2, 3, 4, 5]
     assert document["units"]["penetration_max"] == "m"
     assert all(f["strain_max"] >= f["strain_p99"] * 10 ** (-1 / 24) - 1e-9 for f in document["frames"])
+    # Written like the cache: ordinary permissions (umask), not the temporary file's 0600.
+    umask = os.umask(0)
+    os.umask(umask)
+    for written in ("out.json", "out.usdc"):
+        assert stat.S_IMODE((tmp_path / written).stat().st_mode) == 0o666 & ~umask

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +14,7 @@ from .model import Model, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Scene
 from .solver import Solver
-from .writer import CacheWriter, check_output_path
+from .writer import CacheWriter, check_output_path, replace_atomically
 
 
 @dataclass
@@ -136,15 +134,9 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         "units": {"strain": "-", "bend_error": "rad", "penetration_max": "m", "energy": "J", "residual_rms": "m"},
         "frames": [m.as_dict() for m in metrics],
     }
-    folder = os.path.dirname(os.path.abspath(path))
-    temporary = None
-    try:
-        handle, temporary = tempfile.mkstemp(prefix=".metrics.", suffix=".json", dir=folder)
-        with os.fdopen(handle, "w") as stream:
+
+    def dump(temporary: str):
+        with open(temporary, "w") as stream:
             json.dump(document, stream, indent=1)
-        os.replace(temporary, path)
-    except OSError as exc:
-        raise UsdClothError(f"cannot write the metrics ({exc.strerror})", file=path) from None
-    finally:
-        if temporary is not None and os.path.exists(temporary):
-            os.remove(temporary)
+
+    replace_atomically(path, dump, "the metrics")

@@ -105,9 +105,10 @@ class CacheWriter:
         return export_layer_atomically(self.layer, self.output_path)
 
 
-def export_layer_atomically(layer, out: Path) -> Path:
-    """Export ``layer`` to ``out`` through a temporary file in the same folder and a
-    rename, so that a failure leaves neither a partial file nor a temporary one."""
+def replace_atomically(out, write, what: str = "the file") -> Path:
+    """Have ``write(temporary_path)`` write a temporary file in ``out``'s folder, give it
+    ordinary permissions and rename it onto ``out``, so that a failure leaves neither a
+    partial file nor a temporary one. Raises UsdClothError naming ``out`` on any failure."""
     from pxr import Tf
 
     out = Path(out)
@@ -117,16 +118,25 @@ def export_layer_atomically(layer, out: Path) -> Path:
         raise UsdClothError(f"cannot write there ({exc.strerror})", file=str(out)) from None
     os.close(handle)
     try:
-        if not layer.Export(temporary):
-            raise UsdClothError("could not write the file", file=str(out))
+        write(temporary)
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
         os.replace(temporary, out)
     except (OSError, Tf.ErrorException) as exc:
         detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
-        raise UsdClothError(f"could not write the file ({detail})", file=str(out)) from None
+        raise UsdClothError(f"could not write {what} ({detail})", file=str(out)) from None
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
     return out
+
+
+def export_layer_atomically(layer, out: Path) -> Path:
+    """Export ``layer`` to ``out`` through ``replace_atomically``."""
+
+    def export(temporary: str):
+        if not layer.Export(temporary):
+            raise UsdClothError("could not write the file", file=str(out))
+
+    return replace_atomically(out, export)
