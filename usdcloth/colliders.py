@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 
-
 class PoseTable:
     """(substeps + 1, items) rotations and translations on the device, for items
     with ``rotations`` (K, 3, 3) and ``translations`` (K, 3) at every substep boundary."""
@@ -63,6 +62,8 @@ class DeviceColliders:
         self.frame_dt = frame_dt
         self.analytic = model.analytic_colliders
         self.meshes = model.mesh_colliders
+        self.poses = self.mesh_poses = None  # pose tables of the analytic colliders and the meshes
+        self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
 
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
@@ -104,7 +105,7 @@ class DeviceColliders:
     @property
     def has_deforming(self) -> bool:
         """Deforming meshes refit their BVH every substep, outside any graph."""
-        return bool(getattr(self, "deforming", None))
+        return bool(self.deforming)
 
     def kernel_modules(self) -> list:
         from .kernels import collide, mesh_collide
@@ -115,10 +116,10 @@ class DeviceColliders:
         """Poses of frame ``frame_index`` for animated colliders (call before the frame runs)."""
         if frame_index == 1 and self.meshes:
             self.deep_check.zero_()  # the first frame has pushed out every point that started inside
-        for table in (getattr(self, "poses", None), getattr(self, "mesh_poses", None)):
+        for table in (self.poses, self.mesh_poses):
             if table is not None:
                 table.refresh(frame_index)
-        for _, collider, start, end, staging in getattr(self, "deforming", ()):
+        for _, collider, start, end, staging in self.deforming:
             last = len(collider.mesh_point_frames) - 1
             for index, target in ((frame_index, start), (frame_index + 1, end)):
                 staging.numpy()[:] = collider.mesh_point_frames[min(index, last)]
@@ -129,7 +130,7 @@ class DeviceColliders:
         between the frame's samples) and refit their BVHs; call it first in the substep."""
         from .kernels import mesh_collide
 
-        for mesh, _, start, end, _ in getattr(self, "deforming", ()):
+        for mesh, _, start, end, _ in self.deforming:
             self.wp.launch(mesh_collide.interpolate_mesh_points, dim=len(start),
                            inputs=[start, end, (substep + 1) / self.substeps, 1.0 / self.frame_dt],
                            outputs=[mesh.points, mesh.velocities], device=self.device,
