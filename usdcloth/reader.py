@@ -392,30 +392,29 @@ def _resolve_frames(stage, file: str, options: ReadOptions) -> tuple[int, int]:
     return int(first), int(last)
 
 
-def _resolve_gravity(stage, file: str, meters_per_unit: float, up_axis: str) -> np.ndarray:
+def _resolve_gravity(physics_scene_prim, file: str, meters_per_unit: float, up_axis: str) -> np.ndarray:
+    """Gravity [m/s^2] of a PhysicsScene prim, or earth gravity against upAxis when there is none."""
     from pxr import UsdPhysics
 
     up = np.array([0.0, 1.0, 0.0]) if up_axis == "Y" else np.array([0.0, 0.0, 1.0])
-    for prim in stage.Traverse():
-        if prim.IsA(UsdPhysics.Scene):
-            physics_scene = UsdPhysics.Scene(prim)
-            direction = np.array(physics_scene.GetGravityDirectionAttr().Get(), dtype=np.float64)
-            magnitude = physics_scene.GetGravityMagnitudeAttr().Get()
-            if not np.isfinite(direction).all():
-                raise UsdClothError("must be finite", file=file, prim=str(prim.GetPath()),
-                                    attribute="physics:gravityDirection")
-            norm = np.linalg.norm(direction)
-            unit = direction / norm if norm > 0 else -up
-            # -inf is UsdPhysics' sentinel for "earth gravity".
-            if magnitude is None or (math.isinf(magnitude) and magnitude < 0):
-                magnitude_si = EARTH_GRAVITY
-            elif not math.isfinite(magnitude):
-                raise UsdClothError("must be finite", file=file, prim=str(prim.GetPath()),
-                                    attribute="physics:gravityMagnitude")
-            else:
-                magnitude_si = magnitude * meters_per_unit
-            return unit * magnitude_si + 0.0  # + 0.0: no negative zeros in reports
-    return -up * EARTH_GRAVITY + 0.0
+    if physics_scene_prim is None:
+        return -up * EARTH_GRAVITY + 0.0
+    physics_scene = UsdPhysics.Scene(physics_scene_prim)
+    prim_path = str(physics_scene_prim.GetPath())
+    direction = np.array(physics_scene.GetGravityDirectionAttr().Get(), dtype=np.float64)
+    magnitude = physics_scene.GetGravityMagnitudeAttr().Get()
+    if not np.isfinite(direction).all():
+        raise UsdClothError("must be finite", file=file, prim=prim_path, attribute="physics:gravityDirection")
+    norm = np.linalg.norm(direction)
+    unit = direction / norm if norm > 0 else -up
+    # -inf is UsdPhysics' sentinel for "earth gravity".
+    if magnitude is None or (math.isinf(magnitude) and magnitude < 0):
+        magnitude_si = EARTH_GRAVITY
+    elif not math.isfinite(magnitude):
+        raise UsdClothError("must be finite", file=file, prim=prim_path, attribute="physics:gravityMagnitude")
+    else:
+        magnitude_si = magnitude * meters_per_unit
+    return unit * magnitude_si + 0.0  # + 0.0: no negative zeros in reports
 
 
 def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravity) -> SolverSettings:
@@ -446,7 +445,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     or, with ``options.strict`` off, records each problem in ``Scene.problems``
     and skips that prim.
     """
-    from pxr import UsdGeom
+    from pxr import UsdGeom, UsdPhysics
 
     options = options or ReadOptions()
     path = str(path)
@@ -462,8 +461,10 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     time_codes = np.arange(frames[0], frames[1] + 1, dtype=np.float64)
     start = float(frames[0])
 
-    cloth_prims, collider_prims, scene_prims = [], [], []
-    for prim in stage.Traverse():
+    cloth_prims, collider_prims, scene_prims, physics_scenes = [], [], [], []
+    for prim in stage.Traverse():  # the one traversal: every prim the reader needs
+        if prim.IsA(UsdPhysics.Scene):
+            physics_scenes.append(prim)
         applied = prim.GetAppliedSchemas()
         if SCENE_API in applied:
             scene_prims.append(prim)
@@ -488,7 +489,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             problems.append(str(exc))
             return None
 
-    gravity = _resolve_gravity(stage, path, meters_per_unit, up_axis)
+    gravity = _resolve_gravity(physics_scenes[0] if physics_scenes else None, path, meters_per_unit, up_axis)
     settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
         gravity=gravity)
     # Collider poses at every substep boundary of the run.
