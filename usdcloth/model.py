@@ -15,6 +15,7 @@ import heapq
 
 import numpy as np
 
+from .coarse_levels import free_long_range_pairs
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .scene import Collider, ColliderShape, Scene
@@ -316,6 +317,16 @@ def build_model(scene: Scene) -> Model:
             compliances.append(np.zeros(len(pairs)))
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
             solve_groups.append(-levels)  # coarse levels first
+        elif not len(cloth.pinned_points) and not len(cloth.attached_points):
+            # Held by nothing but contact: coarse stretch limits between representatives,
+            # as compliant as the chain of edges each one spans (compliances add in series).
+            edge = float(np.median(np.linalg.norm(cloth.points[edges[:, 0]] - cloth.points[edges[:, 1]], axis=1)))
+            pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge)
+            constraint_points.append(pairs + offset)
+            rest_lengths.append(limits)
+            compliances.append(cloth.stretch_compliance * limits / edge)
+            kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
+            solve_groups.append(-levels)
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)

@@ -1,0 +1,159 @@
+"""Coarse stretch limits for unpinned cloth: which chords lie on the rest surface,
+the pairs of each level, and what they do to a drape."""
+
+from unittest import mock
+
+import numpy as np
+
+from usdcloth import coarse_levels, model as model_module
+from usdcloth.bench import build_scene
+from usdcloth.coarse_levels import chords_on_surface, covers_its_convex_hull, free_long_range_pairs
+from usdcloth.metrics import MetricsProbe
+from usdcloth.model import LONG_RANGE, build_model
+from usdcloth.reader import triangulate
+from usdcloth.shapes import quad_grid
+from usdcloth.solver import Solver
+
+
+def unit_grid(n):
+    """n x n points over the unit square in z = 0, point r * n + c at (c, r) / (n - 1)."""
+    points, counts, indices = quad_grid(n, n, 1.0, 1.0)
+    points = points - points.min(axis=0)
+    return points, triangulate(counts, indices)
+
+
+def without_triangles(points, triangles, drop):
+    """The mesh minus the triangles whose centroid satisfies ``drop(centroid)``."""
+    centroid = points[triangles].mean(axis=1)
+    return triangles[~np.array([drop(c) for c in centroid])]
+
+
+def l_shape(n=11):
+    points, triangles = unit_grid(n)
+    return points, without_triangles(points, triangles, lambda c: c[0] > 0.5 and c[1] > 0.5)
+
+
+def slit(n=11):
+    """A cut from the bottom edge to the middle along x = 0.5: the triangles right of it
+    use copies of the points on it."""
+    points, triangles = unit_grid(n)
+    on_cut = np.flatnonzero((np.abs(points[:, 0] - 0.5) < 1e-9) & (points[:, 1] < 0.5 + 1e-9))
+    copies = len(points) + np.arange(len(on_cut))
+    remap = np.arange(len(points))
+    remap[on_cut] = copies
+    right_below = points[triangles].mean(axis=1)
+    right_below = (right_below[:, 0] > 0.5) & (right_below[:, 1] < 0.5)
+    triangles = triangles.copy()
+    triangles[right_below] = remap[triangles[right_below]]
+    return np.concatenate([points, points[on_cut]]), triangles
+
+
+def rolled(points, radius):
+    """The flat grid rolled onto a cylinder of ``radius`` about the y axis (an isometry)."""
+    angle = points[:, 0] / radius
+    return np.stack([radius * np.sin(angle), points[:, 1], radius * (1.0 - np.cos(angle))], axis=1)
+
+
+def test_a_flat_convex_sheet_covers_its_hull_and_holes_notches_slits_and_curves_do_not():
+    points, triangles = unit_grid(11)
+    assert covers_its_convex_hull(points, triangles)
+    assert covers_its_convex_hull(points @ np.array([[0.6, 0.0, 0.8], [0.0, 1.0, 0.0], [-0.8, 0.0, 0.6]]),
+                                  triangles)  # any plane
+    hole = without_triangles(points, triangles, lambda c: abs(c[0] - 0.5) < 0.15 and abs(c[1] - 0.5) < 0.15)
+    assert not covers_its_convex_hull(points, hole)
+    assert not covers_its_convex_hull(*l_shape())
+    assert not covers_its_convex_hull(*slit())
+    assert not covers_its_convex_hull(rolled(points, 1.0), triangles)
+
+
+def rest_mesh_chords(points, triangles, pairs, step=0.05):
+    return chords_on_surface(*coarse_levels._rest_mesh(points, triangles), np.array(pairs), step)
+
+
+def test_a_chord_across_a_notch_or_a_slit_is_off_the_surface():
+    points, triangles = l_shape()
+    corner, top_left, bottom_right = 0, 110, 10  # (0, 0), (0, 1), (1, 0)
+    centre_top, centre_right = 115, 65  # (0.5, 1), (1, 0.5): the notch lies between them
+    assert rest_mesh_chords(points, triangles, [(corner, top_left), (corner, bottom_right), (top_left, 60)]).all()
+    assert not rest_mesh_chords(points, triangles, [(centre_top, centre_right)]).any()
+    points, triangles = slit()
+    left_of_cut, right_of_cut, above_cut = 4, 6, 93  # (0.4, 0), (0.6, 0), (0.5, 0.8)
+    assert not rest_mesh_chords(points, triangles, [(left_of_cut, right_of_cut)]).any()
+    assert rest_mesh_chords(points, triangles, [(left_of_cut, above_cut), (right_of_cut, above_cut)]).all()
+
+
+def test_on_a_curved_sheet_short_chords_stay_on_it_and_long_ones_leave_it():
+    # Radius 1: a chord spanning 0.05 rad dips 0.31 mm (0.6% of its length) below the
+    # surface; one spanning 0.2 rad dips 5 mm (2.5%).
+    flat, triangles = unit_grid(21)
+    points = rolled(flat, 1.0)
+    near, far = (0, 1), (0, 4)  # 0.05 and 0.2 along the rolled direction
+    assert rest_mesh_chords(points, triangles, [near], step=0.025).all()
+    assert not rest_mesh_chords(points, triangles, [far], step=0.025).any()
+
+
+def test_each_level_joins_a_lattice_of_representatives_with_their_rest_distances():
+    # 16 x 16 points: cubes of 2, 4, 8 edges hold 8 x 8, 4 x 4, 2 x 2 representatives;
+    # an m x m lattice has 2 m (m - 1) side and 2 (m - 1)^2 diagonal neighbours.
+    points, triangles = unit_grid(16)
+    pairs, lengths, levels = free_long_range_pairs(points, triangles, 1.0 / 15.0)
+    for level, m in ((1, 8), (2, 4), (3, 2)):
+        assert (levels == level).sum() == 2 * m * (m - 1) + 2 * (m - 1) ** 2
+    assert set(levels.tolist()) == {1, 2, 3}
+    np.testing.assert_allclose(lengths, np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1))
+
+
+def test_no_coarse_limit_holds_back_a_sheet_that_bends_without_stretching():
+    # Rolling a flat sheet onto a cylinder keeps every geodesic length, so every
+    # pair's distance may only shrink: none of the unilateral constraints acts.
+    points, triangles = unit_grid(32)
+    pairs, lengths, _ = free_long_range_pairs(points, triangles, 1.0 / 31.0)
+    bent = rolled(points, 0.3)
+    distance = np.linalg.norm(bent[pairs[:, 0]] - bent[pairs[:, 1]], axis=1)
+    assert (distance <= lengths + 1e-12).all()
+    assert (distance < lengths - 1e-3).any()  # the long ones across the roll are slack
+
+
+def test_pairs_on_an_l_shaped_sheet_never_cut_across_the_notch():
+    points, triangles = l_shape(21)
+    pairs, lengths, _ = free_long_range_pairs(points, triangles, 0.05)
+    assert len(pairs)
+    t = np.linspace(0.0, 1.0, 50)[:, None, None]
+    along = points[pairs[:, 0]][None] + t * (points[pairs[:, 1]] - points[pairs[:, 0]])[None]
+    inside_notch = (along[..., 0] > 0.5 + 1e-6) & (along[..., 1] > 0.5 + 1e-6)
+    assert not inside_notch.any()
+
+
+def test_only_a_cloth_held_by_nothing_gets_coarse_limits_as_compliant_as_the_edges_they_span():
+    scene = build_scene("sphere", 16, 0, 10, 1)
+    cloth = scene.cloths[0]
+    cloth.stretch_compliance = 1e-4
+    model = build_model(scene)
+    coarse = model.constraint_kind == LONG_RANGE
+    assert coarse.sum() == 258  # 210 + 42 + 6 on the 16 x 16 grid
+    np.testing.assert_allclose(model.constraint_compliance[coarse],
+                               1e-4 * model.constraint_rest_length[coarse] * 15.0, rtol=1e-9)
+    # A pinned (or attached) cloth gets the long-range attachments of its shortest-path
+    # tree to the pins instead: the coarse levels are never built for it.
+    cloth.pinned_points = np.array([0], dtype=np.int32)
+    with mock.patch.object(model_module, "free_long_range_pairs", side_effect=AssertionError("built")):
+        pinned = build_model(scene)
+    assert (pinned.constraint_kind == LONG_RANGE).sum() > 0
+
+
+def test_coarse_limits_more_than_halve_the_stretch_of_a_cloth_draped_on_a_sphere():
+    def drape(scene):
+        solver = Solver(build_model(scene), frame_dt=1 / 24, substeps=10, device="cpu")
+        probe = MetricsProbe(solver)
+        for frame in range(36):
+            solver.step_frame()
+        return probe.measure(36)
+
+    scene = build_scene("sphere", 32, 0, 10, 1)
+    with_levels = drape(scene)
+    none = (np.zeros((0, 2), dtype=np.int32), np.zeros(0), np.zeros(0, dtype=np.int64))
+    with mock.patch.object(model_module, "free_long_range_pairs", lambda *args: none):
+        without = drape(scene)
+    # Measured at 1.5 s: max 11.8% against 31.6%, mean 0.71% against 1.98%.
+    assert with_levels.strain_max < 0.6 * without.strain_max
+    assert with_levels.strain_mean < 0.5 * without.strain_mean
