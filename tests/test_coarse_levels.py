@@ -131,8 +131,11 @@ def test_only_a_cloth_held_by_nothing_gets_coarse_limits_as_compliant_as_the_edg
     model = build_model(scene)
     coarse = model.constraint_kind == LONG_RANGE
     assert coarse.sum() == 258  # 210 + 42 + 6 on the 16 x 16 grid
-    np.testing.assert_allclose(model.constraint_compliance[coarse],
-                               1e-4 * model.constraint_rest_length[coarse] * 15.0, rtol=1e-9)
+    # Level k spans 2^k edges (2^k sqrt 2 on a diagonal): 2^k times an edge's compliance.
+    span = model.constraint_rest_length[coarse] * 15.0
+    level = np.round(np.log2(model.constraint_compliance[coarse] / 1e-4))
+    assert set(level.tolist()) == {1.0, 2.0, 3.0}
+    assert ((span >= 2.0 ** level - 1e-9) & (span <= 2.0 ** level * np.sqrt(2.0) + 1e-9)).all()
     # A pinned (or attached) cloth gets the long-range attachments of its shortest-path
     # tree to the pins instead: the coarse levels are never built for it.
     cloth.pinned_points = np.array([0], dtype=np.int32)

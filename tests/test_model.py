@@ -85,6 +85,7 @@ def test_colouring_never_puts_two_constraints_on_one_point_in_a_pass():
     for start, end in zip(model.colour_offsets[:-1], model.colour_offsets[1:]):
         points = model.constraint_points[start:end].ravel()
         assert len(np.unique(points)) == len(points)
+        assert len(np.unique(model.constraint_compliance[start:end])) == 1  # one compliance a colour
 
 
 def test_colouring_is_balanced_and_near_the_degree_bound():

@@ -205,3 +205,31 @@ def test_a_long_range_attachment_holds_when_stretched_and_lets_go_when_slack():
         model.constraint_kind[:] = LONG_RANGE
         x = run(model, 1, substeps=1).positions()
         assert np.linalg.norm(x[1] - x[0]) == pytest.approx(expected, abs=1e-6)
+
+
+def test_constraint_runs_split_colours_by_compliance_and_number_only_compliant_lambdas():
+    from usdcloth.solver import ConstraintRun, constraint_runs
+
+    offsets = np.array([0, 3, 3, 7])  # colours of 3, 0 and 4 constraints
+    compliance = np.array([0.0, 0.0, 0.0, 1e-3, 1e-3, 0.0, 2e-3])
+    runs, lambda_count = constraint_runs(offsets, compliance)
+    assert runs == [ConstraintRun(0, 3, 0.0, -1), ConstraintRun(3, 2, 1e-3, 0), ConstraintRun(5, 1, 0.0, -1),
+                    ConstraintRun(6, 1, 2e-3, 2)]
+    assert lambda_count == 3
+    runs, lambda_count = constraint_runs(np.array([0, 7]), compliance, compact=False)
+    assert [r.lambda_start for r in runs] == [-1, 3, -1, 6] and lambda_count == 7
+
+
+def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
+    # A 6-point chain under gravity, pinned at one end: compliance 0 (the lambda-free
+    # kernel) against 1e-12 m/N (the lambda kernel; alpha~ = 5.8e-8 1/kg is nothing
+    # beside w = 10 1/kg) give the same positions; only the compliant one keeps lambdas.
+    points = [[0.1 * k, 0.0, 0.0] for k in range(6)]
+    chain = [[k, k + 1] for k in range(5)]
+    masses = [0.0] + [0.1] * 5
+    stiff = run(particle_model(points, masses=masses, constraints=chain, gravity=G), 12)
+    soft = run(particle_model(points, masses=masses, constraints=chain, compliance=1e-12, gravity=G), 12)
+    assert stiff.lambda_count == 0 and stiff.state.constraint_lambda.shape[0] == 0
+    assert soft.lambda_count == 5
+    np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)
+    assert stiff.state.particle_previous is None  # no collider reads the substep's start

@@ -109,11 +109,10 @@ class MetricsProbe:
         wp.launch(k.energy_metrics, dim=n,
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
                           0.5 * solver.dt], outputs=[results], device=device)
-        if solver.model.constraint_count:
-            wp.launch(k.residual_metrics, dim=solver.model.constraint_count,
-                      inputs=[m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                              s.constraint_lambda, 1.0 / solver.dt ** 2,
-                              s.particle_position],
+        for run in solver.constraint_runs:
+            wp.launch(k.residual_metrics, dim=run.count,
+                      inputs=[run.start, run.lambda_start, run.compliance / solver.dt ** 2, m.constraint_points,
+                              m.constraint_rest_length, s.constraint_lambda, s.particle_position],
                       outputs=[results], device=device)
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:

@@ -319,12 +319,13 @@ def build_model(scene: Scene) -> Model:
             solve_groups.append(-levels)  # coarse levels first
         elif not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
-            # as compliant as the chain of edges each one spans (compliances add in series).
+            # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
+            # one value a level, so that each colour has one compliance).
             edge = float(np.median(np.linalg.norm(cloth.points[edges[:, 0]] - cloth.points[edges[:, 1]], axis=1)))
             pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge)
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
-            compliances.append(cloth.stretch_compliance * limits / edge)
+            compliances.append(cloth.stretch_compliance * 2.0 ** levels)
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
             solve_groups.append(-levels)
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
@@ -356,8 +357,11 @@ def build_model(scene: Scene) -> Model:
     points, rest, compliance, kind, group = (points[movable], rest[movable], compliance[movable], kind[movable],
                                              group[movable])
     # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
-    # V-cycle's way down, each level starts from one its ancestors already settled.
-    order, offsets = colour_in_groups(points, group)
+    # V-cycle's way down, each level starts from one its ancestors already settled. Within
+    # a level, one group per compliance (stiffest first): the solver passes a colour's
+    # compliance as a number and keeps lambdas for compliant colours only.
+    _, group = np.unique(np.column_stack([group, compliance]), axis=0, return_inverse=True)
+    order, offsets = colour_in_groups(points, group.reshape(-1))
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),

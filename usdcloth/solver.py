@@ -26,10 +26,40 @@ class DeviceModel:
     particle_friction: object
     constraint_points: object
     constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
-    constraint_compliance: object
+    constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
     tether_point: object
     tether_anchor: object
     tether_length: object
+
+
+@dataclass(frozen=True)
+class ConstraintRun:
+    """Constraints [start, start + count) of one colour and one compliance [m/N]:
+    one launch. Compliant runs keep their lambdas at constraint_lambda[lambda_start:]
+    (lambda_start -1 for a stiff run, which needs none)."""
+
+    start: int
+    count: int
+    compliance: float
+    lambda_start: int
+
+
+def constraint_runs(colour_offsets: np.ndarray, compliance: np.ndarray,
+                    compact: bool = True) -> tuple[list[ConstraintRun], int]:
+    """Split every colour where the compliance changes (build_model gives each colour
+    one) and number the compliant constraints' lambdas (``compact``; else lambda k
+    belongs to constraint k). Returns (runs, length of the lambda array)."""
+    runs, lambda_count = [], 0
+    for a, b in zip(colour_offsets[:-1].tolist(), colour_offsets[1:].tolist()):
+        if b <= a:
+            continue
+        cuts = [a] + (a + 1 + np.flatnonzero(np.diff(compliance[a:b]))).tolist() + [b]
+        for start, end in zip(cuts[:-1], cuts[1:]):
+            value = float(compliance[start])
+            lambda_start = (lambda_count if compact else start) if value > 0.0 else -1
+            runs.append(ConstraintRun(start, end - start, value, lambda_start))
+            lambda_count += end - start if value > 0.0 else 0
+    return runs, lambda_count if compact else len(compliance)
 
 
 @dataclass
@@ -38,9 +68,9 @@ class State:
 
     particle_position: object
     particle_velocity: object
-    particle_previous: object  # positions at the substep's start
+    particle_previous: object | None  # positions at the substep's start (for colliders only)
     particle_predicted: object  # positions after prediction, before constraints
-    constraint_lambda: object
+    constraint_lambda: object  # of the compliant constraints only (Gauss-Seidel; see ConstraintRun)
 
 
 class Solver:
@@ -63,8 +93,11 @@ class Solver:
         self.method = method
         self.dt = frame_dt / self.substeps
         self.gravity = wp.vec3(*model.gravity.astype(np.float32))
-        self.colour_ranges = [(int(a), int(b - a)) for a, b in zip(model.colour_offsets[:-1],
-                                                                      model.colour_offsets[1:]) if b > a]
+        # Jacobi keeps a lambda and a compliance per constraint and one launch for all.
+        jacobi = method == SolverMethod.JACOBI
+        self.constraint_runs, self.lambda_count = constraint_runs(
+            np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
+            compact=not jacobi)
         self.has_colliders = len(model.colliders) > 0
         self.has_tethers = len(model.tether_point) > 0
         self.has_attachments = len(model.attachment_point) > 0
@@ -90,7 +123,8 @@ class Solver:
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
                                          * model.constraint_rest_length.astype(np.float32), float),
-            constraint_compliance=array(model.constraint_compliance.astype(np.float32), float),
+            constraint_compliance=(array(model.constraint_compliance.astype(np.float32), float)
+                                   if self.method == SolverMethod.JACOBI else None),
             tether_point=array(model.tether_point.astype(np.int32), int),
             tether_anchor=array(model.tether_anchor.astype(np.int32), int),
             tether_length=array(model.tether_length.astype(np.float32), float),
@@ -102,9 +136,9 @@ class Solver:
         self.state = State(
             particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
             particle_velocity=array(half_step_velocity.astype(np.float32), wp.vec3),
-            particle_previous=wp.zeros(n, dtype=wp.vec3, device=device),
+            particle_previous=wp.zeros(n, dtype=wp.vec3, device=device) if self.has_colliders else None,
             particle_predicted=wp.zeros(n, dtype=wp.vec3, device=device),
-            constraint_lambda=wp.zeros(model.constraint_count, dtype=float, device=device),
+            constraint_lambda=wp.zeros(self.lambda_count, dtype=float, device=device),
         )
         if self.method == SolverMethod.JACOBI:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
@@ -162,11 +196,16 @@ class Solver:
             return
         from .kernels import constraints
 
-        for start, count in self.colour_ranges:
-            self._launch(constraints.solve_distance_colour, count,
-                         [start, m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
-                          m.particle_inv_mass, inv_dt2],
-                         [s.constraint_lambda, s.particle_position])
+        for run in self.constraint_runs:
+            if run.lambda_start < 0:
+                self._launch(constraints.solve_stiff_colour, run.count,
+                             [run.start, m.constraint_points, m.constraint_rest_length, m.particle_inv_mass],
+                             [s.particle_position])
+            else:
+                self._launch(constraints.solve_compliant_colour, run.count,
+                             [run.start, run.lambda_start, run.compliance * inv_dt2, m.constraint_points,
+                              m.constraint_rest_length, m.particle_inv_mass],
+                             [s.constraint_lambda, s.particle_position])
 
     def _launch(self, kernel, dim: int, inputs, outputs):
         self.wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device, block_dim=self.block_dim)
@@ -176,9 +215,13 @@ class Solver:
         from .kernels import attachments, integrate
 
         m, s = self.device_model, self.state
-        self._launch(integrate.predict_positions, self.model.particle_count,
-                     [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
-                     [s.particle_position, s.particle_previous, s.particle_predicted])
+        inputs = [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt]
+        if s.particle_previous is None:
+            self._launch(integrate.predict_positions, self.model.particle_count, inputs,
+                         [s.particle_position, s.particle_predicted])
+        else:  # colliders need where each point started the substep
+            self._launch(integrate.predict_positions_from_start, self.model.particle_count, inputs,
+                         [s.particle_position, s.particle_previous, s.particle_predicted])
         if self.has_attachments:
             self._launch(attachments.follow_targets, len(self.model.attachment_point),
                          [self.attachment_point, self.attachment_local, self.attachment_target,
@@ -196,7 +239,8 @@ class Solver:
         from .kernels import tethers
 
         m, s = self.device_model, self.state
-        s.constraint_lambda.zero_()
+        if self.lambda_count:
+            s.constraint_lambda.zero_()
         for _ in range(self.iterations):
             self._solve_constraints(1.0 / (self.dt * self.dt))
             if self.has_tethers:

@@ -1,7 +1,10 @@
-"""XPBD distance constraints (stretch and bending), Gauss-Seidel over colours.
+"""XPBD distance constraints (stretch, bending, long-range), Gauss-Seidel over colours.
 
 Macklin, Müller, Chentanez 2016, "XPBD: Position-Based Simulation of Compliant
-Constrained Dynamics", eqs. 17-18.
+Constrained Dynamics", eqs. 17-18. Every colour has one compliance, passed as a
+number: a stiff colour (compliance 0) needs no lambda at all, since its
+Delta lambda = -C / (w_i + w_j) does not depend on it, so only compliant colours
+keep one (in a compact array, from ``lambda_start``).
 """
 
 import warp as wp
@@ -31,51 +34,71 @@ def distance_direction(xi: wp.vec3, xj: wp.vec3):
 
 
 @wp.func
-def distance_constraint_step(
+def signed_distance_delta_lambda(
+    xi: wp.vec3, xj: wp.vec3, wi: float, wj: float, signed_rest: float, alpha_tilde: float, lambda_: float
+):
+    """``distance_delta_lambda`` for a signed length: a negative length -L marks a
+    unilateral constraint (a long-range attachment, C = |x_i - x_j| - L <= 0), which
+    does nothing while its points are no further apart than L. (The sign saves a
+    flag array: 4 bytes a constraint.)"""
+    rest = wp.abs(signed_rest)
+    if signed_rest >= 0.0 or wp.length(xi - xj) > rest:
+        return distance_delta_lambda(xi, xj, wi, wj, rest, alpha_tilde, lambda_)
+    return 0.0
+
+
+@wp.func
+def project_distance(
     c: int,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
-    constraint_compliance: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
+    alpha_tilde: float,
+    lambda_: float,
     particle_position: wp.array(dtype=wp.vec3),
-    inv_dt2: float,
-    constraint_lambda: wp.array(dtype=float),
 ):
-    """Constraint c's points i, j, their inverse masses, its Delta lambda and its
-    direction n; the caller applies x_i += w_i dl n, x_j -= w_j dl n, lambda += dl.
-    A negative length -L marks a unilateral constraint (a long-range attachment,
-    C = |x_i - x_j| - L <= 0): it does nothing while its points are no further
-    apart than L. (The sign saves a flag array: 4 bytes a constraint.)"""
+    """Constraint c moves its points: x_i += w_i dl n, x_j -= w_j dl n, with n the
+    direction grad_xi C. Returns its Delta lambda dl."""
     ij = constraint_points[c]
     xi = particle_position[ij[0]]
     xj = particle_position[ij[1]]
     wi = particle_inv_mass[ij[0]]
     wj = particle_inv_mass[ij[1]]
-    signed_rest = constraint_rest_length[c]
-    rest = wp.abs(signed_rest)
-    dl = float(0.0)
-    if signed_rest >= 0.0 or wp.length(xi - xj) > rest:
-        dl = distance_delta_lambda(xi, xj, wi, wj, rest, constraint_compliance[c] * inv_dt2, constraint_lambda[c])
-    return ij[0], ij[1], wi, wj, dl, distance_direction(xi, xj)
+    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], alpha_tilde, lambda_)
+    n = distance_direction(xi, xj)
+    particle_position[ij[0]] = xi + n * (wi * dl)
+    particle_position[ij[1]] = xj - n * (wj * dl)
+    return dl
 
 
 @wp.kernel
-def solve_distance_colour(
+def solve_stiff_colour(
     colour_start: int,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
-    constraint_compliance: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
-    inv_dt2: float,
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """One colour of compliance-0 constraints: no two share a point, so the updates do not race."""
+    project_distance(colour_start + wp.tid(), constraint_points, constraint_rest_length, particle_inv_mass,
+                     0.0, 0.0, particle_position)
+
+
+@wp.kernel
+def solve_compliant_colour(
+    colour_start: int,
+    lambda_start: int,
+    alpha_tilde: float,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """One colour of constraints: no two share a point, so the updates do not race."""
-    c = colour_start + wp.tid()
-    i, j, wi, wj, dl, n = distance_constraint_step(
-        c, constraint_points, constraint_rest_length, constraint_compliance, particle_inv_mass,
-        particle_position, inv_dt2, constraint_lambda,
-    )
-    constraint_lambda[c] = constraint_lambda[c] + dl
-    particle_position[i] = particle_position[i] + n * (wi * dl)
-    particle_position[j] = particle_position[j] - n * (wj * dl)
+    """One colour of constraints of compliance alpha~ dt^2: as the stiff colour, and
+    lambda (at lambda_start + the constraint's place in the colour) accumulates dl."""
+    tid = wp.tid()
+    k = lambda_start + tid
+    dl = project_distance(colour_start + tid, constraint_points, constraint_rest_length, particle_inv_mass,
+                          alpha_tilde, constraint_lambda[k], particle_position)
+    constraint_lambda[k] = constraint_lambda[k] + dl

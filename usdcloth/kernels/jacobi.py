@@ -10,7 +10,7 @@ was really applied, which keeps XPBD's fixed point C = -alpha~ lambda.
 
 import warp as wp
 
-from .constraints import distance_constraint_step
+from .constraints import distance_direction, signed_distance_delta_lambda
 
 
 @wp.kernel
@@ -27,11 +27,17 @@ def accumulate_distance(
 ):
     """Each constraint adds its averaged corrections w dl n / max(n_i, n_j) to its points' sums."""
     c = wp.tid()
-    i, j, wi, wj, dl, n = distance_constraint_step(
-        c, constraint_points, constraint_rest_length, constraint_compliance, particle_inv_mass,
-        particle_position, inv_dt2, constraint_lambda,
-    )
+    ij = constraint_points[c]
+    i = ij[0]
+    j = ij[1]
+    xi = particle_position[i]
+    xj = particle_position[j]
+    wi = particle_inv_mass[i]
+    wj = particle_inv_mass[j]
+    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], constraint_compliance[c] * inv_dt2,
+                                      constraint_lambda[c])
     dl = dl / wp.max(particle_constraint_count[i], particle_constraint_count[j])
+    n = distance_direction(xi, xj)
     constraint_lambda[c] = constraint_lambda[c] + dl
     wp.atomic_add(particle_delta, i, n * (wi * dl))
     wp.atomic_add(particle_delta, j, -n * (wj * dl))

@@ -102,23 +102,28 @@ def energy_metrics(
 
 @wp.kernel
 def residual_metrics(
+    run_start: int,
+    lambda_start: int,
+    alpha_tilde: float,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
-    constraint_compliance: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
-    inv_dt2: float,
     particle_position: wp.array(dtype=wp.vec3),
     results: wp.array(dtype=float),
 ):
-    """XPBD residual of each constraint after the last substep, C + alpha~ lambda [m]: sum
-    of squares (a slack unilateral constraint, negative length -L and C <= 0, has none)."""
-    c = wp.tid()
+    """XPBD residual of one run of constraints (one compliance) after the last substep,
+    C + alpha~ lambda [m]: sum of squares (a slack unilateral constraint, negative
+    length -L and C <= 0, has none). A stiff run (lambda_start -1) has alpha~ = 0."""
+    tid = wp.tid()
+    c = run_start + tid
     ij = constraint_points[c]
     signed_rest = constraint_rest_length[c]
     C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
     if signed_rest < 0.0 and C <= 0.0:
         return
-    r = C + constraint_compliance[c] * inv_dt2 * constraint_lambda[c]
+    r = C
+    if lambda_start >= 0:
+        r = C + alpha_tilde * constraint_lambda[lambda_start + tid]
     wp.atomic_add(results, RESIDUAL_SQUARED, r * r)
 
 
