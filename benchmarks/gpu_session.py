@@ -7,11 +7,9 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   4. block sizes 32 .. 1024 at 64^2 and 1024^2;
   5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
   6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2 and 256^2;
-  7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3);
-  8. fused colour passes (one launch of one block) against one launch a pass: hanging
-     64^2..256^2 at 256 and 512 threads, 1024 threads at 64^2, the sphere drape at 64^2 and 128^2.
+  7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3).
 
-    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8]
+    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7]
 
 Writes under $OUT (at most 8 files come back from the device machine): session.log and one
 JSON per step; run it as two calls (--steps 1,2,3,4 and --steps 5,6,7) to stay inside 10 minutes.
@@ -91,13 +89,6 @@ def main():
         say("device:", json.dumps(facts))
     if "2" in steps:
         run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10)
-    if "8" in steps:
-        run("fused", bench + ["--scene", "hanging", "--sizes", "64,128,256", "--fused", "off,on",
-                              "--fused-threads", "256,512", "--json", f"{OUT}/fused.json"], 0.15)
-        run("fused 1024 threads", bench + ["--scene", "hanging", "--sizes", "64", "--fused", "on",
-                                           "--fused-threads", "1024", "--json", "/tmp/fused1024.json"], 0.1)
-        run("fused sphere", bench + ["--scene", "sphere", "--sizes", "64,128", "--fused", "off,on",
-                                     "--json", f"{OUT}/fused_sphere.json"], 0.15)
     if "3" in steps:
         run("hanging sizes", bench + ["--scene", "hanging", "--sizes", "64,128,256,362,512,724,1024",
                                       "--json", f"{OUT}/hanging.json"], 0.25)

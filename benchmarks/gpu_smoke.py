@@ -37,17 +37,6 @@ for use_graph in (True, False):
     wp.synchronize()
     print("curtain 1200 pts 20x1 graph" if use_graph else "curtain eager", "captured:", solver._graph is not None,
           "ms/frame: %.3f" % ((time.perf_counter() - t) * 10), flush=True)
-# fused (one block) against one launch a pass on CUDA: the same Gauss-Seidel, so the same positions
-from usdcloth.bench import build_scene
-for scene_name in ("hanging", "sphere"):
-    model = build_model(build_scene(scene_name, 64, 0, 10, 1))
-    finals = {}
-    for fused in (False, True):
-        solver = Solver(model, frame_dt=1/24, substeps=10, device="cuda", fused=fused)
-        for _ in range(24): solver.step_frame()
-        finals[fused] = solver.positions()
-    print(scene_name, "64^2 fused vs per-pass on cuda, 24 frames, max |dx| m:",
-          float(np.abs(finals[True] - finals[False]).max()), flush=True)
 if "--quick" in sys.argv:  # gpu_session.py times the mesh colliders itself
     sys.exit(0)
 subprocess.run([sys.executable, "benchmarks/mesh_collider_scaling.py", "--device", "cuda", "--passes", "200",

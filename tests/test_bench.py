@@ -19,17 +19,11 @@ def test_built_in_scenes_have_what_they_say():
 
 def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_cli):
     code, out, err = run_cli("bench", "--scene", "hanging,mesh", "--sizes", "8", "--collider-triangles", "200",
-                             "--frames", "3", "--device", "cpu", "--fused", "off,on", "--json", tmp_path / "b.json",
-                             "--csv", tmp_path / "b.csv")
+                             "--frames", "3", "--device", "cpu", "--json", tmp_path / "b.json", "--csv",
+                             tmp_path / "b.csv")
     assert code == 0, err
     rows = json.loads((tmp_path / "b.json").read_text())
-    assert [(r["scene"], r["fused"]) for r in rows] == [("hanging", False), ("hanging", True), ("mesh", False),
-                                                        ("mesh", True)]
-    # Fused without colliders: the whole frame is one launch, so one stage.
-    assert set(rows[1]["stage_ms"]) == {"fused frame"}
-    assert {"prediction", "constraints", "collisions"} <= set(rows[3]["stage_ms"])
-    assert rows[0]["strain_max"] == rows[1]["strain_max"]  # the same Gauss-Seidel, one thread on the CPU
-    rows = rows[::2]
+    assert [r["scene"] for r in rows] == ["hanging", "mesh"]
     for row in rows:
         assert row["ms_per_frame"] > 0 and row["ms_per_frame_with_output"] >= row["ms_per_frame"]
         assert 0 < row["output_share"] < 1 and row["device_bytes_per_point"] > 0
@@ -38,7 +32,7 @@ def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_c
     assert "collisions" in rows[1]["stage_ms"] and "collisions" not in rows[0]["stage_ms"]
     with open(tmp_path / "b.csv") as handle:
         table = list(csv.DictReader(handle))
-    assert len(table) == 4 and float(table[2]["collisions ms"]) > 0
+    assert len(table) == 2 and float(table[1]["collisions ms"]) > 0
 
 
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):

@@ -136,11 +136,11 @@ def test_friction_stops_a_slide_at_the_coulomb_distance():
 
 
 def test_a_scene_without_colliders_compiles_no_collision_kernels():
-    from usdcloth.kernels import collide, constraints, fused, integrate, jacobi
+    from usdcloth.kernels import collide, constraints, integrate, jacobi
 
-    pair = particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]])
-    assert Solver(pair, frame_dt=0.04, device="cpu").kernel_modules() == [integrate, constraints]
-    assert Solver(pair, frame_dt=0.04, device="cpu", fused=True).kernel_modules() == [fused]  # the frame in one
+    plain = Solver(particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]]), frame_dt=0.04,
+                   device="cpu")
+    assert plain.kernel_modules() == [integrate, constraints]
     falling = Solver(particle_model([[0, 0, 0]], masses=[1]), frame_dt=0.04, device="cpu")
     assert falling.kernel_modules() == [integrate]
     both = Solver(particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]],
@@ -233,22 +233,3 @@ def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
     assert soft.lambda_count == 5
     np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)
     assert stiff.state.particle_previous is None  # no collider reads the substep's start
-
-
-@pytest.mark.parametrize("scene_name, iterations", [("hanging", 1), ("hanging", 3), ("sphere", 2)])
-def test_fused_passes_give_the_same_positions_as_one_launch_a_pass(scene_name, iterations):
-    # On the CPU the fused kernels run as one thread: the same Gauss-Seidel order, so the
-    # same float32 positions bit for bit. Hanging: the whole frame in one launch (pins,
-    # tethers, compliant bending with lambdas over 3 iterations); sphere: one launch a
-    # substep for the passes, with prediction, collisions and velocities around it.
-    from usdcloth.bench import build_scene
-    from usdcloth.model import build_model
-
-    model = build_model(build_scene(scene_name, 12, 0, 10, iterations))
-    results = {}
-    for fused in (False, True):
-        solver = run(model, 6, iterations=iterations, fused=fused)
-        assert solver.fused == fused and solver.fused_frame == (fused and scene_name == "hanging")
-        results[fused] = solver.positions()
-    assert np.abs(results[True] - model.particle_position).max() > 0.01  # it moved
-    assert np.array_equal(results[False], results[True])

@@ -36,17 +36,15 @@ from .model import build_model
 from .reader import triangulate
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from .shapes import lumpy_sphere, quad_grid
-from .solver import FUSED_THREADS, Solver
+from .solver import Solver
 
 SCENES = ("hanging", "sphere", "mesh")
-# A fused frame (one launch for all of it: small cloth without colliders) is one stage.
-STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities", "fused frame")
+STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities")
 # Kernel name prefixes -> stage, for the CUDA activity timing.
 _KERNEL_STAGES = {
     "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",
     "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
-    "solve_stiff_colour": "constraints", "solve_compliant_colour": "constraints",
-    "solve_substep_colours": "constraints", "step_frame": "fused frame", "accumulate_distance": "constraints", "apply_delta": "constraints",
+    "solve_stiff_colour": "constraints", "solve_compliant_colour": "constraints", "accumulate_distance": "constraints", "apply_delta": "constraints",
     "solve_tethers": "constraints", "memset": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",
@@ -61,8 +59,6 @@ class BenchRow:
     colours: int
     collider_triangles: int
     block_dim: int
-    fused: bool  # colour passes in one launch of one block (solver.fused)
-    fused_threads: int  # that block's threads (1 on the CPU)
     substeps: int
     iterations: int
     device: str
@@ -149,15 +145,13 @@ def _stage_times(solver, frames: int) -> dict:
 
 
 def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, substeps: int, iterations: int,
-              device: str | None, frames: int, warmup: int = 2, fused: bool | None = None,
-              fused_threads: int = FUSED_THREADS) -> BenchRow:
+              device: str | None, frames: int, warmup: int = 2) -> BenchRow:
     """One benchmark row: ``model`` (built from ``build_scene(scene_name, ...)`` in
-    ``build_seconds``) stepped at one block size and setting (``fused`` None: the
-    solver's choice)."""
+    ``build_seconds``) stepped at one block size and setting."""
     from pxr import Sdf, Vt
 
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
-                    block_dim=block_dim, fused=fused, fused_threads=fused_threads)
+                    block_dim=block_dim)
     wp = solver.wp
     probe = MetricsProbe(solver)
     for _ in range(warmup):
@@ -185,8 +179,7 @@ def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, subs
     stage_ms = _stage_times(solver, frames)
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
-                    colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim,
-                    fused=solver.fused, fused_threads=solver.fused_threads, substeps=substeps,
+                    colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=1000.0 * (graph_ms / 1000.0 + output_seconds / frames),
                     output_share=output_seconds / wall, stage_ms=stage_ms, strain_max=max(strains),
@@ -195,7 +188,7 @@ def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, subs
 
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
-              progress=None, fused=(None,), fused_threads=(FUSED_THREADS,)) -> list[BenchRow]:
+              progress=None) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -205,10 +198,8 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         started = time.perf_counter()
         model = build_model(build_scene(scene, size, triangles, substeps[0], iterations[0]))
         build_seconds = time.perf_counter() - started
-        for block, s, i, f, t in product(block_dims, substeps, iterations, fused, fused_threads):
-            if f is False and t != fused_threads[0]:
-                continue  # the thread count only matters to a fused run
-            row = bench_one(scene, model, build_seconds, block, s, i, device, frames, fused=f, fused_threads=t)
+        for block, s, i in product(block_dims, substeps, iterations):
+            row = bench_one(scene, model, build_seconds, block, s, i, device, frames)
             rows.append(row)
             if progress is not None:
                 progress(row)

@@ -16,18 +16,14 @@ from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
 
-# A GPU runs the fused path up to this many constraints (one block of FUSED_THREADS).
-FUSED_UP_TO = 100_000
-FUSED_THREADS = 512
-
 @dataclass
 class DeviceModel:
     """The Model's arrays on a Warp device (read-only during a run)."""
 
     particle_inv_mass: object
     particle_damping: object
-    particle_thickness: object | None  # [m]; with colliders only
-    particle_friction: object | None  # with colliders only
+    particle_thickness: object
+    particle_friction: object
     constraint_points: object
     constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
     constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
@@ -87,7 +83,7 @@ class Solver:
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
-                 block_dim: int = 256, fused: bool | None = None, fused_threads: int = FUSED_THREADS):
+                 block_dim: int = 256):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -110,16 +106,6 @@ class Solver:
         self.use_graph = use_graph
         self.block_dim = int(block_dim)  # threads per block of every step launch (CUDA)
         self.stage_clock = None  # set by the benchmark: times each stage of a substep
-        # Fused: all colour passes of a substep in one launch of one block (kernels/fused.py),
-        # and the whole frame in one launch where no collider or attachment takes part.
-        # By default on a GPU for cloth small enough that one block beats a launch a colour;
-        # on the CPU (one thread: the same Gauss-Seidel, bit for bit) it saves nothing.
-        if fused is None:
-            fused = self.device.is_cuda and model.constraint_count <= FUSED_UP_TO
-        self.fused = bool(fused) and not jacobi and (model.constraint_count > 0 or self.has_tethers)
-        self.fused_threads = int(fused_threads) if self.device.is_cuda else 1
-        self.fused_frame = self.fused and not (self.has_colliders or self.has_attachments
-                                               or self.has_surface_attachments)
         self._allocate()
 
     # ---- set-up (allocates; never called from a step) ------------------------
@@ -132,8 +118,8 @@ class Solver:
         self.device_model = DeviceModel(
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
-            particle_thickness=array(model.particle_thickness.astype(np.float32), float) if self.has_colliders else None,
-            particle_friction=array(model.particle_friction.astype(np.float32), float) if self.has_colliders else None,
+            particle_thickness=array(model.particle_thickness.astype(np.float32), float),
+            particle_friction=array(model.particle_friction.astype(np.float32), float),
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
                                          * model.constraint_rest_length.astype(np.float32), float),
@@ -143,12 +129,6 @@ class Solver:
             tether_anchor=array(model.tether_anchor.astype(np.int32), int),
             tether_length=array(model.tether_length.astype(np.float32), float),
         )
-        if self.fused:
-            runs = self.constraint_runs
-            self.run_start = array(np.array([r.start for r in runs], dtype=np.int32), int)
-            self.run_count = array(np.array([r.count for r in runs], dtype=np.int32), int)
-            self.run_alpha_tilde = array(np.array([r.compliance / self.dt ** 2 for r in runs], dtype=np.float32), float)
-            self.run_lambda_start = array(np.array([r.lambda_start for r in runs], dtype=np.int32), int)
         # Velocities live at half steps: v(-dt/2) = v0 - g dt / 2 makes free fall exact.
         free = (model.particle_inv_mass > 0)[:, None]
         half_step_velocity = np.where(free, model.particle_velocity - 0.5 * self.dt * model.gravity, 0.0)
@@ -254,26 +234,11 @@ class Solver:
                           self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
                          [s.particle_position])
 
-    def _fused_launch(self, kernel, inputs, outputs):
-        """One launch of one block of ``fused_threads`` threads (kernels/fused.py)."""
-        t = self.fused_threads
-        self.wp.launch(kernel, dim=t, inputs=[t] + inputs, outputs=outputs, device=self.device, block_dim=t)
-
-    def _fused_constraint_inputs(self):
-        m = self.device_model
-        return [self.run_start, self.run_count, self.run_alpha_tilde, self.run_lambda_start, m.constraint_points,
-                m.constraint_rest_length, m.particle_inv_mass]
-
     def _project(self):
         """``iterations`` passes of the distance constraints, each followed by the tethers."""
-        from .kernels import fused, tethers
+        from .kernels import tethers
 
         m, s = self.device_model, self.state
-        if self.fused:
-            self._fused_launch(fused.solve_substep_colours, [self.iterations] + self._fused_constraint_inputs()
-                               + [m.tether_point, m.tether_anchor, m.tether_length],
-                               [s.constraint_lambda, s.particle_position])
-            return
         if self.lambda_count:
             s.constraint_lambda.zero_()
         for _ in range(self.iterations):
@@ -302,17 +267,6 @@ class Solver:
                          [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
 
     def _simulate_frame(self):
-        if self.fused_frame:
-            from .kernels import fused
-
-            m, s = self.device_model, self.state
-            with self._stage("fused frame"):
-                self._fused_launch(fused.step_frame, [self.substeps, self.iterations, self.dt, 1.0 / self.dt,
-                                                      self.gravity] + self._fused_constraint_inputs()
-                                   + [m.particle_damping, m.tether_point, m.tether_anchor, m.tether_length],
-                                   [s.constraint_lambda, s.particle_velocity, s.particle_predicted,
-                                    s.particle_position])
-            return
         for substep in range(self.substeps):
             self._substep(substep)
 
@@ -320,14 +274,8 @@ class Solver:
         """The Warp modules this scene needs (only the features it uses)."""
         from .kernels import attachments, constraints, integrate, jacobi, tethers
 
-        from .kernels import fused
-
-        if self.fused_frame:
-            return [fused]  # prediction and velocities included
         modules = [integrate]
-        if self.fused:
-            modules.append(fused)
-        elif self.model.constraint_count:
+        if self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.has_tethers:
             modules.append(tethers)
