@@ -233,3 +233,4 @@ def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
     assert soft.lambda_count == 5
     np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)
     assert stiff.state.particle_previous is None  # no collider reads the substep's start
+    assert stiff.device_model.particle_thickness is None and stiff.device_model.particle_friction is None

@@ -22,8 +22,8 @@ class DeviceModel:
 
     particle_inv_mass: object
     particle_damping: object
-    particle_thickness: object
-    particle_friction: object
+    particle_thickness: object | None  # [m]; with colliders only
+    particle_friction: object | None  # with colliders only
     constraint_points: object
     constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
     constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
@@ -118,8 +118,8 @@ class Solver:
         self.device_model = DeviceModel(
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
-            particle_thickness=array(model.particle_thickness.astype(np.float32), float),
-            particle_friction=array(model.particle_friction.astype(np.float32), float),
+            particle_thickness=array(model.particle_thickness.astype(np.float32), float) if self.has_colliders else None,
+            particle_friction=array(model.particle_friction.astype(np.float32), float) if self.has_colliders else None,
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
                                          * model.constraint_rest_length.astype(np.float32), float),
