@@ -123,3 +123,26 @@ def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_sta
         a = np.array(UsdGeom.Mesh(piped.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
         b = np.array(UsdGeom.Mesh(waited.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
         assert np.array_equal(a, b), time
+
+
+def test_local_points_match_the_float64_transform_and_the_identity_copies_nothing():
+    from usdcloth.writer import extent_of, to_local
+
+    rng = np.random.default_rng(3)
+    world = rng.uniform(-2.0, 2.0, (500, 3)).astype(np.float32)
+    angle = 0.7
+    world_from_local = np.eye(4)
+    world_from_local[:3, :3] = [[np.cos(angle), np.sin(angle), 0.0], [-np.sin(angle), np.cos(angle), 0.0],
+                                [0.0, 0.0, 1.0]]
+    world_from_local[:3, :3] *= 0.01  # a cm prim
+    world_from_local[3, :3] = [0.5, -1.0, 2.0]
+    local_from_world = np.linalg.inv(world_from_local)
+    expected = (world.astype(np.float64) * 100.0) @ local_from_world[:3, :3] + local_from_world[3, :3]
+    local = to_local(world, local_from_world, 100.0)
+    assert local.dtype == np.float32 and local.flags.c_contiguous
+    # float32 like the solver: a few float32 ulps of the largest coordinate.
+    np.testing.assert_allclose(local, expected, rtol=0, atol=8 * np.finfo(np.float32).eps * np.abs(expected).max())
+    velocity = to_local(world, local_from_world, 100.0, translate=False)
+    np.testing.assert_allclose(velocity, (world * 100.0) @ local_from_world[:3, :3], rtol=1e-5, atol=1e-2)
+    assert to_local(world, np.eye(4), 1.0) is world  # metres, identity: written as it is
+    np.testing.assert_array_equal(extent_of(world), np.stack([world.min(axis=0), world.max(axis=0)]))

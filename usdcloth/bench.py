@@ -5,9 +5,10 @@ released horizontal), ``sphere`` (dropped onto a 0.3 m sphere) and ``mesh``
 (dropped onto a closed rock-like mesh of about T triangles). For every
 combination of size, collider triangles, block size, substeps and iterations:
 
-- end-to-end ms/frame of the frame graph (warm-up frames excluded), and with
-  the read-back and the writing of each frame into a USD layer, and that
-  share of the wall time;
+- end-to-end ms/frame of the frame graph (warm-up frames excluded), and the
+  wall ms/frame of ``simulate``'s own pipelined loop, which reads each frame
+  back and writes it into a cache layer while the next one runs, with the
+  share of that wall time the writing adds;
 - the time of each stage (collider update, prediction, constraints,
   collisions, velocities) from eager frames: Warp's CUDA activity timing
   (device time per kernel) on a GPU, wall time between synchronisations on
@@ -37,6 +38,7 @@ from .reader import triangulate
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from .shapes import lumpy_sphere, quad_grid
 from .solver import Solver
+from .writer import CacheWriter
 
 SCENES = ("hanging", "sphere", "mesh")
 STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities")
@@ -64,8 +66,8 @@ class BenchRow:
     device: str
     build_seconds: float
     ms_per_frame: float  # the frame graph alone
-    ms_per_frame_with_output: float  # plus read-back and writing into a USD layer
-    output_share: float  # read-back and writing / wall time
+    ms_per_frame_with_output: float  # wall, simulate's pipelined loop: read-back and writing into a USD layer
+    output_share: float  # 1 - ms_per_frame / ms_per_frame_with_output: the wall time writing adds
     stage_ms: dict  # per frame
     strain_max: float
     strain_mean: float
@@ -144,12 +146,10 @@ def _stage_times(solver, frames: int) -> dict:
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 
-def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, substeps: int, iterations: int,
-              device: str | None, frames: int, warmup: int = 2) -> BenchRow:
-    """One benchmark row: ``model`` (built from ``build_scene(scene_name, ...)`` in
-    ``build_seconds``) stepped at one block size and setting."""
-    from pxr import Sdf, Vt
-
+def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
+              iterations: int, device: str | None, frames: int, warmup: int = 2) -> BenchRow:
+    """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
+    in ``build_seconds``) stepped at one block size and setting."""
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim)
     wp = solver.wp
@@ -162,29 +162,42 @@ def bench_one(scene_name: str, model, build_seconds: float, block_dim: int, subs
         solver.step_frame()
     wp.synchronize_device(solver.device)
     graph_ms = 1000.0 * (time.perf_counter() - started) / frames
-    layer = Sdf.Layer.CreateAnonymous(".usdc")
-    attribute = Sdf.AttributeSpec(Sdf.CreatePrimInLayer(layer, "/Cloth"), "points", Sdf.ValueTypeNames.Point3fArray)
-    strains, means, inside, output_seconds = [], [], [], 0.0
-    started = time.perf_counter()
+    with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
+    strains, means, inside = [], [], []
     for frame in range(frames):
         solver.step_frame()
-        tic = time.perf_counter()
-        layer.SetTimeSample(attribute.path, float(frame), Vt.Vec3fArray.FromNumpy(solver.positions()))
-        output_seconds += time.perf_counter() - tic
         metrics = probe.measure(frame)
         strains.append(metrics.strain_max)
         means.append(metrics.strain_mean)
         inside.append(metrics.penetration_count)
-    wall = time.perf_counter() - started
     stage_ms = _stage_times(solver, frames)
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
                     colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
-                    ms_per_frame=graph_ms, ms_per_frame_with_output=1000.0 * (graph_ms / 1000.0 + output_seconds / frames),
-                    output_share=output_seconds / wall, stage_ms=stage_ms, strain_max=max(strains),
-                    strain_mean=float(np.mean(means)), penetration_count=max(inside),
+                    ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
+                    output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
+                    strain_max=max(strains), strain_mean=float(np.mean(means)), penetration_count=max(inside),
                     device_bytes_per_point=_device_bytes(solver) / model.particle_count)
+
+
+def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
+    """Wall ms per frame of ``simulate``'s own loop: each frame's positions copy back
+    while the next one runs and the host writes the one before into a cache layer
+    (``CacheWriter``, kept in memory, never saved)."""
+    import tempfile
+
+    writer = CacheWriter(scene, model, str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc"))
+    pending = None
+    started = time.perf_counter()
+    for frame in range(1, frames + 1):
+        solver.step_frame()
+        slot = solver.begin_readback()
+        if pending is not None:
+            writer.write_frame(pending[0], solver.finish_readback(pending[1]))
+        pending = (frame, slot)
+    writer.write_frame(pending[0], solver.finish_readback(pending[1]))
+    return 1000.0 * (time.perf_counter() - started) / frames
 
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
@@ -196,10 +209,11 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         # One build per cloth and collider: the model does not depend on the solver
         # settings, and a 1M-point build takes seconds.
         started = time.perf_counter()
-        model = build_model(build_scene(scene, size, triangles, substeps[0], iterations[0]))
+        built = build_scene(scene, size, triangles, substeps[0], iterations[0])
+        model = build_model(built)
         build_seconds = time.perf_counter() - started
         for block, s, i in product(block_dims, substeps, iterations):
-            row = bench_one(scene, model, build_seconds, block, s, i, device, frames)
+            row = bench_one(scene, built, model, build_seconds, block, s, i, device, frames)
             rows.append(row)
             if progress is not None:
                 progress(row)

@@ -35,6 +35,26 @@ def check_output_path(output_path: str, input_path: str) -> Path:
     return out
 
 
+def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, translate: bool = True) -> np.ndarray:
+    """World vectors [m or m/s] (n, 3) -> the prim's local space in stage units, float32:
+    x_local = (to_units x) L + t for the row-vector matrix ``local_from_world`` (L its
+    3 x 3 part, t its translation; no t for velocities). In float32, like the solver's
+    own positions; where that is the identity, the input itself (no copy)."""
+    linear = local_from_world[:3, :3] * to_units
+    offset = local_from_world[3, :3] if translate else np.zeros(3)
+    world = np.ascontiguousarray(world, dtype=np.float32)
+    if np.array_equal(linear, np.eye(3)) and not offset.any():
+        return world
+    return np.ascontiguousarray(world @ linear.astype(np.float32) + offset.astype(np.float32))
+
+
+def extent_of(points: np.ndarray) -> np.ndarray:
+    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32.
+    Column by column: numpy's axis-0 reduction of an (n, 3) array is ~10x slower."""
+    columns = [points[:, k] for k in range(3)]
+    return np.array([[c.min() for c in columns], [c.max() for c in columns]], dtype=np.float32)
+
+
 class CacheWriter:
     """Collects frames into an in-memory layer; ``commit`` writes it atomically."""
 
@@ -78,7 +98,7 @@ class CacheWriter:
 
     def write_frame(self, frame_index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
         """Author frame ``frame_index`` (0 = the first frame of the range) from world
-        positions [m] (and velocities [m/s]) of all particles."""
+        positions [m] (and velocities [m/s]) of all particles, float32 (n, 3)."""
         from pxr import Vt
 
         info = self.scene.stage
@@ -88,17 +108,12 @@ class CacheWriter:
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
             world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
             local_from_world = np.linalg.inv(world_from_local)
-            world = positions[span].astype(np.float64) * to_units
-            local = world @ local_from_world[:3, :3] + local_from_world[3, :3]
-            local32 = np.ascontiguousarray(local, dtype=np.float32)
-            self.layer.SetTimeSample(attributes["points"], time, Vt.Vec3fArray.FromNumpy(local32))
-            extent = np.stack([local32.min(axis=0), local32.max(axis=0)])
-            self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(extent))
+            local = to_local(positions[span], local_from_world, to_units)
+            self.layer.SetTimeSample(attributes["points"], time, Vt.Vec3fArray.FromNumpy(local))
+            self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(extent_of(local)))
             if self.write_velocities and velocities is not None:
-                local_velocity = velocities[span].astype(np.float64) * to_units @ local_from_world[:3, :3]
-                self.layer.SetTimeSample(attributes["velocities"], time,
-                                         Vt.Vec3fArray.FromNumpy(np.ascontiguousarray(local_velocity,
-                                                                                      dtype=np.float32)))
+                local_velocity = to_local(velocities[span], local_from_world, to_units, translate=False)
+                self.layer.SetTimeSample(attributes["velocities"], time, Vt.Vec3fArray.FromNumpy(local_velocity))
 
     def commit(self) -> Path:
         """Write the layer: a temporary file in the output's folder, then a rename."""
