@@ -7,9 +7,10 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   4. block sizes 32 .. 1024 at 64^2 and 1024^2;
   5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
   6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2 and 256^2;
-  7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3).
+  7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3);
+  8. particle order: the grid's rows against a Z-order curve, hanging 256^2 and 1024^2.
 
-    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7]
+    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8]
 
 Writes under $OUT (at most 8 files come back from the device machine): session.log and one
 JSON per step; run it as two calls (--steps 1,2,3,4 and --steps 5,6,7) to stay inside 10 minutes.
@@ -89,6 +90,9 @@ def main():
         say("device:", json.dumps(facts))
     if "2" in steps:
         run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10)
+    if "8" in steps:
+        run("order", bench + ["--scene", "hanging", "--sizes", "256,1024", "--order", "rows,morton",
+                              "--json", f"{OUT}/order.json"], 0.3)
     if "3" in steps:
         run("hanging sizes", bench + ["--scene", "hanging", "--sizes", "64,128,256,362,512,724,1024",
                                       "--json", f"{OUT}/hanging.json"], 0.25)

@@ -35,6 +35,15 @@ def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_c
     assert len(table) == 2 and float(table[1]["collisions ms"]) > 0
 
 
+def test_bench_times_both_particle_orders_with_the_same_accuracy(tmp_path, run_cli):
+    code, _, err = run_cli("bench", "--sizes", "8", "--frames", "2", "--device", "cpu", "--order", "rows,morton",
+                           "--json", tmp_path / "b.json")
+    assert code == 0, err
+    rows = json.loads((tmp_path / "b.json").read_text())
+    assert [r["order"] for r in rows] == ["rows", "morton"]
+    assert rows[0]["strain_max"] == rows[1]["strain_max"] and rows[0]["constraints"] == rows[1]["constraints"]
+
+
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     code, _, err = run_cli("bench", "--scene", "flag")
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err

@@ -187,3 +187,27 @@ def test_colouring_past_64_colours_falls_back_to_python(monkeypatch):
     assert colouring._colour_compiled(star) is None
     monkeypatch.setattr(colouring, "COMPILED_FROM", 1)
     assert sorted(colour_constraints(star).tolist()) == list(range(70))
+
+
+@pytest.mark.parametrize("scene_name", ["hanging", "sphere"])
+def test_renumbering_particles_along_a_z_curve_changes_no_position(scene_name):
+    from usdcloth.bench import build_scene
+    from usdcloth.model import morton_order, reorder_particles
+    from usdcloth.solver import Solver
+
+    model = build_model(build_scene(scene_name, 24, 0, 10, 1))
+    order = morton_order(model.particle_position, model.cloths)
+    assert sorted(order.tolist()) == list(range(model.particle_count)) and (order != np.arange(len(order))).any()
+    renumbered = reorder_particles(model, order)
+    for start, end in zip(renumbered.colour_offsets[:-1], renumbered.colour_offsets[1:]):
+        lower = renumbered.constraint_points[start:end].min(axis=1)
+        assert (np.diff(lower) >= 0).all()  # neighbouring threads, neighbouring points
+        points = renumbered.constraint_points[start:end].ravel()
+        assert len(np.unique(points)) == len(points)
+    solvers = [Solver(m, frame_dt=1 / 24, device="cpu") for m in (model, renumbered)]
+    for _ in range(6):
+        for solver in solvers:
+            solver.step_frame()
+    original, moved = (solver.positions() for solver in solvers)
+    assert np.abs(original - model.particle_position).max() > 0.01
+    assert np.array_equal(original[order], moved)  # the same Gauss-Seidel, bit for bit

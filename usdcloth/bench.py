@@ -3,7 +3,8 @@
 Scenes (a 1 m cloth of N x N points): ``hanging`` (pinned along one edge,
 released horizontal), ``sphere`` (dropped onto a 0.3 m sphere) and ``mesh``
 (dropped onto a closed rock-like mesh of about T triangles). For every
-combination of size, collider triangles, block size, substeps and iterations:
+combination of size, collider triangles, block size, substeps, iterations and
+particle order (the grid's rows, or a Z-order curve):
 
 - end-to-end ms/frame of the frame graph (warm-up frames excluded), and the
   wall ms/frame of ``simulate``'s own pipelined loop, which reads each frame
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .metrics import MetricsProbe
-from .model import build_model
+from .model import build_model, morton_order, reorder_particles
 from .reader import triangulate
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from .shapes import lumpy_sphere, quad_grid
@@ -61,6 +62,7 @@ class BenchRow:
     colours: int
     collider_triangles: int
     block_dim: int
+    order: str  # particle numbering: "rows" (the grid's) or "morton" (a Z-order curve)
     substeps: int
     iterations: int
     device: str
@@ -147,9 +149,13 @@ def _stage_times(solver, frames: int) -> dict:
 
 
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
-              iterations: int, device: str | None, frames: int, warmup: int = 2) -> BenchRow:
+              iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows") -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
-    in ``build_seconds``) stepped at one block size and setting."""
+    in ``build_seconds``) stepped at one block size and setting. ``order`` "morton"
+    renumbers the particles along a Z-order curve first (the timed cache layer then
+    holds them renumbered; it is thrown away, so only its cost counts)."""
+    if order == "morton":
+        model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim)
     wp = solver.wp
@@ -173,7 +179,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     stage_ms = _stage_times(solver, frames)
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
-                    colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, substeps=substeps,
+                    colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, order=order,
+                    substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
@@ -201,7 +208,7 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
 
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
-              progress=None) -> list[BenchRow]:
+              progress=None, orders=("rows",)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -212,8 +219,8 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
         model = build_model(built)
         build_seconds = time.perf_counter() - started
-        for block, s, i in product(block_dims, substeps, iterations):
-            row = bench_one(scene, built, model, build_seconds, block, s, i, device, frames)
+        for block, s, i, order in product(block_dims, substeps, iterations, orders):
+            row = bench_one(scene, built, model, build_seconds, block, s, i, device, frames, order=order)
             rows.append(row)
             if progress is not None:
                 progress(row)

@@ -424,3 +424,57 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
         gravity=np.asarray(gravity, dtype=np.float64),
         cloths=[ClothRange("/particles", 0, n)],
     )
+
+
+def morton_order(points: np.ndarray, cloths: list[ClothRange]) -> np.ndarray:
+    """A permutation that lays each cloth's points along a Z-order (Morton) curve of
+    their rest positions, cloth by cloth: new index k holds old point order[k]."""
+    order = np.arange(len(points))
+    for cloth in cloths:
+        span = slice(cloth.start, cloth.start + cloth.count)
+        local = points[span]
+        low, size = local.min(axis=0), np.ptp(local, axis=0).max()
+        cells = np.floor((local - low) / max(size, 1e-30) * (2**20 - 1)).astype(np.uint64)
+        code = np.zeros(len(local), dtype=np.uint64)
+        for bit in range(20):
+            for axis in range(3):
+                code |= ((cells[:, axis] >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit + axis)
+        order[span] = cloth.start + np.argsort(code, kind="stable")
+    return order
+
+
+def reorder_particles(model: Model, order: np.ndarray) -> Model:
+    """The same model with its particles renumbered: new particle k is old particle
+    ``order[k]`` (each cloth's points kept within its range). Constraints keep their
+    colours and order of colours, so Gauss-Seidel does the same work; inside a colour
+    (no two constraints share a point, so their order changes nothing) they are sorted
+    by their lower new point, so that neighbouring threads touch neighbouring points.
+
+    For layout experiments (``usdcloth bench --order``): the cache writer expects each
+    prim's points in the prim's order."""
+    order = np.asarray(order, dtype=np.int64)
+    new_index = np.empty_like(order)
+    new_index[order] = np.arange(len(order))
+    points = new_index[model.constraint_points].astype(np.int32)
+    sorted_order = np.concatenate([a + np.argsort(points[a:b].min(axis=1), kind="stable")
+                                   for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
+                                  or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    return replace(
+        model,
+        particle_position=model.particle_position[order],
+        particle_velocity=model.particle_velocity[order],
+        particle_mass=model.particle_mass[order],
+        particle_inv_mass=model.particle_inv_mass[order],
+        particle_damping=model.particle_damping[order],
+        particle_thickness=model.particle_thickness[order],
+        particle_friction=model.particle_friction[order],
+        constraint_points=points[sorted_order],
+        constraint_rest_length=model.constraint_rest_length[sorted_order],
+        constraint_compliance=model.constraint_compliance[sorted_order],
+        constraint_kind=model.constraint_kind[sorted_order],
+        tether_point=new_index[model.tether_point].astype(np.int32),
+        tether_anchor=new_index[model.tether_anchor].astype(np.int32),
+        attachment_point=new_index[model.attachment_point].astype(np.int32),
+        surface_attachment_point=new_index[model.surface_attachment_point].astype(np.int32),
+        hinge_points=new_index[model.hinge_points].astype(np.int32).reshape(-1, 4),
+    )
