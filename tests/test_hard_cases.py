@@ -86,6 +86,11 @@ def test_pins_pulled_to_twice_their_rest_distance_stretch_the_cloth_and_stay_fin
     # The imposed 100% is shared: no row of edges tears (the boundary rows neck in,
     # so they stretch more than the middle), and the cloth comes to rest.
     assert 1.0 <= final.strain_max < 2.5
+    # Stretched past 50%: the run says so, naming the file, the prim and the setting to raise.
+    tearing = [w for w in result.warnings if "the solver is losing the cloth" in w]
+    first = next(m for m in result.metrics if m.strain_max > 0.5)
+    assert len(tearing) == 1 and tearing[0].startswith(f"{tmp_path / 'in.usda'}: /Cloth: edges stretched by ")
+    assert f"at frame {first.frame} " in tearing[0] and tearing[0].endswith("raise cloth:substeps (now 10)")
     assert 0.3 < final.strain_mean < 0.7
     assert final.kinetic_energy < 1e-3  # J: it settled instead of ringing or blowing up
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))

@@ -54,6 +54,22 @@ class SimulationResult:
 
 
 BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
+# Edges stretched this much mean the solver is losing the cloth (a drape tearing and
+# sliding off its collider): worth a warning, with what to change.
+TEARING_STRAIN = 0.5
+
+
+def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
+    """A warning when some frame stretched an edge by more than TEARING_STRAIN, naming
+    the first such frame, the cloth prims and the substeps to raise; else None."""
+    worst = next((m for m in metrics if m.strain_max > TEARING_STRAIN), None)
+    if worst is None:
+        return None
+    peak = max(metrics, key=lambda m: m.strain_max)
+    prims = ", ".join(cloth.path for cloth in scene.cloths)
+    return (f"{scene.stage.path}: {prims}: edges stretched by {100 * worst.strain_max:.0f}% at frame "
+            f"{worst.frame} (most {100 * peak.strain_max:.0f}% at frame {peak.frame}); the solver is "
+            f"losing the cloth: raise cloth:substeps (now {scene.settings.substeps})")
 
 
 def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int):
@@ -71,8 +87,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
              warn=None, metrics_path: str | None = None) -> SimulationResult:
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
-    ``warn(message)`` is called for each reader warning before stepping starts,
-    ``progress(done, total)`` after each frame. With ``metrics_path``, the
+    ``warn(message)`` is called for each reader warning before stepping starts
+    and, after it, if the cloth tore (``tearing_warning``); ``progress(done, total)``
+    after each frame. With ``metrics_path``, the
     per-frame metrics are written there as JSON too. Raises UsdClothError for a
     user's mistake; no output file is left behind on any failure.
     """
@@ -115,6 +132,11 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     if pending is not None:
         finish(*pending)
     metrics = probe.collect()
+    tearing = tearing_warning(metrics, scene)
+    if tearing is not None:
+        scene.warnings.append(tearing)
+        if warn is not None:
+            warn(tearing)
     if metrics_path is not None:
         write_metrics_json(metrics_path, scene, metrics)
     out = writer.commit()
