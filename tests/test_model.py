@@ -120,14 +120,16 @@ def test_nearest_pins_follow_mesh_paths():
     assert distance.tolist() == [0, 1, 2, 1, 0]
 
 
-def test_every_free_point_of_a_pinned_cloth_is_tethered_at_its_path_length():
+def test_every_free_point_of_a_pinned_cloth_is_tied_to_its_pin_at_its_path_length():
     model = build_model(grid_scene(columns=5, rows=4, width=4.0, height=3.0, pinned=(0,)))
-    assert sorted(model.tether_point.tolist()) == list(range(1, 20))
-    assert (model.tether_anchor == 0).all()
+    to_pin = (model.constraint_kind == LONG_RANGE) & (model.constraint_points[:, 1] == 0)
+    # Every point but the pin and its neighbours along the mesh (their edges hold them) has one.
+    neighbours = set(model.constraint_points[(model.constraint_kind == STRETCH)
+                                             & (model.constraint_points == 0).any(axis=1)].ravel().tolist()) - {0}
+    assert sorted(model.constraint_points[to_pin, 0].tolist()) == sorted(set(range(1, 20)) - neighbours)
     # Point 19 is the far corner (4, 3): 3 diagonals of sqrt(2) and one edge of 1 along the mesh.
-    far = model.tether_length[model.tether_point.tolist().index(19)]
-    assert far == pytest.approx(3 * np.sqrt(2) + 1)
-    assert len(build_model(grid_scene(pinned=())).tether_point) == 0
+    far = model.constraint_rest_length[to_pin & (model.constraint_points[:, 0] == 19)]
+    assert far.tolist() == [pytest.approx(3 * np.sqrt(2) + 1)]
 
 
 def test_dihedral_angle_of_a_folded_hinge():
@@ -147,14 +149,15 @@ def test_long_range_pairs_climb_the_tree_in_powers_of_two():
     from usdcloth.model import long_range_pairs
 
     # A path 0 (the anchor) - 1 - 2 - ... - 9 with unit edges: point v pairs with v - 2,
-    # v - 4 and v - 8 while those are not the anchor itself.
+    # v - 4, v - 8, ..., up to and including the first that would reach the anchor
+    # (then the anchor itself, at that level); point 1 has only its edge.
     parent = np.array([0, 0, 1, 2, 3, 4, 5, 6, 7, 8])
     distance = np.arange(10.0)
     pairs, lengths, levels = long_range_pairs(parent, distance)
-    expected = sorted([(v, v - k) for k in (2, 4, 8) for v in range(10) if v - k >= 1])
-    assert sorted(map(tuple, pairs.tolist())) == expected
+    expected = sorted((v, max(v - 2 ** k, 0), k) for k in (1, 2, 3, 4) for v in range(10) if v - 2 ** (k - 1) >= 1)
+    assert sorted(zip(*pairs.T.tolist(), levels.tolist())) == expected
+    assert sorted(pairs[pairs[:, 1] == 0, 0].tolist()) == list(range(2, 10))  # one pair to the anchor each
     np.testing.assert_allclose(lengths, pairs[:, 0] - pairs[:, 1])
-    np.testing.assert_array_equal(2 ** levels, pairs[:, 0] - pairs[:, 1])
 
 
 def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
@@ -167,7 +170,9 @@ def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
     assert not any(LONG_RANGE in kinds for kinds in colour_kinds[first_mesh:])
     spans = [model.constraint_rest_length[a:b].max()
              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
-    assert (np.diff(spans) <= 1e-12).all() and spans[0] > 3 * spans[-1]  # several colours per level
+    # Level k holds pairs 2^k edges apart, or 2^(k-1) to 2^k where they end at the pin.
+    levels = np.ceil(np.log2(np.array(spans) / (4.0 / 19.0) - 1e-9))
+    assert (np.diff(levels) <= 0).all() and levels[0] >= levels[-1] + 3 and len(levels) > len(set(levels))
 
 
 def test_compiled_colouring_gives_the_python_colouring(monkeypatch):

@@ -159,24 +159,24 @@ def test_hanging_chain_settles_at_its_compliant_sag(method, iterations):
     assert -bottom - 0.5 == pytest.approx(compliance * mass * 9.81 * 15, rel=0.01)
 
 
-def test_tethers_hold_a_soft_chain_to_its_path_length():
-    # A very compliant chain would sag far; the long-range attachment keeps the
-    # bottom within the chain's rest length of the pin.
-    from usdcloth.model import nearest_pins
+def test_long_range_attachments_hold_a_soft_chain_to_its_path_length():
+    # A very compliant chain would sag far; stiff unilateral attachments from its points
+    # to the pin keep each within its rest path length of the pin.
+    from usdcloth.model import LONG_RANGE
 
     positions = np.stack([np.zeros(5), -0.1 * np.arange(5), np.zeros(5)], axis=1)
-    pairs = np.array([[i, i + 1] for i in range(4)])
-    model = particle_model(positions, masses=[0.0] + [0.1] * 4, constraints=pairs, compliance=1.0, gravity=G,
-                           damping=5.0)
-    free = run(model, 48).positions()
-    assert -free[4, 1] > 0.6  # sags 50% without tethers
-    anchor, length, _ = nearest_pins(positions, pairs, np.array([0]))
-    model.tether_point, model.tether_anchor, model.tether_length = np.arange(1, 5), anchor[1:], length[1:]
-    solver = run(model, 48)
-    np.testing.assert_allclose(np.linalg.norm(solver.positions()[1:] - positions[0], axis=1), length[1:], rtol=1e-5)
-    from usdcloth.kernels import constraints, integrate, tethers
-
-    assert solver.kernel_modules() == [integrate, constraints, tethers]
+    chain = [[i, i + 1] for i in range(4)]
+    free = run(particle_model(positions, masses=[0.0] + [0.1] * 4, constraints=chain, compliance=1.0, gravity=G,
+                              damping=5.0), 48).positions()
+    assert -free[4, 1] > 0.6  # sags 50% without them
+    path_length = 0.1 * np.arange(5)
+    model = particle_model(positions, masses=[0.0] + [0.1] * 4, constraints=chain + [[k, 0] for k in range(2, 5)],
+                           rest_lengths=np.concatenate([np.full(4, 0.1), path_length[2:]]), gravity=G, damping=5.0)
+    tied = model.constraint_points[:, 1] == 0
+    model.constraint_kind[tied] = LONG_RANGE
+    model.constraint_compliance[~tied] = 1.0  # the chain as soft as before, the attachments stiff
+    x = run(model, 48).positions()
+    np.testing.assert_allclose(np.linalg.norm(x[2:] - positions[0], axis=1), path_length[2:], rtol=1e-5)
 
 
 @pytest.mark.parametrize("method", ["gaussSeidel", "jacobi"])
@@ -188,8 +188,6 @@ def test_a_captured_frame_graph_replays_the_eager_frame_bit_for_bit(method):
     for use_graph in (False, True):
         model = particle_model(positions, masses=[0.0] + [0.1] * 5, constraints=pairs, gravity=G,
                                colliders=[sphere(0.3, centre=(0.5, -0.5, 0.0))])
-        model.tether_point, model.tether_anchor, model.tether_length = np.arange(1, 6), np.zeros(5, int), \
-            np.linspace(0.2, 1.0, 5)
         solver = run(model, 12, method=method, use_graph=use_graph, iterations=2)
         assert (solver._graph is not None) == use_graph
         results.append(solver.positions())

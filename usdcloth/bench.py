@@ -48,7 +48,7 @@ _KERNEL_STAGES = {
     "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",
     "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
     "solve_stiff_colour": "constraints", "solve_compliant_colour": "constraints", "accumulate_distance": "constraints", "apply_delta": "constraints",
-    "solve_tethers": "constraints", "memset": "constraints",
+    "memset": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",
 }

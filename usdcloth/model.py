@@ -66,11 +66,6 @@ class Model:
     colliders: list[Collider]  # analytic and mesh, static or with a pose per substep boundary
     gravity: np.ndarray  # (3,) [m/s^2]
     cloths: list[ClothRange]
-    # Long-range attachments: point tether_point[k] stays within tether_length[k]
-    # of pin tether_anchor[k] (its nearest pin along the mesh). Empty without pins.
-    tether_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
-    tether_anchor: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
-    tether_length: np.ndarray = field(default_factory=lambda: np.zeros(0))  # [m]
     # Attached points (inverse mass 0) follow attachment_targets[attachment_target[k]]:
     # x = R l + t with l = attachment_local[k], their offset in the target's start frame.
     attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
@@ -168,8 +163,8 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
     along the mesh, the path length to it [m] and its parent on that shortest path
     (-1, inf and -1 where no pin is reachable; a pin is its own parent).
 
-    The edge-path length is never shorter than the true geodesic, so a tether of
-    that length never pulls on a cloth that is not stretched.
+    The edge-path length is never shorter than the true geodesic, so a long-range
+    attachment of that length never pulls on a cloth that is not stretched.
     """
     count = len(points)
     distance = np.full(count, np.inf)
@@ -211,30 +206,34 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
 
 def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Hierarchical long-range attachments: every point paired with its ancestors
-    2, 4, 8, ... edges up the shortest-path tree to the anchors (not the anchor
-    itself, which its tether covers), with the path length between them as the
-    most they may be apart [m].
+    2, 4, 8, ... edges up the shortest-path tree to the anchors, up to and including
+    the first of them that is the anchor itself (the point's tether, Kim et al. 2012,
+    here solved at its level with the rest), with the path length between them as
+    the most they may be apart [m]. A point next to an anchor has no pair: its edge
+    holds it.
 
-    Unilateral like the tethers, they carry a load up the tree in log2(depth)
-    hops instead of one edge per pass. Returns (pairs (m, 2) as (point, ancestor),
-    max lengths (m,), levels (m,): k for a pair 2^k edges apart).
+    Unilateral, they carry a load up the tree in log2(depth) hops instead of one
+    edge per pass. Returns (pairs (m, 2) as (point, ancestor), max lengths (m,),
+    levels (m,): k for a pair 2^k edges apart, or fewer where the anchor came first).
     """
     reachable = parent >= 0
     safe_parent = np.where(reachable, parent, np.arange(len(parent)))
     points = np.flatnonzero(reachable & (safe_parent != np.arange(len(parent))))
-    ancestor = safe_parent[safe_parent]  # two edges up
+    below = safe_parent[points]  # the ancestor one level down the hierarchy (one edge up)
+    ancestor = safe_parent[safe_parent]  # two edges up (an anchor is its own parent)
     pairs, lengths, levels = [], [], []
     level = 1
     while True:
         above = ancestor[points]
-        # Keep pairs whose ancestor is not yet an anchor (anchors are their own parent).
-        keep = safe_parent[above] != above
+        # The ancestor one level down was not yet the anchor: the pair is new.
+        keep = safe_parent[below] != below
         if not keep.any():
             break
         chosen = points[keep]
         pairs.append(np.stack([chosen, above[keep]], axis=1))
         lengths.append(distance[chosen] - distance[above[keep]])
         levels.append(np.full(len(chosen), level))
+        below = above
         ancestor = ancestor[ancestor]  # twice as far up
         level += 1
     if not pairs:
@@ -263,7 +262,6 @@ def build_model(scene: Scene) -> Model:
     damping, thickness, friction = [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
     solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
-    tether_points, tether_anchors, tether_lengths = [], [], []
     attached_points, attached_local, attached_target, targets = [], [], [], []
     surface_points, surface_meshes = [], []
     hinge_points, hinge_rest_angles = [], []
@@ -299,18 +297,14 @@ def build_model(scene: Scene) -> Model:
         bends = hinges[:, 2:]
         hinge_points.append(hinges + offset)
         hinge_rest_angles.append(dihedral_angles(cloth.points, hinges))
-        # Tethers need anchors that move as one (all pinned, or all attached to one
-        # target): anchors pulled apart would tear one row of edges instead of
+        # Long-range attachments need anchors that move as one (all pinned, or all attached
+        # to one target): anchors pulled apart would tear one row of edges instead of
         # stretching the cloth evenly, so a cloth both pinned and attached gets none.
         anchors = cloth.attached_points if len(cloth.attached_points) else cloth.pinned_points
         if len(cloth.attached_points) and len(cloth.pinned_points):
             anchors = np.zeros(0, dtype=np.int64)
         if len(anchors):
-            anchor, path_length, parent = nearest_pins(cloth.points, edges, anchors)
-            tethered = np.flatnonzero((anchor >= 0) & (inv_mass > 0))
-            tether_points.append(tethered + offset)
-            tether_anchors.append(anchor[tethered] + offset)
-            tether_lengths.append(path_length[tethered])
+            _, path_length, parent = nearest_pins(cloth.points, edges, anchors)
             pairs, limits, levels = long_range_pairs(parent, path_length)
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
@@ -378,9 +372,6 @@ def build_model(scene: Scene) -> Model:
         colliders=[_with_mesh_facts(c) for c in scene.colliders],
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
-        tether_point=np.concatenate(tether_points or [np.zeros(0)]).astype(np.int32),
-        tether_anchor=np.concatenate(tether_anchors or [np.zeros(0)]).astype(np.int32),
-        tether_length=np.concatenate(tether_lengths or [np.zeros(0)]),
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
         attachment_local=np.concatenate(attached_local or [np.zeros((0, 3))]),
         attachment_target=np.concatenate(attached_target or [np.zeros(0)]).astype(np.int32),
@@ -472,8 +463,6 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
         constraint_rest_length=model.constraint_rest_length[sorted_order],
         constraint_compliance=model.constraint_compliance[sorted_order],
         constraint_kind=model.constraint_kind[sorted_order],
-        tether_point=new_index[model.tether_point].astype(np.int32),
-        tether_anchor=new_index[model.tether_anchor].astype(np.int32),
         attachment_point=new_index[model.attachment_point].astype(np.int32),
         surface_attachment_point=new_index[model.surface_attachment_point].astype(np.int32),
         hinge_points=new_index[model.hinge_points].astype(np.int32).reshape(-1, 4),

@@ -21,7 +21,7 @@ class ReferenceSolver:
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int, iterations: int = 1):
         if model.colliders or len(model.attachment_point) or len(model.surface_attachment_point):
-            raise UsdClothError("the float64 reference handles cloth, pins and tethers only (no colliders or "
+            raise UsdClothError("the float64 reference handles cloth and pins only (no colliders or "
                                 "attachments)")
         self.model = model
         self.substeps, self.iterations = int(substeps), int(iterations)
@@ -52,17 +52,6 @@ class ReferenceSolver:
         self.x[i] += n * (wi * dl)[:, None]
         self.x[j] -= n * (wj * dl)[:, None]
 
-    def _solve_tethers(self):
-        m = self.model
-        if not len(m.tether_point):
-            return
-        d = self.x[m.tether_point] - self.x[m.tether_anchor]
-        length = np.linalg.norm(d, axis=1)
-        over = length > m.tether_length
-        scale = np.ones_like(length)
-        scale[over] = m.tether_length[over] / length[over]
-        self.x[m.tether_point] = self.x[m.tether_anchor] + d * scale[:, None]
-
     def step_frame(self):
         m, dt = self.model, self.dt
         free = self.free[:, None]
@@ -75,7 +64,6 @@ class ReferenceSolver:
             for _ in range(self.iterations):
                 for span in self.colours:
                     self._solve_colour(span, lam, 1.0 / (dt * dt))
-                self._solve_tethers()
             self.v = np.where(free, self.v + (self.x - predicted) / dt, 0.0)
 
     def positions(self) -> np.ndarray:

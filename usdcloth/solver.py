@@ -27,9 +27,6 @@ class DeviceModel:
     constraint_points: object
     constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
     constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
-    tether_point: object
-    tether_anchor: object
-    tether_length: object
 
 
 @dataclass(frozen=True)
@@ -99,7 +96,6 @@ class Solver:
             np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
             compact=not jacobi)
         self.has_colliders = len(model.colliders) > 0
-        self.has_tethers = len(model.tether_point) > 0
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
@@ -125,9 +121,6 @@ class Solver:
                                          * model.constraint_rest_length.astype(np.float32), float),
             constraint_compliance=(array(model.constraint_compliance.astype(np.float32), float)
                                    if self.method == SolverMethod.JACOBI else None),
-            tether_point=array(model.tether_point.astype(np.int32), int),
-            tether_anchor=array(model.tether_anchor.astype(np.int32), int),
-            tether_length=array(model.tether_length.astype(np.float32), float),
         )
         # Velocities live at half steps: v(-dt/2) = v0 - g dt / 2 makes free fall exact.
         free = (model.particle_inv_mass > 0)[:, None]
@@ -235,17 +228,12 @@ class Solver:
                          [s.particle_position])
 
     def _project(self):
-        """``iterations`` passes of the distance constraints, each followed by the tethers."""
-        from .kernels import tethers
-
-        m, s = self.device_model, self.state
+        """``iterations`` passes of the distance constraints."""
+        s = self.state
         if self.lambda_count:
             s.constraint_lambda.zero_()
         for _ in range(self.iterations):
             self._solve_constraints(1.0 / (self.dt * self.dt))
-            if self.has_tethers:
-                self._launch(tethers.solve_tethers, len(self.model.tether_point),
-                             [m.tether_point, m.tether_anchor, m.tether_length], [s.particle_position])
 
     def _substep(self, substep: int):
         from .kernels import integrate
@@ -256,7 +244,7 @@ class Solver:
                 self.colliders.prepare_substep(substep)
         with self._stage("prediction"):
             self._predict(substep)
-        if self.model.constraint_count or self.has_tethers:
+        if self.model.constraint_count:
             with self._stage("constraints"):
                 self._project()
         if self.has_colliders:
@@ -272,13 +260,11 @@ class Solver:
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import attachments, constraints, integrate, jacobi, tethers
+        from .kernels import attachments, constraints, integrate, jacobi
 
         modules = [integrate]
         if self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
-        if self.has_tethers:
-            modules.append(tethers)
         if self.has_attachments or self.has_surface_attachments:
             modules.append(attachments)
         if self.has_colliders:
