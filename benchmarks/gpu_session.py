@@ -13,7 +13,8 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8]
 
 Writes under $OUT (at most 8 files come back from the device machine): session.log and one
-JSON per step; run it as two calls (--steps 1,2,3,4 and --steps 5,6,7) to stay inside 10 minutes.
+JSON per step; run it as two calls (--steps 1,2,3,4,8 and --steps 5,6,7) to stay inside 10
+minutes and 8 files a call.
 """
 from __future__ import annotations
 
