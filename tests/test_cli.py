@@ -41,6 +41,10 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert "cloth /World/Tablecloth: 2304 points" in out
     assert "collider /World/Table: box" in out and "collider /World/Ball: sphere" in out
     assert "40 substeps x 1 iterations (gaussSeidel)" in out and "0 problems" in out
+    # 48 x 48 points: 3 x 47^2 + 2 x 47 edges, one bending pair per interior edge, the rest
+    # coarse stretch limits (the tablecloth is pinned nowhere).
+    edges, interior = 3 * 47 * 47 + 2 * 47, 3 * 47 * 47 - 2 * 47
+    assert f"constraints ({edges} stretch, {interior} bending, " in out and " long-range) in " in out
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):
