@@ -48,6 +48,28 @@ def signed_distance_delta_lambda(
 
 
 @wp.func
+def distance_correction(
+    c: int,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    alpha_tilde: float,
+    lambda_: float,
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """Constraint c's points i, j, their positions and inverse masses, its Delta lambda
+    dl and its direction n = grad_xi C: x_i += w_i dl n, x_j -= w_j dl n applies it.
+    Returns (i, j, x_i, x_j, w_i, w_j, dl, n)."""
+    ij = constraint_points[c]
+    xi = particle_position[ij[0]]
+    xj = particle_position[ij[1]]
+    wi = particle_inv_mass[ij[0]]
+    wj = particle_inv_mass[ij[1]]
+    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], alpha_tilde, lambda_)
+    return ij[0], ij[1], xi, xj, wi, wj, dl, distance_direction(xi, xj)
+
+
+@wp.func
 def project_distance(
     c: int,
     constraint_points: wp.array(dtype=wp.vec2i),
@@ -57,17 +79,11 @@ def project_distance(
     lambda_: float,
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """Constraint c moves its points: x_i += w_i dl n, x_j -= w_j dl n, with n the
-    direction grad_xi C. Returns its Delta lambda dl."""
-    ij = constraint_points[c]
-    xi = particle_position[ij[0]]
-    xj = particle_position[ij[1]]
-    wi = particle_inv_mass[ij[0]]
-    wj = particle_inv_mass[ij[1]]
-    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], alpha_tilde, lambda_)
-    n = distance_direction(xi, xj)
-    particle_position[ij[0]] = xi + n * (wi * dl)
-    particle_position[ij[1]] = xj - n * (wj * dl)
+    """Constraint c moves its points (``distance_correction``). Returns its Delta lambda dl."""
+    i, j, xi, xj, wi, wj, dl, n = distance_correction(c, constraint_points, constraint_rest_length, particle_inv_mass,
+                                                      alpha_tilde, lambda_, particle_position)
+    particle_position[i] = xi + n * (wi * dl)
+    particle_position[j] = xj - n * (wj * dl)
     return dl
 
 

@@ -10,7 +10,7 @@ was really applied, which keeps XPBD's fixed point C = -alpha~ lambda.
 
 import warp as wp
 
-from .constraints import distance_direction, signed_distance_delta_lambda
+from .constraints import distance_correction
 
 
 @wp.kernel
@@ -27,17 +27,10 @@ def accumulate_distance(
 ):
     """Each constraint adds its averaged corrections w dl n / max(n_i, n_j) to its points' sums."""
     c = wp.tid()
-    ij = constraint_points[c]
-    i = ij[0]
-    j = ij[1]
-    xi = particle_position[i]
-    xj = particle_position[j]
-    wi = particle_inv_mass[i]
-    wj = particle_inv_mass[j]
-    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], constraint_compliance[c] * inv_dt2,
-                                      constraint_lambda[c])
+    i, j, xi, xj, wi, wj, dl, n = distance_correction(c, constraint_points, constraint_rest_length, particle_inv_mass,
+                                                      constraint_compliance[c] * inv_dt2, constraint_lambda[c],
+                                                      particle_position)
     dl = dl / wp.max(particle_constraint_count[i], particle_constraint_count[j])
-    n = distance_direction(xi, xj)
     constraint_lambda[c] = constraint_lambda[c] + dl
     wp.atomic_add(particle_delta, i, n * (wi * dl))
     wp.atomic_add(particle_delta, j, -n * (wj * dl))
