@@ -230,5 +230,5 @@ def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
     assert stiff.lambda_count == 0 and stiff.state.constraint_lambda.shape[0] == 0
     assert soft.lambda_count == 5
     np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)
-    assert stiff.state.particle_previous is None  # no collider reads the substep's start
+    assert stiff.state.particle_previous.shape[0] == 0  # no collider reads the substep's start
     assert stiff.device_model.particle_thickness is None and stiff.device_model.particle_friction is None

@@ -16,6 +16,7 @@ from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
 
+
 @dataclass
 class DeviceModel:
     """The Model's arrays on a Warp device (read-only during a run)."""
@@ -65,7 +66,7 @@ class State:
 
     particle_position: object
     particle_velocity: object
-    particle_previous: object | None  # positions at the substep's start (for colliders only)
+    particle_previous: object  # positions at the substep's start (for colliders; empty without)
     particle_predicted: object  # positions after prediction, before constraints
     constraint_lambda: object  # of the compliant constraints only (Gauss-Seidel; see ConstraintRun)
 
@@ -129,7 +130,7 @@ class Solver:
         self.state = State(
             particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
             particle_velocity=array(half_step_velocity.astype(np.float32), wp.vec3),
-            particle_previous=wp.zeros(n, dtype=wp.vec3, device=device) if self.has_colliders else None,
+            particle_previous=wp.zeros(n if self.has_colliders else 0, dtype=wp.vec3, device=device),
             particle_predicted=wp.zeros(n, dtype=wp.vec3, device=device),
             constraint_lambda=wp.zeros(self.lambda_count, dtype=float, device=device),
         )
@@ -208,13 +209,9 @@ class Solver:
         from .kernels import attachments, integrate
 
         m, s = self.device_model, self.state
-        inputs = [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt]
-        if s.particle_previous is None:
-            self._launch(integrate.predict_positions, self.model.particle_count, inputs,
-                         [s.particle_position, s.particle_predicted])
-        else:  # colliders need where each point started the substep
-            self._launch(integrate.predict_positions_from_start, self.model.particle_count, inputs,
-                         [s.particle_position, s.particle_previous, s.particle_predicted])
+        self._launch(integrate.predict_positions, self.model.particle_count,
+                     [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
+                     [s.particle_position, s.particle_previous, s.particle_predicted])
         if self.has_attachments:
             self._launch(attachments.follow_targets, len(self.model.attachment_point),
                          [self.attachment_point, self.attachment_local, self.attachment_target,

@@ -10,51 +10,8 @@ def damped_velocity(velocity: wp.vec3, gravity: wp.vec3, damping: float, dt: flo
     return velocity * wp.max(0.0, 1.0 - damping * dt) + gravity * dt
 
 
-@wp.func
-def predict_one(
-    tid: int,
-    particle_velocity: wp.array(dtype=wp.vec3),
-    particle_inv_mass: wp.array(dtype=float),
-    particle_damping: wp.array(dtype=float),
-    gravity: wp.vec3,
-    dt: float,
-    particle_position: wp.array(dtype=wp.vec3),
-    particle_predicted: wp.array(dtype=wp.vec3),
-):
-    """x <- x + v' dt with v' the damped velocity after gravity (a pinned point stays);
-    x is also kept as the predicted position."""
-    x = particle_position[tid]
-    if particle_inv_mass[tid] == 0.0:
-        particle_predicted[tid] = x
-        return
-    v = damped_velocity(particle_velocity[tid], gravity, particle_damping[tid], dt)
-    particle_velocity[tid] = v
-    x_predicted = x + v * dt
-    particle_predicted[tid] = x_predicted
-    particle_position[tid] = x_predicted
-
-
 @wp.kernel
 def predict_positions(
-    particle_velocity: wp.array(dtype=wp.vec3),
-    particle_inv_mass: wp.array(dtype=float),
-    particle_damping: wp.array(dtype=float),
-    gravity: wp.vec3,
-    dt: float,
-    particle_position: wp.array(dtype=wp.vec3),
-    particle_predicted: wp.array(dtype=wp.vec3),
-):
-    """x <- x + v' dt with v' the damped velocity after gravity.
-
-    Velocities are held at half steps (leapfrog), so with no constraints the
-    trajectory is exactly x0 + v0 t + g t^2 / 2.
-    """
-    predict_one(wp.tid(), particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
-                particle_predicted)
-
-
-@wp.kernel
-def predict_positions_from_start(
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_inv_mass: wp.array(dtype=float),
     particle_damping: wp.array(dtype=float),
@@ -64,11 +21,25 @@ def predict_positions_from_start(
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
 ):
-    """``predict_positions``, remembering x first (the colliders' start of the substep)."""
+    """Remember x (where ``particle_previous`` has room: the colliders' start of the
+    substep; empty without colliders), then x <- x + v' dt with v' the damped velocity
+    after gravity (a pinned point stays); x is also kept as the predicted position.
+
+    Velocities are held at half steps (leapfrog), so with no constraints the
+    trajectory is exactly x0 + v0 t + g t^2 / 2.
+    """
     tid = wp.tid()
-    particle_previous[tid] = particle_position[tid]
-    predict_one(tid, particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
-                particle_predicted)
+    x = particle_position[tid]
+    if particle_previous.shape[0] > 0:
+        particle_previous[tid] = x
+    if particle_inv_mass[tid] == 0.0:
+        particle_predicted[tid] = x
+        return
+    v = damped_velocity(particle_velocity[tid], gravity, particle_damping[tid], dt)
+    particle_velocity[tid] = v
+    x_predicted = x + v * dt
+    particle_predicted[tid] = x_predicted
+    particle_position[tid] = x_predicted
 
 
 @wp.kernel
