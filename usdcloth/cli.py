@@ -237,7 +237,8 @@ def _run(args) -> int:
         def show(row):
             stages = ", ".join(f"{stage} {ms:.3f}" for stage, ms in row.stage_ms.items())
             print(f"{row.scene} {row.points} points, {row.collider_triangles} collider triangles, "
-                  f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}: {row.ms_per_frame:.3f} ms/frame "
+                  f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}: "
+                  f"{row.ms_per_frame:.3f} ms/frame "
                   f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
                   f"{stages} ms; max strain {100 * row.strain_max:.2f}%, {row.penetration_count} inside; "
                   f"{row.device_bytes_per_point:.0f} B/point", flush=True)

@@ -115,8 +115,10 @@ class Solver:
         self.device_model = DeviceModel(
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
-            particle_thickness=array(model.particle_thickness.astype(np.float32), float) if self.has_colliders else None,
-            particle_friction=array(model.particle_friction.astype(np.float32), float) if self.has_colliders else None,
+            particle_thickness=(array(model.particle_thickness.astype(np.float32), float)
+                                if self.has_colliders else None),
+            particle_friction=(array(model.particle_friction.astype(np.float32), float)
+                               if self.has_colliders else None),
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
                                          * model.constraint_rest_length.astype(np.float32), float),
