@@ -36,11 +36,8 @@ def chord_on_surface(
     result = int(1)
     for s in range(samples):
         p = start + chord * (float(s) / float(samples - 1))
-        query = wp.mesh_query_point_no_sign(mesh, p, limit)
+        query = wp.mesh_query_point_no_sign(mesh, p, limit)  # no result: nothing within limit
         if not query.result:
-            result = 0
-            break
-        if wp.length(p - wp.mesh_eval_position(mesh, query.face, query.u, query.v)) > limit:
             result = 0
             break
         if previous_face >= 0 and previous_face != query.face:
