@@ -8,12 +8,14 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
   6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2 and 256^2;
   7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3);
-  8. particle order: the grid's rows against a Z-order curve, hanging 256^2 and 1024^2.
+  8. particle order: the grid's rows against a Z-order curve, hanging 256^2 and 1024^2;
+  9. a profile of one frame: every launch timed (profile_frame.py, 64^2 and 1024^2), and
+     Nsight Compute's speed-of-light, memory and occupancy sections of one 1024^2 substep.
 
-    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8]
+    python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
 Writes under $OUT (at most 8 files come back from the device machine): session.log and one
-JSON per step; run it as two calls (--steps 1,2,3,4,8 and --steps 5,6,7) to stay inside 10
+JSON per step; run it as two calls (--steps 1,2,3,8,9 and --steps 4,5,6,7) to stay inside 10
 minutes and 8 files a call.
 """
 from __future__ import annotations
@@ -115,6 +117,16 @@ def main():
                             "--solvers", "usdcloth,vbd", "--vbd-stiffness", "1e3", "--settings",
                             "10x1,20x1,40x1,10x5,10x10", "--budget-seconds", str(max(10.0, 0.85 * left)),
                             "--json", f"{OUT}/newton1024.json"], 0.95)
+    if "9" in steps:
+        run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
+                        f"{OUT}/profile.json"], 0.3)
+        # One substep of the 1024^2 frame: its ~37 launches, each replayed by ncu.
+        ncu = ["ncu", "--clock-control", "none", "-k", "regex:solve_|predict_positions|update_velocities",
+               "--launch-count", "40", "--section", "SpeedOfLight", "--section", "MemoryWorkloadAnalysis",
+               "--section", "Occupancy", "--section", "LaunchStats", "--csv", "--page", "details",
+               "--log-file", f"{OUT}/ncu_1024.csv", py, "benchmarks/profile_frame.py", "--sizes", "1024",
+               "--eager-frames", "1"]
+        run("ncu", ncu, 0.5)
     say(f"session: {time.perf_counter() - started:.0f} s")
 
 

@@ -1,5 +1,6 @@
 """The command line: end-to-end runs, and one clear line for every bad input."""
 
+import re
 import subprocess
 import sys
 
@@ -44,7 +45,9 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     # 48 x 48 points: 3 x 47^2 + 2 x 47 edges, one bending pair per interior edge, the rest
     # coarse stretch limits (the tablecloth is pinned nowhere).
     edges, interior = 3 * 47 * 47 + 2 * 47, 3 * 47 * 47 - 2 * 47
-    assert f"constraints ({edges} stretch, {interior} bending, " in out and " long-range) in " in out
+    coarse = re.search(rf"constraints \({edges} stretch, {interior} bending, 0 long-range to anchors, "
+                       r"(\d+) coarse-level\) in ", out)
+    assert coarse and int(coarse.group(1)) > 0
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

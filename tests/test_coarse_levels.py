@@ -9,7 +9,7 @@ from usdcloth import coarse_levels, model as model_module
 from usdcloth.bench import build_scene
 from usdcloth.coarse_levels import chords_on_surface, covers_its_convex_hull, free_long_range_pairs
 from usdcloth.metrics import MetricsProbe
-from usdcloth.model import LONG_RANGE, build_model
+from usdcloth.model import ANCHORED, LONG_RANGE, build_model
 from usdcloth.reader import triangulate
 from usdcloth.shapes import quad_grid
 from usdcloth.solver import Solver
@@ -141,7 +141,7 @@ def test_only_a_cloth_held_by_nothing_gets_coarse_limits_as_compliant_as_the_edg
     cloth.pinned_points = np.array([0], dtype=np.int32)
     with mock.patch.object(model_module, "free_long_range_pairs", side_effect=AssertionError("built")):
         pinned = build_model(scene)
-    assert (pinned.constraint_kind == LONG_RANGE).sum() > 0
+    assert (pinned.constraint_kind == ANCHORED).sum() > 0 and not (pinned.constraint_kind == LONG_RANGE).any()
 
 
 def test_coarse_limits_more_than_halve_the_stretch_of_a_cloth_draped_on_a_sphere():

@@ -131,11 +131,15 @@ def test_a_point_with_24_neighbours_is_coloured_and_solved():
     rim = np.stack([np.cos(angles), np.zeros(24), np.sin(angles)], axis=1)
     points = np.vstack([[0, 0, 0], rim])
     triangles = np.array([[0, 1 + (i + 1) % 24, 1 + i] for i in range(24)], dtype=np.int32)
-    cloth = grid_cloth(points=points, triangles=triangles, pinned=[0])
+    # Pinned at a rim point, so the centre moves: its 24 edges need 24 colours (a pinned
+    # centre would need none of its own; nothing moves it).
+    cloth = grid_cloth(points=points, triangles=triangles, pinned=[1])
     positions, history, model = run(cloth, 24, substeps=20)
     assert model.colour_count >= 24
+    moving = model.particle_inv_mass > 0
     for start, end in zip(model.colour_offsets[:-1], model.colour_offsets[1:]):
         members = model.constraint_points[start:end].ravel()
+        members = members[moving[members]]
         assert len(np.unique(members)) == len(members)
     assert history[-1].strain_max < 0.05
 

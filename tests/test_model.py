@@ -5,7 +5,8 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import BEND, LONG_RANGE, STRETCH, build_model, dihedral_angles, edges_and_hinges, vertex_masses
+from usdcloth.model import (ANCHORED, BEND, STRETCH, build_model, dihedral_angles, edges_and_hinges, is_unilateral,
+                            vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -71,7 +72,7 @@ def test_rest_lengths_come_from_the_input_mesh():
     positions = model.particle_position
     lengths = np.linalg.norm(positions[model.constraint_points[:, 0]] - positions[model.constraint_points[:, 1]],
                              axis=1)
-    mesh = model.constraint_kind != LONG_RANGE
+    mesh = ~is_unilateral(model.constraint_kind)
     np.testing.assert_allclose(model.constraint_rest_length[mesh], lengths[mesh])
     # A long-range attachment's length is the path along the mesh: never shorter than straight.
     assert (model.constraint_rest_length[~mesh] >= lengths[~mesh] - 1e-12).all() and (~mesh).any()
@@ -80,12 +81,28 @@ def test_rest_lengths_come_from_the_input_mesh():
     assert (model.constraint_kind == BEND).sum() > 0 and (model.constraint_kind == STRETCH).sum() == len(rest)
 
 
-def test_colouring_never_puts_two_constraints_on_one_point_in_a_pass():
-    model = build_model(grid_scene(columns=20, rows=15))
+@pytest.mark.parametrize("pinned", [(), tuple(range(20))])
+def test_colouring_never_puts_two_constraints_on_one_moving_point_in_a_pass(pinned):
+    model = build_model(grid_scene(columns=20, rows=15, pinned=pinned))
+    moving = model.particle_inv_mass > 0
     for start, end in zip(model.colour_offsets[:-1], model.colour_offsets[1:]):
         points = model.constraint_points[start:end].ravel()
+        points = points[moving[points]]
         assert len(np.unique(points)) == len(points)
         assert len(np.unique(model.constraint_compliance[start:end])) == 1  # one compliance a colour
+
+
+def test_attachments_sharing_only_a_pin_share_a_colour():
+    # A 20-point column under one pin: each point from the third down is attached to the pin
+    # at its level, 18 attachments on one point that never moves; one colour may hold them
+    # all, so the colours do not grow with the pin's count of attachments.
+    model = build_model(grid_scene(columns=2, rows=20, width=0.1, height=2.0, pinned=(0, 1)))
+    anchored = model.constraint_kind == ANCHORED
+    to_pin = anchored & (model.particle_inv_mass[model.constraint_points[:, 1]] == 0)
+    colour = np.repeat(np.arange(model.colour_count), np.diff(model.colour_offsets))
+    per_colour = np.bincount(colour[to_pin])
+    assert to_pin.sum() >= 36 and per_colour.max() >= 8
+    assert len(np.unique(colour[anchored])) <= 12
 
 
 def test_colouring_is_balanced_and_near_the_degree_bound():
@@ -122,7 +139,7 @@ def test_nearest_pins_follow_mesh_paths():
 
 def test_every_free_point_of_a_pinned_cloth_is_tied_to_its_pin_at_its_path_length():
     model = build_model(grid_scene(columns=5, rows=4, width=4.0, height=3.0, pinned=(0,)))
-    to_pin = (model.constraint_kind == LONG_RANGE) & (model.constraint_points[:, 1] == 0)
+    to_pin = (model.constraint_kind == ANCHORED) & (model.constraint_points[:, 1] == 0)
     # Every point but the pin and its neighbours along the mesh (their edges hold them) has one.
     neighbours = set(model.constraint_points[(model.constraint_kind == STRETCH)
                                              & (model.constraint_points == 0).any(axis=1)].ravel().tolist()) - {0}
@@ -130,6 +147,14 @@ def test_every_free_point_of_a_pinned_cloth_is_tied_to_its_pin_at_its_path_lengt
     # Point 19 is the far corner (4, 3): 3 diagonals of sqrt(2) and one edge of 1 along the mesh.
     far = model.constraint_rest_length[to_pin & (model.constraint_points[:, 0] == 19)]
     assert far.tolist() == [pytest.approx(3 * np.sqrt(2) + 1)]
+    assert model.particle_anchor_distance[19] == pytest.approx(3 * np.sqrt(2) + 1)
+    # Every attachment's limit is the difference of its points' anchor distances, which is
+    # all the device keeps of it (one length a point).
+    anchored = model.constraint_kind == ANCHORED
+    i, j = model.constraint_points[anchored].T
+    np.testing.assert_allclose(model.particle_anchor_distance[i] - model.particle_anchor_distance[j],
+                               model.constraint_rest_length[anchored], rtol=1e-12)
+    assert model.particle_anchor_distance[0] == 0.0
 
 
 def test_dihedral_angle_of_a_folded_hinge():
@@ -164,10 +189,10 @@ def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
     model = build_model(grid_scene(columns=6, rows=20, width=1.0, height=4.0, pinned=tuple(range(6))))
     colour_kinds = [set(model.constraint_kind[a:b].tolist())
                     for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
-    assert all(len(kinds) == 1 or LONG_RANGE not in kinds for kinds in colour_kinds)  # no colour mixes
-    first_mesh = next(c for c, kinds in enumerate(colour_kinds) if LONG_RANGE not in kinds)
-    assert all(LONG_RANGE in kinds for kinds in colour_kinds[:first_mesh])
-    assert not any(LONG_RANGE in kinds for kinds in colour_kinds[first_mesh:])
+    assert all(len(kinds) == 1 or ANCHORED not in kinds for kinds in colour_kinds)  # no colour mixes
+    first_mesh = next(c for c, kinds in enumerate(colour_kinds) if ANCHORED not in kinds)
+    assert all(ANCHORED in kinds for kinds in colour_kinds[:first_mesh])
+    assert not any(ANCHORED in kinds for kinds in colour_kinds[first_mesh:])
     spans = [model.constraint_rest_length[a:b].max()
              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
     # Level k holds pairs 2^k edges apart, or 2^(k-1) to 2^k where they end at the pin.
@@ -208,6 +233,7 @@ def test_renumbering_particles_along_a_z_curve_changes_no_position(scene_name):
         lower = renumbered.constraint_points[start:end].min(axis=1)
         assert (np.diff(lower) >= 0).all()  # neighbouring threads, neighbouring points
         points = renumbered.constraint_points[start:end].ravel()
+        points = points[renumbered.particle_inv_mass[points] > 0]
         assert len(np.unique(points)) == len(points)
     solvers = [Solver(m, frame_dt=1 / 24, device="cpu") for m in (model, renumbered)]
     for _ in range(6):

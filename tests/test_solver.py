@@ -205,17 +205,71 @@ def test_a_long_range_attachment_holds_when_stretched_and_lets_go_when_slack():
         assert np.linalg.norm(x[1] - x[0]) == pytest.approx(expected, abs=1e-6)
 
 
-def test_constraint_runs_split_colours_by_compliance_and_number_only_compliant_lambdas():
+def test_constraint_runs_split_colours_by_compliance_and_kind_and_number_lambdas_and_lengths():
     from usdcloth.solver import ConstraintRun, constraint_runs
 
-    offsets = np.array([0, 3, 3, 7])  # colours of 3, 0 and 4 constraints
-    compliance = np.array([0.0, 0.0, 0.0, 1e-3, 1e-3, 0.0, 2e-3])
-    runs, lambda_count = constraint_runs(offsets, compliance)
-    assert runs == [ConstraintRun(0, 3, 0.0, -1), ConstraintRun(3, 2, 1e-3, 0), ConstraintRun(5, 1, 0.0, -1),
-                    ConstraintRun(6, 1, 2e-3, 2)]
-    assert lambda_count == 3
-    runs, lambda_count = constraint_runs(np.array([0, 7]), compliance, compact=False)
-    assert [r.lambda_start for r in runs] == [-1, 3, -1, 6] and lambda_count == 7
+    offsets = np.array([0, 3, 3, 7, 9])  # colours of 3, 0, 4 and 2 constraints
+    compliance = np.array([0.0, 0.0, 0.0, 1e-3, 1e-3, 0.0, 2e-3, 0.0, 0.0])
+    anchored = np.array([False] * 7 + [True] * 2)  # the last colour: attachments to anchors
+    runs, lambda_count, stored = constraint_runs(offsets, compliance, anchored)
+    assert runs == [ConstraintRun(0, 3, 0.0, -1, 0), ConstraintRun(3, 2, 1e-3, 0, 3), ConstraintRun(5, 1, 0.0, -1, 5),
+                    ConstraintRun(6, 1, 2e-3, 2, 6), ConstraintRun(7, 2, 0.0, -1, -1)]
+    assert lambda_count == 3 and stored.tolist() == list(range(7))  # no lengths kept for the anchored
+    # Solved once a substep without a residual to measure, no colour keeps a lambda.
+    runs, lambda_count, _ = constraint_runs(offsets, compliance, anchored, lambdas=False)
+    assert [r.lambda_start for r in runs] == [-1] * 5 and lambda_count == 0
+    # Jacobi: lambda and length k belong to constraint k, for every constraint.
+    runs, lambda_count, stored = constraint_runs(np.array([0, 9]), compliance, anchored, compact=False)
+    assert [r.lambda_start for r in runs] == [-1, 3, -1, 6, -1] and lambda_count == 9
+    assert [r.length_start for r in runs] == [0, 3, 5, 6, 7] and stored.tolist() == list(range(9))
+
+
+def test_one_iteration_keeps_lambdas_only_where_the_residual_is_measured():
+    # A compliant chain at one iteration: Delta lambda never reads lambda (it starts each
+    # substep at 0), so the lambda-free kernel moves the points exactly as the one that
+    # keeps them; only the recording solver can give the residual C + alpha~ lambda.
+    from usdcloth.metrics import MetricsProbe
+
+    points = [[0.1 * k, 0.0, 0.0] for k in range(6)]
+    chain = [[k, k + 1] for k in range(5)]
+    model = particle_model(points, masses=[0.0] + [0.1] * 5, constraints=chain, compliance=1e-3, gravity=G)
+    free = run(model, 12)
+    recorded = run(model, 12, record_lambdas=True)
+    assert free.state.constraint_lambda.shape[0] == 0 and recorded.state.constraint_lambda.shape[0] == 5
+    assert np.array_equal(free.positions(), recorded.positions())
+    assert np.isnan(MetricsProbe(free).measure(0).residual_rms)
+    x, lam = recorded.positions().astype(np.float64), recorded.state.constraint_lambda.numpy()
+    lengths = np.linalg.norm(x[model.constraint_points[:, 0]] - x[model.constraint_points[:, 1]], axis=1)
+    alpha_tilde = 1e-3 / recorded.dt ** 2
+    residual = lengths - model.constraint_rest_length + alpha_tilde * lam  # one run a colour, lambdas in order
+    assert MetricsProbe(recorded).measure(0).residual_rms == pytest.approx(np.sqrt(np.mean(residual ** 2)), rel=1e-3)
+    assert run(model, 12, iterations=2).state.constraint_lambda.shape[0] == 5  # iterated: lambdas needed
+
+
+def test_attachments_to_anchors_take_their_limits_from_the_anchor_distances():
+    # The same stiff unilateral attachments from a soft chain's points to its pin, once
+    # with their lengths stored a constraint each and once as the difference of the
+    # points' anchor distances (no lengths kept on the device): the same motion.
+    from usdcloth.model import ANCHORED, LONG_RANGE
+
+    positions = np.stack([np.zeros(5), -0.1 * np.arange(5), np.zeros(5)], axis=1)
+    chain = [[i, i + 1] for i in range(4)]
+    path_length = 0.1 * np.arange(5)
+    solved = []
+    for kind in (LONG_RANGE, ANCHORED):
+        model = particle_model(positions, masses=[0.0] + [0.1] * 4,
+                               constraints=chain + [[k, 0] for k in range(2, 5)],
+                               rest_lengths=np.concatenate([np.full(4, 0.1), path_length[2:]]), gravity=G,
+                               damping=5.0)
+        tied = model.constraint_points[:, 1] == 0
+        model.constraint_kind[tied] = kind
+        model.constraint_compliance[~tied] = 1.0
+        model.particle_anchor_distance = path_length.copy()
+        solver = run(model, 48)
+        assert (solver.device_model.constraint_rest_length.shape[0] == 4) == (kind == ANCHORED)
+        solved.append(solver.positions())
+    np.testing.assert_allclose(np.linalg.norm(solved[1][2:] - positions[0], axis=1), path_length[2:], rtol=1e-5)
+    np.testing.assert_allclose(solved[1], solved[0], atol=1e-6)
 
 
 def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
@@ -226,7 +280,8 @@ def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
     chain = [[k, k + 1] for k in range(5)]
     masses = [0.0] + [0.1] * 5
     stiff = run(particle_model(points, masses=masses, constraints=chain, gravity=G), 12)
-    soft = run(particle_model(points, masses=masses, constraints=chain, compliance=1e-12, gravity=G), 12)
+    soft = run(particle_model(points, masses=masses, constraints=chain, compliance=1e-12, gravity=G), 12,
+               record_lambdas=True)
     assert stiff.lambda_count == 0 and stiff.state.constraint_lambda.shape[0] == 0
     assert soft.lambda_count == 5
     np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)

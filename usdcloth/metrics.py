@@ -5,7 +5,8 @@ left out, float32 cannot resolve their strain), bending-angle error
 (mean, max, against the rest dihedral angles), penetration (count of free
 points closer to a collider than the contact thickness, and the deepest),
 kinetic and potential energy, and the RMS XPBD constraint residual
-C + alpha~ lambda. ``MetricsProbe.measure`` launches a handful of reduction
+C + alpha~ lambda (NaN where the solver keeps no lambdas for its compliant
+constraints: one iteration without ``record_lambdas``). ``MetricsProbe.measure`` launches a handful of reduction
 kernels and reads back one small array.
 """
 
@@ -34,7 +35,7 @@ class FrameMetrics:
     penetration_max: float  # [m]
     kinetic_energy: float  # [J]
     potential_energy: float  # [J], -m g . x summed over moving points
-    residual_rms: float  # [m]
+    residual_rms: float  # [m]; NaN where the solver kept no lambdas to measure it with
 
     @property
     def total_energy(self) -> float:
@@ -81,6 +82,10 @@ class MetricsProbe:
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
         self.histogram_table = wp.zeros((self.capacity, _BINS), dtype=int, device=device)
         self.frames = [None] * self.capacity
+        self.no_anchor_distance = wp.zeros(0, dtype=float, device=device)
+        # The residual C + alpha~ lambda needs the lambdas of every compliant run.
+        self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0
+                                       for run in solver.constraint_runs)
 
     def measure(self, frame: int) -> FrameMetrics:
         """Measure now and read the result back (waits for the device)."""
@@ -109,10 +114,14 @@ class MetricsProbe:
         wp.launch(k.energy_metrics, dim=n,
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
                           0.5 * solver.dt], outputs=[results], device=device)
+        anchor_distance = m.particle_anchor_distance
+        if anchor_distance is None:
+            anchor_distance = self.no_anchor_distance
         for run in solver.constraint_runs:
             wp.launch(k.residual_metrics, dim=run.count,
-                      inputs=[run.start, run.lambda_start, run.compliance / solver.dt ** 2, m.constraint_points,
-                              m.constraint_rest_length, s.constraint_lambda, s.particle_position],
+                      inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2,
+                              m.constraint_points, m.constraint_rest_length, anchor_distance, s.constraint_lambda,
+                              s.particle_position],
                       outputs=[results], device=device)
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:
@@ -146,5 +155,6 @@ class MetricsProbe:
             penetration_max=float(values[5]),
             kinetic_energy=float(values[6]),
             potential_energy=float(values[7]),
-            residual_rms=float(np.sqrt(values[8] / max(constraint_count, 1))),
+            residual_rms=(float(np.sqrt(values[8] / max(constraint_count, 1))) if self.residual_measurable
+                          else float("nan")),
         )

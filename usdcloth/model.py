@@ -22,7 +22,17 @@ from .scene import Collider, ColliderShape, Scene
 
 STRETCH = 0
 BEND = 1
-LONG_RANGE = 2  # unilateral: acts only when stretched beyond its length
+LONG_RANGE = 2  # unilateral (acts only when stretched beyond its length): coarse levels of free cloth
+# Unilateral too: a long-range attachment up the shortest-path tree to an anchor. Its limit is
+# the difference of its points' path lengths to the anchor (Model.particle_anchor_distance),
+# so the device keeps one length a point instead of one a constraint.
+ANCHORED = 3
+UNILATERAL_KINDS = (LONG_RANGE, ANCHORED)
+
+
+def is_unilateral(kind: np.ndarray) -> np.ndarray:
+    """True for the constraint kinds that only act when stretched (C = |x_i - x_j| - L <= 0)."""
+    return np.isin(kind, UNILATERAL_KINDS)
 
 
 @dataclass
@@ -61,7 +71,7 @@ class Model:
     constraint_points: np.ndarray  # (m, 2) int32
     constraint_rest_length: np.ndarray  # (m,) [m]
     constraint_compliance: np.ndarray  # (m,) [m/N]
-    constraint_kind: np.ndarray  # (m,) STRETCH or BEND
+    constraint_kind: np.ndarray  # (m,) STRETCH, BEND, LONG_RANGE or ANCHORED
     colour_offsets: np.ndarray  # (colours + 1,)
     colliders: list[Collider]  # analytic and mesh, static or with a pose per substep boundary
     gravity: np.ndarray  # (3,) [m/s^2]
@@ -80,6 +90,13 @@ class Model:
     # For the bending metric: every interior edge's hinge (i, j, k, l) and its rest dihedral angle [rad].
     hinge_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 4), dtype=np.int32))
     hinge_rest_angle: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # Path length along the mesh to the point's anchor [m] (inf where none): an ANCHORED
+    # constraint (i, j)'s limit is particle_anchor_distance[i] - particle_anchor_distance[j].
+    particle_anchor_distance: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.particle_anchor_distance is None:
+            self.particle_anchor_distance = np.full(self.particle_count, np.inf)
 
     @property
     def particle_count(self) -> int:
@@ -241,6 +258,18 @@ def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarr
     return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths), np.concatenate(levels)
 
 
+def movable_points_only(constraint_points: np.ndarray, inv_mass: np.ndarray) -> np.ndarray:
+    """The constraints' points for colouring: each end that never moves (inverse mass 0:
+    pinned or attached) replaced by an index of its own past the last point. Constraints
+    that share only such a point do not conflict (none of them moves it), so one pass can
+    hold them all: every point's attachment to one pin would otherwise need as many
+    colours, one launch each, as the pin has attachments."""
+    points = np.array(constraint_points, dtype=np.int64, copy=True)
+    fixed = inv_mass[points] == 0.0
+    points[fixed] = len(inv_mass) + np.flatnonzero(fixed.reshape(-1))
+    return points
+
+
 def is_closed_mesh(triangles: np.ndarray) -> bool:
     """True when every edge is shared by exactly two triangles (a watertight surface)."""
     triangles = np.asarray(triangles, dtype=np.int64)
@@ -259,7 +288,7 @@ def _with_mesh_facts(collider: Collider) -> Collider:
 def build_model(scene: Scene) -> Model:
     """Concatenate the scene's cloth prims into one Model with coloured constraints."""
     positions, velocities, masses, inv_masses = [], [], [], []
-    damping, thickness, friction = [], [], []
+    damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
     solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
     attached_points, attached_local, attached_target, targets = [], [], [], []
@@ -303,13 +332,14 @@ def build_model(scene: Scene) -> Model:
         anchors = cloth.attached_points if len(cloth.attached_points) else cloth.pinned_points
         if len(cloth.attached_points) and len(cloth.pinned_points):
             anchors = np.zeros(0, dtype=np.int64)
+        anchor_distance = np.full(count, np.inf)
         if len(anchors):
-            _, path_length, parent = nearest_pins(cloth.points, edges, anchors)
-            pairs, limits, levels = long_range_pairs(parent, path_length)
+            _, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors)
+            pairs, limits, levels = long_range_pairs(parent, anchor_distance)
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
             compliances.append(np.zeros(len(pairs)))
-            kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
+            kinds.append(np.full(len(pairs), ANCHORED, dtype=np.int8))
             solve_groups.append(-levels)  # coarse levels first
         elif not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
@@ -337,6 +367,7 @@ def build_model(scene: Scene) -> Model:
         damping.append(np.full(count, cloth.damping))
         thickness.append(np.full(count, cloth.thickness))
         friction.append(np.full(count, cloth.friction))
+        anchor_distances.append(anchor_distance)
         ranges.append(ClothRange(cloth.path, offset, count))
         offset += count
 
@@ -352,10 +383,11 @@ def build_model(scene: Scene) -> Model:
                                              group[movable])
     # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
     # V-cycle's way down, each level starts from one its ancestors already settled. Within
-    # a level, one group per compliance (stiffest first): the solver passes a colour's
-    # compliance as a number and keeps lambdas for compliant colours only.
-    _, group = np.unique(np.column_stack([group, compliance]), axis=0, return_inverse=True)
-    order, offsets = colour_in_groups(points, group.reshape(-1))
+    # a level, one group per kind of limit and per compliance (stiffest first): the solver
+    # passes a colour's compliance as a number, keeps lambdas for compliant colours only and
+    # reads an anchored colour's limits from the points' anchor distances.
+    _, group = np.unique(np.column_stack([group, kind == ANCHORED, compliance]), axis=0, return_inverse=True)
+    order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
@@ -380,6 +412,7 @@ def build_model(scene: Scene) -> Model:
         surface_attachment_mesh=np.concatenate(surface_meshes or [np.zeros(0)]).astype(np.int32),
         hinge_points=np.concatenate(hinge_points).astype(np.int32).reshape(-1, 4),
         hinge_rest_angle=np.concatenate(hinge_rest_angles),
+        particle_anchor_distance=np.concatenate(anchor_distances),
     )
 
 
@@ -459,6 +492,7 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
         particle_damping=model.particle_damping[order],
         particle_thickness=model.particle_thickness[order],
         particle_friction=model.particle_friction[order],
+        particle_anchor_distance=model.particle_anchor_distance[order],
         constraint_points=points[sorted_order],
         constraint_rest_length=model.constraint_rest_length[sorted_order],
         constraint_compliance=model.constraint_compliance[sorted_order],

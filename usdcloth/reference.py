@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UsdClothError
-from .model import LONG_RANGE, Model
+from .model import Model, is_unilateral
 
 
 class ReferenceSolver:
@@ -43,7 +43,7 @@ class ReferenceSolver:
         alpha = m.constraint_compliance[span] * inv_dt2
         denominator = wi + wj + alpha
         ok = (denominator > 0) & (length > 0)
-        ok &= (m.constraint_kind[span] != LONG_RANGE) | (length > m.constraint_rest_length[span])  # unilateral
+        ok &= ~is_unilateral(m.constraint_kind[span]) | (length > m.constraint_rest_length[span])
         dl = np.zeros_like(length)
         dl[ok] = (-(length[ok] - m.constraint_rest_length[span][ok]) - alpha[ok] * lam[span][ok]) / denominator[ok]
         n = np.zeros_like(d)

@@ -99,8 +99,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
         warn(message)
     model = build_model(scene)
     settings = scene.settings
+    # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
     solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,
-                    method=settings.method, device=device)
+                    method=settings.method, device=device, record_lambdas=metrics_path is not None)
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
     first, last = scene.stage.frames
     total = last - first

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import LONG_RANGE, Model
+from .model import ANCHORED, Model, is_unilateral
 from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
@@ -26,38 +26,58 @@ class DeviceModel:
     particle_thickness: object | None  # [m]; with colliders only
     particle_friction: object | None  # with colliders only
     constraint_points: object
-    constraint_rest_length: object  # [m]; -L for unilateral ones (long-range attachments)
+    constraint_rest_length: object  # [m], as ConstraintRun.length_start says; -L for unilateral ones
+    particle_anchor_distance: object | None  # [m] path length to the anchor; with long-range attachments only
     constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
 
 
 @dataclass(frozen=True)
 class ConstraintRun:
-    """Constraints [start, start + count) of one colour and one compliance [m/N]:
-    one launch. Compliant runs keep their lambdas at constraint_lambda[lambda_start:]
-    (lambda_start -1 for a stiff run, which needs none)."""
+    """Constraints [start, start + count) of one colour, one compliance [m/N] and one
+    kind of limit: one launch. Their signed rest lengths sit at
+    DeviceModel.constraint_rest_length[length_start:] (length_start -1 for long-range
+    attachments to anchors, whose limits come from the points' anchor distances); their
+    lambdas at State.constraint_lambda[lambda_start:] (-1 for none: stiff, or solved once
+    a substep with no residual to measure)."""
 
     start: int
     count: int
     compliance: float
     lambda_start: int
+    length_start: int = 0
 
 
-def constraint_runs(colour_offsets: np.ndarray, compliance: np.ndarray,
-                    compact: bool = True) -> tuple[list[ConstraintRun], int]:
-    """Split every colour where the compliance changes (build_model gives each colour
-    one) and number the compliant constraints' lambdas (``compact``; else lambda k
-    belongs to constraint k). Returns (runs, length of the lambda array)."""
-    runs, lambda_count = [], 0
+def constraint_runs(colour_offsets: np.ndarray, compliance: np.ndarray, anchored: np.ndarray | None = None, *,
+                    compact: bool = True, lambdas: bool = True) -> tuple[list[ConstraintRun], int, np.ndarray]:
+    """Split every colour where the compliance or the kind of limit changes (build_model
+    gives each colour one of each) and number the compliant constraints' lambdas
+    (``compact``, only with ``lambdas``; else lambda k and length k belong to constraint k,
+    as Jacobi wants) and the stored lengths (all but the ``anchored`` constraints').
+    Returns (runs, length of the lambda array, the constraints whose lengths are stored,
+    in storage order)."""
+    anchored = np.zeros(len(compliance), dtype=bool) if anchored is None or not compact else anchored
+    runs, lambda_count, stored = [], 0, []
+    length_count = 0
     for a, b in zip(colour_offsets[:-1].tolist(), colour_offsets[1:].tolist()):
         if b <= a:
             continue
-        cuts = [a] + (a + 1 + np.flatnonzero(np.diff(compliance[a:b]))).tolist() + [b]
+        changes = np.diff(compliance[a:b]) != 0
+        changes |= np.diff(anchored[a:b]) != 0
+        cuts = [a] + (a + 1 + np.flatnonzero(changes)).tolist() + [b]
         for start, end in zip(cuts[:-1], cuts[1:]):
             value = float(compliance[start])
-            lambda_start = (lambda_count if compact else start) if value > 0.0 else -1
-            runs.append(ConstraintRun(start, end - start, value, lambda_start))
-            lambda_count += end - start if value > 0.0 else 0
-    return runs, lambda_count if compact else len(compliance)
+            keeps_lambda = value > 0.0 and (lambdas or not compact)
+            lambda_start = (lambda_count if compact else start) if keeps_lambda else -1
+            if anchored[start]:
+                length_start = -1
+            else:
+                length_start = length_count if compact else start
+                stored.append(np.arange(start, end))
+                length_count += end - start
+            runs.append(ConstraintRun(start, end - start, value, lambda_start, length_start))
+            lambda_count += end - start if keeps_lambda else 0
+    stored = np.concatenate(stored) if stored else np.zeros(0, dtype=np.int64)
+    return runs, lambda_count if compact else len(compliance), stored
 
 
 @dataclass
@@ -68,7 +88,7 @@ class State:
     particle_velocity: object
     particle_previous: object  # positions at the substep's start (for colliders; empty without)
     particle_predicted: object  # positions after prediction, before constraints
-    constraint_lambda: object  # of the compliant constraints only (Gauss-Seidel; see ConstraintRun)
+    constraint_lambda: object  # of compliant constraints iterated or measured only (see ConstraintRun)
 
 
 class Solver:
@@ -76,12 +96,14 @@ class Solver:
 
     ``frame_dt`` [s] is split into ``substeps`` substeps of ``iterations``
     constraint passes each. ``method`` is gaussSeidel (coloured passes) or
-    jacobi (atomic accumulation and averaging).
+    jacobi (atomic accumulation and averaging). ``record_lambdas`` keeps the compliant
+    constraints' lambdas even at one iteration, where the solve does not need them, for
+    the residual metric (C + alpha~ lambda).
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
-                 block_dim: int = 256):
+                 block_dim: int = 256, record_lambdas: bool = False):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -93,9 +115,11 @@ class Solver:
         self.gravity = wp.vec3(*model.gravity.astype(np.float32))
         # Jacobi keeps a lambda and a compliance per constraint and one launch for all.
         jacobi = method == SolverMethod.JACOBI
-        self.constraint_runs, self.lambda_count = constraint_runs(
+        self.records_lambdas = bool(record_lambdas) or self.iterations > 1
+        self.constraint_runs, self.lambda_count, self._stored_lengths = constraint_runs(
             np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
-            compact=not jacobi)
+            model.constraint_kind == ANCHORED, compact=not jacobi, lambdas=self.records_lambdas)
+        self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
         self.has_colliders = len(model.colliders) > 0
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
@@ -120,8 +144,11 @@ class Solver:
             particle_friction=(array(model.particle_friction.astype(np.float32), float)
                                if self.has_colliders else None),
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
-            constraint_rest_length=array(np.where(model.constraint_kind == LONG_RANGE, -1.0, 1.0).astype(np.float32)
-                                         * model.constraint_rest_length.astype(np.float32), float),
+            constraint_rest_length=array((np.where(is_unilateral(model.constraint_kind), -1.0, 1.0)
+                                          * model.constraint_rest_length)[self._stored_lengths].astype(np.float32),
+                                         float),
+            particle_anchor_distance=(array(model.particle_anchor_distance.astype(np.float32), float)
+                                      if self.has_anchored else None),
             constraint_compliance=(array(model.constraint_compliance.astype(np.float32), float)
                                    if self.method == SolverMethod.JACOBI else None),
         )
@@ -193,14 +220,19 @@ class Solver:
         from .kernels import constraints
 
         for run in self.constraint_runs:
-            if run.lambda_start < 0:
-                self._launch(constraints.solve_stiff_colour, run.count,
-                             [run.start, m.constraint_points, m.constraint_rest_length, m.particle_inv_mass],
+            if run.length_start < 0:
+                self._launch(constraints.solve_anchored_colour, run.count,
+                             [run.start, m.constraint_points, m.particle_anchor_distance, m.particle_inv_mass],
+                             [s.particle_position])
+            elif run.lambda_start < 0:
+                self._launch(constraints.solve_colour, run.count,
+                             [run.start, run.length_start, run.compliance * inv_dt2, m.constraint_points,
+                              m.constraint_rest_length, m.particle_inv_mass],
                              [s.particle_position])
             else:
                 self._launch(constraints.solve_compliant_colour, run.count,
-                             [run.start, run.lambda_start, run.compliance * inv_dt2, m.constraint_points,
-                              m.constraint_rest_length, m.particle_inv_mass],
+                             [run.start, run.length_start, run.lambda_start, run.compliance * inv_dt2,
+                              m.constraint_points, m.constraint_rest_length, m.particle_inv_mass],
                              [s.constraint_lambda, s.particle_position])
 
     def _launch(self, kernel, dim: int, inputs, outputs):

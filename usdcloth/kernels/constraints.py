@@ -3,8 +3,11 @@
 Macklin, Müller, Chentanez 2016, "XPBD: Position-Based Simulation of Compliant
 Constrained Dynamics", eqs. 17-18. Every colour has one compliance, passed as a
 number: a stiff colour (compliance 0) needs no lambda at all, since its
-Delta lambda = -C / (w_i + w_j) does not depend on it, so only compliant colours
-keep one (in a compact array, from ``lambda_start``).
+Delta lambda = -C / (w_i + w_j) does not depend on it, and neither does a compliant
+one solved once a substep (lambda starts each substep at 0), so lambdas are kept
+(in a compact array, from ``lambda_start``) only for compliant colours iterated
+more than once or whose residual is measured. Long-range attachments to anchors
+take their limits from a length a point (``solve_anchored_colour``).
 """
 
 import warp as wp
@@ -49,60 +52,70 @@ def signed_distance_delta_lambda(
 
 @wp.func
 def distance_correction(
-    c: int,
-    constraint_points: wp.array(dtype=wp.vec2i),
-    constraint_rest_length: wp.array(dtype=float),
+    ij: wp.vec2i,
+    signed_rest: float,
     particle_inv_mass: wp.array(dtype=float),
     alpha_tilde: float,
     lambda_: float,
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """Constraint c's points i, j, their positions and inverse masses, its Delta lambda
-    dl and its direction n = grad_xi C: x_i += w_i dl n, x_j -= w_j dl n applies it.
-    Returns (i, j, x_i, x_j, w_i, w_j, dl, n)."""
-    ij = constraint_points[c]
+    """A distance constraint between points ij[0], ij[1] of signed rest length
+    ``signed_rest`` [m] (see ``signed_distance_delta_lambda``): their positions and inverse
+    masses, its Delta lambda dl and its direction n = grad_xi C; x_i += w_i dl n,
+    x_j -= w_j dl n applies it. Returns (x_i, x_j, w_i, w_j, dl, n)."""
     xi = particle_position[ij[0]]
     xj = particle_position[ij[1]]
     wi = particle_inv_mass[ij[0]]
     wj = particle_inv_mass[ij[1]]
-    dl = signed_distance_delta_lambda(xi, xj, wi, wj, constraint_rest_length[c], alpha_tilde, lambda_)
-    return ij[0], ij[1], xi, xj, wi, wj, dl, distance_direction(xi, xj)
+    dl = signed_distance_delta_lambda(xi, xj, wi, wj, signed_rest, alpha_tilde, lambda_)
+    return xi, xj, wi, wj, dl, distance_direction(xi, xj)
 
 
 @wp.func
 def project_distance(
-    c: int,
-    constraint_points: wp.array(dtype=wp.vec2i),
-    constraint_rest_length: wp.array(dtype=float),
+    ij: wp.vec2i,
+    signed_rest: float,
     particle_inv_mass: wp.array(dtype=float),
     alpha_tilde: float,
     lambda_: float,
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """Constraint c moves its points (``distance_correction``). Returns its Delta lambda dl."""
-    i, j, xi, xj, wi, wj, dl, n = distance_correction(c, constraint_points, constraint_rest_length, particle_inv_mass,
-                                                      alpha_tilde, lambda_, particle_position)
-    particle_position[i] = xi + n * (wi * dl)
-    particle_position[j] = xj - n * (wj * dl)
+    """The constraint moves its points (``distance_correction``). Returns its Delta lambda dl.
+
+    A point of inverse mass 0 is never written: a colour may hold many constraints on
+    one pin (the colouring lets them share it), and none of them moves it."""
+    xi, xj, wi, wj, dl, n = distance_correction(ij, signed_rest, particle_inv_mass, alpha_tilde, lambda_,
+                                                particle_position)
+    if wi > 0.0:
+        particle_position[ij[0]] = xi + n * (wi * dl)
+    if wj > 0.0:
+        particle_position[ij[1]] = xj - n * (wj * dl)
     return dl
 
 
 @wp.kernel
-def solve_stiff_colour(
+def solve_colour(
     colour_start: int,
+    length_start: int,
+    alpha_tilde: float,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """One colour of compliance-0 constraints: no two share a point, so the updates do not race."""
-    project_distance(colour_start + wp.tid(), constraint_points, constraint_rest_length, particle_inv_mass,
-                     0.0, 0.0, particle_position)
+    """One colour of constraints (no two share a point that moves, so the updates do not race) that
+    keeps no lambda: stiff ones (alpha~ = 0, where Delta lambda does not depend on lambda)
+    and compliant ones solved once a substep (their lambda is 0 at its only use). Constraint
+    colour_start + t has its signed length at constraint_rest_length[length_start + t]."""
+    tid = wp.tid()
+    project_distance(constraint_points[colour_start + tid], constraint_rest_length[length_start + tid],
+                     particle_inv_mass, alpha_tilde, 0.0, particle_position)
 
 
 @wp.kernel
 def solve_compliant_colour(
     colour_start: int,
+    length_start: int,
     lambda_start: int,
     alpha_tilde: float,
     constraint_points: wp.array(dtype=wp.vec2i),
@@ -111,10 +124,26 @@ def solve_compliant_colour(
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """One colour of constraints of compliance alpha~ dt^2: as the stiff colour, and
+    """One colour of constraints of compliance alpha~ dt^2: as ``solve_colour``, and
     lambda (at lambda_start + the constraint's place in the colour) accumulates dl."""
     tid = wp.tid()
     k = lambda_start + tid
-    dl = project_distance(colour_start + tid, constraint_points, constraint_rest_length, particle_inv_mass,
-                          alpha_tilde, constraint_lambda[k], particle_position)
+    dl = project_distance(constraint_points[colour_start + tid], constraint_rest_length[length_start + tid],
+                          particle_inv_mass, alpha_tilde, constraint_lambda[k], particle_position)
     constraint_lambda[k] = constraint_lambda[k] + dl
+
+
+@wp.kernel
+def solve_anchored_colour(
+    colour_start: int,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    particle_anchor_distance: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """One colour of long-range attachments up the shortest-path tree to an anchor
+    (stiff, unilateral): |x_i - x_j| <= d_i - d_j, with d the points' path lengths to
+    their anchor [m], one a point instead of a stored length a constraint."""
+    ij = constraint_points[colour_start + wp.tid()]
+    limit = particle_anchor_distance[ij[0]] - particle_anchor_distance[ij[1]]
+    project_distance(ij, -limit, particle_inv_mass, 0.0, 0.0, particle_position)

@@ -27,9 +27,12 @@ def accumulate_distance(
 ):
     """Each constraint adds its averaged corrections w dl n / max(n_i, n_j) to its points' sums."""
     c = wp.tid()
-    i, j, xi, xj, wi, wj, dl, n = distance_correction(c, constraint_points, constraint_rest_length, particle_inv_mass,
-                                                      constraint_compliance[c] * inv_dt2, constraint_lambda[c],
-                                                      particle_position)
+    ij = constraint_points[c]
+    i = ij[0]
+    j = ij[1]
+    xi, xj, wi, wj, dl, n = distance_correction(ij, constraint_rest_length[c], particle_inv_mass,
+                                                constraint_compliance[c] * inv_dt2, constraint_lambda[c],
+                                                particle_position)
     dl = dl / wp.max(particle_constraint_count[i], particle_constraint_count[j])
     constraint_lambda[c] = constraint_lambda[c] + dl
     wp.atomic_add(particle_delta, i, n * (wi * dl))

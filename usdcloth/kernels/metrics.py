@@ -103,21 +103,28 @@ def energy_metrics(
 @wp.kernel
 def residual_metrics(
     run_start: int,
+    length_start: int,
     lambda_start: int,
     alpha_tilde: float,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
+    particle_anchor_distance: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     results: wp.array(dtype=float),
 ):
     """XPBD residual of one run of constraints (one compliance) after the last substep,
     C + alpha~ lambda [m]: sum of squares (a slack unilateral constraint, negative
-    length -L and C <= 0, has none). A stiff run (lambda_start -1) has alpha~ = 0."""
+    length -L and C <= 0, has none). A run without lambdas (lambda_start -1) has
+    alpha~ lambda = 0; one of attachments to anchors (length_start -1) has the limit
+    L = d_i - d_j from the anchor distances d."""
     tid = wp.tid()
-    c = run_start + tid
-    ij = constraint_points[c]
-    signed_rest = constraint_rest_length[c]
+    ij = constraint_points[run_start + tid]
+    signed_rest = float(0.0)
+    if length_start < 0:
+        signed_rest = particle_anchor_distance[ij[1]] - particle_anchor_distance[ij[0]]
+    else:
+        signed_rest = constraint_rest_length[length_start + tid]
     C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
     if signed_rest < 0.0 and C <= 0.0:
         return

@@ -1,0 +1,139 @@
+"""Where a frame's time goes, launch by launch: the hanging grid's frame on a CUDA device,
+each kernel timed with CUDA events (Warp's ``timing_begin``), beside the frame graph's
+wall time, with the bytes each launch must move by a count (what it reads and writes
+once) and the bandwidth that gives.
+
+    python benchmarks/profile_frame.py [--sizes 64,1024] [--json PATH] [--eager-frames N]
+
+``--eager-frames`` only runs that many frames without a graph and no timing (for ncu:
+``ncu --launch-skip ... python benchmarks/profile_frame.py --sizes 1024 --eager-frames 2``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from usdcloth.bench import build_scene
+from usdcloth.model import build_model
+from usdcloth.solver import Solver
+
+# Bytes a launch moves per thread, counted once each (4 B a float or index, 12 B a vec3):
+# prediction reads v, w, damping, x and writes v, predicted, x; the velocity update reads
+# x, predicted, v and writes v; a constraint reads its two indices, two positions and two
+# inverse masses, writes two positions, and reads its length (4 B), or two anchor
+# distances (8 B), and a compliant one with a lambda reads and writes it (8 B).
+BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 48, "solve_colour": 68,
+                    "solve_anchored_colour": 72, "solve_compliant_colour": 76}
+
+
+def kernel_name(timing_name: str) -> str:
+    """Our kernel's name in a Warp timing result's name."""
+    for name in sorted(BYTES_PER_THREAD, key=len, reverse=True):
+        if name in timing_name:
+            return name
+    return timing_name
+
+
+def expected_launches(solver: Solver) -> list[tuple[str, int]]:
+    """(kernel, threads) of every launch of one frame, in order."""
+    n = solver.model.particle_count
+    runs = []
+    for run in solver.constraint_runs:
+        kind = ("solve_anchored_colour" if run.length_start < 0 else
+                "solve_colour" if run.lambda_start < 0 else "solve_compliant_colour")
+        runs.append((kind, run.count))
+    substep = [("predict_positions", n)] + runs * solver.iterations + [("update_velocities", n)]
+    return substep * solver.substeps
+
+
+def profile(size: int, frames: int = 20) -> dict:
+    wp_model = build_model(build_scene("hanging", size, 0, 10, 1))
+    solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda")
+    wp = solver.wp
+    for _ in range(3):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    started = time.perf_counter()
+    for _ in range(frames):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    graph_ms = 1000.0 * (time.perf_counter() - started) / frames
+    solver.use_graph, graph = False, solver._graph
+    solver._graph = None
+    solver.step_frame()  # eager warm-up
+    wp.synchronize_device(solver.device)
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(frames):
+        solver.step_frame()
+    results = wp.timing_end()
+    solver.use_graph, solver._graph = True, graph
+    launches = expected_launches(solver)
+    names = [kernel_name(r.name) for r in results]
+    if len(names) != frames * len(launches) or any(
+            names[k] != launches[k % len(launches)][0] for k in range(len(names))):
+        raise SystemExit(f"{size}^2: {len(names)} timed launches do not match {frames} x {len(launches)} expected")
+    elapsed = np.array([r.elapsed for r in results]).reshape(frames, len(launches))
+    per_launch_ms = np.median(elapsed, axis=0)  # median over frames
+    rows = []
+    per_substep = len(launches) // solver.substeps
+    for k in range(per_substep):  # one substep's launches, each the mean over substeps
+        kernel, threads = launches[k]
+        ms = float(np.mean(per_launch_ms[k::per_substep]))
+        moved = BYTES_PER_THREAD.get(kernel, 0) * threads
+        rows.append({"kernel": kernel, "threads": threads, "us": 1000.0 * ms, "bytes": moved,
+                     "gb_per_s": moved / (ms / 1000.0) / 1e9 if ms > 0 else 0.0})
+    kernel_ms = float(per_launch_ms.sum())
+    small = [r for r in rows if r["threads"] < 100_000]
+    summary = {
+        "size": size, "points": wp_model.particle_count, "constraints": wp_model.constraint_count,
+        "launches_per_frame": len(launches), "graph_ms_per_frame": graph_ms,
+        "kernel_ms_per_frame": kernel_ms, "gap_ms_per_frame": graph_ms - kernel_ms,
+        "bytes_per_frame": solver.substeps * sum(r["bytes"] for r in rows),
+        "shortest_launch_us": min(r["us"] for r in rows),
+        "launches_under_100k_threads": len(small) * solver.substeps,
+        "ms_in_launches_under_100k_threads": solver.substeps * sum(r["us"] for r in small) / 1000.0,
+        "rows": rows,
+    }
+    summary["gb_per_s_over_kernels"] = summary["bytes_per_frame"] / (kernel_ms / 1000.0) / 1e9
+    summary["gb_per_s_over_frame"] = summary["bytes_per_frame"] / (graph_ms / 1000.0) / 1e9
+    return summary
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="64,1024")
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--json")
+    parser.add_argument("--eager-frames", type=int, default=0)
+    args = parser.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    if args.eager_frames:
+        for size in sizes:
+            solver = Solver(build_model(build_scene("hanging", size, 0, 10, 1)), frame_dt=1 / 24, device="cuda",
+                            use_graph=False)
+            for _ in range(args.eager_frames):
+                solver.step_frame()
+            solver.wp.synchronize_device(solver.device)
+            print(f"{size}^2: {len(expected_launches(solver))} launches a frame")
+        return
+    out = []
+    for size in sizes:
+        s = profile(size, args.frames)
+        out.append(s)
+        print(f"{size}^2: graph {s['graph_ms_per_frame']:.3f} ms/frame, kernels {s['kernel_ms_per_frame']:.3f} ms "
+              f"in {s['launches_per_frame']} launches (shortest {s['shortest_launch_us']:.1f} us), "
+              f"{s['bytes_per_frame'] / 1e9:.2f} GB by count: {s['gb_per_s_over_kernels']:.0f} GB/s over the "
+              f"kernels, {s['gb_per_s_over_frame']:.0f} GB/s over the frame; "
+              f"{s['launches_under_100k_threads']} launches under 100k threads take "
+              f"{s['ms_in_launches_under_100k_threads']:.3f} ms")
+        for r in s["rows"]:
+            print(f"  {r['kernel']:24s} {r['threads']:9d} threads {r['us']:8.1f} us {r['gb_per_s']:7.0f} GB/s")
+    if args.json:
+        json.dump(out, open(args.json, "w"), indent=1)
+
+
+if __name__ == "__main__":
+    main()
