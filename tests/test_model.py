@@ -195,6 +195,13 @@ def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
     assert not any(ANCHORED in kinds for kinds in colour_kinds[first_mesh:])
     spans = [model.constraint_rest_length[a:b].max()
              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
+    # Each level starts with its attachments to the pins themselves: one colour of its own
+    # (they share only pins, which no constraint moves), never mixed with the level's others.
+    to_pin = [set((model.particle_inv_mass[model.constraint_points[a:b]] == 0).any(axis=1).tolist())
+              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
+    assert all(len(flags) == 1 for flags in to_pin) and to_pin[0] == {True}
+    pin_colours = [c for c, flags in enumerate(to_pin) if flags == {True}]
+    assert len(pin_colours) >= 3  # one a level (the coarsest level may hold nothing else)
     # Level k holds pairs 2^k edges apart, or 2^(k-1) to 2^k where they end at the pin.
     levels = np.ceil(np.log2(np.array(spans) / (4.0 / 19.0) - 1e-9))
     assert (np.diff(levels) <= 0).all() and levels[0] >= levels[-1] + 3 and len(levels) > len(set(levels))

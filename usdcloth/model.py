@@ -385,8 +385,13 @@ def build_model(scene: Scene) -> Model:
     # V-cycle's way down, each level starts from one its ancestors already settled. Within
     # a level, one group per kind of limit and per compliance (stiffest first): the solver
     # passes a colour's compliance as a number, keeps lambdas for compliant colours only and
-    # reads an anchored colour's limits from the points' anchor distances.
-    _, group = np.unique(np.column_stack([group, kind == ANCHORED, compliance]), axis=0, return_inverse=True)
+    # reads an anchored colour's limits from the points' anchor distances. A level's
+    # attachments to the anchor itself go first (one colour: they share only the anchor),
+    # so that the rest of the level pulls towards points already in place (hanging grid,
+    # 10 x 1, end of the swing, mixed in -> first: 64^2 1.79% -> 1.49%, 256^2 4.49% -> 3.33%).
+    to_anchor = (kind == ANCHORED) & (inv_mass_all[points] == 0).any(axis=1)
+    _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance]), axis=0,
+                         return_inverse=True)
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
     return Model(
         particle_position=np.concatenate(positions),
