@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 
 import numpy as np
 
-from usdcloth.bench import build_scene
+from usdcloth.bench import build_scene, graph_ms_per_frame
 from usdcloth.model import build_model
 from usdcloth.solver import Solver
 
@@ -53,14 +52,7 @@ def profile(size: int, frames: int = 20) -> dict:
     wp_model = build_model(build_scene("hanging", size, 0, 10, 1))
     solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda")
     wp = solver.wp
-    for _ in range(3):
-        solver.step_frame()
-    wp.synchronize_device(solver.device)
-    started = time.perf_counter()
-    for _ in range(frames):
-        solver.step_frame()
-    wp.synchronize_device(solver.device)
-    graph_ms = 1000.0 * (time.perf_counter() - started) / frames
+    graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     solver.use_graph, graph = False, solver._graph
     solver._graph = None
     solver.step_frame()  # eager warm-up

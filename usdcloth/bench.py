@@ -158,16 +158,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim)
-    wp = solver.wp
     probe = MetricsProbe(solver)
-    for _ in range(warmup):
-        solver.step_frame()
-    wp.synchronize_device(solver.device)
-    started = time.perf_counter()
-    for _ in range(frames):
-        solver.step_frame()
-    wp.synchronize_device(solver.device)
-    graph_ms = 1000.0 * (time.perf_counter() - started) / frames
+    graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
     strains, means, inside = [], [], []
     for frame in range(frames):
@@ -186,6 +178,21 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
                     strain_max=max(strains), strain_mean=float(np.mean(means)), penetration_count=max(inside),
                     device_bytes_per_point=_device_bytes(solver) / model.particle_count)
+
+
+def graph_ms_per_frame(solver, frames: int, warmup: int = 2) -> float:
+    """Wall ms per frame of ``frames`` frames replayed from the frame graph, after
+    ``warmup`` frames (the first compiles and captures it), the device synchronised
+    before and after."""
+    wp = solver.wp
+    for _ in range(warmup):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    started = time.perf_counter()
+    for _ in range(frames):
+        solver.step_frame()
+    wp.synchronize_device(solver.device)
+    return 1000.0 * (time.perf_counter() - started) / frames
 
 
 def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
