@@ -49,3 +49,19 @@ def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err
     code, _, err = run_cli("bench", "--sizes", "1")
     assert code == 2 and "a cloth needs at least 2 points a side, got '1'" in err
+
+
+def test_every_kernel_a_step_launches_has_a_stage_for_the_gpu_split():
+    # On CUDA the stage split comes from kernel names: a kernel missing from the table
+    # would land in "other" (as the renamed constraint kernels once did).
+    import warp as wp
+
+    from usdcloth.bench import _KERNEL_STAGES
+    from usdcloth.kernels import attachments, collide, constraints, integrate, jacobi, mesh_collide
+
+    step_modules = (attachments, collide, constraints, integrate, jacobi, mesh_collide)
+    not_in_a_step = {"bind_to_surfaces"}  # once, at set-up
+    kernels = [value.key for module in step_modules for value in vars(module).values()
+               if isinstance(value, wp.Kernel) and value.key not in not_in_a_step]
+    assert len(kernels) >= 10
+    assert [k for k in kernels if not any(prefix in k for prefix in _KERNEL_STAGES)] == []

@@ -47,7 +47,7 @@ STAGES = ("collider update", "prediction", "constraints", "collisions", "velocit
 _KERNEL_STAGES = {
     "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",
     "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
-    "solve_stiff_colour": "constraints", "solve_compliant_colour": "constraints",
+    "solve_colour": "constraints", "solve_compliant_colour": "constraints", "solve_anchored_colour": "constraints",
     "accumulate_distance": "constraints", "apply_delta": "constraints", "memset": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",

@@ -393,6 +393,7 @@ def build_model(scene: Scene) -> Model:
     _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance]), axis=0,
                          return_inverse=True)
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
+    order = order[sorted_within_colours(points[order], offsets)]
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
@@ -472,6 +473,16 @@ def morton_order(points: np.ndarray, cloths: list[ClothRange]) -> np.ndarray:
     return order
 
 
+def sorted_within_colours(constraint_points: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """A permutation that sorts the constraints inside each colour by their lower point
+    (stable), the colours kept in place: neighbouring threads of a pass then touch
+    neighbouring points. (The order inside a colour changes no result: no two of its
+    constraints share a point that moves.)"""
+    parts = [a + np.argsort(constraint_points[a:b].min(axis=1), kind="stable")
+             for a, b in zip(offsets[:-1].tolist(), offsets[1:].tolist())]
+    return np.concatenate(parts or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+
+
 def reorder_particles(model: Model, order: np.ndarray) -> Model:
     """The same model with its particles renumbered: new particle k is old particle
     ``order[k]`` (each cloth's points kept within its range). Constraints keep their
@@ -485,9 +496,7 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
     new_index = np.empty_like(order)
     new_index[order] = np.arange(len(order))
     points = new_index[model.constraint_points].astype(np.int32)
-    sorted_order = np.concatenate([a + np.argsort(points[a:b].min(axis=1), kind="stable")
-                                   for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
-                                  or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
+    sorted_order = sorted_within_colours(points, model.colour_offsets)
     return replace(
         model,
         particle_position=model.particle_position[order],
