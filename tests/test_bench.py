@@ -3,6 +3,8 @@
 import csv
 import json
 
+import numpy as np
+
 from usdcloth.bench import STAGES, build_scene
 from usdcloth.model import build_model
 
@@ -35,13 +37,32 @@ def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_c
     assert len(table) == 2 and float(table[1]["collisions ms"]) > 0
 
 
-def test_bench_times_both_particle_orders_with_the_same_accuracy(tmp_path, run_cli):
-    code, _, err = run_cli("bench", "--sizes", "8", "--frames", "2", "--device", "cpu", "--order", "rows,morton",
-                           "--json", tmp_path / "b.json")
+def test_bench_times_every_layout_with_the_same_accuracy(tmp_path, run_cli):
+    code, _, err = run_cli("bench", "--sizes", "8", "--frames", "2", "--device", "cpu", "--order",
+                           "rows,morton,unsorted", "--json", tmp_path / "b.json")
     assert code == 0, err
     rows = json.loads((tmp_path / "b.json").read_text())
-    assert [r["order"] for r in rows] == ["rows", "morton"]
-    assert rows[0]["strain_max"] == rows[1]["strain_max"] and rows[0]["constraints"] == rows[1]["constraints"]
+    assert [r["order"] for r in rows] == ["rows", "morton", "unsorted"]
+    assert len({r["strain_max"] for r in rows}) == 1 and len({r["constraints"] for r in rows}) == 1
+
+
+def test_the_order_inside_a_colour_changes_no_position():
+    # Sorting each colour's constraints by point is a layout choice only: no two of them
+    # share a moving point, so the sorted and the colouring's order agree bit for bit.
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+    from usdcloth.solver import Solver
+
+    scene = build_scene("hanging", 16, 0, 10, 1)
+    sorted_model, unsorted = build_model(scene), build_model(scene, sort_within_colours=False)
+    assert not np.array_equal(sorted_model.constraint_points, unsorted.constraint_points)
+    for a, b in zip(sorted_model.colour_offsets[:-1], sorted_model.colour_offsets[1:]):
+        assert (np.diff(sorted_model.constraint_points[a:b].min(axis=1)) >= 0).all()
+    solvers = [Solver(m, frame_dt=1 / 24, device="cpu") for m in (sorted_model, unsorted)]
+    for _ in range(6):
+        for solver in solvers:
+            solver.step_frame()
+    assert np.array_equal(solvers[0].positions(), solvers[1].positions())
 
 
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):

@@ -285,8 +285,10 @@ def _with_mesh_facts(collider: Collider) -> Collider:
     return replace(collider, mesh_closed=is_closed_mesh(collider.mesh_triangles))
 
 
-def build_model(scene: Scene) -> Model:
-    """Concatenate the scene's cloth prims into one Model with coloured constraints."""
+def build_model(scene: Scene, *, sort_within_colours: bool = True) -> Model:
+    """Concatenate the scene's cloth prims into one Model with coloured constraints,
+    sorted by their lower point inside each colour (``sort_within_colours`` False keeps
+    the colouring's own order, for layout benchmarks; positions are the same either way)."""
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
@@ -393,7 +395,8 @@ def build_model(scene: Scene) -> Model:
     _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance]), axis=0,
                          return_inverse=True)
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
-    order = order[sorted_within_colours(points[order], offsets)]
+    if sort_within_colours:
+        order = order[sorted_within_colours(points[order], offsets)]
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
