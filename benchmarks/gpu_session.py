@@ -8,8 +8,9 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   5. mesh colliders 100 .. 1M triangles under a 256^2 cloth, and 100k under 1024^2;
   6. usdcloth against Newton SolverVBD / SolverXPBD (newton_compare.py) at 64^2 and 256^2;
   7. the same at 1024^2 (usdcloth and VBD at tri_ke 1e3);
-  8. layout: the grid's rows (constraints sorted by point inside each colour) against the
-     colouring's own order inside each colour and a Z-order curve, hanging 64^2 and 1024^2;
+  8. layout: the grid's rows (constraints in the colouring's order inside each colour)
+     against constraints sorted by point inside each colour and a Z-order curve (sorted
+     too), hanging 64^2 and 1024^2;
   9. a profile of one frame: every launch timed (profile_frame.py, 64^2 and 1024^2), and
      Nsight Compute's speed-of-light, memory and occupancy sections of one 1024^2 substep.
 
@@ -95,7 +96,7 @@ def main():
     if "2" in steps:
         run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10)
     if "8" in steps:
-        run("order", bench + ["--scene", "hanging", "--sizes", "64,1024", "--order", "rows,unsorted,morton",
+        run("order", bench + ["--scene", "hanging", "--sizes", "64,1024", "--order", "rows,sorted,morton",
                               "--json", f"{OUT}/order.json"], 0.3)
     if "3" in steps:
         run("hanging sizes", bench + ["--scene", "hanging", "--sizes", "64,128,256,362,512,724,1024",

@@ -39,22 +39,22 @@ def test_bench_writes_json_and_csv_with_stage_times_and_accuracy(tmp_path, run_c
 
 def test_bench_times_every_layout_with_the_same_accuracy(tmp_path, run_cli):
     code, _, err = run_cli("bench", "--sizes", "8", "--frames", "2", "--device", "cpu", "--order",
-                           "rows,morton,unsorted", "--json", tmp_path / "b.json")
+                           "rows,morton,sorted", "--json", tmp_path / "b.json")
     assert code == 0, err
     rows = json.loads((tmp_path / "b.json").read_text())
-    assert [r["order"] for r in rows] == ["rows", "morton", "unsorted"]
+    assert [r["order"] for r in rows] == ["rows", "morton", "sorted"]
     assert len({r["strain_max"] for r in rows}) == 1 and len({r["constraints"] for r in rows}) == 1
 
 
 def test_the_order_inside_a_colour_changes_no_position():
     # Sorting each colour's constraints by point is a layout choice only: no two of them
-    # share a moving point, so the sorted and the colouring's order agree bit for bit.
+    # share a moving point, so the sorted and the colouring's own order agree bit for bit.
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
     from usdcloth.solver import Solver
 
     scene = build_scene("hanging", 16, 0, 10, 1)
-    sorted_model, unsorted = build_model(scene), build_model(scene, sort_within_colours=False)
+    sorted_model, unsorted = build_model(scene, sort_within_colours=True), build_model(scene)
     assert not np.array_equal(sorted_model.constraint_points, unsorted.constraint_points)
     for a, b in zip(sorted_model.colour_offsets[:-1], sorted_model.colour_offsets[1:]):
         assert (np.diff(sorted_model.constraint_points[a:b].min(axis=1)) >= 0).all()

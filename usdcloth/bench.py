@@ -62,7 +62,7 @@ class BenchRow:
     colours: int
     collider_triangles: int
     block_dim: int
-    order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "unsorted" (see bench_one)
+    order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "sorted" (see bench_one)
     substeps: int
     iterations: int
     device: str
@@ -151,9 +151,9 @@ def _stage_times(solver, frames: int) -> dict:
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
               iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows") -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
-    in ``build_seconds``) stepped at one block size and setting. ``order`` "unsorted"
-    expects a model built with the colouring's own order of constraints inside each
-    colour (not sorted by point); "morton"
+    in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
+    expects a model built with each colour's constraints sorted by their lower point
+    (rows keeps the colouring's own order inside a colour); "morton"
     renumbers the particles along a Z-order curve first (the timed cache layer then
     holds them renumbered; it is thrown away, so only its cost counts)."""
     if order == "morton":
@@ -228,9 +228,9 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
         model = build_model(built)
         build_seconds = time.perf_counter() - started
-        unsorted = build_model(built, sort_within_colours=False) if "unsorted" in orders else None
+        sorted_model = build_model(built, sort_within_colours=True) if "sorted" in orders else None
         for block, s, i, order in product(block_dims, substeps, iterations, orders):
-            row = bench_one(scene, built, unsorted if order == "unsorted" else model, build_seconds, block, s, i,
+            row = bench_one(scene, built, sorted_model if order == "sorted" else model, build_seconds, block, s, i,
                             device, frames, order=order)
             rows.append(row)
             if progress is not None:

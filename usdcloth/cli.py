@@ -128,9 +128,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="triangles of the mesh scene's collider (default 10000)")
     bench.add_argument("--block-dims", type=_positive_ints, default=[256], metavar="LIST",
                        help="CUDA threads per block (default 256)")
-    bench.add_argument("--order", type=_choices("rows", "morton", "unsorted"), default=["rows"], metavar="LIST",
-                       help="layout: rows (the grid's numbering), morton (a Z-order curve), unsorted (rows, "
-                            "constraints in the colouring's order inside each colour); default rows")
+    bench.add_argument("--order", type=_choices("rows", "morton", "sorted"), default=["rows"], metavar="LIST",
+                       help="layout: rows (the grid's numbering), morton (a Z-order curve; constraints sorted by "
+                            "point inside each colour), sorted (rows, constraints sorted by point inside each "
+                            "colour); default rows")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")

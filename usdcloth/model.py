@@ -285,10 +285,13 @@ def _with_mesh_facts(collider: Collider) -> Collider:
     return replace(collider, mesh_closed=is_closed_mesh(collider.mesh_triangles))
 
 
-def build_model(scene: Scene, *, sort_within_colours: bool = True) -> Model:
-    """Concatenate the scene's cloth prims into one Model with coloured constraints,
-    sorted by their lower point inside each colour (``sort_within_colours`` False keeps
-    the colouring's own order, for layout benchmarks; positions are the same either way)."""
+def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
+    """Concatenate the scene's cloth prims into one Model with coloured constraints.
+
+    ``sort_within_colours`` sorts each colour's constraints by their lower point, a layout
+    experiment (``usdcloth bench --order sorted``): positions are the same bit for bit,
+    but on an H100 the 1024^2 hanging grid ran 4.88 ms/frame sorted against 4.17 ms in
+    the colouring's own order, so that order stays."""
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
