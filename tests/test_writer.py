@@ -146,3 +146,41 @@ def test_local_points_match_the_float64_transform_and_the_identity_copies_nothin
     np.testing.assert_allclose(velocity, (world * 100.0) @ local_from_world[:3, :3], rtol=1e-5, atol=1e-2)
     assert to_local(world, np.eye(4), 1.0) is world  # metres, identity: written as it is
     np.testing.assert_array_equal(extent_of(world), np.stack([world.min(axis=0), world.max(axis=0)]))
+
+
+@pytest.mark.parametrize("count", [0, 1, 1023, 1024, 5000])
+def test_extent_and_usd_arrays_of_any_count_match_numpy_and_from_numpy(count):
+    # The extent is reduced in rows of 1024 points plus a remainder, and the points go
+    # into their Vt array by one memory copy: both give what plain numpy and
+    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row.
+    from pxr import Vt
+
+    from usdcloth.writer import extent_of, vec3f_array
+
+    points = np.random.default_rng(count).normal(size=(count, 3)).astype(np.float32)
+    array = vec3f_array(points)
+    assert isinstance(array, Vt.Vec3fArray) and len(array) == count
+    np.testing.assert_array_equal(np.asarray(array).reshape(-1, 3), points)
+    assert array == Vt.Vec3fArray.FromNumpy(points)
+    if count:
+        np.testing.assert_array_equal(extent_of(points), np.stack([points.min(axis=0), points.max(axis=0)]))
+
+
+def test_a_nan_or_a_runaway_point_stops_the_run_naming_the_prim():
+    from usdcloth.errors import UsdClothError
+    from usdcloth.model import ClothRange
+    from usdcloth.simulate import BLOW_UP_DISTANCE, _check_finite
+
+    class Stage:
+        path = "scene.usda"
+
+    scene = type("S", (), {"stage": Stage()})()
+    model = type("M", (), {"cloths": [ClothRange("/A", 0, 4), ClothRange("/B", 4, 4)]})()
+    fine = np.zeros((8, 3), dtype=np.float32)
+    _check_finite(fine, model, scene, 3)
+    for value in (np.nan, np.inf, -np.inf, 2 * BLOW_UP_DISTANCE, -2 * BLOW_UP_DISTANCE):
+        bad = fine.copy()
+        bad[5, 1] = value
+        with pytest.raises(UsdClothError, match="frame 3") as caught:
+            _check_finite(bad, model, scene, 3)
+        assert "/B" in str(caught.value) and "scene.usda" in str(caught.value)

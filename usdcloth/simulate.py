@@ -74,6 +74,11 @@ def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
 
 def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int):
     """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE."""
+    flat = positions.reshape(-1)
+    # Two flat reductions settle the usual case (a NaN fails both comparisons): the
+    # per-point test below costs ~70 ms at 1M points on the CPU machine.
+    if not flat.size or (flat.max() <= BLOW_UP_DISTANCE and flat.min() >= -BLOW_UP_DISTANCE):
+        return
     bad = ~np.isfinite(positions).all(axis=1) | (np.abs(positions).max(axis=1) > BLOW_UP_DISTANCE)
     if bad.any():
         first = int(np.flatnonzero(bad)[0])

@@ -8,6 +8,7 @@ written to a temporary file beside it and renamed, so a failed run leaves none.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import tempfile
 from pathlib import Path
@@ -48,11 +49,47 @@ def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, t
     return np.ascontiguousarray(world @ linear.astype(np.float32) + offset.astype(np.float32))
 
 
+_EXTENT_BLOCK = 1024  # points a row when reducing for the extent
+
+
 def extent_of(points: np.ndarray) -> np.ndarray:
     """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32.
-    Column by column: numpy's axis-0 reduction of an (n, 3) array is ~10x slower."""
-    columns = [points[:, k] for k in range(3)]
-    return np.array([[c.min() for c in columns], [c.max() for c in columns]], dtype=np.float32)
+
+    numpy reduces an (n, 3) array along axis 0 ~40x slower than a wide one, so the
+    points are reduced as rows of 1024 points (3072 values) first, then the 1024
+    per-axis results (1M points: 1.2 ms, against 4.9 ms column by column)."""
+    points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    whole = len(points) // _EXTENT_BLOCK * _EXTENT_BLOCK
+    rows = points[:whole].reshape(-1, 3 * _EXTENT_BLOCK)
+    parts = [points[whole:]]
+    if len(rows):
+        parts += [rows.min(axis=0).reshape(-1, 3), rows.max(axis=0).reshape(-1, 3)]
+    candidates = np.concatenate(parts)
+    return np.array([candidates.min(axis=0), candidates.max(axis=0)], dtype=np.float32)
+
+
+def vec3f_array(points: np.ndarray):
+    """A Vt.Vec3fArray holding (n, 3) float32 ``points``.
+
+    Vt.Vec3fArray.FromNumpy converts element by element (~10 ms for 1M points here); a
+    new array's storage, reached through its buffer, takes one memory copy (~2 ms).
+    Where that buffer is not the array's own storage (a copy, a shape or type other
+    than expected) it falls back to FromNumpy."""
+    from pxr import Vt
+
+    points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    array = Vt.Vec3fArray(len(points))
+    if len(points):
+        storage = np.asarray(array)
+        same = np.asarray(array)  # a view of the array's own storage, not a fresh copy
+        if (storage.dtype == np.float32 and storage.shape == points.shape
+                and storage.__array_interface__["data"][0] == same.__array_interface__["data"][0]):
+            ctypes.memmove(storage.__array_interface__["data"][0], points.ctypes.data, points.nbytes)
+            # Read back through the array itself: its ends must hold what was copied.
+            if list(array[0]) == points[0].tolist() and list(array[len(points) - 1]) == points[-1].tolist():
+                return array
+        return Vt.Vec3fArray.FromNumpy(points)
+    return array
 
 
 class CacheWriter:
@@ -109,11 +146,11 @@ class CacheWriter:
             world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
             local_from_world = np.linalg.inv(world_from_local)
             local = to_local(positions[span], local_from_world, to_units)
-            self.layer.SetTimeSample(attributes["points"], time, Vt.Vec3fArray.FromNumpy(local))
+            self.layer.SetTimeSample(attributes["points"], time, vec3f_array(local))
             self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(extent_of(local)))
             if self.write_velocities and velocities is not None:
                 local_velocity = to_local(velocities[span], local_from_world, to_units, translate=False)
-                self.layer.SetTimeSample(attributes["velocities"], time, Vt.Vec3fArray.FromNumpy(local_velocity))
+                self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
 
     def commit(self) -> Path:
         """Write the layer: a temporary file in the output's folder, then a rename."""
