@@ -70,10 +70,11 @@ def main():
         log.write(line + "\n")
         log.flush()
 
-    def run(name: str, command: list[str], share: float):
-        """Run one step with a limit of ``share`` of what is left of the budget."""
+    def run(name: str, command: list[str], share: float, minimum: float = 10.0):
+        """Run one step with a limit of ``share`` of what is left of the budget (at least
+        ``minimum`` seconds)."""
         left = args.budget - (time.perf_counter() - started)
-        limit = max(10.0, share * left)
+        limit = max(minimum, share * left)
         say(f"== {name} (limit {limit:.0f} s): {' '.join(command)}")
         tic = time.perf_counter()
         try:
@@ -94,10 +95,10 @@ def main():
         json.dump(facts, open(os.path.join(OUT, "device.json"), "w"), indent=1)
         say("device:", json.dumps(facts))
     if "2" in steps:
-        run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10)
+        run("smoke", [py, "benchmarks/gpu_smoke.py", "--quick"], 0.10, minimum=60.0)  # ~40 s on an H100
     if "8" in steps:
         run("order", bench + ["--scene", "hanging", "--sizes", "64,1024", "--order", "rows,sorted,morton",
-                              "--json", f"{OUT}/order.json"], 0.3)
+                              "--json", f"{OUT}/order.json"], 0.3, minimum=150.0)  # two 1M builds
     if "3" in steps:
         run("hanging sizes", bench + ["--scene", "hanging", "--sizes", "64,128,256,362,512,724,1024",
                                       "--json", f"{OUT}/hanging.json"], 0.25)
