@@ -287,3 +287,20 @@ def test_a_stiff_run_keeps_no_lambda_and_a_nearly_stiff_one_moves_the_same():
     np.testing.assert_allclose(stiff.positions(), soft.positions(), atol=1e-5)
     assert stiff.state.particle_previous.shape[0] == 0  # no collider reads the substep's start
     assert stiff.device_model.particle_thickness is None and stiff.device_model.particle_friction is None
+
+
+def test_a_readback_view_holds_the_frame_until_its_slot_comes_round_again():
+    # finish_readback(copy=False) hands out the slot's host buffer itself (the writer
+    # copies it into the layer at once): equal to the copy, and overwritten only by the
+    # second readback after it, which reuses the slot.
+    model = particle_model([[0.0, 1.0, 0.0]], masses=[1.0], gravity=G)
+    solver = run(model, 1)
+    slot = solver.begin_readback()
+    view, copied = solver.finish_readback(slot, copy=False), solver.finish_readback(slot)
+    assert np.array_equal(view, copied) and not np.shares_memory(view, copied)
+    solver.step_frame()
+    solver.finish_readback(solver.begin_readback(), copy=False)  # the other slot
+    assert np.array_equal(view, copied)
+    solver.step_frame()
+    solver.finish_readback(solver.begin_readback(), copy=False)  # this slot again
+    assert not np.array_equal(view, copied)

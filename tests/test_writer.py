@@ -100,9 +100,9 @@ def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch):
     calls = {"n": 0}
     real_readback = solver_module.Solver.finish_readback
 
-    def blow_up(self, slot):
+    def blow_up(self, slot, copy=True):
         calls["n"] += 1
-        positions = real_readback(self, slot)
+        positions = real_readback(self, slot, copy=True)
         if calls["n"] == 3:
             positions[7] = np.nan
         return positions

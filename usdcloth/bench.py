@@ -210,9 +210,9 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
         solver.step_frame()
         slot = solver.begin_readback()
         if pending is not None:
-            writer.write_frame(pending[0], solver.finish_readback(pending[1]))
+            writer.write_frame(pending[0], solver.finish_readback(pending[1], copy=False))
         pending = (frame, slot)
-    writer.write_frame(pending[0], solver.finish_readback(pending[1]))
+    writer.write_frame(pending[0], solver.finish_readback(pending[1], copy=False))
     return 1000.0 * (time.perf_counter() - started) / frames
 
 

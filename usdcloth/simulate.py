@@ -115,7 +115,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     started = time.perf_counter()
 
     def finish(index: int, slot: int):
-        positions = solver.finish_readback(slot)
+        positions = solver.finish_readback(slot, copy=False)  # the writer copies it into the layer now
         _check_finite(positions, model, scene, first + index)
         writer.write_frame(index, positions, solver.velocities() if write_velocities else None)
         if progress is not None:

@@ -336,11 +336,15 @@ class Solver:
             self._readback_events[slot] = wp.record_event()
         return slot
 
-    def finish_readback(self, slot: int) -> np.ndarray:
-        """Positions [m] of the frame queued in ``slot``, (n, 3) float32 host copy."""
+    def finish_readback(self, slot: int, copy: bool = True) -> np.ndarray:
+        """Positions [m] of the frame queued in ``slot``, (n, 3) float32 host copy; with
+        ``copy`` False, a view of the slot's pinned buffer instead, valid until the
+        second ``begin_readback`` after this one reuses the slot (for a writer that
+        copies it at once: 12 MB less to copy a frame at 1M points)."""
         if self.device.is_cuda:
             self.wp.synchronize_event(self._readback_events[slot])
-        return self._host_positions[slot].numpy().copy()
+        positions = self._host_positions[slot].numpy()
+        return positions.copy() if copy else positions
 
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""
