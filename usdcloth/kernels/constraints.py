@@ -51,6 +51,14 @@ def signed_distance_delta_lambda(
 
 
 @wp.func
+def anchored_signed_rest(ij: wp.vec2i, particle_anchor_distance: wp.array(dtype=float)):
+    """The signed rest length of a long-range attachment up the shortest-path tree to an
+    anchor: -(d_i - d_j), unilateral with limit d_i - d_j, d the points' path lengths
+    to their anchor [m] (one a point instead of a stored length a constraint)."""
+    return particle_anchor_distance[ij[1]] - particle_anchor_distance[ij[0]]
+
+
+@wp.func
 def distance_correction(
     ij: wp.vec2i,
     signed_rest: float,
@@ -142,8 +150,7 @@ def solve_anchored_colour(
     particle_position: wp.array(dtype=wp.vec3),
 ):
     """One colour of long-range attachments up the shortest-path tree to an anchor
-    (stiff, unilateral): |x_i - x_j| <= d_i - d_j, with d the points' path lengths to
-    their anchor [m], one a point instead of a stored length a constraint."""
+    (stiff, unilateral): |x_i - x_j| <= d_i - d_j (``anchored_signed_rest``)."""
     ij = constraint_points[colour_start + wp.tid()]
-    limit = particle_anchor_distance[ij[0]] - particle_anchor_distance[ij[1]]
-    project_distance(ij, -limit, particle_inv_mass, 0.0, 0.0, particle_position)
+    project_distance(ij, anchored_signed_rest(ij, particle_anchor_distance), particle_inv_mass, 0.0, 0.0,
+                     particle_position)

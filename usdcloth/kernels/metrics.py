@@ -8,6 +8,7 @@ of log-spaced bins, from which percentiles are read to within a bin.
 import warp as wp
 
 from .collide import collider_signed_distance, pose_local
+from .constraints import anchored_signed_rest
 
 STRAIN_MAX = wp.constant(0)
 STRAIN_SUM = wp.constant(1)
@@ -117,12 +118,12 @@ def residual_metrics(
     C + alpha~ lambda [m]: sum of squares (a slack unilateral constraint, negative
     length -L and C <= 0, has none). A run without lambdas (lambda_start -1) has
     alpha~ lambda = 0; one of attachments to anchors (length_start -1) has the limit
-    L = d_i - d_j from the anchor distances d."""
+    L = d_i - d_j from the anchor distances d (``anchored_signed_rest``)."""
     tid = wp.tid()
     ij = constraint_points[run_start + tid]
     signed_rest = float(0.0)
     if length_start < 0:
-        signed_rest = particle_anchor_distance[ij[1]] - particle_anchor_distance[ij[0]]
+        signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
     else:
         signed_rest = constraint_rest_length[length_start + tid]
     C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
