@@ -204,15 +204,8 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
     import tempfile
 
     writer = CacheWriter(scene, model, str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc"))
-    pending = None
     started = time.perf_counter()
-    for frame in range(1, frames + 1):
-        solver.step_frame()
-        slot = solver.begin_readback()
-        if pending is not None:
-            writer.write_frame(pending[0], solver.finish_readback(pending[1], copy=False))
-        pending = (frame, slot)
-    writer.write_frame(pending[0], solver.finish_readback(pending[1], copy=False))
+    solver.step_frames_reading_back(frames, writer.write_frame)
     return 1000.0 * (time.perf_counter() - started) / frames
 
 

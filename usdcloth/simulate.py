@@ -114,29 +114,16 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
     started = time.perf_counter()
 
-    def finish(index: int, slot: int):
-        positions = solver.finish_readback(slot, copy=False)  # the writer copies it into the layer now
+    def finish(index: int, positions: np.ndarray):
         _check_finite(positions, model, scene, first + index)
         writer.write_frame(index, positions, solver.velocities() if write_velocities else None)
         if progress is not None:
             progress(index, total)
 
-    # Pipelined: frame k's positions copy back while frame k + 1 runs and the
-    # host writes frame k - 1; metrics stay on the device until the end.
-    # Velocities are read from the live state, so writing them is not pipelined.
-    pending = None
-    for index in range(1, total + 1):
-        solver.step_frame()
-        probe.record(index - 1, first + index)
-        slot = solver.begin_readback()
-        if write_velocities:
-            finish(index, slot)
-            continue
-        if pending is not None:
-            finish(*pending)
-        pending = (index, slot)
-    if pending is not None:
-        finish(*pending)
+    # Metrics stay on the device until the end. Velocities are read from the live
+    # state, so writing them is not pipelined.
+    solver.step_frames_reading_back(total, finish, after_step=lambda index: probe.record(index - 1, first + index),
+                                    pipelined=not write_velocities)
     metrics = probe.collect()
     tearing = tearing_warning(metrics, scene)
     if tearing is not None:

@@ -346,6 +346,28 @@ class Solver:
         positions = self._host_positions[slot].numpy()
         return positions.copy() if copy else positions
 
+    def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, pipelined: bool = True):
+        """Step ``frames`` frames and hand frame k's positions [m] to ``handle_frame(k,
+        positions)``, k = 1 .. frames: a view of a pinned host buffer, valid during the call
+        (copy what is kept). ``after_step(k)`` runs once frame k is queued. Pipelined, frame
+        k's positions copy back while frame k + 1 runs and the host handles frame k - 1;
+        else (``pipelined`` False: the handler reads the live state too) each frame is
+        handled before the next one is stepped."""
+        pending = None
+        for index in range(1, frames + 1):
+            self.step_frame()
+            if after_step is not None:
+                after_step(index)
+            slot = self.begin_readback()
+            if not pipelined:
+                handle_frame(index, self.finish_readback(slot, copy=False))
+                continue
+            if pending is not None:
+                handle_frame(pending[0], self.finish_readback(pending[1], copy=False))
+            pending = (index, slot)
+        if pending is not None:
+            handle_frame(pending[0], self.finish_readback(pending[1], copy=False))
+
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""
         return self.finish_readback(self.begin_readback())
