@@ -493,8 +493,8 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
     """The same model with its particles renumbered: new particle k is old particle
     ``order[k]`` (each cloth's points kept within its range). Constraints keep their
     colours and order of colours, so Gauss-Seidel does the same work; inside a colour
-    (no two constraints share a point, so their order changes nothing) they are sorted
-    by their lower new point, so that neighbouring threads touch neighbouring points.
+    (no two constraints share a point that moves, so their order changes nothing) they
+    are sorted by their lower new point (``sorted_within_colours``).
 
     For layout experiments (``usdcloth bench --order``): the cache writer expects each
     prim's points in the prim's order."""

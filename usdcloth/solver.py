@@ -115,10 +115,9 @@ class Solver:
         self.gravity = wp.vec3(*model.gravity.astype(np.float32))
         # Jacobi keeps a lambda and a compliance per constraint and one launch for all.
         jacobi = method == SolverMethod.JACOBI
-        self.records_lambdas = bool(record_lambdas) or self.iterations > 1
         self.constraint_runs, self.lambda_count, self._stored_lengths = constraint_runs(
             np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
-            model.constraint_kind == ANCHORED, compact=not jacobi, lambdas=self.records_lambdas)
+            model.constraint_kind == ANCHORED, compact=not jacobi, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
         self.has_colliders = len(model.colliders) > 0
         self.has_attachments = len(model.attachment_point) > 0
