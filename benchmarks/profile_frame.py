@@ -39,11 +39,8 @@ def kernel_name(timing_name: str) -> str:
 def expected_launches(solver: Solver) -> list[tuple[str, int]]:
     """(kernel, threads) of every launch of one frame, in order."""
     n = solver.model.particle_count
-    runs = []
-    for run in solver.constraint_runs:
-        kind = ("solve_anchored_colour" if run.length_start < 0 else
-                "solve_colour" if run.lambda_start < 0 else "solve_compliant_colour")
-        runs.append((kind, run.count))
+    runs = [(kernel_name(kernel.key), threads)
+            for kernel, threads, _, _ in (solver.constraint_launch(run, 1.0) for run in solver.constraint_runs)]
     substep = [("predict_positions", n)] + runs * solver.iterations + [("update_velocities", n)]
     return substep * solver.substeps
 

@@ -216,23 +216,28 @@ class Solver:
                          [s.constraint_lambda, self.particle_delta])
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
+        for run in self.constraint_runs:
+            self._launch(*self.constraint_launch(run, inv_dt2))
+
+    def constraint_launch(self, run: ConstraintRun, inv_dt2: float):
+        """(kernel, threads, inputs, outputs) of one Gauss-Seidel run's launch at
+        1 / dt^2 = ``inv_dt2`` [1/s^2]: attachments to anchors, lambda-free, or with lambdas."""
         from .kernels import constraints
 
-        for run in self.constraint_runs:
-            if run.length_start < 0:
-                self._launch(constraints.solve_anchored_colour, run.count,
-                             [run.start, m.constraint_points, m.particle_anchor_distance, m.particle_inv_mass],
-                             [s.particle_position])
-            elif run.lambda_start < 0:
-                self._launch(constraints.solve_colour, run.count,
-                             [run.start, run.length_start, run.compliance * inv_dt2, m.constraint_points,
-                              m.constraint_rest_length, m.particle_inv_mass],
-                             [s.particle_position])
-            else:
-                self._launch(constraints.solve_compliant_colour, run.count,
-                             [run.start, run.length_start, run.lambda_start, run.compliance * inv_dt2,
-                              m.constraint_points, m.constraint_rest_length, m.particle_inv_mass],
-                             [s.constraint_lambda, s.particle_position])
+        m, s = self.device_model, self.state
+        if run.length_start < 0:
+            return (constraints.solve_anchored_colour, run.count,
+                    [run.start, m.constraint_points, m.particle_anchor_distance, m.particle_inv_mass],
+                    [s.particle_position])
+        if run.lambda_start < 0:
+            return (constraints.solve_colour, run.count,
+                    [run.start, run.length_start, run.compliance * inv_dt2, m.constraint_points,
+                     m.constraint_rest_length, m.particle_inv_mass],
+                    [s.particle_position])
+        return (constraints.solve_compliant_colour, run.count,
+                [run.start, run.length_start, run.lambda_start, run.compliance * inv_dt2,
+                 m.constraint_points, m.constraint_rest_length, m.particle_inv_mass],
+                [s.constraint_lambda, s.particle_position])
 
     def _launch(self, kernel, dim: int, inputs, outputs):
         self.wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device, block_dim=self.block_dim)
