@@ -1,6 +1,7 @@
 """First checks on a GPU machine: every sample on the CPU and on CUDA (same kernels, so the
-results should agree to float32 round-off), the CUDA frame graph against eager frames, and the
-mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
+results should agree to float32 round-off), each sample's substeps on CUDA as one block against a
+launch a colour (the same positions but for the compiler's rounding), the CUDA frame graph against
+eager frames, and the mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
 
     python benchmarks/gpu_smoke.py [--quick]    (--quick: no mesh-collider scaling)
 """
@@ -26,6 +27,24 @@ for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
         m = UsdGeom.Mesh(st.GetPrimAtPath(scene.cloths[0].path))
         finals[dev] = np.array(m.GetPointsAttr().Get(scene.stage.frames[1]))
     print(s, "cpu vs cuda, last frame max |dx| (stage units):", float(np.abs(finals["cpu"] - finals["cuda"]).max()), flush=True)
+# one block a substep against a launch a colour, on CUDA (frames 1-24 of each sample, its settings)
+for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
+    scene = read_stage(f"samples/{s}.usda")
+    model = build_model(scene)
+    finals, times = {}, {}
+    for one_block in (False, True):
+        solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps,
+                        iterations=scene.settings.iterations, device="cuda", one_block=one_block)
+        solver.step_frame()
+        wp.synchronize()
+        t = time.perf_counter()
+        for _ in range(23): solver.step_frame()
+        wp.synchronize()
+        times[one_block] = (time.perf_counter() - t) / 23 * 1000
+        finals[one_block] = solver.positions()
+    print(s, f"{model.particle_count} pts {scene.settings.substeps}x{scene.settings.iterations}: per colour "
+          f"{times[False]:.3f} ms/frame, one block {times[True]:.3f}; frame 24 max |dx| [m]:",
+          float(np.abs(finals[True] - finals[False]).max()), flush=True)
 # graph replay vs eager on cuda
 model = build_model(read_stage("samples/curtain.usda"))
 for use_graph in (True, False):

@@ -78,9 +78,9 @@ def test_every_kernel_a_step_launches_has_a_stage_for_the_gpu_split():
     import warp as wp
 
     from usdcloth.bench import _KERNEL_STAGES
-    from usdcloth.kernels import attachments, collide, constraints, integrate, jacobi, mesh_collide
+    from usdcloth.kernels import attachments, collide, constraints, integrate, jacobi, mesh_collide, one_block
 
-    step_modules = (attachments, collide, constraints, integrate, jacobi, mesh_collide)
+    step_modules = (attachments, collide, constraints, integrate, jacobi, mesh_collide, one_block)
     not_in_a_step = {"bind_to_surfaces"}  # once, at set-up
     kernels = [value.key for module in step_modules for value in vars(module).values()
                if isinstance(value, wp.Kernel) and value.key not in not_in_a_step]

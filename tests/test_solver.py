@@ -304,3 +304,54 @@ def test_a_readback_view_holds_the_frame_until_its_slot_comes_round_again():
     solver.step_frame()
     solver.finish_readback(solver.begin_readback(), copy=False)  # this slot again
     assert not np.array_equal(view, copied)
+
+
+@pytest.mark.parametrize("sample, iterations", [("hanging_grid", 2), ("cape", 1), ("tablecloth", 1)])
+def test_a_substep_in_one_block_moves_every_point_as_a_launch_a_colour_does(sample, iterations):
+    # One launch a substep (kernels.one_block) against a launch a colour: pins and
+    # attachments to anchors (hanging grid, iterated: lambdas), points that follow a
+    # collider (cape) and contact with friction (tablecloth); the same positions and
+    # lambdas bit for bit, since no two constraints of a colour move one point.
+    from conftest import SAMPLES
+
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+
+    scene = read_stage(str(SAMPLES / f"{sample}.usda"))
+    model = build_model(scene)
+    results = []
+    for one_block in (False, True):
+        solver = run(model, 12, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, iterations=iterations,
+                     one_block=one_block, record_lambdas=True)
+        assert solver.one_block == one_block
+        results.append((solver.positions(), solver.state.constraint_lambda.numpy(), solver.velocities()))
+    moved = np.abs(results[0][0] - model.particle_position).max()
+    assert moved > 0.002  # [m] the cloth moved: there was something to agree on
+    for per_colour, one_block in zip(*results):
+        assert np.array_equal(per_colour, one_block)
+
+
+def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end():
+    # A barrier ends each non-empty colour (the next one may move the same points) and
+    # never sits between two runs of one colour, which share no moving point.
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+
+    model = build_model(build_scene("hanging", 16, 0, 10, 1))
+    solver = Solver(model, frame_dt=1 / 24, device="cpu", one_block=True)
+    starts, counts, _, _, _, ends_colour = (column.numpy() for column in solver.run_table)
+    colours = np.flatnonzero(np.diff(model.colour_offsets) > 0)
+    assert ends_colour.sum() == len(colours)
+    ends = starts + counts
+    assert set(ends[ends_colour == 1]) == set(model.colour_offsets[colours + 1])
+
+
+def test_one_block_is_chosen_for_small_cloths_on_cuda_only_and_not_for_jacobi():
+    from usdcloth.solver import ONE_BLOCK_MAX_POINTS
+
+    model = particle_model([[0.1 * k, 0.0, 0.0] for k in range(4)], masses=[0.0, 0.1, 0.1, 0.1],
+                           constraints=[[0, 1], [1, 2], [2, 3]], gravity=G)
+    assert model.particle_count <= ONE_BLOCK_MAX_POINTS
+    assert not Solver(model, frame_dt=1 / 24, device="cpu").one_block  # the CPU graph makes launches cheap
+    with pytest.raises(ValueError, match="Jacobi"):
+        Solver(model, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)

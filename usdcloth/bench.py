@@ -49,6 +49,7 @@ _KERNEL_STAGES = {
     "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
     "solve_colour": "constraints", "solve_compliant_colour": "constraints", "solve_anchored_colour": "constraints",
     "accumulate_distance": "constraints", "apply_delta": "constraints", "memset": "constraints",
+    "solve_substep_in_one_block": "constraints",  # the prediction and velocities too, where it does them
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",
 }
@@ -63,6 +64,7 @@ class BenchRow:
     collider_triangles: int
     block_dim: int
     order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "sorted" (see bench_one)
+    launches: str  # "per-colour" (a launch a colour) or "one-block" (a substep in one launch of one block)
     substeps: int
     iterations: int
     device: str
@@ -148,18 +150,24 @@ def _stage_times(solver, frames: int) -> dict:
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 
+# --launches -> Solver(one_block=...)
+_ONE_BLOCK = {"auto": None, "per-colour": False, "one-block": True}
+
+
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
-              iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows") -> BenchRow:
+              iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows",
+              launches: str = "auto") -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
     in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
     expects a model built with each colour's constraints sorted by their lower point
     (rows keeps the colouring's own order inside a colour); "morton"
     renumbers the particles along a Z-order curve first (the timed cache layer then
-    holds them renumbered; it is thrown away, so only its cost counts)."""
+    holds them renumbered; it is thrown away, so only its cost counts). ``launches``:
+    auto, per-colour or one-block (``Solver``'s one_block None, False, True)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
-                    block_dim=block_dim)
+                    block_dim=block_dim, one_block=_ONE_BLOCK[launches])
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
@@ -174,7 +182,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
                     colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, order=order,
-                    substeps=substeps,
+                    launches="one-block" if solver.one_block else "per-colour", substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
@@ -210,7 +218,7 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
 
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
-              progress=None, orders=("rows",)) -> list[BenchRow]:
+              progress=None, orders=("rows",), launches=("auto",)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -222,9 +230,9 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         model = build_model(built)
         build_seconds = time.perf_counter() - started
         sorted_model = build_model(built, sort_within_colours=True) if "sorted" in orders else None
-        for block, s, i, order in product(block_dims, substeps, iterations, orders):
+        for block, s, i, order, launch in product(block_dims, substeps, iterations, orders, launches):
             row = bench_one(scene, built, sorted_model if order == "sorted" else model, build_seconds, block, s, i,
-                            device, frames, order=order)
+                            device, frames, order=order, launches=launch)
             rows.append(row)
             if progress is not None:
                 progress(row)

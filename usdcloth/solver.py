@@ -16,6 +16,11 @@ from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
 
+# Largest cloth (points) that ``Solver`` runs as one block a substep by default on CUDA,
+# where that beat a launch a colour (BENCHMARKS.md); kernels.one_block.SHARED_POINTS is
+# the most it can hold.
+ONE_BLOCK_MAX_POINTS = 4096
+
 
 @dataclass
 class DeviceModel:
@@ -98,12 +103,15 @@ class Solver:
     constraint passes each. ``method`` is gaussSeidel (coloured passes) or
     jacobi (atomic accumulation and averaging). ``record_lambdas`` keeps the compliant
     constraints' lambdas even at one iteration, where the solve does not need them, for
-    the residual metric (C + alpha~ lambda).
+    the residual metric (C + alpha~ lambda). ``one_block`` runs each Gauss-Seidel substep
+    as one launch of one thread block (``kernels.one_block``: same positions, no launch a
+    colour); None picks it on CUDA for cloths of at most ONE_BLOCK_MAX_POINTS points,
+    where launches cost more than the colours' work.
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
-                 block_dim: int = 256, record_lambdas: bool = False):
+                 block_dim: int = 256, record_lambdas: bool = False, one_block: bool | None = None):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -119,6 +127,16 @@ class Solver:
             np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
             model.constraint_kind == ANCHORED, compact=not jacobi, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
+        from .kernels.one_block import SHARED_POINTS
+
+        if one_block is None:
+            one_block = self.device.is_cuda and model.particle_count <= ONE_BLOCK_MAX_POINTS
+        elif one_block and jacobi:
+            raise ValueError("one_block runs Gauss-Seidel colours; the Jacobi solver has none")
+        elif one_block and model.particle_count > SHARED_POINTS:
+            raise ValueError(f"one_block holds at most {SHARED_POINTS} points in shared memory, "
+                             f"not {model.particle_count}")
+        self.one_block = bool(one_block) and not jacobi and model.constraint_count > 0
         self.has_colliders = len(model.colliders) > 0
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
@@ -177,12 +195,35 @@ class Solver:
             self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
         if self.has_surface_attachments:
             self._bind_surface_attachments(array)
+        if self.one_block:
+            self._allocate_run_table(array)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
         self._host_positions = [wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
                                 for _ in range(2)]
         self._readback_events = [None, None]
         self._readback_slot = 0
+
+    def _allocate_run_table(self, array):
+        """The constraint runs as arrays for ``solve_substep_in_one_block``: where each
+        starts, its count, length and lambda starts, alpha~ = compliance / dt^2 [1/kg] and
+        whether a colour ends with it (where the block waits)."""
+        runs = self.constraint_runs
+        ends = np.array([run.start + run.count for run in runs])
+        self.run_table = [
+            array([run.start for run in runs], int),
+            array([run.count for run in runs], int),
+            array([run.length_start for run in runs], int),
+            array([run.lambda_start for run in runs], int),
+            array([run.compliance / (self.dt * self.dt) for run in runs], float),
+            array(np.isin(ends, self.model.colour_offsets).astype(np.int32), int),
+        ]
+        from .kernels import one_block
+
+        # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
+        self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
+        self._anchor_distance_or_empty = (self.device_model.particle_anchor_distance if self.has_anchored
+                                          else self.wp.zeros(0, dtype=float, device=self.device))
 
     def _bind_surface_attachments(self, array):
         from .kernels import attachments
@@ -270,18 +311,48 @@ class Solver:
         for _ in range(self.iterations):
             self._solve_constraints(1.0 / (self.dt * self.dt))
 
-    def _substep(self, substep: int):
-        from .kernels import integrate
+    def _solve_substep_in_one_block(self, predict: bool, update_velocities: bool):
+        """Prediction (``predict``), the constraint passes and the velocity update
+        (``update_velocities``) of a substep in one launch of one block."""
+        from .kernels import one_block
 
-        s = self.state
+        m, s = self.device_model, self.state
+        self.wp.launch(one_block.solve_substep_in_one_block, dim=self.one_block_threads,
+                       inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
+                               self.gravity, self.dt, 1.0 / self.dt, *self.run_table, m.constraint_points,
+                               m.constraint_rest_length, self._anchor_distance_or_empty, m.particle_inv_mass,
+                               m.particle_damping],
+                       outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,
+                                s.particle_predicted],
+                       device=self.device, block_dim=self.one_block_threads)
+
+    def _substep(self, substep: int):
         if self.has_colliders:
             with self._stage("collider update"):
                 self.colliders.prepare_substep(substep)
+        if self.one_block:
+            # Attachments move their points between the prediction and the constraints.
+            follows = self.has_attachments or self.has_surface_attachments
+            if follows:
+                with self._stage("prediction"):
+                    self._predict(substep)
+            with self._stage("constraints"):
+                self._solve_substep_in_one_block(predict=not follows, update_velocities=not self.has_colliders)
+            if self.has_colliders:
+                self._collide_and_update_velocities(substep)
+            return
         with self._stage("prediction"):
             self._predict(substep)
         if self.model.constraint_count:
             with self._stage("constraints"):
                 self._project()
+        self._collide_and_update_velocities(substep)
+
+    def _collide_and_update_velocities(self, substep: int):
+        """The collisions (with colliders) and the velocity update: the substep's end."""
+        from .kernels import integrate
+
+        s = self.state
         if self.has_colliders:
             with self._stage("collisions"):
                 self.colliders.collide(substep, self.device_model, s)
@@ -295,10 +366,12 @@ class Solver:
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import attachments, constraints, integrate, jacobi
+        from .kernels import attachments, constraints, integrate, jacobi, one_block
 
         modules = [integrate]
-        if self.model.constraint_count:
+        if self.one_block:
+            modules.append(one_block)
+        elif self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.has_attachments or self.has_surface_attachments:
             modules.append(attachments)
@@ -318,8 +391,11 @@ class Solver:
             self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
         if self._graph is None and self.use_graph:
-            for module in self.kernel_modules():
-                wp.load_module(module, device=self.device)
+            from .kernels import one_block
+
+            for module in self.kernel_modules():  # compiled for the block size it is launched with
+                wp.load_module(module, device=self.device,
+                               block_dim=self.one_block_threads if module is one_block else self.block_dim)
             with wp.ScopedCapture(device=self.device) as capture:
                 self._simulate_frame()
             self._graph = capture.graph

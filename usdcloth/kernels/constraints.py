@@ -51,11 +51,17 @@ def signed_distance_delta_lambda(
 
 
 @wp.func
-def anchored_signed_rest(ij: wp.vec2i, particle_anchor_distance: wp.array(dtype=float)):
+def anchored_rest_from_distances(di: float, dj: float):
     """The signed rest length of a long-range attachment up the shortest-path tree to an
     anchor: -(d_i - d_j), unilateral with limit d_i - d_j, d the points' path lengths
     to their anchor [m] (one a point instead of a stored length a constraint)."""
-    return particle_anchor_distance[ij[1]] - particle_anchor_distance[ij[0]]
+    return dj - di
+
+
+@wp.func
+def anchored_signed_rest(ij: wp.vec2i, particle_anchor_distance: wp.array(dtype=float)):
+    """``anchored_rest_from_distances`` of points ij[0], ij[1]."""
+    return anchored_rest_from_distances(particle_anchor_distance[ij[0]], particle_anchor_distance[ij[1]])
 
 
 @wp.func
@@ -80,6 +86,17 @@ def distance_correction(
 
 
 @wp.func
+def corrected_pair(xi: wp.vec3, xj: wp.vec3, wi: float, wj: float, signed_rest: float, alpha_tilde: float,
+                   lambda_: float):
+    """Points x_i, x_j (inverse masses w_i, w_j) after one solve of their distance
+    constraint (``signed_distance_delta_lambda``): x_i + w_i dl n, x_j - w_j dl n with
+    n = grad_xi C. Returns (x_i', x_j', dl)."""
+    dl = signed_distance_delta_lambda(xi, xj, wi, wj, signed_rest, alpha_tilde, lambda_)
+    n = distance_direction(xi, xj)
+    return xi + n * (wi * dl), xj - n * (wj * dl), dl
+
+
+@wp.func
 def project_distance(
     ij: wp.vec2i,
     signed_rest: float,
@@ -88,16 +105,19 @@ def project_distance(
     lambda_: float,
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """The constraint moves its points (``distance_correction``). Returns its Delta lambda dl.
+    """The constraint between points ij[0], ij[1] moves them (``corrected_pair``). Returns
+    its Delta lambda dl.
 
     A point of inverse mass 0 is never written: a colour may hold many constraints on
     one pin (the colouring lets them share it), and none of them moves it."""
-    xi, xj, wi, wj, dl, n = distance_correction(ij, signed_rest, particle_inv_mass, alpha_tilde, lambda_,
-                                                particle_position)
+    wi = particle_inv_mass[ij[0]]
+    wj = particle_inv_mass[ij[1]]
+    xi, xj, dl = corrected_pair(particle_position[ij[0]], particle_position[ij[1]], wi, wj, signed_rest,
+                                alpha_tilde, lambda_)
     if wi > 0.0:
-        particle_position[ij[0]] = xi + n * (wi * dl)
+        particle_position[ij[0]] = xi
     if wj > 0.0:
-        particle_position[ij[1]] = xj - n * (wj * dl)
+        particle_position[ij[1]] = xj
     return dl
 
 

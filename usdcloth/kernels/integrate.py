@@ -10,8 +10,9 @@ def damped_velocity(velocity: wp.vec3, gravity: wp.vec3, damping: float, dt: flo
     return velocity * wp.max(0.0, 1.0 - damping * dt) + gravity * dt
 
 
-@wp.kernel
-def predict_positions(
+@wp.func
+def predict_point(
+    tid: int,
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_inv_mass: wp.array(dtype=float),
     particle_damping: wp.array(dtype=float),
@@ -28,7 +29,6 @@ def predict_positions(
     Velocities are held at half steps (leapfrog), so with no constraints the
     trajectory is exactly x0 + v0 t + g t^2 / 2.
     """
-    tid = wp.tid()
     x = particle_position[tid]
     if particle_previous.shape[0] > 0:
         particle_previous[tid] = x
@@ -43,7 +43,24 @@ def predict_positions(
 
 
 @wp.kernel
-def update_velocities(
+def predict_positions(
+    particle_velocity: wp.array(dtype=wp.vec3),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_damping: wp.array(dtype=float),
+    gravity: wp.vec3,
+    dt: float,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+):
+    """``predict_point`` for every point."""
+    predict_point(wp.tid(), particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
+                  particle_previous, particle_predicted)
+
+
+@wp.func
+def update_point_velocity(
+    tid: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
     inv_dt: float,
@@ -52,5 +69,15 @@ def update_velocities(
     """v = (x - x_prev) / dt, computed as v' + (x - x_predicted) / dt: the same
     value, but a point no constraint moved keeps v' bit for bit instead of
     picking up the round-off of x / dt (float32 free fall stays exact)."""
-    tid = wp.tid()
     particle_velocity[tid] = particle_velocity[tid] + (particle_position[tid] - particle_predicted[tid]) * inv_dt
+
+
+@wp.kernel
+def update_velocities(
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+    inv_dt: float,
+    particle_velocity: wp.array(dtype=wp.vec3),
+):
+    """``update_point_velocity`` for every point."""
+    update_point_velocity(wp.tid(), particle_position, particle_predicted, inv_dt, particle_velocity)
