@@ -346,12 +346,23 @@ def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end(
     assert set(ends[ends_colour == 1]) == set(model.colour_offsets[colours + 1])
 
 
-def test_one_block_is_chosen_for_small_cloths_on_cuda_only_and_not_for_jacobi():
-    from usdcloth.solver import ONE_BLOCK_MAX_POINTS
+def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only():
+    # One block suits colours of a few hundred constraints (launch-bound as a launch a
+    # colour), not the hanging 64^2 grid's 1626 a colour, nor a cloth that does not fit
+    # the block's shared memory; never on the CPU, and never for the Jacobi solver.
+    from usdcloth.bench import build_scene
+    from usdcloth.kernels.one_block import SHARED_POINTS
+    from usdcloth.model import build_model
+    from usdcloth.solver import one_block_suits
 
-    model = particle_model([[0.1 * k, 0.0, 0.0] for k in range(4)], masses=[0.0, 0.1, 0.1, 0.1],
-                           constraints=[[0, 1], [1, 2], [2, 3]], gravity=G)
-    assert model.particle_count <= ONE_BLOCK_MAX_POINTS
-    assert not Solver(model, frame_dt=1 / 24, device="cpu").one_block  # the CPU graph makes launches cheap
+    small, large_colours = (build_model(build_scene("hanging", size, 0, 10, 1)) for size in (32, 64))
+    drape = build_model(build_scene("sphere", 64, 0, 10, 1))
+    assert one_block_suits(small) and one_block_suits(drape) and not one_block_suits(large_colours)
+    too_many = particle_model(np.zeros((SHARED_POINTS + 1, 3)), masses=np.full(SHARED_POINTS + 1, 0.1),
+                              constraints=[[0, 1]], gravity=G)
+    assert not one_block_suits(too_many)
+    with pytest.raises(ValueError, match="at most"):
+        Solver(too_many, frame_dt=1 / 24, device="cpu", one_block=True)
+    assert not Solver(small, frame_dt=1 / 24, device="cpu").one_block  # the CPU graph makes launches cheap
     with pytest.raises(ValueError, match="Jacobi"):
-        Solver(model, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)
+        Solver(small, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)

@@ -16,10 +16,22 @@ from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
 
-# Largest cloth (points) that ``Solver`` runs as one block a substep by default on CUDA,
-# where that beat a launch a colour (BENCHMARKS.md); kernels.one_block.SHARED_POINTS is
-# the most it can hold.
-ONE_BLOCK_MAX_POINTS = 4096
+# Most constraints a colour (on average) for which ``Solver`` runs a substep as one block
+# by default on CUDA: a launch a colour costs ~2 us whatever it holds, one block's pass
+# over a colour grows with the colour. H100, 10 x 1 (BENCHMARKS.md, fourth GPU run, B):
+# one block 1.06-1.53x faster at 178-1054 constraints a colour, 0.77x at 1626.
+ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1100
+
+
+def one_block_suits(model: Model) -> bool:
+    """Whether a substep of ``model`` is faster as one launch of one block than as a
+    launch a colour on CUDA: its points fit the block's shared memory and its colours
+    average at most ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR constraints."""
+    from .kernels.one_block import SHARED_POINTS
+
+    colours = int(np.count_nonzero(np.diff(model.colour_offsets)))
+    return (0 < model.particle_count <= SHARED_POINTS and colours > 0
+            and model.constraint_count / colours <= ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR)
 
 
 @dataclass
@@ -105,8 +117,8 @@ class Solver:
     constraints' lambdas even at one iteration, where the solve does not need them, for
     the residual metric (C + alpha~ lambda). ``one_block`` runs each Gauss-Seidel substep
     as one launch of one thread block (``kernels.one_block``: same positions, no launch a
-    colour); None picks it on CUDA for cloths of at most ONE_BLOCK_MAX_POINTS points,
-    where launches cost more than the colours' work.
+    colour); None picks it on CUDA where ``one_block_suits`` the model (small colours,
+    whose launches cost more than their work).
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
@@ -130,7 +142,7 @@ class Solver:
         from .kernels.one_block import SHARED_POINTS
 
         if one_block is None:
-            one_block = self.device.is_cuda and model.particle_count <= ONE_BLOCK_MAX_POINTS
+            one_block = self.device.is_cuda and one_block_suits(model)
         elif one_block and jacobi:
             raise ValueError("one_block runs Gauss-Seidel colours; the Jacobi solver has none")
         elif one_block and model.particle_count > SHARED_POINTS:
