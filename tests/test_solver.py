@@ -364,5 +364,9 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
     with pytest.raises(ValueError, match="at most"):
         Solver(too_many, frame_dt=1 / 24, device="cpu", one_block=True)
     assert not Solver(small, frame_dt=1 / 24, device="cpu").one_block  # the CPU graph makes launches cheap
+    from usdcloth.kernels import one_block
+
+    forced = Solver(small, frame_dt=1 / 24, device="cpu", one_block=True)
+    assert forced.kernel_modules() == [one_block]  # it predicts and updates velocities itself
     with pytest.raises(ValueError, match="Jacobi"):
         Solver(small, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)

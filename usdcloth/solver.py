@@ -380,12 +380,14 @@ class Solver:
         """The Warp modules this scene needs (only the features it uses)."""
         from .kernels import attachments, constraints, integrate, jacobi, one_block
 
-        modules = [integrate]
+        follows = self.has_attachments or self.has_surface_attachments
+        # One block predicts and updates velocities itself, unless attachments or colliders come between.
+        modules = [integrate] if not self.one_block or follows or self.has_colliders else []
         if self.one_block:
             modules.append(one_block)
         elif self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
-        if self.has_attachments or self.has_surface_attachments:
+        if follows:
             modules.append(attachments)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())
