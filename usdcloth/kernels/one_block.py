@@ -1,6 +1,6 @@
 """A whole substep of a small cloth in one launch of one thread block.
 
-A small cloth's colours hold a few thousand constraints each, so a launch a colour
+A small cloth's colours hold a few hundred constraints each, so a launch a colour
 costs more (~2 us a launch replayed from a CUDA graph) than the work in it. Here one
 block runs the prediction, every colour of every iteration and the velocity update,
 with a block-wide barrier wherever a colour ends (CUDA's __syncthreads), on a copy of
@@ -8,7 +8,9 @@ the positions in the block's shared memory. Read from global memory instead, by 
 block right after other threads wrote them, every position costs a trip to L2. Each
 thread takes every ``thread_count``-th point or constraint. On the CPU (``thread_count``
 1) the barrier is empty and the one thread does everything in order: the same
-positions, since no two constraints of a colour move one point.
+positions, since no two constraints of a colour move one point. One block has one SM
+of the GPU's many, so it pays off only while the colours are small (``Solver``'s
+one_block_suits; BENCHMARKS.md, fourth GPU run).
 
 The per-constraint and per-point math is the other kernels' own (``corrected_pair``,
 ``predict_point``, ``update_point_velocity``).
