@@ -46,6 +46,18 @@ def test_bench_times_every_layout_with_the_same_accuracy(tmp_path, run_cli):
     assert len({r["strain_max"] for r in rows}) == 1 and len({r["constraints"] for r in rows}) == 1
 
 
+def test_bench_times_a_substep_as_a_launch_a_colour_and_as_one_block_with_the_same_accuracy(tmp_path, run_cli):
+    code, _, err = run_cli("bench", "--scene", "hanging,sphere", "--sizes", "8", "--frames", "2", "--device", "cpu",
+                           "--launches", "auto,per-colour,one-block", "--json", tmp_path / "b.json")
+    assert code == 0, err
+    rows = json.loads((tmp_path / "b.json").read_text())
+    assert [r["launches"] for r in rows] == ["per-colour", "per-colour", "one-block"] * 2  # auto: CPU, a colour
+    for scene in ("hanging", "sphere"):
+        assert len({(r["strain_max"], r["strain_mean"]) for r in rows if r["scene"] == scene}) == 1
+    code, _, err = run_cli("bench", "--sizes", "130", "--launches", "one-block", "--device", "cpu")
+    assert code == 2 and "--launches one-block holds at most 16384 points; the hanging scene has 16900" in err
+
+
 def test_the_order_inside_a_colour_changes_no_position():
     # Sorting each colour's constraints by point is a layout choice only: no two of them
     # share a moving point, so the sorted and the colouring's own order agree bit for bit.

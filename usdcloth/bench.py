@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import UsdClothError
+from .kernels.one_block import SHARED_POINTS
 from .metrics import MetricsProbe
 from .model import build_model, morton_order, reorder_particles
 from .reader import triangulate
@@ -166,6 +168,9 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     auto, per-colour or one-block (``Solver``'s one_block None, False, True)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
+    if launches == "one-block" and model.particle_count > SHARED_POINTS:
+        raise UsdClothError(f"--launches one-block holds at most {SHARED_POINTS} points; the {scene_name} scene "
+                            f"has {model.particle_count} (use smaller --sizes, or auto)")
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim, one_block=_ONE_BLOCK[launches])
     probe = MetricsProbe(solver)
