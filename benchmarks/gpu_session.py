@@ -14,7 +14,7 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   9. a profile of one frame: every launch timed (profile_frame.py, 64^2 and 1024^2), and
      Nsight Compute's speed-of-light, memory and occupancy sections of one 1024^2 substep;
  10. a substep as one launch of one block against a launch a colour, hanging grid and sphere
-     drape 32^2 .. 128^2 (where Solver's ONE_BLOCK_MAX_POINTS should sit).
+     drape 32^2 .. 128^2 (where Solver's ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR should sit).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
