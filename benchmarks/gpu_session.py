@@ -14,7 +14,7 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   9. a profile of one frame: every launch timed (profile_frame.py, 64^2 and 1024^2), and
      Nsight Compute's speed-of-light, memory and occupancy sections of one 1024^2 substep;
  10. a substep as one launch of one block against a launch a colour, hanging grid and sphere
-     drape 32^2 .. 128^2 (where Solver's ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR should sit).
+     drape 32^2 .. 90^2 (where Solver's ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR should sit).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -123,7 +123,7 @@ def main():
                             "10x1,20x1,40x1,10x5,10x10", "--budget-seconds", str(max(10.0, 0.85 * left)),
                             "--json", f"{OUT}/newton1024.json"], 0.95)
     if "10" in steps:
-        run("launches", bench + ["--scene", "hanging,sphere", "--sizes", "32,45,64,90,128", "--launches",
+        run("launches", bench + ["--scene", "hanging,sphere", "--sizes", "32,45,64,90", "--launches",
                                  "per-colour,one-block", "--json", f"{OUT}/launches.json"], 0.3, minimum=60.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",

@@ -54,8 +54,8 @@ def test_bench_times_a_substep_as_a_launch_a_colour_and_as_one_block_with_the_sa
     assert [r["launches"] for r in rows] == ["per-colour", "per-colour", "one-block"] * 2  # auto: CPU, a colour
     for scene in ("hanging", "sphere"):
         assert len({(r["strain_max"], r["strain_mean"]) for r in rows if r["scene"] == scene}) == 1
-    code, _, err = run_cli("bench", "--sizes", "130", "--launches", "one-block", "--device", "cpu")
-    assert code == 2 and "--launches one-block holds at most 16384 points; the hanging scene has 16900" in err
+    code, _, err = run_cli("bench", "--sizes", "100", "--launches", "one-block", "--device", "cpu")
+    assert code == 2 and "--launches one-block holds at most 8192 points; the hanging scene has 10000" in err
 
 
 def test_the_order_inside_a_colour_changes_no_position():

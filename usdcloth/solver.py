@@ -18,8 +18,8 @@ from .warp_runtime import init_warp, resolve_device
 
 # Most constraints a colour (on average) for which ``Solver`` runs a substep as one block
 # by default on CUDA: a launch a colour costs ~2 us whatever it holds, one block's pass
-# over a colour grows with the colour. H100, 10 x 1 (BENCHMARKS.md, fourth GPU run, B):
-# one block 1.06-1.53x faster at 178-1054 constraints a colour, 0.77x at 1626.
+# over a colour grows with the colour. H200, 10 x 1 (BENCHMARKS.md, fourth GPU run, E):
+# one block 1.09-1.62x faster at 178-1054 constraints a colour, 0.87x at 1626.
 ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1100
 
 

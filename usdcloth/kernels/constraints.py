@@ -51,11 +51,17 @@ def signed_distance_delta_lambda(
 
 
 @wp.func
-def anchored_signed_rest(ij: wp.vec2i, particle_anchor_distance: wp.array(dtype=float)):
+def anchored_rest_from_distances(di: float, dj: float):
     """The signed rest length of a long-range attachment up the shortest-path tree to an
     anchor: -(d_i - d_j), unilateral with limit d_i - d_j, d the points' path lengths
     to their anchor [m] (one a point instead of a stored length a constraint)."""
-    return particle_anchor_distance[ij[1]] - particle_anchor_distance[ij[0]]
+    return dj - di
+
+
+@wp.func
+def anchored_signed_rest(ij: wp.vec2i, particle_anchor_distance: wp.array(dtype=float)):
+    """``anchored_rest_from_distances`` of points ij[0], ij[1]."""
+    return anchored_rest_from_distances(particle_anchor_distance[ij[0]], particle_anchor_distance[ij[1]])
 
 
 @wp.func

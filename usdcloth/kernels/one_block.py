@@ -4,7 +4,8 @@ A small cloth's colours hold a few hundred constraints each, so a launch a colou
 costs more (~2 us a launch replayed from a CUDA graph) than the work in it. Here one
 block runs the prediction, every colour of every iteration and the velocity update,
 with a block-wide barrier wherever a colour ends (CUDA's __syncthreads), on a copy of
-the positions in the block's shared memory. Read from global memory instead, by one
+the points in the block's shared memory: position and inverse mass (x, y, z, w, one
+16-byte load) and the distance to the anchor. Read from global memory instead, by one
 block right after other threads wrote them, every position costs a trip to L2. Each
 thread takes every ``thread_count``-th point or constraint. On the CPU (``thread_count``
 1) the barrier is empty and the one thread does everything in order: the same
@@ -18,43 +19,68 @@ The per-constraint and per-point math is the other kernels' own (``corrected_pai
 
 import warp as wp
 
-from .constraints import anchored_signed_rest, corrected_pair
+from .constraints import anchored_rest_from_distances, corrected_pair
 from .integrate import predict_point, update_point_velocity
 
 THREADS = 1024  # one block's threads on CUDA: the most a block may have
-# Points whose positions fit the block's shared memory: 16384 x 12 B = 192 KiB of the
-# H100's 227 KiB a block (dynamic shared memory, which Warp sets up for the tile below;
-# the CPU has 256 KiB for it).
-SHARED_POINTS = 16384
-SHARED_FLOATS = wp.constant(3 * SHARED_POINTS)
-SharedPositions = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
+# Points the block's shared memory holds, 20 B each: 8192 x 20 B = 160 KiB of the H100's
+# 227 KiB a block (dynamic shared memory, which Warp sets up for the tile below; the CPU
+# has 256 KiB for it).
+SHARED_POINTS = 8192
+SHARED_FLOATS = wp.constant(5 * SHARED_POINTS)
+SharedPoints = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
 
 
 @wp.func_native("""
 return (wp::uint64)(&storage.data(0));
 """)
-def block_positions(storage: SharedPositions) -> wp.uint64:
-    """The address of the shared tile ``storage``: SHARED_POINTS (x, y, z) positions."""
+def block_points(storage: SharedPoints) -> wp.uint64:
+    """The address of the shared tile ``storage``: SHARED_POINTS (x, y, z, w) float4s,
+    then SHARED_POINTS anchor distances."""
     ...
 
 
 @wp.func_native("""
-const float* p = (const float*)(positions) + 3 * i;
-return wp::vec3(p[0], p[1], p[2]);
+const float4 v = ((const float4*)(points))[i];
+return wp::vec4(v.x, v.y, v.z, v.w);
 """)
-def load_position(positions: wp.uint64, i: int) -> wp.vec3:
-    """Point i's position [m] in the block's positions."""
+def load_point(points: wp.uint64, i: int) -> wp.vec4:
+    """Point i's (x, y, z, inverse mass) from the block's points."""
     ...
 
 
 @wp.func_native("""
-float* p = (float*)(positions) + 3 * i;
+float* p = (float*)(points) + 4 * i;
+p[0] = x[0];
+p[1] = x[1];
+p[2] = x[2];
+p[3] = w;
+""")
+def store_point(points: wp.uint64, i: int, x: wp.vec3, w: float):
+    """Point i of the block's points <- position x [m], inverse mass w [1/kg]."""
+    ...
+
+
+@wp.func_native("""
+float* p = (float*)(points) + 4 * i;
 p[0] = x[0];
 p[1] = x[1];
 p[2] = x[2];
 """)
-def store_position(positions: wp.uint64, i: int, x: wp.vec3):
-    """Point i's position in the block's positions <- x [m]."""
+def store_position(points: wp.uint64, i: int, x: wp.vec3):
+    """Point i's position <- x [m] (its inverse mass stays)."""
+    ...
+
+
+@wp.func_native(f"return ((const float*)(points))[4 * {SHARED_POINTS} + i];")
+def load_anchor_distance(points: wp.uint64, i: int) -> float:
+    """Point i's path length to its anchor [m] (after the SHARED_POINTS float4s)."""
+    ...
+
+
+@wp.func_native(f"((float*)(points))[4 * {SHARED_POINTS} + i] = d;")
+def store_anchor_distance(points: wp.uint64, i: int, d: float):
+    """Point i's path length to its anchor <- d [m]."""
     ...
 
 
@@ -66,6 +92,12 @@ __syncthreads();
 def block_barrier():
     """Every thread of the block waits here; shared and global writes before it are seen after it."""
     ...
+
+
+@wp.func
+def xyz(point: wp.vec4):
+    """The position of a (x, y, z, w) point."""
+    return wp.vec3(point[0], point[1], point[2])
 
 
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
@@ -96,7 +128,8 @@ def solve_substep_in_one_block(
 ):
     """One substep of dt [s] (inv_dt = 1 / dt) for at most SHARED_POINTS points:
     ``predict`` (1: ``predict_point`` for every point; 0: done by earlier launches, as
-    when attachments follow their targets), the positions into shared memory, lambdas zeroed,
+    when attachments follow their targets), the points into shared memory (anchor
+    distances only where ``particle_anchor_distance`` has them), lambdas zeroed,
     ``iterations`` passes over the constraint runs (a run as the solver's ConstraintRun:
     length_start -1 an attachment to an anchor, lambda_start -1 no lambda; alpha~ =
     compliance / dt^2 [1/kg]) with a barrier after each run that ``run_ends_colour``, the
@@ -104,44 +137,48 @@ def solve_substep_in_one_block(
     the collision launches that follow). Launch ``thread_count`` threads as one block."""
     lane = wp.tid()
     point_count = particle_position.shape[0]
-    positions = block_positions(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
+    points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
+    has_anchor_distances = particle_anchor_distance.shape[0] > 0
     for i in range(lane, point_count, thread_count):
         if predict != 0:
             predict_point(i, particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
                           particle_previous, particle_predicted)
-        store_position(positions, i, particle_position[i])
+        store_point(points, i, particle_position[i], particle_inv_mass[i])
+        if has_anchor_distances:
+            store_anchor_distance(points, i, particle_anchor_distance[i])
     for k in range(lane, constraint_lambda.shape[0], thread_count):
         constraint_lambda[k] = 0.0
     block_barrier()
     for _iteration in range(iterations):
         for run in range(run_start.shape[0]):
             start = run_start[run]
+            count = run_count[run]
             length_start = run_length_start[run]
             lambda_start = run_lambda_start[run]
             alpha_tilde = run_alpha_tilde[run]
-            for t in range(lane, run_count[run], thread_count):
+            for t in range(lane, count, thread_count):
                 ij = constraint_points[start + t]
                 signed_rest = float(0.0)
                 if length_start < 0:
-                    signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
+                    signed_rest = anchored_rest_from_distances(load_anchor_distance(points, ij[0]),
+                                                               load_anchor_distance(points, ij[1]))
                 else:
                     signed_rest = constraint_rest_length[length_start + t]
                 lambda_ = float(0.0)
                 if lambda_start >= 0:
                     lambda_ = constraint_lambda[lambda_start + t]
-                wi = particle_inv_mass[ij[0]]
-                wj = particle_inv_mass[ij[1]]
-                xi, xj, dl = corrected_pair(load_position(positions, ij[0]), load_position(positions, ij[1]), wi,
-                                            wj, signed_rest, alpha_tilde, lambda_)
-                if wi > 0.0:  # never write a pin: a colour may hold many constraints on one
-                    store_position(positions, ij[0], xi)
-                if wj > 0.0:
-                    store_position(positions, ij[1], xj)
+                pi = load_point(points, ij[0])
+                pj = load_point(points, ij[1])
+                xi, xj, dl = corrected_pair(xyz(pi), xyz(pj), pi[3], pj[3], signed_rest, alpha_tilde, lambda_)
+                if pi[3] > 0.0:  # never write a pin: a colour may hold many constraints on one
+                    store_position(points, ij[0], xi)
+                if pj[3] > 0.0:
+                    store_position(points, ij[1], xj)
                 if lambda_start >= 0:
                     constraint_lambda[lambda_start + t] = lambda_ + dl
             if run_ends_colour[run] != 0:
                 block_barrier()
     for i in range(lane, point_count, thread_count):
-        particle_position[i] = load_position(positions, i)
+        particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
             update_point_velocity(i, particle_position, particle_predicted, inv_dt, particle_velocity)
