@@ -188,6 +188,8 @@ def make_rock():
     stage = new_stage("rock.usda", 1.0, "Y", (1, 72),
                       "A 1.2 m cloth dropped onto a rock, a static 11,760-triangle mesh collider (a payload).")
     set_substeps(stage, 20)
+    # The landing's stretch on the rock's crown is held by static friction: limit it after contact.
+    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:contactStrainLimit").Set(True)
     # A typeless def: the Mesh type comes with the payload.
     placed = stage.DefinePrim("/World/Rock")
     placed.GetPayloads().AddPayload("./assets/rock.usdc")

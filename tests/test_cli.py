@@ -48,6 +48,11 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     coarse = re.search(rf"constraints \({edges} stretch, {interior} bending, 0 long-range to anchors, "
                        r"(\d+) coarse-level\) in ", out)
     assert coarse and int(coarse.group(1)) > 0
+    # The rock turns on the contact strain limit in its ClothSceneAPI; a flag turns it on anywhere.
+    code, out, _ = run_cli("inspect", SAMPLES / "rock.usda")
+    assert code == 0 and "20 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
+    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--contact-strain-limit")
+    assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from conftest import add_grid_cloth, add_mesh, new_stage
-from pxr import Gf, UsdGeom, UsdPhysics
+from pxr import Gf, Sdf, UsdGeom, UsdPhysics
 
 from usdcloth.errors import UsdClothError
 from usdcloth.shapes import quad_grid
@@ -72,9 +72,28 @@ def test_frame_range_and_rate_come_from_the_stage_and_flags_override(tmp_path):
     scene = read_stage(tmp_path / "s.usda")
     assert scene.stage.frames == (10, 40) and scene.frame_dt == pytest.approx(1 / 30)
     assert (scene.settings.substeps, scene.settings.iterations, scene.settings.method) == (7, 1, "jacobi")
-    scene = read_stage(tmp_path / "s.usda", ReadOptions(frames=(12, 20), substeps=3, method="gaussSeidel"))
+    assert not scene.settings.contact_strain_limit  # the schema's fallback
+    scene = read_stage(tmp_path / "s.usda", ReadOptions(frames=(12, 20), substeps=3, method="gaussSeidel",
+                                                        contact_strain_limit=True))
     assert scene.stage.frames == (12, 20) and scene.settings.substeps == 3
-    assert scene.settings.method == "gaussSeidel"
+    assert scene.settings.method == "gaussSeidel" and scene.settings.contact_strain_limit
+    settings.GetAttribute("cloth:contactStrainLimit").Set(True)
+    stage.GetRootLayer().Save()
+    assert read_stage(tmp_path / "s.usda").settings.contact_strain_limit
+
+
+def test_a_contact_strain_limit_that_is_not_a_bool_is_one_clear_error(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    settings = stage.DefinePrim("/Settings", "Scope")
+    settings.ApplyAPI("ClothSceneAPI")
+    # Authored in the layer as an int (as a hand-edited file might have it): USD keeps the int.
+    spec = Sdf.AttributeSpec(stage.GetRootLayer().GetPrimAtPath("/Settings"), "cloth:contactStrainLimit",
+                             Sdf.ValueTypeNames.Int)
+    spec.default = 1
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=r"<\/Settings>\.cloth:contactStrainLimit: must be a bool, got 1"):
+        read_stage(tmp_path / "s.usda")
 
 
 def test_a_stage_without_a_time_range_simulates_the_default_frame_count(tmp_path):

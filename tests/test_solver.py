@@ -370,3 +370,31 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
     assert forced.kernel_modules() == [one_block]  # it predicts and updates velocities itself
     with pytest.raises(ValueError, match="Jacobi"):
         Solver(small, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)
+
+
+def test_the_contact_strain_limit_shortens_what_friction_holds_and_leaves_no_point_inside():
+    # The sphere drape (24^2, 10 x 1, 2 s): static friction keeps the landing's stretch
+    # (ACCURACY.md); the stretch-limit pass after the collisions, and the frictionless
+    # collisions after it, take most of it out without leaving a point inside the sphere.
+    from usdcloth.bench import build_scene
+    from usdcloth.kernels import constraints
+    from usdcloth.metrics import MetricsProbe
+    from usdcloth.model import build_model
+
+    model = build_model(build_scene("sphere", 24, 0, 10, 1))
+    results = {}
+    for limit in (False, True):
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=limit)
+        assert solver.contact_strain_limit == limit and (constraints in solver.kernel_modules())
+        probe = MetricsProbe(solver)
+        frames = []
+        for frame in range(48):
+            solver.step_frame()
+            frames.append(probe.measure(frame))
+        results[limit] = (max(f.strain_max for f in frames), frames[-1].strain_max,
+                          max(f.penetration_count for f in frames))
+    assert results[True][0] < 0.7 * results[False][0]  # over the run: 39.9% -> 23.5%
+    assert results[True][1] < 0.85 * results[False][1]  # at the end: 9.6% -> 7.4%
+    assert results[False][2] == 0 and results[True][2] == 0
+    hanging = build_model(build_scene("hanging", 8, 0, 10, 1))  # no collider: nothing to limit after
+    assert not Solver(hanging, frame_dt=1 / 24, device="cpu", contact_strain_limit=True).contact_strain_limit

@@ -76,6 +76,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--substeps", type=_positive_int, metavar="N", help="substeps per frame")
         sub.add_argument("--iterations", type=_positive_int, metavar="N", help="constraint passes per substep")
         sub.add_argument("--solver", choices=SolverMethod.ALL, help="constraint solver")
+        sub.add_argument("--contact-strain-limit", action="store_const", const=True, default=None,
+                         help="after each substep's collisions, limit stretch and collide again without friction "
+                              "(cloth:contactStrainLimit; 1.7-2x the time a frame)")
         sub.add_argument("--prims", type=_prim_paths, metavar="PATHS",
                          help="comma-separated prim paths: compose only these subtrees (a population mask)")
 
@@ -160,7 +163,7 @@ def _read_options(args):
     from .reader import ReadOptions
 
     return ReadOptions(frames=args.frames, substeps=args.substeps, iterations=args.iterations,
-                       method=args.solver, prim_paths=args.prims)
+                       method=args.solver, contact_strain_limit=args.contact_strain_limit, prim_paths=args.prims)
 
 
 class _Progress:

@@ -46,6 +46,7 @@ class ReadOptions:
     substeps: int | None = None
     iterations: int | None = None
     method: str | None = None
+    contact_strain_limit: bool | None = None
     prim_paths: tuple[str, ...] | None = None
     strict: bool = True  # raise on the first problem; else record it and skip the prim
 
@@ -431,7 +432,11 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
         if method not in SolverMethod.ALL:
             raise reader.error(f"must be one of {', '.join(SolverMethod.ALL)}, got {method!r}", "cloth:solver")
         settings.method = str(method)
-    for name in ("substeps", "iterations", "method"):
+        strain_limit = reader.value("cloth:contactStrainLimit")
+        if not isinstance(strain_limit, bool):
+            raise reader.error(f"must be a bool, got {strain_limit!r}", "cloth:contactStrainLimit")
+        settings.contact_strain_limit = strain_limit
+    for name in ("substeps", "iterations", "method", "contact_strain_limit"):
         override = getattr(options, name)
         if override is not None:
             setattr(settings, name, override)

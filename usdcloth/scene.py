@@ -124,6 +124,7 @@ class SolverSettings:
     substeps: int = 10
     iterations: int = 1
     method: str = SolverMethod.GAUSS_SEIDEL
+    contact_strain_limit: bool = False  # a stretch-limit pass and frictionless collisions after each substep's collisions
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
 
 

@@ -106,7 +106,8 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     settings = scene.settings
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
     solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,
-                    method=settings.method, device=device, record_lambdas=metrics_path is not None)
+                    method=settings.method, device=device, record_lambdas=metrics_path is not None,
+                    contact_strain_limit=settings.contact_strain_limit)
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
     first, last = scene.stage.frames
     total = last - first
@@ -145,6 +146,7 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         "stage": scene.stage.path,
         "substeps": scene.settings.substeps,
         "iterations": scene.settings.iterations,
+        "contact_strain_limit": scene.settings.contact_strain_limit,
         "solver": scene.settings.method,
         "units": {"strain": "-", "bend_error": "rad", "penetration_max": "m", "energy": "J", "residual_rms": "m"},
         "frames": [m.as_dict() for m in metrics],

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import ANCHORED, Model, is_unilateral
+from .model import ANCHORED, STRETCH, Model, is_unilateral
 from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
@@ -118,12 +118,16 @@ class Solver:
     the residual metric (C + alpha~ lambda). ``one_block`` runs each Gauss-Seidel substep
     as one launch of one thread block (``kernels.one_block``: same positions, no launch a
     colour); None picks it on CUDA where ``one_block_suits`` the model (small colours,
-    whose launches cost more than their work).
+    whose launches cost more than their work). ``contact_strain_limit`` (with colliders)
+    follows each substep's collisions with a pass over the stretch colours as limits
+    (an edge is only shortened) and the collisions again without friction, for stretch
+    that static friction would hold (cloth:contactStrainLimit).
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
-                 block_dim: int = 256, record_lambdas: bool = False, one_block: bool | None = None):
+                 block_dim: int = 256, record_lambdas: bool = False, one_block: bool | None = None,
+                 contact_strain_limit: bool = False):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -150,6 +154,7 @@ class Solver:
                              f"not {model.particle_count}")
         self.one_block = bool(one_block) and not jacobi and model.constraint_count > 0
         self.has_colliders = len(model.colliders) > 0
+        self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
@@ -196,8 +201,13 @@ class Solver:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
-        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps,
-                                         self.block_dim) if self.has_colliders else None
+        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps, self.block_dim,
+                                         frictionless_pass=self.contact_strain_limit) if self.has_colliders else None
+        if self.contact_strain_limit:
+            # The stretch runs once more, as limits: their stored lengths negated (unilateral, see constraints.py).
+            self.stretch_limit_runs = [run for run in self.constraint_runs
+                                       if run.length_start >= 0 and model.constraint_kind[run.start] == STRETCH]
+            self.stretch_limit_length = array(-np.abs(self.device_model.constraint_rest_length.numpy()), float)
         if self.colliders is not None and self.colliders.has_deforming:
             self.use_graph = False  # a BVH refit per substep is not captured
         if self.has_attachments:
@@ -368,6 +378,17 @@ class Solver:
         if self.has_colliders:
             with self._stage("collisions"):
                 self.colliders.collide(substep, self.device_model, s)
+        if self.contact_strain_limit:
+            from .kernels import constraints
+
+            m = self.device_model
+            with self._stage("constraints"):
+                for run in self.stretch_limit_runs:
+                    self._launch(constraints.solve_colour, run.count,
+                                 [run.start, run.length_start, 0.0, m.constraint_points, self.stretch_limit_length,
+                                  m.particle_inv_mass], [s.particle_position])
+            with self._stage("collisions"):
+                self.colliders.collide(substep, m, s, frictionless=True)
         with self._stage("velocities"):
             self._launch(integrate.update_velocities, self.model.particle_count,
                          [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
@@ -387,6 +408,8 @@ class Solver:
             modules.append(one_block)
         elif self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
+        if self.contact_strain_limit and constraints not in modules:
+            modules.append(constraints)
         if follows:
             modules.append(attachments)
         if self.has_colliders:
