@@ -34,7 +34,8 @@ for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
     finals, times = {}, {}
     for one_block in (False, True):
         solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps,
-                        iterations=scene.settings.iterations, device="cuda", one_block=one_block)
+                        iterations=scene.settings.iterations, device="cuda", one_block=one_block,
+                        contact_strain_limit=scene.settings.contact_strain_limit)
         solver.step_frame()
         wp.synchronize()
         t = time.perf_counter()
