@@ -82,7 +82,6 @@ class MetricsProbe:
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
         self.histogram_table = wp.zeros((self.capacity, _BINS), dtype=int, device=device)
         self.frames = [None] * self.capacity
-        self.no_anchor_distance = wp.zeros(0, dtype=float, device=device)
         # The residual C + alpha~ lambda needs the lambdas of every compliant run.
         self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0
                                        for run in solver.constraint_runs)
@@ -114,13 +113,10 @@ class MetricsProbe:
         wp.launch(k.energy_metrics, dim=n,
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
                           0.5 * solver.dt], outputs=[results], device=device)
-        anchor_distance = m.particle_anchor_distance
-        if anchor_distance is None:
-            anchor_distance = self.no_anchor_distance
         for run in solver.constraint_runs:
             wp.launch(k.residual_metrics, dim=run.count,
                       inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2,
-                              m.constraint_points, m.constraint_rest_length, anchor_distance, s.constraint_lambda,
+                              m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
                               s.particle_position],
                       outputs=[results], device=device)
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose

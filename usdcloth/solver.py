@@ -44,7 +44,7 @@ class DeviceModel:
     particle_friction: object | None  # with colliders only
     constraint_points: object
     constraint_rest_length: object  # [m], as ConstraintRun.length_start says; -L for unilateral ones
-    particle_anchor_distance: object | None  # [m] path length to the anchor; with long-range attachments only
+    particle_anchor_distance: object  # [m] path length to the anchor; empty without long-range attachments
     constraint_compliance: object | None  # [m/N] per constraint: Jacobi only (Gauss-Seidel has one per colour)
 
 
@@ -181,8 +181,8 @@ class Solver:
             constraint_rest_length=array((np.where(is_unilateral(model.constraint_kind), -1.0, 1.0)
                                           * model.constraint_rest_length)[self._stored_lengths].astype(np.float32),
                                          float),
-            particle_anchor_distance=(array(model.particle_anchor_distance.astype(np.float32), float)
-                                      if self.has_anchored else None),
+            particle_anchor_distance=array(model.particle_anchor_distance.astype(np.float32)
+                                           if self.has_anchored else np.zeros(0, dtype=np.float32), float),
             constraint_compliance=(array(model.constraint_compliance.astype(np.float32), float)
                                    if self.method == SolverMethod.JACOBI else None),
         )
@@ -244,8 +244,6 @@ class Solver:
 
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
-        self._anchor_distance_or_empty = (self.device_model.particle_anchor_distance if self.has_anchored
-                                          else self.wp.zeros(0, dtype=float, device=self.device))
 
     def _bind_surface_attachments(self, array):
         from .kernels import attachments
@@ -342,7 +340,7 @@ class Solver:
         self.wp.launch(one_block.solve_substep_in_one_block, dim=self.one_block_threads,
                        inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
                                self.gravity, self.dt, 1.0 / self.dt, *self.run_table, m.constraint_points,
-                               m.constraint_rest_length, self._anchor_distance_or_empty, m.particle_inv_mass,
+                               m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass,
                                m.particle_damping],
                        outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,
                                 s.particle_predicted],
