@@ -14,7 +14,13 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
   9. a profile of one frame: every launch timed (profile_frame.py, 64^2 and 1024^2), and
      Nsight Compute's speed-of-light, memory and occupancy sections of one 1024^2 substep;
  10. a substep as one launch of one block against a launch a colour, hanging grid and sphere
-     drape 32^2 .. 90^2 (where Solver's ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR should sit).
+     drape 32^2 .. 90^2 (where Solver's ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR should sit);
+ 11. point layout: x, y, z and the inverse mass in two arrays (the solver's) against one
+     float4 a point, with and without skipping a slack constraint's stores
+     (layout_points.py), hanging 64^2, 256^2 and 1024^2;
+ 12. each stretch of small colours as one launch of one block (Solver's fuse_small_runs)
+     against a launch a colour: hanging grid and sphere drape 64^2 .. 1024^2, mesh drape
+     (100k triangles) 256^2 and 1024^2.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -125,6 +131,15 @@ def main():
     if "10" in steps:
         run("launches", bench + ["--scene", "hanging,sphere", "--sizes", "32,45,64,90", "--launches",
                                  "per-colour,one-block", "--json", f"{OUT}/launches.json"], 0.3, minimum=60.0)
+    if "11" in steps:
+        run("point layout", [py, "benchmarks/layout_points.py", "--sizes", "64,256,1024", "--device", "cuda",
+                             "--json", f"{OUT}/layout_points.json"], 0.3, minimum=90.0)
+    if "12" in steps:
+        run("fused small runs", bench + ["--scene", "hanging,sphere", "--sizes", "64,128,256,512,1024", "--launches",
+                                         "per-colour,fused", "--json", f"{OUT}/fused.json"], 0.6, minimum=120.0)
+        run("fused small runs, mesh", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles",
+                                               "100000", "--launches", "per-colour,fused", "--json",
+                                               f"{OUT}/fused_mesh.json"], 0.9, minimum=60.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)

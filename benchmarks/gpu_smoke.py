@@ -1,6 +1,7 @@
 """First checks on a GPU machine: every sample on the CPU and on CUDA (same kernels, so the
-results should agree to float32 round-off), each sample's substeps on CUDA as one block against a
-launch a colour (the same positions: max |dx| 0.0 in every run so far), the CUDA frame graph against
+results should agree to float32 round-off), each sample's substeps on CUDA as one block and with
+its small runs fused against a launch a colour (the same positions: max |dx| 0.0 in every run so
+far; and which one the solver picks), the CUDA frame graph against
 eager frames, and the mesh-collider scaling on both devices. Results print; JSON goes under $OUT.
 
     python benchmarks/gpu_smoke.py [--quick]    (--quick: no mesh-collider scaling)
@@ -27,25 +28,30 @@ for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
         m = UsdGeom.Mesh(st.GetPrimAtPath(scene.cloths[0].path))
         finals[dev] = np.array(m.GetPointsAttr().Get(scene.stage.frames[1]))
     print(s, "cpu vs cuda, last frame max |dx| (stage units):", float(np.abs(finals["cpu"] - finals["cuda"]).max()), flush=True)
-# one block a substep against a launch a colour, on CUDA (frames 1-24 of each sample, its settings)
+# one block a substep and fused small runs against a launch a colour, on CUDA (frames 1-24 of each sample)
+LAUNCHES = {"per colour": (False, False), "fused": (False, True), "one block": (True, None)}
 for s in ["flag", "tablecloth", "curtain", "cape", "rock", "hanging_grid"]:
     scene = read_stage(f"samples/{s}.usda")
     model = build_model(scene)
     finals, times = {}, {}
-    for one_block in (False, True):
+    for name, (one_block, fuse) in LAUNCHES.items():
         solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps,
-                        iterations=scene.settings.iterations, device="cuda", one_block=one_block,
+                        iterations=scene.settings.iterations, device="cuda", one_block=one_block, fuse_small_runs=fuse,
                         contact_strain_limit=scene.settings.contact_strain_limit)
         solver.step_frame()
         wp.synchronize()
         t = time.perf_counter()
         for _ in range(23): solver.step_frame()
         wp.synchronize()
-        times[one_block] = (time.perf_counter() - t) / 23 * 1000
-        finals[one_block] = solver.positions()
-    print(s, f"{model.particle_count} pts {scene.settings.substeps}x{scene.settings.iterations}: per colour "
-          f"{times[False]:.3f} ms/frame, one block {times[True]:.3f}; frame 24 max |dx| [m]:",
-          float(np.abs(finals[True] - finals[False]).max()), flush=True)
+        times[name] = (time.perf_counter() - t) / 23 * 1000
+        finals[name] = solver.positions()
+    auto = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cuda")
+    picked = "one block" if auto.one_block else "fused" if auto.small_run_groups else "per colour"
+    print(s, f"{model.particle_count} pts {scene.settings.substeps}x{scene.settings.iterations}: "
+          + ", ".join(f"{name} {ms:.3f}" for name, ms in times.items()) + f" ms/frame (auto: {picked}); "
+          "frame 24 max |dx| [m] against per colour: "
+          + ", ".join(f"{name} {float(np.abs(finals[name] - finals['per colour']).max())}" for name in LAUNCHES
+                      if name != "per colour"), flush=True)
 # graph replay vs eager on cuda
 model = build_model(read_stage("samples/curtain.usda"))
 for use_graph in (True, False):

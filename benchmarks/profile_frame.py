@@ -2,7 +2,8 @@
 each kernel timed with CUDA events (Warp's ``timing_begin``), beside the frame graph's
 wall time, with the bytes each launch must move by a count (what it reads and writes
 once) and the bandwidth that gives. A substep runs as a launch a colour here (not as one
-block: ``Solver(one_block=False)``), so that each colour's cost shows.
+block, nor with small runs fused: ``Solver(one_block=False, fuse_small_runs=False)``), so that
+each colour's cost shows.
 
     python benchmarks/profile_frame.py [--sizes 64,1024] [--json PATH] [--eager-frames N]
 
@@ -48,7 +49,8 @@ def expected_launches(solver: Solver) -> list[tuple[str, int]]:
 
 def profile(size: int, frames: int = 20) -> dict:
     wp_model = build_model(build_scene("hanging", size, 0, 10, 1))
-    solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False)
+    solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
+                    fuse_small_runs=False)
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     solver.use_graph, graph = False, solver._graph
@@ -103,7 +105,7 @@ def main():
     if args.eager_frames:
         for size in sizes:
             solver = Solver(build_model(build_scene("hanging", size, 0, 10, 1)), frame_dt=1 / 24, device="cuda",
-                            use_graph=False, one_block=False)
+                            use_graph=False, one_block=False, fuse_small_runs=False)
             for _ in range(args.eager_frames):
                 solver.step_frame()
             solver.wp.synchronize_device(solver.device)

@@ -77,6 +77,24 @@ def test_the_order_inside_a_colour_changes_no_position():
     assert np.array_equal(solvers[0].positions(), solvers[1].positions())
 
 
+def test_the_point_layouts_of_the_layout_benchmark_give_the_solvers_positions():
+    # benchmarks/layout_points.py times the frame with positions and inverse masses packed
+    # as float4s, and with slack constraints' stores skipped; its GPU ratios stand for the
+    # solver's frame only while every variant moves the points exactly as the solver does.
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "layout_points.py"
+    spec = importlib.util.spec_from_file_location("layout_points", path)
+    layout_points = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(layout_points)
+    row = layout_points.measure(12, "cpu", frames=3, repeats=1, block_dim=256)
+    assert row["points"] == 144
+    for variant in layout_points.VARIANTS:
+        assert row[f"{variant}_max_dx"] == 0.0, variant
+        assert row[f"{variant}_ms"] > 0.0
+
+
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     code, _, err = run_cli("bench", "--scene", "flag")
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err

@@ -347,9 +347,10 @@ def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end(
 
 
 def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only():
-    # One block suits colours of a few hundred constraints (launch-bound as a launch a
-    # colour), not the hanging 64^2 grid's 1626 a colour, nor a cloth that does not fit
-    # the block's shared memory; never on the CPU, and never for the Jacobi solver.
+    # One block suits colours of at most ~1.5 passes of its threads (the 32^2 grid's 491
+    # constraints), not the 64^2 grid's or drape's 2,010 (a launch a colour there, the
+    # drape's coarse levels fused), nor a cloth that does not fit the block's shared
+    # memory; never on the CPU, and never for the Jacobi solver.
     from usdcloth.bench import build_scene
     from usdcloth.kernels.one_block import SHARED_POINTS
     from usdcloth.model import build_model
@@ -357,7 +358,9 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
 
     small, large_colours = (build_model(build_scene("hanging", size, 0, 10, 1)) for size in (32, 64))
     drape = build_model(build_scene("sphere", 64, 0, 10, 1))
-    assert one_block_suits(small) and one_block_suits(drape) and not one_block_suits(large_colours)
+    assert one_block_suits(small) and not one_block_suits(drape) and not one_block_suits(large_colours)
+    assert Solver(drape, frame_dt=1 / 24, device="cpu", fuse_small_runs=True).small_run_groups
+    assert not Solver(large_colours, frame_dt=1 / 24, device="cpu", fuse_small_runs=True).small_run_groups
     too_many = particle_model(np.zeros((SHARED_POINTS + 1, 3)), masses=np.full(SHARED_POINTS + 1, 0.1),
                               constraints=[[0, 1]], gravity=G)
     assert not one_block_suits(too_many)
@@ -370,6 +373,54 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
     assert forced.kernel_modules() == [one_block]  # it predicts and updates velocities itself
     with pytest.raises(ValueError, match="Jacobi"):
         Solver(small, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)
+
+
+@pytest.mark.parametrize("scene_name, iterations", [("sphere", 1), ("hanging", 2)])
+def test_fused_small_runs_move_every_point_as_a_launch_a_colour_does(scene_name, iterations):
+    # Each stretch of small runs as one launch of one block on the points it touches
+    # (a drape's coarse levels; the hanging grid's small colours, iterated with lambdas):
+    # the same positions and lambdas bit for bit, in fewer launches.
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+
+    model = build_model(build_scene(scene_name, 24, 0, 10, 1))
+    results = []
+    for fuse in (False, True):
+        solver = run(model, 10, frame_dt=1 / 24, substeps=10, iterations=iterations, one_block=False,
+                     fuse_small_runs=fuse, record_lambdas=True)
+        results.append((solver.positions(), solver.state.constraint_lambda.numpy()))
+    fused_runs = sum(end - begin for begin, end in solver.small_run_groups)
+    assert len(solver.small_run_groups) >= 1 and fused_runs >= 4
+    assert np.abs(results[0][0] - model.particle_position).max() > 0.01  # [m] the cloth moved
+    for per_colour, fused in zip(*results):
+        assert np.array_equal(per_colour, fused)
+
+
+def test_small_run_groups_are_maximal_stretches_of_small_runs_that_fit():
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+    from usdcloth.solver import MIN_FUSED_RUNS, constraint_runs, small_run_groups
+
+    model = build_model(build_scene("sphere", 32, 0, 10, 1))
+    runs, _, _ = constraint_runs(model.colour_offsets, model.constraint_compliance)
+
+    def touched(begin, end):
+        return len(np.unique(model.constraint_points[runs[begin].start:runs[end - 1].start + runs[end - 1].count]))
+
+    for max_count, max_points in ((100, 10_000), (1100, 10_000), (1100, 300)):
+        groups = small_run_groups(runs, model.constraint_points, max_count, max_points)
+        assert groups
+        for begin, end in groups:
+            assert end - begin >= MIN_FUSED_RUNS
+            assert all(run.count <= max_count for run in runs[begin:end])
+            assert touched(begin, end) <= max_points
+            # Maximal: the greedy scan stops a group only at a large run or one that would not fit.
+            if end < len(runs):
+                assert runs[end].count > max_count or touched(begin, end + 1) > max_points
+    # Only on CUDA by default, and never beside one block a substep or with Jacobi.
+    assert not Solver(model, frame_dt=1 / 24, device="cpu").small_run_groups
+    assert not Solver(model, frame_dt=1 / 24, device="cpu", one_block=True, fuse_small_runs=True).small_run_groups
+    assert not Solver(model, frame_dt=1 / 24, device="cpu", method="jacobi", fuse_small_runs=True).small_run_groups
 
 
 def test_the_contact_strain_limit_shortens_what_friction_holds_and_leaves_no_point_inside():

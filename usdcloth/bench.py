@@ -52,6 +52,7 @@ _KERNEL_STAGES = {
     "solve_colour": "constraints", "solve_compliant_colour": "constraints", "solve_anchored_colour": "constraints",
     "accumulate_distance": "constraints", "apply_delta": "constraints", "memset": "constraints",
     "solve_substep_in_one_block": "constraints",  # the prediction and velocities too, where it does them
+    "solve_small_runs_in_one_block": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",
 }
@@ -152,8 +153,13 @@ def _stage_times(solver, frames: int) -> dict:
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 
-# --launches -> Solver(one_block=...)
-_ONE_BLOCK = {"auto": None, "per-colour": False, "one-block": True}
+# --launches -> Solver(one_block=..., fuse_small_runs=...)
+LAUNCHES = {"auto": (None, None), "per-colour": (False, False), "fused": (False, True), "one-block": (True, None)}
+
+
+def launches_used(solver: Solver) -> str:
+    """How ``solver`` launches a substep's constraints: one-block, fused or per-colour (see bench_one)."""
+    return "one-block" if solver.one_block else "fused" if solver.small_run_groups else "per-colour"
 
 
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
@@ -165,14 +171,16 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     (rows keeps the colouring's own order inside a colour); "morton"
     renumbers the particles along a Z-order curve first (the timed cache layer then
     holds them renumbered; it is thrown away, so only its cost counts). ``launches``:
-    auto, per-colour or one-block (``Solver``'s one_block None, False, True)."""
+    auto (the solver picks), per-colour (a launch a run), fused (a launch a run but one
+    for each stretch of small runs: ``Solver``'s fuse_small_runs) or one-block (a launch a
+    substep)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     if launches == "one-block" and model.particle_count > SHARED_POINTS:
         raise UsdClothError(f"--launches one-block holds at most {SHARED_POINTS} points; the {scene_name} scene "
                             f"has {model.particle_count} (use smaller --sizes, or auto)")
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
-                    block_dim=block_dim, one_block=_ONE_BLOCK[launches])
+                    block_dim=block_dim, one_block=LAUNCHES[launches][0], fuse_small_runs=LAUNCHES[launches][1])
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
@@ -187,7 +195,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
                     colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, order=order,
-                    launches="one-block" if solver.one_block else "per-colour", substeps=substeps,
+                    launches=launches_used(solver), substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,

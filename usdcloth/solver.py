@@ -16,22 +16,59 @@ from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
 from .warp_runtime import init_warp, resolve_device
 
-# Most constraints a colour (on average) for which ``Solver`` runs a substep as one block
-# by default on CUDA: a launch a colour costs ~2 us whatever it holds, one block's pass
-# over a colour grows with the colour. H200, 10 x 1 (BENCHMARKS.md, fourth GPU run, E):
-# one block 1.09-1.62x faster at 178-1054 constraints a colour, 0.87x at 1626.
-ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1100
+# The largest colour one block takes, for a whole substep (``one_block_suits``) or among the
+# small runs it fuses (``small_run_groups``): one and a half passes of its 1024 threads. A
+# launch a colour costs ~2 us whatever it holds, one block's pass over a colour grows with
+# the colour. H200, 10 x 1, fifth GPU run (BENCHMARKS.md): a whole substep as one block is
+# fastest where the largest colour holds 491-990 constraints (hanging grid and sphere drape
+# 32^2, 45^2: 1.06-1.11x against fused runs), fused small runs where it holds 2006-3992
+# (sphere 64^2, 90^2: 1.10x, 1.40x against one block); the samples' largest, 1121, stay one
+# block (1.25-1.48x against a launch a colour, fourth run).
+ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1536
+# Fewest runs worth a fused launch: two runs (hanging 64^2: 1,280 constraints on 2,368
+# points) ran 0.94x as fast fused, the gathering and scattering of their points costing
+# more than the launch saved; 24-35 runs ran 1.07-1.50x as fast. Four is between the two,
+# not measured.
+MIN_FUSED_RUNS = 4
 
 
 def one_block_suits(model: Model) -> bool:
     """Whether a substep of ``model`` is faster as one launch of one block than as a
-    launch a colour on CUDA: its points fit the block's shared memory and its colours
-    average at most ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR constraints."""
+    launch a colour (with small runs fused) on CUDA: its points fit the block's shared
+    memory and its largest colour holds at most ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR
+    constraints."""
     from .kernels.one_block import SHARED_POINTS
 
-    colours = int(np.count_nonzero(np.diff(model.colour_offsets)))
-    return (0 < model.particle_count <= SHARED_POINTS and colours > 0
-            and model.constraint_count / colours <= ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR)
+    sizes = np.diff(model.colour_offsets)
+    return (0 < model.particle_count <= SHARED_POINTS and len(sizes) > 0
+            and int(sizes.max()) <= ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR)
+
+
+def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, max_points: int) -> list:
+    """Where ``Solver`` may fuse runs into one launch of one block
+    (``solve_small_runs_in_one_block``): maximal stretches of consecutive runs of at most
+    ``max_count`` constraints each, cut where the points they touch would pass
+    ``max_points``, of MIN_FUSED_RUNS runs or more. Returns (first run, end run) pairs."""
+    groups, begin, touched = [], None, set()
+
+    def close(end):
+        if begin is not None and end - begin >= MIN_FUSED_RUNS:
+            groups.append((begin, end))
+
+    for k, run in enumerate(runs):
+        if run.count > max_count:
+            close(k)
+            begin, touched = None, set()
+            continue
+        points = set(np.unique(constraint_points[run.start:run.start + run.count]).tolist())
+        if begin is not None and len(touched | points) > max_points:
+            close(k)
+            begin, touched = None, set()
+        if begin is None:
+            begin = k
+        touched |= points
+    close(len(runs))
+    return groups
 
 
 @dataclass
@@ -121,13 +158,16 @@ class Solver:
     whose launches cost more than their work). ``contact_strain_limit`` (with colliders)
     follows each substep's collisions with a pass over the stretch colours as limits
     (an edge is only shortened) and the collisions again without friction, for stretch
-    that static friction would hold (cloth:contactStrainLimit).
+    that static friction would hold (cloth:contactStrainLimit). ``fuse_small_runs``
+    runs each stretch of consecutive small runs (``small_run_groups``: a drape's coarsest
+    levels) as one launch of one block on the points they touch (same positions); None
+    picks it on CUDA where a substep is not one block already.
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
                  block_dim: int = 256, record_lambdas: bool = False, one_block: bool | None = None,
-                 contact_strain_limit: bool = False):
+                 contact_strain_limit: bool = False, fuse_small_runs: bool | None = None):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -153,6 +193,11 @@ class Solver:
             raise ValueError(f"one_block holds at most {SHARED_POINTS} points in shared memory, "
                              f"not {model.particle_count}")
         self.one_block = bool(one_block) and not jacobi and model.constraint_count > 0
+        if fuse_small_runs is None:
+            fuse_small_runs = self.device.is_cuda
+        self.small_run_groups = (small_run_groups(self.constraint_runs, model.constraint_points,
+                                                  ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, SHARED_POINTS)
+                                 if fuse_small_runs and not jacobi and not self.one_block else [])
         self.has_colliders = len(model.colliders) > 0
         self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
         self.has_attachments = len(model.attachment_point) > 0
@@ -217,8 +262,9 @@ class Solver:
             self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
         if self.has_surface_attachments:
             self._bind_surface_attachments(array)
-        if self.one_block:
+        if self.one_block or self.small_run_groups:
             self._allocate_run_table(array)
+        self._small_run_group_launches = self._allocate_small_run_groups(array)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
         self._host_positions = [wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
@@ -244,6 +290,20 @@ class Solver:
 
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
+
+    def _allocate_small_run_groups(self, array):
+        """For each of ``small_run_groups``, by its first run: its end run, its first
+        constraint, its constraints' points as places in its point list, and that list
+        (global indices)."""
+        launches = {}
+        for begin, end in self.small_run_groups:
+            first = self.constraint_runs[begin].start
+            last = self.constraint_runs[end - 1].start + self.constraint_runs[end - 1].count
+            points = self.model.constraint_points[first:last]
+            block_point = np.unique(points)
+            local = np.searchsorted(block_point, points).astype(np.int32)
+            launches[begin] = (end, first, array(local, self.wp.vec2i), array(block_point.astype(np.int32), int))
+        return launches
 
     def _bind_surface_attachments(self, array):
         from .kernels import attachments
@@ -277,8 +337,26 @@ class Solver:
                          [s.constraint_lambda, self.particle_delta])
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
-        for run in self.constraint_runs:
-            self._launch(*self.constraint_launch(run, inv_dt2))
+        k = 0
+        while k < len(self.constraint_runs):
+            if k in self._small_run_group_launches:
+                k = self._solve_small_runs_in_one_block(k)
+                continue
+            self._launch(*self.constraint_launch(self.constraint_runs[k], inv_dt2))
+            k += 1
+
+    def _solve_small_runs_in_one_block(self, begin: int) -> int:
+        """The small run group starting at run ``begin`` as one launch of one block; returns its end run."""
+        from .kernels import one_block
+
+        m, s = self.device_model, self.state
+        end, first, local, block_point = self._small_run_group_launches[begin]
+        self.wp.launch(one_block.solve_small_runs_in_one_block, dim=self.one_block_threads,
+                       inputs=[self.one_block_threads, begin, end, *self.run_table, first, local, block_point,
+                               m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass],
+                       outputs=[s.constraint_lambda, s.particle_position], device=self.device,
+                       block_dim=self.one_block_threads)
+        return end
 
     def constraint_launch(self, run: ConstraintRun, inv_dt2: float):
         """(kernel, threads, inputs, outputs) of one Gauss-Seidel run's launch at
@@ -402,9 +480,9 @@ class Solver:
         follows = self.has_attachments or self.has_surface_attachments
         # One block predicts and updates velocities itself, unless attachments or colliders come between.
         modules = [integrate] if not self.one_block or follows or self.has_colliders else []
-        if self.one_block:
+        if self.one_block or self.small_run_groups:
             modules.append(one_block)
-        elif self.model.constraint_count:
+        if not self.one_block and self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.contact_strain_limit and constraints not in modules:
             modules.append(constraints)

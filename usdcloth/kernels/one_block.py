@@ -13,6 +13,11 @@ positions, since no two constraints of a colour move one point. One block has on
 of the GPU's many, so it pays off only while the colours are small (``Solver``'s
 one_block_suits; BENCHMARKS.md, fourth GPU run).
 
+A larger cloth can still run its small colours this way: ``solve_small_runs_in_one_block``
+takes consecutive small runs (a drape's coarsest levels: a few to a few hundred
+constraints each, dozens of colours a substep) and only the points they touch, gathered
+by index into shared memory and scattered back: one launch instead of one a colour.
+
 The per-constraint and per-point math is the other kernels' own (``corrected_pair``,
 ``predict_point``, ``update_point_velocity``).
 """
@@ -100,6 +105,59 @@ def xyz(point: wp.vec4):
     return wp.vec3(point[0], point[1], point[2])
 
 
+@wp.func
+def solve_runs(
+    lane: int,
+    thread_count: int,
+    points: wp.uint64,
+    run_begin: int,
+    run_end: int,
+    run_start: wp.array(dtype=int),
+    run_count: wp.array(dtype=int),
+    run_length_start: wp.array(dtype=int),
+    run_lambda_start: wp.array(dtype=int),
+    run_alpha_tilde: wp.array(dtype=float),
+    run_ends_colour: wp.array(dtype=int),
+    block_constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_base: int,
+    constraint_rest_length: wp.array(dtype=float),
+    constraint_lambda: wp.array(dtype=float),
+):
+    """Runs [run_begin, run_end) of the run table (a run as the solver's ConstraintRun:
+    length_start -1 an attachment to an anchor, lambda_start -1 no lambda; alpha~ =
+    compliance / dt^2 [1/kg]) on the block's ``points``, with a barrier after each run
+    that ``run_ends_colour``. Constraint k's points, as places in ``points``, are
+    block_constraint_points[k - constraint_base]."""
+    for run in range(run_begin, run_end):
+        start = run_start[run]
+        count = run_count[run]
+        length_start = run_length_start[run]
+        lambda_start = run_lambda_start[run]
+        alpha_tilde = run_alpha_tilde[run]
+        for t in range(lane, count, thread_count):
+            ij = block_constraint_points[start + t - constraint_base]
+            signed_rest = float(0.0)
+            if length_start < 0:
+                signed_rest = anchored_rest_from_distances(load_anchor_distance(points, ij[0]),
+                                                           load_anchor_distance(points, ij[1]))
+            else:
+                signed_rest = constraint_rest_length[length_start + t]
+            lambda_ = float(0.0)
+            if lambda_start >= 0:
+                lambda_ = constraint_lambda[lambda_start + t]
+            pi = load_point(points, ij[0])
+            pj = load_point(points, ij[1])
+            xi, xj, dl = corrected_pair(xyz(pi), xyz(pj), pi[3], pj[3], signed_rest, alpha_tilde, lambda_)
+            if pi[3] > 0.0:  # never write a pin: a colour may hold many constraints on one
+                store_position(points, ij[0], xi)
+            if pj[3] > 0.0:
+                store_position(points, ij[1], xj)
+            if lambda_start >= 0:
+                constraint_lambda[lambda_start + t] = lambda_ + dl
+        if run_ends_colour[run] != 0:
+            block_barrier()
+
+
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
 def solve_substep_in_one_block(
     thread_count: int,
@@ -130,11 +188,9 @@ def solve_substep_in_one_block(
     ``predict`` (1: ``predict_point`` for every point; 0: done by earlier launches, as
     when attachments follow their targets), the points into shared memory (anchor
     distances only where ``particle_anchor_distance`` has them), lambdas zeroed,
-    ``iterations`` passes over the constraint runs (a run as the solver's ConstraintRun:
-    length_start -1 an attachment to an anchor, lambda_start -1 no lambda; alpha~ =
-    compliance / dt^2 [1/kg]) with a barrier after each run that ``run_ends_colour``, the
-    positions back and ``update_velocities`` (1: ``update_point_velocity``; 0: left to
-    the collision launches that follow). Launch ``thread_count`` threads as one block."""
+    ``iterations`` passes over all the constraint runs (``solve_runs``), the positions
+    back and ``update_velocities`` (1: ``update_point_velocity``; 0: left to the
+    collision launches that follow). Launch ``thread_count`` threads as one block."""
     lane = wp.tid()
     point_count = particle_position.shape[0]
     points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
@@ -150,35 +206,52 @@ def solve_substep_in_one_block(
         constraint_lambda[k] = 0.0
     block_barrier()
     for _iteration in range(iterations):
-        for run in range(run_start.shape[0]):
-            start = run_start[run]
-            count = run_count[run]
-            length_start = run_length_start[run]
-            lambda_start = run_lambda_start[run]
-            alpha_tilde = run_alpha_tilde[run]
-            for t in range(lane, count, thread_count):
-                ij = constraint_points[start + t]
-                signed_rest = float(0.0)
-                if length_start < 0:
-                    signed_rest = anchored_rest_from_distances(load_anchor_distance(points, ij[0]),
-                                                               load_anchor_distance(points, ij[1]))
-                else:
-                    signed_rest = constraint_rest_length[length_start + t]
-                lambda_ = float(0.0)
-                if lambda_start >= 0:
-                    lambda_ = constraint_lambda[lambda_start + t]
-                pi = load_point(points, ij[0])
-                pj = load_point(points, ij[1])
-                xi, xj, dl = corrected_pair(xyz(pi), xyz(pj), pi[3], pj[3], signed_rest, alpha_tilde, lambda_)
-                if pi[3] > 0.0:  # never write a pin: a colour may hold many constraints on one
-                    store_position(points, ij[0], xi)
-                if pj[3] > 0.0:
-                    store_position(points, ij[1], xj)
-                if lambda_start >= 0:
-                    constraint_lambda[lambda_start + t] = lambda_ + dl
-            if run_ends_colour[run] != 0:
-                block_barrier()
+        solve_runs(lane, thread_count, points, 0, run_start.shape[0], run_start, run_count, run_length_start,
+                   run_lambda_start, run_alpha_tilde, run_ends_colour, constraint_points, 0, constraint_rest_length,
+                   constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
             update_point_velocity(i, particle_position, particle_predicted, inv_dt, particle_velocity)
+
+
+@wp.kernel(launch_bounds=(THREADS, 1))
+def solve_small_runs_in_one_block(
+    thread_count: int,
+    run_begin: int,
+    run_end: int,
+    run_start: wp.array(dtype=int),
+    run_count: wp.array(dtype=int),
+    run_length_start: wp.array(dtype=int),
+    run_lambda_start: wp.array(dtype=int),
+    run_alpha_tilde: wp.array(dtype=float),
+    run_ends_colour: wp.array(dtype=int),
+    constraint_base: int,
+    block_constraint_points: wp.array(dtype=wp.vec2i),
+    block_point: wp.array(dtype=int),
+    constraint_rest_length: wp.array(dtype=float),
+    particle_anchor_distance: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    constraint_lambda: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """Consecutive small runs [run_begin, run_end) of a cloth of any size in one launch of
+    one block (``solve_runs``): the at most SHARED_POINTS points they touch, global indices
+    ``block_point``, into shared memory, the runs, the positions back. Constraint k's
+    points are block_constraint_points[k - constraint_base], as places in ``block_point``.
+    Launch ``thread_count`` threads as one block."""
+    lane = wp.tid()
+    points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
+    has_anchor_distances = particle_anchor_distance.shape[0] > 0
+    for s in range(lane, block_point.shape[0], thread_count):
+        i = block_point[s]
+        store_point(points, s, particle_position[i], particle_inv_mass[i])
+        if has_anchor_distances:
+            store_anchor_distance(points, s, particle_anchor_distance[i])
+    block_barrier()
+    solve_runs(lane, thread_count, points, run_begin, run_end, run_start, run_count, run_length_start,
+               run_lambda_start, run_alpha_tilde, run_ends_colour, block_constraint_points, constraint_base,
+               constraint_rest_length, constraint_lambda)
+    block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
+    for s in range(lane, block_point.shape[0], thread_count):
+        particle_position[block_point[s]] = xyz(load_point(points, s))
