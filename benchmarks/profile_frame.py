@@ -1,11 +1,15 @@
-"""Where a frame's time goes, launch by launch: the hanging grid's frame on a CUDA device,
-each kernel timed with CUDA events (Warp's ``timing_begin``), beside the frame graph's
+"""Where a frame's time goes, launch by launch: a built-in scene's frame (the hanging grid
+unless ``--scene`` says sphere or mesh) on a CUDA device, each kernel timed with CUDA events (Warp's ``timing_begin``), beside the frame graph's
 wall time, with the bytes each launch must move by a count (what it reads and writes
 once) and the bandwidth that gives. A substep runs as a launch a colour here (not as one
 block, nor with small runs fused: ``Solver(one_block=False, fuse_small_runs=False)``), so that
 each colour's cost shows.
 
-    python benchmarks/profile_frame.py [--sizes 64,1024] [--json PATH] [--eager-frames N]
+    python benchmarks/profile_frame.py [--sizes 64,1024] [--scene hanging] [--fuse] [--json PATH]
+                                       [--eager-frames N]
+
+``--fuse`` fuses each stretch of small runs into one launch as the solver does by default
+(``solve_small_runs_in_one_block``, counted as one row).
 
 ``--eager-frames`` only runs that many frames without a graph and no timing (for ncu:
 ``ncu --launch-skip ... python benchmarks/profile_frame.py --sizes 1024 --eager-frames 2``).
@@ -28,29 +32,43 @@ from usdcloth.solver import Solver
 # distances (8 B), and a compliant one with a lambda reads and writes it (8 B).
 BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 48, "solve_colour": 68,
                     "solve_anchored_colour": 72, "solve_compliant_colour": 76}
+OTHER_KERNELS = ("solve_small_runs_in_one_block", "collide_analytic", "collide_meshes")  # timed, bytes not counted
 
 
 def kernel_name(timing_name: str) -> str:
     """Our kernel's name in a Warp timing result's name."""
-    for name in sorted(BYTES_PER_THREAD, key=len, reverse=True):
+    for name in sorted(list(BYTES_PER_THREAD) + list(OTHER_KERNELS), key=len, reverse=True):
         if name in timing_name:
             return name
     return timing_name
 
 
 def expected_launches(solver: Solver) -> list[tuple[str, int]]:
-    """(kernel, threads) of every launch of one frame, in order."""
+    """(kernel, threads) of every launch of one frame, in order (a fused group of small runs
+    as one launch of one block, the collisions as one launch a point)."""
     n = solver.model.particle_count
-    runs = [(kernel_name(kernel.key), threads)
-            for kernel, threads, _, _ in (solver.constraint_launch(run, 1.0) for run in solver.constraint_runs)]
-    substep = [("predict_positions", n)] + runs * solver.iterations + [("update_velocities", n)]
+    groups = {begin: end for begin, end in solver.small_run_groups}
+    runs, k = [], 0
+    while k < len(solver.constraint_runs):
+        if k in groups:
+            runs.append(("solve_small_runs_in_one_block", 1024))
+            k = groups[k]
+            continue
+        kernel, threads, _, _ = solver.constraint_launch(solver.constraint_runs[k], 1.0)
+        runs.append((kernel_name(kernel.key), threads))
+        k += 1
+    collisions = []
+    if solver.has_colliders:
+        collisions = [(name, n) for name, present in (("collide_analytic", solver.model.analytic_colliders),
+                                                      ("collide_meshes", solver.model.mesh_colliders)) if present]
+    substep = [("predict_positions", n)] + runs * solver.iterations + collisions + [("update_velocities", n)]
     return substep * solver.substeps
 
 
-def profile(size: int, frames: int = 20) -> dict:
-    wp_model = build_model(build_scene("hanging", size, 0, 10, 1))
+def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False) -> dict:
+    wp_model = build_model(build_scene(scene, size, 100_000 if scene == "mesh" else 0, 10, 1))
     solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
-                    fuse_small_runs=False)
+                    fuse_small_runs=fuse)
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     solver.use_graph, graph = False, solver._graph
@@ -66,7 +84,8 @@ def profile(size: int, frames: int = 20) -> dict:
     names = [kernel_name(r.name) for r in results]
     if len(names) != frames * len(launches) or any(
             names[k] != launches[k % len(launches)][0] for k in range(len(names))):
-        raise SystemExit(f"{size}^2: {len(names)} timed launches do not match {frames} x {len(launches)} expected")
+        raise SystemExit(f"{scene} {size}^2: {len(names)} timed launches ({sorted(set(names))}) do not match "
+                         f"{frames} x {len(launches)} expected")
     elapsed = np.array([r.elapsed for r in results]).reshape(frames, len(launches))
     per_launch_ms = np.median(elapsed, axis=0)  # median over frames
     rows = []
@@ -80,7 +99,7 @@ def profile(size: int, frames: int = 20) -> dict:
     kernel_ms = float(per_launch_ms.sum())
     small = [r for r in rows if r["threads"] < 100_000]
     summary = {
-        "size": size, "points": wp_model.particle_count, "constraints": wp_model.constraint_count,
+        "scene": scene, "fused": bool(solver.small_run_groups), "size": size, "points": wp_model.particle_count, "constraints": wp_model.constraint_count,
         "launches_per_frame": len(launches), "graph_ms_per_frame": graph_ms,
         "kernel_ms_per_frame": kernel_ms, "gap_ms_per_frame": graph_ms - kernel_ms,
         "bytes_per_frame": solver.substeps * sum(r["bytes"] for r in rows),
@@ -100,6 +119,8 @@ def main():
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--json")
     parser.add_argument("--eager-frames", type=int, default=0)
+    parser.add_argument("--scene", default="hanging", choices=("hanging", "sphere", "mesh"))
+    parser.add_argument("--fuse", action="store_true", help="fuse small runs, as the solver does by default")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.eager_frames:
@@ -113,9 +134,9 @@ def main():
         return
     out = []
     for size in sizes:
-        s = profile(size, args.frames)
+        s = profile(size, args.frames, args.scene, args.fuse)
         out.append(s)
-        print(f"{size}^2: graph {s['graph_ms_per_frame']:.3f} ms/frame, kernels {s['kernel_ms_per_frame']:.3f} ms "
+        print(f"{args.scene} {size}^2: graph {s['graph_ms_per_frame']:.3f} ms/frame, kernels {s['kernel_ms_per_frame']:.3f} ms "
               f"in {s['launches_per_frame']} launches (shortest {s['shortest_launch_us']:.1f} us), "
               f"{s['bytes_per_frame'] / 1e9:.2f} GB by count: {s['gb_per_s_over_kernels']:.0f} GB/s over the "
               f"kernels, {s['gb_per_s_over_frame']:.0f} GB/s over the frame; "

@@ -404,19 +404,20 @@ def test_small_run_groups_are_maximal_stretches_of_small_runs_that_fit():
     model = build_model(build_scene("sphere", 32, 0, 10, 1))
     runs, _, _ = constraint_runs(model.colour_offsets, model.constraint_compliance)
 
-    def touched(begin, end):
-        return len(np.unique(model.constraint_points[runs[begin].start:runs[end - 1].start + runs[end - 1].count]))
+    def floats(begin, end):  # shared memory a group needs: 4 floats a point, 3 a constraint
+        first, last = runs[begin].start, runs[end - 1].start + runs[end - 1].count
+        return 4 * len(np.unique(model.constraint_points[first:last])) + 3 * (last - first)
 
-    for max_count, max_points in ((100, 10_000), (1100, 10_000), (1100, 300)):
-        groups = small_run_groups(runs, model.constraint_points, max_count, max_points)
+    for max_count, max_floats in ((100, 40_000), (1100, 40_000), (1100, 3_000)):
+        groups = small_run_groups(runs, model.constraint_points, max_count, max_floats)
         assert groups
         for begin, end in groups:
             assert end - begin >= MIN_FUSED_RUNS
             assert all(run.count <= max_count for run in runs[begin:end])
-            assert touched(begin, end) <= max_points
+            assert floats(begin, end) <= max_floats
             # Maximal: the greedy scan stops a group only at a large run or one that would not fit.
             if end < len(runs):
-                assert runs[end].count > max_count or touched(begin, end + 1) > max_points
+                assert runs[end].count > max_count or floats(begin, end + 1) > max_floats
     # Only on CUDA by default, and never beside one block a substep or with Jacobi.
     assert not Solver(model, frame_dt=1 / 24, device="cpu").small_run_groups
     assert not Solver(model, frame_dt=1 / 24, device="cpu", one_block=True, fuse_small_runs=True).small_run_groups

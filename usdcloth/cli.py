@@ -7,6 +7,7 @@ import sys
 
 from .errors import UsdClothError
 from .scene import SolverMethod
+from .solver import DEFAULT_BLOCK_DIM
 
 EXIT_USER_ERROR = 2
 
@@ -129,8 +130,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="cloth points per side (default 32,64,128)")
     bench.add_argument("--collider-triangles", type=_positive_ints, default=[10000], metavar="LIST",
                        help="triangles of the mesh scene's collider (default 10000)")
-    bench.add_argument("--block-dims", type=_positive_ints, default=[256], metavar="LIST",
-                       help="CUDA threads per block (default 256)")
+    bench.add_argument("--block-dims", type=_positive_ints, default=[DEFAULT_BLOCK_DIM], metavar="LIST",
+                       help=f"CUDA threads per block (default {DEFAULT_BLOCK_DIM})")
     bench.add_argument("--order", type=_choices("rows", "morton", "sorted"), default=["rows"], metavar="LIST",
                        help="layout: rows (the grid's numbering), morton (a Z-order curve; constraints sorted by "
                             "point inside each colour), sorted (rows, constraints sorted by point inside each "

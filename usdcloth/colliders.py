@@ -54,7 +54,7 @@ class PoseTable:
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
-    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int = 256,
+    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int,
                  frictionless_pass: bool = False):
         self.wp = wp
         self.block_dim = block_dim

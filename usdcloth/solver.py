@@ -25,6 +25,11 @@ from .warp_runtime import init_warp, resolve_device
 # (sphere 64^2, 90^2: 1.10x, 1.40x against one block); the samples' largest, 1121, stay one
 # block (1.25-1.48x against a launch a colour, fourth run).
 ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1536
+# CUDA threads a block for every launch but the one-block ones. H100, 10 x 1, fifth GPU run,
+# two readings each, ms/frame at 128 / 256 threads: hanging 64^2 0.563 / 0.595, 256^2
+# 0.857 / 0.865, 1024^2 4.123 / 4.181 (one reading); sphere drape, fused, 64^2 0.808 / 0.843,
+# 256^2 1.507 / 1.704; 32 and 64 no better than 128 at 64^2, slower at 1024^2 (4.750 at 32).
+DEFAULT_BLOCK_DIM = 128
 # Fewest runs worth a fused launch: two runs (hanging 64^2: 1,280 constraints on 2,368
 # points) ran 0.94x as fast fused, the gathering and scattering of their points costing
 # more than the launch saved; 24-35 runs ran 1.07-1.50x as fast. Four is between the two,
@@ -44,12 +49,13 @@ def one_block_suits(model: Model) -> bool:
             and int(sizes.max()) <= ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR)
 
 
-def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, max_points: int) -> list:
+def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, max_floats: int) -> list:
     """Where ``Solver`` may fuse runs into one launch of one block
     (``solve_small_runs_in_one_block``): maximal stretches of consecutive runs of at most
-    ``max_count`` constraints each, cut where the points they touch would pass
-    ``max_points``, of MIN_FUSED_RUNS runs or more. Returns (first run, end run) pairs."""
-    groups, begin, touched = [], None, set()
+    ``max_count`` constraints each, of MIN_FUSED_RUNS runs or more, cut where the block's
+    shared memory would pass ``max_floats`` floats (4 a point they touch, 3 a
+    constraint). Returns (first run, end run) pairs."""
+    groups, begin, touched, constraints = [], None, set(), 0
 
     def close(end):
         if begin is not None and end - begin >= MIN_FUSED_RUNS:
@@ -58,15 +64,16 @@ def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, 
     for k, run in enumerate(runs):
         if run.count > max_count:
             close(k)
-            begin, touched = None, set()
+            begin, touched, constraints = None, set(), 0
             continue
         points = set(np.unique(constraint_points[run.start:run.start + run.count]).tolist())
-        if begin is not None and len(touched | points) > max_points:
+        if begin is not None and 4 * len(touched | points) + 3 * (constraints + run.count) > max_floats:
             close(k)
-            begin, touched = None, set()
+            begin, touched, constraints = None, set(), 0
         if begin is None:
             begin = k
         touched |= points
+        constraints += run.count
     close(len(runs))
     return groups
 
@@ -166,7 +173,7 @@ class Solver:
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
-                 block_dim: int = 256, record_lambdas: bool = False, one_block: bool | None = None,
+                 block_dim: int = DEFAULT_BLOCK_DIM, record_lambdas: bool = False, one_block: bool | None = None,
                  contact_strain_limit: bool = False, fuse_small_runs: bool | None = None):
         wp = init_warp()
         self.wp = wp
@@ -196,7 +203,7 @@ class Solver:
         if fuse_small_runs is None:
             fuse_small_runs = self.device.is_cuda
         self.small_run_groups = (small_run_groups(self.constraint_runs, model.constraint_points,
-                                                  ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, SHARED_POINTS)
+                                                  ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, 4 * SHARED_POINTS)
                                  if fuse_small_runs and not jacobi and not self.one_block else [])
         self.has_colliders = len(model.colliders) > 0
         self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
@@ -293,16 +300,21 @@ class Solver:
 
     def _allocate_small_run_groups(self, array):
         """For each of ``small_run_groups``, by its first run: its end run, its first
-        constraint, its constraints' points as places in its point list, and that list
-        (global indices)."""
+        constraint, its constraints' points as places in its point list, their signed
+        lengths (0 for attachments to anchors, whose limits come from anchor distances),
+        and the point list (global indices)."""
         launches = {}
+        stored_lengths = self.device_model.constraint_rest_length.numpy() if self.small_run_groups else None
         for begin, end in self.small_run_groups:
-            first = self.constraint_runs[begin].start
-            last = self.constraint_runs[end - 1].start + self.constraint_runs[end - 1].count
+            runs = self.constraint_runs[begin:end]
+            first, last = runs[0].start, runs[-1].start + runs[-1].count
             points = self.model.constraint_points[first:last]
             block_point = np.unique(points)
             local = np.searchsorted(block_point, points).astype(np.int32)
-            launches[begin] = (end, first, array(local, self.wp.vec2i), array(block_point.astype(np.int32), int))
+            lengths = np.concatenate([stored_lengths[run.length_start:run.length_start + run.count]
+                                      if run.length_start >= 0 else np.zeros(run.count, np.float32) for run in runs])
+            launches[begin] = (end, first, array(local, self.wp.vec2i), array(lengths.astype(np.float32), float),
+                               array(block_point.astype(np.int32), int))
         return launches
 
     def _bind_surface_attachments(self, array):
@@ -350,10 +362,10 @@ class Solver:
         from .kernels import one_block
 
         m, s = self.device_model, self.state
-        end, first, local, block_point = self._small_run_group_launches[begin]
+        end, first, local, lengths, block_point = self._small_run_group_launches[begin]
         self.wp.launch(one_block.solve_small_runs_in_one_block, dim=self.one_block_threads,
-                       inputs=[self.one_block_threads, begin, end, *self.run_table, first, local, block_point,
-                               m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass],
+                       inputs=[self.one_block_threads, begin, end, *self.run_table, first, local, lengths, block_point,
+                               m.particle_anchor_distance, m.particle_inv_mass],
                        outputs=[s.constraint_lambda, s.particle_position], device=self.device,
                        block_dim=self.one_block_threads)
         return end

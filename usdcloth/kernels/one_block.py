@@ -16,7 +16,8 @@ one_block_suits; BENCHMARKS.md, fourth GPU run).
 A larger cloth can still run its small colours this way: ``solve_small_runs_in_one_block``
 takes consecutive small runs (a drape's coarsest levels: a few to a few hundred
 constraints each, dozens of colours a substep) and only the points they touch, gathered
-by index into shared memory and scattered back: one launch instead of one a colour.
+by index into shared memory with all of the runs' constraints, and scattered back: one
+launch instead of one a colour.
 
 The per-constraint and per-point math is the other kernels' own (``corrected_pair``,
 ``predict_point``, ``update_point_velocity``).
@@ -90,6 +91,42 @@ def store_anchor_distance(points: wp.uint64, i: int, d: float):
 
 
 @wp.func_native("""
+int* p = (int*)((float*)(points) + cache) + 2 * k;
+p[0] = ij[0];
+p[1] = ij[1];
+""")
+def store_cached_pair(points: wp.uint64, cache: int, k: int, ij: wp.vec2i):
+    """Constraint k's points <- ij, in the constraint cache that starts ``cache`` floats into the block's points."""
+    ...
+
+
+@wp.func_native("""
+#if defined(__CUDA_ARCH__)
+const int2 ij = ((const int2*)((const float*)(points) + cache))[k];  // one 8-byte load
+return wp::vec2i(ij.x, ij.y);
+#else
+const int* p = (const int*)((const float*)(points) + cache) + 2 * k;
+return wp::vec2i(p[0], p[1]);
+#endif
+""")
+def load_cached_pair(points: wp.uint64, cache: int, k: int) -> wp.vec2i:
+    """Constraint k's points from the constraint cache (``store_cached_pair``)."""
+    ...
+
+
+@wp.func_native("((float*)(points))[offset] = value;")
+def store_shared_float(points: wp.uint64, offset: int, value: float):
+    """The float ``offset`` floats into the block's points <- value."""
+    ...
+
+
+@wp.func_native("return ((const float*)(points))[offset];")
+def load_shared_float(points: wp.uint64, offset: int) -> float:
+    """The float ``offset`` floats into the block's points."""
+    ...
+
+
+@wp.func_native("""
 #if defined(__CUDA_ARCH__)
 __syncthreads();
 #endif
@@ -121,13 +158,18 @@ def solve_runs(
     block_constraint_points: wp.array(dtype=wp.vec2i),
     constraint_base: int,
     constraint_rest_length: wp.array(dtype=float),
+    cache: int,
+    cache_count: int,
     constraint_lambda: wp.array(dtype=float),
 ):
     """Runs [run_begin, run_end) of the run table (a run as the solver's ConstraintRun:
     length_start -1 an attachment to an anchor, lambda_start -1 no lambda; alpha~ =
     compliance / dt^2 [1/kg]) on the block's ``points``, with a barrier after each run
     that ``run_ends_colour``. Constraint k's points, as places in ``points``, are
-    block_constraint_points[k - constraint_base]."""
+    block_constraint_points[k - constraint_base], and its stored length
+    constraint_rest_length[length_start + its place in the run]; or, with ``cache`` >= 0,
+    both from the block's constraint cache ``cache`` floats into ``points``: cache_count
+    pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it)."""
     for run in range(run_begin, run_end):
         start = run_start[run]
         count = run_count[run]
@@ -135,11 +177,18 @@ def solve_runs(
         lambda_start = run_lambda_start[run]
         alpha_tilde = run_alpha_tilde[run]
         for t in range(lane, count, thread_count):
-            ij = block_constraint_points[start + t - constraint_base]
+            k = start + t - constraint_base
+            ij = wp.vec2i()
+            if cache >= 0:
+                ij = load_cached_pair(points, cache, k)
+            else:
+                ij = block_constraint_points[k]
             signed_rest = float(0.0)
             if length_start < 0:
                 signed_rest = anchored_rest_from_distances(load_anchor_distance(points, ij[0]),
                                                            load_anchor_distance(points, ij[1]))
+            elif cache >= 0:
+                signed_rest = load_shared_float(points, cache + 2 * cache_count + k)
             else:
                 signed_rest = constraint_rest_length[length_start + t]
             lambda_ = float(0.0)
@@ -208,7 +257,7 @@ def solve_substep_in_one_block(
     for _iteration in range(iterations):
         solve_runs(lane, thread_count, points, 0, run_start.shape[0], run_start, run_count, run_length_start,
                    run_lambda_start, run_alpha_tilde, run_ends_colour, constraint_points, 0, constraint_rest_length,
-                   constraint_lambda)
+                   -1, 0, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
@@ -228,30 +277,39 @@ def solve_small_runs_in_one_block(
     run_ends_colour: wp.array(dtype=int),
     constraint_base: int,
     block_constraint_points: wp.array(dtype=wp.vec2i),
+    block_rest_length: wp.array(dtype=float),
     block_point: wp.array(dtype=int),
-    constraint_rest_length: wp.array(dtype=float),
     particle_anchor_distance: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
     """Consecutive small runs [run_begin, run_end) of a cloth of any size in one launch of
-    one block (``solve_runs``): the at most SHARED_POINTS points they touch, global indices
-    ``block_point``, into shared memory, the runs, the positions back. Constraint k's
-    points are block_constraint_points[k - constraint_base], as places in ``block_point``.
-    Launch ``thread_count`` threads as one block."""
+    one block (``solve_runs``). Into shared memory first, all at once: the points they
+    touch (global indices ``block_point``) and, after them, every one of their constraints
+    (``block_constraint_points[k - constraint_base]``, as places in ``block_point``, and
+    its signed length ``block_rest_length[k - constraint_base]``, 0 for an attachment to an
+    anchor), so that a run waits for no global memory; then the runs, then the positions
+    back. At most SHARED_POINTS points, and 4 floats a point and 3 a constraint in
+    4 * SHARED_POINTS floats. Launch ``thread_count`` threads as one block."""
     lane = wp.tid()
     points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
     has_anchor_distances = particle_anchor_distance.shape[0] > 0
-    for s in range(lane, block_point.shape[0], thread_count):
+    point_count = block_point.shape[0]
+    for s in range(lane, point_count, thread_count):
         i = block_point[s]
         store_point(points, s, particle_position[i], particle_inv_mass[i])
         if has_anchor_distances:
             store_anchor_distance(points, s, particle_anchor_distance[i])
+    cache = 4 * point_count
+    cache_count = block_constraint_points.shape[0]
+    for k in range(lane, cache_count, thread_count):
+        store_cached_pair(points, cache, k, block_constraint_points[k])
+        store_shared_float(points, cache + 2 * cache_count + k, block_rest_length[k])
     block_barrier()
     solve_runs(lane, thread_count, points, run_begin, run_end, run_start, run_count, run_length_start,
                run_lambda_start, run_alpha_tilde, run_ends_colour, block_constraint_points, constraint_base,
-               constraint_rest_length, constraint_lambda)
+               block_rest_length, cache, cache_count, constraint_lambda)
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
-    for s in range(lane, block_point.shape[0], thread_count):
+    for s in range(lane, point_count, thread_count):
         particle_position[block_point[s]] = xyz(load_point(points, s))
