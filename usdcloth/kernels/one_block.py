@@ -29,7 +29,6 @@ from .constraints import anchored_rest_from_distances, corrected_pair
 from .integrate import predict_point, update_point_velocity
 
 THREADS = 1024  # one block's threads on CUDA: the most a block may have
-WARP = wp.constant(32)  # threads that run in lockstep and may wait for each other alone
 # Points the block's shared memory holds, 20 B each: 8192 x 20 B = 160 KiB of the H100's
 # 227 KiB a block (dynamic shared memory, which Warp sets up for the tile below; the CPU
 # has 256 KiB for it).
@@ -137,16 +136,6 @@ def block_barrier():
     ...
 
 
-@wp.func_native("""
-#if defined(__CUDA_ARCH__)
-__syncwarp();
-#endif
-""")
-def warp_barrier():
-    """The threads of this warp wait here; their shared writes before it are seen after it."""
-    ...
-
-
 @wp.func
 def xyz(point: wp.vec4):
     """The position of a (x, y, z, w) point."""
@@ -180,11 +169,7 @@ def solve_runs(
     block_constraint_points[k - constraint_base], and its stored length
     constraint_rest_length[length_start + its place in the run]; or, with ``cache`` >= 0,
     both from the block's constraint cache ``cache`` floats into ``points``: cache_count
-    pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it).
-
-    A run of at most WARP constraints is all in the first warp's lanes; between two such
-    runs that warp alone waits (a drape's coarsest levels hold 2-32 constraints a colour),
-    and the other warps go on to the next block-wide barrier."""
+    pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it)."""
     for run in range(run_begin, run_end):
         start = run_start[run]
         count = run_count[run]
@@ -219,10 +204,7 @@ def solve_runs(
             if lambda_start >= 0:
                 constraint_lambda[lambda_start + t] = lambda_ + dl
         if run_ends_colour[run] != 0:
-            if count <= WARP and run + 1 < run_end and run_count[run + 1] <= WARP:
-                warp_barrier()
-            else:
-                block_barrier()
+            block_barrier()
 
 
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
