@@ -4,8 +4,9 @@ and without skipping the stores of a constraint that moves nothing (a slack long
 attachment: Delta lambda = 0).
 
 Every variant runs the frame the solver runs on a grid with no colliders (prediction, a
-launch a colour, velocity update; 1 iteration, so no lambdas), from the same math
-(``predict_point``'s ``damped_velocity``, ``corrected_pair``, ``anchored_rest_from_distances``),
+launch a colour, velocity update; 1 iteration, so no lambdas), from the same math (the
+solver's own prediction and velocity kernels for the two arrays; ``damped_velocity``,
+``corrected_pair``, ``anchored_rest_from_distances``),
 so its positions must equal the solver's bit for bit; the script checks that and
 reports the largest difference. On CUDA each variant's frame is one CUDA graph, timed
 with CUDA events over ``--frames`` frames (best of ``--repeats``), beside the solver's own
@@ -25,6 +26,7 @@ import warp as wp
 
 from usdcloth.bench import build_scene
 from usdcloth.kernels.constraints import anchored_rest_from_distances, corrected_pair
+from usdcloth.kernels import integrate
 from usdcloth.kernels.integrate import damped_velocity
 from usdcloth.model import build_model
 from usdcloth.solver import Solver
@@ -45,26 +47,10 @@ def pack(x: wp.vec3, w: float):
 
 
 @wp.kernel
-def predict_separate(velocity: wp.array(dtype=wp.vec3), inv_mass: wp.array(dtype=float),
-                     damping: wp.array(dtype=float), gravity: wp.vec3, dt: float,
-                     position: wp.array(dtype=wp.vec3), predicted: wp.array(dtype=wp.vec3)):
-    """x <- x + v' dt, v' = damped_velocity (a pin stays); x also kept as predicted."""
-    tid = wp.tid()
-    x = position[tid]
-    if inv_mass[tid] == 0.0:
-        predicted[tid] = x
-        return
-    v = damped_velocity(velocity[tid], gravity, damping[tid], dt)
-    velocity[tid] = v
-    x = x + v * dt
-    predicted[tid] = x
-    position[tid] = x
-
-
-@wp.kernel
 def predict_packed(velocity: wp.array(dtype=wp.vec3), damping: wp.array(dtype=float), gravity: wp.vec3, dt: float,
                    points: wp.array(dtype=wp.vec4), predicted: wp.array(dtype=wp.vec3)):
-    """``predict_separate`` on packed points (w the inverse mass)."""
+    """The solver's prediction (``integrate.predict_point`` without colliders) on packed
+    points (w the inverse mass)."""
     tid = wp.tid()
     p = points[tid]
     x = xyz(p)
@@ -147,17 +133,9 @@ def anchored_packed(start: int, skip_unmoved: int, constraint_points: wp.array(d
 
 
 @wp.kernel
-def velocities_separate(position: wp.array(dtype=wp.vec3), predicted: wp.array(dtype=wp.vec3), inv_dt: float,
-                        velocity: wp.array(dtype=wp.vec3)):
-    """v <- v' + (x - x_predicted) / dt."""
-    tid = wp.tid()
-    velocity[tid] = velocity[tid] + (position[tid] - predicted[tid]) * inv_dt
-
-
-@wp.kernel
 def velocities_packed(points: wp.array(dtype=wp.vec4), predicted: wp.array(dtype=wp.vec3), inv_dt: float,
                       velocity: wp.array(dtype=wp.vec3)):
-    """``velocities_separate`` on packed points."""
+    """The solver's velocity update (``integrate.update_point_velocity``) on packed points."""
     tid = wp.tid()
     velocity[tid] = velocity[tid] + (xyz(points[tid]) - predicted[tid]) * inv_dt
 
@@ -173,6 +151,7 @@ class LayoutFrame:
         n = solver.model.particle_count
         self.velocity = wp.clone(s.particle_velocity)
         self.predicted = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.no_previous = wp.zeros(0, dtype=wp.vec3, device=device)  # no colliders: nothing to remember
         x = s.particle_position.numpy()
         w = m.particle_inv_mass.numpy()
         if self.packed:
@@ -193,9 +172,10 @@ class LayoutFrame:
             if self.packed:
                 self._launch(predict_packed, n, [self.velocity, m.particle_damping, solver.gravity, dt, self.points,
                                                  self.predicted])
-            else:
-                self._launch(predict_separate, n, [self.velocity, m.particle_inv_mass, m.particle_damping,
-                                                   solver.gravity, dt, self.position, self.predicted])
+            else:  # the solver's own kernel
+                self._launch(integrate.predict_positions, n, [self.velocity, m.particle_inv_mass, m.particle_damping,
+                                                              solver.gravity, dt, self.position, self.no_previous,
+                                                              self.predicted])
             for run in solver.constraint_runs:
                 if run.length_start < 0:
                     inputs = [run.start, self.skip, m.constraint_points, m.particle_anchor_distance]
@@ -209,7 +189,7 @@ class LayoutFrame:
             if self.packed:
                 self._launch(velocities_packed, n, [self.points, self.predicted, 1.0 / dt, self.velocity])
             else:
-                self._launch(velocities_separate, n, [self.position, self.predicted, 1.0 / dt, self.velocity])
+                self._launch(integrate.update_velocities, n, [self.position, self.predicted, 1.0 / dt, self.velocity])
 
     def step_frame(self):
         """One frame; on CUDA the first call captures it as a graph and every call replays it."""
@@ -218,7 +198,8 @@ class LayoutFrame:
             self._frame()
             return
         if self.graph is None:
-            wp.load_module(sys.modules[__name__], device=device, block_dim=self.solver.block_dim)
+            for module in (sys.modules[__name__], integrate):
+                wp.load_module(module, device=device, block_dim=self.solver.block_dim)
             with wp.ScopedCapture(device=device) as capture:
                 self._frame()
             self.graph = capture.graph

@@ -22,17 +22,17 @@ from .warp_runtime import init_warp, resolve_device
 # the colour. H200, 10 x 1, fifth GPU run (BENCHMARKS.md): a whole substep as one block is
 # fastest where the largest colour holds 491-990 constraints (hanging grid and sphere drape
 # 32^2, 45^2: 1.06-1.11x against fused runs), fused small runs where it holds 2006-3992
-# (sphere 64^2, 90^2: 1.10x, 1.40x against one block); the samples' largest, 1121, stay one
-# block (1.25-1.48x against a launch a colour, fourth run).
+# (sphere 64^2, 90^2: 1.10x, 1.40x against one block); the samples (286-1121) stay one
+# block, 1.01-1.13x faster than fused runs and 1.15-1.74x than a launch a colour.
 ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1536
 # CUDA threads a block for every launch but the one-block ones. H100, 10 x 1, fifth GPU run,
 # two readings each, ms/frame at 128 / 256 threads: hanging 64^2 0.563 / 0.595, 256^2
 # 0.857 / 0.865, 1024^2 4.123 / 4.181 (one reading); sphere drape, fused, 64^2 0.808 / 0.843,
-# 256^2 1.507 / 1.704; 32 and 64 no better than 128 at 64^2, slower at 1024^2 (4.750 at 32).
+# 256^2 1.507 / 1.704; 32 and 64 no better than 128 (32 slower at 1024^2: 4.750).
 DEFAULT_BLOCK_DIM = 128
 # Fewest runs worth a fused launch: two runs (hanging 64^2: 1,280 constraints on 2,368
 # points) ran 0.94x as fast fused, the gathering and scattering of their points costing
-# more than the launch saved; 24-35 runs ran 1.07-1.50x as fast. Four is between the two,
+# more than the launch saved; 24-35 runs ran 1.07-1.52x as fast. Four is between the two,
 # not measured.
 MIN_FUSED_RUNS = 4
 
