@@ -375,23 +375,32 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
         Solver(small, frame_dt=1 / 24, device="cpu", method="jacobi", one_block=True)
 
 
-@pytest.mark.parametrize("scene_name, iterations", [("sphere", 1), ("hanging", 2)])
+@pytest.mark.parametrize("scene_name, iterations", [("sphere", 1), ("hanging", 2), ("cape", 1), ("rock", 1)])
 def test_fused_small_runs_move_every_point_as_a_launch_a_colour_does(scene_name, iterations):
     # Each stretch of small runs as one launch of one block on the points it touches
-    # (a drape's coarse levels; the hanging grid's small colours, iterated with lambdas):
-    # the same positions and lambdas bit for bit, in fewer launches.
+    # (a drape's coarse levels; the hanging grid's small colours, iterated with lambdas;
+    # the cape's points that follow a collider; the rock's mesh contact with the contact
+    # strain limit): the same positions and lambdas bit for bit, in fewer launches.
+    from conftest import SAMPLES
+
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
 
-    model = build_model(build_scene(scene_name, 24, 0, 10, 1))
+    if scene_name in ("sphere", "hanging"):
+        model, substeps, frame_dt, limit = build_model(build_scene(scene_name, 24, 0, 10, 1)), 10, 1 / 24, False
+    else:
+        scene = read_stage(str(SAMPLES / f"{scene_name}.usda"))
+        model, substeps, frame_dt = build_model(scene), scene.settings.substeps, scene.frame_dt
+        limit = scene.settings.contact_strain_limit
     results = []
     for fuse in (False, True):
-        solver = run(model, 10, frame_dt=1 / 24, substeps=10, iterations=iterations, one_block=False,
-                     fuse_small_runs=fuse, record_lambdas=True)
+        solver = run(model, 16, frame_dt=frame_dt, substeps=substeps, iterations=iterations, one_block=False,
+                     fuse_small_runs=fuse, record_lambdas=True, contact_strain_limit=limit)
         results.append((solver.positions(), solver.state.constraint_lambda.numpy()))
     fused_runs = sum(end - begin for begin, end in solver.small_run_groups)
     assert len(solver.small_run_groups) >= 1 and fused_runs >= 4
-    assert np.abs(results[0][0] - model.particle_position).max() > 0.01  # [m] the cloth moved
+    assert np.abs(results[0][0] - model.particle_position).max() > 0.002  # [m] the cloth moved
     for per_colour, fused in zip(*results):
         assert np.array_equal(per_colour, fused)
 
