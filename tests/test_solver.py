@@ -339,7 +339,8 @@ def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end(
 
     model = build_model(build_scene("hanging", 16, 0, 10, 1))
     solver = Solver(model, frame_dt=1 / 24, device="cpu", one_block=True)
-    starts, counts, _, _, _, ends_colour = (column.numpy() for column in solver.run_table)
+    table = solver.run_table
+    starts, counts, ends_colour = table.start.numpy(), table.count.numpy(), table.ends_colour.numpy()
     colours = np.flatnonzero(np.diff(model.colour_offsets) > 0)
     assert ends_colour.sum() == len(colours)
     ends = starts + counts

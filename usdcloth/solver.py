@@ -280,21 +280,20 @@ class Solver:
         self._readback_slot = 0
 
     def _allocate_run_table(self, array):
-        """The constraint runs as arrays for ``solve_substep_in_one_block``: where each
-        starts, its count, length and lambda starts, alpha~ = compliance / dt^2 [1/kg] and
-        whether a colour ends with it (where the block waits)."""
-        runs = self.constraint_runs
-        ends = np.array([run.start + run.count for run in runs])
-        self.run_table = [
-            array([run.start for run in runs], int),
-            array([run.count for run in runs], int),
-            array([run.length_start for run in runs], int),
-            array([run.lambda_start for run in runs], int),
-            array([run.compliance / (self.dt * self.dt) for run in runs], float),
-            array(np.isin(ends, self.model.colour_offsets).astype(np.int32), int),
-        ]
+        """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
+        (alpha~ = compliance / dt^2 [1/kg])."""
         from .kernels import one_block
 
+        runs = self.constraint_runs
+        ends = np.array([run.start + run.count for run in runs])
+        table = one_block.RunTable()
+        table.start = array([run.start for run in runs], int)
+        table.count = array([run.count for run in runs], int)
+        table.length_start = array([run.length_start for run in runs], int)
+        table.lambda_start = array([run.lambda_start for run in runs], int)
+        table.alpha_tilde = array([run.compliance / (self.dt * self.dt) for run in runs], float)
+        table.ends_colour = array(np.isin(ends, self.model.colour_offsets).astype(np.int32), int)
+        self.run_table = table
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
 
@@ -364,7 +363,7 @@ class Solver:
         m, s = self.device_model, self.state
         end, first, local, lengths, block_point = self._small_run_group_launches[begin]
         self.wp.launch(one_block.solve_small_runs_in_one_block, dim=self.one_block_threads,
-                       inputs=[self.one_block_threads, begin, end, *self.run_table, first, local, lengths, block_point,
+                       inputs=[self.one_block_threads, begin, end, self.run_table, first, local, lengths, block_point,
                                m.particle_anchor_distance, m.particle_inv_mass],
                        outputs=[s.constraint_lambda, s.particle_position], device=self.device,
                        block_dim=self.one_block_threads)
@@ -429,7 +428,7 @@ class Solver:
         m, s = self.device_model, self.state
         self.wp.launch(one_block.solve_substep_in_one_block, dim=self.one_block_threads,
                        inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
-                               self.gravity, self.dt, 1.0 / self.dt, *self.run_table, m.constraint_points,
+                               self.gravity, self.dt, 1.0 / self.dt, self.run_table, m.constraint_points,
                                m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass,
                                m.particle_damping],
                        outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,

@@ -37,6 +37,21 @@ SHARED_FLOATS = wp.constant(5 * SHARED_POINTS)
 SharedPoints = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
 
 
+@wp.struct
+class RunTable:
+    """The solver's ConstraintRuns as arrays, one entry a run: its first constraint, its
+    count, where its stored lengths start (-1: an attachment to an anchor, whose limits
+    come from anchor distances) and its lambdas (-1: none), alpha~ = compliance / dt^2
+    [1/kg], and 1 where a colour ends with it (where the block waits)."""
+
+    start: wp.array(dtype=int)
+    count: wp.array(dtype=int)
+    length_start: wp.array(dtype=int)
+    lambda_start: wp.array(dtype=int)
+    alpha_tilde: wp.array(dtype=float)
+    ends_colour: wp.array(dtype=int)
+
+
 @wp.func_native("""
 return (wp::uint64)(&storage.data(0));
 """)
@@ -149,12 +164,7 @@ def solve_runs(
     points: wp.uint64,
     run_begin: int,
     run_end: int,
-    run_start: wp.array(dtype=int),
-    run_count: wp.array(dtype=int),
-    run_length_start: wp.array(dtype=int),
-    run_lambda_start: wp.array(dtype=int),
-    run_alpha_tilde: wp.array(dtype=float),
-    run_ends_colour: wp.array(dtype=int),
+    runs: RunTable,
     block_constraint_points: wp.array(dtype=wp.vec2i),
     constraint_base: int,
     constraint_rest_length: wp.array(dtype=float),
@@ -162,20 +172,18 @@ def solve_runs(
     cache_count: int,
     constraint_lambda: wp.array(dtype=float),
 ):
-    """Runs [run_begin, run_end) of the run table (a run as the solver's ConstraintRun:
-    length_start -1 an attachment to an anchor, lambda_start -1 no lambda; alpha~ =
-    compliance / dt^2 [1/kg]) on the block's ``points``, with a barrier after each run
-    that ``run_ends_colour``. Constraint k's points, as places in ``points``, are
+    """Runs [run_begin, run_end) of ``runs`` on the block's ``points``, with a barrier after
+    each run that ends a colour. Constraint k's points, as places in ``points``, are
     block_constraint_points[k - constraint_base], and its stored length
     constraint_rest_length[length_start + its place in the run]; or, with ``cache`` >= 0,
     both from the block's constraint cache ``cache`` floats into ``points``: cache_count
     pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it)."""
     for run in range(run_begin, run_end):
-        start = run_start[run]
-        count = run_count[run]
-        length_start = run_length_start[run]
-        lambda_start = run_lambda_start[run]
-        alpha_tilde = run_alpha_tilde[run]
+        start = runs.start[run]
+        count = runs.count[run]
+        length_start = runs.length_start[run]
+        lambda_start = runs.lambda_start[run]
+        alpha_tilde = runs.alpha_tilde[run]
         for t in range(lane, count, thread_count):
             k = start + t - constraint_base
             ij = wp.vec2i()
@@ -203,7 +211,7 @@ def solve_runs(
                 store_position(points, ij[1], xj)
             if lambda_start >= 0:
                 constraint_lambda[lambda_start + t] = lambda_ + dl
-        if run_ends_colour[run] != 0:
+        if runs.ends_colour[run] != 0:
             block_barrier()
 
 
@@ -216,12 +224,7 @@ def solve_substep_in_one_block(
     gravity: wp.vec3,
     dt: float,
     inv_dt: float,
-    run_start: wp.array(dtype=int),
-    run_count: wp.array(dtype=int),
-    run_length_start: wp.array(dtype=int),
-    run_lambda_start: wp.array(dtype=int),
-    run_alpha_tilde: wp.array(dtype=float),
-    run_ends_colour: wp.array(dtype=int),
+    runs: RunTable,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     particle_anchor_distance: wp.array(dtype=float),
@@ -237,7 +240,7 @@ def solve_substep_in_one_block(
     ``predict`` (1: ``predict_point`` for every point; 0: done by earlier launches, as
     when attachments follow their targets), the points into shared memory (anchor
     distances only where ``particle_anchor_distance`` has them), lambdas zeroed,
-    ``iterations`` passes over all the constraint runs (``solve_runs``), the positions
+    ``iterations`` passes over all of ``runs`` (``solve_runs``), the positions
     back and ``update_velocities`` (1: ``update_point_velocity``; 0: left to the
     collision launches that follow). Launch ``thread_count`` threads as one block."""
     lane = wp.tid()
@@ -255,9 +258,8 @@ def solve_substep_in_one_block(
         constraint_lambda[k] = 0.0
     block_barrier()
     for _iteration in range(iterations):
-        solve_runs(lane, thread_count, points, 0, run_start.shape[0], run_start, run_count, run_length_start,
-                   run_lambda_start, run_alpha_tilde, run_ends_colour, constraint_points, 0, constraint_rest_length,
-                   -1, 0, constraint_lambda)
+        solve_runs(lane, thread_count, points, 0, runs.start.shape[0], runs, constraint_points, 0,
+                   constraint_rest_length, -1, 0, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
@@ -269,12 +271,7 @@ def solve_small_runs_in_one_block(
     thread_count: int,
     run_begin: int,
     run_end: int,
-    run_start: wp.array(dtype=int),
-    run_count: wp.array(dtype=int),
-    run_length_start: wp.array(dtype=int),
-    run_lambda_start: wp.array(dtype=int),
-    run_alpha_tilde: wp.array(dtype=float),
-    run_ends_colour: wp.array(dtype=int),
+    runs: RunTable,
     constraint_base: int,
     block_constraint_points: wp.array(dtype=wp.vec2i),
     block_rest_length: wp.array(dtype=float),
@@ -284,7 +281,7 @@ def solve_small_runs_in_one_block(
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
-    """Consecutive small runs [run_begin, run_end) of a cloth of any size in one launch of
+    """Consecutive small runs [run_begin, run_end) of ``runs``, of a cloth of any size, in one launch of
     one block (``solve_runs``). Into shared memory first, all at once: the points they
     touch (global indices ``block_point``) and, after them, every one of their constraints
     (``block_constraint_points[k - constraint_base]``, as places in ``block_point``, and
@@ -307,8 +304,7 @@ def solve_small_runs_in_one_block(
         store_cached_pair(points, cache, k, block_constraint_points[k])
         store_shared_float(points, cache + 2 * cache_count + k, block_rest_length[k])
     block_barrier()
-    solve_runs(lane, thread_count, points, run_begin, run_end, run_start, run_count, run_length_start,
-               run_lambda_start, run_alpha_tilde, run_ends_colour, block_constraint_points, constraint_base,
+    solve_runs(lane, thread_count, points, run_begin, run_end, runs, block_constraint_points, constraint_base,
                block_rest_length, cache, cache_count, constraint_lambda)
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
     for s in range(lane, point_count, thread_count):
