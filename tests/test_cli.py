@@ -48,6 +48,8 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     coarse = re.search(rf"constraints \({edges} stretch, {interior} bending, 0 long-range to anchors, "
                        r"(\d+) coarse-level\) in ", out)
     assert coarse and int(coarse.group(1)) > 0
+    # 2,304 points and at most 1,121 constraints a colour: one block a substep on a GPU.
+    assert "on CUDA: one launch of one block a substep (2304 points, largest colour 1121 constraints)" in out
     # The rock turns on the contact strain limit in its ClothSceneAPI; a flag turns it on anywhere.
     code, out, _ = run_cli("inspect", SAMPLES / "rock.usda")
     assert code == 0 and "20 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out

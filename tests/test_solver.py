@@ -434,6 +434,24 @@ def test_small_run_groups_are_maximal_stretches_of_small_runs_that_fit():
     assert not Solver(model, frame_dt=1 / 24, device="cpu", method="jacobi", fuse_small_runs=True).small_run_groups
 
 
+def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
+    # What ``usdcloth inspect`` says a GPU would launch: the solver's own choice, counted.
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+    from usdcloth.solver import describe_cuda_launches, launch_plan, solver_runs
+
+    drape, grid = (build_model(build_scene(name, 64, 0, 10, 1)) for name in ("sphere", "hanging"))
+    runs, _, _ = solver_runs(drape, "gaussSeidel", lambdas=False)
+    one_block, groups = launch_plan(drape, runs, "gaussSeidel", is_cuda=True)
+    fused = sum(end - begin for begin, end in groups)
+    assert not one_block and fused >= 4
+    assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
+        f"{len(runs) - fused + len(groups)} launches a constraint pass ({fused} small runs fused into {len(groups)})")
+    grid_runs, _, _ = solver_runs(grid, "gaussSeidel", lambdas=False)
+    assert describe_cuda_launches(grid, "gaussSeidel", 1) == f"{len(grid_runs)} launches a constraint pass"
+    assert launch_plan(grid, grid_runs, "gaussSeidel", is_cuda=False) == (False, [])  # the CPU: a launch a run
+
+
 def test_the_contact_strain_limit_shortens_what_friction_holds_and_leaves_no_point_inside():
     # The sphere drape (24^2, 10 x 1, 2 s): static friction keeps the landing's stretch
     # (ACCURACY.md); the stretch-limit pass after the collisions, and the frictionless

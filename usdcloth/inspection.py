@@ -8,6 +8,7 @@ from .errors import UsdClothError
 from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene
+from .solver import describe_cuda_launches
 
 _DIMENSION_NAMES = {
     ColliderShape.PLANE: (),
@@ -63,6 +64,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                          f"{kinds[LONG_RANGE]} coarse-level) in "
                          f"{model.colour_count} colours ({sizes.min()}..{sizes.max()} each), "
                          f"mass {model.particle_mass.sum():.4g} kg")
+            if model.constraint_count:
+                lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
         except UsdClothError as exc:
             problems.append(str(exc))
     lines.extend(f"  warning: {w}" for w in scene.warnings)

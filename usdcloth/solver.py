@@ -141,6 +141,57 @@ def constraint_runs(colour_offsets: np.ndarray, compliance: np.ndarray, anchored
     return runs, lambda_count if compact else len(compliance), stored
 
 
+def solver_runs(model: Model, method: str, lambdas: bool) -> tuple[list[ConstraintRun], int, np.ndarray]:
+    """``constraint_runs`` as ``Solver`` makes them for ``method``: Jacobi keeps a lambda and
+    a compliance per constraint and one launch for all; Gauss-Seidel a launch a run, with
+    lambdas (``lambdas``) only where iterated or measured."""
+    jacobi = method == SolverMethod.JACOBI
+    return constraint_runs(np.array([0, model.constraint_count]) if jacobi else model.colour_offsets,
+                           model.constraint_compliance, model.constraint_kind == ANCHORED, compact=not jacobi,
+                           lambdas=lambdas)
+
+
+def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: bool, one_block: bool | None = None,
+                fuse_small_runs: bool | None = None) -> tuple[bool, list]:
+    """How ``Solver`` launches a substep's constraints: (one launch of one block a substep,
+    the ``small_run_groups`` fused into one launch each). None picks as Solver does: one
+    block on CUDA where ``one_block_suits``, else fused small runs on CUDA. Raises
+    ValueError for one block with Jacobi or a cloth that does not fit."""
+    from .kernels.one_block import SHARED_POINTS
+
+    jacobi = method == SolverMethod.JACOBI
+    if one_block is None:
+        one_block = is_cuda and one_block_suits(model)
+    elif one_block and jacobi:
+        raise ValueError("one_block runs Gauss-Seidel colours; the Jacobi solver has none")
+    elif one_block and model.particle_count > SHARED_POINTS:
+        raise ValueError(f"one_block holds at most {SHARED_POINTS} points in shared memory, "
+                         f"not {model.particle_count}")
+    one_block = bool(one_block) and not jacobi and model.constraint_count > 0
+    if fuse_small_runs is None:
+        fuse_small_runs = is_cuda
+    groups = (small_run_groups(runs, model.constraint_points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR,
+                               4 * SHARED_POINTS) if fuse_small_runs and not jacobi and not one_block else [])
+    return one_block, groups
+
+
+def describe_cuda_launches(model: Model, method: str, iterations: int) -> str:
+    """One line on how a substep's constraints would launch on CUDA (``launch_plan``)."""
+    if method == SolverMethod.JACOBI:
+        return "2 launches a constraint pass (Jacobi: accumulate, apply)"
+    runs, _, _ = solver_runs(model, method, lambdas=iterations > 1)
+    one_block, groups = launch_plan(model, runs, method, is_cuda=True)
+    if one_block:
+        return f"one launch of one block a substep ({model.particle_count} points, largest colour " \
+               f"{int(np.diff(model.colour_offsets).max())} constraints)"
+    fused = sum(end - begin for begin, end in groups)
+    launches = len(runs) - fused + len(groups)
+    text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
+    if groups:
+        text += f" ({fused} small runs fused into {len(groups)})"
+    return text
+
+
 @dataclass
 class State:
     """Per-step data: positions and (half-step) velocities, plus solver scratch."""
@@ -184,27 +235,12 @@ class Solver:
         self.method = method
         self.dt = frame_dt / self.substeps
         self.gravity = wp.vec3(*model.gravity.astype(np.float32))
-        # Jacobi keeps a lambda and a compliance per constraint and one launch for all.
         jacobi = method == SolverMethod.JACOBI
-        self.constraint_runs, self.lambda_count, self._stored_lengths = constraint_runs(
-            np.array([0, model.constraint_count]) if jacobi else model.colour_offsets, model.constraint_compliance,
-            model.constraint_kind == ANCHORED, compact=not jacobi, lambdas=record_lambdas or self.iterations > 1)
+        self.constraint_runs, self.lambda_count, self._stored_lengths = solver_runs(
+            model, method, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
-        from .kernels.one_block import SHARED_POINTS
-
-        if one_block is None:
-            one_block = self.device.is_cuda and one_block_suits(model)
-        elif one_block and jacobi:
-            raise ValueError("one_block runs Gauss-Seidel colours; the Jacobi solver has none")
-        elif one_block and model.particle_count > SHARED_POINTS:
-            raise ValueError(f"one_block holds at most {SHARED_POINTS} points in shared memory, "
-                             f"not {model.particle_count}")
-        self.one_block = bool(one_block) and not jacobi and model.constraint_count > 0
-        if fuse_small_runs is None:
-            fuse_small_runs = self.device.is_cuda
-        self.small_run_groups = (small_run_groups(self.constraint_runs, model.constraint_points,
-                                                  ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, 4 * SHARED_POINTS)
-                                 if fuse_small_runs and not jacobi and not self.one_block else [])
+        self.one_block, self.small_run_groups = launch_plan(model, self.constraint_runs, method, self.device.is_cuda,
+                                                            one_block, fuse_small_runs)
         self.has_colliders = len(model.colliders) > 0
         self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
         self.has_attachments = len(model.attachment_point) > 0
