@@ -10,7 +10,7 @@ A frame's start moves between solvers as positions and end-of-substep velocities
 solvers hold velocities at half steps, v(-dt/2) = v_end - g dt / 2 for free points, so
 they are re-based on the target's dt. Each solver reads its collider and attachment poses
 at its own substep boundaries, which the reader samples for one substep count only, so
-stages with animated colliders or attachments are refused here (the samples cape and flag);
+stages with animated colliders or attachments are refused here (the cape sample);
 a solver feature would sample the poses at the finest count and share them.
 """
 from __future__ import annotations
