@@ -95,24 +95,6 @@ def test_the_point_layouts_of_the_layout_benchmark_give_the_solvers_positions():
         assert row[f"{variant}_ms"] > 0.0
 
 
-def test_refining_only_the_hard_frames_lowers_the_max_strain_at_a_fraction_of_the_cost():
-    # benchmarks/refine_frames.py (a prototype): a frame whose max strain passes the
-    # target runs again from the same start at 2x, then 4x the substeps.
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "refine_frames.py"
-    spec = importlib.util.spec_from_file_location("refine_frames", path)
-    refine_frames = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(refine_frames)
-    plain = refine_frames.refined_run("hanging_grid", 1.0)
-    assert plain["frames_at"] == {"1x": 48, "2x": 0, "4x": 0} and plain["substeps_factor"] == 1.0
-    assert abs(plain["strain_max"] - 0.0416) < 0.0005  # the sample's max strain (samples/README.md)
-    refined = refine_frames.refined_run("hanging_grid", 0.03)
-    assert refined["frames_at"]["1x"] < 48 and refined["strain_max"] <= 0.03
-    assert 1.0 < refined["substeps_factor"] < 1.5  # only a few frames run again
-
-
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     code, _, err = run_cli("bench", "--scene", "flag")
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err

@@ -40,6 +40,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _strain(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a strain >= 0 (0.05 for 5%), got {text!r}") from None
+    if not value >= 0.0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a finite strain >= 0 (0.05 for 5%), got {text!r}")
+    return value
+
+
 def _positive_ints(text: str) -> list[int]:
     return [_positive_int(part) for part in text.split(",") if part]
 
@@ -80,6 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--contact-strain-limit", action="store_const", const=True, default=None,
                          help="after each substep's collisions, limit stretch and collide again without friction "
                               "(cloth:contactStrainLimit; 1.7-2x the time a frame)")
+        sub.add_argument("--max-strain", type=_strain, metavar="F",
+                         help="run a frame again at 2x, then 4x the substeps while its max edge strain passes F "
+                              "(0.05 for 5%%; 0 off; cloth:maxStrain)")
         sub.add_argument("--prims", type=_prim_paths, metavar="PATHS",
                          help="comma-separated prim paths: compose only these subtrees (a population mask)")
 
@@ -166,7 +179,8 @@ def _read_options(args):
     from .reader import ReadOptions
 
     return ReadOptions(frames=args.frames, substeps=args.substeps, iterations=args.iterations,
-                       method=args.solver, contact_strain_limit=args.contact_strain_limit, prim_paths=args.prims)
+                       method=args.solver, contact_strain_limit=args.contact_strain_limit,
+                       max_strain=args.max_strain, prim_paths=args.prims)
 
 
 class _Progress:

@@ -36,6 +36,7 @@ class FrameMetrics:
     kinetic_energy: float  # [J]
     potential_energy: float  # [J], -m g . x summed over moving points
     residual_rms: float  # [m]; NaN where the solver kept no lambdas to measure it with
+    substeps: int = 0  # the frame's substeps where a run records them (simulate; more where refined)
 
     @property
     def total_energy(self) -> float:

@@ -93,6 +93,9 @@ class Model:
     # Path length along the mesh to the point's anchor [m] (inf where none): an ANCHORED
     # constraint (i, j)'s limit is particle_anchor_distance[i] - particle_anchor_distance[j].
     particle_anchor_distance: np.ndarray | None = None
+    # Substeps a frame at whose boundaries the animated colliders' and attachment targets'
+    # poses were sampled (None: not known, as for models built by hand).
+    pose_substeps: int | None = None
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
@@ -425,6 +428,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
         hinge_points=np.concatenate(hinge_points).astype(np.int32).reshape(-1, 4),
         hinge_rest_angle=np.concatenate(hinge_rest_angles),
         particle_anchor_distance=np.concatenate(anchor_distances),
+        pose_substeps=scene.settings.pose_substeps,
     )
 
 

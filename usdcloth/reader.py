@@ -47,6 +47,7 @@ class ReadOptions:
     iterations: int | None = None
     method: str | None = None
     contact_strain_limit: bool | None = None
+    max_strain: float | None = None
     prim_paths: tuple[str, ...] | None = None
     strict: bool = True  # raise on the first problem; else record it and skip the prim
 
@@ -436,7 +437,8 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
         if not isinstance(strain_limit, bool):
             raise reader.error(f"must be a bool, got {strain_limit!r}", "cloth:contactStrainLimit")
         settings.contact_strain_limit = strain_limit
-    for name in ("substeps", "iterations", "method", "contact_strain_limit"):
+        settings.max_strain = reader.number("cloth:maxStrain", minimum=0.0)
+    for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain"):
         override = getattr(options, name)
         if override is not None:
             setattr(settings, name, override)
@@ -497,8 +499,10 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     gravity = _resolve_gravity(physics_scenes[0] if physics_scenes else None, path, meters_per_unit, up_axis)
     settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
         gravity=gravity)
-    # Collider poses at every substep boundary of the run.
-    pose_times = frames[0] + np.arange((frames[1] - frames[0]) * settings.substeps + 1) / settings.substeps
+    # Collider and attachment poses at every substep boundary of the run: of the finest
+    # substeps a frame may run at (refine.py subsamples them for the others).
+    pose_substeps = settings.pose_substeps
+    pose_times = frames[0] + np.arange((frames[1] - frames[0]) * pose_substeps + 1) / pose_substeps
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
                                                       pose_times, warnings))
                           for prim in cloth_prims) if c is not None]

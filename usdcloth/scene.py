@@ -119,13 +119,24 @@ class StageInfo:
     frames: tuple[int, int]  # first and last frame (time codes), inclusive
 
 
+# Multiples of the substeps a frame may run at when SolverSettings.max_strain is on (refine.py).
+REFINE_FACTORS = (1, 2, 4)
+
+
 @dataclass
 class SolverSettings:
     substeps: int = 10
     iterations: int = 1
     method: str = SolverMethod.GAUSS_SEIDEL
     contact_strain_limit: bool = False  # a stretch-limit pass and frictionless collisions after each substep's collisions
+    max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, then 4x the substeps; 0: off
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
+
+    @property
+    def pose_substeps(self) -> int:
+        """Substeps a frame at whose boundaries collider and attachment poses are sampled:
+        the finest a frame may run at (REFINE_FACTORS' last with a max-strain target)."""
+        return self.substeps * (REFINE_FACTORS[-1] if self.max_strain > 0 else 1)
 
 
 @dataclass

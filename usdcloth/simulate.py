@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
@@ -12,6 +13,7 @@ from .errors import UsdClothError
 from .metrics import FrameMetrics, MetricsProbe
 from .model import Model, build_model
 from .reader import ReadOptions, read_stage
+from .refine import FrameRefiner
 from .scene import Scene
 from .solver import Solver
 from .writer import CacheWriter, check_output_path, replace_atomically
@@ -27,6 +29,7 @@ class SimulationResult:
     seconds: float  # wall time of the stepping and writing loop [s]
     metrics: list[FrameMetrics] = field(default_factory=list)  # one per simulated frame
     warnings: list[str] = field(default_factory=list)
+    refined: str | None = None  # with a max-strain target: how many frames ran at more substeps
 
     @property
     def max_strain(self) -> float:
@@ -47,10 +50,11 @@ class SimulationResult:
         p99 = max((m.strain_p99 for m in self.metrics), default=0.0)
         count, depth = self.max_penetration
         inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
+        refined = f"; {self.refined}" if self.refined else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
                 f"{self.ms_per_frame:.1f} ms/frame, max strain {100 * self.max_strain:.2f}% "
-                f"(p99 {100 * p99:.2f}%){inside} -> {self.output_path}")
+                f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}")
 
 
 BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
@@ -105,13 +109,18 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     model = build_model(scene)
     settings = scene.settings
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
-    solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, iterations=settings.iterations,
-                    method=settings.method, device=device, record_lambdas=metrics_path is not None,
-                    contact_strain_limit=settings.contact_strain_limit)
+    solver_options = dict(iterations=settings.iterations, method=settings.method, device=device,
+                          record_lambdas=metrics_path is not None, contact_strain_limit=settings.contact_strain_limit)
+    refiner = None
+    if settings.max_strain > 0:
+        refiner = FrameRefiner(model, max_strain=settings.max_strain, frame_dt=scene.frame_dt,
+                               substeps=settings.substeps, **solver_options)
+        solver = refiner.solver
+    else:
+        solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, **solver_options)
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
     first, last = scene.stage.frames
     total = last - first
-    probe = MetricsProbe(solver, capacity=total)
     writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
     started = time.perf_counter()
 
@@ -121,11 +130,21 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
         if progress is not None:
             progress(index, total)
 
-    # Metrics stay on the device until the end. Velocities are read from the live
-    # state, so writing them is not pipelined.
-    solver.step_frames_reading_back(total, finish, after_step=lambda index: probe.record(index - 1, first + index),
-                                    pipelined=not write_velocities)
-    metrics = probe.collect()
+    if refiner is not None:
+        # Each frame's strain decides whether it runs again, so frames are not pipelined.
+        metrics = []
+        for index in range(1, total + 1):
+            frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
+            metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
+            finish(index, solver.positions())
+    else:
+        probe = MetricsProbe(solver, capacity=total)
+        # Metrics stay on the device until the end. Velocities are read from the live
+        # state, so writing them is not pipelined.
+        solver.step_frames_reading_back(total, finish,
+                                        after_step=lambda index: probe.record(index - 1, first + index),
+                                        pipelined=not write_velocities)
+        metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
     tearing = tearing_warning(metrics, scene)
     if tearing is not None:
         scene.warnings.append(tearing)
@@ -137,7 +156,8 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     seconds = time.perf_counter() - started
     return SimulationResult(output_path=str(out), device=str(solver.device), frames=total,
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
-                            metrics=metrics, warnings=scene.warnings)
+                            metrics=metrics, warnings=scene.warnings,
+                            refined=refiner.summary() if refiner is not None else None)
 
 
 def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
@@ -147,6 +167,7 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         "substeps": scene.settings.substeps,
         "iterations": scene.settings.iterations,
         "contact_strain_limit": scene.settings.contact_strain_limit,
+        "max_strain_target": scene.settings.max_strain,
         "solver": scene.settings.method,
         "units": {"strain": "-", "bend_error": "rad", "penetration_max": "m", "energy": "J", "residual_rms": "m"},
         "frames": [m.as_dict() for m in metrics],

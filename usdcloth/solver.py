@@ -241,6 +241,10 @@ class Solver:
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
         self.one_block, self.small_run_groups = launch_plan(model, self.constraint_runs, method, self.device.is_cuda,
                                                             one_block, fuse_small_runs)
+        moving = any(len(item.rotations) > 1 for item in list(model.colliders) + list(model.attachment_targets))
+        if moving and model.pose_substeps not in (None, self.substeps):
+            raise ValueError(f"the model's poses were sampled at {model.pose_substeps} substeps a frame, not "
+                             f"{self.substeps}: read the stage with the solver's substeps (or use refine.py's models)")
         self.has_colliders = len(model.colliders) > 0
         self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
         self.has_attachments = len(model.attachment_point) > 0
@@ -607,6 +611,21 @@ class Solver:
             pending = (index, slot)
         if pending is not None:
             handle_frame(pending[0], self.finish_readback(pending[1], copy=False))
+
+    def set_frame(self, index: int):
+        """The next ``step_frame`` runs frame ``index`` of the run (0-based): the collider
+        and attachment poses it reads."""
+        self._frame_index = int(index)
+
+    def load_state(self, positions: np.ndarray, velocities: np.ndarray):
+        """Start the next frame from ``positions`` [m] and end-of-substep ``velocities``
+        [m/s] (as ``velocities`` returns them), (n, 3) each: the half-step velocities
+        this solver holds are v - g dt / 2 for free points (so a state moves between
+        solvers of different substeps; free fall carries on to float32 round-off)."""
+        free = (self.model.particle_inv_mass > 0)[:, None]
+        half_step = np.where(free, velocities - 0.5 * self.dt * self.model.gravity.astype(np.float32), 0.0)
+        self.state.particle_position.assign(np.ascontiguousarray(positions, dtype=np.float32))
+        self.state.particle_velocity.assign(np.ascontiguousarray(half_step, dtype=np.float32))
 
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""

@@ -32,6 +32,7 @@ sphere.usdcloth.role = "COLLIDER"
 scene.usdcloth.device = "cpu"
 
 result = bpy.ops.usdcloth.simulate()
+scene.usdcloth.max_strain = 0.2  # the second run with a max-strain target
 again = bpy.ops.usdcloth.simulate()  # re-simulating replaces the cache
 caches_after_second_run = [m.name for m in plane.modifiers], len(bpy.data.cache_files)
 modifier = plane.modifiers.get("usdcloth")
@@ -57,6 +58,9 @@ import os  # noqa: E402
 
 cache_folder = os.path.dirname(output)
 files_before_clear = sorted(os.listdir(cache_folder))
+inputs = [name for name in files_before_clear if name.endswith("_input.usdc")]
+input_stage = Usd.Stage.Open(os.path.join(cache_folder, inputs[0]))
+input_max_strain = input_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:maxStrain").Get()
 cleared = bpy.ops.usdcloth.clear_cache()
 files_after_clear = sorted(os.listdir(cache_folder))
 with open(report_path, "w") as handle:
@@ -66,4 +70,5 @@ with open(report_path, "w") as handle:
                "evaluated": frames, "world": world, "cached": cached, "sphere_centre": list(sphere.location),
                "sphere_radius": 0.25, "cleared": sorted(cleared),
                "modifiers_after_clear": [m.name for m in plane.modifiers],
-               "files_before_clear": files_before_clear, "files_after_clear": files_after_clear}, handle)
+               "files_before_clear": files_before_clear, "files_after_clear": files_after_clear,
+               "input_max_strain": input_max_strain}, handle)

@@ -56,6 +56,9 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
 
 class UsdClothSceneSettings(bpy.types.PropertyGroup):
     substeps: IntProperty(name="Substeps", default=10, min=1)
+    max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
+                              description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
+                                          "2x, then 4x the substeps; 0 is off (cloth:maxStrain)")
     # Each run writes new files: USD keeps a loaded layer open, so a path is never rewritten.
     run: IntProperty(name="Run", default=0, options={"HIDDEN"})
     device: EnumProperty(name="Device", items=[("AUTO", "Auto", "CUDA when present"), ("cpu", "CPU", ""),
@@ -129,6 +132,8 @@ class UsdClothExportHook(bpy.types.USDHook):
         settings_prim.AddAppliedSchema("ClothSceneAPI")
         settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
             scene.usdcloth.substeps)
+        settings_prim.CreateAttribute("cloth:maxStrain", Sdf.ValueTypeNames.Float, False, uniform).Set(
+            scene.usdcloth.max_strain)
         return True
 
 
@@ -339,6 +344,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         frames.prop(context.scene, "frame_start", text="Start")
         frames.prop(context.scene, "frame_end", text="End")
         box.prop(scene, "substeps")
+        box.prop(scene, "max_strain")
         box.prop(scene, "device")
         row = box.row()
         row.operator(USDCLOTH_OT_simulate.bl_idname)

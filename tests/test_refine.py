@@ -1,0 +1,111 @@
+"""Frames run again at more substeps past a max-strain target (usdcloth.refine)."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import SAMPLES
+
+from usdcloth.errors import UsdClothError
+from usdcloth.model import build_model, particle_model
+from usdcloth.reader import ReadOptions, read_stage
+from usdcloth.refine import FrameRefiner, model_at
+from usdcloth.scene import REFINE_FACTORS
+from usdcloth.solver import Solver
+
+FLOAT32_EPS = float(np.finfo(np.float32).eps)
+G = np.array([0.0, -9.81, 0.0])
+
+
+def test_a_state_moved_between_substep_counts_keeps_free_fall_to_round_off():
+    # Velocities live at half steps, v(-dt/2); load_state re-bases them on the target's dt.
+    x0, v0 = np.array([[0.0, 2.0, 0.0]]), np.array([[1.0, 4.0, 0.0]])
+    model = particle_model(x0, masses=[1.0], velocities=v0, gravity=G)
+    coarse, fine = (Solver(model, frame_dt=1 / 24, substeps=n, device="cpu") for n in (10, 40))
+    for _ in range(6):
+        coarse.step_frame()
+    fine.load_state(coarse.positions(), coarse.velocities())
+    for _ in range(6):
+        fine.step_frame()
+    t = 12 / 24
+    expected = x0 + v0 * t + 0.5 * G * t * t
+    tolerance = (6 * 10 + 6 * 40) * FLOAT32_EPS * np.abs(expected).max() * 4
+    np.testing.assert_allclose(fine.positions(), expected, atol=tolerance)
+    np.testing.assert_allclose(fine.velocities(), v0 + G * t, atol=1e-4)
+
+
+def test_poses_sampled_for_the_finest_substeps_subsample_to_the_stages_own():
+    # The cape's rig turns and hops: its poses at 4x the substeps, taken every 4th,
+    # are the poses read at the stage's substeps, bit for bit.
+    plain = build_model(read_stage(str(SAMPLES / "cape.usda")))
+    fine = build_model(read_stage(str(SAMPLES / "cape.usda"), ReadOptions(max_strain=0.05)))
+    substeps = plain.pose_substeps
+    assert fine.pose_substeps == REFINE_FACTORS[-1] * substeps
+    coarse = model_at(fine, substeps)
+    moving = [k for k, c in enumerate(plain.colliders) if c.animated]
+    assert moving
+    for k in moving:
+        assert np.array_equal(coarse.colliders[k].rotations, plain.colliders[k].rotations)
+        assert np.array_equal(coarse.colliders[k].translations, plain.colliders[k].translations)
+    for mine, theirs in zip(coarse.attachment_targets, plain.attachment_targets):
+        assert np.array_equal(mine.translations, theirs.translations)
+    with pytest.raises(ValueError, match="sampled at"):
+        Solver(fine, frame_dt=1 / 24, substeps=substeps, device="cpu")  # would read the wrong poses
+
+
+def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_4x():
+    # Moving colliders and attachments: a target never reached is the plain run bit for
+    # bit; a target always passed runs every frame at 4x, as a plain 4x run does (the
+    # state moves between solvers each frame: float32 round-off apart).
+    frames = (1, 13)
+    scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=frames, max_strain=1.0))
+    substeps = scene.settings.substeps
+    options = dict(frame_dt=scene.frame_dt, substeps=substeps, device="cpu")
+    refined_model = build_model(scene)
+    never = FrameRefiner(refined_model, max_strain=1e6, **options)
+    always = FrameRefiner(refined_model, max_strain=1e-9, **options)
+    plain = Solver(build_model(read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=frames))), **options)
+    options["substeps"] = 4 * substeps
+    plain_4x = Solver(build_model(read_stage(str(SAMPLES / "cape.usda"),
+                                             ReadOptions(frames=frames, substeps=4 * substeps))), **options)
+    for index in range(12):
+        never.step_frame(index, frames[0] + 1 + index)
+        always.step_frame(index, frames[0] + 1 + index)
+        plain.step_frame()
+        plain_4x.step_frame()
+    assert never.frames_at == {1: 12, 2: 0, 4: 0} and always.frames_at == {1: 0, 2: 0, 4: 12}
+    assert np.array_equal(never.solver.positions(), plain.positions())
+    moved = np.abs(plain_4x.positions() - refined_model.particle_position).max()
+    assert moved > 0.01  # [m] the rig carried the cape
+    assert np.abs(always.solver.positions() - plain_4x.positions()).max() < 1e-4 * moved
+
+
+def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
+    # The tablecloth's landing on the table's rim: 17.98% max strain at 40 substeps
+    # (samples/README.md); with a 10% target a few frames run again at 80.
+    metrics = tmp_path / "metrics.json"
+    code, out, err = run_cli("simulate", SAMPLES / "tablecloth.usda", "-o", tmp_path / "out.usdc",
+                             "--max-strain", "0.1", "--metrics", metrics, "--no-progress")
+    assert code == 0, err
+    document = json.loads(metrics.read_text())
+    assert document["max_strain_target"] == 0.1
+    substeps = [row["substeps"] for row in document["frames"]]
+    refined = sum(s == 80 for s in substeps)
+    assert set(substeps) <= {40, 80, 160} and 1 <= refined <= len(substeps) // 4
+    assert max(row["strain_max"] for row in document["frames"]) <= 0.1
+    assert f"{refined} frames at 2x the substeps (max strain 10%)" in out
+
+
+def test_a_negative_max_strain_is_one_clear_error(tmp_path, run_cli):
+    code, _, err = run_cli("simulate", SAMPLES / "tablecloth.usda", "-o", tmp_path / "out.usdc", "--max-strain",
+                           "-0.1")
+    assert code == 2 and "--max-strain" in err and "Traceback" not in err
+    from pxr import Usd
+
+    layer_path = tmp_path / "negative.usda"
+    Usd.Stage.Open(str(SAMPLES / "tablecloth.usda")).Export(str(layer_path))
+    edited = Usd.Stage.Open(str(layer_path))
+    edited.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:maxStrain").Set(-0.5)
+    edited.Save()
+    with pytest.raises(UsdClothError, match="cloth:maxStrain.*must be >= 0"):
+        read_stage(str(layer_path))

@@ -1,0 +1,82 @@
+"""Frames run again at more substeps when they stretch the cloth too far
+(``cloth:maxStrain``, ``--max-strain``).
+
+Most of a drape's strain comes in a few frames (a landing on a table's rim), so
+instead of more substeps for every frame, a frame whose end-of-frame max edge
+strain passes the target runs again from its start at 2x, then 4x the substeps
+(REFINE_FACTORS), and the last is kept whatever it gives. One solver per factor
+shares the host model; the collider and attachment poses, sampled at the finest
+factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
+the others. Deciding needs the frame's strain on the host: one synchronisation a
+frame (a run without a target keeps its pipelined readback).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .metrics import FrameMetrics, MetricsProbe
+from .model import Model
+from .scene import REFINE_FACTORS
+from .solver import Solver
+
+
+def model_at(model: Model, substeps: int) -> Model:
+    """``model`` with its moving poses subsampled from model.pose_substeps to
+    ``substeps`` a frame (a divisor of it); static poses and everything else shared."""
+    stride = model.pose_substeps // substeps
+    if stride * substeps != model.pose_substeps:
+        raise ValueError(f"{substeps} substeps a frame do not divide the {model.pose_substeps} the poses have")
+
+    def subsampled(item):
+        if len(item.rotations) <= 1:
+            return item
+        return dataclasses.replace(item, rotations=item.rotations[::stride], translations=item.translations[::stride])
+
+    return dataclasses.replace(model, colliders=[subsampled(c) for c in model.colliders],
+                               attachment_targets=[subsampled(t) for t in model.attachment_targets],
+                               pose_substeps=substeps)
+
+
+class FrameRefiner:
+    """Steps ``model`` frame by frame at ``substeps``, running a frame again at each of
+    REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-]."""
+
+    def __init__(self, model: Model, *, max_strain: float, frame_dt: float, substeps: int, **solver_options):
+        self.max_strain = float(max_strain)
+        self.solvers = [Solver(model_at(model, substeps * factor), frame_dt=frame_dt, substeps=substeps * factor,
+                               **solver_options) for factor in REFINE_FACTORS]
+        self.probes = [MetricsProbe(solver) for solver in self.solvers]
+        self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
+
+    @property
+    def solver(self) -> Solver:
+        """The solver at the stage's substeps: it holds the state between frames."""
+        return self.solvers[0]
+
+    def step_frame(self, index: int, frame: int) -> tuple[FrameMetrics, int]:
+        """Run frame ``index`` (0-based in the run; ``frame`` its time code for the
+        metrics) and leave its end state in ``solver``. Returns the kept attempt's
+        metrics and substeps."""
+        base = self.solvers[0]
+        start = (base.positions(), base.velocities())
+        for level, (solver, probe) in enumerate(zip(self.solvers, self.probes)):
+            if level > 0:
+                solver.load_state(*start)
+            solver.set_frame(index)
+            solver.step_frame()
+            metrics = probe.measure(frame)
+            if metrics.strain_max <= self.max_strain or level == len(self.solvers) - 1:
+                break
+        self.frames_at[REFINE_FACTORS[level]] += 1
+        if level > 0:
+            base.load_state(solver.positions(), solver.velocities())
+        return metrics, solver.substeps
+
+    def summary(self) -> str:
+        """How many frames were kept at each factor, e.g. "9 frames at 2x, 1 at 4x"."""
+        refined = [(factor, count) for factor, count in self.frames_at.items() if factor > 1 and count]
+        if not refined:
+            return f"no frame past max strain {100 * self.max_strain:g}%"
+        parts = [f"{count} frame{'s' if count != 1 else ''} at {factor}x" for factor, count in refined]
+        return f"{', '.join(parts)} the substeps (max strain {100 * self.max_strain:g}%)"
