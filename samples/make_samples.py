@@ -4,7 +4,8 @@ Each sample shows one feature and simulates in seconds on the CPU:
 - flag.usda: a flag pinned at two corners of its pole side, set swinging by initial
   velocities (a centimetre, Y-up stage).
 - tablecloth.usda: a tablecloth dropping onto a table (Cube) and a ball (Sphere),
-  over a ground Plane (a metre, Z-up stage).
+  over a ground Plane (a metre, Z-up stage); its landing frames run again at more
+  substeps (cloth:maxStrain 0.1).
 - curtain.usda: a curtain pinned along a rod (Capsule), released at an angle so it
   swings; solver settings on a PhysicsScene with ClothSceneAPI.
 - cape.usda: a cape attached to the shoulders of an animated capsule rig that turns
@@ -94,6 +95,8 @@ def make_tablecloth():
     cloth = add_cloth(stage, "/World/Tablecloth", 48, 48, 1.6, 1.6, pinned=[], density=0.2, friction=0.4)
     cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 1.15))
     set_substeps(stage, 40)
+    # Its landing on the table's rim stretches it most (ACCURACY.md): those frames run again.
+    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:maxStrain").Set(0.1)
     table = UsdGeom.Cube.Define(stage, "/World/Table")
     table.CreateSizeAttr(1.0)
     # A solid block: vertex-only contacts cannot stop an edge wrapping a thin slab.

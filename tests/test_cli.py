@@ -41,7 +41,8 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert code == 0
     assert "cloth /World/Tablecloth: 2304 points" in out
     assert "collider /World/Table: box" in out and "collider /World/Ball: sphere" in out
-    assert "40 substeps x 1 iterations (gaussSeidel)" in out and "0 problems" in out
+    assert "40 substeps x 1 iterations (gaussSeidel, max strain 10%: frames past it run again at 2x, 4x the " \
+           "substeps)" in out and "0 problems" in out
     # 48 x 48 points: 3 x 47^2 + 2 x 47 edges, one bending pair per interior edge, the rest
     # coarse stretch limits (the tablecloth is pinned nowhere).
     edges, interior = 3 * 47 * 47 + 2 * 47, 3 * 47 * 47 - 2 * 47
@@ -53,7 +54,7 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     # The rock turns on the contact strain limit in its ClothSceneAPI; a flag turns it on anywhere.
     code, out, _ = run_cli("inspect", SAMPLES / "rock.usda")
     assert code == 0 and "20 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
-    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--contact-strain-limit")
+    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--contact-strain-limit", "--max-strain", "0")
     assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
 
 
