@@ -99,8 +99,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     ``warn(message)`` is called for each reader warning before stepping starts
     and, after it, if the cloth tore (``tearing_warning``); ``progress(done, total)``
     after each frame. With ``metrics_path``, the
-    per-frame metrics are written there as JSON too. Raises UsdClothError for a
-    user's mistake; no output file is left behind on any failure.
+    per-frame metrics are written there as JSON too. With a max-strain target
+    (``cloth:maxStrain``, ``ReadOptions.max_strain``) a frame past it runs again at
+    more substeps (``refine.FrameRefiner``). Raises UsdClothError for a user's mistake;
+    no output file is left behind on any failure.
     """
     check_output_path(output_path, input_path)
     scene = read_stage(input_path, options)
