@@ -96,6 +96,26 @@ def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
     assert f"{refined} frames at 2x the substeps (max strain 10%)" in out
 
 
+def test_after_a_refined_frame_the_base_solver_holds_the_kept_attempts_state():
+    # What the cache (and --velocities) reads after a frame: the kept attempt's positions
+    # bit for bit, its velocities to the float32 round-off of re-basing them on dt.
+    scene = read_stage(str(SAMPLES / "tablecloth.usda"), ReadOptions(frames=(1, 12)))
+    refiner = FrameRefiner(build_model(scene), max_strain=scene.settings.max_strain, frame_dt=scene.frame_dt,
+                           substeps=scene.settings.substeps, device="cpu")
+    checked = 0
+    for index in range(11):
+        before = dict(refiner.frames_at)
+        refiner.step_frame(index, 2 + index)
+        kept = next(factor for factor in REFINE_FACTORS if refiner.frames_at[factor] > before[factor])
+        if kept == 1:
+            continue
+        attempt = refiner.solvers[REFINE_FACTORS.index(kept)]
+        assert np.array_equal(refiner.solver.positions(), attempt.positions())
+        np.testing.assert_allclose(refiner.solver.velocities(), attempt.velocities(), atol=1e-5)
+        checked += 1
+    assert checked >= 1  # the landing frames ran again
+
+
 def test_a_negative_max_strain_is_one_clear_error(tmp_path, run_cli):
     code, _, err = run_cli("simulate", SAMPLES / "tablecloth.usda", "-o", tmp_path / "out.usdc", "--max-strain",
                            "-0.1")
