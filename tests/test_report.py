@@ -65,6 +65,17 @@ def test_report_errors_fall_with_substeps_and_files_are_written(tmp_path, run_cl
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path):
+    # 8 x 8 cloth pinned along an edge at 2 substeps: the swing passes 3% in some frames.
+    source = swinging_stage(tmp_path)
+    results, _ = run_report(str(source), [2], [1], device="cpu", reference_substeps=32, max_strains=[0.0, 0.03])
+    plain, refined = results
+    assert plain.max_strain_target == 0.0 and plain.refined_frames == 0 and plain.default is False
+    assert refined.max_strain_target == 0.03 and 1 <= refined.refined_frames <= 12
+    assert refined.strain_max < plain.strain_max and plain.strain_max > 0.03
+    assert refined.rms_error_m < plain.rms_error_m  # the refined frames move closer to the reference
+
+
 def test_report_flags_are_checked(tmp_path, run_cli):
     code, _, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "1,zero")
     assert code == 2 and "argument --substeps: expected a whole number >= 1, got 'zero'" in err

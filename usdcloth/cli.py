@@ -129,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                         help="comma-separated substep counts (default 1,2,5,10,20)")
     report.add_argument("--iterations", type=_positive_ints, default=[1, 2, 5], metavar="LIST",
                         help="comma-separated iteration counts (default 1,2,5)")
+    report.add_argument("--max-strain", type=lambda text: [_strain(part) for part in text.split(",") if part],
+                        default=[0.0], metavar="LIST", dest="max_strains",
+                        help="max-strain targets to sweep too (0.03 for 3%%; 0, the default, runs every frame at "
+                             "its substeps)")
     report.add_argument("--reference-substeps", type=_positive_int, metavar="N",
                         help="substeps of the float64 reference (default 16 x the largest in --substeps)")
     report.add_argument("--frames", type=_frame_range, metavar="A:B", help="frame range (default: the stage's)")
@@ -280,7 +284,7 @@ def _run(args) -> int:
 
         results, facts = run_report(args.input, args.substeps, args.iterations, device=args.device,
                                     reference_substeps=args.reference_substeps, frames=args.frames,
-                                    progress=lambda line: print(line, file=sys.stderr))
+                                    max_strains=args.max_strains, progress=lambda line: print(line, file=sys.stderr))
         written = write_report(results, facts, args.output)
         print(markdown_table(results, facts), end="")
         print("wrote " + ", ".join(str(p) for p in written))

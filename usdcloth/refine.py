@@ -24,6 +24,9 @@ from .solver import Solver
 def model_at(model: Model, substeps: int) -> Model:
     """``model`` with its moving poses subsampled from model.pose_substeps to
     ``substeps`` a frame (a divisor of it); static poses and everything else shared."""
+    moving = any(len(item.rotations) > 1 for item in list(model.colliders) + list(model.attachment_targets))
+    if not moving or model.pose_substeps is None:
+        return dataclasses.replace(model, pose_substeps=substeps)  # nothing to subsample
     stride = model.pose_substeps // substeps
     if stride * substeps != model.pose_substeps:
         raise ValueError(f"{substeps} substeps a frame do not divide the {model.pose_substeps} the poses have")

@@ -1,7 +1,8 @@
 """``usdcloth report``: speed against error for a sweep of solver settings.
 
-For each (substeps, iterations) the scene runs on the chosen device, timed per
-frame after a warm-up frame, with its metrics; its trajectory is compared
+For each (substeps, iterations) and max-strain target (0: none; else the frames
+past it run again at 2x, then 4x the substeps, ``refine.FrameRefiner``) the scene
+runs on the chosen device, timed per frame after a warm-up frame, with its metrics; its trajectory is compared
 with a converged reference of the same model (``reference.ReferenceSolver``:
 float64, many more substeps) as RMS and max position error over the run, in
 metres and as a percentage of the cloth's size (its rest bounding-box
@@ -23,8 +24,10 @@ from .metrics import MetricsProbe
 from .model import build_model
 from .reader import ReadOptions, read_stage
 from .reference import ReferenceSolver
+from .refine import FrameRefiner
 from .scene import SolverSettings
 from .solver import Solver
+from .warp_runtime import init_warp, resolve_device
 
 DEFAULT = (SolverSettings.substeps, SolverSettings.iterations)
 
@@ -43,6 +46,8 @@ class SettingResult:
     bend_error_max: float
     penetration_max_m: float
     energy_change_percent: float  # (E_end - E_start) / |E_start|
+    max_strain_target: float = 0.0  # [-] 0: every frame at ``substeps``
+    refined_frames: int = 0  # frames that ran again at more substeps
     pareto: bool = False
     default: bool = False
 
@@ -56,7 +61,7 @@ def pareto_front(results: list[SettingResult]) -> None:
 
 def run_report(path: str, substeps: list[int], iterations: list[int], *, device: str | None = None,
                reference_substeps: int | None = None, frames: tuple[int, int] | None = None,
-               progress=None) -> tuple[list[SettingResult], dict]:
+               max_strains: list[float] = (0.0,), progress=None) -> tuple[list[SettingResult], dict]:
     """Sweep the settings on the stage at ``path``; returns (results, facts about the run)."""
     scene = read_stage(path, ReadOptions(frames=frames))
     if scene.colliders:
@@ -80,38 +85,68 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     results = []
     for s in substeps:
         for i in iterations:
-            solver = Solver(model, frame_dt=scene.frame_dt, substeps=s, iterations=i, device=device)
-            probe = MetricsProbe(solver)
-            start_energy = probe.measure(0).total_energy
-            errors, metrics, seconds = [], [], 0.0
-            for frame in range(frame_count):
-                solver.wp.synchronize_device(solver.device)
-                tic = time.perf_counter()
-                solver.step_frame()
-                solver.wp.synchronize_device(solver.device)
-                if frame > 0:  # the first frame compiles and captures
-                    seconds += time.perf_counter() - tic
-                errors.append(np.linalg.norm(solver.positions() - truth[frame], axis=1))
-                metrics.append(probe.measure(frame + 1))
-            errors = np.concatenate(errors)
-            rms, worst = float(np.sqrt(np.mean(errors ** 2))), float(errors.max())
-            results.append(SettingResult(
-                substeps=s, iterations=i, ms_per_frame=1000 * seconds / max(frame_count - 1, 1),
-                rms_error_m=rms, max_error_m=worst, rms_error_percent=100 * rms / size,
-                max_error_percent=100 * worst / size, strain_max=max(m.strain_max for m in metrics),
-                strain_p99_max=max(m.strain_p99 for m in metrics),
-                bend_error_max=max(m.bend_error_max for m in metrics),
-                penetration_max_m=max(m.penetration_max for m in metrics),
-                energy_change_percent=100 * (metrics[-1].total_energy - start_energy) / max(abs(start_energy), 1e-30),
-                default=(s, i) == DEFAULT))
-            if progress is not None:
-                progress(f"{s} x {i}: {results[-1].ms_per_frame:.2f} ms/frame, RMS error "
-                         f"{results[-1].rms_error_percent:.3f}% of size")
+            for target in max_strains:
+                results.append(_run_setting(model, scene.frame_dt, s, i, target, device, truth, size))
+                r = results[-1]
+                if progress is not None:
+                    refined = f", target {100 * target:g}% ({r.refined_frames} frames refined)" if target else ""
+                    progress(f"{s} x {i}{refined}: {r.ms_per_frame:.2f} ms/frame, RMS error "
+                             f"{r.rms_error_percent:.3f}% of size")
     pareto_front(results)
     facts = {"stage": str(path), "frames": frame_count, "points": model.particle_count,
-             "device": str(solver.device), "cloth_size_m": size, "reference_substeps": reference_substeps,
+             "device": str(init_warp().get_device(resolve_device(device))), "cloth_size_m": size,
+             "reference_substeps": reference_substeps,
              "reference_iterations": max(iterations), "reference_seconds": reference_seconds}
     return results, facts
+
+
+def _run_setting(model, frame_dt: float, substeps: int, iterations: int, target: float, device, truth,
+                 size: float) -> SettingResult:
+    """One row of the report: ``model`` run at substeps x iterations (refined past ``target``)
+    against the reference trajectory ``truth`` (positions a frame), cloth size ``size`` [m]."""
+    refiner = None
+    if target > 0:
+        refiner = FrameRefiner(model, max_strain=target, frame_dt=frame_dt, substeps=substeps,
+                               iterations=iterations, device=device)
+        solver = refiner.solver
+    else:
+        solver = Solver(model, frame_dt=frame_dt, substeps=substeps, iterations=iterations, device=device)
+    probe = MetricsProbe(solver)
+    start_energy = probe.measure(0).total_energy
+    errors, metrics, seconds = [], [], 0.0
+    for frame in range(len(truth)):
+        solver.wp.synchronize_device(solver.device)
+        tic = time.perf_counter()
+        if refiner is not None:
+            metrics.append(refiner.step_frame(frame, frame + 1)[0])
+        else:
+            solver.step_frame()
+        solver.wp.synchronize_device(solver.device)
+        if frame > 0:  # the first frame compiles and captures
+            seconds += time.perf_counter() - tic
+        errors.append(np.linalg.norm(solver.positions() - truth[frame], axis=1))
+        if refiner is None:
+            metrics.append(probe.measure(frame + 1))
+    errors = np.concatenate(errors)
+    rms, worst = float(np.sqrt(np.mean(errors ** 2))), float(errors.max())
+    frame_count = len(truth)
+    return SettingResult(
+        substeps=substeps, iterations=iterations, ms_per_frame=1000 * seconds / max(frame_count - 1, 1),
+        rms_error_m=rms, max_error_m=worst, rms_error_percent=100 * rms / size,
+        max_error_percent=100 * worst / size, strain_max=max(m.strain_max for m in metrics),
+        strain_p99_max=max(m.strain_p99 for m in metrics), bend_error_max=max(m.bend_error_max for m in metrics),
+        penetration_max_m=max(m.penetration_max for m in metrics),
+        energy_change_percent=100 * (metrics[-1].total_energy - start_energy) / max(abs(start_energy), 1e-30),
+        max_strain_target=target, refined_frames=frame_count - refiner.frames_at[1] if refiner else 0,
+        default=(substeps, iterations) == DEFAULT and target == 0)
+
+
+def setting_label(r: SettingResult) -> str:
+    """ "10 x 1", or "10 x 1, max 3% (2 refined)" with a max-strain target."""
+    label = f"{r.substeps} x {r.iterations}"
+    if r.max_strain_target > 0:
+        label += f", max {100 * r.max_strain_target:g}% ({r.refined_frames} refined)"
+    return label
 
 
 def markdown_table(results: list[SettingResult], facts: dict) -> str:
@@ -126,7 +161,7 @@ def markdown_table(results: list[SettingResult], facts: dict) -> str:
     ]
     for r in sorted(results, key=lambda r: r.ms_per_frame):
         marks = ", ".join(m for m, on in (("Pareto", r.pareto), ("default", r.default)) if on)
-        lines.append(f"| {r.substeps} x {r.iterations} | {r.ms_per_frame:.2f} | {r.rms_error_percent:.3f} | "
+        lines.append(f"| {setting_label(r)} | {r.ms_per_frame:.2f} | {r.rms_error_percent:.3f} | "
                      f"{r.max_error_percent:.3f} | {100 * r.strain_max:.2f}% | {100 * r.strain_p99_max:.2f}% | "
                      f"{np.degrees(r.bend_error_max):.1f} | {r.energy_change_percent:+.2f}% | {marks} |")
     return "\n".join(lines) + "\n"
@@ -144,7 +179,7 @@ def plot(results: list[SettingResult], facts: dict, path: Path) -> bool:
     figure, axes = plt.subplots(figsize=(7, 5))
     for r in results:
         axes.scatter(r.ms_per_frame, r.rms_error_percent, color="tab:blue" if r.pareto else "tab:gray", zorder=3)
-        axes.annotate(f"{r.substeps}x{r.iterations}", (r.ms_per_frame, r.rms_error_percent),
+        axes.annotate(setting_label(r).replace(" ", ""), (r.ms_per_frame, r.rms_error_percent),
                       textcoords="offset points", xytext=(4, 4), fontsize=8)
         if r.default:
             axes.scatter(r.ms_per_frame, r.rms_error_percent, s=160, facecolors="none", edgecolors="tab:red",
