@@ -102,6 +102,12 @@ class Model:
             self.particle_anchor_distance = np.full(self.particle_count, np.inf)
 
     @property
+    def has_moving_poses(self) -> bool:
+        """Whether a collider or attachment target has a pose a substep boundary (sampled
+        for ``pose_substeps``), not one for the run."""
+        return any(len(item.rotations) > 1 for item in list(self.colliders) + list(self.attachment_targets))
+
+    @property
     def particle_count(self) -> int:
         return len(self.particle_position)
 

@@ -24,8 +24,7 @@ from .solver import Solver
 def model_at(model: Model, substeps: int) -> Model:
     """``model`` with its moving poses subsampled from model.pose_substeps to
     ``substeps`` a frame (a divisor of it); static poses and everything else shared."""
-    moving = any(len(item.rotations) > 1 for item in list(model.colliders) + list(model.attachment_targets))
-    if not moving or model.pose_substeps is None:
+    if not model.has_moving_poses or model.pose_substeps is None:
         return dataclasses.replace(model, pose_substeps=substeps)  # nothing to subsample
     stride = model.pose_substeps // substeps
     if stride * substeps != model.pose_substeps:

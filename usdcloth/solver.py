@@ -241,8 +241,7 @@ class Solver:
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
         self.one_block, self.small_run_groups = launch_plan(model, self.constraint_runs, method, self.device.is_cuda,
                                                             one_block, fuse_small_runs)
-        moving = any(len(item.rotations) > 1 for item in list(model.colliders) + list(model.attachment_targets))
-        if moving and model.pose_substeps not in (None, self.substeps):
+        if model.has_moving_poses and model.pose_substeps not in (None, self.substeps):
             raise ValueError(f"the model's poses were sampled at {model.pose_substeps} substeps a frame, not "
                              f"{self.substeps}: read the stage with the solver's substeps (or use refine.py's models)")
         self.has_colliders = len(model.colliders) > 0
@@ -262,6 +261,9 @@ class Solver:
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
 
+        # Signed: -L for unilateral constraints (constraints.py), in ConstraintRun.length_start order.
+        stored_lengths = ((np.where(is_unilateral(model.constraint_kind), -1.0, 1.0) * model.constraint_rest_length)
+                          [self._stored_lengths].astype(np.float32))
         self.device_model = DeviceModel(
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
@@ -270,21 +272,16 @@ class Solver:
             particle_friction=(array(model.particle_friction.astype(np.float32), float)
                                if self.has_colliders else None),
             constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
-            constraint_rest_length=array((np.where(is_unilateral(model.constraint_kind), -1.0, 1.0)
-                                          * model.constraint_rest_length)[self._stored_lengths].astype(np.float32),
-                                         float),
+            constraint_rest_length=array(stored_lengths, float),
             particle_anchor_distance=array(model.particle_anchor_distance.astype(np.float32)
                                            if self.has_anchored else np.zeros(0, dtype=np.float32), float),
             constraint_compliance=(array(model.constraint_compliance.astype(np.float32), float)
                                    if self.method == SolverMethod.JACOBI else None),
         )
-        # Velocities live at half steps: v(-dt/2) = v0 - g dt / 2 makes free fall exact.
-        free = (model.particle_inv_mass > 0)[:, None]
-        half_step_velocity = np.where(free, model.particle_velocity - 0.5 * self.dt * model.gravity, 0.0)
         n = model.particle_count
         self.state = State(
             particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
-            particle_velocity=array(half_step_velocity.astype(np.float32), wp.vec3),
+            particle_velocity=array(self._half_step_velocities(model.particle_velocity), wp.vec3),
             particle_previous=wp.zeros(n if self.has_colliders else 0, dtype=wp.vec3, device=device),
             particle_predicted=wp.zeros(n, dtype=wp.vec3, device=device),
             constraint_lambda=wp.zeros(self.lambda_count, dtype=float, device=device),
@@ -299,7 +296,7 @@ class Solver:
             # The stretch runs once more, as limits: their stored lengths negated (unilateral, see constraints.py).
             self.stretch_limit_runs = [run for run in self.constraint_runs
                                        if run.length_start >= 0 and model.constraint_kind[run.start] == STRETCH]
-            self.stretch_limit_length = array(-np.abs(self.device_model.constraint_rest_length.numpy()), float)
+            self.stretch_limit_length = array(-np.abs(stored_lengths), float)
         if self.colliders is not None and self.colliders.has_deforming:
             self.use_graph = False  # a BVH refit per substep is not captured
         if self.has_attachments:
@@ -311,13 +308,22 @@ class Solver:
             self._bind_surface_attachments(array)
         if self.one_block or self.small_run_groups:
             self._allocate_run_table(array)
-        self._small_run_group_launches = self._allocate_small_run_groups(array)
+        self._small_run_group_launches = self._allocate_small_run_groups(array, stored_lengths)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
         self._host_positions = [wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
                                 for _ in range(2)]
         self._readback_events = [None, None]
         self._readback_slot = 0
+
+    def _half_step_velocities(self, velocities: np.ndarray) -> np.ndarray:
+        """End-of-substep ``velocities`` [m/s], (n, 3), as the half-step velocities the
+        solver holds, float32: v(-dt/2) = v - g dt / 2 for free points (free fall is then
+        exact), 0 for pinned and attached ones; g at the velocities' own precision (a
+        model's float64, or ``velocities``' float32, whose g dt / 2 this undoes)."""
+        free = (self.model.particle_inv_mass > 0)[:, None]
+        gravity = self.model.gravity.astype(velocities.dtype)
+        return np.where(free, velocities - 0.5 * self.dt * gravity, 0.0).astype(np.float32)
 
     def _allocate_run_table(self, array):
         """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
@@ -337,13 +343,12 @@ class Solver:
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
 
-    def _allocate_small_run_groups(self, array):
+    def _allocate_small_run_groups(self, array, stored_lengths: np.ndarray):
         """For each of ``small_run_groups``, by its first run: its end run, its first
         constraint, its constraints' points as places in its point list, their signed
-        lengths (0 for attachments to anchors, whose limits come from anchor distances),
-        and the point list (global indices)."""
+        lengths (from ``stored_lengths``; 0 for attachments to anchors, whose limits come
+        from anchor distances), and the point list (global indices)."""
         launches = {}
-        stored_lengths = self.device_model.constraint_rest_length.numpy() if self.small_run_groups else None
         for begin, end in self.small_run_groups:
             runs = self.constraint_runs[begin:end]
             first, last = runs[0].start, runs[-1].start + runs[-1].count
@@ -622,10 +627,8 @@ class Solver:
         [m/s] (as ``velocities`` returns them), (n, 3) each: the half-step velocities
         this solver holds are v - g dt / 2 for free points (so a state moves between
         solvers of different substeps; free fall carries on to float32 round-off)."""
-        free = (self.model.particle_inv_mass > 0)[:, None]
-        half_step = np.where(free, velocities - 0.5 * self.dt * self.model.gravity.astype(np.float32), 0.0)
         self.state.particle_position.assign(np.ascontiguousarray(positions, dtype=np.float32))
-        self.state.particle_velocity.assign(np.ascontiguousarray(half_step, dtype=np.float32))
+        self.state.particle_velocity.assign(self._half_step_velocities(velocities))
 
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""
