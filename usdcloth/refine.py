@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from .metrics import FrameMetrics, MetricsProbe
 from .model import Model
 from .scene import REFINE_FACTORS
@@ -50,18 +52,23 @@ class FrameRefiner:
                                **solver_options) for factor in REFINE_FACTORS]
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
+        # The state ``solver`` holds, on the host: the next frame's start and this one's output.
+        self._state = (self.solver.positions(), self.solver.velocities())
 
     @property
     def solver(self) -> Solver:
         """The solver at the stage's substeps: it holds the state between frames."""
         return self.solvers[0]
 
+    def positions(self) -> np.ndarray:
+        """Positions [m] at the end of the last frame run, (n, 3) float32 (a host copy)."""
+        return self._state[0]
+
     def step_frame(self, index: int, frame: int) -> tuple[FrameMetrics, int]:
         """Run frame ``index`` (0-based in the run; ``frame`` its time code for the
-        metrics) and leave its end state in ``solver``. Returns the kept attempt's
-        metrics and substeps."""
-        base = self.solvers[0]
-        start = (base.positions(), base.velocities())
+        metrics) and leave its end state in ``solver`` (and ``positions``). Returns the
+        kept attempt's metrics and substeps."""
+        start = self._state
         for level, (solver, probe) in enumerate(zip(self.solvers, self.probes)):
             if level > 0:
                 solver.load_state(*start)
@@ -71,8 +78,12 @@ class FrameRefiner:
             if metrics.strain_max <= self.max_strain or level == len(self.solvers) - 1:
                 break
         self.frames_at[REFINE_FACTORS[level]] += 1
+        positions = solver.positions()
         if level > 0:
-            base.load_state(solver.positions(), solver.velocities())
+            self.solver.load_state(positions, solver.velocities())
+        # The velocities as the base solver holds them (re-based on its dt: the next
+        # frame starts from exactly those).
+        self._state = (positions, self.solver.velocities())
         return metrics, solver.substeps
 
     def summary(self) -> str:

@@ -138,7 +138,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
         for index in range(1, total + 1):
             frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
             metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
-            finish(index, solver.positions())
+            finish(index, refiner.positions())
     else:
         probe = MetricsProbe(solver, capacity=total)
         # Metrics stay on the device until the end. Velocities are read from the live
