@@ -67,7 +67,7 @@ class BenchRow:
     collider_triangles: int
     block_dim: int
     order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "sorted" (see bench_one)
-    launches: str  # "per-colour" (a launch a colour) or "one-block" (a substep in one launch of one block)
+    launches: str  # "per-colour", "fused" (small runs fused) or "one-block" (a substep in one launch): launches_used
     substeps: int
     iterations: int
     device: str
