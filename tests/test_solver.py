@@ -442,14 +442,20 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
 
     drape, grid = (build_model(build_scene(name, 64, 0, 10, 1)) for name in ("sphere", "hanging"))
     runs, _, _ = solver_runs(drape, "gaussSeidel", lambdas=False)
-    one_block, groups = launch_plan(drape, runs, "gaussSeidel", is_cuda=True)
+    plan = launch_plan(drape, runs, "gaussSeidel", is_cuda=True)
+    groups = plan.groups
     fused = sum(end - begin for begin, end in groups)
-    assert not one_block and fused >= 4
+    assert not plan.one_block and fused >= 4 and plan.tiles is None
     assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
         f"{len(runs) - fused + len(groups)} launches a constraint pass ({fused} small runs fused into {len(groups)})")
     grid_runs, _, _ = solver_runs(grid, "gaussSeidel", lambdas=False)
     assert describe_cuda_launches(grid, "gaussSeidel", 1) == f"{len(grid_runs)} launches a constraint pass"
-    assert launch_plan(grid, grid_runs, "gaussSeidel", is_cuda=False) == (False, [])  # the CPU: a launch a run
+    cpu = launch_plan(grid, grid_runs, "gaussSeidel", is_cuda=False)  # the CPU: a launch a run
+    assert (cpu.one_block, cpu.groups, cpu.tiles, cpu.runs) == (False, [], None, grid_runs)
+    # With the mesh's colours in tiles: one launch more, the 12 boundary parts fused into one.
+    tiled = describe_cuda_launches(grid, "gaussSeidel", 1, tile_mesh_runs=True)
+    assert tiled.startswith(f"{len(grid_runs) - 12 + 1 + 1} launches a constraint pass (12 small runs fused into 1); "
+                            "the mesh's 12 colours in 4 tiles, ")
 
 
 def test_the_contact_strain_limit_shortens_what_friction_holds_and_leaves_no_point_inside():

@@ -52,7 +52,7 @@ _KERNEL_STAGES = {
     "solve_colour": "constraints", "solve_compliant_colour": "constraints", "solve_anchored_colour": "constraints",
     "accumulate_distance": "constraints", "apply_delta": "constraints", "memset": "constraints",
     "solve_substep_in_one_block": "constraints",  # the prediction and velocities too, where it does them
-    "solve_small_runs_in_one_block": "constraints",
+    "solve_small_runs_in_one_block": "constraints", "solve_runs_in_tiles": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions",
     "update_velocities": "velocities",
 }
@@ -67,7 +67,8 @@ class BenchRow:
     collider_triangles: int
     block_dim: int
     order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "sorted" (see bench_one)
-    launches: str  # "per-colour", "fused" (small runs fused) or "one-block" (a substep in one launch): launches_used
+    launches: str  # "per-colour", "fused" (small runs fused), "tiled" (fused, and the mesh's colours in tiles) or
+    # "one-block" (a substep in one launch): launches_used
     substeps: int
     iterations: int
     device: str
@@ -153,13 +154,16 @@ def _stage_times(solver, frames: int) -> dict:
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 
-# --launches -> Solver(one_block=..., fuse_small_runs=...)
-LAUNCHES = {"auto": (None, None), "per-colour": (False, False), "fused": (False, True), "one-block": (True, None)}
+# --launches -> Solver(one_block=..., fuse_small_runs=..., tile_mesh_runs=...)
+LAUNCHES = {"auto": (None, None, False), "per-colour": (False, False, False), "fused": (False, True, False),
+            "one-block": (True, None, False), "tiled": (False, True, True)}
 
 
 def launches_used(solver: Solver) -> str:
-    """How ``solver`` launches a substep's constraints: one-block, fused or per-colour (see bench_one)."""
-    return "one-block" if solver.one_block else "fused" if solver.small_run_groups else "per-colour"
+    """How ``solver`` launches a substep's constraints: one-block, tiled, fused or per-colour (see bench_one)."""
+    if solver.one_block:
+        return "one-block"
+    return "tiled" if solver.tiles is not None else "fused" if solver.small_run_groups else "per-colour"
 
 
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
@@ -172,7 +176,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     renumbers the particles along a Z-order curve first (the timed cache layer then
     holds them renumbered; it is thrown away, so only its cost counts). ``launches``:
     auto (the solver picks), per-colour (a launch a run), fused (a launch a run but one
-    for each stretch of small runs: ``Solver``'s fuse_small_runs) or one-block (a launch a
+    for each stretch of small runs: ``Solver``'s fuse_small_runs), tiled (fused, and the
+    mesh's colours in tiles: ``Solver``'s tile_mesh_runs) or one-block (a launch a
     substep)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
@@ -180,7 +185,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
         raise UsdClothError(f"--launches one-block holds at most {SHARED_POINTS} points; the {scene_name} scene "
                             f"has {model.particle_count} (use smaller --sizes, or auto)")
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
-                    block_dim=block_dim, one_block=LAUNCHES[launches][0], fuse_small_runs=LAUNCHES[launches][1])
+                    block_dim=block_dim, one_block=LAUNCHES[launches][0], fuse_small_runs=LAUNCHES[launches][1],
+                    tile_mesh_runs=LAUNCHES[launches][2])
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)

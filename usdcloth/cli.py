@@ -153,11 +153,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="layout: rows (the grid's numbering), morton (a Z-order curve; constraints sorted by "
                             "point inside each colour), sorted (rows, constraints sorted by point inside each "
                             "colour); default rows")
-    bench.add_argument("--launches", type=_choices("auto", "per-colour", "fused", "one-block"), default=["auto"],
+    bench.add_argument("--launches", type=_choices("auto", "per-colour", "fused", "tiled", "one-block"),
+                       default=["auto"],
                        metavar="LIST", help="a substep as a launch a colour (per-colour), the same with each "
-                                            "stretch of small colours as one launch of one block (fused), as one "
-                                            "launch of one block (one-block), or as the solver picks (auto, the "
-                                            "default)")
+                                            "stretch of small colours as one launch of one block (fused), fused "
+                                            "with the mesh's colours solved inside tiles of neighbouring points "
+                                            "in one launch (tiled), as one launch of one block (one-block), or as "
+                                            "the solver picks (auto, the default)")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")

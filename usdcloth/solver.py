@@ -7,7 +7,7 @@ as a CUDA graph and replayed.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -151,13 +151,31 @@ def solver_runs(model: Model, method: str, lambdas: bool) -> tuple[list[Constrai
                            lambdas=lambdas)
 
 
+@dataclass
+class LaunchPlan:
+    """How ``Solver`` launches a substep's constraints. ``runs``: what the per-run launches
+    solve, one for each of the solver's runs (a tiled run cut down to its boundary
+    constraints); ``groups``: the ``small_run_groups`` of ``runs``, one launch each;
+    ``tiles``: the ``tiles.TilePlan`` whose interior constraints one launch solves just before
+    run tiles.run_begin (None: no tiles); ``constraint_points``: the constraints' points in
+    the plan's storage order (the tiles' ``order``)."""
+
+    one_block: bool
+    runs: list
+    groups: list
+    tiles: object | None
+    constraint_points: np.ndarray
+
+
 def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: bool, one_block: bool | None = None,
-                fuse_small_runs: bool | None = None) -> tuple[bool, list]:
-    """How ``Solver`` launches a substep's constraints: (one launch of one block a substep,
-    the ``small_run_groups`` fused into one launch each). None picks as Solver does: one
-    block on CUDA where ``one_block_suits``, else fused small runs on CUDA. Raises
-    ValueError for one block with Jacobi or a cloth that does not fit."""
+                fuse_small_runs: bool | None = None, tile_mesh_runs: bool | None = False) -> LaunchPlan:
+    """How ``Solver`` launches a substep's constraints (``LaunchPlan``). None picks as Solver
+    does: one block on CUDA where ``one_block_suits``, else fused small runs on CUDA; the
+    mesh's colours in tiles (``tiles``) only where asked. Small runs are fused on either side
+    of the tiled runs' start, never across it. Raises ValueError for one block with Jacobi
+    or a cloth that does not fit."""
     from .kernels.one_block import SHARED_POINTS
+    from .tiles import plan_tiles, point_tiles, tileable_runs
 
     jacobi = method == SolverMethod.JACOBI
     if one_block is None:
@@ -168,27 +186,46 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
         raise ValueError(f"one_block holds at most {SHARED_POINTS} points in shared memory, "
                          f"not {model.particle_count}")
     one_block = bool(one_block) and not jacobi and model.constraint_count > 0
+    tiles, points, launched = None, model.constraint_points, list(runs)
+    if tile_mesh_runs and not jacobi and not one_block:
+        begin, end = tileable_runs(runs, model.constraint_kind)
+        if end > begin:
+            tiles = plan_tiles(runs, model.constraint_points, point_tiles(model.particle_position, model.cloths),
+                               begin, end)
+            points = model.constraint_points[tiles.order]
+            launched[begin:end] = [replace(run, count=int(count)) for run, count in
+                                   zip(runs[begin:end], tiles.boundary_counts)]
     if fuse_small_runs is None:
         fuse_small_runs = is_cuda
-    groups = (small_run_groups(runs, model.constraint_points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR,
-                               4 * SHARED_POINTS) if fuse_small_runs and not jacobi and not one_block else [])
-    return one_block, groups
+    groups = []
+    if fuse_small_runs and not jacobi and not one_block:
+        cut = tiles.run_begin if tiles is not None else len(launched)
+        for first, segment in ((0, launched[:cut]), (cut, launched[cut:])):
+            groups += [(first + a, first + b) for a, b in
+                       small_run_groups(segment, points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, 4 * SHARED_POINTS)]
+    return LaunchPlan(one_block, launched, groups, tiles, points)
 
 
-def describe_cuda_launches(model: Model, method: str, iterations: int) -> str:
+def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh_runs: bool | None = False) -> str:
     """One line on how a substep's constraints would launch on CUDA (``launch_plan``)."""
     if method == SolverMethod.JACOBI:
         return "2 launches a constraint pass (Jacobi: accumulate, apply)"
     runs, _, _ = solver_runs(model, method, lambdas=iterations > 1)
-    one_block, groups = launch_plan(model, runs, method, is_cuda=True)
-    if one_block:
+    plan = launch_plan(model, runs, method, is_cuda=True, tile_mesh_runs=tile_mesh_runs)
+    if plan.one_block:
         return f"one launch of one block a substep ({model.particle_count} points, largest colour " \
                f"{int(np.diff(model.colour_offsets).max())} constraints)"
-    fused = sum(end - begin for begin, end in groups)
-    launches = len(runs) - fused + len(groups)
+    fused = sum(end - begin for begin, end in plan.groups)
+    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None)
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
-    if groups:
-        text += f" ({fused} small runs fused into {len(groups)})"
+    if plan.groups:
+        text += f" ({fused} small runs fused into {len(plan.groups)})"
+    if plan.tiles is not None:
+        tiles = plan.tiles
+        span = runs[tiles.run_begin:tiles.run_end]
+        total = sum(run.count for run in span)
+        text += (f"; the mesh's {len(span)} colours in {tiles.tile_count} tiles, "
+                 f"{100.0 * tiles.interior_count / max(total, 1):.0f}% of their constraints interior")
     return text
 
 
@@ -219,13 +256,17 @@ class Solver:
     that static friction would hold (cloth:contactStrainLimit). ``fuse_small_runs``
     runs each stretch of consecutive small runs (``small_run_groups``: a drape's coarsest
     levels) as one launch of one block on the points they touch (same positions); None
-    picks it on CUDA where a substep is not one block already.
+    picks it on CUDA where a substep is not one block already. ``tile_mesh_runs`` solves
+    the mesh's stretch and bending colours in tiles of neighbouring points (``tiles``: one
+    launch for the constraints inside a tile, then the colours' own launches for the rest;
+    the same sweep in another order, so not the same positions); off unless asked.
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
                  block_dim: int = DEFAULT_BLOCK_DIM, record_lambdas: bool = False, one_block: bool | None = None,
-                 contact_strain_limit: bool = False, fuse_small_runs: bool | None = None):
+                 contact_strain_limit: bool = False, fuse_small_runs: bool | None = None,
+                 tile_mesh_runs: bool | None = False):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -239,8 +280,13 @@ class Solver:
         self.constraint_runs, self.lambda_count, self._stored_lengths = solver_runs(
             model, method, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
-        self.one_block, self.small_run_groups = launch_plan(model, self.constraint_runs, method, self.device.is_cuda,
-                                                            one_block, fuse_small_runs)
+        plan = launch_plan(model, self.constraint_runs, method, self.device.is_cuda, one_block, fuse_small_runs,
+                           tile_mesh_runs)
+        self.one_block, self.small_run_groups, self.tiles = plan.one_block, plan.groups, plan.tiles
+        self.launch_runs = plan.runs  # constraint_runs, the tiled ones cut down to their boundary constraints
+        self._constraint_points = plan.constraint_points  # in the device's storage order
+        if self.tiles is not None:  # the tiled runs' constraints reordered inside each run
+            self._stored_lengths = self.tiles.order[self._stored_lengths]
         if model.has_moving_poses and model.pose_substeps not in (None, self.substeps):
             raise ValueError(f"the model's poses were sampled at {model.pose_substeps} substeps a frame, not "
                              f"{self.substeps}: read the stage with the solver's substeps (or use refine.py's models)")
@@ -271,7 +317,7 @@ class Solver:
                                 if self.has_colliders else None),
             particle_friction=(array(model.particle_friction.astype(np.float32), float)
                                if self.has_colliders else None),
-            constraint_points=array(model.constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
+            constraint_points=array(self._constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(stored_lengths, float),
             particle_anchor_distance=array(model.particle_anchor_distance.astype(np.float32)
                                            if self.has_anchored else np.zeros(0, dtype=np.float32), float),
@@ -294,8 +340,9 @@ class Solver:
                                          frictionless_pass=self.contact_strain_limit) if self.has_colliders else None
         if self.contact_strain_limit:
             # The stretch runs once more, as limits: their stored lengths negated (unilateral, see constraints.py).
+            kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]
             self.stretch_limit_runs = [run for run in self.constraint_runs
-                                       if run.length_start >= 0 and model.constraint_kind[run.start] == STRETCH]
+                                       if run.length_start >= 0 and kind[run.start] == STRETCH]
             self.stretch_limit_length = array(-np.abs(stored_lengths), float)
         if self.colliders is not None and self.colliders.has_deforming:
             self.use_graph = False  # a BVH refit per substep is not captured
@@ -306,8 +353,10 @@ class Solver:
             self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
         if self.has_surface_attachments:
             self._bind_surface_attachments(array)
-        if self.one_block or self.small_run_groups:
+        if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
+        if self.tiles is not None:
+            self._allocate_tiles(array)
         self._small_run_group_launches = self._allocate_small_run_groups(array, stored_lengths)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
@@ -330,11 +379,13 @@ class Solver:
         (alpha~ = compliance / dt^2 [1/kg])."""
         from .kernels import one_block
 
-        runs = self.constraint_runs
-        ends = np.array([run.start + run.count for run in runs])
+        runs = self.launch_runs
+        ends = np.array([run.start + run.count for run in self.constraint_runs])  # a cut-down run ends its colour too
         table = one_block.RunTable()
         table.start = array([run.start for run in runs], int)
         table.count = array([run.count for run in runs], int)
+        table.packed_start = array(np.concatenate([[0], np.cumsum([run.count for run in runs])[:-1]]).astype(np.int32),
+                                   int)
         table.length_start = array([run.length_start for run in runs], int)
         table.lambda_start = array([run.lambda_start for run in runs], int)
         table.alpha_tilde = array([run.compliance / (self.dt * self.dt) for run in runs], float)
@@ -343,16 +394,32 @@ class Solver:
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
 
+    def _allocate_tiles(self, array):
+        """The ``TilePlan``'s arrays on the device (``solve_runs_in_tiles``)."""
+        from .kernels import one_block
+
+        tiles = self.tiles
+        self._tile_arrays = {
+            "slice_first": array(tiles.slice_first.reshape(-1).astype(np.int32), int),
+            "slice_count": array(tiles.slice_count.reshape(-1).astype(np.int32), int),
+            "tile_point_offsets": array(tiles.tile_point_offsets.astype(np.int32), int),
+            "tile_points": array(tiles.tile_points.astype(np.int32), int),
+            "local_pairs": array(tiles.local_pairs, self.wp.vec2i),
+        }
+        # CUDA: a block a tile; the CPU runs each tile as one thread, in order.
+        self.tile_threads = one_block.TILE_THREADS if self.device.is_cuda else 1
+
     def _allocate_small_run_groups(self, array, stored_lengths: np.ndarray):
         """For each of ``small_run_groups``, by its first run: its end run, its first
         constraint, its constraints' points as places in its point list, their signed
         lengths (from ``stored_lengths``; 0 for attachments to anchors, whose limits come
         from anchor distances), and the point list (global indices)."""
         launches = {}
+        packed_start = np.concatenate([[0], np.cumsum([run.count for run in self.launch_runs])])
         for begin, end in self.small_run_groups:
-            runs = self.constraint_runs[begin:end]
-            first, last = runs[0].start, runs[-1].start + runs[-1].count
-            points = self.model.constraint_points[first:last]
+            runs = self.launch_runs[begin:end]
+            first = int(packed_start[begin])  # the group's first constraint, packed (RunTable.packed_start)
+            points = np.concatenate([self._constraint_points[run.start:run.start + run.count] for run in runs])
             block_point = np.unique(points)
             local = np.searchsorted(block_point, points).astype(np.int32)
             lengths = np.concatenate([stored_lengths[run.length_start:run.length_start + run.count]
@@ -394,12 +461,27 @@ class Solver:
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
         k = 0
-        while k < len(self.constraint_runs):
+        while k < len(self.launch_runs):
+            if self.tiles is not None and k == self.tiles.run_begin:
+                self._solve_tiles()
             if k in self._small_run_group_launches:
                 k = self._solve_small_runs_in_one_block(k)
                 continue
-            self._launch(*self.constraint_launch(self.constraint_runs[k], inv_dt2))
+            self._launch(*self.constraint_launch(self.launch_runs[k], inv_dt2))
             k += 1
+
+    def _solve_tiles(self):
+        """The tiled runs' interior constraints: one launch, one block a tile."""
+        from .kernels import one_block
+
+        m, s, t = self.device_model, self.state, self._tile_arrays
+        tiles = self.tiles
+        self.wp.launch(one_block.solve_runs_in_tiles, dim=tiles.tile_count * self.tile_threads,
+                       inputs=[self.tile_threads, tiles.run_begin, tiles.run_end - tiles.run_begin, self.run_table,
+                               t["slice_first"], t["slice_count"], t["tile_point_offsets"], t["tile_points"],
+                               t["local_pairs"], tiles.span_first, m.constraint_rest_length, m.particle_inv_mass],
+                       outputs=[s.constraint_lambda, s.particle_position], device=self.device,
+                       block_dim=self.tile_threads)
 
     def _solve_small_runs_in_one_block(self, begin: int) -> int:
         """The small run group starting at run ``begin`` as one launch of one block; returns its end run."""
@@ -536,7 +618,7 @@ class Solver:
         follows = self.has_attachments or self.has_surface_attachments
         # One block predicts and updates velocities itself, unless attachments or colliders come between.
         modules = [integrate] if not self.one_block or follows or self.has_colliders else []
-        if self.one_block or self.small_run_groups:
+        if self.one_block or self.small_run_groups or self.tiles is not None:
             modules.append(one_block)
         if not self.one_block and self.model.constraint_count:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)

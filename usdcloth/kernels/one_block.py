@@ -27,6 +27,7 @@ import warp as wp
 
 from .constraints import anchored_rest_from_distances, corrected_pair
 from .integrate import predict_point, update_point_velocity
+from ..tiles import TILE_POINTS
 
 THREADS = 1024  # one block's threads on CUDA: the most a block may have
 # Points the block's shared memory holds, 20 B each: 8192 x 20 B = 160 KiB of the H100's
@@ -35,17 +36,25 @@ THREADS = 1024  # one block's threads on CUDA: the most a block may have
 SHARED_POINTS = 8192
 SHARED_FLOATS = wp.constant(5 * SHARED_POINTS)
 SharedPoints = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
+# A tile of ``tiles.TILE_POINTS`` points (16 KiB) for ``solve_runs_in_tiles``: small enough for
+# several blocks an SM.
+TILE_THREADS = 256
+TILE_FLOATS = wp.constant(4 * TILE_POINTS)
+TilePointsStorage = wp.tile(dtype=float, shape=(TILE_FLOATS,), storage="shared")
 
 
 @wp.struct
 class RunTable:
     """The solver's ConstraintRuns as arrays, one entry a run: its first constraint, its
-    count, where its stored lengths start (-1: an attachment to an anchor, whose limits
+    count, its place among all runs' constraints packed one run after another (a fused
+    group's arrays hold them so; the same as its first constraint unless tiles cut runs
+    down), where its stored lengths start (-1: an attachment to an anchor, whose limits
     come from anchor distances) and its lambdas (-1: none), alpha~ = compliance / dt^2
     [1/kg], and 1 where a colour ends with it (where the block waits)."""
 
     start: wp.array(dtype=int)
     count: wp.array(dtype=int)
+    packed_start: wp.array(dtype=int)
     length_start: wp.array(dtype=int)
     lambda_start: wp.array(dtype=int)
     alpha_tilde: wp.array(dtype=float)
@@ -62,8 +71,13 @@ def block_points(storage: SharedPoints) -> wp.uint64:
 
 
 @wp.func_native("""
-const float4 v = ((const float4*)(points))[i];
+#if defined(__CUDA_ARCH__)
+const float4 v = ((const float4*)(points))[i];  // one 16-byte load (shared memory is 16-byte aligned)
 return wp::vec4(v.x, v.y, v.z, v.w);
+#else
+const float* p = (const float*)(points) + 4 * i;  // a CPU tile's storage may be only 4-byte aligned
+return wp::vec4(p[0], p[1], p[2], p[3]);
+#endif
 """)
 def load_point(points: wp.uint64, i: int) -> wp.vec4:
     """Point i's (x, y, z, inverse mass) from the block's points."""
@@ -158,6 +172,26 @@ def xyz(point: wp.vec4):
 
 
 @wp.func
+def solve_pair_in_block(points: wp.uint64, ij: wp.vec2i, signed_rest: float, alpha_tilde: float, lambda_start: int,
+                        place: int, constraint_lambda: wp.array(dtype=float)):
+    """One constraint between the block's points ij[0], ij[1] (``corrected_pair``), its
+    lambda at constraint_lambda[lambda_start + place] (none for lambda_start -1). A pin
+    (inverse mass 0) is never written: a colour may hold many constraints on one."""
+    lambda_ = float(0.0)
+    if lambda_start >= 0:
+        lambda_ = constraint_lambda[lambda_start + place]
+    pi = load_point(points, ij[0])
+    pj = load_point(points, ij[1])
+    xi, xj, dl = corrected_pair(xyz(pi), xyz(pj), pi[3], pj[3], signed_rest, alpha_tilde, lambda_)
+    if pi[3] > 0.0:
+        store_position(points, ij[0], xi)
+    if pj[3] > 0.0:
+        store_position(points, ij[1], xj)
+    if lambda_start >= 0:
+        constraint_lambda[lambda_start + place] = lambda_ + dl
+
+
+@wp.func
 def solve_runs(
     lane: int,
     thread_count: int,
@@ -177,7 +211,8 @@ def solve_runs(
     block_constraint_points[k - constraint_base], and its stored length
     constraint_rest_length[length_start + its place in the run]; or, with ``cache`` >= 0,
     both from the block's constraint cache ``cache`` floats into ``points``: cache_count
-    pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it)."""
+    pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it), a
+    run's constraint t at place packed_start + t - constraint_base."""
     for run in range(run_begin, run_end):
         start = runs.start[run]
         count = runs.count[run]
@@ -185,7 +220,11 @@ def solve_runs(
         lambda_start = runs.lambda_start[run]
         alpha_tilde = runs.alpha_tilde[run]
         for t in range(lane, count, thread_count):
-            k = start + t - constraint_base
+            k = t - constraint_base
+            if cache >= 0:
+                k += runs.packed_start[run]
+            else:
+                k += start
             ij = wp.vec2i()
             if cache >= 0:
                 ij = load_cached_pair(points, cache, k)
@@ -199,18 +238,7 @@ def solve_runs(
                 signed_rest = load_shared_float(points, cache + 2 * cache_count + k)
             else:
                 signed_rest = constraint_rest_length[length_start + t]
-            lambda_ = float(0.0)
-            if lambda_start >= 0:
-                lambda_ = constraint_lambda[lambda_start + t]
-            pi = load_point(points, ij[0])
-            pj = load_point(points, ij[1])
-            xi, xj, dl = corrected_pair(xyz(pi), xyz(pj), pi[3], pj[3], signed_rest, alpha_tilde, lambda_)
-            if pi[3] > 0.0:  # never write a pin: a colour may hold many constraints on one
-                store_position(points, ij[0], xi)
-            if pj[3] > 0.0:
-                store_position(points, ij[1], xj)
-            if lambda_start >= 0:
-                constraint_lambda[lambda_start + t] = lambda_ + dl
+            solve_pair_in_block(points, ij, signed_rest, alpha_tilde, lambda_start, t, constraint_lambda)
         if runs.ends_colour[run] != 0:
             block_barrier()
 
@@ -309,3 +337,64 @@ def solve_small_runs_in_one_block(
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
     for s in range(lane, point_count, thread_count):
         particle_position[block_point[s]] = xyz(load_point(points, s))
+
+
+@wp.func_native("""
+return (wp::uint64)(&storage.data(0));
+""")
+def tile_block_points(storage: TilePointsStorage) -> wp.uint64:
+    """The address of a tile's shared points: TILE_POINTS (x, y, z, w) float4s."""
+    ...
+
+
+@wp.kernel
+def solve_runs_in_tiles(
+    thread_count: int,
+    run_begin: int,
+    run_count: int,
+    runs: RunTable,
+    slice_first: wp.array(dtype=int),
+    slice_count: wp.array(dtype=int),
+    tile_point_offsets: wp.array(dtype=int),
+    tile_points: wp.array(dtype=int),
+    local_pairs: wp.array(dtype=wp.vec2i),
+    span_first: int,
+    constraint_rest_length: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    constraint_lambda: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """The interior constraints of runs [run_begin, run_begin + run_count) of ``runs``, one
+    block of ``thread_count`` threads a tile (``tiles.TilePlan``): the tile's points
+    (global indices tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]], at most
+    TILE_POINTS) into shared memory, then run by run its slots slice_first[t * run_count + r]
+    .. + slice_count[..] (points local_pairs[slot - span_first], stored length
+    constraint_rest_length[length_start + slot - start]), a barrier where a colour ends, and
+    the points back. Launch thread_count threads a tile, block_dim thread_count."""
+    tid = wp.tid()
+    tile = tid // thread_count
+    lane = tid - tile * thread_count
+    points = tile_block_points(wp.tile_empty(shape=TILE_FLOATS, dtype=float, storage="shared"))
+    first_point = tile_point_offsets[tile]
+    point_count = tile_point_offsets[tile + 1] - first_point
+    for s in range(lane, point_count, thread_count):
+        i = tile_points[first_point + s]
+        store_point(points, s, particle_position[i], particle_inv_mass[i])
+    block_barrier()
+    for r in range(run_count):
+        run = run_begin + r
+        start = runs.start[run]
+        length_start = runs.length_start[run]
+        lambda_start = runs.lambda_start[run]
+        alpha_tilde = runs.alpha_tilde[run]
+        first = slice_first[tile * run_count + r]
+        for t in range(lane, slice_count[tile * run_count + r], thread_count):
+            slot = first + t
+            place = slot - start  # in its run
+            solve_pair_in_block(points, local_pairs[slot - span_first], constraint_rest_length[length_start + place],
+                                alpha_tilde, lambda_start, place, constraint_lambda)
+        if runs.ends_colour[run] != 0:
+            block_barrier()
+    block_barrier()  # the last run may end inside a colour
+    for s in range(lane, point_count, thread_count):
+        particle_position[tile_points[first_point + s]] = xyz(load_point(points, s))
