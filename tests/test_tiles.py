@@ -44,8 +44,9 @@ def test_a_tile_plan_splits_each_mesh_run_into_boundary_then_interior_constraint
         for t in range(plan.tile_count):
             slots = np.arange(plan.slice_first[t, r], plan.slice_first[t, r] + plan.slice_count[t, r])
             assert (tile[points[slots]] == t).all()
-            local = plan.local_pairs[slots - plan.span_first]
+            local = plan.point_place[points[slots]]
             assert np.array_equal(plan.tile_points[plan.tile_point_offsets[t] + local], points[slots])
+            assert local.max() < TILE_POINTS
         assert plan.boundary_counts[r] + plan.slice_count[:, r].sum() == run.count
     assert np.array_equal(plan.order[:runs[begin].start], np.arange(runs[begin].start))
     assert 0.85 < plan.interior_count / sum(r.count for r in runs[begin:end]) < 1.0

@@ -404,7 +404,7 @@ class Solver:
             "slice_count": array(tiles.slice_count.reshape(-1).astype(np.int32), int),
             "tile_point_offsets": array(tiles.tile_point_offsets.astype(np.int32), int),
             "tile_points": array(tiles.tile_points.astype(np.int32), int),
-            "local_pairs": array(tiles.local_pairs, self.wp.vec2i),
+            "point_place": array(tiles.point_place, int),
         }
         # CUDA: a block a tile; the CPU runs each tile as one thread, in order.
         self.tile_threads = one_block.TILE_THREADS if self.device.is_cuda else 1
@@ -479,7 +479,8 @@ class Solver:
         self.wp.launch(one_block.solve_runs_in_tiles, dim=tiles.tile_count * self.tile_threads,
                        inputs=[self.tile_threads, tiles.run_begin, tiles.run_end - tiles.run_begin, self.run_table,
                                t["slice_first"], t["slice_count"], t["tile_point_offsets"], t["tile_points"],
-                               t["local_pairs"], tiles.span_first, m.constraint_rest_length, m.particle_inv_mass],
+                               t["point_place"], m.constraint_points, m.constraint_rest_length,
+                               m.particle_inv_mass],
                        outputs=[s.constraint_lambda, s.particle_position], device=self.device,
                        block_dim=self.tile_threads)
 

@@ -36,9 +36,9 @@ class TilePlan:
     ``order``: new constraint slot q holds the model's constraint order[q] (the identity
     outside the tiled runs). Per tiled run: ``boundary_counts``, its first constraints in
     the new order. Tile t's points (global indices) are
-    tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]]; its interior constraints
-    of tiled run r are slots slice_first[t, r] .. + slice_count[t, r], whose points, as
-    places in the tile's point list, are local_pairs[slot - span_first]."""
+    tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]], and point i's place in
+    its tile's list is point_place[i]; its interior constraints of tiled run r are slots
+    slice_first[t, r] .. + slice_count[t, r]."""
 
     run_begin: int
     run_end: int
@@ -48,8 +48,7 @@ class TilePlan:
     tile_points: np.ndarray
     slice_first: np.ndarray  # (tiles, runs)
     slice_count: np.ndarray  # (tiles, runs)
-    local_pairs: np.ndarray  # (span constraints, 2), 0 for boundary ones
-    span_first: int
+    point_place: np.ndarray  # (points,)
 
     @property
     def tile_count(self) -> int:
@@ -90,8 +89,6 @@ def plan_tiles(runs: list, constraint_points: np.ndarray, point_tile: np.ndarray
     tile_count = int(point_tile.max()) + 1 if len(point_tile) else 0
     order = np.arange(len(constraint_points), dtype=np.int64)
     tiled = runs[run_begin:run_end]
-    span_first = tiled[0].start if tiled else 0
-    span_end = tiled[-1].start + tiled[-1].count if tiled else 0
     boundary_counts = np.zeros(len(tiled), dtype=np.int64)
     slice_first = np.zeros((tile_count, len(tiled)), dtype=np.int64)
     slice_count = np.zeros((tile_count, len(tiled)), dtype=np.int64)
@@ -109,11 +106,7 @@ def plan_tiles(runs: list, constraint_points: np.ndarray, point_tile: np.ndarray
         slice_first[:, r] = run.start + boundary_counts[r] + np.concatenate([[0], np.cumsum(counts)[:-1]])
     point_order = np.argsort(point_tile, kind="stable")
     tile_point_offsets = np.concatenate([[0], np.cumsum(np.bincount(point_tile, minlength=tile_count))])
-    place = np.empty(len(point_tile), dtype=np.int64)  # a point's place in its tile's point list
+    place = np.empty(len(point_tile), dtype=np.int64)
     place[point_order] = np.arange(len(point_tile)) - tile_point_offsets[point_tile[point_order]]
-    local_pairs = place[constraint_points[order[span_first:span_end]]]
-    interior = point_tile[constraint_points[order[span_first:span_end], 0]] == \
-        point_tile[constraint_points[order[span_first:span_end], 1]]
-    local_pairs[~interior] = 0
     return TilePlan(run_begin, run_end, order, boundary_counts, tile_point_offsets, point_order, slice_first,
-                    slice_count, local_pairs.astype(np.int32), span_first)
+                    slice_count, place.astype(np.int32))

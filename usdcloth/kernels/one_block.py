@@ -357,8 +357,8 @@ def solve_runs_in_tiles(
     slice_count: wp.array(dtype=int),
     tile_point_offsets: wp.array(dtype=int),
     tile_points: wp.array(dtype=int),
-    local_pairs: wp.array(dtype=wp.vec2i),
-    span_first: int,
+    point_place: wp.array(dtype=int),
+    constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
@@ -368,9 +368,10 @@ def solve_runs_in_tiles(
     block of ``thread_count`` threads a tile (``tiles.TilePlan``): the tile's points
     (global indices tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]], at most
     TILE_POINTS) into shared memory, then run by run its slots slice_first[t * run_count + r]
-    .. + slice_count[..] (points local_pairs[slot - span_first], stored length
-    constraint_rest_length[length_start + slot - start]), a barrier where a colour ends, and
-    the points back. Launch thread_count threads a tile, block_dim thread_count."""
+    .. + slice_count[..] (points constraint_points[slot], at places point_place[i] in the
+    tile's list; stored length constraint_rest_length[length_start + slot - start]), a
+    barrier where a colour ends, and the points back. Launch thread_count threads a tile,
+    block_dim thread_count."""
     tid = wp.tid()
     tile = tid // thread_count
     lane = tid - tile * thread_count
@@ -390,9 +391,11 @@ def solve_runs_in_tiles(
         first = slice_first[tile * run_count + r]
         for t in range(lane, slice_count[tile * run_count + r], thread_count):
             slot = first + t
+            ij = constraint_points[slot]
             place = slot - start  # in its run
-            solve_pair_in_block(points, local_pairs[slot - span_first], constraint_rest_length[length_start + place],
-                                alpha_tilde, lambda_start, place, constraint_lambda)
+            solve_pair_in_block(points, wp.vec2i(point_place[ij[0]], point_place[ij[1]]),
+                                constraint_rest_length[length_start + place], alpha_tilde, lambda_start, place,
+                                constraint_lambda)
         if runs.ends_colour[run] != 0:
             block_barrier()
     block_barrier()  # the last run may end inside a colour
