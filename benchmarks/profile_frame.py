@@ -5,11 +5,14 @@ once) and the bandwidth that gives. A substep runs as a launch a colour here (no
 block, nor with small runs fused: ``Solver(one_block=False, fuse_small_runs=False)``), so that
 each colour's cost shows.
 
-    python benchmarks/profile_frame.py [--sizes 64,1024] [--scene hanging] [--fuse] [--json PATH]
+    python benchmarks/profile_frame.py [--sizes 64,1024] [--scene hanging] [--fuse] [--tiles] [--json PATH]
                                        [--eager-frames N]
 
 ``--fuse`` fuses each stretch of small runs into one launch as the solver does by default
-(``solve_small_runs_in_one_block``, counted as one row).
+(``solve_small_runs_in_one_block``, counted as one row). ``--tiles`` also solves the mesh's
+colours in tiles (``Solver(tile_mesh_runs=True)``: one ``solve_runs_in_tiles`` row, its bytes
+counted as 16 B read and 12 B written a point and 20 B an interior constraint: its two
+indices, its length and its points' two places in their tile).
 
 ``--eager-frames`` only runs that many frames without a graph and no timing (for ncu:
 ``ncu --launch-skip ... python benchmarks/profile_frame.py --sizes 1024 --eager-frames 2``).
@@ -32,7 +35,8 @@ from usdcloth.solver import Solver
 # distances (8 B), and a compliant one with a lambda reads and writes it (8 B).
 BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 48, "solve_colour": 68,
                     "solve_anchored_colour": 72, "solve_compliant_colour": 76}
-OTHER_KERNELS = ("solve_small_runs_in_one_block", "collide_analytic", "collide_meshes")  # timed, bytes not counted
+OTHER_KERNELS = ("solve_small_runs_in_one_block", "collide_analytic", "collide_meshes",  # timed, bytes not counted
+                 "solve_runs_in_tiles")  # its bytes: tile_bytes
 
 
 def kernel_name(timing_name: str) -> str:
@@ -49,12 +53,14 @@ def expected_launches(solver: Solver) -> list[tuple[str, int]]:
     n = solver.model.particle_count
     groups = {begin: end for begin, end in solver.small_run_groups}
     runs, k = [], 0
-    while k < len(solver.constraint_runs):
+    while k < len(solver.launch_runs):
+        if solver.tiles is not None and k == solver.tiles.run_begin:
+            runs.append(("solve_runs_in_tiles", solver.tiles.tile_count * solver.tile_threads))
         if k in groups:
             runs.append(("solve_small_runs_in_one_block", 1024))
             k = groups[k]
             continue
-        kernel, threads, _, _ = solver.constraint_launch(solver.constraint_runs[k], 1.0)
+        kernel, threads, _, _ = solver.constraint_launch(solver.launch_runs[k], 1.0)
         runs.append((kernel_name(kernel.key), threads))
         k += 1
     collisions = []
@@ -65,10 +71,15 @@ def expected_launches(solver: Solver) -> list[tuple[str, int]]:
     return substep * solver.substeps
 
 
-def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False) -> dict:
+def tile_bytes(solver: Solver) -> int:
+    """Bytes the tiles' launch moves by count (see the module docstring)."""
+    return 28 * solver.model.particle_count + 20 * solver.tiles.interior_count
+
+
+def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False, tiles: bool = False) -> dict:
     wp_model = build_model(build_scene(scene, size, 100_000 if scene == "mesh" else 0, 10, 1))
     solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
-                    fuse_small_runs=fuse)
+                    fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles)
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     solver.use_graph, graph = False, solver._graph
@@ -93,13 +104,13 @@ def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = Fa
     for k in range(per_substep):  # one substep's launches, each the mean over substeps
         kernel, threads = launches[k]
         ms = float(np.mean(per_launch_ms[k::per_substep]))
-        moved = BYTES_PER_THREAD.get(kernel, 0) * threads
+        moved = tile_bytes(solver) if kernel == "solve_runs_in_tiles" else BYTES_PER_THREAD.get(kernel, 0) * threads
         rows.append({"kernel": kernel, "threads": threads, "us": 1000.0 * ms, "bytes": moved,
                      "gb_per_s": moved / (ms / 1000.0) / 1e9 if ms > 0 else 0.0})
     kernel_ms = float(per_launch_ms.sum())
     small = [r for r in rows if r["threads"] < 100_000]
     summary = {
-        "scene": scene, "fused": bool(solver.small_run_groups), "size": size, "points": wp_model.particle_count, "constraints": wp_model.constraint_count,
+        "scene": scene, "fused": bool(solver.small_run_groups), "tiles": solver.tiles is not None, "size": size, "points": wp_model.particle_count, "constraints": wp_model.constraint_count,
         "launches_per_frame": len(launches), "graph_ms_per_frame": graph_ms,
         "kernel_ms_per_frame": kernel_ms, "gap_ms_per_frame": graph_ms - kernel_ms,
         "bytes_per_frame": solver.substeps * sum(r["bytes"] for r in rows),
@@ -121,6 +132,7 @@ def main():
     parser.add_argument("--eager-frames", type=int, default=0)
     parser.add_argument("--scene", default="hanging", choices=("hanging", "sphere", "mesh"))
     parser.add_argument("--fuse", action="store_true", help="fuse small runs, as the solver does by default")
+    parser.add_argument("--tiles", action="store_true", help="the mesh's colours in tiles (and small runs fused)")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.eager_frames:
@@ -134,7 +146,7 @@ def main():
         return
     out = []
     for size in sizes:
-        s = profile(size, args.frames, args.scene, args.fuse)
+        s = profile(size, args.frames, args.scene, args.fuse, args.tiles)
         out.append(s)
         print(f"{args.scene} {size}^2: graph {s['graph_ms_per_frame']:.3f} ms/frame, kernels {s['kernel_ms_per_frame']:.3f} ms "
               f"in {s['launches_per_frame']} launches (shortest {s['shortest_launch_us']:.1f} us), "
