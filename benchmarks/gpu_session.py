@@ -22,8 +22,9 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      against a launch a colour: hanging grid and sphere drape 64^2 .. 1024^2, mesh drape
      (100k triangles) 256^2 and 1024^2;
  13. the mesh's colours in tiles (Solver's tile_mesh_runs) against fused small runs alone:
-     hanging grid and sphere drape 64^2, 256^2, 1024^2, mesh drape (100k triangles) 1024^2,
-     and the tiled hanging frame's launches timed (profile_frame.py --tiles, 64^2 and 1024^2).
+     hanging grid and sphere drape 64^2, 256^2, 1024^2 (with "13m" too: the mesh drape, 100k
+     triangles, 1024^2), and the tiled hanging frame's launches timed (profile_frame.py
+     --tiles, 64^2 and 1024^2).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -146,9 +147,10 @@ def main():
     if "13" in steps:
         run("tiles", bench + ["--scene", "hanging,sphere", "--sizes", "64,256,1024", "--launches", "fused,tiled",
                               "--json", f"{OUT}/tiles.json"], 0.6, minimum=120.0)
-        run("tiles, mesh", bench + ["--scene", "mesh", "--sizes", "1024", "--collider-triangles", "100000",
-                                    "--launches", "fused,tiled", "--json", f"{OUT}/tiles_mesh.json"], 0.6,
-            minimum=60.0)
+        if "13m" in steps:
+            run("tiles, mesh", bench + ["--scene", "mesh", "--sizes", "1024", "--collider-triangles", "100000",
+                                        "--launches", "fused,tiled", "--json", f"{OUT}/tiles_mesh.json"], 0.6,
+                minimum=60.0)
         run("tiles, profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,1024", "--tiles", "--json",
                                f"{OUT}/profile_tiles.json"], 0.9, minimum=60.0)
     if "9" in steps:
