@@ -175,7 +175,7 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
     of the tiled runs' start, never across it. Raises ValueError for one block with Jacobi
     or a cloth that does not fit."""
     from .kernels.one_block import SHARED_POINTS
-    from .tiles import plan_tiles, point_tiles, tileable_runs
+    from .tiles import plan_mesh_tiles
 
     jacobi = method == SolverMethod.JACOBI
     if one_block is None:
@@ -188,13 +188,12 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
     one_block = bool(one_block) and not jacobi and model.constraint_count > 0
     tiles, points, launched = None, model.constraint_points, list(runs)
     if tile_mesh_runs and not jacobi and not one_block:
-        begin, end = tileable_runs(runs, model.constraint_kind)
-        if end > begin:
-            tiles = plan_tiles(runs, model.constraint_points, point_tiles(model.particle_position, model.cloths),
-                               begin, end)
+        tiles = plan_mesh_tiles(runs, model.constraint_points, model.constraint_kind, model.particle_position,
+                                model.cloths)
+        if tiles is not None:
             points = model.constraint_points[tiles.order]
-            launched[begin:end] = [replace(run, count=int(count)) for run, count in
-                                   zip(runs[begin:end], tiles.boundary_counts)]
+            launched[tiles.run_begin:tiles.run_end] = [replace(run, count=int(count)) for run, count in
+                                                       zip(runs[tiles.run_begin:tiles.run_end], tiles.boundary_counts)]
     if fuse_small_runs is None:
         fuse_small_runs = is_cuda
     groups = []
