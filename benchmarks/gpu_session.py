@@ -26,8 +26,8 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      triangles, 1024^2), and the tiled hanging frame's launches timed (profile_frame.py
      --tiles, 64^2 and 1024^2);
  14. the tiles' launch at 256 and 512 threads a tile against fused small runs (tile_threads.py),
-     hanging grid and sphere drape 1024^2, then bench's tiled rows and the profile (as in 13)
-     for the hanging grid only.
+     hanging grid and sphere drape 64^2 and 1024^2, and the tiled hanging 1024^2 frame's
+     launches timed (profile_frame.py --tiles).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -157,10 +157,8 @@ def main():
         run("tiles, profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,1024", "--tiles", "--json",
                                f"{OUT}/profile_tiles.json"], 0.9, minimum=60.0)
     if "14" in steps:
-        run("tile threads", [py, "benchmarks/tile_threads.py", "--sizes", "256,1024", "--json",
-                             f"{OUT}/tile_threads.json"], 0.4, minimum=120.0)
-        run("tiles, hanging", bench + ["--scene", "hanging", "--sizes", "64,1024", "--launches", "fused,tiled",
-                                       "--json", f"{OUT}/tiles_hanging.json"], 0.5, minimum=90.0)
+        run("tile threads", [py, "benchmarks/tile_threads.py", "--sizes", "64,1024", "--json",
+                             f"{OUT}/tile_threads.json"], 0.6, minimum=120.0)
         run("tiles, profile", [py, "benchmarks/profile_frame.py", "--sizes", "1024", "--tiles", "--json",
                                f"{OUT}/profile_tiles.json"], 0.9, minimum=60.0)
     if "9" in steps:
