@@ -2,6 +2,7 @@
 (``Solver(tile_mesh_runs=True)``) at each of ``--threads`` threads a tile, against fused
 small runs alone (the solver's default), ms/frame of the frame graph, the same process and
 device; positions after the timed frames compared (the block size changes no order).
+BENCHMARKS.md, sixth GPU run: 256 threads beat 512 on the 1024^2 grid (1.13x against 1.06x).
 
     python benchmarks/tile_threads.py [--scenes hanging,sphere] [--sizes 1024] [--threads 256,512]
                                       [--json PATH]

@@ -112,19 +112,3 @@ def test_launch_plan_tiles_only_when_asked(grid):
     assert [r.count for r in plan.runs[plan.tiles.run_begin:]] == plan.tiles.boundary_counts.tolist()
     assert launch_plan(grid, runs, "jacobi", is_cuda=True, tile_mesh_runs=True).tiles is None
 
-
-def test_tiles_shrink_until_their_interior_constraints_fit_the_cache(grid, monkeypatch):
-    # Each tile's interior constraints are cached in shared memory (TILE_CONSTRAINTS): the
-    # 48^2 grid's 1,024-point tiles hold ~5,400; with room for 2,000 the tiles halve twice.
-    import usdcloth.tiles as tiles
-
-    runs, _, _ = solver_runs(grid, "gaussSeidel", lambdas=False)
-    full = tiles.plan_mesh_tiles(runs, grid.constraint_points, grid.constraint_kind, grid.particle_position,
-                                 grid.cloths)
-    assert np.diff(full.tile_point_offsets).max() == TILE_POINTS
-    assert 5000 < full.slice_count.sum(axis=1).max() <= tiles.TILE_CONSTRAINTS
-    monkeypatch.setattr(tiles, "TILE_CONSTRAINTS", 2000)
-    small = tiles.plan_mesh_tiles(runs, grid.constraint_points, grid.constraint_kind, grid.particle_position,
-                                  grid.cloths)
-    assert np.diff(small.tile_point_offsets).max() == TILE_POINTS // 4
-    assert small.slice_count.sum(axis=1).max() <= 2000

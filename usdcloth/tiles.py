@@ -4,9 +4,9 @@ A substep ends with the stretch and bending colours (a dozen on a grid), each a 
 reads and writes every point it touches in global memory. Here the points are cut into
 tiles of at most ``TILE_POINTS`` neighbours (consecutive along a Z-order curve of the rest
 positions), and a constraint whose two points lie in one tile is *interior*. One launch,
-one block a tile (``kernels.one_block.solve_runs_in_tiles``), gathers each tile's points and
-interior constraints into shared memory, solves the constraints colour by colour with a
-block barrier between colours, and scatters the points back; then the *boundary* constraints
+one block a tile (``kernels.one_block.solve_runs_in_tiles``), gathers each tile's points
+into shared memory, solves the tile's interior constraints colour by colour with a block
+barrier between colours, and scatters the points back; then the *boundary* constraints
 (points in two tiles) run as the colours' own launches, cut down to them (and fused where
 small, as any small runs are).
 
@@ -26,10 +26,7 @@ import numpy as np
 
 from .model import BEND, STRETCH, ClothRange, morton_order
 
-TILE_POINTS = 1024  # points a tile at most, as the tile kernel's shared memory holds them (16 B each)
-# Interior constraints a tile at most, cached in shared memory (8 B each) before the colours run:
-# 6 a point, what a triangle mesh's edges and bending pairs come to (smaller tiles where more).
-TILE_CONSTRAINTS = 6144
+TILE_POINTS = 1024  # points a tile, as the tile kernel's shared memory holds them (16 B each)
 
 
 @dataclass
@@ -117,15 +114,9 @@ def plan_tiles(runs: list, constraint_points: np.ndarray, point_tile: np.ndarray
 
 def plan_mesh_tiles(runs: list, constraint_points: np.ndarray, constraint_kind: np.ndarray, positions: np.ndarray,
                     cloths: list[ClothRange]) -> TilePlan | None:
-    """The ``TilePlan`` of a solver's ``tileable_runs`` (None where there are none): tiles of
-    TILE_POINTS points, or half as many, and so on, until no tile holds more than
-    TILE_CONSTRAINTS interior constraints."""
+    """The ``TilePlan`` of a solver's ``tileable_runs`` in tiles of TILE_POINTS points
+    (``point_tiles`` of ``positions`` [m]); None where there are none."""
     begin, end = tileable_runs(runs, constraint_kind)
     if end <= begin:
         return None
-    tile_points = TILE_POINTS
-    while True:
-        plan = plan_tiles(runs, constraint_points, point_tiles(positions, cloths, tile_points), begin, end)
-        if plan.slice_count.sum(axis=1).max() <= TILE_CONSTRAINTS or tile_points == 1:
-            return plan
-        tile_points //= 2
+    return plan_tiles(runs, constraint_points, point_tiles(positions, cloths), begin, end)

@@ -27,7 +27,7 @@ import warp as wp
 
 from .constraints import anchored_rest_from_distances, corrected_pair
 from .integrate import predict_point, update_point_velocity
-from ..tiles import TILE_CONSTRAINTS, TILE_POINTS
+from ..tiles import TILE_POINTS
 
 THREADS = 1024  # one block's threads on CUDA: the most a block may have
 # Points the block's shared memory holds, 20 B each: 8192 x 20 B = 160 KiB of the H100's
@@ -36,11 +36,10 @@ THREADS = 1024  # one block's threads on CUDA: the most a block may have
 SHARED_POINTS = 8192
 SHARED_FLOATS = wp.constant(5 * SHARED_POINTS)
 SharedPoints = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
-# A tile of ``tiles.TILE_POINTS`` points (16 KiB) and TILE_CONSTRAINTS constraints (48 KiB) for
-# ``solve_runs_in_tiles``: 64 KiB, three blocks an SM.
+# A tile of ``tiles.TILE_POINTS`` points (16 KiB) for ``solve_runs_in_tiles``: small enough for
+# several blocks an SM.
 TILE_THREADS = 256
-TILE_CACHE = wp.constant(4 * TILE_POINTS)  # where the constraint cache starts, in floats
-TILE_FLOATS = wp.constant(4 * TILE_POINTS + 2 * TILE_CONSTRAINTS)
+TILE_FLOATS = wp.constant(4 * TILE_POINTS)
 TilePointsStorage = wp.tile(dtype=float, shape=(TILE_FLOATS,), storage="shared")
 
 
@@ -344,26 +343,7 @@ def solve_small_runs_in_one_block(
 return (wp::uint64)(&storage.data(0));
 """)
 def tile_block_points(storage: TilePointsStorage) -> wp.uint64:
-    """The address of a tile's shared memory: TILE_POINTS (x, y, z, w) float4s, then
-    TILE_CONSTRAINTS packed constraints (``store_packed_pair``), then their lengths."""
-    ...
-
-
-@wp.func_native(f"""
-int* p = (int*)((float*)(points) + {4 * TILE_POINTS}) + k;
-*p = ij[0] | (ij[1] << 16);
-""")
-def store_packed_pair(points: wp.uint64, k: int, ij: wp.vec2i):
-    """Cached constraint k's points <- ij (places in the tile, below 65536: one int)."""
-    ...
-
-
-@wp.func_native(f"""
-const int packed = ((const int*)((const float*)(points) + {4 * TILE_POINTS}))[k];
-return wp::vec2i(packed & 0xffff, (packed >> 16) & 0xffff);
-""")
-def load_packed_pair(points: wp.uint64, k: int) -> wp.vec2i:
-    """Cached constraint k's points (``store_packed_pair``)."""
+    """The address of a tile's shared points: TILE_POINTS (x, y, z, w) float4s."""
     ...
 
 
@@ -385,14 +365,13 @@ def solve_runs_in_tiles(
     particle_position: wp.array(dtype=wp.vec3),
 ):
     """The interior constraints of runs [run_begin, run_begin + run_count) of ``runs``, one
-    block of ``thread_count`` threads a tile (``tiles.TilePlan``): into shared memory first,
-    all at once, the tile's points (global indices
-    tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]], at most TILE_POINTS) and
-    its constraints, run by run (slots slice_first[t * run_count + r] .. + slice_count[..],
-    at most TILE_CONSTRAINTS: points constraint_points[slot] at places point_place[i] in the
-    tile's list, stored length constraint_rest_length[length_start + slot - start]), so
-    that a colour waits for no global memory; then the runs, a barrier where a colour ends,
-    and the points back. Launch thread_count threads a tile, block_dim thread_count."""
+    block of ``thread_count`` threads a tile (``tiles.TilePlan``): the tile's points
+    (global indices tile_points[tile_point_offsets[t]:tile_point_offsets[t + 1]], at most
+    TILE_POINTS) into shared memory, then run by run its slots slice_first[t * run_count + r]
+    .. + slice_count[..] (points constraint_points[slot], at places point_place[i] in the
+    tile's list; stored length constraint_rest_length[length_start + slot - start]), a
+    barrier where a colour ends, and the points back. Launch thread_count threads a tile,
+    block_dim thread_count."""
     tid = wp.tid()
     tile = tid // thread_count
     lane = tid - tile * thread_count
@@ -402,32 +381,21 @@ def solve_runs_in_tiles(
     for s in range(lane, point_count, thread_count):
         i = tile_points[first_point + s]
         store_point(points, s, particle_position[i], particle_inv_mass[i])
-    cached = int(0)
+    block_barrier()
     for r in range(run_count):
         run = run_begin + r
         start = runs.start[run]
-        first = slice_first[tile * run_count + r]
-        count = slice_count[tile * run_count + r]
-        for t in range(lane, count, thread_count):
-            slot = first + t
-            ij = constraint_points[slot]
-            store_packed_pair(points, cached + t, wp.vec2i(point_place[ij[0]], point_place[ij[1]]))
-            store_shared_float(points, TILE_CACHE + TILE_CONSTRAINTS + cached + t,
-                               constraint_rest_length[runs.length_start[run] + slot - start])
-        cached += count
-    block_barrier()
-    cached = int(0)
-    for r in range(run_count):
-        run = run_begin + r
+        length_start = runs.length_start[run]
         lambda_start = runs.lambda_start[run]
         alpha_tilde = runs.alpha_tilde[run]
-        place_in_run = slice_first[tile * run_count + r] - runs.start[run]
-        count = slice_count[tile * run_count + r]
-        for t in range(lane, count, thread_count):
-            solve_pair_in_block(points, load_packed_pair(points, cached + t),
-                                load_shared_float(points, TILE_CACHE + TILE_CONSTRAINTS + cached + t), alpha_tilde,
-                                lambda_start, place_in_run + t, constraint_lambda)
-        cached += count
+        first = slice_first[tile * run_count + r]
+        for t in range(lane, slice_count[tile * run_count + r], thread_count):
+            slot = first + t
+            ij = constraint_points[slot]
+            place = slot - start  # in its run
+            solve_pair_in_block(points, wp.vec2i(point_place[ij[0]], point_place[ij[1]]),
+                                constraint_rest_length[length_start + place], alpha_tilde, lambda_start, place,
+                                constraint_lambda)
         if runs.ends_colour[run] != 0:
             block_barrier()
     block_barrier()  # the last run may end inside a colour
