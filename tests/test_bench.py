@@ -4,6 +4,7 @@ import csv
 import json
 
 import numpy as np
+import pytest
 
 from usdcloth.bench import STAGES, build_scene
 from usdcloth.model import build_model
@@ -116,3 +117,16 @@ def test_every_kernel_a_step_launches_has_a_stage_for_the_gpu_split():
                if isinstance(value, wp.Kernel) and value.key not in not_in_a_step]
     assert len(kernels) >= 10
     assert [k for k in kernels if not any(prefix in k for prefix in _KERNEL_STAGES)] == []
+
+
+def test_bench_times_the_mesh_colours_in_tiles_beside_fused_runs(tmp_path, run_cli):
+    # 40^2 = 1,600 points: two tiles. The tiled rows say so and change the order, not the cloth:
+    # the same constraints, a strain within 20% of the fused rows'.
+    code, _, err = run_cli("bench", "--sizes", "40", "--frames", "2", "--device", "cpu", "--launches", "fused,tiled",
+                           "--json", tmp_path / "b.json")
+    assert code == 0, err
+    fused, tiled = json.loads((tmp_path / "b.json").read_text())
+    assert (fused["launches"], tiled["launches"]) == ("fused", "tiled")
+    assert fused["constraints"] == tiled["constraints"] and fused["strain_max"] != tiled["strain_max"]
+    assert tiled["strain_max"] == pytest.approx(fused["strain_max"], rel=0.2)
+    assert tiled["device_bytes_per_point"] > fused["device_bytes_per_point"]  # a tile place and index a point

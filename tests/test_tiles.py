@@ -70,19 +70,28 @@ def interior_then_boundary(model, plan, runs):
                    constraint_kind=model.constraint_kind[arranged], colour_offsets=np.array(offsets))
 
 
-@pytest.mark.parametrize("iterations", [1, 2])
-def test_tiles_solve_each_colour_inside_the_tiles_then_across_them(grid, iterations):
+def two_grids():
+    """Two 30^2 grids side by side (1,800 points): the first tile holds all of one and part of the other."""
+    scene = build_scene("hanging", 30, 0, 10, 1)
+    second = replace(scene.cloths[0], path="/Cloth2", points=scene.cloths[0].points + [2.0, 0.0, 0.0])
+    return build_model(replace(scene, cloths=[scene.cloths[0], second]))
+
+
+@pytest.mark.parametrize("cloths, iterations", [("one", 1), ("one", 2), ("two", 1)])
+def test_tiles_solve_each_colour_inside_the_tiles_then_across_them(grid, cloths, iterations):
     # The tiled solve is Gauss-Seidel in another order: bit for bit the per-colour solve of
     # a model whose tiled colours are cut into interior and boundary parts, interior ones
-    # first (iterated, with the bending colours' lambdas, at 2 iterations).
-    tiled = run(grid, 6, iterations=iterations, tile_mesh_runs=True, fuse_small_runs=False, record_lambdas=True)
-    assert tiled.tiles is not None and tiled.tiles.tile_count == 3
-    reference = run(interior_then_boundary(grid, tiled.tiles, tiled.constraint_runs), 6, iterations=iterations,
+    # first (iterated, with the bending colours' lambdas, at 2 iterations; and with a tile
+    # across two cloth prims).
+    model = grid if cloths == "one" else two_grids()
+    tiled = run(model, 6, iterations=iterations, tile_mesh_runs=True, fuse_small_runs=False, record_lambdas=True)
+    assert tiled.tiles is not None and tiled.tiles.tile_count == (3 if cloths == "one" else 2)
+    reference = run(interior_then_boundary(model, tiled.tiles, tiled.constraint_runs), 6, iterations=iterations,
                     fuse_small_runs=False)
-    assert np.abs(tiled.positions() - grid.particle_position).max() > 0.05  # [m] the grid swung
+    assert np.abs(tiled.positions() - model.particle_position).max() > 0.05  # [m] the grid swung
     assert np.array_equal(tiled.positions(), reference.positions())
     # Against a launch a colour (the usual order), only the order differs: the same swing.
-    plain = run(grid, 6, iterations=iterations, fuse_small_runs=False)
+    plain = run(model, 6, iterations=iterations, fuse_small_runs=False)
     assert 0.0 < np.abs(tiled.positions() - plain.positions()).max() < 0.01
 
 
