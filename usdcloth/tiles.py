@@ -16,6 +16,11 @@ and every constraint is solved once a pass: the same Gauss-Seidel sweep in anoth
 launch a colour. In storage each tiled run holds its boundary constraints first, then each
 tile's interior ones, tile by tile (``TilePlan.order``; the order inside a colour changes
 no per-colour result).
+
+Measured (BENCHMARKS.md, sixth GPU run, H100): 1.12-1.13x faster than fused small runs on
+the 1024^2 grid, 1.07x on the sphere drape there, 0.77-0.86x at 64^2 and 256^2, where a
+colour's launch costs less than the tiles' extra work; copying each tile's constraints into
+shared memory as well was slower (three 64 KiB blocks an SM instead of eight of 16 KiB).
 """
 
 from __future__ import annotations

@@ -38,7 +38,7 @@ SHARED_FLOATS = wp.constant(5 * SHARED_POINTS)
 SharedPoints = wp.tile(dtype=float, shape=(SHARED_FLOATS,), storage="shared")
 # A tile of ``tiles.TILE_POINTS`` points (16 KiB) for ``solve_runs_in_tiles``: small enough for
 # several blocks an SM.
-TILE_THREADS = 256
+TILE_THREADS = 256  # H100, 1024^2 grid: 1.13x against fused small runs; 512 threads: 1.06x
 TILE_FLOATS = wp.constant(4 * TILE_POINTS)
 TilePointsStorage = wp.tile(dtype=float, shape=(TILE_FLOATS,), storage="shared")
 
