@@ -14,6 +14,7 @@ import numpy as np
 from .model import ANCHORED, STRETCH, Model, is_unilateral
 from .colliders import DeviceColliders, PoseTable
 from .scene import SolverMethod
+from .tiles import TilePlan, plan_mesh_tiles
 from .warp_runtime import init_warp, resolve_device
 
 # The largest colour one block takes, for a whole substep (``one_block_suits``) or among the
@@ -163,7 +164,7 @@ class LaunchPlan:
     one_block: bool
     runs: list
     groups: list
-    tiles: object | None
+    tiles: TilePlan | None
     constraint_points: np.ndarray
 
 
@@ -175,7 +176,6 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
     of the tiled runs' start, never across it. Raises ValueError for one block with Jacobi
     or a cloth that does not fit."""
     from .kernels.one_block import SHARED_POINTS
-    from .tiles import plan_mesh_tiles
 
     jacobi = method == SolverMethod.JACOBI
     if one_block is None:
