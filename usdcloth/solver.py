@@ -283,6 +283,9 @@ class Solver:
                            tile_mesh_runs)
         self.one_block, self.small_run_groups, self.tiles = plan.one_block, plan.groups, plan.tiles
         self.launch_runs = plan.runs  # constraint_runs, the tiled ones cut down to their boundary constraints
+        # Where each launched run starts among the launched constraints packed one run after
+        # another (RunTable.packed_start; a fused group's arrays hold them so), and their total.
+        self._packed_starts = np.concatenate([[0], np.cumsum([run.count for run in self.launch_runs])]).astype(np.int32)
         self._constraint_points = plan.constraint_points  # in the device's storage order
         if self.tiles is not None:  # the tiled runs' constraints reordered inside each run
             self._stored_lengths = self.tiles.order[self._stored_lengths]
@@ -383,8 +386,7 @@ class Solver:
         table = one_block.RunTable()
         table.start = array([run.start for run in runs], int)
         table.count = array([run.count for run in runs], int)
-        table.packed_start = array(np.concatenate([[0], np.cumsum([run.count for run in runs])[:-1]]).astype(np.int32),
-                                   int)
+        table.packed_start = array(self._packed_starts[:-1], int)
         table.length_start = array([run.length_start for run in runs], int)
         table.lambda_start = array([run.lambda_start for run in runs], int)
         table.alpha_tilde = array([run.compliance / (self.dt * self.dt) for run in runs], float)
@@ -414,10 +416,9 @@ class Solver:
         lengths (from ``stored_lengths``; 0 for attachments to anchors, whose limits come
         from anchor distances), and the point list (global indices)."""
         launches = {}
-        packed_start = np.concatenate([[0], np.cumsum([run.count for run in self.launch_runs])])
         for begin, end in self.small_run_groups:
             runs = self.launch_runs[begin:end]
-            first = int(packed_start[begin])  # the group's first constraint, packed (RunTable.packed_start)
+            first = int(self._packed_starts[begin])  # the group's first constraint, packed
             points = np.concatenate([self._constraint_points[run.start:run.start + run.count] for run in runs])
             block_point = np.unique(points)
             local = np.searchsorted(block_point, points).astype(np.int32)

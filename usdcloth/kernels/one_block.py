@@ -220,15 +220,13 @@ def solve_runs(
         lambda_start = runs.lambda_start[run]
         alpha_tilde = runs.alpha_tilde[run]
         for t in range(lane, count, thread_count):
-            k = t - constraint_base
-            if cache >= 0:
-                k += runs.packed_start[run]
-            else:
-                k += start
+            k = int(0)
             ij = wp.vec2i()
             if cache >= 0:
+                k = runs.packed_start[run] + t - constraint_base
                 ij = load_cached_pair(points, cache, k)
             else:
+                k = start + t - constraint_base
                 ij = block_constraint_points[k]
             signed_rest = float(0.0)
             if length_start < 0:
