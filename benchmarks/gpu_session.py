@@ -28,6 +28,9 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
  14. the tiles' launch at 256 and 512 threads a tile against fused small runs (tile_threads.py),
      hanging grid and sphere drape 64^2 and 1024^2, and the tiled hanging 1024^2 frame's
      launches timed (profile_frame.py --tiles).
+ 15. the coarse levels of a drape carried down to every point (Solver's prolong_coarse_levels)
+     against their representatives alone: sphere drape 64^2, 256^2, 1024^2 and mesh drape (100k
+     triangles) 256^2, 1024^2, ms/frame and strain.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -161,6 +164,12 @@ def main():
                              f"{OUT}/tile_threads.json"], 0.6, minimum=120.0)
         run("tiles, profile", [py, "benchmarks/profile_frame.py", "--sizes", "1024", "--tiles", "--json",
                                f"{OUT}/profile_tiles.json"], 0.9, minimum=60.0)
+    if "15" in steps:
+        run("prolongation", bench + ["--scene", "sphere", "--sizes", "64,256,1024", "--prolongation", "off,on",
+                                     "--json", f"{OUT}/prolongation.json"], 0.5, minimum=120.0)
+        run("prolongation, mesh", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
+                                           "--prolongation", "off,on", "--json", f"{OUT}/prolongation_mesh.json"],
+            0.9, minimum=60.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)

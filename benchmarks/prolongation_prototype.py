@@ -28,15 +28,17 @@ from usdcloth.model import LONG_RANGE, STRETCH, build_model
 from usdcloth.solver import Solver
 
 
-def prolongation(rest: np.ndarray, spacing: float, inv_mass: np.ndarray, mode: str):
+def prolongation(rest: np.ndarray, spacing: float, inv_mass: np.ndarray, mode: str, targets=None):
     """(points, representatives, weights) of one level: each free point that is not the
-    level's representative takes weight times the displacement of that representative."""
+    level's representative (or each of ``targets``) takes weight times the displacement of
+    that representative."""
     chosen, cells = representatives(rest, spacing)
     rep_of_cube = {tuple(c): r for c, r in zip(cells.tolist(), chosen.tolist())}
     origin = rest.min(axis=0)
     is_rep = np.zeros(len(rest), dtype=bool)
     is_rep[chosen] = True
-    targets = np.flatnonzero(~is_rep & (inv_mass > 0))
+    candidates = np.flatnonzero(~is_rep & (inv_mass > 0))
+    targets = candidates if targets is None else np.intersect1d(candidates, targets)
     points, reps, weights = [], [], []
     if mode == "const":
         for p, cube in zip(targets, np.floor((rest[targets] - origin) / spacing).astype(int).tolist()):
@@ -60,7 +62,7 @@ def prolongation(rest: np.ndarray, spacing: float, inv_mass: np.ndarray, mode: s
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--mode", default="linear", choices=("off", "const", "linear"))
+    parser.add_argument("--mode", default="linear", choices=("off", "const", "linear", "chain", "solver"))
     parser.add_argument("--scene", default="sphere", choices=("sphere", "mesh"))
     parser.add_argument("--size", type=int, default=64)
     parser.add_argument("--frames", type=int, default=48)
@@ -75,9 +77,16 @@ def main():
     edge = 1.0 / (args.size - 1)
     pairs, _, levels = free_long_range_pairs(rest, scene.cloths[0].triangles, edge)
     level_of_pair = {(min(a, b), max(a, b)): k for (a, b), k in zip(pairs.tolist(), levels.tolist())}
-    tables = {k: prolongation(rest, edge * 2.0 ** k, model.particle_inv_mass, args.mode)
-              for k in sorted(set(levels.tolist()))} if args.mode != "off" else {}
-    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", use_graph=False, fuse_small_runs=False)
+    level_list = sorted(set(levels.tolist()))
+    if args.mode in ("chain", "solver"):  # level k to level k-1's representatives only; level 1 to every point
+        tables = {k: prolongation(rest, edge * 2.0 ** k, model.particle_inv_mass, "linear",
+                                  representatives(rest, edge * 2.0 ** (k - 1))[0] if k > 1 else None)
+                  for k in level_list}
+    else:
+        tables = {k: prolongation(rest, edge * 2.0 ** k, model.particle_inv_mass, args.mode)
+                  for k in level_list} if args.mode != "off" else {}
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", use_graph=False, fuse_small_runs=False,
+                    prolong_coarse_levels=args.mode == "solver")
     runs = solver.constraint_runs
     run_level = [level_of_pair[tuple(sorted(model.constraint_points[r.start].tolist()))]
                  if model.constraint_kind[r.start] == LONG_RANGE else None for r in runs]
@@ -92,10 +101,14 @@ def main():
                 points, reps, weights = tables[level]
                 moved = np.zeros_like(x)
                 np.add.at(moved, points, weights[:, None] * (x - start)[reps])
+                if args.mode == "chain":  # displacements since the coarse levels began
+                    x[np.unique(points)] = start[np.unique(points)]
                 x += moved
-                start = x.copy()
+                if args.mode != "chain":
+                    start = x.copy()
 
-    solver._solve_constraints = solve_constraints
+    if args.mode != "solver":
+        solver._solve_constraints = solve_constraints
     probe = MetricsProbe(solver)
     started = time.perf_counter()
     maxima, means = [], []

@@ -1,16 +1,19 @@
 """Coarse stretch limits for unpinned cloth: which chords lie on the rest surface,
 the pairs of each level, and what they do to a drape."""
 
+from dataclasses import replace
 from unittest import mock
 
 import numpy as np
 
 from usdcloth import coarse_levels, model as model_module
 from usdcloth.bench import build_scene
-from usdcloth.coarse_levels import chords_on_surface, covers_its_convex_hull, free_long_range_pairs
+from usdcloth.coarse_levels import (chords_on_surface, covers_its_convex_hull, free_long_range_pairs,
+                                    prolongation_tables, representatives)
 from usdcloth.metrics import MetricsProbe
 from usdcloth.model import ANCHORED, LONG_RANGE, build_model
 from usdcloth.reader import triangulate
+from usdcloth.reference import ReferenceSolver
 from usdcloth.shapes import quad_grid
 from usdcloth.solver import Solver
 
@@ -160,3 +163,81 @@ def test_coarse_limits_more_than_halve_the_stretch_of_a_cloth_draped_on_a_sphere
     # Measured at 1.5 s: max 11.8% against 31.6%, mean 0.71% against 1.98%.
     assert with_levels.strain_max < 0.6 * without.strain_max
     assert with_levels.strain_mean < 0.5 * without.strain_mean
+
+
+def test_each_level_carries_its_moves_to_the_next_levels_representatives_exactly_for_an_affine_move():
+    # On a 33 x 33 grid the cube centres of every level are grid points, so each level's
+    # representatives sit on them (but for the last row and column's cubes, which hold one
+    # line of points); trilinear weights then carry an affine displacement u(X) = A X + b
+    # exactly to every target whose corners are such cubes, and a displacement that is the
+    # same everywhere to every target (they sum to 1).
+    points, _ = unit_grid(33)
+    edge = 1.0 / 32
+    tables = prolongation_tables(points, edge, 4)
+    assert [table[0] for table in tables] == [4, 3, 2, 1]
+    affine = np.array([[0.3, -0.2, 0.0], [0.1, 0.5, 0.0], [0.2, 0.4, 0.0]])
+
+    def displacement(x):
+        return x @ affine.T + np.array([0.01, -0.02, 0.03])
+
+    exact_count = target_count = 0
+    for level, targets, starts, corners, weights in tables:
+        held = representatives(points, edge * 2.0 ** level)[0]
+        below = representatives(points, edge * 2.0 ** (level - 1))[0] if level > 1 else np.arange(len(points))
+        assert set(targets.tolist()) == set(below.tolist()) - set(held.tolist())
+        assert set(corners.tolist()) <= set(held.tolist()) and (weights > 0).all()
+        owner = np.repeat(np.arange(len(targets)), np.diff(starts))
+        np.testing.assert_allclose(np.bincount(owner, weights), 1.0, atol=1e-12)
+        carried = np.zeros((len(targets), 3))
+        np.add.at(carried, owner, weights[:, None] * displacement(points[corners]))
+        # Inside [s/2, 1 - s/2) the cubes around a target are whole ones, centred on their representatives.
+        spacing = edge * 2.0 ** level
+        inside = points[targets][:, :2]
+        exact = np.all((inside >= 0.5 * spacing - 1e-12) & (inside < 1.0 - 0.5 * spacing - 1e-12), axis=1)
+        assert exact.any()
+        exact_count, target_count = exact_count + exact.sum(), target_count + len(targets)
+        np.testing.assert_allclose(carried[exact], displacement(points[targets[exact]]), atol=1e-12)
+    assert exact_count > 0.5 * target_count
+
+
+def free_sheet_flying_apart(size=24):
+    """The sphere drape's cloth without the sphere, every point moving away from the centre
+    at 3 m/s per metre: the coarse limits and their prolongation have stretch to take out."""
+    scene = build_scene("sphere", size, 0, 10, 1)
+    cloth = scene.cloths[0]
+    centre = cloth.points.mean(axis=0)
+    cloth = replace(cloth, velocities=3.0 * (cloth.points - centre))
+    return replace(scene, cloths=[cloth], colliders=[])
+
+
+def test_the_solver_carries_coarse_levels_down_as_the_float64_reference_does():
+    model = build_model(free_sheet_flying_apart())
+    assert model.prolongation is not None and model.prolongation.level_count == 4
+    positions = {}
+    for prolong in (True, False):
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", prolong_coarse_levels=prolong)
+        for _ in range(6):
+            solver.step_frame()
+        positions[prolong] = solver.positions()
+    reference = ReferenceSolver(model, frame_dt=1 / 24, substeps=10)
+    for _ in range(6):
+        reference.step_frame()
+    expected = reference.positions()
+    np.testing.assert_allclose(positions[True], expected, atol=1e-5)
+    # The prolongation is what makes it agree: without it the points end centimetres away.
+    assert np.abs(positions[False] - expected).max() > 1e-2
+
+
+def test_carrying_coarse_levels_down_more_than_halves_a_drapes_mean_strain():
+    def drape(prolong):
+        solver = Solver(build_model(build_scene("sphere", 32, 0, 10, 1)), frame_dt=1 / 24, substeps=10,
+                        device="cpu", prolong_coarse_levels=prolong)
+        probe = MetricsProbe(solver)
+        for frame in range(36):
+            solver.step_frame()
+        return probe.measure(36)
+
+    carried, representatives_only = drape(True), drape(False)
+    # Measured at 1.5 s (32^2, 10 x 1): mean 0.30% against 0.69%; the max, in a few edges on
+    # the sphere's side, 15.6% against 12.1% (ACCURACY.md).
+    assert carried.strain_mean < 0.5 * representatives_only.strain_mean

@@ -446,8 +446,20 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
     groups = plan.groups
     fused = sum(end - begin for begin, end in groups)
     assert not plan.one_block and fused >= 4 and plan.tiles is None
+    # The coarse levels' prolongation: a launch a level and a copy of the points; no fused
+    # group runs across one (it goes between two runs of the group's one launch).
+    levels = drape.prolongation.level_count
+    assert len(plan.prolong_before) == levels == 5
+    assert all(not begin < cut < end for begin, end in groups for cut in plan.prolong_before)
     assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
-        f"{len(runs) - fused + len(groups)} launches a constraint pass ({fused} small runs fused into {len(groups)})")
+        f"{len(runs) - fused + len(groups) + levels + 1} launches a constraint pass ({fused} small runs fused into "
+        f"{len(groups)}); {levels} coarse levels carried down to finer points (and a copy of the points)")
+    unprolonged = launch_plan(drape, runs, "gaussSeidel", is_cuda=True, prolong_coarse_levels=False)
+    fused = sum(end - begin for begin, end in unprolonged.groups)
+    assert unprolonged.prolong_before == [] and len(unprolonged.groups) < len(groups)
+    assert describe_cuda_launches(drape, "gaussSeidel", 1, prolong_coarse_levels=False) == (
+        f"{len(runs) - fused + len(unprolonged.groups)} launches a constraint pass ({fused} small runs fused into "
+        f"{len(unprolonged.groups)})")
     grid_runs, _, _ = solver_runs(grid, "gaussSeidel", lambdas=False)
     assert describe_cuda_launches(grid, "gaussSeidel", 1) == f"{len(grid_runs)} launches a constraint pass"
     cpu = launch_plan(grid, grid_runs, "gaussSeidel", is_cuda=False)  # the CPU: a launch a run

@@ -160,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
                                             "with the mesh's colours solved inside tiles of neighbouring points "
                                             "in one launch (tiled), as one launch of one block (one-block), or as "
                                             "the solver picks (auto, the default)")
+    bench.add_argument("--prolongation", type=_choices("on", "off"), default=["on"], metavar="LIST",
+                       help="on: the coarse levels of a drape carry their moves down to every point (the "
+                            "default); off: only their representatives move; on,off: both")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
@@ -268,15 +271,17 @@ def _run(args) -> int:
         def show(row):
             stages = ", ".join(f"{stage} {ms:.3f}" for stage, ms in row.stage_ms.items())
             print(f"{row.scene} {row.points} points, {row.collider_triangles} collider triangles, "
-                  f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}, {row.launches}: "
+                  f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}, {row.launches}"
+                  f"{', prolonged' if row.prolongation else ''}: "
                   f"{row.ms_per_frame:.3f} ms/frame "
                   f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
-                  f"{stages} ms; max strain {100 * row.strain_max:.2f}%, {row.penetration_count} inside; "
+                  f"{stages} ms; max strain {100 * row.strain_max:.2f}% (mean {100 * row.strain_mean:.2f}%), "
+                  f"{row.penetration_count} inside; "
                   f"{row.device_bytes_per_point:.0f} B/point", flush=True)
 
         rows = run_bench(args.scene, args.sizes, args.collider_triangles, args.block_dims, args.substeps,
                          args.iterations, device=device, frames=args.frames, progress=show, orders=args.order,
-                         launches=args.launches)
+                         launches=args.launches, prolongations=[value == "on" for value in args.prolongation])
         written = write_bench(rows, args.json, args.csv, args.plot)
         if written:
             print("wrote " + ", ".join(written))

@@ -19,6 +19,15 @@ the chord's length (a chord that dips that far below a curved surface is
 shorter than the geodesic by at most 0.03%), and the triangles they lie on
 touch one after another (so the chord does not jump a cut or a hole).
 Elsewhere (curved rest shapes, across slits) no coarse constraint is made.
+
+A level's constraints move only its representatives. As in Müller's hierarchy,
+the moves are then carried down (prolongated): after level k's colours, each
+representative of level k - 1 that level k does not hold (and after level 1,
+every other point) is set to its position at the levels' start plus the
+trilinear interpolation, in rest space, of the displacements since the start
+of the representatives of the 8 cubes around it (``prolongation_tables``).
+Without it, the representatives' neighbours pull them back and the cloth
+keeps the stretch (sphere drape 256^2, 10 x 1: mean strain 22.7% -> 1.43%).
 """
 
 from __future__ import annotations
@@ -37,12 +46,17 @@ def _cube_keys(cells: np.ndarray) -> np.ndarray:
     return (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
 
 
+def _cube_coordinates(points: np.ndarray, spacing: float) -> np.ndarray:
+    """Each point's place in cubes of side ``spacing`` [m] from the points' lower corner (n, 3)."""
+    return (points - points.min(axis=0)) / spacing
+
+
 def representatives(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """One point per occupied cube of side ``spacing`` [m] (the one nearest its
     centre). Returns (point indices, their integer cube coordinates (r, 3))."""
-    origin = points.min(axis=0)
-    cells = np.floor((points - origin) / spacing).astype(np.int64)
-    off_centre = np.linalg.norm(points - origin - (cells + 0.5) * spacing, axis=1)
+    place = _cube_coordinates(points, spacing)
+    cells = np.floor(place).astype(np.int64)
+    off_centre = np.linalg.norm(place - (cells + 0.5), axis=1)
     keys = _cube_keys(cells)
     order = np.lexsort((off_centre, keys))  # by cube, nearest the centre first
     first = np.ones(len(order), dtype=bool)
@@ -51,17 +65,23 @@ def representatives(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.
     return chosen, cells[chosen]
 
 
-def neighbour_pairs(chosen: np.ndarray, cells: np.ndarray) -> np.ndarray:
-    """Pairs (p, 2) of representatives in cubes that share a face, edge or corner."""
+def _find_cubes(cells: np.ndarray, wanted: np.ndarray) -> np.ndarray:
+    """For each cube of ``wanted`` (w, 3), its row in ``cells`` (c, 3), or -1 where none."""
     keys = _cube_keys(cells)
     order = np.argsort(keys)
     sorted_keys = keys[order]
+    wanted_keys = _cube_keys(wanted)
+    at = np.minimum(np.searchsorted(sorted_keys, wanted_keys), len(sorted_keys) - 1)
+    return np.where(sorted_keys[at] == wanted_keys, order[at], -1)
+
+
+def neighbour_pairs(chosen: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """Pairs (p, 2) of representatives in cubes that share a face, edge or corner."""
     pairs = []
     for offset in _OFFSETS:
-        wanted = _cube_keys(cells + offset)
-        at = np.minimum(np.searchsorted(sorted_keys, wanted), len(sorted_keys) - 1)
-        found = sorted_keys[at] == wanted
-        pairs.append(np.stack([chosen[found], chosen[order[at[found]]]], axis=1))
+        row = _find_cubes(cells, cells + offset)
+        found = row >= 0
+        pairs.append(np.stack([chosen[found], chosen[row[found]]], axis=1))
     return np.concatenate(pairs) if pairs else np.zeros((0, 2), dtype=np.int64)
 
 
@@ -169,3 +189,48 @@ def free_long_range_pairs(points: np.ndarray, triangles: np.ndarray,
     if not pairs:
         return np.zeros((0, 2), dtype=np.int32), np.zeros(0), np.zeros(0, dtype=np.int64)
     return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths), np.concatenate(levels)
+
+
+def interpolation_weights(points: np.ndarray, spacing: float, targets: np.ndarray,
+                          level_representatives=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Trilinear weights, in rest space, of each target point over the representatives
+    (``representatives(points, spacing)``, or ``level_representatives`` where already
+    found) of the 8 cubes around it: with u the target's place in cube-centre
+    coordinates, corner c = floor(u) + o (o in {0, 1}^3) weighs prod_a (o_a ? f_a :
+    1 - f_a), f = u - floor(u); empty cubes drop out and the rest are scaled to sum to 1
+    (its own cube weighs at least 1/8, so never all drop out). Returns (corner starts
+    (t + 1,), corner representatives (c,), weights (c,)), the corners of target t at
+    [starts[t], starts[t + 1])."""
+    chosen, cells = level_representatives or representatives(points, spacing)
+    place = _cube_coordinates(points, spacing)[targets] - 0.5
+    base = np.floor(place).astype(np.int64)
+    fraction = place - base
+    corner_rows, corner_weights = [], []
+    for offset in np.ndindex(2, 2, 2):
+        offset = np.array(offset)
+        corner_rows.append(_find_cubes(cells, base + offset))
+        corner_weights.append(np.prod(np.where(offset == 1, fraction, 1.0 - fraction), axis=1))
+    rows, weights = np.stack(corner_rows, axis=1), np.stack(corner_weights, axis=1)
+    weights = np.where(rows >= 0, weights, 0.0)
+    weights /= weights.sum(axis=1, keepdims=True)
+    kept = weights > 0.0
+    starts = np.concatenate([[0], np.cumsum(kept.sum(axis=1))])
+    return starts, chosen[rows[kept]], weights[kept]
+
+
+def prolongation_tables(points: np.ndarray, edge_length: float, levels: int) -> list[tuple]:
+    """Where each coarse level k = levels .. 1 of one cloth (cubes of side 2^k
+    ``edge_length`` [m]) carries its displacements down: the representatives of level
+    k - 1 that level k does not hold (after level 1: every point but level 1's), with
+    their ``interpolation_weights`` over level k's representatives. Returns, coarse to
+    fine, one (level, targets, corner starts, corner representatives, weights) a level."""
+    level_representatives = {k: representatives(points, edge_length * 2.0 ** k) for k in range(1, levels + 1)}
+    tables = []
+    for level in range(levels, 0, -1):
+        below = np.zeros(len(points), dtype=bool)
+        below[level_representatives[level - 1][0] if level > 1 else slice(None)] = True
+        below[level_representatives[level][0]] = False
+        targets = np.flatnonzero(below)
+        tables.append((level, targets) + interpolation_weights(points, edge_length * 2.0 ** level, targets,
+                                                               level_representatives[level]))
+    return tables

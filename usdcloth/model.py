@@ -15,7 +15,7 @@ import heapq
 
 import numpy as np
 
-from .coarse_levels import free_long_range_pairs
+from .coarse_levels import free_long_range_pairs, prolongation_tables
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .scene import Collider, ColliderShape, Scene
@@ -51,6 +51,51 @@ class AttachmentTarget:
     path: str
     rotations: np.ndarray  # (K, 3, 3), columns = the target's axes
     translations: np.ndarray  # (K, 3) [m]
+
+
+@dataclass
+class Prolongation:
+    """How the coarse levels of free cloth carry their moves down to finer points
+    (``coarse_levels.prolongation_tables``), every cloth's level k merged, levels coarse to
+    fine. Level l (of ``level_count``) sets points ``point[level_start[l]:level_start[l + 1]]``
+    just before colour ``before_colour[l]`` (the first colour of a finer level, or of the
+    mesh): x_p = x0_p + sum_c w_c (x_c - x0_c), x0 the positions where the iteration's
+    constraint pass began, over target t's corners ``corner[corner_start[t]:corner_start[t + 1]]``
+    with weights ``weight`` (summing to 1)."""
+
+    level_start: np.ndarray  # (levels + 1,)
+    before_colour: np.ndarray  # (levels,)
+    point: np.ndarray  # (t,) int32
+    corner_start: np.ndarray  # (t + 1,) int32
+    corner: np.ndarray  # (c,) int32
+    weight: np.ndarray  # (c,)
+
+    @property
+    def level_count(self) -> int:
+        return len(self.before_colour)
+
+
+def merge_prolongation(tables: list[tuple], colour_level: np.ndarray) -> Prolongation | None:
+    """One ``Prolongation`` from the cloths' ``prolongation_tables`` (each table's points
+    already offset to the model's), given each colour's coarse level (0: the mesh's
+    constraints), colours in descending level. None without tables."""
+    if not tables:
+        return None
+    levels = sorted({table[0] for table in tables}, reverse=True)
+    level_start, before, points, corner_starts, corners, weights = [0], [], [], [], [], []
+    corner_count = 0
+    for level in levels:
+        for _, targets, starts, corner, weight in (table for table in tables if table[0] == level):
+            points.append(targets)
+            corner_starts.append(starts[:-1] + corner_count)
+            corners.append(corner)
+            weights.append(weight)
+            corner_count += len(corner)
+        level_start.append(sum(len(p) for p in points))
+        before.append(int(np.count_nonzero(colour_level >= level)))
+    return Prolongation(np.array(level_start), np.array(before), np.concatenate(points).astype(np.int32),
+                        np.append(np.concatenate(corner_starts), corner_count).astype(np.int32),
+                        np.concatenate(corners).astype(np.int32), np.concatenate(weights))
 
 
 @dataclass
@@ -96,6 +141,8 @@ class Model:
     # Substeps a frame at whose boundaries the animated colliders' and attachment targets'
     # poses were sampled (None: not known, as for models built by hand).
     pose_substeps: int | None = None
+    # How free cloth's coarse levels carry their moves down (None: no free cloth with levels).
+    prolongation: Prolongation | None = None
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
@@ -305,6 +352,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
     damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
     solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
+    prolongations = []  # coarse_levels.prolongation_tables of the free cloths, points offset
     attached_points, attached_local, attached_target, targets = [], [], [], []
     surface_points, surface_meshes = [], []
     hinge_points, hinge_rest_angles = [], []
@@ -366,6 +414,10 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             compliances.append(cloth.stretch_compliance * 2.0 ** levels)
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
             solve_groups.append(-levels)
+            if len(levels):
+                prolongations += [(level, targets + offset, starts, corners + offset, weights) for
+                                  level, targets, starts, corners, weights in
+                                  prolongation_tables(cloth.points, edge, int(levels.max()))]
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
@@ -395,6 +447,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
     movable = (inv_mass_all[points[:, 0]] + inv_mass_all[points[:, 1]]) > 0
     points, rest, compliance, kind, group = (points[movable], rest[movable], compliance[movable], kind[movable],
                                              group[movable])
+    level = -group  # the coarse level, 0 for the mesh's constraints
     # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
     # V-cycle's way down, each level starts from one its ancestors already settled. Within
     # a level, one group per kind of limit and per compliance (stiffest first): the solver
@@ -409,6 +462,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]
+    colour_level = level[order][offsets[:-1]] if len(order) else np.zeros(0, dtype=np.int64)
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
@@ -435,6 +489,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
         hinge_rest_angle=np.concatenate(hinge_rest_angles),
         particle_anchor_distance=np.concatenate(anchor_distances),
         pose_substeps=scene.settings.pose_substeps,
+        prolongation=merge_prolongation(prolongations, colour_level),
     )
 
 
@@ -530,4 +585,7 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
         attachment_point=new_index[model.attachment_point].astype(np.int32),
         surface_attachment_point=new_index[model.surface_attachment_point].astype(np.int32),
         hinge_points=new_index[model.hinge_points].astype(np.int32).reshape(-1, 4),
+        prolongation=None if model.prolongation is None else replace(
+            model.prolongation, point=new_index[model.prolongation.point].astype(np.int32),
+            corner=new_index[model.prolongation.corner].astype(np.int32)),
     )

@@ -2,7 +2,7 @@
 
 It mirrors the Warp kernels step for step (predict with damping, coloured
 Gauss-Seidel XPBD distance constraints, long-range attachments, velocities)
-in double precision, so that running it with many more substeps than a
+in double precision (the coarse levels of free cloth carried down too), so that running it with many more substeps than a
 setting under test gives a converged trajectory of our own model to measure
 that setting's error against. Colliders and attachments are not mirrored:
 ``ReferenceSolver`` refuses scenes that have them.
@@ -32,6 +32,23 @@ class ReferenceSolver:
         # Half-step velocities, as in the solver: v(-dt/2) = v0 - g dt / 2.
         self.v = np.where(self.free[:, None], model.particle_velocity - 0.5 * self.dt * self.gravity, 0.0)
         self.colours = [slice(int(a), int(b)) for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
+        # The prolongation levels that go before each colour (index colour count: after the last).
+        self.levels_before = [[] for _ in range(len(self.colours) + 1)]
+        if model.prolongation is not None:
+            for level, colour in enumerate(model.prolongation.before_colour.tolist()):
+                self.levels_before[colour].append(level)
+
+    def _prolong(self, level: int, start: np.ndarray):
+        """x_p = x0_p + sum_c w_c (x_c - x0_c) for level ``level``'s targets (model.Prolongation)."""
+        p = self.model.prolongation
+        targets = slice(int(p.level_start[level]), int(p.level_start[level + 1]))
+        corners = slice(int(p.corner_start[targets.start]), int(p.corner_start[targets.stop]))
+        owner = np.repeat(np.arange(targets.start, targets.stop), np.diff(p.corner_start[targets.start:targets.stop + 1]))
+        moved = np.zeros((targets.stop - targets.start, 3))
+        corner = p.corner[corners]
+        np.add.at(moved, owner - targets.start, p.weight[corners, None] * (self.x[corner] - start[corner]))
+        points = p.point[targets]
+        self.x[points] = start[points] + moved
 
     def _solve_colour(self, span: slice, lam: np.ndarray, inv_dt2: float):
         """Delta lambda = (-C - alpha~ lambda) / (w_i + w_j + alpha~) on one colour."""
@@ -62,8 +79,13 @@ class ReferenceSolver:
             self.x = predicted.copy()
             lam = np.zeros(m.constraint_count)
             for _ in range(self.iterations):
-                for span in self.colours:
+                start = self.x.copy()
+                for colour, span in enumerate(self.colours):
+                    for level in self.levels_before[colour]:
+                        self._prolong(level, start)
                     self._solve_colour(span, lam, 1.0 / (dt * dt))
+                for level in self.levels_before[len(self.colours)]:
+                    self._prolong(level, start)
             self.v = np.where(free, self.v + (self.x - predicted) / dt, 0.0)
 
     def positions(self) -> np.ndarray:

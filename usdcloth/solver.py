@@ -7,7 +7,7 @@ as a CUDA graph and replayed.
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -152,6 +152,16 @@ def solver_runs(model: Model, method: str, lambdas: bool) -> tuple[list[Constrai
                            lambdas=lambdas)
 
 
+def prolongation_runs(model: Model, runs: list[ConstraintRun]) -> list[int]:
+    """For each level of ``model.prolongation``, the run before which it carries its level's
+    moves down: the first run of its ``before_colour`` (len(runs) after the last)."""
+    if model.prolongation is None:
+        return []
+    run_starts = np.array([run.start for run in runs], dtype=np.int64)
+    colour_starts = np.append(model.colour_offsets, model.constraint_count)[model.prolongation.before_colour]
+    return np.searchsorted(run_starts, colour_starts).tolist()
+
+
 @dataclass
 class LaunchPlan:
     """How ``Solver`` launches a substep's constraints. ``runs``: what the per-run launches
@@ -159,25 +169,31 @@ class LaunchPlan:
     constraints); ``groups``: the ``small_run_groups`` of ``runs``, one launch each;
     ``tiles``: the ``tiles.TilePlan`` whose interior constraints one launch solves just before
     run tiles.run_begin (None: no tiles); ``constraint_points``: the constraints' points in
-    the plan's storage order (the tiles' ``order``)."""
+    the plan's storage order (the tiles' ``order``); ``prolong_before``: for each level of
+    the model's prolongation, the run before which it launches (empty: none carried)."""
 
     one_block: bool
     runs: list
     groups: list
     tiles: TilePlan | None
     constraint_points: np.ndarray
+    prolong_before: list = field(default_factory=list)
 
 
 def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: bool, one_block: bool | None = None,
-                fuse_small_runs: bool | None = None, tile_mesh_runs: bool | None = False) -> LaunchPlan:
+                fuse_small_runs: bool | None = None, tile_mesh_runs: bool | None = False,
+                prolong_coarse_levels: bool = True) -> LaunchPlan:
     """How ``Solver`` launches a substep's constraints (``LaunchPlan``). None picks as Solver
     does: one block on CUDA where ``one_block_suits``, else fused small runs on CUDA; the
-    mesh's colours in tiles (``tiles``) only where asked. Small runs are fused on either side
-    of the tiled runs' start, never across it. Raises ValueError for one block with Jacobi
+    mesh's colours in tiles (``tiles``) only where asked. The model's prolongation
+    (Gauss-Seidel, ``prolong_coarse_levels``) runs between coarse levels (its own launches,
+    or inside one block). Small runs are fused between those launches and on either side of
+    the tiled runs' start, never across them. Raises ValueError for one block with Jacobi
     or a cloth that does not fit."""
     from .kernels.one_block import SHARED_POINTS
 
     jacobi = method == SolverMethod.JACOBI
+    prolong_before = prolongation_runs(model, runs) if prolong_coarse_levels and not jacobi else []
     if one_block is None:
         one_block = is_cuda and one_block_suits(model)
     elif one_block and jacobi:
@@ -198,27 +214,33 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
         fuse_small_runs = is_cuda
     groups = []
     if fuse_small_runs and not jacobi and not one_block:
-        cut = tiles.run_begin if tiles is not None else len(launched)
-        for first, segment in ((0, launched[:cut]), (cut, launched[cut:])):
+        cuts = sorted({0, len(launched), *prolong_before} | ({tiles.run_begin} if tiles is not None else set()))
+        for first, end in zip(cuts[:-1], cuts[1:]):
             groups += [(first + a, first + b) for a, b in
-                       small_run_groups(segment, points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR, 4 * SHARED_POINTS)]
-    return LaunchPlan(one_block, launched, groups, tiles, points)
+                       small_run_groups(launched[first:end], points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR,
+                                        4 * SHARED_POINTS)]
+    return LaunchPlan(one_block, launched, groups, tiles, points, prolong_before)
 
 
-def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh_runs: bool | None = False) -> str:
+def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh_runs: bool | None = False,
+                           prolong_coarse_levels: bool = True) -> str:
     """One line on how a substep's constraints would launch on CUDA (``launch_plan``)."""
     if method == SolverMethod.JACOBI:
         return "2 launches a constraint pass (Jacobi: accumulate, apply)"
     runs, _, _ = solver_runs(model, method, lambdas=iterations > 1)
-    plan = launch_plan(model, runs, method, is_cuda=True, tile_mesh_runs=tile_mesh_runs)
+    plan = launch_plan(model, runs, method, is_cuda=True, tile_mesh_runs=tile_mesh_runs,
+                       prolong_coarse_levels=prolong_coarse_levels)
     if plan.one_block:
         return f"one launch of one block a substep ({model.particle_count} points, largest colour " \
                f"{int(np.diff(model.colour_offsets).max())} constraints)"
     fused = sum(end - begin for begin, end in plan.groups)
-    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None)
+    prolongs = len(plan.prolong_before)
+    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + prolongs + (prolongs > 0)
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
     if plan.groups:
         text += f" ({fused} small runs fused into {len(plan.groups)})"
+    if prolongs:
+        text += f"; {prolongs} coarse levels carried down to finer points (and a copy of the points)"
     if plan.tiles is not None:
         tiles = plan.tiles
         span = runs[tiles.run_begin:tiles.run_end]
@@ -259,13 +281,16 @@ class Solver:
     the mesh's stretch and bending colours in tiles of neighbouring points (``tiles``: one
     launch for the constraints inside a tile, then the colours' own launches for the rest;
     the same sweep in another order, so not the same positions); off unless asked.
+    ``prolong_coarse_levels`` (Gauss-Seidel) carries each coarse level of free cloth down to
+    the finer points after its colours (``model.Prolongation``); off, only the levels'
+    representatives move (the measurements before it).
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
                  block_dim: int = DEFAULT_BLOCK_DIM, record_lambdas: bool = False, one_block: bool | None = None,
                  contact_strain_limit: bool = False, fuse_small_runs: bool | None = None,
-                 tile_mesh_runs: bool | None = False):
+                 tile_mesh_runs: bool | None = False, prolong_coarse_levels: bool = True):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -280,8 +305,10 @@ class Solver:
             model, method, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
         plan = launch_plan(model, self.constraint_runs, method, self.device.is_cuda, one_block, fuse_small_runs,
-                           tile_mesh_runs)
+                           tile_mesh_runs, prolong_coarse_levels)
         self.one_block, self.small_run_groups, self.tiles = plan.one_block, plan.groups, plan.tiles
+        # Level l of model.prolongation launches before run prolong_before[l].
+        self.prolong_before = plan.prolong_before
         self.launch_runs = plan.runs  # constraint_runs, the tiled ones cut down to their boundary constraints
         # Where each launched run starts among the launched constraints packed one run after
         # another (RunTable.packed_start; a fused group's arrays hold them so), and their total.
@@ -359,6 +386,8 @@ class Solver:
             self._allocate_run_table(array)
         if self.tiles is not None:
             self._allocate_tiles(array)
+        if self.prolong_before or self.one_block:
+            self._allocate_prolongation(array)
         self._small_run_group_launches = self._allocate_small_run_groups(array, stored_lengths)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
@@ -410,6 +439,23 @@ class Solver:
         # CUDA: a block a tile; the CPU runs each tile as one thread, in order.
         self.tile_threads = one_block.TILE_THREADS if self.device.is_cuda else 1
 
+    def _allocate_prolongation(self, array):
+        """The model's ``Prolongation`` on the device (``kernels.prolongation.ProlongationTable``;
+        an empty one without), and the positions where a pass began."""
+        from .kernels.prolongation import ProlongationTable
+
+        p = self.model.prolongation if self.prolong_before else None
+        n = self.model.particle_count
+        table = ProlongationTable()
+        table.before_run = array(np.asarray(self.prolong_before, dtype=np.int32), int)
+        for name, values in (("level_start", p.level_start if p else []), ("point", p.point if p else []),
+                             ("corner_start", p.corner_start if p else []), ("corner", p.corner if p else [])):
+            setattr(table, name, array(np.asarray(values, dtype=np.int32), int))
+        table.weight = array((p.weight if p else np.zeros(0)).astype(np.float32), float)
+        self.prolongation_table = table
+        self._pass_start_position = self.wp.zeros(n if self.prolong_before else 0, dtype=self.wp.vec3,
+                                                  device=self.device)
+
     def _allocate_small_run_groups(self, array, stored_lengths: np.ndarray):
         """For each of ``small_run_groups``, by its first run: its end run, its first
         constraint, its constraints' points as places in its point list, their signed
@@ -460,8 +506,12 @@ class Solver:
                          [s.constraint_lambda, self.particle_delta])
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
+        if self.prolong_before:
+            self.wp.copy(self._pass_start_position, s.particle_position)
+        level = 0  # the next prolongation level
         k = 0
         while k < len(self.launch_runs):
+            level = self._prolong_levels_before(k, level)
             if self.tiles is not None and k == self.tiles.run_begin:
                 self._solve_tiles()
             if k in self._small_run_group_launches:
@@ -469,6 +519,21 @@ class Solver:
                 continue
             self._launch(*self.constraint_launch(self.launch_runs[k], inv_dt2))
             k += 1
+        self._prolong_levels_before(len(self.launch_runs), level)
+
+    def _prolong_levels_before(self, run: int, level: int) -> int:
+        """Launch the prolongation levels from ``level`` on that go before ``run``; returns the next level."""
+        from .kernels import prolongation
+
+        starts = self.model.prolongation.level_start if self.prolong_before else None
+        while level < len(self.prolong_before) and self.prolong_before[level] <= run:
+            count = int(starts[level + 1] - starts[level])
+            if count:
+                self._launch(prolongation.prolong_level, count,
+                             [int(starts[level]), self.prolongation_table, self._pass_start_position],
+                             [self.state.particle_position])
+            level += 1
+        return level
 
     def _solve_tiles(self):
         """The tiled runs' interior constraints: one launch, one block a tile."""
@@ -558,9 +623,9 @@ class Solver:
                        inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
                                self.gravity, self.dt, 1.0 / self.dt, self.run_table, m.constraint_points,
                                m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass,
-                               m.particle_damping],
+                               m.particle_damping, self.prolongation_table],
                        outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,
-                                s.particle_predicted],
+                                s.particle_predicted, self._pass_start_position],
                        device=self.device, block_dim=self.one_block_threads)
 
     def _substep(self, substep: int):
@@ -625,6 +690,10 @@ class Solver:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.contact_strain_limit and constraints not in modules:
             modules.append(constraints)
+        if self.prolong_before:
+            from .kernels import prolongation
+
+            modules.append(prolongation)
         if follows:
             modules.append(attachments)
         if self.has_colliders:

@@ -27,6 +27,7 @@ import warp as wp
 
 from .constraints import anchored_rest_from_distances, corrected_pair
 from .integrate import predict_point, update_point_velocity
+from .prolongation import ProlongationTable
 from ..tiles import TILE_POINTS
 
 THREADS = 1024  # one block's threads on CUDA: the most a block may have
@@ -241,6 +242,54 @@ def solve_runs(
             block_barrier()
 
 
+@wp.func
+def prolonged_point_in_block(
+    points: wp.uint64, table: ProlongationTable, t: int, start_position: wp.array(dtype=wp.vec3)
+):
+    """``prolongation.prolonged_position`` of target t, the corners' positions read from the
+    block's points (the same sums in the same order, so the same bits)."""
+    moved = wp.vec3(0.0)
+    for k in range(table.corner_start[t], table.corner_start[t + 1]):
+        c = table.corner[k]
+        moved += table.weight[k] * (xyz(load_point(points, c)) - start_position[c])
+    return start_position[table.point[t]] + moved
+
+
+@wp.func
+def solve_pass_in_block(
+    lane: int,
+    thread_count: int,
+    points: wp.uint64,
+    runs: RunTable,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    prolongation: ProlongationTable,
+    pass_start_position: wp.array(dtype=wp.vec3),
+    constraint_lambda: wp.array(dtype=float),
+):
+    """One pass over every run (``solve_runs``) with, where ``prolongation`` has levels, the
+    positions at its start kept in ``pass_start_position`` and each level's targets set to
+    their ``prolonged_point_in_block`` just before its run, a barrier on either side."""
+    level_count = prolongation.before_run.shape[0]
+    point_count = pass_start_position.shape[0]
+    if level_count > 0:
+        for i in range(lane, point_count, thread_count):
+            pass_start_position[i] = xyz(load_point(points, i))
+        block_barrier()
+    begin = int(0)
+    for level in range(level_count):
+        end = prolongation.before_run[level]
+        solve_runs(lane, thread_count, points, begin, end, runs, constraint_points, 0, constraint_rest_length, -1,
+                   0, constraint_lambda)
+        for t in range(prolongation.level_start[level] + lane, prolongation.level_start[level + 1], thread_count):
+            store_position(points, prolongation.point[t],
+                           prolonged_point_in_block(points, prolongation, t, pass_start_position))
+        block_barrier()
+        begin = end
+    solve_runs(lane, thread_count, points, begin, runs.start.shape[0], runs, constraint_points, 0,
+               constraint_rest_length, -1, 0, constraint_lambda)
+
+
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
 def solve_substep_in_one_block(
     thread_count: int,
@@ -256,19 +305,22 @@ def solve_substep_in_one_block(
     particle_anchor_distance: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
     particle_damping: wp.array(dtype=float),
+    prolongation: ProlongationTable,
     constraint_lambda: wp.array(dtype=float),
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
+    pass_start_position: wp.array(dtype=wp.vec3),
 ):
     """One substep of dt [s] (inv_dt = 1 / dt) for at most SHARED_POINTS points:
     ``predict`` (1: ``predict_point`` for every point; 0: done by earlier launches, as
     when attachments follow their targets), the points into shared memory (anchor
     distances only where ``particle_anchor_distance`` has them), lambdas zeroed,
-    ``iterations`` passes over all of ``runs`` (``solve_runs``), the positions
-    back and ``update_velocities`` (1: ``update_point_velocity``; 0: left to the
-    collision launches that follow). Launch ``thread_count`` threads as one block."""
+    ``iterations`` passes over all of ``runs`` with the coarse levels carried down
+    (``solve_pass_in_block``; ``pass_start_position`` its scratch, empty without levels),
+    the positions back and ``update_velocities`` (1: ``update_point_velocity``; 0: left
+    to the collision launches that follow). Launch ``thread_count`` threads as one block."""
     lane = wp.tid()
     point_count = particle_position.shape[0]
     points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
@@ -284,8 +336,8 @@ def solve_substep_in_one_block(
         constraint_lambda[k] = 0.0
     block_barrier()
     for _iteration in range(iterations):
-        solve_runs(lane, thread_count, points, 0, runs.start.shape[0], runs, constraint_points, 0,
-                   constraint_rest_length, -1, 0, constraint_lambda)
+        solve_pass_in_block(lane, thread_count, points, runs, constraint_points, constraint_rest_length, prolongation,
+                            pass_start_position, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
