@@ -379,9 +379,10 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
 @pytest.mark.parametrize("scene_name, iterations", [("sphere", 1), ("hanging", 2), ("cape", 1), ("rock", 1)])
 def test_fused_small_runs_move_every_point_as_a_launch_a_colour_does(scene_name, iterations):
     # Each stretch of small runs as one launch of one block on the points it touches
-    # (a drape's coarse levels; the hanging grid's small colours, iterated with lambdas;
-    # the cape's points that follow a collider; the rock's mesh contact with the contact
-    # strain limit): the same positions and lambdas bit for bit, in fewer launches.
+    # (a drape's coarse levels, carried down to finer points inside the group; the hanging
+    # grid's small colours, iterated with lambdas; the cape's points that follow a collider;
+    # the rock's mesh contact with the contact strain limit): the same positions and
+    # lambdas bit for bit, in fewer launches.
     from conftest import SAMPLES
 
     from usdcloth.bench import build_scene
@@ -401,6 +402,7 @@ def test_fused_small_runs_move_every_point_as_a_launch_a_colour_does(scene_name,
         results.append((solver.positions(), solver.state.constraint_lambda.numpy()))
     fused_runs = sum(end - begin for begin, end in solver.small_run_groups)
     assert len(solver.small_run_groups) >= 1 and fused_runs >= 4
+    assert any(solver._group_levels.values()) == (model.prolongation is not None)
     assert np.abs(results[0][0] - model.particle_position).max() > 0.002  # [m] the cloth moved
     for per_colour, fused in zip(*results):
         assert np.array_equal(per_colour, fused)
@@ -446,17 +448,19 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
     groups = plan.groups
     fused = sum(end - begin for begin, end in groups)
     assert not plan.one_block and fused >= 4 and plan.tiles is None
-    # The coarse levels' prolongation: a launch a level and a copy of the points; no fused
-    # group runs across one (it goes between two runs of the group's one launch).
+    # The coarse levels' prolongation: a copy of the points, then each level inside the
+    # fused group that holds the run before it, or else a launch of its own.
     levels = drape.prolongation.level_count
     assert len(plan.prolong_before) == levels == 5
-    assert all(not begin < cut < end for begin, end in groups for cut in plan.prolong_before)
+    own = [before for before in plan.prolong_before if not any(b < before <= e for b, e in groups)]
+    assert len(own) < levels  # 64^2: all five inside the one group of small runs
     assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
-        f"{len(runs) - fused + len(groups) + levels + 1} launches a constraint pass ({fused} small runs fused into "
-        f"{len(groups)}); {levels} coarse levels carried down to finer points (and a copy of the points)")
+        f"{len(runs) - fused + len(groups) + len(own) + 1} launches a constraint pass ({fused} small runs fused into "
+        f"{len(groups)}); {levels} coarse levels carried down to finer points ({levels - len(own)} inside fused "
+        f"runs, {len(own)} on their own, after a copy of the points)")
     unprolonged = launch_plan(drape, runs, "gaussSeidel", is_cuda=True, prolong_coarse_levels=False)
     fused = sum(end - begin for begin, end in unprolonged.groups)
-    assert unprolonged.prolong_before == [] and len(unprolonged.groups) < len(groups)
+    assert unprolonged.prolong_before == []
     assert describe_cuda_launches(drape, "gaussSeidel", 1, prolong_coarse_levels=False) == (
         f"{len(runs) - fused + len(unprolonged.groups)} launches a constraint pass ({fused} small runs fused into "
         f"{len(unprolonged.groups)})")

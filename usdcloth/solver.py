@@ -50,12 +50,15 @@ def one_block_suits(model: Model) -> bool:
             and int(sizes.max()) <= ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR)
 
 
-def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, max_floats: int) -> list:
+def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, max_floats: int,
+                     points_after: dict | None = None) -> list:
     """Where ``Solver`` may fuse runs into one launch of one block
     (``solve_small_runs_in_one_block``): maximal stretches of consecutive runs of at most
     ``max_count`` constraints each, of MIN_FUSED_RUNS runs or more, cut where the block's
     shared memory would pass ``max_floats`` floats (4 a point they touch, 3 a
-    constraint). Returns (first run, end run) pairs."""
+    constraint). ``points_after[k]``: points the block must hold too if it holds run k (what
+    a prolongation right after run k reads and writes). Returns (first run, end run) pairs."""
+    points_after = points_after or {}
     groups, begin, touched, constraints = [], None, set(), 0
 
     def close(end):
@@ -68,6 +71,11 @@ def small_run_groups(runs: list, constraint_points: np.ndarray, max_count: int, 
             begin, touched, constraints = None, set(), 0
             continue
         points = set(np.unique(constraint_points[run.start:run.start + run.count]).tolist())
+        points |= points_after.get(k, set())
+        if 4 * len(points) + 3 * run.count > max_floats:  # not even alone
+            close(k)
+            begin, touched, constraints = None, set(), 0
+            continue
         if begin is not None and 4 * len(touched | points) + 3 * (constraints + run.count) > max_floats:
             close(k)
             begin, touched, constraints = None, set(), 0
@@ -162,6 +170,13 @@ def prolongation_runs(model: Model, runs: list[ConstraintRun]) -> list[int]:
     return np.searchsorted(run_starts, colour_starts).tolist()
 
 
+def prolongation_points(prolongation, level: int) -> np.ndarray:
+    """The points level ``level`` of a ``model.Prolongation`` reads or writes: its targets and their corners."""
+    targets = slice(int(prolongation.level_start[level]), int(prolongation.level_start[level + 1]))
+    corners = prolongation.corner[prolongation.corner_start[targets.start]:prolongation.corner_start[targets.stop]]
+    return np.union1d(prolongation.point[targets], corners)
+
+
 @dataclass
 class LaunchPlan:
     """How ``Solver`` launches a substep's constraints. ``runs``: what the per-run launches
@@ -170,7 +185,9 @@ class LaunchPlan:
     ``tiles``: the ``tiles.TilePlan`` whose interior constraints one launch solves just before
     run tiles.run_begin (None: no tiles); ``constraint_points``: the constraints' points in
     the plan's storage order (the tiles' ``order``); ``prolong_before``: for each level of
-    the model's prolongation, the run before which it launches (empty: none carried)."""
+    the model's prolongation, the run before which it goes (empty: none carried); a fused
+    group (begin, end) runs the levels with begin < prolong_before <= end itself, the others
+    launch on their own."""
 
     one_block: bool
     runs: list
@@ -214,11 +231,17 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
         fuse_small_runs = is_cuda
     groups = []
     if fuse_small_runs and not jacobi and not one_block:
-        cuts = sorted({0, len(launched), *prolong_before} | ({tiles.run_begin} if tiles is not None else set()))
+        cuts = sorted({0, len(launched)} | ({tiles.run_begin} if tiles is not None else set()))
+        points_after = {}  # a group holding the run before a prolongation level runs the level too
+        for level, before in enumerate(prolong_before):
+            if before > 0:
+                points_after[before - 1] = points_after.get(before - 1, set()) | set(
+                    prolongation_points(model.prolongation, level).tolist())
         for first, end in zip(cuts[:-1], cuts[1:]):
+            after = {k - first: value for k, value in points_after.items() if first <= k < end}
             groups += [(first + a, first + b) for a, b in
                        small_run_groups(launched[first:end], points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR,
-                                        4 * SHARED_POINTS)]
+                                        4 * SHARED_POINTS, after)]
     return LaunchPlan(one_block, launched, groups, tiles, points, prolong_before)
 
 
@@ -234,13 +257,15 @@ def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh
         return f"one launch of one block a substep ({model.particle_count} points, largest colour " \
                f"{int(np.diff(model.colour_offsets).max())} constraints)"
     fused = sum(end - begin for begin, end in plan.groups)
-    prolongs = len(plan.prolong_before)
-    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + prolongs + (prolongs > 0)
+    levels = len(plan.prolong_before)
+    own = sum(not any(begin < before <= end for begin, end in plan.groups) for before in plan.prolong_before)
+    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + own + (levels > 0)
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
     if plan.groups:
         text += f" ({fused} small runs fused into {len(plan.groups)})"
-    if prolongs:
-        text += f"; {prolongs} coarse levels carried down to finer points (and a copy of the points)"
+    if levels:
+        text += (f"; {levels} coarse levels carried down to finer points ({levels - own} inside fused runs, "
+                 f"{own} on their own, after a copy of the points)")
     if plan.tiles is not None:
         tiles = plan.tiles
         span = runs[tiles.run_begin:tiles.run_end]
@@ -386,8 +411,10 @@ class Solver:
             self._allocate_run_table(array)
         if self.tiles is not None:
             self._allocate_tiles(array)
-        if self.prolong_before or self.one_block:
-            self._allocate_prolongation(array)
+        # The prolongation levels each fused group runs itself (LaunchPlan).
+        self._group_levels = {begin: [level for level, before in enumerate(self.prolong_before) if begin < before <= end]
+                              for begin, end in self.small_run_groups}
+        self._allocate_prolongation(array)
         self._small_run_group_launches = self._allocate_small_run_groups(array, stored_lengths)
         self._frame_index = 0
         # Two pinned host buffers: a frame's positions copy back while the host writes the one before.
@@ -440,38 +467,66 @@ class Solver:
         self.tile_threads = one_block.TILE_THREADS if self.device.is_cuda else 1
 
     def _allocate_prolongation(self, array):
-        """The model's ``Prolongation`` on the device (``kernels.prolongation.ProlongationTable``;
-        an empty one without), and the positions where a pass began."""
+        """The prolongation levels launched on their own, or run by one block a substep, as a
+        ``kernels.prolongation.ProlongationTable`` (an empty one without), and the positions
+        where a pass began."""
+        inside = {level for group in self._group_levels.values() for level in group}
+        self._own_levels = [level for level in range(len(self.prolong_before)) if level not in inside]
+        counts = [int(np.diff(self.model.prolongation.level_start)[level]) for level in self._own_levels]
+        self._own_level_start = np.concatenate([[0], np.cumsum(counts)]).astype(int).tolist()  # in the table
+        self.prolongation_table = self._prolongation_table(array, self._own_levels)
+        self._pass_start_position = self.wp.zeros(self.model.particle_count if self.prolong_before else 0,
+                                                  dtype=self.wp.vec3, device=self.device)
+        self._no_block_points = self.wp.zeros(0, dtype=int, device=self.device)
+
+    def _prolongation_table(self, array, levels: list[int], block_point: np.ndarray | None = None):
+        """A ``ProlongationTable`` of the model's prolongation ``levels`` (in order), their
+        targets and corners as places in ``block_point`` where given."""
         from .kernels.prolongation import ProlongationTable
 
-        p = self.model.prolongation if self.prolong_before else None
-        n = self.model.particle_count
+        p = self.model.prolongation
+        before, level_start, points, corner_start, corners, weights = [], [0], [], [np.zeros(1, np.int64)], [], []
+        for level in levels:
+            first, end = int(p.level_start[level]), int(p.level_start[level + 1])
+            lo, hi = int(p.corner_start[first]), int(p.corner_start[end])
+            before.append(self.prolong_before[level])
+            level_start.append(level_start[-1] + end - first)
+            corner_start.append(p.corner_start[first + 1:end + 1] - lo + corner_start[-1][-1])
+            points.append(p.point[first:end])
+            corners.append(p.corner[lo:hi])
+            weights.append(p.weight[lo:hi])
+        points = np.concatenate(points) if levels else np.zeros(0, np.int64)
+        corners = np.concatenate(corners) if levels else np.zeros(0, np.int64)
+        if block_point is not None:
+            points, corners = np.searchsorted(block_point, points), np.searchsorted(block_point, corners)
         table = ProlongationTable()
-        table.before_run = array(np.asarray(self.prolong_before, dtype=np.int32), int)
-        for name, values in (("level_start", p.level_start if p else []), ("point", p.point if p else []),
-                             ("corner_start", p.corner_start if p else []), ("corner", p.corner if p else [])):
+        for name, values in (("before_run", before), ("level_start", level_start if levels else []),
+                             ("point", points), ("corner_start", np.concatenate(corner_start) if levels else []),
+                             ("corner", corners)):
             setattr(table, name, array(np.asarray(values, dtype=np.int32), int))
-        table.weight = array((p.weight if p else np.zeros(0)).astype(np.float32), float)
-        self.prolongation_table = table
-        self._pass_start_position = self.wp.zeros(n if self.prolong_before else 0, dtype=self.wp.vec3,
-                                                  device=self.device)
+        table.weight = array((np.concatenate(weights) if levels else np.zeros(0)).astype(np.float32), float)
+        return table
 
     def _allocate_small_run_groups(self, array, stored_lengths: np.ndarray):
         """For each of ``small_run_groups``, by its first run: its end run, its first
         constraint, its constraints' points as places in its point list, their signed
         lengths (from ``stored_lengths``; 0 for attachments to anchors, whose limits come
-        from anchor distances), and the point list (global indices)."""
+        from anchor distances), the point list (global indices) and the prolongation levels
+        that go inside it (``LaunchPlan``), as a ProlongationTable of places in the list."""
         launches = {}
         for begin, end in self.small_run_groups:
             runs = self.launch_runs[begin:end]
             first = int(self._packed_starts[begin])  # the group's first constraint, packed
             points = np.concatenate([self._constraint_points[run.start:run.start + run.count] for run in runs])
-            block_point = np.unique(points)
+            levels = self._group_levels[begin]
+            block_point = np.unique(np.concatenate([points.reshape(-1)] + [
+                prolongation_points(self.model.prolongation, level) for level in levels]))
             local = np.searchsorted(block_point, points).astype(np.int32)
             lengths = np.concatenate([stored_lengths[run.length_start:run.length_start + run.count]
                                       if run.length_start >= 0 else np.zeros(run.count, np.float32) for run in runs])
             launches[begin] = (end, first, array(local, self.wp.vec2i), array(lengths.astype(np.float32), float),
-                               array(block_point.astype(np.int32), int))
+                               array(block_point.astype(np.int32), int),
+                               self._prolongation_table(array, levels, block_point))
         return launches
 
     def _bind_surface_attachments(self, array):
@@ -522,15 +577,16 @@ class Solver:
         self._prolong_levels_before(len(self.launch_runs), level)
 
     def _prolong_levels_before(self, run: int, level: int) -> int:
-        """Launch the prolongation levels from ``level`` on that go before ``run``; returns the next level."""
+        """Launch the prolongation levels of their own (``_own_levels``) from place ``level`` in
+        that list on that go before ``run``; returns the next place."""
         from .kernels import prolongation
 
-        starts = self.model.prolongation.level_start if self.prolong_before else None
-        while level < len(self.prolong_before) and self.prolong_before[level] <= run:
-            count = int(starts[level + 1] - starts[level])
+        levels, starts = self._own_levels, self._own_level_start
+        while level < len(levels) and self.prolong_before[levels[level]] <= run:
+            first, count = starts[level], starts[level + 1] - starts[level]
             if count:
                 self._launch(prolongation.prolong_level, count,
-                             [int(starts[level]), self.prolongation_table, self._pass_start_position],
+                             [first, self.prolongation_table, self._pass_start_position],
                              [self.state.particle_position])
             level += 1
         return level
@@ -554,10 +610,10 @@ class Solver:
         from .kernels import one_block
 
         m, s = self.device_model, self.state
-        end, first, local, lengths, block_point = self._small_run_group_launches[begin]
+        end, first, local, lengths, block_point, levels = self._small_run_group_launches[begin]
         self.wp.launch(one_block.solve_small_runs_in_one_block, dim=self.one_block_threads,
                        inputs=[self.one_block_threads, begin, end, self.run_table, first, local, lengths, block_point,
-                               m.particle_anchor_distance, m.particle_inv_mass],
+                               m.particle_anchor_distance, m.particle_inv_mass, levels, self._pass_start_position],
                        outputs=[s.constraint_lambda, s.particle_position], device=self.device,
                        block_dim=self.one_block_threads)
         return end
@@ -623,7 +679,7 @@ class Solver:
                        inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
                                self.gravity, self.dt, 1.0 / self.dt, self.run_table, m.constraint_points,
                                m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass,
-                               m.particle_damping, self.prolongation_table],
+                               m.particle_damping, self.prolongation_table, self._no_block_points],
                        outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,
                                 s.particle_predicted, self._pass_start_position],
                        device=self.device, block_dim=self.one_block_threads)

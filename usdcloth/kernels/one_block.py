@@ -243,51 +243,61 @@ def solve_runs(
 
 
 @wp.func
-def prolonged_point_in_block(
-    points: wp.uint64, table: ProlongationTable, t: int, start_position: wp.array(dtype=wp.vec3)
-):
-    """``prolongation.prolonged_position`` of target t, the corners' positions read from the
-    block's points (the same sums in the same order, so the same bits)."""
+def prolonged_point_in_block(points: wp.uint64, table: ProlongationTable, t: int, block_point: wp.array(dtype=int),
+                             start_position: wp.array(dtype=wp.vec3)):
+    """``prolongation.prolonged_position`` of target t, whose point and corners are places in
+    the block's points (point ``block_point[place]`` of the model; the same where
+    ``block_point`` is empty), their positions read there: the same sums in the same order,
+    so the same bits."""
     moved = wp.vec3(0.0)
+    identity = block_point.shape[0] == 0
     for k in range(table.corner_start[t], table.corner_start[t + 1]):
         c = table.corner[k]
-        moved += table.weight[k] * (xyz(load_point(points, c)) - start_position[c])
-    return start_position[table.point[t]] + moved
+        global_c = c
+        if not identity:
+            global_c = block_point[c]
+        moved += table.weight[k] * (xyz(load_point(points, c)) - start_position[global_c])
+    p = table.point[t]
+    if not identity:
+        p = block_point[p]
+    return start_position[p] + moved
 
 
 @wp.func
-def solve_pass_in_block(
+def solve_runs_carrying_levels_down(
     lane: int,
     thread_count: int,
     points: wp.uint64,
+    run_begin: int,
+    run_end: int,
     runs: RunTable,
-    constraint_points: wp.array(dtype=wp.vec2i),
+    block_constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_base: int,
     constraint_rest_length: wp.array(dtype=float),
+    cache: int,
+    cache_count: int,
     prolongation: ProlongationTable,
+    block_point: wp.array(dtype=int),
     pass_start_position: wp.array(dtype=wp.vec3),
     constraint_lambda: wp.array(dtype=float),
 ):
-    """One pass over every run (``solve_runs``) with, where ``prolongation`` has levels, the
-    positions at its start kept in ``pass_start_position`` and each level's targets set to
-    their ``prolonged_point_in_block`` just before its run, a barrier on either side."""
-    level_count = prolongation.before_run.shape[0]
-    point_count = pass_start_position.shape[0]
-    if level_count > 0:
-        for i in range(lane, point_count, thread_count):
-            pass_start_position[i] = xyz(load_point(points, i))
-        block_barrier()
-    begin = int(0)
-    for level in range(level_count):
+    """``solve_runs`` over [run_begin, run_end), each level of ``prolongation`` (its points
+    places in the block's, see ``prolonged_point_in_block``; before_run inside (run_begin,
+    run_end]) setting its targets just before its run, between two barriers;
+    ``pass_start_position`` holds the model's points where the pass began."""
+    begin = run_begin
+    for level in range(prolongation.before_run.shape[0]):
         end = prolongation.before_run[level]
-        solve_runs(lane, thread_count, points, begin, end, runs, constraint_points, 0, constraint_rest_length, -1,
-                   0, constraint_lambda)
+        solve_runs(lane, thread_count, points, begin, end, runs, block_constraint_points, constraint_base,
+                   constraint_rest_length, cache, cache_count, constraint_lambda)
+        block_barrier()
         for t in range(prolongation.level_start[level] + lane, prolongation.level_start[level + 1], thread_count):
             store_position(points, prolongation.point[t],
-                           prolonged_point_in_block(points, prolongation, t, pass_start_position))
+                           prolonged_point_in_block(points, prolongation, t, block_point, pass_start_position))
         block_barrier()
         begin = end
-    solve_runs(lane, thread_count, points, begin, runs.start.shape[0], runs, constraint_points, 0,
-               constraint_rest_length, -1, 0, constraint_lambda)
+    solve_runs(lane, thread_count, points, begin, run_end, runs, block_constraint_points, constraint_base,
+               constraint_rest_length, cache, cache_count, constraint_lambda)
 
 
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
@@ -306,6 +316,7 @@ def solve_substep_in_one_block(
     particle_inv_mass: wp.array(dtype=float),
     particle_damping: wp.array(dtype=float),
     prolongation: ProlongationTable,
+    no_block_points: wp.array(dtype=int),
     constraint_lambda: wp.array(dtype=float),
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
@@ -318,9 +329,10 @@ def solve_substep_in_one_block(
     when attachments follow their targets), the points into shared memory (anchor
     distances only where ``particle_anchor_distance`` has them), lambdas zeroed,
     ``iterations`` passes over all of ``runs`` with the coarse levels carried down
-    (``solve_pass_in_block``; ``pass_start_position`` its scratch, empty without levels),
-    the positions back and ``update_velocities`` (1: ``update_point_velocity``; 0: left
-    to the collision launches that follow). Launch ``thread_count`` threads as one block."""
+    (``solve_runs_carrying_levels_down``; each pass's start kept in ``pass_start_position``,
+    empty without levels), the positions back and ``update_velocities`` (1:
+    ``update_point_velocity``; 0: left to the collision launches that follow). Launch
+    ``thread_count`` threads as one block."""
     lane = wp.tid()
     point_count = particle_position.shape[0]
     points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
@@ -336,8 +348,13 @@ def solve_substep_in_one_block(
         constraint_lambda[k] = 0.0
     block_barrier()
     for _iteration in range(iterations):
-        solve_pass_in_block(lane, thread_count, points, runs, constraint_points, constraint_rest_length, prolongation,
-                            pass_start_position, constraint_lambda)
+        if prolongation.before_run.shape[0] > 0:
+            for i in range(lane, point_count, thread_count):
+                pass_start_position[i] = xyz(load_point(points, i))
+            block_barrier()
+        solve_runs_carrying_levels_down(lane, thread_count, points, 0, runs.start.shape[0], runs, constraint_points,
+                                        0, constraint_rest_length, -1, 0, prolongation, no_block_points,
+                                        pass_start_position, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
@@ -356,12 +373,16 @@ def solve_small_runs_in_one_block(
     block_point: wp.array(dtype=int),
     particle_anchor_distance: wp.array(dtype=float),
     particle_inv_mass: wp.array(dtype=float),
+    prolongation: ProlongationTable,
+    pass_start_position: wp.array(dtype=wp.vec3),
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
 ):
     """Consecutive small runs [run_begin, run_end) of ``runs``, of a cloth of any size, in one launch of
-    one block (``solve_runs``). Into shared memory first, all at once: the points they
-    touch (global indices ``block_point``) and, after them, every one of their constraints
+    one block (``solve_runs_carrying_levels_down``, with the prolongation levels that go
+    inside the group, as places in ``block_point``). Into shared memory first, all at once:
+    the points they touch or those levels set and read (global indices ``block_point``) and,
+    after them, every one of their constraints
     (``block_constraint_points[k - constraint_base]``, as places in ``block_point``, and
     its signed length ``block_rest_length[k - constraint_base]``, 0 for an attachment to an
     anchor), so that a run waits for no global memory; then the runs, then the positions
@@ -382,8 +403,9 @@ def solve_small_runs_in_one_block(
         store_cached_pair(points, cache, k, block_constraint_points[k])
         store_shared_float(points, cache + 2 * cache_count + k, block_rest_length[k])
     block_barrier()
-    solve_runs(lane, thread_count, points, run_begin, run_end, runs, block_constraint_points, constraint_base,
-               block_rest_length, cache, cache_count, constraint_lambda)
+    solve_runs_carrying_levels_down(lane, thread_count, points, run_begin, run_end, runs, block_constraint_points,
+                                    constraint_base, block_rest_length, cache, cache_count, prolongation, block_point,
+                                    pass_start_position, constraint_lambda)
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
     for s in range(lane, point_count, thread_count):
         particle_position[block_point[s]] = xyz(load_point(points, s))
