@@ -36,7 +36,8 @@ from usdcloth.solver import Solver
 BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 48, "solve_colour": 68,
                     "solve_anchored_colour": 72, "solve_compliant_colour": 76}
 OTHER_KERNELS = ("solve_small_runs_in_one_block", "collide_analytic", "collide_meshes",  # timed, bytes not counted
-                 "solve_runs_in_tiles")  # its bytes: tile_bytes
+                 "solve_runs_in_tiles",  # its bytes: tile_bytes
+                 "prolong_level")
 
 
 def kernel_name(timing_name: str) -> str:
@@ -53,7 +54,16 @@ def expected_launches(solver: Solver) -> list[tuple[str, int]]:
     n = solver.model.particle_count
     groups = {begin: end for begin, end in solver.small_run_groups}
     runs, k = [], 0
+    own = list(zip(solver._own_levels, np.diff(solver._own_level_start).tolist())) if solver.prolong_before else []
+
+    def prolong_before(run):
+        while own and solver.prolong_before[own[0][0]] <= run:
+            count = own.pop(0)[1]
+            if count:
+                runs.append(("prolong_level", count))
+
     while k < len(solver.launch_runs):
+        prolong_before(k)
         if solver.tiles is not None and k == solver.tiles.run_begin:
             runs.append(("solve_runs_in_tiles", solver.tiles.tile_count * solver.tile_threads))
         if k in groups:
@@ -63,6 +73,7 @@ def expected_launches(solver: Solver) -> list[tuple[str, int]]:
         kernel, threads, _, _ = solver.constraint_launch(solver.launch_runs[k], 1.0)
         runs.append((kernel_name(kernel.key), threads))
         k += 1
+    prolong_before(len(solver.launch_runs))
     collisions = []
     if solver.has_colliders:
         collisions = [(name, n) for name, present in (("collide_analytic", solver.model.analytic_colliders),
@@ -76,10 +87,11 @@ def tile_bytes(solver: Solver) -> int:
     return 28 * solver.model.particle_count + 20 * solver.tiles.interior_count
 
 
-def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False, tiles: bool = False) -> dict:
+def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False, tiles: bool = False,
+            prolong: bool = True) -> dict:
     wp_model = build_model(build_scene(scene, size, 100_000 if scene == "mesh" else 0, 10, 1))
     solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
-                    fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles)
+                    fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles, prolong_coarse_levels=prolong)
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     solver.use_graph, graph = False, solver._graph
@@ -133,6 +145,7 @@ def main():
     parser.add_argument("--scene", default="hanging", choices=("hanging", "sphere", "mesh"))
     parser.add_argument("--fuse", action="store_true", help="fuse small runs, as the solver does by default")
     parser.add_argument("--tiles", action="store_true", help="the mesh's colours in tiles (and small runs fused)")
+    parser.add_argument("--no-prolongation", action="store_true", help="a drape's coarse levels not carried down")
     args = parser.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.eager_frames:
@@ -146,7 +159,7 @@ def main():
         return
     out = []
     for size in sizes:
-        s = profile(size, args.frames, args.scene, args.fuse, args.tiles)
+        s = profile(size, args.frames, args.scene, args.fuse, args.tiles, not args.no_prolongation)
         out.append(s)
         print(f"{args.scene} {size}^2: graph {s['graph_ms_per_frame']:.3f} ms/frame, kernels {s['kernel_ms_per_frame']:.3f} ms "
               f"in {s['launches_per_frame']} launches (shortest {s['shortest_launch_us']:.1f} us), "

@@ -452,8 +452,9 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
     # fused group that holds the run before it, or else a launch of its own.
     levels = drape.prolongation.level_count
     assert len(plan.prolong_before) == levels == 5
-    own = [before for before in plan.prolong_before if not any(b < before <= e for b, e in groups)]
-    assert len(own) < levels  # 64^2: all five inside the one group of small runs
+    own = [level for level in range(levels) if not any(level in plan.levels_inside(b, e) for b, e in groups)]
+    assert len(own) < levels  # 64^2: level 1 (3,072 points) on its own, the four coarser inside the group
+    assert all(not begin < plan.prolong_before[level] < end for level in own for begin, end in groups)
     assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
         f"{len(runs) - fused + len(groups) + len(own) + 1} launches a constraint pass ({fused} small runs fused into "
         f"{len(groups)}); {levels} coarse levels carried down to finer points ({levels - len(own)} inside fused "

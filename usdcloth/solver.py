@@ -186,8 +186,7 @@ class LaunchPlan:
     run tiles.run_begin (None: no tiles); ``constraint_points``: the constraints' points in
     the plan's storage order (the tiles' ``order``); ``prolong_before``: for each level of
     the model's prolongation, the run before which it goes (empty: none carried); a fused
-    group (begin, end) runs the levels with begin < prolong_before <= end itself, the others
-    launch on their own."""
+    group runs the ``levels_inside`` it itself, the others launch on their own."""
 
     one_block: bool
     runs: list
@@ -195,6 +194,11 @@ class LaunchPlan:
     tiles: TilePlan | None
     constraint_points: np.ndarray
     prolong_before: list = field(default_factory=list)
+    small_levels: list = field(default_factory=list)  # the levels a fused group may run itself
+
+    def levels_inside(self, begin: int, end: int) -> list:
+        """The prolongation levels fused group (begin, end) runs: small ones, begin < prolong_before <= end."""
+        return [level for level in self.small_levels if begin < self.prolong_before[level] <= end]
 
 
 def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: bool, one_block: bool | None = None,
@@ -229,20 +233,29 @@ def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: b
                                                        zip(runs[tiles.run_begin:tiles.run_end], tiles.boundary_counts)]
     if fuse_small_runs is None:
         fuse_small_runs = is_cuda
-    groups = []
+    groups, small_levels = [], []
     if fuse_small_runs and not jacobi and not one_block:
-        cuts = sorted({0, len(launched)} | ({tiles.run_begin} if tiles is not None else set()))
-        points_after = {}  # a group holding the run before a prolongation level runs the level too
+        # A group holding the run before a prolongation level runs the level too, unless the
+        # level sets more points than a small run has constraints: one block then takes longer
+        # than a launch of its own (H100, sphere 64^2: level 1's 3,072 points inside the group
+        # cost 27 us a substep), and groups end where such a level goes.
+        points_after = {}
+        level_sizes = np.diff(model.prolongation.level_start) if prolong_before else []
+        cuts = {0, len(launched)} | ({tiles.run_begin} if tiles is not None else set())
         for level, before in enumerate(prolong_before):
-            if before > 0:
+            if level_sizes[level] > ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR:
+                cuts.add(before)
+            elif before > 0:
+                small_levels.append(level)
                 points_after[before - 1] = points_after.get(before - 1, set()) | set(
                     prolongation_points(model.prolongation, level).tolist())
+        cuts = sorted(cuts)
         for first, end in zip(cuts[:-1], cuts[1:]):
             after = {k - first: value for k, value in points_after.items() if first <= k < end}
             groups += [(first + a, first + b) for a, b in
                        small_run_groups(launched[first:end], points, ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR,
                                         4 * SHARED_POINTS, after)]
-    return LaunchPlan(one_block, launched, groups, tiles, points, prolong_before)
+    return LaunchPlan(one_block, launched, groups, tiles, points, prolong_before, small_levels)
 
 
 def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh_runs: bool | None = False,
@@ -258,7 +271,7 @@ def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh
                f"{int(np.diff(model.colour_offsets).max())} constraints)"
     fused = sum(end - begin for begin, end in plan.groups)
     levels = len(plan.prolong_before)
-    own = sum(not any(begin < before <= end for begin, end in plan.groups) for before in plan.prolong_before)
+    own = levels - sum(len(plan.levels_inside(begin, end)) for begin, end in plan.groups)
     launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + own + (levels > 0)
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
     if plan.groups:
@@ -332,8 +345,9 @@ class Solver:
         plan = launch_plan(model, self.constraint_runs, method, self.device.is_cuda, one_block, fuse_small_runs,
                            tile_mesh_runs, prolong_coarse_levels)
         self.one_block, self.small_run_groups, self.tiles = plan.one_block, plan.groups, plan.tiles
-        # Level l of model.prolongation launches before run prolong_before[l].
+        # Level l of model.prolongation goes before run prolong_before[l].
         self.prolong_before = plan.prolong_before
+        self._plan = plan
         self.launch_runs = plan.runs  # constraint_runs, the tiled ones cut down to their boundary constraints
         # Where each launched run starts among the launched constraints packed one run after
         # another (RunTable.packed_start; a fused group's arrays hold them so), and their total.
@@ -412,8 +426,7 @@ class Solver:
         if self.tiles is not None:
             self._allocate_tiles(array)
         # The prolongation levels each fused group runs itself (LaunchPlan).
-        self._group_levels = {begin: [level for level, before in enumerate(self.prolong_before) if begin < before <= end]
-                              for begin, end in self.small_run_groups}
+        self._group_levels = {begin: self._plan.levels_inside(begin, end) for begin, end in self.small_run_groups}
         self._allocate_prolongation(array)
         self._small_run_group_launches = self._allocate_small_run_groups(array, stored_lengths)
         self._frame_index = 0
