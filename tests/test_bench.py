@@ -129,4 +129,28 @@ def test_bench_times_the_mesh_colours_in_tiles_beside_fused_runs(tmp_path, run_c
     assert (fused["launches"], tiled["launches"]) == ("fused", "tiled")
     assert fused["constraints"] == tiled["constraints"] and fused["strain_max"] != tiled["strain_max"]
     assert tiled["strain_max"] == pytest.approx(fused["strain_max"], rel=0.2)
-    assert tiled["device_bytes_per_point"] > fused["device_bytes_per_point"]  # a tile place and index a point
+
+
+def test_the_device_bytes_count_the_arrays_in_tables_structs_and_groups():
+    # The bench's bytes a point: the tiles' arrays (a dict), the prolongation's (a Warp
+    # struct; 64^2: level 1's 3,072 points launch on their own) and the fused groups'
+    # (tuples in a dict) each add their capacities.
+    from usdcloth.bench import _device_bytes, build_scene
+    from usdcloth.model import build_model
+    from usdcloth.solver import Solver
+
+    solver = Solver(build_model(build_scene("sphere", 64, 0, 10, 1)), frame_dt=1 / 24, device="cpu",
+                    fuse_small_runs=True, tile_mesh_runs=True)
+    assert solver.tiles is not None and solver.prolong_before and solver.small_run_groups
+    total = _device_bytes(solver)
+    tables = {"_tile_arrays": list(solver._tile_arrays.values()),
+              "prolongation_table": [getattr(solver.prolongation_table, name) for name in
+                                     ("before_run", "level_start", "point", "corner_start", "corner", "weight")],
+              "_small_run_group_launches": [a for launch in solver._small_run_group_launches.values()
+                                            for a in launch[2:5]] + [
+                  getattr(launch[5], name) for launch in solver._small_run_group_launches.values()
+                  for name in ("before_run", "level_start", "point", "corner_start", "corner", "weight")]}
+    for name, arrays in tables.items():
+        kept = solver.__dict__.pop(name)
+        assert total - _device_bytes(solver) == sum(a.capacity for a in arrays) > 0, name
+        solver.__dict__[name] = kept

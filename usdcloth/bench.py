@@ -111,19 +111,30 @@ def build_scene(scene: str, size: int, collider_triangles: int, substeps: int, i
 
 
 def _device_bytes(solver) -> int:
-    """Bytes of the run's own device arrays (model, state, colliders; not the BVH nodes)."""
+    """Bytes of the run's own device arrays (model, state, colliders, the one-block run table,
+    the fused groups' and the prolongation's tables; not the BVH nodes)."""
     wp = solver.wp
     seen, total = set(), 0
-    stack = [solver.device_model.__dict__, solver.state.__dict__, solver.__dict__]
+
+    def arrays_in(value, depth=0):
+        """The Warp arrays in ``value``: itself, or inside a dict, a list or tuple, or a Warp struct."""
+        if isinstance(value, wp.array):
+            yield value
+        elif depth < 3 and isinstance(value, (dict, list, tuple)) or hasattr(value, "_ctype"):
+            items = value.values() if isinstance(value, dict) else value if isinstance(value, (list, tuple)) else [
+                item for name, item in vars(value).items() if not name.startswith("_")]
+            for item in items:
+                yield from arrays_in(item, depth + 1)
+
+    own = {name: value for name, value in solver.__dict__.items() if name != "_host_positions"}  # host buffers
+    namespaces = [solver.device_model.__dict__, solver.state.__dict__, own]
     if solver.colliders is not None:
-        stack.append(solver.colliders.__dict__)
-    for namespace in stack:
-        for value in namespace.values():
-            arrays = value.values() if isinstance(value, dict) else [value]
-            for array in arrays:
-                if isinstance(array, wp.array) and array.device == solver.device and id(array) not in seen:
-                    seen.add(id(array))
-                    total += array.capacity
+        namespaces.append(solver.colliders.__dict__)
+    for namespace in namespaces:
+        for array in arrays_in(namespace):
+            if array.device == solver.device and id(array) not in seen:
+                seen.add(id(array))
+                total += array.capacity
     return total
 
 
