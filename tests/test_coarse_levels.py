@@ -5,6 +5,7 @@ from dataclasses import replace
 from unittest import mock
 
 import numpy as np
+import pytest
 
 from usdcloth import coarse_levels, model as model_module
 from usdcloth.bench import build_scene
@@ -210,16 +211,19 @@ def free_sheet_flying_apart(size=24):
     return replace(scene, cloths=[cloth], colliders=[])
 
 
-def test_the_solver_carries_coarse_levels_down_as_the_float64_reference_does():
+@pytest.mark.parametrize("iterations", [1, 2])  # 1 reads the predicted positions, 2 copies each pass's start
+def test_the_solver_carries_coarse_levels_down_as_the_float64_reference_does(iterations):
     model = build_model(free_sheet_flying_apart())
     assert model.prolongation is not None and model.prolongation.level_count == 4
     positions = {}
     for prolong in (True, False):
-        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", prolong_coarse_levels=prolong)
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=iterations, device="cpu",
+                        prolong_coarse_levels=prolong)
+        assert solver._copies_pass_start == (prolong and iterations > 1)
         for _ in range(6):
             solver.step_frame()
         positions[prolong] = solver.positions()
-    reference = ReferenceSolver(model, frame_dt=1 / 24, substeps=10)
+    reference = ReferenceSolver(model, frame_dt=1 / 24, substeps=10, iterations=iterations)
     for _ in range(6):
         reference.step_frame()
     expected = reference.positions()

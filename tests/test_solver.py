@@ -448,17 +448,19 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
     groups = plan.groups
     fused = sum(end - begin for begin, end in groups)
     assert not plan.one_block and fused >= 4 and plan.tiles is None
-    # The coarse levels' prolongation: a copy of the points, then each level inside the
-    # fused group that holds the run before it, or else a launch of its own.
+    # The coarse levels' prolongation: each level inside the fused group that holds the run
+    # before it, or else a launch of its own.
     levels = drape.prolongation.level_count
     assert len(plan.prolong_before) == levels == 5
     own = [level for level in range(levels) if not any(level in plan.levels_inside(b, e) for b, e in groups)]
     assert len(own) < levels  # 64^2: level 1 (3,072 points) on its own, the four coarser inside the group
     assert all(not begin < plan.prolong_before[level] < end for level in own for begin, end in groups)
     assert describe_cuda_launches(drape, "gaussSeidel", 1) == (
-        f"{len(runs) - fused + len(groups) + len(own) + 1} launches a constraint pass ({fused} small runs fused into "
+        f"{len(runs) - fused + len(groups) + len(own)} launches a constraint pass ({fused} small runs fused into "
         f"{len(groups)}); {levels} coarse levels carried down to finer points ({levels - len(own)} inside fused "
-        f"runs, {len(own)} on their own, after a copy of the points)")
+        f"runs, {len(own)} on their own)")
+    # Iterated, each pass starts with a copy of the points (one iteration reads the predicted ones).
+    assert describe_cuda_launches(drape, "gaussSeidel", 2).endswith(", after a copy of the points)")
     unprolonged = launch_plan(drape, runs, "gaussSeidel", is_cuda=True, prolong_coarse_levels=False)
     fused = sum(end - begin for begin, end in unprolonged.groups)
     assert unprolonged.prolong_before == []

@@ -272,13 +272,14 @@ def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh
     fused = sum(end - begin for begin, end in plan.groups)
     levels = len(plan.prolong_before)
     own = levels - sum(len(plan.levels_inside(begin, end)) for begin, end in plan.groups)
-    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + own + (levels > 0)
+    copies = levels > 0 and iterations > 1  # of the points where a pass begins (Solver._allocate_prolongation)
+    launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + own + copies
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
     if plan.groups:
         text += f" ({fused} small runs fused into {len(plan.groups)})"
     if levels:
         text += (f"; {levels} coarse levels carried down to finer points ({levels - own} inside fused runs, "
-                 f"{own} on their own, after a copy of the points)")
+                 f"{own} on their own{', after a copy of the points' if copies else ''})")
     if plan.tiles is not None:
         tiles = plan.tiles
         span = runs[tiles.run_begin:tiles.run_end]
@@ -488,8 +489,14 @@ class Solver:
         counts = [int(np.diff(self.model.prolongation.level_start)[level]) for level in self._own_levels]
         self._own_level_start = np.concatenate([[0], np.cumsum(counts)]).astype(int).tolist()  # in the table
         self.prolongation_table = self._prolongation_table(array, self._own_levels)
-        self._pass_start_position = self.wp.zeros(self.model.particle_count if self.prolong_before else 0,
-                                                  dtype=self.wp.vec3, device=self.device)
+        # Where a pass began: at one iteration a substep, the predicted positions, which the
+        # solver keeps anyway (attachments move only attached points after the prediction, and
+        # a cloth with those has no levels to carry down); else a copy at each pass's start.
+        # One block writes its own (it may hold attached points of another cloth).
+        self._copies_pass_start = bool(self.prolong_before) and (self.iterations > 1 or self.one_block)
+        self._pass_start_position = (self.state.particle_predicted if self.prolong_before and not self._copies_pass_start
+                                     else self.wp.zeros(self.model.particle_count if self.prolong_before else 0,
+                                                        dtype=self.wp.vec3, device=self.device))
         self._no_block_points = self.wp.zeros(0, dtype=int, device=self.device)
 
     def _prolongation_table(self, array, levels: list[int], block_point: np.ndarray | None = None):
@@ -574,7 +581,7 @@ class Solver:
                          [s.constraint_lambda, self.particle_delta])
             self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
             return
-        if self.prolong_before:
+        if self._copies_pass_start:
             self.wp.copy(self._pass_start_position, s.particle_position)
         level = 0  # the next prolongation level
         k = 0
