@@ -243,24 +243,41 @@ def solve_runs(
 
 
 @wp.func
-def prolonged_point_in_block(points: wp.uint64, table: ProlongationTable, t: int, block_point: wp.array(dtype=int),
-                             start_position: wp.array(dtype=wp.vec3)):
+def pass_start_of_place(points: wp.uint64, start_offset: int, place: int, block_point: wp.array(dtype=int),
+                        pass_start_position: wp.array(dtype=wp.vec3)):
+    """Where the pass began for the block's point ``place`` [m]: 3 floats at start_offset + 3
+    place in the block's points (start_offset >= 0), else pass_start_position of its model
+    point (block_point[place]; ``place`` itself where block_point is empty)."""
+    if start_offset >= 0:
+        at = start_offset + 3 * place
+        return wp.vec3(load_shared_float(points, at), load_shared_float(points, at + 1),
+                       load_shared_float(points, at + 2))
+    if block_point.shape[0] == 0:
+        return pass_start_position[place]
+    return pass_start_position[block_point[place]]
+
+
+@wp.func
+def store_pass_start(points: wp.uint64, start_offset: int, place: int, x: wp.vec3):
+    """The block's copy of where the pass began for point ``place`` <- x (``pass_start_of_place``)."""
+    at = start_offset + 3 * place
+    store_shared_float(points, at, x[0])
+    store_shared_float(points, at + 1, x[1])
+    store_shared_float(points, at + 2, x[2])
+
+
+@wp.func
+def prolonged_point_in_block(points: wp.uint64, table: ProlongationTable, t: int, start_offset: int,
+                             block_point: wp.array(dtype=int), pass_start_position: wp.array(dtype=wp.vec3)):
     """``prolongation.prolonged_position`` of target t, whose point and corners are places in
-    the block's points (point ``block_point[place]`` of the model; the same where
-    ``block_point`` is empty), their positions read there: the same sums in the same order,
-    so the same bits."""
+    the block's points, their positions read there and where the pass began from
+    ``pass_start_of_place``: the same sums in the same order, so the same bits."""
     moved = wp.vec3(0.0)
-    identity = block_point.shape[0] == 0
     for k in range(table.corner_start[t], table.corner_start[t + 1]):
         c = table.corner[k]
-        global_c = c
-        if not identity:
-            global_c = block_point[c]
-        moved += table.weight[k] * (xyz(load_point(points, c)) - start_position[global_c])
-    p = table.point[t]
-    if not identity:
-        p = block_point[p]
-    return start_position[p] + moved
+        moved += table.weight[k] * (xyz(load_point(points, c))
+                                    - pass_start_of_place(points, start_offset, c, block_point, pass_start_position))
+    return pass_start_of_place(points, start_offset, table.point[t], block_point, pass_start_position) + moved
 
 
 @wp.func
@@ -277,14 +294,15 @@ def solve_runs_carrying_levels_down(
     cache: int,
     cache_count: int,
     prolongation: ProlongationTable,
+    start_offset: int,
     block_point: wp.array(dtype=int),
     pass_start_position: wp.array(dtype=wp.vec3),
     constraint_lambda: wp.array(dtype=float),
 ):
     """``solve_runs`` over [run_begin, run_end), each level of ``prolongation`` (its points
     places in the block's, see ``prolonged_point_in_block``; before_run inside (run_begin,
-    run_end]) setting its targets just before its run, between two barriers;
-    ``pass_start_position`` holds the model's points where the pass began."""
+    run_end]) setting its targets just before its run, between two barriers; where the
+    pass began from ``pass_start_of_place``."""
     begin = run_begin
     for level in range(prolongation.before_run.shape[0]):
         end = prolongation.before_run[level]
@@ -293,7 +311,8 @@ def solve_runs_carrying_levels_down(
         block_barrier()
         for t in range(prolongation.level_start[level] + lane, prolongation.level_start[level + 1], thread_count):
             store_position(points, prolongation.point[t],
-                           prolonged_point_in_block(points, prolongation, t, block_point, pass_start_position))
+                           prolonged_point_in_block(points, prolongation, t, start_offset, block_point,
+                                                    pass_start_position))
         block_barrier()
         begin = end
     solve_runs(lane, thread_count, points, begin, run_end, runs, block_constraint_points, constraint_base,
@@ -347,13 +366,21 @@ def solve_substep_in_one_block(
     for k in range(lane, constraint_lambda.shape[0], thread_count):
         constraint_lambda[k] = 0.0
     block_barrier()
+    # Where each pass began: after the points in shared memory where it fits (below the
+    # anchor distances), else in global memory, whose reads cost a trip to L2 a corner.
+    start_offset = int(-1)
+    if 7 * point_count <= 4 * SHARED_POINTS:
+        start_offset = 4 * point_count
     for _iteration in range(iterations):
         if prolongation.before_run.shape[0] > 0:
             for i in range(lane, point_count, thread_count):
-                pass_start_position[i] = xyz(load_point(points, i))
+                if start_offset >= 0:
+                    store_pass_start(points, start_offset, i, xyz(load_point(points, i)))
+                else:
+                    pass_start_position[i] = xyz(load_point(points, i))
             block_barrier()
         solve_runs_carrying_levels_down(lane, thread_count, points, 0, runs.start.shape[0], runs, constraint_points,
-                                        0, constraint_rest_length, -1, 0, prolongation, no_block_points,
+                                        0, constraint_rest_length, -1, 0, prolongation, start_offset, no_block_points,
                                         pass_start_position, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
@@ -402,10 +429,16 @@ def solve_small_runs_in_one_block(
     for k in range(lane, cache_count, thread_count):
         store_cached_pair(points, cache, k, block_constraint_points[k])
         store_shared_float(points, cache + 2 * cache_count + k, block_rest_length[k])
+    # Where the pass began, for the levels carried down inside: after the cache where it fits.
+    start_offset = int(-1)
+    if prolongation.before_run.shape[0] > 0 and 7 * point_count + 3 * cache_count <= 5 * SHARED_POINTS:
+        start_offset = cache + 3 * cache_count
+        for s in range(lane, point_count, thread_count):
+            store_pass_start(points, start_offset, s, pass_start_position[block_point[s]])
     block_barrier()
     solve_runs_carrying_levels_down(lane, thread_count, points, run_begin, run_end, runs, block_constraint_points,
-                                    constraint_base, block_rest_length, cache, cache_count, prolongation, block_point,
-                                    pass_start_position, constraint_lambda)
+                                    constraint_base, block_rest_length, cache, cache_count, prolongation, start_offset,
+                                    block_point, pass_start_position, constraint_lambda)
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
     for s in range(lane, point_count, thread_count):
         particle_position[block_point[s]] = xyz(load_point(points, s))
