@@ -166,8 +166,7 @@ def prolongation_runs(model: Model, runs: list[ConstraintRun]) -> list[int]:
     if model.prolongation is None:
         return []
     run_starts = np.array([run.start for run in runs], dtype=np.int64)
-    colour_starts = np.append(model.colour_offsets, model.constraint_count)[model.prolongation.before_colour]
-    return np.searchsorted(run_starts, colour_starts).tolist()
+    return np.searchsorted(run_starts, model.colour_offsets[model.prolongation.before_colour]).tolist()
 
 
 def prolongation_points(prolongation, level: int) -> np.ndarray:
@@ -766,7 +765,7 @@ class Solver:
             modules.append(jacobi if self.method == SolverMethod.JACOBI else constraints)
         if self.contact_strain_limit and constraints not in modules:
             modules.append(constraints)
-        if self.prolong_before:
+        if self._own_levels and not self.one_block:  # else fused groups or one block carry them down
             from .kernels import prolongation
 
             modules.append(prolongation)
