@@ -245,3 +245,18 @@ def test_carrying_coarse_levels_down_more_than_halves_a_drapes_mean_strain():
     # Measured at 1.5 s (32^2, 10 x 1): mean 0.30% against 0.69%; the max, in a few edges on
     # the sphere's side, 15.6% against 12.1% (ACCURACY.md).
     assert carried.strain_mean < 0.5 * representatives_only.strain_mean
+
+
+def test_the_scene_can_turn_the_prolongation_off_as_the_solver_can():
+    # cloth:coarseProlongation false builds no prolongation: the run is the solver's with
+    # prolong_coarse_levels off, bit for bit.
+    scene = free_sheet_flying_apart(16)
+    off = replace(scene, settings=replace(scene.settings, coarse_prolongation=False))
+    model, model_off = build_model(scene), build_model(off)
+    assert model.prolongation is not None and model_off.prolongation is None
+    solvers = [Solver(model, frame_dt=1 / 24, device="cpu", prolong_coarse_levels=False),
+               Solver(model_off, frame_dt=1 / 24, device="cpu")]
+    for _ in range(4):
+        for solver in solvers:
+            solver.step_frame()
+    assert np.array_equal(solvers[0].positions(), solvers[1].positions())

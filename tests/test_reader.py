@@ -72,27 +72,30 @@ def test_frame_range_and_rate_come_from_the_stage_and_flags_override(tmp_path):
     scene = read_stage(tmp_path / "s.usda")
     assert scene.stage.frames == (10, 40) and scene.frame_dt == pytest.approx(1 / 30)
     assert (scene.settings.substeps, scene.settings.iterations, scene.settings.method) == (7, 1, "jacobi")
-    assert not scene.settings.contact_strain_limit  # the schema's fallback
+    assert not scene.settings.contact_strain_limit and scene.settings.coarse_prolongation  # the schema's fallbacks
     scene = read_stage(tmp_path / "s.usda", ReadOptions(frames=(12, 20), substeps=3, method="gaussSeidel",
-                                                        contact_strain_limit=True))
+                                                        contact_strain_limit=True, coarse_prolongation=False))
     assert scene.stage.frames == (12, 20) and scene.settings.substeps == 3
     assert scene.settings.method == "gaussSeidel" and scene.settings.contact_strain_limit
+    assert not scene.settings.coarse_prolongation
     settings.GetAttribute("cloth:contactStrainLimit").Set(True)
+    settings.GetAttribute("cloth:coarseProlongation").Set(False)
     stage.GetRootLayer().Save()
-    assert read_stage(tmp_path / "s.usda").settings.contact_strain_limit
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.settings.contact_strain_limit and not scene.settings.coarse_prolongation
 
 
-def test_a_contact_strain_limit_that_is_not_a_bool_is_one_clear_error(tmp_path):
+@pytest.mark.parametrize("name", ["cloth:contactStrainLimit", "cloth:coarseProlongation"])
+def test_a_scene_switch_that_is_not_a_bool_is_one_clear_error(tmp_path, name):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage)
     settings = stage.DefinePrim("/Settings", "Scope")
     settings.ApplyAPI("ClothSceneAPI")
     # Authored in the layer as an int (as a hand-edited file might have it): USD keeps the int.
-    spec = Sdf.AttributeSpec(stage.GetRootLayer().GetPrimAtPath("/Settings"), "cloth:contactStrainLimit",
-                             Sdf.ValueTypeNames.Int)
+    spec = Sdf.AttributeSpec(stage.GetRootLayer().GetPrimAtPath("/Settings"), name, Sdf.ValueTypeNames.Int)
     spec.default = 1
     stage.GetRootLayer().Save()
-    with pytest.raises(UsdClothError, match=r"<\/Settings>\.cloth:contactStrainLimit: must be a bool, got 1"):
+    with pytest.raises(UsdClothError, match=rf"<\/Settings>\.{name}: must be a bool, got 1"):
         read_stage(tmp_path / "s.usda")
 
 

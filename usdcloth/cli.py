@@ -90,6 +90,10 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--contact-strain-limit", action="store_const", const=True, default=None,
                          help="after each substep's collisions, limit stretch and collide again without friction "
                               "(cloth:contactStrainLimit; 1.7-2x the time a frame)")
+        sub.add_argument("--no-coarse-prolongation", action="store_const", const=False, default=None,
+                         dest="coarse_prolongation",
+                         help="a drape's coarse levels move their representative points only, not carried down "
+                              "to the rest (cloth:coarseProlongation)")
         sub.add_argument("--max-strain", type=_strain, metavar="F",
                          help="run a frame again at 2x, then 4x the substeps while its max edge strain passes F "
                               "(0.05 for 5%%; 0 off; cloth:maxStrain)")
@@ -189,7 +193,8 @@ def _read_options(args):
 
     return ReadOptions(frames=args.frames, substeps=args.substeps, iterations=args.iterations,
                        method=args.solver, contact_strain_limit=args.contact_strain_limit,
-                       max_strain=args.max_strain, prim_paths=args.prims)
+                       max_strain=args.max_strain, coarse_prolongation=args.coarse_prolongation,
+                       prim_paths=args.prims)
 
 
 class _Progress:

@@ -141,7 +141,8 @@ class Model:
     # Substeps a frame at whose boundaries the animated colliders' and attachment targets'
     # poses were sampled (None: not known, as for models built by hand).
     pose_substeps: int | None = None
-    # How free cloth's coarse levels carry their moves down (None: no free cloth with levels).
+    # How free cloth's coarse levels carry their moves down (None: no free cloth with levels,
+    # or the scene's cloth:coarseProlongation off).
     prolongation: Prolongation | None = None
 
     def __post_init__(self):
@@ -414,7 +415,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             compliances.append(cloth.stretch_compliance * 2.0 ** levels)
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
             solve_groups.append(-levels)
-            if len(levels):
+            if len(levels) and scene.settings.coarse_prolongation:
                 prolongations += [(level, targets + offset, starts, corners + offset, weights) for
                                   level, targets, starts, corners, weights in
                                   prolongation_tables(cloth.points, edge, int(levels.max()))]

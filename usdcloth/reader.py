@@ -48,6 +48,7 @@ class ReadOptions:
     method: str | None = None
     contact_strain_limit: bool | None = None
     max_strain: float | None = None
+    coarse_prolongation: bool | None = None
     prim_paths: tuple[str, ...] | None = None
     strict: bool = True  # raise on the first problem; else record it and skip the prim
 
@@ -437,8 +438,12 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
         if not isinstance(strain_limit, bool):
             raise reader.error(f"must be a bool, got {strain_limit!r}", "cloth:contactStrainLimit")
         settings.contact_strain_limit = strain_limit
+        prolongation = reader.value("cloth:coarseProlongation")
+        if not isinstance(prolongation, bool):
+            raise reader.error(f"must be a bool, got {prolongation!r}", "cloth:coarseProlongation")
+        settings.coarse_prolongation = prolongation
         settings.max_strain = reader.number("cloth:maxStrain", minimum=0.0)
-    for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain"):
+    for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain", "coarse_prolongation"):
         override = getattr(options, name)
         if override is not None:
             setattr(settings, name, override)

@@ -130,6 +130,7 @@ class SolverSettings:
     method: str = SolverMethod.GAUSS_SEIDEL
     contact_strain_limit: bool = False  # a stretch-limit pass and frictionless collisions after each substep's collisions
     max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, then 4x the substeps; 0: off
+    coarse_prolongation: bool = True  # a drape's coarse levels carried down to its points (model.Prolongation)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
 
     @property

@@ -13,7 +13,7 @@ import subprocess
 import threading
 
 import bpy
-from bpy.props import EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
 
 MODIFIER_NAME = "usdcloth"
 EXPORTED_PATHS = {}  # object name -> its mesh prim's path in the last export
@@ -59,6 +59,10 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
     max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
                               description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
                                           "2x, then 4x the substeps; 0 is off (cloth:maxStrain)")
+    coarse_prolongation: BoolProperty(name="Carry coarse levels down", default=True,
+                                      description="For cloth that nothing pins: the coarse stretch limits move "
+                                                  "every point, not their representatives alone; less stretch, a "
+                                                  "little more wrinkling (cloth:coarseProlongation)")
     # Each run writes new files: USD keeps a loaded layer open, so a path is never rewritten.
     run: IntProperty(name="Run", default=0, options={"HIDDEN"})
     device: EnumProperty(name="Device", items=[("AUTO", "Auto", "CUDA when present"), ("cpu", "CPU", ""),
@@ -134,6 +138,8 @@ class UsdClothExportHook(bpy.types.USDHook):
             scene.usdcloth.substeps)
         settings_prim.CreateAttribute("cloth:maxStrain", Sdf.ValueTypeNames.Float, False, uniform).Set(
             scene.usdcloth.max_strain)
+        settings_prim.CreateAttribute("cloth:coarseProlongation", Sdf.ValueTypeNames.Bool, False, uniform).Set(
+            scene.usdcloth.coarse_prolongation)
         return True
 
 
@@ -345,6 +351,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         frames.prop(context.scene, "frame_end", text="End")
         box.prop(scene, "substeps")
         box.prop(scene, "max_strain")
+        box.prop(scene, "coarse_prolongation")
         box.prop(scene, "device")
         row = box.row()
         row.operator(USDCLOTH_OT_simulate.bl_idname)
