@@ -260,3 +260,25 @@ def test_the_scene_can_turn_the_prolongation_off_as_the_solver_can():
         for solver in solvers:
             solver.step_frame()
     assert np.array_equal(solvers[0].positions(), solvers[1].positions())
+
+
+def test_a_pinned_cloth_beside_a_drape_moves_alike_in_one_block_fused_runs_and_a_launch_a_colour():
+    # The pinned grid's anchored levels and the drape's coarse levels share colours (level
+    # k of each), and only the drape's are carried down: one block (the passes' starts in
+    # its shared memory, below the anchor distances) and fused runs agree with a launch a
+    # colour bit for bit.
+    hanging, drape = build_scene("hanging", 12, 0, 10, 1), build_scene("sphere", 20, 0, 10, 1)
+    grid = replace(hanging.cloths[0], path="/Grid", points=hanging.cloths[0].points + [2.0, 0.0, 0.0])
+    scene = replace(drape, cloths=[grid, drape.cloths[0]])
+    model = build_model(scene)
+    assert model.prolongation is not None and (model.constraint_kind == ANCHORED).any()
+    assert model.particle_inv_mass[model.prolongation.point].min() > 0  # no pinned point is carried
+    positions = []
+    for one_block, fuse in ((False, False), (True, None), (False, True)):
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", one_block=one_block, fuse_small_runs=fuse)
+        assert solver.one_block == one_block and bool(solver.small_run_groups) == bool(fuse)
+        for _ in range(8):
+            solver.step_frame()
+        positions.append(solver.positions())
+    assert np.abs(positions[0] - model.particle_position).max() > 0.05
+    assert np.array_equal(positions[0], positions[1]) and np.array_equal(positions[0], positions[2])
