@@ -5,13 +5,16 @@ their neighbours then pull them back. Müller 2008's hierarchy instead prolongat
 solve to the fine points. Here, after the colours of coarse level k, every other free point
 moves by the trilinear interpolation, in rest space, of the displacements that the level gave
 the representatives of the 8 cubes of side 2^k edges around it (``--mode const``: its own cube's
-representative's displacement). It runs the built-in bench scene on the CPU without a graph,
-with NumPy between the launches (slow: seconds a frame at 256^2), and prints max and mean
-strain over the frames, the lowest point, and how many edges end stretched past 1-20%.
-ACCURACY.md ("Cloth that no pin holds") has its readings.
+representative's displacement; ``--mode chain``: level k's displacements since the levels began
+to level k - 1's representatives only, and level 1's to every point, as the solver now does;
+``--mode solver``: the solver's own prolongation, ``model.Prolongation``; ``--mode off``: neither).
+It runs the built-in bench scene on the CPU without a graph, with NumPy between the launches
+(slow: seconds a frame at 256^2), and prints max and mean strain over the frames, the lowest
+point, and how many edges end stretched past 1-20%. ACCURACY.md ("Cloth that no pin holds",
+"Carrying the levels down") has its readings.
 
-    python benchmarks/prolongation_prototype.py [--mode off|const|linear] [--scene sphere] [--size 64]
-                                                [--frames 48] [--friction F]
+    python benchmarks/prolongation_prototype.py [--mode off|const|linear|chain|solver] [--scene sphere]
+                                                [--size 64] [--frames 48] [--friction F]
 """
 from __future__ import annotations
 
