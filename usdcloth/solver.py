@@ -199,6 +199,16 @@ class LaunchPlan:
         """The prolongation levels fused group (begin, end) runs: small ones, begin < prolong_before <= end."""
         return [level for level in self.small_levels if begin < self.prolong_before[level] <= end]
 
+    def own_levels(self) -> list:
+        """The prolongation levels no fused group runs: their own launches, or one block's."""
+        inside = {level for begin, end in self.groups for level in self.levels_inside(begin, end)}
+        return [level for level in range(len(self.prolong_before)) if level not in inside]
+
+    def copies_pass_start(self, iterations: int) -> bool:
+        """Whether a pass starts with a copy of the points for the prolongation to read: iterated,
+        or inside one block (at one iteration the others read the predicted positions)."""
+        return bool(self.prolong_before) and (iterations > 1 or self.one_block)
+
 
 def launch_plan(model: Model, runs: list[ConstraintRun], method: str, is_cuda: bool, one_block: bool | None = None,
                 fuse_small_runs: bool | None = None, tile_mesh_runs: bool | None = False,
@@ -269,9 +279,7 @@ def describe_cuda_launches(model: Model, method: str, iterations: int, tile_mesh
         return f"one launch of one block a substep ({model.particle_count} points, largest colour " \
                f"{int(np.diff(model.colour_offsets).max())} constraints)"
     fused = sum(end - begin for begin, end in plan.groups)
-    levels = len(plan.prolong_before)
-    own = levels - sum(len(plan.levels_inside(begin, end)) for begin, end in plan.groups)
-    copies = levels > 0 and iterations > 1  # of the points where a pass begins (Solver._allocate_prolongation)
+    levels, own, copies = len(plan.prolong_before), len(plan.own_levels()), plan.copies_pass_start(iterations)
     launches = len(runs) - fused + len(plan.groups) + (plan.tiles is not None) + own + copies
     text = f"{launches} launch{'es' if launches != 1 else ''} a constraint pass"
     if plan.groups:
@@ -483,16 +491,14 @@ class Solver:
         """The prolongation levels launched on their own, or run by one block a substep, as a
         ``kernels.prolongation.ProlongationTable`` (an empty one without), and the positions
         where a pass began."""
-        inside = {level for group in self._group_levels.values() for level in group}
-        self._own_levels = [level for level in range(len(self.prolong_before)) if level not in inside]
-        counts = [int(np.diff(self.model.prolongation.level_start)[level]) for level in self._own_levels]
-        self._own_level_start = np.concatenate([[0], np.cumsum(counts)]).astype(int).tolist()  # in the table
-        self.prolongation_table = self._prolongation_table(array, self._own_levels)
+        self._own_levels = self._plan.own_levels()
+        # Where each own level's targets start in the table (host side, for the launches).
+        self.prolongation_table, self._own_level_start = self._prolongation_table(array, self._own_levels)
         # Where a pass began: at one iteration a substep, the predicted positions, which the
         # solver keeps anyway (attachments move only attached points after the prediction, and
         # a cloth with those has no levels to carry down); else a copy at each pass's start.
         # One block writes its own (it may hold attached points of another cloth).
-        self._copies_pass_start = bool(self.prolong_before) and (self.iterations > 1 or self.one_block)
+        self._copies_pass_start = self._plan.copies_pass_start(self.iterations)
         self._pass_start_position = (self.state.particle_predicted if self.prolong_before and not self._copies_pass_start
                                      else self.wp.zeros(self.model.particle_count if self.prolong_before else 0,
                                                         dtype=self.wp.vec3, device=self.device))
@@ -500,7 +506,8 @@ class Solver:
 
     def _prolongation_table(self, array, levels: list[int], block_point: np.ndarray | None = None):
         """A ``ProlongationTable`` of the model's prolongation ``levels`` (in order), their
-        targets and corners as places in ``block_point`` where given."""
+        targets and corners as places in ``block_point`` where given, and where each level's
+        targets start in it (levels + 1 ints)."""
         from .kernels.prolongation import ProlongationTable
 
         p = self.model.prolongation
@@ -524,7 +531,7 @@ class Solver:
                              ("corner", corners)):
             setattr(table, name, array(np.asarray(values, dtype=np.int32), int))
         table.weight = array((np.concatenate(weights) if levels else np.zeros(0)).astype(np.float32), float)
-        return table
+        return table, level_start
 
     def _allocate_small_run_groups(self, array, stored_lengths: np.ndarray):
         """For each of ``small_run_groups``, by its first run: its end run, its first
@@ -545,7 +552,7 @@ class Solver:
                                       if run.length_start >= 0 else np.zeros(run.count, np.float32) for run in runs])
             launches[begin] = (end, first, array(local, self.wp.vec2i), array(lengths.astype(np.float32), float),
                                array(block_point.astype(np.int32), int),
-                               self._prolongation_table(array, levels, block_point))
+                               self._prolongation_table(array, levels, block_point)[0])
         return launches
 
     def _bind_surface_attachments(self, array):
