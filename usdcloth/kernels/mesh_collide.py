@@ -72,14 +72,17 @@ def mesh_contact_local(
     # shorter move that crosses ends within margin of the surface, so the query finds it.
     # Most points in contact move far less than the margin a substep (the rock sample: the
     # same positions bit for bit, 1.37x faster a frame on the CPU).
+    closest = wp.vec3(0.0)
+    face_normal = wp.vec3(0.0)
+    if query.result:
+        closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
+        face_normal = wp.mesh_eval_face_normal(mesh, query.face)
     sweep = travel > margin
     if travel > 0.0 and not sweep and query.result:
-        near = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
         if closed != 0:
             sweep = query.sign < 0.0
         else:
-            face_normal = wp.mesh_eval_face_normal(mesh, query.face)
-            sweep = wp.dot(p_previous - near, face_normal) * wp.dot(p - near, face_normal) <= 0.0
+            sweep = wp.dot(p_previous - closest, face_normal) * wp.dot(p - closest, face_normal) <= 0.0
     crossed = False
     if sweep:
         direction = motion / travel
@@ -95,8 +98,6 @@ def mesh_contact_local(
             crossed = True
     if not crossed:
         if query.result:
-            closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
-            face_normal = wp.mesh_eval_face_normal(mesh, query.face)
             # A closed mesh's points belong outside; an open surface has no inside,
             # so a point belongs on the side it started on.
             side = float(1.0)
