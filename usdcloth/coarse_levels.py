@@ -166,17 +166,20 @@ def _rest_mesh(points: np.ndarray, triangles: np.ndarray):
     return wp.Mesh(points=rest_position, indices=indices), rest_position
 
 
-def free_long_range_pairs(points: np.ndarray, triangles: np.ndarray,
-                          edge_length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def free_long_range_pairs(points: np.ndarray, triangles: np.ndarray, edge_length: float,
+                          level_representatives: dict | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Coarse stretch limits of one cloth: for k = 1, 2, ... while a level has
     two or more representatives, pairs of representatives of neighbouring cubes
-    of side 2^k ``edge_length`` [m] whose rest chord lies on the surface.
-    Returns (pairs (m, 2), max lengths (m,) [m], levels (m,))."""
+    of side 2^k ``edge_length`` [m] whose rest chord lies on the surface. Each level's
+    ``representatives`` go into ``level_representatives[k]`` where given (for
+    ``prolongation_tables``). Returns (pairs (m, 2), max lengths (m,) [m], levels (m,))."""
     rest_mesh = None if covers_its_convex_hull(points, triangles) else _rest_mesh(points, triangles)
     pairs, lengths, levels = [], [], []
     level = 1
     while True:
         chosen, cells = representatives(points, edge_length * 2.0 ** level)
+        if level_representatives is not None:
+            level_representatives[level] = (chosen, cells)
         if len(chosen) < 2:
             break
         candidates = neighbour_pairs(chosen, cells)
@@ -218,13 +221,18 @@ def interpolation_weights(points: np.ndarray, spacing: float, targets: np.ndarra
     return starts, chosen[rows[kept]], weights[kept]
 
 
-def prolongation_tables(points: np.ndarray, edge_length: float, levels: int) -> list[tuple]:
+def prolongation_tables(points: np.ndarray, edge_length: float, levels: int,
+                        level_representatives: dict | None = None) -> list[tuple]:
     """Where each coarse level k = levels .. 1 of one cloth (cubes of side 2^k
     ``edge_length`` [m]) carries its displacements down: the representatives of level
     k - 1 that level k does not hold (after level 1: every point but level 1's), with
-    their ``interpolation_weights`` over level k's representatives. Returns, coarse to
-    fine, one (level, targets, corner starts, corner representatives, weights) a level."""
-    level_representatives = {k: representatives(points, edge_length * 2.0 ** k) for k in range(1, levels + 1)}
+    their ``interpolation_weights`` over level k's representatives (taken from
+    ``level_representatives`` where ``free_long_range_pairs`` found them). Returns, coarse
+    to fine, one (level, targets, corner starts, corner representatives, weights) a level."""
+    level_representatives = dict(level_representatives or {})
+    for k in range(1, levels + 1):
+        if k not in level_representatives:
+            level_representatives[k] = representatives(points, edge_length * 2.0 ** k)
     tables = []
     for level in range(levels, 0, -1):
         below = np.zeros(len(points), dtype=bool)

@@ -409,7 +409,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
             # one value a level, so that each colour has one compliance).
             edge = float(np.median(np.linalg.norm(cloth.points[edges[:, 0]] - cloth.points[edges[:, 1]], axis=1)))
-            pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge)
+            level_representatives = {}  # computed once, for the pairs and the prolongation
+            pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge, level_representatives)
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
             compliances.append(cloth.stretch_compliance * 2.0 ** levels)
@@ -418,7 +419,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             if len(levels) and scene.settings.coarse_prolongation:
                 prolongations += [(level, targets + offset, starts, corners + offset, weights) for
                                   level, targets, starts, corners, weights in
-                                  prolongation_tables(cloth.points, edge, int(levels.max()))]
+                                  prolongation_tables(cloth.points, edge, int(levels.max()),
+                                                      level_representatives)]
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
