@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size; None:
+# Warp's choice, LBVH with 4 triangles a leaf on CUDA, SAH on the CPU).
+MESH_BVH_OPTIONS = {"bvh_constructor": None, "bvh_leaf_size": None}
+
 
 class PoseTable:
     """(substeps + 1, items) rotations and translations on the device, for items
@@ -83,7 +87,8 @@ class DeviceColliders:
             self.mesh_objects = [
                 wp.Mesh(points=array(c.mesh_points.astype(np.float32), wp.vec3),
                         indices=array(c.mesh_triangles.astype(np.int32).reshape(-1), wp.int32),
-                        velocities=wp.zeros(len(c.mesh_points), dtype=wp.vec3, device=device))
+                        velocities=wp.zeros(len(c.mesh_points), dtype=wp.vec3, device=device),
+                        **MESH_BVH_OPTIONS)
                 for c in self.meshes
             ]
             # 1 during the first frame: look for points that start inside a closed mesh.

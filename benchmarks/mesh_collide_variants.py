@@ -1,0 +1,148 @@
+"""Where the mesh drape's collision time goes: the collision kernel against edited copies of itself.
+
+The mesh scene of ``usdcloth bench`` (a lumpy sphere of ``--triangles`` triangles under an
+n^2 cloth) is stepped ``--settle`` frames, so that the cloth lies on its collider, then each
+variant of ``usdcloth/kernels/mesh_collide.py`` replaces the solver's collision kernel in
+turn, from that same state: ms/frame of the frame graph (``--frames`` frames), the collision
+launches' event time a frame (eager frames), and the max strain and points inside after.
+A variant is the module's source with named edits (each must match once); it is written
+beside this file's output and imported as a module of its own:
+
+- ``current``: the kernel as it is;
+- ``always-sweep``: the swept ray for every point that moved (the kernel before the ray
+  was kept to moves longer than the margin or ending across the surface);
+- ``no-sweep``: never the ray (not a correct kernel: what the closest-point query costs alone);
+- ``no-query``: neither the ray nor the query finding anything (not a correct kernel: what the
+  launch, its loads and stores and the frame transforms cost).
+
+``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
+(``colliders.MESH_BVH_OPTIONS``; "default" is Warp's choice, LBVH with 4 triangles a leaf on CUDA).
+
+    python benchmarks/mesh_collide_variants.py [--sizes 256,1024] [--triangles 100000]
+                                               [--variants current,always-sweep,no-sweep,no-query]
+                                               [--bvh default,lbvh:1,lbvh:8,sah:4] [--json PATH]
+"""
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import warp as wp
+
+import usdcloth.colliders
+import usdcloth.kernels
+import usdcloth.kernels.mesh_collide as mesh_collide
+from usdcloth.bench import build_scene, graph_ms_per_frame
+from usdcloth.metrics import MetricsProbe
+from usdcloth.model import build_model
+from usdcloth.solver import Solver
+
+SOURCE = Path(mesh_collide.__file__)
+EDITS = {
+    "current": [],
+    "always-sweep": [("sweep = travel > margin", "sweep = travel > 0.0")],
+    "no-sweep": [("sweep = travel > margin", "sweep = travel < 0.0"),
+                 ("if travel > 0.0 and not sweep and query.result:", "if travel < 0.0:")],
+    "no-query": [("sweep = travel > margin", "sweep = travel < 0.0"),
+                 ("if travel > 0.0 and not sweep and query.result:", "if travel < 0.0:"),
+                 ("wp.mesh_query_point_sign_normal(mesh, p, margin)", "wp.mesh_query_point_sign_normal(mesh, p, 1.0e-12)")],
+}
+
+
+def variant_module(name: str, folder: Path):
+    """``mesh_collide`` with variant ``name``'s edits, as a module of its own (its own Warp module)."""
+    if not EDITS[name]:
+        return mesh_collide
+    text = SOURCE.read_text().replace("from .collide import", "from usdcloth.kernels.collide import")
+    for old, new in EDITS[name]:
+        if text.count(old) != 1:
+            raise SystemExit(f"{SOURCE}: variant {name}: {old!r} must occur once")
+        text = text.replace(old, new)
+    path = folder / f"mesh_collide_{name.replace('-', '_')}.py"
+    path.write_text(text)
+    spec = importlib.util.spec_from_file_location(path.stem, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[path.stem] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def bvh_options(text: str) -> dict:
+    """``colliders.MESH_BVH_OPTIONS`` for "default" or "constructor:leaf size"."""
+    if text == "default":
+        return {"bvh_constructor": None, "bvh_leaf_size": None}
+    constructor, leaf = text.split(":")
+    return {"bvh_constructor": constructor, "bvh_leaf_size": int(leaf)}
+
+
+def collision_ms(solver, frames: int) -> float | None:
+    """Event time a frame [ms] of the collision launches over ``frames`` eager frames (CUDA only)."""
+    if not solver.device.is_cuda:
+        return None
+    solver.use_graph, graph = False, solver._graph
+    solver._graph = None
+    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+    for _ in range(frames):
+        solver.step_frame()
+    total = sum(r.elapsed for r in wp.timing_end() if "collide_meshes" in r.name)
+    solver.use_graph, solver._graph = True, graph
+    return total / frames
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", default="256,1024")
+    parser.add_argument("--triangles", type=int, default=100000)
+    parser.add_argument("--variants", default="current,always-sweep,no-sweep,no-query")
+    parser.add_argument("--bvh", default="default,lbvh:1,lbvh:8,sah:4,sah:8")
+    parser.add_argument("--settle", type=int, default=30, help="frames stepped before the variants run")
+    parser.add_argument("--frames", type=int, default=20)
+    parser.add_argument("--device", default="cuda")
+    parser.add_argument("--json")
+    args = parser.parse_args()
+    folder = Path(tempfile.mkdtemp(prefix="mesh_collide_variants_"))
+    variants = {name: variant_module(name, folder) for name in args.variants.split(",")}
+    rows = []
+    for size in (int(s) for s in args.sizes.split(",")):
+        model = build_model(build_scene("mesh", size, args.triangles, 10, 1))
+        settled = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device)
+        for _ in range(args.settle):
+            settled.step_frame()
+        start = settled.positions(), settled.velocities()
+        runs = [(name, "default") for name in variants] + [("current", bvh) for bvh in args.bvh.split(",")
+                                                             if bvh != "default"]
+        for name, bvh in runs:
+            module = variants.get(name, mesh_collide)
+            usdcloth.kernels.mesh_collide = module  # what colliders.py's `from .kernels import mesh_collide` finds
+            usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options(bvh)
+            try:
+                wp.load_module(module, device=args.device)
+                solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device)
+                solver.load_state(*start)
+                solver.set_frame(args.settle)
+                solver.colliders.deep_check.zero_()  # as after the first frame
+                ms = graph_ms_per_frame(solver, args.frames, warmup=2)
+                collide = collision_ms(solver, args.frames)
+                metrics = MetricsProbe(solver).measure(0)
+            finally:
+                usdcloth.kernels.mesh_collide = mesh_collide
+                usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options("default")
+            row = {"size": size, "points": model.particle_count, "variant": name, "bvh": bvh, "ms_per_frame": ms,
+                   "collision_ms_per_frame": collide, "strain_max": metrics.strain_max,
+                   "strain_mean": metrics.strain_mean, "points_inside": metrics.penetration_count}
+            rows.append(row)
+            collide_text = "n/a" if collide is None else f"{collide:.3f} ms"
+            print(f"{size}^2 {name:>13} bvh {bvh:>7}: {ms:.3f} ms/frame, collisions {collide_text}, "
+                  f"max strain {100 * metrics.strain_max:.2f}%, inside {metrics.penetration_count}", flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps({"device": str(wp.get_device(args.device).name), "rows": rows},
+                                              indent=1))
+
+
+if __name__ == "__main__":
+    main()
