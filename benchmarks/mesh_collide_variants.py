@@ -16,11 +16,13 @@ beside this file's output and imported as a module of its own:
   launch, its loads and stores and the frame transforms cost).
 
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
-(``colliders.MESH_BVH_OPTIONS``; "default" is Warp's choice, LBVH with 4 triangles a leaf on CUDA).
+(``colliders.MESH_BVH_OPTIONS``; "default" is Warp's choice, LBVH with 4 triangles a leaf on
+CUDA; listed again at the end, it shows the run-to-run noise). ``--samples`` times the named
+samples' frame graphs (24 frames from the start, the solver's own launches) on each of them.
 
     python benchmarks/mesh_collide_variants.py [--sizes 256,1024] [--triangles 100000]
                                                [--variants current,always-sweep,no-sweep,no-query]
-                                               [--bvh default,lbvh:1,lbvh:8,sah:4] [--json PATH]
+                                               [--bvh lbvh:1,sah:4,default] [--samples rock] [--json PATH]
 """
 from __future__ import annotations
 
@@ -39,6 +41,7 @@ import usdcloth.kernels.mesh_collide as mesh_collide
 from usdcloth.bench import build_scene, graph_ms_per_frame
 from usdcloth.metrics import MetricsProbe
 from usdcloth.model import build_model
+from usdcloth.reader import read_stage
 from usdcloth.solver import Solver
 
 SOURCE = Path(mesh_collide.__file__)
@@ -98,7 +101,8 @@ def main():
     parser.add_argument("--sizes", default="256,1024")
     parser.add_argument("--triangles", type=int, default=100000)
     parser.add_argument("--variants", default="current,always-sweep,no-sweep,no-query")
-    parser.add_argument("--bvh", default="default,lbvh:1,lbvh:8,sah:4,sah:8")
+    parser.add_argument("--bvh", default="lbvh:1,lbvh:2,sah:1,sah:2,sah:4,default")
+    parser.add_argument("--samples", default="", help="comma-separated samples/*.usda names")
     parser.add_argument("--settle", type=int, default=30, help="frames stepped before the variants run")
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--device", default="cuda")
@@ -113,8 +117,7 @@ def main():
         for _ in range(args.settle):
             settled.step_frame()
         start = settled.positions(), settled.velocities()
-        runs = [(name, "default") for name in variants] + [("current", bvh) for bvh in args.bvh.split(",")
-                                                             if bvh != "default"]
+        runs = [(name, "default") for name in variants] + [("current", bvh) for bvh in args.bvh.split(",")]
         for name, bvh in runs:
             module = variants.get(name, mesh_collide)
             usdcloth.kernels.mesh_collide = module  # what colliders.py's `from .kernels import mesh_collide` finds
@@ -138,6 +141,22 @@ def main():
             collide_text = "n/a" if collide is None else f"{collide:.3f} ms"
             print(f"{size}^2 {name:>13} bvh {bvh:>7}: {ms:.3f} ms/frame, collisions {collide_text}, "
                   f"max strain {100 * metrics.strain_max:.2f}%, inside {metrics.penetration_count}", flush=True)
+    for sample in filter(None, args.samples.split(",")):
+        scene = read_stage(f"samples/{sample}.usda")
+        model = build_model(scene)
+        for bvh in ["default"] + args.bvh.split(","):
+            usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options(bvh)
+            try:
+                solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps,
+                                iterations=scene.settings.iterations, device=args.device,
+                                contact_strain_limit=scene.settings.contact_strain_limit)
+                ms = graph_ms_per_frame(solver, 24, warmup=2)
+                collide = collision_ms(solver, 4)
+            finally:
+                usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options("default")
+            rows.append({"sample": sample, "bvh": bvh, "ms_per_frame": ms, "collision_ms_per_frame": collide})
+            collide_text = "n/a" if collide is None else f"{collide:.3f} ms"
+            print(f"{sample} bvh {bvh:>7}: {ms:.3f} ms/frame, collisions {collide_text} (frames 26-29)", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"device": str(wp.get_device(args.device).name), "rows": rows},
                                               indent=1))
