@@ -18,7 +18,9 @@ beside this file's output and imported as a module of its own:
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
 (``colliders.MESH_BVH_OPTIONS``; "default" is Warp's choice, LBVH with 4 triangles a leaf on
 CUDA; listed again at the end, it shows the run-to-run noise). ``--samples`` times the named
-samples' frame graphs (24 frames from the start, the solver's own launches) on each of them.
+samples' frame graphs (24 frames from the start, the solver's own launches) on each of them,
+and on Warp's BVH at each of ``--sample-block-dims`` (threads a block of the launches a point:
+the collisions, the prediction and the velocity update; not the one-block substep).
 
     python benchmarks/mesh_collide_variants.py [--sizes 256,1024] [--triangles 100000]
                                                [--variants current,always-sweep,no-sweep,no-query]
@@ -42,7 +44,7 @@ from usdcloth.bench import build_scene, graph_ms_per_frame
 from usdcloth.metrics import MetricsProbe
 from usdcloth.model import build_model
 from usdcloth.reader import read_stage
-from usdcloth.solver import Solver
+from usdcloth.solver import DEFAULT_BLOCK_DIM, Solver
 
 SOURCE = Path(mesh_collide.__file__)
 EDITS = {
@@ -103,6 +105,7 @@ def main():
     parser.add_argument("--variants", default="current,always-sweep,no-sweep,no-query")
     parser.add_argument("--bvh", default="lbvh:1,lbvh:2,sah:1,sah:2,sah:4,default")
     parser.add_argument("--samples", default="", help="comma-separated samples/*.usda names")
+    parser.add_argument("--sample-block-dims", default="32,64,128")
     parser.add_argument("--settle", type=int, default=30, help="frames stepped before the variants run")
     parser.add_argument("--frames", type=int, default=20)
     parser.add_argument("--device", default="cuda")
@@ -144,19 +147,22 @@ def main():
     for sample in filter(None, args.samples.split(",")):
         scene = read_stage(f"samples/{sample}.usda")
         model = build_model(scene)
-        for bvh in ["default"] + args.bvh.split(","):
+        settings = [("default", DEFAULT_BLOCK_DIM)] + [(bvh, DEFAULT_BLOCK_DIM) for bvh in args.bvh.split(",")] + [
+            ("default", int(b)) for b in args.sample_block_dims.split(",")]
+        for bvh, block_dim in settings:
             usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options(bvh)
             try:
                 solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps,
-                                iterations=scene.settings.iterations, device=args.device,
+                                iterations=scene.settings.iterations, device=args.device, block_dim=block_dim,
                                 contact_strain_limit=scene.settings.contact_strain_limit)
                 ms = graph_ms_per_frame(solver, 24, warmup=2)
                 collide = collision_ms(solver, 4)
             finally:
                 usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options("default")
-            rows.append({"sample": sample, "bvh": bvh, "ms_per_frame": ms, "collision_ms_per_frame": collide})
+            rows.append({"sample": sample, "bvh": bvh, "block_dim": block_dim, "ms_per_frame": ms,
+                         "collision_ms_per_frame": collide})
             collide_text = "n/a" if collide is None else f"{collide:.3f} ms"
-            print(f"{sample} bvh {bvh:>7}: {ms:.3f} ms/frame, collisions {collide_text} (frames 26-29)", flush=True)
+            print(f"{sample} bvh {bvh:>7} block {block_dim:>4}: {ms:.3f} ms/frame, collisions {collide_text} (frames 26-29)", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps({"device": str(wp.get_device(args.device).name), "rows": rows},
                                               indent=1))
