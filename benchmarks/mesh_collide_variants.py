@@ -16,8 +16,9 @@ beside this file's output and imported as a module of its own:
   launch, its loads and stores and the frame transforms cost).
 
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
-(``colliders.MESH_BVH_OPTIONS``; "default" is Warp's choice, LBVH with 4 triangles a leaf on
-CUDA; listed again at the end, it shows the run-to-run noise). ``--samples`` times the named
+(``colliders.MESH_BVH_OPTIONS``, SAH with 2 triangles a leaf; "default" is Warp's own choice,
+LBVH with 4 triangles a leaf on CUDA; listed again at the end, it shows the run-to-run noise).
+The variants run on Warp's own choice. ``--samples`` times the named
 samples' frame graphs (24 frames from the start, the solver's own launches) on each of them,
 and on Warp's BVH at each of ``--sample-block-dims`` (threads a block of the launches a point:
 the collisions, the prediction and the velocity update; not the one-block substep).
@@ -76,8 +77,11 @@ def variant_module(name: str, folder: Path):
     return module
 
 
+SOLVER_BVH = dict(usdcloth.colliders.MESH_BVH_OPTIONS)
+
+
 def bvh_options(text: str) -> dict:
-    """``colliders.MESH_BVH_OPTIONS`` for "default" or "constructor:leaf size"."""
+    """``colliders.MESH_BVH_OPTIONS`` for "default" (Warp's choice) or "constructor:leaf size"."""
     if text == "default":
         return {"bvh_constructor": None, "bvh_leaf_size": None}
     constructor, leaf = text.split(":")
@@ -136,7 +140,7 @@ def main():
                 metrics = MetricsProbe(solver).measure(0)
             finally:
                 usdcloth.kernels.mesh_collide = mesh_collide
-                usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options("default")
+                usdcloth.colliders.MESH_BVH_OPTIONS = SOLVER_BVH
             row = {"size": size, "points": model.particle_count, "variant": name, "bvh": bvh, "ms_per_frame": ms,
                    "collision_ms_per_frame": collide, "strain_max": metrics.strain_max,
                    "strain_mean": metrics.strain_mean, "points_inside": metrics.penetration_count}
@@ -158,7 +162,7 @@ def main():
                 ms = graph_ms_per_frame(solver, 24, warmup=2)
                 collide = collision_ms(solver, 4)
             finally:
-                usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options("default")
+                usdcloth.colliders.MESH_BVH_OPTIONS = SOLVER_BVH
             rows.append({"sample": sample, "bvh": bvh, "block_dim": block_dim, "ms_per_frame": ms,
                          "collision_ms_per_frame": collide})
             collide_text = "n/a" if collide is None else f"{collide:.3f} ms"

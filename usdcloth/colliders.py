@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
-# How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size; None:
-# Warp's choice, LBVH with 4 triangles a leaf on CUDA, SAH on the CPU).
-MESH_BVH_OPTIONS = {"bvh_constructor": None, "bvh_leaf_size": None}
+# How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
+# closest-point queries are most of a draped cloth's collision time; against Warp's choice on
+# CUDA (LBVH, 4 triangles a leaf), SAH with 2 a leaf cut them by 19-22% on an H100 (the mesh
+# drape, 100k triangles, 256^2 and 1024^2; BENCHMARKS.md), the best of the six tried there and
+# within 3% of the best on the CPU. SAH builds on the host: 0.4 s for 1M triangles.
+MESH_BVH_OPTIONS = {"bvh_constructor": "sah", "bvh_leaf_size": 2}
 
 
 class PoseTable:
