@@ -2,6 +2,7 @@
 
 import hashlib
 import os
+from time import sleep
 
 import numpy as np
 import pytest
@@ -112,6 +113,26 @@ def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch):
     with pytest.raises(UsdClothError, match=r"frame 8.*</World/Cloth>|</World/Cloth>.*frame 8"):
         simulate(str(small_stage), str(out), device="cpu")
     assert sorted(os.listdir(tmp_path)) == ["in.usda"]
+
+
+def test_the_kernels_load_before_the_frames_are_timed(small_stage, tmp_path, monkeypatch):
+    # Compiling on a fresh machine takes seconds; it is setup, not part of ms/frame.
+    from usdcloth import solver as solver_module
+
+    real_prepare = solver_module.Solver.prepare
+    loads = []
+
+    def slow_prepare(self):
+        if not self._prepared:
+            loads.append(self)
+            sleep(2.0)
+        real_prepare(self)
+
+    monkeypatch.setattr(solver_module.Solver, "prepare", slow_prepare)
+    result = simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")
+    assert len(loads) == 1 and result.setup_seconds >= 2.0
+    assert result.seconds < 2.0  # the 15 frames of an 8 x 8 cloth, without the 2 s
+    assert f"after {result.setup_seconds:.1f} s of setup" in result.summary()
 
 
 def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_stage, tmp_path):

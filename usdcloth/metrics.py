@@ -61,10 +61,14 @@ def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
 
 class MetricsProbe:
     """Measures a Solver's current state into row ``k`` of device tables (``capacity``
-    rows), read back together by ``collect``; allocates everything at construction."""
+    rows), read back together by ``collect``; allocates everything, and loads its
+    kernels, at construction."""
 
     def __init__(self, solver, capacity: int = 1):
+        from .kernels import metrics as k
+
         wp = solver.wp
+        wp.load_module(k, device=solver.device)
         self.solver = solver
         self.wp = wp
         model, device = solver.model, solver.device

@@ -27,6 +27,7 @@ class SimulationResult:
     point_count: int
     cloth_count: int
     seconds: float  # wall time of the stepping and writing loop [s]
+    setup_seconds: float = 0.0  # before it: device arrays, kernels loaded (compiled where not cached) [s]
     metrics: list[FrameMetrics] = field(default_factory=list)  # one per simulated frame
     warnings: list[str] = field(default_factory=list)
     refined: str | None = None  # with a max-strain target: how many frames ran at more substeps
@@ -53,7 +54,7 @@ class SimulationResult:
         refined = f"; {self.refined}" if self.refined else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
-                f"{self.ms_per_frame:.1f} ms/frame, max strain {100 * self.max_strain:.2f}% "
+                f"{self.ms_per_frame:.1f} ms/frame after {self.setup_seconds:.1f} s of setup, max strain {100 * self.max_strain:.2f}% "
                 f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}")
 
 
@@ -113,13 +114,20 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
     solver_options = dict(iterations=settings.iterations, method=settings.method, device=device,
                           record_lambdas=metrics_path is not None, contact_strain_limit=settings.contact_strain_limit)
-    refiner = None
+    # Device arrays, and kernels compiled where not cached (seconds on a fresh machine):
+    # timed apart, so that ms/frame is the frames' own.
+    setup_started = time.perf_counter()
+    refiner = probe = None
     if settings.max_strain > 0:
         refiner = FrameRefiner(model, max_strain=settings.max_strain, frame_dt=scene.frame_dt,
                                substeps=settings.substeps, **solver_options)
         solver = refiner.solver
     else:
         solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, **solver_options)
+        probe = MetricsProbe(solver, capacity=scene.stage.frames[1] - scene.stage.frames[0])
+    for each in refiner.solvers if refiner is not None else [solver]:
+        each.prepare()
+    setup_seconds = time.perf_counter() - setup_started
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
     first, last = scene.stage.frames
     total = last - first
@@ -140,7 +148,6 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
             finish(index, refiner.positions())
     else:
-        probe = MetricsProbe(solver, capacity=total)
         # Metrics stay on the device until the end. Velocities are read from the live
         # state, so writing them is not pipelined.
         solver.step_frames_reading_back(total, finish,
@@ -158,6 +165,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     seconds = time.perf_counter() - started
     return SimulationResult(output_path=str(out), device=str(solver.device), frames=total,
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
+                            setup_seconds=setup_seconds,
                             metrics=metrics, warnings=scene.warnings,
                             refined=refiner.summary() if refiner is not None else None)
 

@@ -371,6 +371,7 @@ class Solver:
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
+        self._prepared = False  # prepare() has loaded the kernel modules
         self.use_graph = use_graph
         self.block_dim = int(block_dim)  # threads per block of every step launch (CUDA)
         self.stage_clock = None  # set by the benchmark: times each stage of a substep
@@ -783,6 +784,19 @@ class Solver:
         return modules
 
     # ---- public --------------------------------------------------------------
+    def prepare(self):
+        """Load the Warp modules this scene needs, compiling those the kernel cache lacks
+        (seconds on a fresh machine), each for the block size it is launched with. The
+        first ``step_frame`` calls it; call it first to keep that time out of a frame's."""
+        if self._prepared:
+            return
+        from .kernels import one_block
+
+        for module in self.kernel_modules():
+            self.wp.load_module(module, device=self.device,
+                                block_dim=self.one_block_threads if module is one_block else self.block_dim)
+        self._prepared = True
+
     def step_frame(self):
         """Advance one frame (all substeps). The first call captures the frame as a
         graph (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp
@@ -794,11 +808,7 @@ class Solver:
             self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
         if self._graph is None and self.use_graph:
-            from .kernels import one_block
-
-            for module in self.kernel_modules():  # compiled for the block size it is launched with
-                wp.load_module(module, device=self.device,
-                               block_dim=self.one_block_threads if module is one_block else self.block_dim)
+            self.prepare()  # a graph cannot compile inside its capture
             with wp.ScopedCapture(device=self.device) as capture:
                 self._simulate_frame()
             self._graph = capture.graph
