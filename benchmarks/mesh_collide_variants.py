@@ -45,7 +45,8 @@ from usdcloth.bench import build_scene, graph_ms_per_frame
 from usdcloth.metrics import MetricsProbe
 from usdcloth.model import build_model
 from usdcloth.reader import read_stage
-from usdcloth.solver import DEFAULT_BLOCK_DIM, Solver
+from usdcloth.launch_plan import DEFAULT_BLOCK_DIM
+from usdcloth.solver import Solver
 
 SOURCE = Path(mesh_collide.__file__)
 EDITS = {

@@ -206,7 +206,7 @@ def test_a_long_range_attachment_holds_when_stretched_and_lets_go_when_slack():
 
 
 def test_constraint_runs_split_colours_by_compliance_and_kind_and_number_lambdas_and_lengths():
-    from usdcloth.solver import ConstraintRun, constraint_runs
+    from usdcloth.launch_plan import ConstraintRun, constraint_runs
 
     offsets = np.array([0, 3, 3, 7, 9])  # colours of 3, 0, 4 and 2 constraints
     compliance = np.array([0.0, 0.0, 0.0, 1e-3, 1e-3, 0.0, 2e-3, 0.0, 0.0])
@@ -355,7 +355,7 @@ def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only
     from usdcloth.bench import build_scene
     from usdcloth.kernels.one_block import SHARED_POINTS
     from usdcloth.model import build_model
-    from usdcloth.solver import one_block_suits
+    from usdcloth.launch_plan import one_block_suits
 
     small, large_colours = (build_model(build_scene("hanging", size, 0, 10, 1)) for size in (32, 64))
     drape = build_model(build_scene("sphere", 64, 0, 10, 1))
@@ -411,7 +411,7 @@ def test_fused_small_runs_move_every_point_as_a_launch_a_colour_does(scene_name,
 def test_small_run_groups_are_maximal_stretches_of_small_runs_that_fit():
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
-    from usdcloth.solver import MIN_FUSED_RUNS, constraint_runs, small_run_groups
+    from usdcloth.launch_plan import MIN_FUSED_RUNS, constraint_runs, small_run_groups
 
     model = build_model(build_scene("sphere", 32, 0, 10, 1))
     runs, _, _ = constraint_runs(model.colour_offsets, model.constraint_compliance)
@@ -440,7 +440,7 @@ def test_the_cuda_launch_description_counts_the_launches_the_solver_makes():
     # What ``usdcloth inspect`` says a GPU would launch: the solver's own choice, counted.
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
-    from usdcloth.solver import describe_cuda_launches, launch_plan, solver_runs
+    from usdcloth.launch_plan import describe_cuda_launches, launch_plan, solver_runs
 
     drape, grid = (build_model(build_scene(name, 64, 0, 10, 1)) for name in ("sphere", "hanging"))
     runs, _, _ = solver_runs(drape, "gaussSeidel", lambdas=False)

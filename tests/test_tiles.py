@@ -7,7 +7,8 @@ import pytest
 
 from usdcloth.bench import build_scene
 from usdcloth.model import BEND, STRETCH, build_model
-from usdcloth.solver import Solver, launch_plan, solver_runs
+from usdcloth.launch_plan import launch_plan, solver_runs
+from usdcloth.solver import Solver
 from usdcloth.tiles import TILE_POINTS, plan_tiles, point_tiles, tileable_runs
 
 

@@ -7,7 +7,7 @@ import sys
 
 from .errors import UsdClothError
 from .scene import SolverMethod
-from .solver import DEFAULT_BLOCK_DIM
+from .launch_plan import DEFAULT_BLOCK_DIM
 
 EXIT_USER_ERROR = 2
 

@@ -8,7 +8,7 @@ from .errors import UsdClothError
 from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene
-from .solver import describe_cuda_launches
+from .launch_plan import describe_cuda_launches
 
 _DIMENSION_NAMES = {
     ColliderShape.PLANE: (),
