@@ -131,6 +131,19 @@ def test_bench_times_the_mesh_colours_in_tiles_beside_fused_runs(tmp_path, run_c
     assert tiled["strain_max"] == pytest.approx(fused["strain_max"], rel=0.2)
 
 
+def test_bench_puts_the_contact_strain_limit_beside_a_drape_without_it(tmp_path, run_cli):
+    # Nothing to limit on the hanging grid, so it runs once; on the 24^2 sphere drape the
+    # limit's pass after the collisions holds the landing's stretch down (17.3% -> 7.0%).
+    code, _, err = run_cli("bench", "--scene", "hanging,sphere", "--sizes", "24", "--frames", "4", "--device", "cpu",
+                           "--contact-strain-limit", "off,on", "--json", tmp_path / "b.json")
+    assert code == 0, err
+    rows = json.loads((tmp_path / "b.json").read_text())
+    assert [(r["scene"], r["contact_strain_limit"]) for r in rows] == [
+        ("hanging", False), ("sphere", False), ("sphere", True)]
+    without, limited = rows[1:]
+    assert limited["strain_max"] < 0.5 * without["strain_max"] and limited["penetration_count"] == 0
+
+
 def test_the_device_bytes_count_the_arrays_in_tables_structs_and_groups():
     # The bench's bytes a point: the tiles' arrays (a dict), the prolongation's (a Warp
     # struct; 64^2: level 1's 3,072 points launch on their own) and the fused groups'

@@ -71,6 +71,8 @@ class BenchRow:
     launches: str  # "per-colour", "fused" (small runs fused), "tiled" (fused, and the mesh's colours in tiles) or
     # "one-block" (a substep in one launch): launches_used
     prolongation: bool  # whether the coarse levels of free cloth were carried down (Solver.prolong_coarse_levels)
+    contact_strain_limit: bool  # Solver.contact_strain_limit: a stretch-limit pass and frictionless collisions after
+    # each substep's collisions (drapes only)
     substeps: int
     iterations: int
     device: str
@@ -181,7 +183,7 @@ def launches_used(solver: Solver) -> str:
 
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
               iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows",
-              launches: str = "auto", prolongation: bool = True) -> BenchRow:
+              launches: str = "auto", prolongation: bool = True, contact_strain_limit: bool = False) -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
     in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
     expects a model built with each colour's constraints sorted by their lower point
@@ -191,7 +193,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     auto (the solver picks), per-colour (a launch a run), fused (a launch a run but one
     for each stretch of small runs: ``Solver``'s fuse_small_runs), tiled (fused, and the
     mesh's colours in tiles: ``Solver``'s tile_mesh_runs) or one-block (a launch a
-    substep). ``prolongation``: ``Solver``'s prolong_coarse_levels (drapes only)."""
+    substep). ``prolongation``: ``Solver``'s prolong_coarse_levels (drapes only);
+    ``contact_strain_limit``: ``Solver``'s contact_strain_limit (scenes with colliders)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     if launches == "one-block" and model.particle_count > SHARED_POINTS:
@@ -199,7 +202,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                             f"has {model.particle_count} (use smaller --sizes, or auto)")
     solver = Solver(model, frame_dt=1 / 24, substeps=substeps, iterations=iterations, device=device,
                     block_dim=block_dim, one_block=LAUNCHES[launches][0], fuse_small_runs=LAUNCHES[launches][1],
-                    tile_mesh_runs=LAUNCHES[launches][2], prolong_coarse_levels=prolongation)
+                    tile_mesh_runs=LAUNCHES[launches][2], prolong_coarse_levels=prolongation,
+                    contact_strain_limit=contact_strain_limit)
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
@@ -214,7 +218,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     triangles = sum(len(c.mesh_triangles) for c in model.mesh_colliders)
     return BenchRow(scene=scene_name, points=model.particle_count, constraints=model.constraint_count,
                     colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, order=order,
-                    launches=launches_used(solver), prolongation=bool(solver.prolong_before), substeps=substeps,
+                    launches=launches_used(solver), prolongation=bool(solver.prolong_before),
+                    contact_strain_limit=solver.contact_strain_limit, substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
@@ -250,7 +255,8 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
 
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
-              progress=None, orders=("rows",), launches=("auto",), prolongations=(True,)) -> list[BenchRow]:
+              progress=None, orders=("rows",), launches=("auto",), prolongations=(True,),
+              contact_strain_limits=(False,)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -262,12 +268,15 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         model = build_model(built)
         build_seconds = time.perf_counter() - started
         sorted_model = build_model(built, sort_within_colours=True) if "sorted" in orders else None
-        for block, s, i, order, launch, prolong in product(block_dims, substeps, iterations, orders, launches,
-                                                           prolongations):
+        for block, s, i, order, launch, prolong, limit in product(block_dims, substeps, iterations, orders, launches,
+                                                                  prolongations, contact_strain_limits):
             if not prolong and model.prolongation is None and len(prolongations) > 1:
                 continue  # the same run as with it: nothing to carry down
+            if limit and not model.colliders and len(contact_strain_limits) > 1:
+                continue  # the same run as without it: no contact to limit
             row = bench_one(scene, built, sorted_model if order == "sorted" else model, build_seconds, block, s, i,
-                            device, frames, order=order, launches=launch, prolongation=prolong)
+                            device, frames, order=order, launches=launch, prolongation=prolong,
+                            contact_strain_limit=limit)
             rows.append(row)
             if progress is not None:
                 progress(row)

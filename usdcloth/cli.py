@@ -167,6 +167,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--prolongation", type=_choices("on", "off"), default=["on"], metavar="LIST",
                        help="on: the coarse levels of a drape carry their moves down to every point (the "
                             "default); off: only their representatives move; on,off: both")
+    bench.add_argument("--contact-strain-limit", type=_choices("on", "off"), default=["off"], metavar="LIST",
+                       help="on: after each substep's collisions, limit stretch and collide again without "
+                            "friction (cloth:contactStrainLimit; scenes with a collider); off (the default); "
+                            "off,on: both")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
@@ -277,7 +281,8 @@ def _run(args) -> int:
             stages = ", ".join(f"{stage} {ms:.3f}" for stage, ms in row.stage_ms.items())
             print(f"{row.scene} {row.points} points, {row.collider_triangles} collider triangles, "
                   f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}, {row.launches}"
-                  f"{', prolonged' if row.prolongation else ''}: "
+                  f"{', prolonged' if row.prolongation else ''}"
+                  f"{', contact strain limit' if row.contact_strain_limit else ''}: "
                   f"{row.ms_per_frame:.3f} ms/frame "
                   f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
                   f"{stages} ms; max strain {100 * row.strain_max:.2f}% (mean {100 * row.strain_mean:.2f}%), "
@@ -286,7 +291,8 @@ def _run(args) -> int:
 
         rows = run_bench(args.scene, args.sizes, args.collider_triangles, args.block_dims, args.substeps,
                          args.iterations, device=device, frames=args.frames, progress=show, orders=args.order,
-                         launches=args.launches, prolongations=[value == "on" for value in args.prolongation])
+                         launches=args.launches, prolongations=[value == "on" for value in args.prolongation],
+                         contact_strain_limits=[value == "on" for value in args.contact_strain_limit])
         written = write_bench(rows, args.json, args.csv, args.plot)
         if written:
             print("wrote " + ", ".join(written))
