@@ -61,8 +61,7 @@ class PoseTable:
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
-    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int,
-                 frictionless_pass: bool = False):
+    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int):
         self.wp = wp
         self.block_dim = block_dim
         self.device = device
@@ -110,12 +109,6 @@ class DeviceColliders:
             self.mesh_thickness = floats(self.meshes, "thickness")
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
-        # Zero coefficients for collide(frictionless=True): mu = (cloth + collider) / 2 = 0.
-        self.no_friction = None
-        if frictionless_pass:
-            self.no_friction = (wp.zeros(model.particle_count, dtype=float, device=device),
-                                wp.zeros(len(self.analytic), dtype=float, device=device),
-                                wp.zeros(len(self.meshes), dtype=float, device=device))
 
     @property
     def has_deforming(self) -> bool:
@@ -154,20 +147,18 @@ class DeviceColliders:
 
     def collide(self, substep: int, model_arrays, state, frictionless: bool = False):
         """The collision passes of substep ``substep`` (0-based within the frame);
-        ``frictionless`` (built with frictionless_pass) with every friction coefficient 0."""
+        ``frictionless`` with every friction coefficient 0."""
         wp = self.wp
         n = len(state.particle_position)
         outputs = [state.particle_position, state.particle_previous, state.particle_predicted]
-        particle_friction, friction, mesh_friction = (
-            self.no_friction if frictionless else
-            (model_arrays.particle_friction, getattr(self, "friction", None), getattr(self, "mesh_friction", None)))
-        particle = [model_arrays.particle_inv_mass, model_arrays.particle_thickness, particle_friction]
+        friction_scale = 0.0 if frictionless else 1.0
+        particle = [model_arrays.particle_inv_mass, model_arrays.particle_thickness, model_arrays.particle_friction]
         if self.analytic:
             from .kernels import collide
 
             wp.launch(collide.collide_analytic, dim=n,
                       inputs=particle + [self.shape, self.poses.rotation, self.poses.translation, self.dimensions,
-                                         self.thickness, friction, substep],
+                                         self.thickness, self.friction, substep, friction_scale],
                       outputs=outputs, device=self.device, block_dim=self.block_dim)
         if self.meshes:
             from .kernels import mesh_collide
@@ -175,7 +166,7 @@ class DeviceColliders:
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
-                                         self.mesh_thickness, mesh_friction, self.mesh_deforming,
+                                         self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
                                          self.deep_check, substep,
-                                         self.frame_dt / self.substeps],
+                                         self.frame_dt / self.substeps, friction_scale],
                       outputs=outputs, device=self.device, block_dim=self.block_dim)

@@ -149,14 +149,13 @@ class Solver:
             self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
-        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps, self.block_dim,
-                                         frictionless_pass=self.contact_strain_limit) if self.has_colliders else None
+        self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps,
+                                         self.block_dim) if self.has_colliders else None
         if self.contact_strain_limit:
-            # The stretch runs once more, as limits: their stored lengths negated (unilateral, see constraints.py).
+            # The stretch runs once more, as limits (solve_colour_as_limits: their own lengths, no copy).
             kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]
             self.stretch_limit_runs = [run for run in self.constraint_runs
                                        if run.length_start >= 0 and kind[run.start] == STRETCH]
-            self.stretch_limit_length = array(-np.abs(stored_lengths), float)
         if self.colliders is not None and self.colliders.has_deforming:
             self.use_graph = False  # a BVH refit per substep is not captured
         if self.has_attachments:
@@ -483,8 +482,8 @@ class Solver:
             m = self.device_model
             with self._stage("constraints"):
                 for run in self.stretch_limit_runs:
-                    self._launch(constraints.solve_colour, run.count,
-                                 [run.start, run.length_start, 0.0, m.constraint_points, self.stretch_limit_length,
+                    self._launch(constraints.solve_colour_as_limits, run.count,
+                                 [run.start, run.length_start, m.constraint_points, m.constraint_rest_length,
                                   m.particle_inv_mass], [s.particle_position])
             with self._stage("collisions"):
                 self.colliders.collide(substep, m, s, frictionless=True)

@@ -199,12 +199,14 @@ def collide_analytic(
     collider_thickness: wp.array(dtype=float),
     collider_friction: wp.array(dtype=float),
     substep: int,
+    friction_scale: float,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
 ):
     """Push each movable point out of every collider to distance (cloth + collider
-    thickness) from its surface, then apply friction against the collider's motion.
+    thickness) from its surface, then apply friction against the collider's motion, of
+    coefficient mu = friction_scale (particle + collider) / 2 (a scale of 0: frictionless).
 
     Collider poses are rows ``substep`` (start of the substep) and ``substep + 1``
     (its end) of the frame's pose table: world = R local + t. A depenetration
@@ -223,7 +225,7 @@ def collide_analytic(
         margin = particle_thickness[tid] + collider_thickness[c]
         p, previous_push, n, depth = contact_push_local(p, p_previous, collider_shape[c], collider_dimensions[c],
                                                         margin)
-        mu = 0.5 * (particle_friction[tid] + collider_friction[c])
+        mu = friction_scale * 0.5 * (particle_friction[tid] + collider_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
         )

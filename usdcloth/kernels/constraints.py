@@ -141,6 +141,24 @@ def solve_colour(
 
 
 @wp.kernel
+def solve_colour_as_limits(
+    colour_start: int,
+    length_start: int,
+    constraint_points: wp.array(dtype=wp.vec2i),
+    constraint_rest_length: wp.array(dtype=float),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """One colour solved as stiff limits: each constraint may only shorten its points' distance
+    to its length L, |x_i - x_j| <= L (signed length -|L|, ``signed_distance_delta_lambda``),
+    whatever its own kind and compliance (the contact strain limit's pass over the stretch
+    colours, reading their own lengths)."""
+    tid = wp.tid()
+    project_distance(constraint_points[colour_start + tid], -wp.abs(constraint_rest_length[length_start + tid]),
+                     particle_inv_mass, 0.0, 0.0, particle_position)
+
+
+@wp.kernel
 def solve_compliant_colour(
     colour_start: int,
     length_start: int,

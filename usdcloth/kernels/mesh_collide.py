@@ -163,11 +163,13 @@ def collide_meshes(
     deep_check: wp.array(dtype=int),
     substep: int,
     dt: float,
+    friction_scale: float,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
 ):
-    """Push each movable point out of every mesh collider, then apply friction."""
+    """Push each movable point out of every mesh collider, then apply friction of coefficient
+    mu = friction_scale (particle + mesh) / 2 (a scale of 0: frictionless)."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -189,7 +191,7 @@ def collide_meshes(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
             deep_check[0],
         )
-        mu = 0.5 * (particle_friction[tid] + mesh_friction[c])
+        mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
         )
