@@ -51,11 +51,11 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert coarse and int(coarse.group(1)) > 0
     # 2,304 points and at most 1,121 constraints a colour: one block a substep on a GPU.
     assert "on CUDA: one launch of one block a substep (2304 points, largest colour 1121 constraints)" in out
-    # The rock turns on the contact strain limit in its ClothSceneAPI; a flag turns it on anywhere.
+    # The contact strain limit is on unless a stage or a flag turns it off; the line says when it is off.
     code, out, _ = run_cli("inspect", SAMPLES / "rock.usda")
-    assert code == 0 and "20 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
-    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--contact-strain-limit", "--max-strain", "0")
-    assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, contact strain limit)" in out
+    assert code == 0 and "20 substeps x 1 iterations (gaussSeidel); gravity" in out
+    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--no-contact-strain-limit", "--max-strain", "0")
+    assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, no contact strain limit)" in out
     code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--no-coarse-prolongation", "--max-strain", "0")
     assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, coarse levels not carried down)" in out
 

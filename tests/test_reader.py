@@ -72,17 +72,17 @@ def test_frame_range_and_rate_come_from_the_stage_and_flags_override(tmp_path):
     scene = read_stage(tmp_path / "s.usda")
     assert scene.stage.frames == (10, 40) and scene.frame_dt == pytest.approx(1 / 30)
     assert (scene.settings.substeps, scene.settings.iterations, scene.settings.method) == (7, 1, "jacobi")
-    assert not scene.settings.contact_strain_limit and scene.settings.coarse_prolongation  # the schema's fallbacks
+    assert scene.settings.contact_strain_limit and scene.settings.coarse_prolongation  # the schema's fallbacks
     scene = read_stage(tmp_path / "s.usda", ReadOptions(frames=(12, 20), substeps=3, method="gaussSeidel",
-                                                        contact_strain_limit=True, coarse_prolongation=False))
+                                                        contact_strain_limit=False, coarse_prolongation=False))
     assert scene.stage.frames == (12, 20) and scene.settings.substeps == 3
-    assert scene.settings.method == "gaussSeidel" and scene.settings.contact_strain_limit
+    assert scene.settings.method == "gaussSeidel" and not scene.settings.contact_strain_limit
     assert not scene.settings.coarse_prolongation
-    settings.GetAttribute("cloth:contactStrainLimit").Set(True)
+    settings.GetAttribute("cloth:contactStrainLimit").Set(False)
     settings.GetAttribute("cloth:coarseProlongation").Set(False)
     stage.GetRootLayer().Save()
     scene = read_stage(tmp_path / "s.usda")
-    assert scene.settings.contact_strain_limit and not scene.settings.coarse_prolongation
+    assert not scene.settings.contact_strain_limit and not scene.settings.coarse_prolongation
 
 
 @pytest.mark.parametrize("name", ["cloth:contactStrainLimit", "cloth:coarseProlongation"])

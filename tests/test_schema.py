@@ -59,7 +59,7 @@ def test_scene_and_collider_fallbacks():
     assert scope.GetAttribute("cloth:iterations").Get() == 1
     assert scope.GetAttribute("cloth:solver").Get() == "gaussSeidel"
     assert list(scope.GetAttribute("cloth:solver").GetMetadata("allowedTokens")) == ["gaussSeidel", "jacobi"]
-    assert scope.GetAttribute("cloth:contactStrainLimit").Get() is False
+    assert scope.GetAttribute("cloth:contactStrainLimit").Get() is True
     assert scope.GetAttribute("cloth:coarseProlongation").Get() is True
     ball = UsdGeom.Sphere.Define(stage, "/Ball").GetPrim()
     ball.ApplyAPI("ClothColliderAPI")

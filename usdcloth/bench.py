@@ -256,7 +256,7 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
               progress=None, orders=("rows",), launches=("auto",), prolongations=(True,),
-              contact_strain_limits=(False,)) -> list[BenchRow]:
+              contact_strain_limits=(True,)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:

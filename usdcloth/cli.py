@@ -87,9 +87,11 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--substeps", type=_positive_int, metavar="N", help="substeps per frame")
         sub.add_argument("--iterations", type=_positive_int, metavar="N", help="constraint passes per substep")
         sub.add_argument("--solver", choices=SolverMethod.ALL, help="constraint solver")
-        sub.add_argument("--contact-strain-limit", action="store_const", const=True, default=None,
-                         help="after each substep's collisions, limit stretch and collide again without friction "
-                              "(cloth:contactStrainLimit; 1.7-2x the time a frame)")
+        sub.add_argument("--no-contact-strain-limit", action="store_const", const=False, default=None,
+                         dest="contact_strain_limit",
+                         help="no stretch-limit pass and frictionless collisions after each substep's collisions "
+                              "(cloth:contactStrainLimit, on by default: 1.15-1.6x the time a frame on a GPU, "
+                              "1.25-1.4x on the CPU, for 1.2-3x less max strain on drapes)")
         sub.add_argument("--no-coarse-prolongation", action="store_const", const=False, default=None,
                          dest="coarse_prolongation",
                          help="a drape's coarse levels move their representative points only, not carried down "
@@ -167,10 +169,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--prolongation", type=_choices("on", "off"), default=["on"], metavar="LIST",
                        help="on: the coarse levels of a drape carry their moves down to every point (the "
                             "default); off: only their representatives move; on,off: both")
-    bench.add_argument("--contact-strain-limit", type=_choices("on", "off"), default=["off"], metavar="LIST",
-                       help="on: after each substep's collisions, limit stretch and collide again without "
-                            "friction (cloth:contactStrainLimit; scenes with a collider); off (the default); "
-                            "off,on: both")
+    bench.add_argument("--contact-strain-limit", type=_choices("on", "off"), default=["on"], metavar="LIST",
+                       help="on (the default, as cloth:contactStrainLimit): after each substep's collisions, "
+                            "limit stretch and collide again without friction (scenes with a collider); off: "
+                            "not; off,on: both")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")

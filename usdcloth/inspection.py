@@ -42,7 +42,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"stage {info.path}: metersPerUnit {info.meters_per_unit:g}, upAxis {info.up_axis}",
         f"  frames {info.frames[0]}:{info.frames[1]} at {info.time_codes_per_second:g} fps; "
         f"{settings.substeps} substeps x {settings.iterations} iterations ({settings.method}"
-        f"{', contact strain limit' if settings.contact_strain_limit else ''}"
+        f"{', no contact strain limit' if not settings.contact_strain_limit and scene.colliders else ''}"
         f"{', coarse levels not carried down' if not settings.coarse_prolongation else ''}"
         f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x the substeps' if settings.max_strain > 0 else ''}"
         f"); gravity ({gravity}) m/s^2",

@@ -128,7 +128,7 @@ class SolverSettings:
     substeps: int = 10
     iterations: int = 1
     method: str = SolverMethod.GAUSS_SEIDEL
-    contact_strain_limit: bool = False  # a stretch-limit pass and frictionless collisions after each substep's collisions
+    contact_strain_limit: bool = True  # a stretch-limit pass and frictionless collisions after each substep's collisions
     max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, then 4x the substeps; 0: off
     coarse_prolongation: bool = True  # a drape's coarse levels carried down to its points (model.Prolongation)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]

@@ -34,6 +34,7 @@ scene.usdcloth.device = "cpu"
 result = bpy.ops.usdcloth.simulate()
 scene.usdcloth.max_strain = 0.2  # the second run with a max-strain target
 scene.usdcloth.coarse_prolongation = False  # and its coarse levels not carried down
+scene.usdcloth.contact_strain_limit = False  # and no stretch-limit pass after the collisions
 again = bpy.ops.usdcloth.simulate()  # re-simulating replaces the cache
 caches_after_second_run = [m.name for m in plane.modifiers], len(bpy.data.cache_files)
 modifier = plane.modifiers.get("usdcloth")
@@ -62,7 +63,9 @@ files_before_clear = sorted(os.listdir(cache_folder))
 inputs = [name for name in files_before_clear if name.endswith("_input.usdc")]
 input_stage = Usd.Stage.Open(os.path.join(cache_folder, inputs[0]))
 input_max_strain = input_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:maxStrain").Get()
-input_prolongation = input_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:coarseProlongation").Get()
+input_settings = input_stage.GetPrimAtPath("/usdcloth_settings")
+input_prolongation = input_settings.GetAttribute("cloth:coarseProlongation").Get()
+input_strain_limit = input_settings.GetAttribute("cloth:contactStrainLimit").Get()
 cleared = bpy.ops.usdcloth.clear_cache()
 files_after_clear = sorted(os.listdir(cache_folder))
 with open(report_path, "w") as handle:
@@ -73,4 +76,5 @@ with open(report_path, "w") as handle:
                "sphere_radius": 0.25, "cleared": sorted(cleared),
                "modifiers_after_clear": [m.name for m in plane.modifiers],
                "files_before_clear": files_before_clear, "files_after_clear": files_after_clear,
-               "input_max_strain": input_max_strain, "input_prolongation": input_prolongation}, handle)
+               "input_max_strain": input_max_strain, "input_prolongation": input_prolongation,
+               "input_strain_limit": input_strain_limit}, handle)

@@ -63,6 +63,11 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
                                       description="For cloth that nothing pins: the coarse stretch limits move "
                                                   "every point, not their representatives alone; less stretch, a "
                                                   "little more wrinkling (cloth:coarseProlongation)")
+    contact_strain_limit: BoolProperty(name="Let friction-held stretch go", default=True,
+                                       description="After each substep's collisions, shorten stretched edges and "
+                                                   "collide again without friction: less stretch where the cloth "
+                                                   "rests on colliders, 1.2-1.6x the time a frame "
+                                                   "(cloth:contactStrainLimit)")
     # Each run writes new files: USD keeps a loaded layer open, so a path is never rewritten.
     run: IntProperty(name="Run", default=0, options={"HIDDEN"})
     device: EnumProperty(name="Device", items=[("AUTO", "Auto", "CUDA when present"), ("cpu", "CPU", ""),
@@ -140,6 +145,8 @@ class UsdClothExportHook(bpy.types.USDHook):
             scene.usdcloth.max_strain)
         settings_prim.CreateAttribute("cloth:coarseProlongation", Sdf.ValueTypeNames.Bool, False, uniform).Set(
             scene.usdcloth.coarse_prolongation)
+        settings_prim.CreateAttribute("cloth:contactStrainLimit", Sdf.ValueTypeNames.Bool, False, uniform).Set(
+            scene.usdcloth.contact_strain_limit)
         return True
 
 
@@ -352,6 +359,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         box.prop(scene, "substeps")
         box.prop(scene, "max_strain")
         box.prop(scene, "coarse_prolongation")
+        box.prop(scene, "contact_strain_limit")
         box.prop(scene, "device")
         row = box.row()
         row.operator(USDCLOTH_OT_simulate.bl_idname)
