@@ -13,7 +13,11 @@ beside this file's output and imported as a module of its own:
   was kept to moves longer than the margin or ending across the surface);
 - ``no-sweep``: never the ray (not a correct kernel: what the closest-point query costs alone);
 - ``no-query``: neither the ray nor the query finding anything (not a correct kernel: what the
-  launch, its loads and stores and the frame transforms cost).
+  launch, its loads and stores and the frame transforms cost);
+- ``limit-full-pass`` and ``limit-contact-faces`` (not edits: the kernel as it is, on the
+  solver's BVH): the contact strain limit on, its second, frictionless collision pass once
+  the whole mesh pass again (as before the contact faces were kept) and once
+  reusing the faces the first pass found (the solver's).
 
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
 (``colliders.MESH_BVH_OPTIONS``, SAH with 2 triangles a leaf; "default" is Warp's own choice,
@@ -117,7 +121,8 @@ def main():
     parser.add_argument("--json")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="mesh_collide_variants_"))
-    variants = {name: variant_module(name, folder) for name in args.variants.split(",")}
+    names = args.variants.split(",")
+    variants = {name: variant_module(name, folder) for name in names if not name.startswith("limit-")}
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
         model = build_model(build_scene("mesh", size, args.triangles, 10, 1))
@@ -125,14 +130,18 @@ def main():
         for _ in range(args.settle):
             settled.step_frame()
         start = settled.positions(), settled.velocities()
-        runs = [(name, "default") for name in variants] + [("current", bvh) for bvh in args.bvh.split(",")]
+        runs = [(name, "default" if name in variants else "sah:2") for name in names] + [
+            ("current", bvh) for bvh in args.bvh.split(",")]
         for name, bvh in runs:
             module = variants.get(name, mesh_collide)
             usdcloth.kernels.mesh_collide = module  # what colliders.py's `from .kernels import mesh_collide` finds
             usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options(bvh)
             try:
                 wp.load_module(module, device=args.device)
-                solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device)
+                solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device,
+                                contact_strain_limit=name.startswith("limit-"))
+                if name == "limit-full-pass":  # no faces kept: the second pass queries the whole mesh again
+                    solver.colliders.contact_face = wp.zeros((0, 1), dtype=int, device=args.device)
                 solver.load_state(*start)
                 solver.set_frame(args.settle)
                 solver.colliders.deep_check.zero_()  # as after the first frame

@@ -185,3 +185,72 @@ def test_a_refit_bvh_answers_like_a_rebuilt_one():
         wp.launch(closest, dim=200, inputs=[mesh.id, queries], outputs=[out], device="cpu")
         answers.append(out.numpy())
     np.testing.assert_allclose(answers[0], answers[1], atol=1e-6)
+
+
+def test_the_closest_point_on_a_triangle_matches_a_dense_sampling_and_says_when_it_is_inside():
+    import warp as wp
+
+    from usdcloth.kernels.mesh_collide import closest_point_on_triangle
+    from usdcloth.warp_runtime import init_warp
+
+    init_warp()
+
+    @wp.kernel
+    def closest(p: wp.array(dtype=wp.vec3), a: wp.array(dtype=wp.vec3), b: wp.array(dtype=wp.vec3),
+                c: wp.array(dtype=wp.vec3), out: wp.array(dtype=wp.vec3), inside: wp.array(dtype=int)):
+        i = wp.tid()
+        point, over_face = closest_point_on_triangle(p[i], a[i], b[i], c[i])
+        out[i] = point
+        inside[i] = wp.where(over_face, 1, 0)
+
+    rng = np.random.default_rng(7)
+    p, a, b, c = (rng.normal(size=(300, 3)).astype(np.float32) for _ in range(4))
+    arrays = [wp.array(v, dtype=wp.vec3, device="cpu") for v in (p, a, b, c)]
+    out, inside = wp.zeros(300, dtype=wp.vec3, device="cpu"), wp.zeros(300, dtype=int, device="cpu")
+    wp.launch(closest, dim=300, inputs=arrays, outputs=[out, inside], device="cpu")
+    u, v = np.meshgrid(np.linspace(0, 1, 401), np.linspace(0, 1, 401))
+    keep = u + v <= 1
+    u, v = u[keep][:, None], v[keep][:, None]
+    for i in range(300):
+        samples = a[i] + u * (b[i] - a[i]) + v * (c[i] - a[i])
+        nearest = np.linalg.norm(samples - p[i], axis=1).min()
+        assert np.linalg.norm(out.numpy()[i] - p[i]) == pytest.approx(nearest, abs=5e-3)
+        # Inside the face: p's projection onto the triangle's plane is the closest point.
+        normal = np.cross(b[i] - a[i], c[i] - a[i])
+        normal /= np.linalg.norm(normal)
+        projection = p[i] - normal * np.dot(p[i] - a[i], normal)
+        assert bool(inside.numpy()[i]) == bool(np.allclose(out.numpy()[i], projection, atol=1e-5))
+
+
+def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a_whole_mesh_pass():
+    # A 24^2 cloth dropped on a 2,000-triangle lumpy sphere, the contact strain limit on: its
+    # frictionless second pass pushes a resting point off the face the first pass found (no BVH
+    # query) and gives the others the whole pass again. From the same settled state, one frame
+    # against the whole pass for every point: the same cloth to a tenth of a millimetre; and no
+    # point inside in any frame.
+    import warp as wp
+
+    from usdcloth.bench import build_scene
+    from usdcloth.metrics import MetricsProbe
+    from usdcloth.model import build_model
+
+    model = build_model(build_scene("mesh", 24, 2000, 10, 1))
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
+    probe = MetricsProbe(solver)
+    for frame in range(16):
+        solver.step_frame()
+        assert probe.measure(frame).penetration_count == 0, frame
+    codes = solver.colliders.contact_face.numpy()[:, 0]
+    assert (codes >= 0).sum() > 100  # points resting on the mesh, each with its face
+    start = solver.positions(), solver.velocities()
+    ends = []
+    for kept in (True, False):
+        again = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
+        if not kept:
+            again.colliders.contact_face = wp.zeros((0, 1), dtype=int, device="cpu")
+        again.load_state(*start)
+        again.set_frame(16)
+        again.colliders.deep_check.zero_()
+        again.step_frame()
+        ends.append(again.positions())
+    assert 0 < np.abs(ends[0] - ends[1]).max() < 1e-4

@@ -61,7 +61,10 @@ class PoseTable:
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
-    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int):
+    def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int,
+                 keep_contact_faces: bool = False):
+        """``keep_contact_faces``: for a frictionless second pass (``collide(frictionless=True)``),
+        the mesh pass keeps each point's contact face (4 B a point and mesh)."""
         self.wp = wp
         self.block_dim = block_dim
         self.device = device
@@ -109,6 +112,8 @@ class DeviceColliders:
             self.mesh_thickness = floats(self.meshes, "thickness")
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
+            self.contact_face = wp.zeros((model.particle_count if keep_contact_faces else 0, len(self.meshes)),
+                                         dtype=int, device=device)
 
     @property
     def has_deforming(self) -> bool:
@@ -147,7 +152,9 @@ class DeviceColliders:
 
     def collide(self, substep: int, model_arrays, state, frictionless: bool = False):
         """The collision passes of substep ``substep`` (0-based within the frame);
-        ``frictionless`` with every friction coefficient 0."""
+        ``frictionless`` with every friction coefficient 0; built with keep_contact_faces,
+        it reuses the faces the pass before found (a point resting on one is pushed off it
+        again without a BVH query: ``mesh_collide.pushed_off_kept_face``)."""
         wp = self.wp
         n = len(state.particle_position)
         outputs = [state.particle_position, state.particle_previous, state.particle_predicted]
@@ -168,5 +175,6 @@ class DeviceColliders:
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
                                          self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
                                          self.deep_check, substep,
-                                         self.frame_dt / self.substeps, friction_scale],
-                      outputs=outputs, device=self.device, block_dim=self.block_dim)
+                                         self.frame_dt / self.substeps, friction_scale,
+                                         int(frictionless and self.contact_face.shape[0] > 0)],
+                      outputs=outputs + [self.contact_face], device=self.device, block_dim=self.block_dim)

@@ -150,7 +150,8 @@ class Solver:
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
         self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps,
-                                         self.block_dim) if self.has_colliders else None
+                                         self.block_dim, keep_contact_faces=self.contact_strain_limit
+                                         ) if self.has_colliders else None
         if self.contact_strain_limit:
             # The stretch runs once more, as limits (solve_colour_as_limits: their own lengths, no copy).
             kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]

@@ -21,6 +21,12 @@ the relative motion is what is tested. Per point and mesh:
    closest point with the ray-vote sign; if inside, it goes out to ``margin``
    and its start position moves with it, adding no velocity.
 
+With the contact strain limit, each point's contact face and side from the first
+pass (``contact_face``) is kept for the second, frictionless one
+(``reuse_contact_faces``): after the limit pass has moved the points a little, a
+point still over the inside of its face is pushed off that face again without a
+BVH query (``pushed_off_kept_face``); the others take the whole pass again.
+
 A deforming mesh (time-sampled points) is interpolated between its frame
 samples at every substep and its BVH refit, not rebuilt; a point's start
 position is carried with the velocity of the surface nearest to it, so the
@@ -56,11 +62,82 @@ def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: 
 
 
 @wp.func
+def closest_point_on_triangle(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """The point of triangle abc nearest p [m] and whether it lies inside the face, not on
+    an edge or a vertex (Ericson, Real-Time Collision Detection, 5.1.5: p's Voronoi
+    region among the vertices, edges and face). Returns (point, inside)."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return a, False
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return b, False
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        return a + ab * (d1 / (d1 - d3)), False
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return c, False
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        return a + ac * (d2 / (d2 - d6)), False
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        return b + (c - b) * ((d4 - d3) / ((d4 - d3) + (d5 - d6))), False
+    denominator = 1.0 / (va + vb + vc)
+    return a + ab * (vb * denominator) + ac * (vc * denominator), True
+
+
+@wp.func
+def contact_code(face: int, side: float):
+    """A contact face and the side of it a point belongs on, as one int: 2 face for the
+    front (side +1), 2 face + 1 for the back; -1 for no contact."""
+    if side < 0.0:
+        return 2 * face + 1
+    return 2 * face
+
+
+@wp.func
+def pushed_off_kept_face(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
+    """In the mesh's frame: p pushed out to distance ``margin`` from the face of ``code``
+    (``contact_code``), on the side it was put, where p lies over that face's inside:
+    there the face is the nearest one, as it was when the first pass found it, for a point
+    the limit pass moved by a fraction of an edge. Returns (p, whether it did: False for
+    no kept face, or p over the face's edges or corners, where a neighbour may be nearer)."""
+    if code < 0:
+        return p, False
+    face = code // 2
+    side = 1.0 - 2.0 * float(code - 2 * face)
+    # mesh_get_point takes a face-vertex index (it reads the mesh's index array itself).
+    closest, over_face = closest_point_on_triangle(p, wp.mesh_get_point(mesh, 3 * face),
+                                                   wp.mesh_get_point(mesh, 3 * face + 1),
+                                                   wp.mesh_get_point(mesh, 3 * face + 2))
+    if not over_face:
+        return p, False
+    face_normal = wp.mesh_eval_face_normal(mesh, face)
+    normal = outward_direction(p, closest, face_normal, side, wp.dot(p - closest, face_normal) * side >= 0.0)
+    separation = wp.dot(p - closest, normal)
+    if separation < margin:
+        return p + normal * (margin - separation), True
+    return p, True
+
+
+@wp.func
 def mesh_contact_local(
     mesh: wp.uint64, closed: int, bounds_lower: wp.vec3, bounds_upper: wp.vec3, p: wp.vec3, p_previous: wp.vec3,
     margin: float, deep_check: int,
 ):
-    """In the mesh's frame: return (pushed p, push of the start position, normal, depth)."""
+    """In the mesh's frame: return (pushed p, push of the start position, normal, depth,
+    ``contact_code`` of the face pushed off, -1 for none)."""
+    code = int(-1)
     depth = float(0.0)
     normal = wp.vec3(0.0)
     previous_push = wp.vec3(0.0)
@@ -96,6 +173,7 @@ def mesh_contact_local(
             depth = margin - wp.dot(p - hit, normal)
             p = p + normal * depth
             crossed = True
+            code = contact_code(ray.face, side)
     if not crossed:
         if query.result:
             # A closed mesh's points belong outside; an open surface has no inside,
@@ -114,6 +192,7 @@ def mesh_contact_local(
                 p = p + normal * depth
                 if closed != 0 and query.sign < 0.0:
                     previous_push = normal * depth
+                code = contact_code(query.face, side)
         elif closed != 0 and deep_check != 0:
             inside_bounds = (p[0] > bounds_lower[0] and p[1] > bounds_lower[1] and p[2] > bounds_lower[2]
                              and p[0] < bounds_upper[0] and p[1] < bounds_upper[1] and p[2] < bounds_upper[2])
@@ -125,7 +204,8 @@ def mesh_contact_local(
                     depth = wp.length(closest - p) + margin
                     p = closest + normal * margin
                     previous_push = normal * depth
-    return p, previous_push, normal, depth
+                    code = contact_code(deep.face, 1.0)
+    return p, previous_push, normal, depth, code
 
 
 @wp.kernel
@@ -164,12 +244,18 @@ def collide_meshes(
     substep: int,
     dt: float,
     friction_scale: float,
+    reuse_contact_faces: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
+    contact_face: wp.array2d(dtype=int),
 ):
     """Push each movable point out of every mesh collider, then apply friction of coefficient
-    mu = friction_scale (particle + mesh) / 2 (a scale of 0: frictionless)."""
+    mu = friction_scale (particle + mesh) / 2 (a scale of 0: frictionless). Where
+    ``contact_face`` has rows (points, meshes), each point's ``contact_code`` goes there;
+    with ``reuse_contact_faces`` (the frictionless second pass) they are read instead, and a
+    point over the inside of its kept face of a rigid mesh is pushed off that face alone
+    (``pushed_off_kept_face``)."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -180,17 +266,24 @@ def collide_meshes(
         rotation, translation, p, p_previous = into_collider_frame(
             x, x_previous, mesh_rotation, mesh_translation, substep, c
         )
+        margin = particle_thickness[tid] + mesh_thickness[c]
+        if reuse_contact_faces != 0 and mesh_deforming[c] == 0:
+            p_kept, kept = pushed_off_kept_face(mesh_id[c], contact_face[tid, c], p, margin)
+            if kept:
+                x = rotation * p_kept + translation
+                continue
         if mesh_deforming[c] != 0:
             # Carry the start position with the surface it was nearest, so that
             # p - p_previous is the motion relative to the deforming mesh.
             nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, NO_HIT)
             if nearest.result:
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
-        margin = particle_thickness[tid] + mesh_thickness[c]
-        p, previous_push, n, depth = mesh_contact_local(
+        p, previous_push, n, depth, code = mesh_contact_local(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
             deep_check[0],
         )
+        if contact_face.shape[0] > 0 and reuse_contact_faces == 0:
+            contact_face[tid, c] = code
         mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
@@ -198,3 +291,4 @@ def collide_meshes(
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted
+
