@@ -12,7 +12,7 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.16, "tablecloth": 0.11, "curtain": 0.015, "cape": 0.13, "rock": 0.15,
+MAX_STRAIN_BOUND = {"flag": 0.16, "tablecloth": 0.085, "curtain": 0.01, "cape": 0.09, "rock": 0.12,
                     "hanging_grid": 0.06}
 
 
