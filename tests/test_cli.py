@@ -56,6 +56,8 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert code == 0 and "20 substeps x 1 iterations (gaussSeidel); gravity" in out
     code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--no-contact-strain-limit", "--max-strain", "0")
     assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, no contact strain limit)" in out
+    code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--solver", "jacobi", "--max-strain", "0")
+    assert code == 0 and "40 substeps x 1 iterations (jacobi, no contact strain limit)" in out  # no colours
     code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--no-coarse-prolongation", "--max-strain", "0")
     assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, coarse levels not carried down)" in out
 
