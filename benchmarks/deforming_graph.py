@@ -2,9 +2,9 @@
 
 The mesh scene of ``usdcloth bench`` with its lumpy sphere made to breathe (its points
 scaled by 1 + 0.1 sin(2 pi t / 1 s), time-sampled at every frame), under an n^2 cloth,
-10 x 1, the contact strain limit on. The solver runs such a scene eagerly (no graph: a
-refit per substep); here a second solver is forced to capture its frame as a graph
-(``use_graph = True``). Prints, per size, ms/frame both ways and the largest position
+10 x 1, the contact strain limit on, stepped by two solvers: one launching every kernel
+eagerly (``use_graph = False``), one capturing its frame as a graph (``use_graph = True``)
+with the BVH refit of every substep inside it. Prints, per size, ms/frame both ways and the largest position
 difference between them at each checked frame (0.0 if the captured graph does what the
 eager launches do).
 
@@ -39,8 +39,7 @@ def breathing_scene(size: int, frames: int, triangles: int):
 def run(model, frames: int, graph: bool, device: str, timed: int = 10):
     """Positions at frames 6, 12, ... of ``frames``, then ms/frame over ``timed`` more frames."""
     solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=device, contact_strain_limit=True)
-    assert not solver.use_graph  # the solver's own choice for a deforming mesh
-    solver.use_graph = graph
+    solver.use_graph = graph  # eager (False) or captured (True), whatever the solver would pick
     positions = []
     for frame in range(frames):
         solver.step_frame()
