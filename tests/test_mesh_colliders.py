@@ -254,3 +254,22 @@ def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a
         again.step_frame()
         ends.append(again.positions())
     assert 0 < np.abs(ends[0] - ends[1]).max() < 1e-4
+
+
+def test_a_deforming_mesh_runs_without_a_frame_graph_on_the_cpu_only():
+    # Warp's CPU graph does not record a mesh refit (a captured frame would collide with the
+    # first frame's surface forever: 0.66 m off by frame 12, benchmarks/deforming_graph.py);
+    # a CUDA graph captures the refit, so there the frame is captured as for a rigid mesh.
+    import dataclasses
+
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+
+    scene = build_scene("mesh", 8, 200, 10, 1)
+    rock = scene.colliders[0]
+    rigid = Solver(build_model(scene), frame_dt=1 / 24, substeps=10, device="cpu")
+    scene.colliders[0] = dataclasses.replace(rock, mesh_point_frames=np.stack([rock.mesh_points] * 3))
+    deforming = Solver(build_model(scene), frame_dt=1 / 24, substeps=10, device="cpu")
+    for solver in (rigid, deforming):
+        solver.step_frame()
+    assert rigid._graph is not None and deforming._graph is None and not deforming.use_graph

@@ -117,7 +117,8 @@ class DeviceColliders:
 
     @property
     def has_deforming(self) -> bool:
-        """Deforming meshes refit their BVH every substep, outside any graph."""
+        """Deforming meshes refit their BVH every substep (inside a CUDA frame graph; on the
+        CPU, whose graphs do not record a refit, the frame runs without one)."""
         return bool(self.deforming)
 
     def kernel_modules(self) -> list:

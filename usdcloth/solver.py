@@ -157,8 +157,11 @@ class Solver:
             kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]
             self.stretch_limit_runs = [run for run in self.constraint_runs
                                        if run.length_start >= 0 and kind[run.start] == STRETCH]
-        if self.colliders is not None and self.colliders.has_deforming:
-            self.use_graph = False  # a BVH refit per substep is not captured
+        if self.colliders is not None and self.colliders.has_deforming and not self.device.is_cuda:
+            # Warp's CPU graph does not record a mesh's BVH refit; a CUDA graph captures its
+            # kernels (benchmarks/deforming_graph.py, H100: the eager launches' positions bit
+            # for bit, 2.4-2.9x faster a frame).
+            self.use_graph = False
         if self.has_attachments:
             self.attachment_point = array(model.attachment_point, int)
             self.attachment_local = array(model.attachment_local.astype(np.float32), wp.vec3)
