@@ -54,7 +54,8 @@ class SimulationResult:
         refined = f"; {self.refined}" if self.refined else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
-                f"{self.ms_per_frame:.1f} ms/frame after {self.setup_seconds:.1f} s of setup, max strain {100 * self.max_strain:.2f}% "
+                f"{self.ms_per_frame:.1f} ms/frame after {self.setup_seconds:.1f} s of setup, "
+                f"max strain {100 * self.max_strain:.2f}% "
                 f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}")
 
 
