@@ -12,6 +12,8 @@ Each sample shows one feature and simulates in seconds on the CPU:
   and hops (animated colliders, attachments).
 - rock.usda: a cloth dropped onto a static 11,760-triangle mesh collider, kept in
   assets/rock.usdc and brought in as a payload.
+- wave.usda: a cloth dropped onto a floor whose time-sampled points roll a wave under
+  it (a deforming mesh collider, kept in assets/wave_floor.usdc and referenced).
 - hanging_grid.usda: the accuracy benchmark, a cloth pinned along one edge swinging
   from horizontal, with no colliders (for ``usdcloth report``).
 """
@@ -207,6 +209,44 @@ def make_rock():
     stage.GetRootLayer().Save()
 
 
+def make_wave():
+    # The floor's animated points live in a binary asset (48 frames of 441 points), referenced.
+    asset = Usd.Stage.CreateNew(str(HERE / "assets" / "wave_floor.usdc"))
+    UsdGeom.SetStageUpAxis(asset, "Y")
+    UsdGeom.SetStageMetersPerUnit(asset, 1.0)
+    asset.SetStartTimeCode(1)
+    asset.SetEndTimeCode(48)
+    asset.SetTimeCodesPerSecond(24)
+    points, counts, indices = quad_grid(21, 21, 2.0, 2.0)  # 20 x 20 quads, 800 triangles
+    flat = points[:, [0, 2, 1]] * [1.0, 1.0, -1.0]  # the XZ plane, its normal up
+    floor = UsdGeom.Mesh.Define(asset, "/Floor")
+    floor.CreateFaceVertexCountsAttr(counts.tolist())
+    floor.CreateFaceVertexIndicesAttr(indices.tolist())
+    floor.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    for frame in range(1, 49):
+        seconds = (frame - 1) / 24.0
+        # A wave 1 m long travelling along +x at 0.5 m/s, 6 cm high, growing in over the first second.
+        height = 0.06 * min(seconds, 1.0) * np.sin(2.0 * np.pi * (flat[:, 0] - 0.5 * seconds))
+        shaped = flat + np.stack([0.0 * height, height, 0.0 * height], axis=1)
+        floor.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(shaped.astype(np.float32)), frame)
+        floor.GetExtentAttr().Set([Gf.Vec3f(*shaped.min(axis=0)), Gf.Vec3f(*shaped.max(axis=0))], frame)
+    asset.SetDefaultPrim(floor.GetPrim())
+    asset.GetRootLayer().Save()
+
+    stage = new_stage("wave.usda", 1.0, "Y", (1, 48),
+                      "A 1 m cloth dropped onto a 2 m floor whose time-sampled points roll a wave under it "
+                      "(a deforming mesh collider, as a character baked to points is; a reference).")
+    set_substeps(stage, 20)
+    placed = stage.DefinePrim("/World/Floor")
+    placed.GetReferences().AddReference("./assets/wave_floor.usdc")
+    placed.ApplyAPI("ClothColliderAPI")
+    placed.GetAttribute("cloth:collider:friction").Set(0.6)
+    cloth = add_cloth(stage, "/World/Cloth", 32, 32, 1.0, 1.0, pinned=[], density=0.15)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.25, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+
+
 def make_hanging_grid():
     stage = new_stage("hanging_grid.usda", 1.0, "Y", (1, 49),
                       "The accuracy benchmark: a 1 m, 32 x 32 cloth pinned along one edge, released horizontal "
@@ -221,6 +261,6 @@ def make_hanging_grid():
 
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
-    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_hanging_grid):
+    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid):
         make()
         print(f"wrote {make.__name__[5:]}.usda")

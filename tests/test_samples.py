@@ -13,23 +13,26 @@ from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.16, "tablecloth": 0.085, "curtain": 0.01, "cape": 0.09, "rock": 0.12,
-                    "hanging_grid": 0.06}
+                    "wave": 0.01, "hanging_grid": 0.06}
 
 
-def mesh_signed_distance(collider, local):
-    """Signed distance [m] of canonical-frame points to a closed mesh collider, through Warp's BVH."""
+def mesh_signed_distance(collider, local, frame=0):
+    """Distance [m] of canonical-frame points to a mesh collider at frame ``frame`` of the run
+    (a deforming mesh's points then), through Warp's BVH: signed (inside negative) for a
+    closed mesh."""
     import warp as wp
 
     from usdcloth.warp_runtime import init_warp
 
     init_warp()
-    mesh = wp.Mesh(points=wp.array(collider.mesh_points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+    points = collider.mesh_points if collider.mesh_point_frames is None else collider.mesh_point_frames[frame]
+    mesh = wp.Mesh(points=wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
                    indices=wp.array(collider.mesh_triangles.reshape(-1).astype(np.int32), dtype=wp.int32,
                                     device="cpu"))
     queries = wp.array(local.astype(np.float32), dtype=wp.vec3, device="cpu")
     out = wp.zeros(len(local), dtype=float, device="cpu")
     wp.launch(_signed_distance_kernel(), dim=len(local), inputs=[mesh.id, queries], outputs=[out], device="cpu")
-    return out.numpy()
+    return out.numpy() if collider.mesh_closed else np.abs(out.numpy())
 
 
 def _signed_distance_kernel():
@@ -44,12 +47,13 @@ def _signed_distance_kernel():
     return signed_distance
 
 
-def collider_distance(collider, points, pose=0):
-    """Signed distance [m] of world points to a collider at pose index ``pose``."""
+def collider_distance(collider, points, pose=0, frame=0):
+    """Signed distance [m] of world points to a collider at pose index ``pose`` (frame ``frame``
+    of the run, for a deforming mesh's points)."""
     pose = min(pose, len(collider.rotations) - 1)
     local = (points - collider.translations[pose]) @ collider.rotations[pose]
     if collider.shape.name == "MESH":
-        return mesh_signed_distance(collider, local)
+        return mesh_signed_distance(collider, local, frame)
     if collider.shape.name == "SPHERE":
         return np.linalg.norm(local, axis=1) - collider.dimensions[0]
     if collider.shape.name == "PLANE":
@@ -90,7 +94,8 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
             free = np.setdiff1d(np.arange(len(world)), np.union1d(cloth.pinned_points, cloth.attached_points))
             for collider in scene.colliders:
                 margin = cloth.thickness + collider.thickness
-                distance = collider_distance(collider, world[free], (time - first) * scene.settings.substeps)
+                distance = collider_distance(collider, world[free], (time - first) * scene.settings.substeps,
+                                             time - first)
                 assert distance.min() >= margin - 1e-4, (collider.path, time)
             moved = max(moved, np.linalg.norm(world - cloth.points, axis=1).max())
         assert moved > 0.1  # metres: the sample shows motion
