@@ -7,7 +7,7 @@ import numpy as np
 from .errors import UsdClothError
 from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, build_model
 from .reader import ReadOptions, read_stage
-from .scene import Collider, ColliderShape, Scene, SolverMethod
+from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs
 from .launch_plan import describe_cuda_launches
 
 _DIMENSION_NAMES = {
@@ -18,11 +18,6 @@ _DIMENSION_NAMES = {
     ColliderShape.CYLINDER: ("radius", "half height"),
     ColliderShape.MESH: (),
 }
-
-
-def _contact_strain_limited(settings) -> bool:
-    """Whether the solver runs the contact strain limit (Gauss-Seidel only: Jacobi has no colours to limit)."""
-    return settings.contact_strain_limit and settings.method != SolverMethod.JACOBI
 
 
 def _describe_collider(collider: Collider) -> str:
@@ -43,11 +38,13 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
     scene: Scene = read_stage(path, options)
     info, settings = scene.stage, scene.settings
     gravity = ", ".join(f"{g:.4g}" for g in settings.gravity)
+    unlimited = bool(scene.colliders) and not contact_strain_limit_runs(settings.contact_strain_limit,
+                                                                        settings.method, True)
     lines = [
         f"stage {info.path}: metersPerUnit {info.meters_per_unit:g}, upAxis {info.up_axis}",
         f"  frames {info.frames[0]}:{info.frames[1]} at {info.time_codes_per_second:g} fps; "
         f"{settings.substeps} substeps x {settings.iterations} iterations ({settings.method}"
-        f"{', no contact strain limit' if scene.colliders and not _contact_strain_limited(settings) else ''}"
+        f"{', no contact strain limit' if unlimited else ''}"
         f"{', coarse levels not carried down' if not settings.coarse_prolongation else ''}"
         f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x the substeps' if settings.max_strain > 0 else ''}"
         f"); gravity ({gravity}) m/s^2",

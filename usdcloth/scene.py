@@ -30,6 +30,12 @@ class SolverMethod:
     ALL = (GAUSS_SEIDEL, JACOBI)
 
 
+def contact_strain_limit_runs(asked: bool, method: str, has_colliders: bool) -> bool:
+    """Whether the contact strain limit (cloth:contactStrainLimit) runs: asked for, with
+    colliders to limit against, and Gauss-Seidel (the Jacobi solver has no colours to limit)."""
+    return bool(asked) and has_colliders and method != SolverMethod.JACOBI
+
+
 @dataclass
 class ClothMesh:
     """One cloth prim, triangulated and baked to world space at the start frame."""

@@ -14,7 +14,7 @@ import numpy as np
 from .colliders import DeviceColliders, PoseTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
 from .model import STRETCH, Model, is_unilateral
-from .scene import SolverMethod
+from .scene import SolverMethod, contact_strain_limit_runs
 from .warp_runtime import init_warp, resolve_device
 
 
@@ -82,7 +82,6 @@ class Solver:
         self.method = method
         self.dt = frame_dt / self.substeps
         self.gravity = wp.vec3(*model.gravity.astype(np.float32))
-        jacobi = method == SolverMethod.JACOBI
         self.constraint_runs, self.lambda_count, self._stored_lengths = solver_runs(
             model, method, lambdas=record_lambdas or self.iterations > 1)
         self.has_anchored = any(run.length_start < 0 for run in self.constraint_runs)
@@ -103,7 +102,7 @@ class Solver:
             raise ValueError(f"the model's poses were sampled at {model.pose_substeps} substeps a frame, not "
                              f"{self.substeps}: read the stage with the solver's substeps (or use refine.py's models)")
         self.has_colliders = len(model.colliders) > 0
-        self.contact_strain_limit = bool(contact_strain_limit) and self.has_colliders and not jacobi
+        self.contact_strain_limit = contact_strain_limit_runs(contact_strain_limit, method, self.has_colliders)
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
         self._graph = None
