@@ -118,6 +118,13 @@ class _PrimReader:
             raise self.error(f"must be {relation} {minimum:g}, got {value:g}", name)
         return value
 
+    def flag(self, name: str) -> bool:
+        """A bool attribute's value; anything else (no value, another type) is an error naming it."""
+        value = self.value(name)
+        if not isinstance(value, bool):
+            raise self.error(f"must be a bool, got {value!r}", name)
+        return value
+
 
 def _read_mesh_geometry(reader: _PrimReader):
     """Return (points, triangles) in stage units and local space, validated."""
@@ -434,14 +441,8 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
         if method not in SolverMethod.ALL:
             raise reader.error(f"must be one of {', '.join(SolverMethod.ALL)}, got {method!r}", "cloth:solver")
         settings.method = str(method)
-        strain_limit = reader.value("cloth:contactStrainLimit")
-        if not isinstance(strain_limit, bool):
-            raise reader.error(f"must be a bool, got {strain_limit!r}", "cloth:contactStrainLimit")
-        settings.contact_strain_limit = strain_limit
-        prolongation = reader.value("cloth:coarseProlongation")
-        if not isinstance(prolongation, bool):
-            raise reader.error(f"must be a bool, got {prolongation!r}", "cloth:coarseProlongation")
-        settings.coarse_prolongation = prolongation
+        settings.contact_strain_limit = reader.flag("cloth:contactStrainLimit")
+        settings.coarse_prolongation = reader.flag("cloth:coarseProlongation")
         settings.max_strain = reader.number("cloth:maxStrain", minimum=0.0)
     for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain", "coarse_prolongation"):
         override = getattr(options, name)
