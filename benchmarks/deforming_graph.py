@@ -6,9 +6,11 @@ scaled by 1 + 0.1 sin(2 pi t / 1 s), time-sampled at every frame), under an n^2 
 eagerly (``use_graph = False``), one capturing its frame as a graph (``use_graph = True``)
 with the BVH refit of every substep inside it. Prints, per size, ms/frame both ways and the largest position
 difference between them at each checked frame (0.0 if the captured graph does what the
-eager launches do).
+eager launches do). ``--attach`` also attaches the cloth's middle row to the breathing mesh's
+surface (``cloth:attachmentTarget`` on a deforming mesh: each point bound to its closest
+face, followed every substep), so the graph holds the surface attachments' launches too.
 
-    python benchmarks/deforming_graph.py [--sizes 64,256] [--frames 24] [--json PATH]
+    python benchmarks/deforming_graph.py [--sizes 64,256] [--frames 24] [--attach] [--json PATH]
 """
 from __future__ import annotations
 
@@ -25,14 +27,19 @@ from usdcloth.model import build_model
 from usdcloth.solver import Solver
 
 
-def breathing_scene(size: int, frames: int, triangles: int):
-    """The bench's mesh scene, its collider's points scaled by 1 + 0.1 sin(2 pi t) over the frames."""
+def breathing_scene(size: int, frames: int, triangles: int, attach: bool = False):
+    """The bench's mesh scene, its collider's points scaled by 1 + 0.1 sin(2 pi t) over the frames;
+    with ``attach``, the cloth's middle row attached to the collider's surface."""
     scene = build_scene("mesh", size, triangles, 10, 1)
     rock = scene.colliders[0]
     times = np.arange(frames + 1) / 24.0
     scale = 1.0 + 0.1 * np.sin(2.0 * np.pi * times)
     frames_points = rock.mesh_points[None, :, :] * scale[:, None, None]
     scene.colliders[0] = dataclasses.replace(rock, mesh_point_frames=frames_points)
+    if attach:
+        middle_row = np.arange(size, dtype=np.int32) + (size // 2) * size
+        scene.cloths[0] = dataclasses.replace(scene.cloths[0], attached_points=middle_row,
+                                              attachment_target=rock.path)
     return scene
 
 
@@ -59,11 +66,12 @@ def main():
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--triangles", type=int, default=10000)
     parser.add_argument("--device", default="cuda")
+    parser.add_argument("--attach", action="store_true", help="the cloth's middle row attached to the mesh")
     parser.add_argument("--json")
     args = parser.parse_args()
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
-        model = build_model(breathing_scene(size, args.frames, args.triangles))
+        model = build_model(breathing_scene(size, args.frames, args.triangles, args.attach))
         eager, eager_ms = run(model, args.frames, False, args.device)
         try:
             captured, graph_ms = run(model, args.frames, True, args.device)
@@ -71,9 +79,9 @@ def main():
             error = None
         except Exception as exc:  # the capture failing is a result too
             graph_ms, differences, error = None, [], f"{type(exc).__name__}: {exc}"
-        rows.append({"size": size, "eager_ms_per_frame": eager_ms, "graph_ms_per_frame": graph_ms,
+        rows.append({"size": size, "attached_row": args.attach, "eager_ms_per_frame": eager_ms, "graph_ms_per_frame": graph_ms,
                      "max_difference_m": differences, "error": error})
-        print(f"{size}^2 deforming mesh: eager {eager_ms:.3f} ms/frame, graph "
+        print(f"{size}^2 deforming mesh{', middle row attached' if args.attach else ''}: eager {eager_ms:.3f} ms/frame, graph "
               f"{'failed: ' + error if error else f'{graph_ms:.3f} ms/frame'}; max |dx| at frames 6, 12, ...: "
               f"{differences}", flush=True)
     if args.json:
