@@ -31,6 +31,15 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
  15. the coarse levels of a drape carried down to every point (Solver's prolong_coarse_levels)
      against their representatives alone: sphere drape 64^2, 256^2, 1024^2 and mesh drape (100k
      triangles) 256^2, 1024^2, ms/frame and strain.
+ 16. at the defaults (contact strain limit on, SAH 2 mesh BVH): the drapes' bench rows at
+     256^2 and 1024^2 (stage split, cache writing's share, strain); a deforming mesh with the
+     cloth's middle row attached to its surface in the frame graph against eager launches
+     (deforming_graph.py --attach); the hanging grid at 1024^2 from 40 to 80 substeps, max
+     strain at the end of the swing (newton_compare.py --solvers usdcloth): what 1% costs.
+ 17. the grid's edges and hinges coloured one direction at a time (``build_model``'s
+     colour_by_direction) against the colouring's mix of directions: hanging grid 64^2, 256^2,
+     1024^2 (``bench --order mixed,rows``: rows is by direction there), sphere drape 64^2,
+     256^2, 1024^2 (``--order rows,by-direction``: rows keeps the mix on a drape).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -170,6 +179,22 @@ def main():
         run("prolongation, mesh", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
                                            "--prolongation", "off,on", "--json", f"{OUT}/prolongation_mesh.json"],
             0.9, minimum=60.0)
+    if "17" in steps:
+        run("by direction, hanging", bench + ["--scene", "hanging", "--sizes", "64,256,1024", "--order", "mixed,rows",
+                                              "--json", f"{OUT}/by_direction.json"], 0.3, minimum=150.0)
+        run("by direction, sphere", bench + ["--scene", "sphere", "--sizes", "64,256,1024", "--order",
+                                             "rows,by-direction", "--json", f"{OUT}/by_direction_sphere.json"],
+            0.3, minimum=150.0)
+    if "16" in steps:
+        run("drapes at the defaults", bench + ["--scene", "sphere,mesh", "--sizes", "256,1024",
+                                               "--collider-triangles", "100000", "--json", f"{OUT}/drapes.json"],
+            0.3, minimum=120.0)
+        run("deforming mesh, surface attachments", [py, "benchmarks/deforming_graph.py", "--sizes", "64,256",
+                                                    "--attach", "--json", f"{OUT}/deforming_attach.json"],
+            0.3, minimum=60.0)
+        run("hanging 1024, substeps for 1%", [py, "benchmarks/newton_compare.py", "--sizes", "1024", "--device",
+                                              "cuda", "--solvers", "usdcloth", "--settings", "40x1,50x1,60x1,80x1",
+                                              "--json", f"{OUT}/hanging1024_substeps.json"], 0.9, minimum=120.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)

@@ -5,8 +5,8 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import (ANCHORED, BEND, STRETCH, build_model, dihedral_angles, edges_and_hinges, is_unilateral,
-                            vertex_masses)
+from usdcloth.model import (ANCHORED, BEND, STRETCH, build_model, dihedral_angles, direction_classes,
+                            edges_and_hinges, is_unilateral, vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -116,6 +116,44 @@ def test_colouring_is_balanced_and_near_the_degree_bound():
     assert sizes.max() / sizes.min() <= 1.25
     order, offsets = colour_offsets(colours)
     assert (np.diff(colours[order]) >= 0).all() and offsets[-1] == len(constraints)
+
+
+def test_a_grid_coloured_by_direction_keeps_its_colour_count_and_one_direction_a_colour():
+    # Row-major 20 x 15 grid: stretch offsets 1 (across), 20 (down), 21 or 19 (the diagonal);
+    # each direction's pairs form chains, two colours each, as many as the mixed colouring's.
+    scene = grid_scene(columns=20, rows=15, pinned=tuple(range(20)))
+    mixed, by_direction = build_model(scene, colour_by_direction="none"), build_model(scene)
+    assert by_direction.colour_count == mixed.colour_count
+    moving = by_direction.particle_inv_mass > 0
+    for start, end in zip(by_direction.colour_offsets[:-1], by_direction.colour_offsets[1:]):
+        pairs = by_direction.constraint_points[start:end]
+        points = pairs.ravel()[moving[pairs.ravel()]]
+        assert len(np.unique(points)) == len(points)
+        if by_direction.constraint_kind[start] in (STRETCH, BEND):
+            assert len(np.unique(np.abs(pairs[:, 1] - pairs[:, 0]))) == 1  # one direction
+    # The same constraints, only regrouped.
+    key = lambda m: sorted(map(tuple, np.sort(m.constraint_points, axis=1).tolist()))
+    assert key(mixed) == key(by_direction)
+
+
+def test_direction_classes_leave_an_unstructured_mesh_alone():
+    triangles = grid_triangles(12, 12)
+    edges, hinges = edges_and_hinges(triangles)
+    assert set(direction_classes(edges)) == {1, 2, 3}  # across, down, the diagonal
+    assert 0 not in direction_classes(hinges[:, 2:])
+    shuffled = np.random.default_rng(3).permutation(144)[triangles]  # the same mesh, numbered at random
+    edges, hinges = edges_and_hinges(shuffled)
+    assert not direction_classes(edges).any() and not direction_classes(hinges[:, 2:]).any()
+
+
+def test_only_anchored_cloth_is_coloured_by_direction_by_default():
+    free = grid_scene(columns=20, rows=15, pinned=())
+    assert np.array_equal(build_model(free).constraint_points,
+                          build_model(free, colour_by_direction="none").constraint_points)
+    assert not np.array_equal(build_model(free).constraint_points,
+                              build_model(free, colour_by_direction="all").constraint_points)
+    with pytest.raises(ValueError, match="colour_by_direction"):
+        build_model(free, colour_by_direction="yes")
 
 
 def test_constraints_between_two_pinned_points_are_dropped():

@@ -67,7 +67,7 @@ class BenchRow:
     colours: int
     collider_triangles: int
     block_dim: int
-    order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve) or "sorted" (see bench_one)
+    order: str  # "rows" (the grid's numbering), "morton" (a Z-order curve), "sorted", "mixed" or "by-direction"
     launches: str  # "per-colour", "fused" (small runs fused), "tiled" (fused, and the mesh's colours in tiles) or
     # "one-block" (a substep in one launch): launches_used
     prolongation: bool  # whether the coarse levels of free cloth were carried down (Solver.prolong_coarse_levels)
@@ -187,7 +187,9 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
     in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
     expects a model built with each colour's constraints sorted by their lower point
-    (rows keeps the colouring's own order inside a colour); "morton"
+    (rows keeps the colouring's own order inside a colour), "mixed" and "by-direction"
+    one built with ``colour_by_direction`` "none" and "all" (rows: the default,
+    "anchored"); "morton"
     renumbers the particles along a Z-order curve first (the timed cache layer then
     holds them renumbered; it is thrown away, so only its cost counts). ``launches``:
     auto (the solver picks), per-colour (a launch a run), fused (a launch a run but one
@@ -267,14 +269,16 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
         model = build_model(built)
         build_seconds = time.perf_counter() - started
-        sorted_model = build_model(built, sort_within_colours=True) if "sorted" in orders else None
+        layouts = {"sorted": dict(sort_within_colours=True), "mixed": dict(colour_by_direction="none"),
+                   "by-direction": dict(colour_by_direction="all")}
+        layout_models = {order: build_model(built, **layouts[order]) for order in orders if order in layouts}
         for block, s, i, order, launch, prolong, limit in product(block_dims, substeps, iterations, orders, launches,
                                                                   prolongations, contact_strain_limits):
             if not prolong and model.prolongation is None and len(prolongations) > 1:
                 continue  # the same run as with it: nothing to carry down
             if limit and not model.colliders and len(contact_strain_limits) > 1:
                 continue  # the same run as without it: no contact to limit
-            row = bench_one(scene, built, sorted_model if order == "sorted" else model, build_seconds, block, s, i,
+            row = bench_one(scene, built, layout_models.get(order, model), build_seconds, block, s, i,
                             device, frames, order=order, launches=launch, prolongation=prolong,
                             contact_strain_limit=limit)
             rows.append(row)

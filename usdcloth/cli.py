@@ -155,10 +155,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="triangles of the mesh scene's collider (default 10000)")
     bench.add_argument("--block-dims", type=_positive_ints, default=[DEFAULT_BLOCK_DIM], metavar="LIST",
                        help=f"CUDA threads per block (default {DEFAULT_BLOCK_DIM})")
-    bench.add_argument("--order", type=_choices("rows", "morton", "sorted"), default=["rows"], metavar="LIST",
+    bench.add_argument("--order", type=_choices("rows", "morton", "sorted", "mixed", "by-direction"),
+                       default=["rows"], metavar="LIST",
                        help="layout: rows (the grid's numbering), morton (a Z-order curve; constraints sorted by "
                             "point inside each colour), sorted (rows, constraints sorted by point inside each "
-                            "colour); default rows")
+                            "colour), mixed / by-direction (rows, the grid's edges and hinges coloured with "
+                            "their directions mixed / one direction at a time, for every cloth; rows does the "
+                            "latter for pinned or attached cloth only); default rows")
     bench.add_argument("--launches", type=_choices("auto", "per-colour", "fused", "tiled", "one-block"),
                        default=["auto"],
                        metavar="LIST", help="a substep as a launch a colour (per-colour), the same with each "

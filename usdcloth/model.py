@@ -342,16 +342,28 @@ def _with_mesh_facts(collider: Collider) -> Collider:
     return replace(collider, mesh_closed=is_closed_mesh(collider.mesh_triangles))
 
 
-def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
+def build_model(scene: Scene, *, sort_within_colours: bool = False,
+                colour_by_direction: str = "anchored") -> Model:
     """Concatenate the scene's cloth prims into one Model with coloured constraints.
 
     ``sort_within_colours`` sorts each colour's constraints by their lower point, a layout
     experiment (``usdcloth bench --order sorted``): positions are the same bit for bit,
     but on an H100 the 1024^2 hanging grid ran 4.88 ms/frame sorted against 4.17 ms in
-    the colouring's own order, so that order stays."""
+    the colouring's own order, so that order stays. ``colour_by_direction`` says whose
+    stretch and bending constraints are coloured one direction of a structured mesh at a
+    time (``direction_classes``): "anchored" (cloth with long-range attachments to its pins
+    or attachment points, the default),
+    "all" or "none" (``usdcloth bench --order by-direction / mixed``). Another Gauss-Seidel
+    order with the same colour count on a grid; on anchored cloth it lowers the strain
+    (CPU, hanging grid, 10 x 1, max over the 2 s swing: 32^2 4.16% -> 3.14%, 256^2 9.25%
+    -> 6.15%), on the drapes it was mixed (the rock sample 9.60% -> 12.15%), so they keep
+    the colouring's own mix of directions."""
+    if colour_by_direction not in ("anchored", "all", "none"):
+        raise ValueError(f"colour_by_direction must be anchored, all or none, not {colour_by_direction!r}")
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
+    directions = []  # direction_classes of each cloth's constraints (0: coloured as a mix)
     solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
     prolongations = []  # coarse_levels.prolongation_tables of the free cloths, points offset
     attached_points, attached_local, attached_target, targets = [], [], [], []
@@ -403,6 +415,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             rest_lengths.append(limits)
             compliances.append(np.zeros(len(pairs)))
             kinds.append(np.full(len(pairs), ANCHORED, dtype=np.int8))
+            directions.append(np.zeros(len(pairs), dtype=np.int64))
             solve_groups.append(-levels)  # coarse levels first
         elif not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
@@ -415,12 +428,14 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             rest_lengths.append(limits)
             compliances.append(cloth.stretch_compliance * 2.0 ** levels)
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
+            directions.append(np.zeros(len(pairs), dtype=np.int64))
             solve_groups.append(-levels)
             if len(levels) and scene.settings.coarse_prolongation:
                 prolongations += [(level, targets + offset, starts, corners + offset, weights) for
                                   level, targets, starts, corners, weights in
                                   prolongation_tables(cloth.points, edge, int(levels.max()),
                                                       level_representatives)]
+        by_direction = colour_by_direction == "all" or (colour_by_direction == "anchored" and len(anchors) > 0)
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
@@ -428,6 +443,9 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
             rest_lengths.append(rest)
             compliances.append(np.full(len(pairs), compliance))
             kinds.append(np.full(len(pairs), kind, dtype=np.int8))
+            # A kind's own classes (bending's after stretch's), so that the two never share a group.
+            directions.append(direction_classes(pairs) + (DIRECTION_CLASSES + 1) * (kind == BEND) if by_direction
+                              else np.zeros(len(pairs), dtype=np.int64))
             solve_groups.append(np.zeros(len(pairs), dtype=np.int64))
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
@@ -445,11 +463,12 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
     compliance = np.concatenate(compliances)
     kind = np.concatenate(kinds)
     group = np.concatenate(solve_groups)
+    direction = np.concatenate(directions)
     # Constraints with both ends pinned can never move anything: drop them.
     inv_mass_all = np.concatenate(inv_masses)
     movable = (inv_mass_all[points[:, 0]] + inv_mass_all[points[:, 1]]) > 0
-    points, rest, compliance, kind, group = (points[movable], rest[movable], compliance[movable], kind[movable],
-                                             group[movable])
+    points, rest, compliance, kind, group, direction = (points[movable], rest[movable], compliance[movable],
+                                                        kind[movable], group[movable], direction[movable])
     level = -group  # the coarse level, 0 for the mesh's constraints
     # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
     # V-cycle's way down, each level starts from one its ancestors already settled. Within
@@ -460,7 +479,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
     # so that the rest of the level pulls towards points already in place (hanging grid,
     # 10 x 1, end of the swing, mixed in -> first: 64^2 1.79% -> 1.49%, 256^2 4.49% -> 3.33%).
     to_anchor = (kind == ANCHORED) & (inv_mass_all[points] == 0).any(axis=1)
-    _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance]), axis=0,
+    _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance, direction]), axis=0,
                          return_inverse=True)
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
     if sort_within_colours:
@@ -494,6 +513,32 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False) -> Model:
         pose_substeps=scene.settings.pose_substeps,
         prolongation=merge_prolongation(prolongations, colour_level),
     )
+
+
+DIRECTION_CLASSES = 8  # the commonest index offsets a structured mesh's pairs are grouped by
+
+
+def direction_classes(pairs: np.ndarray, covered: float = 0.99) -> np.ndarray:
+    """A class for each of one mesh's ``pairs`` (its edges, or its hinges' far points) where
+    the mesh is structured: 1 + the rank of the pair's index offset |j - i| among the
+    DIRECTION_CLASSES commonest, where those cover at least ``covered`` of the pairs (a grid
+    numbered row by row: a few offsets, one a direction), DIRECTION_CLASSES + 1 for the
+    rest; all 0 for an unstructured mesh. Coloured one class at a time, each colour of a grid
+    pairs every point with its neighbour in one direction (two colours a direction, as many
+    as the mixed colouring's), and a warp's 32 constraints read two runs of neighbouring
+    points: 24-25 32-byte sectors a warp on the 256^2 grid's stretch colours instead of
+    26-31, 32-42 on its bending colours instead of 50."""
+    classes = np.zeros(len(pairs), dtype=np.int64)
+    if not len(pairs):
+        return classes
+    offset = np.abs(pairs[:, 1].astype(np.int64) - pairs[:, 0])
+    values, inverse, counts = np.unique(offset, return_inverse=True, return_counts=True)
+    commonest = np.argsort(-counts, kind="stable")[:DIRECTION_CLASSES]
+    if counts[commonest].sum() < covered * len(pairs):
+        return classes
+    rank = np.full(len(values), DIRECTION_CLASSES + 1)
+    rank[commonest] = np.arange(1, len(commonest) + 1)
+    return rank[inverse.reshape(-1)]
 
 
 def particle_model(positions, *, masses, constraints=(), rest_lengths=None, compliance=0.0, velocities=None,
