@@ -352,8 +352,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     the colouring's own order, so that order stays. ``colour_by_direction`` says whose
     stretch and bending constraints are coloured one direction of a structured mesh at a
     time (``direction_classes``): "anchored" (cloth with long-range attachments to its pins
-    or attachment points, the default),
-    "all" or "none" (``usdcloth bench --order by-direction / mixed``). Another Gauss-Seidel
+    or attachment points; the default), "all" or "none" (``usdcloth bench --order
+    by-direction / mixed``). Another Gauss-Seidel
     order with the same colour count on a grid; on anchored cloth it lowers the strain
     (CPU, hanging grid, 10 x 1, max over the 2 s swing: 32^2 4.16% -> 3.14%, 256^2 9.25%
     -> 6.15%), on the drapes it was mixed (the rock sample 9.60% -> 12.15%), so they keep
@@ -526,8 +526,8 @@ def direction_classes(pairs: np.ndarray, covered: float = 0.99) -> np.ndarray:
     rest; all 0 for an unstructured mesh. Coloured one class at a time, each colour of a grid
     pairs every point with its neighbour in one direction (two colours a direction, as many
     as the mixed colouring's), and a warp's 32 constraints read two runs of neighbouring
-    points: 24-25 32-byte sectors a warp on the 256^2 grid's stretch colours instead of
-    26-31, 32-42 on its bending colours instead of 50."""
+    points: 24-25 32-byte sectors a warp on the 256^2 grid's stretch colours (the diagonal's
+    37) instead of 26-31, 32-42 on its bending colours instead of 50."""
     classes = np.zeros(len(pairs), dtype=np.int64)
     if not len(pairs):
         return classes
