@@ -179,22 +179,25 @@ def main():
         run("prolongation, mesh", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
                                            "--prolongation", "off,on", "--json", f"{OUT}/prolongation_mesh.json"],
             0.9, minimum=60.0)
+    # 17 and 16 interleaved, what matters most first (device time may run out mid-call).
     if "17" in steps:
         run("by direction, hanging", bench + ["--scene", "hanging", "--sizes", "64,256,1024", "--order", "mixed,rows",
                                               "--json", f"{OUT}/by_direction.json"], 0.3, minimum=150.0)
+    if "16" in steps:
+        run("deforming mesh, surface attachments", [py, "benchmarks/deforming_graph.py", "--sizes", "64,256",
+                                                    "--attach", "--json", f"{OUT}/deforming_attach.json"],
+            0.2, minimum=60.0)
+        run("hanging 1024, substeps for 1%", [py, "benchmarks/newton_compare.py", "--sizes", "1024", "--device",
+                                              "cuda", "--solvers", "usdcloth", "--settings", "40x1,50x1,60x1,80x1",
+                                              "--json", f"{OUT}/hanging1024_substeps.json"], 0.3, minimum=120.0)
+    if "17" in steps:
         run("by direction, sphere", bench + ["--scene", "sphere", "--sizes", "64,256,1024", "--order",
                                              "rows,by-direction", "--json", f"{OUT}/by_direction_sphere.json"],
-            0.3, minimum=150.0)
+            0.4, minimum=120.0)
     if "16" in steps:
         run("drapes at the defaults", bench + ["--scene", "sphere,mesh", "--sizes", "256,1024",
                                                "--collider-triangles", "100000", "--json", f"{OUT}/drapes.json"],
-            0.3, minimum=120.0)
-        run("deforming mesh, surface attachments", [py, "benchmarks/deforming_graph.py", "--sizes", "64,256",
-                                                    "--attach", "--json", f"{OUT}/deforming_attach.json"],
-            0.3, minimum=60.0)
-        run("hanging 1024, substeps for 1%", [py, "benchmarks/newton_compare.py", "--sizes", "1024", "--device",
-                                              "cuda", "--solvers", "usdcloth", "--settings", "40x1,50x1,60x1,80x1",
-                                              "--json", f"{OUT}/hanging1024_substeps.json"], 0.9, minimum=120.0)
+            0.9, minimum=120.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)
