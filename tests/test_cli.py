@@ -60,6 +60,10 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert code == 0 and "40 substeps x 1 iterations (jacobi, no contact strain limit)" in out  # no colours
     code, out, _ = run_cli("inspect", SAMPLES / "tablecloth.usda", "--no-coarse-prolongation", "--max-strain", "0")
     assert code == 0 and "40 substeps x 1 iterations (gaussSeidel, coarse levels not carried down)" in out
+    # A pinned grid's edges and hinges go one direction at a time; a drape's stay mixed.
+    assert "coloured one grid direction at a time" not in out
+    code, out, _ = run_cli("inspect", SAMPLES / "curtain.usda")
+    assert code == 0 and "edges and hinges coloured one grid direction at a time: /World/Curtain" in out
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

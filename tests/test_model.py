@@ -1,5 +1,7 @@
 """Model building: masses, constraints and their colouring."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -134,6 +136,7 @@ def test_a_grid_coloured_by_direction_keeps_its_colour_count_and_one_direction_a
     # The same constraints, only regrouped.
     key = lambda m: sorted(map(tuple, np.sort(m.constraint_points, axis=1).tolist()))
     assert key(mixed) == key(by_direction)
+    assert by_direction.cloths_by_direction == ("/Cloth",) and mixed.cloths_by_direction == ()
 
 
 def test_direction_classes_leave_an_unstructured_mesh_alone():
@@ -144,12 +147,25 @@ def test_direction_classes_leave_an_unstructured_mesh_alone():
     shuffled = np.random.default_rng(3).permutation(144)[triangles]  # the same mesh, numbered at random
     edges, hinges = edges_and_hinges(shuffled)
     assert not direction_classes(edges).any() and not direction_classes(hinges[:, 2:]).any()
+    # A pinned cloth so numbered keeps the mixed colouring, the very same.
+    scene = grid_scene(columns=12, rows=12, pinned=tuple(range(12)))
+    cloth = scene.cloths[0]
+    order = np.random.default_rng(3).permutation(144)  # new index of each point
+    points = np.empty_like(cloth.points)
+    points[order] = cloth.points
+    scene.cloths[0] = dataclasses.replace(cloth, points=points, velocities=np.zeros_like(points),
+                                          triangles=order[cloth.triangles].astype(np.int32),
+                                          pinned_points=order[cloth.pinned_points].astype(np.int32))
+    model = build_model(scene, colour_by_direction="all")
+    assert model.cloths_by_direction == ()
+    assert np.array_equal(model.constraint_points, build_model(scene, colour_by_direction="none").constraint_points)
 
 
 def test_only_anchored_cloth_is_coloured_by_direction_by_default():
     free = grid_scene(columns=20, rows=15, pinned=())
     assert np.array_equal(build_model(free).constraint_points,
                           build_model(free, colour_by_direction="none").constraint_points)
+    assert build_model(free).cloths_by_direction == ()
     assert not np.array_equal(build_model(free).constraint_points,
                               build_model(free, colour_by_direction="all").constraint_points)
     with pytest.raises(ValueError, match="colour_by_direction"):

@@ -68,7 +68,9 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                          f"({kinds[STRETCH]} stretch, {kinds[BEND]} bending, {kinds[ANCHORED]} long-range to anchors, "
                          f"{kinds[LONG_RANGE]} coarse-level) in "
                          f"{model.colour_count} colours ({sizes.min()}..{sizes.max()} each), "
-                         f"mass {model.particle_mass.sum():.4g} kg")
+                         f"mass {model.particle_mass.sum():.4g} kg"
+                         + (f"; edges and hinges coloured one grid direction at a time: "
+                            f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
         except UsdClothError as exc:

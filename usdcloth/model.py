@@ -144,6 +144,9 @@ class Model:
     # How free cloth's coarse levels carry their moves down (None: no free cloth with levels,
     # or the scene's cloth:coarseProlongation off).
     prolongation: Prolongation | None = None
+    # Cloth prims whose stretch and bending constraints were coloured one direction of
+    # their grid at a time (build_model's colour_by_direction, direction_classes).
+    cloths_by_direction: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
@@ -372,6 +375,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in scene.colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
     ranges = []
+    by_direction_paths = []
     offset = 0
     for cloth in scene.cloths:
         count = len(cloth.points)
@@ -444,8 +448,10 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             compliances.append(np.full(len(pairs), compliance))
             kinds.append(np.full(len(pairs), kind, dtype=np.int8))
             # A kind's own classes (bending's after stretch's), so that the two never share a group.
-            directions.append(direction_classes(pairs) + (DIRECTION_CLASSES + 1) * (kind == BEND) if by_direction
-                              else np.zeros(len(pairs), dtype=np.int64))
+            classes = direction_classes(pairs) if by_direction else np.zeros(len(pairs), dtype=np.int64)
+            directions.append(classes + (DIRECTION_CLASSES + 1) * (kind == BEND) * (classes > 0))
+            if classes.any() and cloth.path not in by_direction_paths:
+                by_direction_paths.append(cloth.path)
             solve_groups.append(np.zeros(len(pairs), dtype=np.int64))
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
@@ -512,6 +518,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         particle_anchor_distance=np.concatenate(anchor_distances),
         pose_substeps=scene.settings.pose_substeps,
         prolongation=merge_prolongation(prolongations, colour_level),
+        cloths_by_direction=tuple(by_direction_paths),
     )
 
 
