@@ -79,9 +79,10 @@ def main():
             error = None
         except Exception as exc:  # the capture failing is a result too
             graph_ms, differences, error = None, [], f"{type(exc).__name__}: {exc}"
-        rows.append({"size": size, "attached_row": args.attach, "eager_ms_per_frame": eager_ms, "graph_ms_per_frame": graph_ms,
-                     "max_difference_m": differences, "error": error})
-        print(f"{size}^2 deforming mesh{', middle row attached' if args.attach else ''}: eager {eager_ms:.3f} ms/frame, graph "
+        rows.append({"size": size, "attached_row": args.attach, "eager_ms_per_frame": eager_ms,
+                     "graph_ms_per_frame": graph_ms, "max_difference_m": differences, "error": error})
+        attached = ", middle row attached" if args.attach else ""
+        print(f"{size}^2 deforming mesh{attached}: eager {eager_ms:.3f} ms/frame, graph "
               f"{'failed: ' + error if error else f'{graph_ms:.3f} ms/frame'}; max |dx| at frames 6, 12, ...: "
               f"{differences}", flush=True)
     if args.json:

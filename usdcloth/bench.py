@@ -256,6 +256,11 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
     return 1000.0 * (time.perf_counter() - started) / frames
 
 
+# The --order choices that build a model of their own: build_model's keyword arguments.
+LAYOUT_BUILDS = {"sorted": dict(sort_within_colours=True), "mixed": dict(colour_by_direction="none"),
+                 "by-direction": dict(colour_by_direction="all")}
+
+
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
               progress=None, orders=("rows",), launches=("auto",), prolongations=(True,),
               contact_strain_limits=(True,)) -> list[BenchRow]:
@@ -269,9 +274,8 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
         model = build_model(built)
         build_seconds = time.perf_counter() - started
-        layouts = {"sorted": dict(sort_within_colours=True), "mixed": dict(colour_by_direction="none"),
-                   "by-direction": dict(colour_by_direction="all")}
-        layout_models = {order: build_model(built, **layouts[order]) for order in orders if order in layouts}
+        layout_models = {order: build_model(built, **LAYOUT_BUILDS[order]) for order in orders
+                         if order in LAYOUT_BUILDS}
         for block, s, i, order, launch, prolong, limit in product(block_dims, substeps, iterations, orders, launches,
                                                                   prolongations, contact_strain_limits):
             if not prolong and model.prolongation is None and len(prolongations) > 1:

@@ -356,8 +356,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     stretch and bending constraints are coloured one direction of a structured mesh at a
     time (``direction_classes``): "anchored" (cloth with long-range attachments to its pins
     or attachment points; the default), "all" or "none" (``usdcloth bench --order
-    by-direction / mixed``). Another Gauss-Seidel
-    order with the same colour count on a grid; on anchored cloth it lowers the strain
+    by-direction / mixed``). Another Gauss-Seidel order with the same colour count on a
+    grid; on anchored cloth it lowers the strain
     (CPU, hanging grid, 10 x 1, max over the 2 s swing: 32^2 4.16% -> 3.14%, 256^2 9.25%
     -> 6.15%), on the drapes it was mixed (the rock sample 9.60% -> 12.15%), so they keep
     the colouring's own mix of directions."""
