@@ -83,9 +83,10 @@ def test_rest_lengths_come_from_the_input_mesh():
     assert (model.constraint_kind == BEND).sum() > 0 and (model.constraint_kind == STRETCH).sum() == len(rest)
 
 
+@pytest.mark.parametrize("colour_by_direction", ["anchored", "all", "none"])
 @pytest.mark.parametrize("pinned", [(), tuple(range(20))])
-def test_colouring_never_puts_two_constraints_on_one_moving_point_in_a_pass(pinned):
-    model = build_model(grid_scene(columns=20, rows=15, pinned=pinned))
+def test_colouring_never_puts_two_constraints_on_one_moving_point_in_a_pass(pinned, colour_by_direction):
+    model = build_model(grid_scene(columns=20, rows=15, pinned=pinned), colour_by_direction=colour_by_direction)
     moving = model.particle_inv_mass > 0
     for start, end in zip(model.colour_offsets[:-1], model.colour_offsets[1:]):
         points = model.constraint_points[start:end].ravel()
@@ -126,11 +127,9 @@ def test_a_grid_coloured_by_direction_keeps_its_colour_count_and_one_direction_a
     scene = grid_scene(columns=20, rows=15, pinned=tuple(range(20)))
     mixed, by_direction = build_model(scene, colour_by_direction="none"), build_model(scene)
     assert by_direction.colour_count == mixed.colour_count
-    moving = by_direction.particle_inv_mass > 0
+    # (Valid colours by direction too: test_colouring_never_puts_two_constraints_on_one_moving_point_in_a_pass.)
     for start, end in zip(by_direction.colour_offsets[:-1], by_direction.colour_offsets[1:]):
         pairs = by_direction.constraint_points[start:end]
-        points = pairs.ravel()[moving[pairs.ravel()]]
-        assert len(np.unique(points)) == len(points)
         if by_direction.constraint_kind[start] in (STRETCH, BEND):
             assert len(np.unique(np.abs(pairs[:, 1] - pairs[:, 0]))) == 1  # one direction
     # The same constraints, only regrouped.
