@@ -1,5 +1,6 @@
 """The command line: end-to-end runs, and one clear line for every bad input."""
 
+import json
 import re
 import subprocess
 import sys
@@ -23,6 +24,15 @@ def test_simulate_prints_a_one_line_summary(tmp_path, run_cli):
     assert line.startswith("simulated 3 frames of 1 cloth prim (16 points) on cpu:")
     assert "ms/frame" in line and "max strain" in line and line.endswith("out.usdc")
     assert (tmp_path / "out.usdc").is_file()
+
+
+def test_summary_names_the_frame_of_the_largest_strain(tmp_path, run_cli):
+    code, out, err = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "out.usdc", "--device", "cpu",
+                             "--metrics", tmp_path / "metrics.json")
+    assert code == 0, err
+    frames = json.loads((tmp_path / "metrics.json").read_text())["frames"]
+    peak = max(frames, key=lambda row: row["strain_max"])
+    assert f"max strain {100 * peak['strain_max']:.2f}% at frame {peak['frame']} (p99" in out
 
 
 def test_flags_override_the_stage(tmp_path, run_cli):

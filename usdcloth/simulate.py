@@ -38,6 +38,11 @@ class SimulationResult:
         return max((m.strain_max for m in self.metrics), default=0.0)
 
     @property
+    def max_strain_frame(self) -> int | None:
+        """The frame of the largest edge stretch (the first of equals); None without metrics."""
+        return max(self.metrics, key=lambda m: m.strain_max).frame if self.metrics else None
+
+    @property
     def max_penetration(self) -> tuple[int, float]:
         """(most points inside a collider's contact distance in any frame, deepest [m])."""
         return (max((m.penetration_count for m in self.metrics), default=0),
@@ -52,10 +57,11 @@ class SimulationResult:
         count, depth = self.max_penetration
         inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
         refined = f"; {self.refined}" if self.refined else ""
+        at = f" at frame {self.max_strain_frame}" if self.metrics else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
                 f"{self.ms_per_frame:.1f} ms/frame after {self.setup_seconds:.1f} s of setup, "
-                f"max strain {100 * self.max_strain:.2f}% "
+                f"max strain {100 * self.max_strain:.2f}%{at} "
                 f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}")
 
 
