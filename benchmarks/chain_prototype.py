@@ -166,11 +166,11 @@ def run(size: int, substeps: int, offsets: tuple[int, ...], device: str) -> dict
     stored = solver.device_model.constraint_rest_length.numpy()
     cell = 1.0 / (size - 1)
     runs_of_offset = {}
-    for k, run_ in enumerate(solver.launch_runs):
-        if run_.length_start < 0:
+    for k, constraint_run in enumerate(solver.launch_runs):
+        if constraint_run.length_start < 0:
             continue
-        pairs = model.constraint_points[run_.start:run_.start + run_.count]
-        lengths = stored[run_.length_start:run_.length_start + run_.count]
+        pairs = model.constraint_points[constraint_run.start:constraint_run.start + constraint_run.count]
+        lengths = stored[constraint_run.length_start:constraint_run.length_start + constraint_run.count]
         offset = np.unique(np.abs(pairs[:, 1] - pairs[:, 0]))
         if len(offset) == 1 and int(offset[0]) in offsets and np.all(lengths < 1.5 * cell):  # edges, not hinges
             runs_of_offset.setdefault(int(offset[0]), []).append(k)
@@ -194,14 +194,14 @@ def run(size: int, substeps: int, offsets: tuple[int, ...], device: str) -> dict
         if solver._copies_pass_start:
             wp.copy(solver._pass_start_position, solver.state.particle_position)
         level = 0
-        for k, run_ in enumerate(solver.launch_runs):
+        for k, constraint_run in enumerate(solver.launch_runs):
             level = solver._prolong_levels_before(k, level)
             if k in chain_launch:
                 count, inputs = chain_launch[k]
                 wp.launch(solve_chains, dim=count, inputs=inputs, outputs=[solver.state.particle_position],
                           device=device)
             if k not in replaced:
-                solver._launch(*solver.constraint_launch(run_, inv_dt2))
+                solver._launch(*solver.constraint_launch(constraint_run, inv_dt2))
         solver._prolong_levels_before(len(solver.launch_runs), level)
 
     if offsets:
