@@ -242,8 +242,8 @@ def main():
                 row = run(size, substeps, offsets, args.device)
                 row["chains"] = variant
                 rows.append(row)
-                print(f"{size}^2 {substeps} x 1, chains {variant}: max strain at the end {100 * row['strain_end']:.2f}%,"
-                      f" over the swing {100 * row['strain_over_swing']:.2f}% ({row['seconds']:.0f} s)", flush=True)
+                print(f"{size}^2 {substeps} x 1, chains {variant}: max strain at the end "
+                      f"{100 * row['strain_end']:.2f}%, over the swing {100 * row['strain_over_swing']:.2f}% ({row['seconds']:.0f} s)", flush=True)
                 if args.json:
                     with open(args.json, "w") as handle:
                         json.dump(rows, handle, indent=1)
