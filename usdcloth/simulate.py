@@ -35,12 +35,14 @@ class SimulationResult:
     @property
     def max_strain(self) -> float:
         """Largest edge stretch over all frames [-]."""
-        return max((m.strain_max for m in self.metrics), default=0.0)
+        peak = strain_peak(self.metrics)
+        return peak.strain_max if peak is not None else 0.0
 
     @property
     def max_strain_frame(self) -> int | None:
         """The frame of the largest edge stretch (the first of equals); None without metrics."""
-        return max(self.metrics, key=lambda m: m.strain_max).frame if self.metrics else None
+        peak = strain_peak(self.metrics)
+        return peak.frame if peak is not None else None
 
     @property
     def max_penetration(self) -> tuple[int, float]:
@@ -71,13 +73,18 @@ BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scen
 TEARING_STRAIN = 0.5
 
 
+def strain_peak(metrics: list[FrameMetrics]) -> FrameMetrics | None:
+    """The frame metrics with the largest edge stretch (the first of equals); None for none."""
+    return max(metrics, key=lambda m: m.strain_max, default=None)
+
+
 def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
     """A warning when some frame stretched an edge by more than TEARING_STRAIN, naming
     the first such frame, the cloth prims and the substeps to raise; else None."""
     worst = next((m for m in metrics if m.strain_max > TEARING_STRAIN), None)
     if worst is None:
         return None
-    peak = max(metrics, key=lambda m: m.strain_max)
+    peak = strain_peak(metrics)
     prims = ", ".join(cloth.path for cloth in scene.cloths)
     return (f"{scene.stage.path}: {prims}: edges stretched by {100 * worst.strain_max:.0f}% at frame "
             f"{worst.frame} (most {100 * peak.strain_max:.0f}% at frame {peak.frame}); the solver is "
