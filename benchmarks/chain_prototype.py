@@ -12,12 +12,15 @@ swing and over it (every frame's end), as ``newton_compare.py`` measures it.
 
     python benchmarks/chain_prototype.py --sizes 32,64,128 --substeps 10,20 --chains down,down+across
 
-CPU or CUDA (``--device``); no CUDA graph (the chains' launches are made in Python).
+CPU or CUDA (``--device``; on CUDA each frame is a captured graph, chains and all, and the
+plain launch a colour, not one block or fused runs). ms/frame: the step alone, frames 2 on
+(after the capture), CUDA events on a GPU, wall time on the CPU.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
@@ -156,13 +159,17 @@ def check_against_dense(edge_count: int = 200, seed: int = 1) -> float:
     return float(np.abs(positions.numpy() - expected).max())
 
 
-def run(size: int, substeps: int, offsets: tuple[int, ...], device: str) -> dict:
-    """One 2 s swing of the hanging grid, the ``offsets`` directions' stretch edges as chains."""
+def run(grid, substeps: int, offsets: tuple[int, ...], device: str) -> dict:
+    """One 2 s swing of the hanging ``grid`` (build_usdcloth's model, rest points and
+    triangles), the ``offsets`` directions' stretch edges as chains."""
     from usdcloth.solver import Solver
 
-    model, points, triangles = build_usdcloth(size)
+    model, points, triangles = grid
+    size = int(round(np.sqrt(model.particle_count)))
     edges, rest = grid_edges(points, triangles)
-    solver = Solver(model, frame_dt=FRAME_DT, substeps=substeps, device=device, use_graph=False)
+    cuda = wp.get_device(device).is_cuda
+    solver = Solver(model, frame_dt=FRAME_DT, substeps=substeps, device=device, use_graph=cuda, one_block=False,
+                    fuse_small_runs=False)
     stored = solver.device_model.constraint_rest_length.numpy()
     cell = 1.0 / (size - 1)
     runs_of_offset = {}
@@ -208,15 +215,31 @@ def run(size: int, substeps: int, offsets: tuple[int, ...], device: str) -> dict
         if solver.tiles is not None or solver._small_run_group_launches or solver.one_block:
             raise SystemExit("the prototype replaces the plain launch a colour only (no tiles, fused runs, one block)")
         solver._solve_constraints = solve_constraints
-    worst, started = 0.0, time.perf_counter()
+        wp.load_module(module=sys.modules[__name__], device=device)  # a graph cannot compile inside its capture
+    worst, started, step_ms = 0.0, time.perf_counter(), []
     for _ in range(int(round(SECONDS / FRAME_DT))):
-        solver.step_frame()
+        step_ms.append(timed_step(solver, device))
         x = solver.positions()
         strain = np.max(np.abs(np.linalg.norm(x[edges[:, 0]] - x[edges[:, 1]], axis=1) - rest) / rest)
         worst = max(worst, strain)
     seconds = time.perf_counter() - started
     return {"size": size, "substeps": substeps, "chain_offsets": sorted(offsets), "replaced_runs": len(replaced),
-            "strain_end": float(strain), "strain_over_swing": float(worst), "seconds": seconds}
+            "strain_end": float(strain), "strain_over_swing": float(worst), "seconds": seconds,
+            "ms_per_frame": float(np.mean(step_ms[1:])), "device": wp.get_device(device).name}
+
+
+def timed_step(solver, device: str) -> float:
+    """Step one frame; its ms (CUDA events on a GPU, wall time on the CPU)."""
+    if not wp.get_device(device).is_cuda:
+        started = time.perf_counter()
+        solver.step_frame()
+        return 1000.0 * (time.perf_counter() - started)
+    start, end = wp.Event(device, enable_timing=True), wp.Event(device, enable_timing=True)
+    wp.record_event(start)
+    solver.step_frame()
+    wp.record_event(end)
+    wp.synchronize_device(device)
+    return wp.get_event_elapsed_time(start, end)
 
 
 def main():
@@ -232,6 +255,7 @@ def main():
     print(f"one chain against a dense solve: largest difference {check_against_dense():.2e} m", flush=True)
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
+        grid = build_usdcloth(size)  # once a size: a 1024^2 build takes about half a minute
         for substeps in (int(s) for s in args.substeps.split(",")):
             for variant in args.chains.split(","):
                 names = [] if variant == "none" else variant.split("+")
@@ -239,11 +263,12 @@ def main():
                 if unknown:
                     raise SystemExit(f"--chains: unknown direction {sorted(unknown)[0]!r} (down, across)")
                 offsets = tuple({"down": size, "across": 1}[name] for name in names)
-                row = run(size, substeps, offsets, args.device)
+                row = run(grid, substeps, offsets, args.device)
                 row["chains"] = variant
                 rows.append(row)
                 print(f"{size}^2 {substeps} x 1, chains {variant}: max strain at the end "
-                      f"{100 * row['strain_end']:.2f}%, over the swing {100 * row['strain_over_swing']:.2f}% ({row['seconds']:.0f} s)", flush=True)
+                      f"{100 * row['strain_end']:.2f}%, over the swing {100 * row['strain_over_swing']:.2f}%, "
+                      f"{row['ms_per_frame']:.2f} ms/frame on {row['device']} ({row['seconds']:.0f} s)", flush=True)
                 if args.json:
                     with open(args.json, "w") as handle:
                         json.dump(rows, handle, indent=1)

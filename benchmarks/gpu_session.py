@@ -40,6 +40,10 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      colour_by_direction) against the colouring's mix of directions: hanging grid 64^2, 256^2,
      1024^2 (``bench --order mixed,rows``: rows is by direction there), sphere drape 64^2,
      256^2, 1024^2 (``--order rows,by-direction``: rows keeps the mix on a drape).
+ 18. the chain prototype (chain_prototype.py: a grid direction's edges solved as chains by
+     one thread each) against the solver's colours on the GPU: hanging grid 256^2 at 10 and
+     40 substeps, 1024^2 at 40, ms/frame of the frame graph and strain (what a chain costs
+     where one thread walks 1024 points).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -198,6 +202,13 @@ def main():
         run("drapes at the defaults", bench + ["--scene", "sphere,mesh", "--sizes", "256,1024",
                                                "--collider-triangles", "100000", "--json", f"{OUT}/drapes.json"],
             0.9, minimum=120.0)
+    if "18" in steps:
+        run("chains, 256", [py, "benchmarks/chain_prototype.py", "--sizes", "256", "--substeps", "10,40", "--chains",
+                            "none,down,down+across", "--device", "cuda", "--json", f"{OUT}/chains256.json"],
+            0.3, minimum=90.0)
+        run("chains, 1024", [py, "benchmarks/chain_prototype.py", "--sizes", "1024", "--substeps", "40", "--chains",
+                             "none,down+across", "--device", "cuda", "--json", f"{OUT}/chains1024.json"],
+            0.5, minimum=120.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)
