@@ -205,3 +205,36 @@ def test_a_nan_or_a_runaway_point_stops_the_run_naming_the_prim():
         with pytest.raises(UsdClothError, match="frame 3") as caught:
             _check_finite(bad, model, scene, 3)
         assert "/B" in str(caught.value) and "scene.usda" in str(caught.value)
+
+
+def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
+    # simulate's blow-up check takes the frame's extents, mapped back to the world, in place
+    # of a pass over the positions: the bound must never be below the largest |coordinate|,
+    # and a NaN must reach it as NaN. A cm, Y-up prim turned a quarter about X and moved
+    # (the box's image is a box: the bound is the largest coordinate itself), then the same
+    # extents under a turn of 0.7 rad about a slanted axis (a parallelepiped: a bound above).
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+    from usdcloth.writer import CacheWriter, PreparedFrame, extent_of
+
+    landing_stage(tmp_path / "cm.usda", meters_per_unit=0.01, up_axis="Y")
+    scene = read_stage(str(tmp_path / "cm.usda"))
+    model = build_model(scene)
+    writer = CacheWriter(scene, model, str(tmp_path / "out.usdc"))
+    rng = np.random.default_rng(5)
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    slanted = np.eye(4)
+    slanted[:3, :3] = (np.cos(0.7) * np.eye(3) + np.sin(0.7) * cross + (1 - np.cos(0.7)) * np.outer(axis, axis)) * 3.0
+    slanted[3, :3] = [40.0, -7.0, 12.0]  # stage units (cm)
+    for scale in (1.0, 50.0, 3e4):
+        world = (rng.normal(size=(model.particle_count, 3)) * scale + [0.0, 0.3, 0.0]).astype(np.float32)
+        frame = writer.prepare_frame(3, world)
+        assert writer.max_world_coordinate(frame) == pytest.approx(float(np.abs(world).max()), rel=1e-5)
+        local = frame.local_points[0].astype(np.float64)
+        slanted_world = (local @ slanted[:3, :3] + slanted[3, :3]) * 0.01  # [m]
+        bound = writer.max_world_coordinate(PreparedFrame(3, frame.local_points, [extent_of(frame.local_points[0])],
+                                                          [slanted]))
+        assert np.abs(slanted_world).max() <= bound <= 2.0 * np.abs(slanted_world).max()
+    world[7, 2] = np.nan
+    assert np.isnan(writer.max_world_coordinate(writer.prepare_frame(3, world)))

@@ -91,8 +91,12 @@ def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
             f"losing the cloth: raise cloth:substeps (now {scene.settings.substeps})")
 
 
-def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int):
-    """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE."""
+def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int, bound: float | None = None):
+    """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE.
+    ``bound`` [m], an upper bound of the positions' |coordinates| (NaN where one is not
+    finite; CacheWriter.max_world_coordinate), settles the usual case without a pass."""
+    if bound is not None and bound <= BLOW_UP_DISTANCE:  # NaN fails the comparison
+        return
     flat = positions.reshape(-1)
     # Two flat reductions settle the usual case (a NaN fails both comparisons): the
     # per-point test below costs ~70 ms at 1M points on the CPU machine.
@@ -149,8 +153,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     started = time.perf_counter()
 
     def finish(index: int, positions: np.ndarray):
-        _check_finite(positions, model, scene, first + index)
-        writer.write_frame(index, positions, solver.velocities() if write_velocities else None)
+        frame = writer.prepare_frame(index, positions)  # the extents bound the check: no pass of its own
+        _check_finite(positions, model, scene, first + index, bound=writer.max_world_coordinate(frame))
+        writer.author_frame(frame, solver.velocities() if write_velocities else None)
         if progress is not None:
             progress(index, total)
 

@@ -9,8 +9,10 @@ written to a temporary file beside it and renamed, so a failed run leaves none.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -92,6 +94,18 @@ def vec3f_array(points: np.ndarray):
     return array
 
 
+@dataclass
+class PreparedFrame:
+    """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
+    space [stage units] (float32 (n, 3)), their extents ((2, 3): min and max) and the
+    prim's world_from_local matrix that frame (row vectors, stage units)."""
+
+    frame_index: int
+    local_points: list
+    extents: list
+    world_from_locals: list
+
+
 class CacheWriter:
     """Collects frames into an in-memory layer; ``commit`` writes it atomically."""
 
@@ -136,20 +150,54 @@ class CacheWriter:
     def write_frame(self, frame_index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
         """Author frame ``frame_index`` (0 = the first frame of the range) from world
         positions [m] (and velocities [m/s]) of all particles, float32 (n, 3)."""
+        self.author_frame(self.prepare_frame(frame_index, positions), velocities)
+
+    def prepare_frame(self, frame_index: int, positions: np.ndarray) -> PreparedFrame:
+        """Frame ``frame_index``'s points in each cloth prim's local space and their
+        extents, from world positions [m] (float32 (n, 3)); nothing authored yet, so
+        that the frame can be checked first (``max_world_coordinate``)."""
+        to_units = 1.0 / self.scene.stage.meters_per_unit
+        local_points, extents, world_from_locals = [], [], []
+        for cloth, cloth_range in zip(self.scene.cloths, self.model.cloths):
+            span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
+            world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
+            local = to_local(positions[span], np.linalg.inv(world_from_local), to_units)
+            local_points.append(local)
+            extents.append(extent_of(local))
+            world_from_locals.append(world_from_local)
+        return PreparedFrame(frame_index, local_points, extents, world_from_locals)
+
+    def max_world_coordinate(self, frame: PreparedFrame) -> float:
+        """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
+        where a point is not finite: the largest world coordinate of each extent box's
+        eight corners (the points lie in the box, so their world positions in its image,
+        a parallelepiped whose coordinates peak at a corner). Costs 8 points a cloth,
+        where a pass over the positions costs ~2 ms at 1M points on the CPU machine."""
+        bound = 0.0
+        for extent, world_from_local in zip(frame.extents, frame.world_from_locals):
+            corners = np.array(list(itertools.product(*extent.T)), dtype=np.float64)  # (8, 3), local
+            world = (corners @ world_from_local[:3, :3] + world_from_local[3, :3]) * self.scene.stage.meters_per_unit
+            peak = float(np.max(np.abs(world)))
+            if not np.isfinite(peak):
+                return float("nan")
+            bound = max(bound, peak)
+        return bound
+
+    def author_frame(self, frame: PreparedFrame, velocities: np.ndarray | None = None):
+        """Write a ``prepare_frame`` frame's points and extents (and velocities [m/s] of
+        all particles, float32 (n, 3)) as time samples."""
         from pxr import Vt
 
         info = self.scene.stage
-        time = float(info.frames[0] + frame_index)
+        time = float(info.frames[0] + frame.frame_index)
         to_units = 1.0 / info.meters_per_unit
-        for cloth, cloth_range, attributes in zip(self.scene.cloths, self.model.cloths, self._attributes):
-            span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-            world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
-            local_from_world = np.linalg.inv(world_from_local)
-            local = to_local(positions[span], local_from_world, to_units)
-            self.layer.SetTimeSample(attributes["points"], time, vec3f_array(local))
-            self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(extent_of(local)))
+        for k, (cloth_range, attributes) in enumerate(zip(self.model.cloths, self._attributes)):
+            self.layer.SetTimeSample(attributes["points"], time, vec3f_array(frame.local_points[k]))
+            self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(frame.extents[k]))
             if self.write_velocities and velocities is not None:
-                local_velocity = to_local(velocities[span], local_from_world, to_units, translate=False)
+                span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
+                local_velocity = to_local(velocities[span], np.linalg.inv(frame.world_from_locals[k]), to_units,
+                                          translate=False)
                 self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
 
     def commit(self) -> Path:
