@@ -88,6 +88,30 @@ def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_v
     assert probe.measure(0).residual_rms == pytest.approx(0.2, rel=1e-5)
 
 
+def test_a_residual_without_lambdas_is_nan_and_costs_no_launch(monkeypatch):
+    # One iteration keeps no lambdas for the compliant (bending) runs unless asked: the
+    # residual cannot be measured, so the probe must not launch its kernel, run by run.
+    import warp as wp
+
+    from usdcloth.kernels import metrics as metric_kernels
+
+    model = particle_model([[0, 0, 0], [1, 0, 0], [2, 0, 0]], masses=[1, 1, 1], constraints=[[0, 1], [1, 2]],
+                           rest_lengths=[1.0, 1.0], compliance=1e-3)
+    launched = []
+    real_launch = wp.launch
+    monkeypatch.setattr(wp, "launch", lambda kernel, *args, **kwargs: (launched.append(kernel),
+                                                                       real_launch(kernel, *args, **kwargs)))
+    for record_lambdas, measured in ((False, False), (True, True)):
+        launched.clear()
+        _, probe = probe_for(model, [[0, 0, 0], [1.1, 0, 0], [2.1, 0, 0]], record_lambdas=record_lambdas)
+        metrics = probe.measure(0)
+        assert (metric_kernels.residual_metrics in launched) == measured
+        if measured:  # C + alpha~ lambda with lambda 0: the stretch itself, 0.1 m on one edge of two
+            assert metrics.residual_rms == pytest.approx(0.1 / np.sqrt(2.0), rel=1e-4)
+        else:
+            assert np.isnan(metrics.residual_rms)
+
+
 def test_cli_writes_a_metrics_sidecar(tmp_path, run_cli):
     stage = new_stage(tmp_path / "in.usda", frames=(1, 5))
     add_grid_cloth(stage, "/Cloth", 4, 4, pinnedPoints=[0])

@@ -118,7 +118,9 @@ class MetricsProbe:
         wp.launch(k.energy_metrics, dim=n,
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
                           0.5 * solver.dt], outputs=[results], device=device)
-        for run in solver.constraint_runs:
+        # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it
+        # (a launch a run, 24 on a 32^2 grid: most of the probe's launches).
+        for run in solver.constraint_runs if self.residual_measurable else ():
             wp.launch(k.residual_metrics, dim=run.count,
                       inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2,
                               m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
