@@ -194,6 +194,26 @@ def test_a_captured_frame_graph_replays_the_eager_frame_bit_for_bit(method):
     assert np.array_equal(results[0], results[1])
 
 
+def test_prepare_captures_the_frame_graph_and_the_frames_only_replay_it(monkeypatch):
+    # Capturing records ~0.5 ms a launch on the CPU: setup, so simulate's ms/frame is the
+    # frames' own. prepare() captures without stepping; every frame after replays that graph.
+    import warp as wp
+
+    model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[0.0, 1.0], constraints=[[0, 1]], gravity=G)
+    eager = Solver(model, frame_dt=1 / 24, substeps=4, device="cpu", use_graph=False)
+    solver = Solver(model, frame_dt=1 / 24, substeps=4, device="cpu")
+    solver.prepare()
+    graph = solver._graph
+    assert graph is not None
+    assert np.array_equal(solver.positions(), model.particle_position.astype(np.float32))  # nothing ran
+    monkeypatch.setattr(wp, "ScopedCapture", None)  # a second capture would fail here
+    for _ in range(3):  # a pendulum released horizontal: every frame moves it
+        solver.step_frame()
+        eager.step_frame()
+        assert np.array_equal(solver.positions(), eager.positions())
+    assert solver._graph is graph and solver.positions()[1, 1] < -0.05  # g t^2 / 2 = 0.077 m by 0.125 s
+
+
 def test_a_long_range_attachment_holds_when_stretched_and_lets_go_when_slack():
     from usdcloth.model import LONG_RANGE
 

@@ -524,21 +524,27 @@ class Solver:
     # ---- public --------------------------------------------------------------
     def prepare(self):
         """Load the Warp modules this scene needs, compiling those the kernel cache lacks
-        (seconds on a fresh machine), each for the block size it is launched with. The
+        (seconds on a fresh machine), each for the block size it is launched with, then
+        capture the frame graph (``use_graph``; capturing records the launches without
+        running them: on the CPU ~0.5 ms a launch, 130 ms for a 32^2 grid's 10 substeps). The
         first ``step_frame`` calls it; call it first to keep that time out of a frame's."""
-        if self._prepared:
-            return
-        from .kernels import one_block
+        if not self._prepared:
+            from .kernels import one_block
 
-        for module in self.kernel_modules():
-            self.wp.load_module(module, device=self.device,
-                                block_dim=self.one_block_threads if module is one_block else self.block_dim)
-        self._prepared = True
+            for module in self.kernel_modules():
+                self.wp.load_module(module, device=self.device,
+                                    block_dim=self.one_block_threads if module is one_block else self.block_dim)
+            self._prepared = True
+        if self.use_graph and self._graph is None:  # a graph cannot compile inside its capture: modules first
+            with self.wp.ScopedCapture(device=self.device) as capture:
+                self._simulate_frame()
+            self._graph = capture.graph
 
     def step_frame(self):
-        """Advance one frame (all substeps). The first call captures the frame as a
-        graph (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp
-        has one) and every call replays it; nothing is allocated per frame."""
+        """Advance one frame (all substeps): a replay of the frame graph that ``prepare``
+        captured (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp has one;
+        the first call prepares where nothing has), or the launches themselves without a
+        graph; nothing is allocated per frame."""
         wp = self.wp
         if self.has_colliders:
             self.colliders.upload_frame(self._frame_index)
@@ -546,10 +552,7 @@ class Solver:
             self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
         if self._graph is None and self.use_graph:
-            self.prepare()  # a graph cannot compile inside its capture
-            with wp.ScopedCapture(device=self.device) as capture:
-                self._simulate_frame()
-            self._graph = capture.graph
+            self.prepare()
         if self._graph is not None:
             wp.capture_launch(self._graph)
         else:
