@@ -112,6 +112,27 @@ def test_a_residual_without_lambdas_is_nan_and_costs_no_launch(monkeypatch):
             assert np.isnan(metrics.residual_rms)
 
 
+def test_the_captured_measurement_fills_each_row_as_the_launches_do():
+    # Where the solver replays a frame graph the probe replays one too, its table row read
+    # on the device: every row must hold what eager launches measure of the same state.
+    rest = np.stack([np.linspace(0.0, 1.0, 6), np.zeros(6), np.zeros(6)], axis=1)
+    model = particle_model(rest, masses=[0.0] + [0.1] * 5, constraints=[[i, i + 1] for i in range(5)], gravity=G,
+                           compliance=1e-4)
+    graphed = Solver(model, frame_dt=1 / 24, substeps=4, device="cpu")
+    eager = Solver(model, frame_dt=1 / 24, substeps=4, device="cpu", use_graph=False)
+    probe, eager_probe = MetricsProbe(graphed, capacity=3), MetricsProbe(eager, capacity=3)
+    assert probe._graph is not None and eager_probe._graph is None
+    for row in range(3):
+        graphed.step_frame()
+        eager.step_frame()
+        probe.record(row, 10 + row)
+        eager_probe.record(row, 10 + row)
+    rows, eager_rows = probe.collect(), eager_probe.collect()
+    assert [m.frame for m in rows] == [10, 11, 12]
+    np.testing.assert_equal([m.as_dict() for m in rows], [m.as_dict() for m in eager_rows])  # NaN residuals too
+    assert len({m.strain_max for m in rows}) == 3 and len({m.kinetic_energy for m in rows}) == 3  # three states
+
+
 def test_cli_writes_a_metrics_sidecar(tmp_path, run_cli):
     stage = new_stage(tmp_path / "in.usda", frames=(1, 5))
     add_grid_cloth(stage, "/Cloth", 4, 4, pinnedPoints=[0])

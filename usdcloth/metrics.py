@@ -7,7 +7,7 @@ points closer to a collider than the contact thickness, and the deepest),
 kinetic and potential energy, and the RMS XPBD constraint residual
 C + alpha~ lambda (NaN where the solver keeps no lambdas for its compliant
 constraints: one iteration without ``record_lambdas``). ``MetricsProbe.measure`` launches a handful of reduction
-kernels and reads back one small array.
+kernels (one captured graph where the solver uses graphs) and reads back one small array.
 """
 
 from __future__ import annotations
@@ -61,8 +61,10 @@ def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
 
 class MetricsProbe:
     """Measures a Solver's current state into row ``k`` of device tables (``capacity``
-    rows), read back together by ``collect``; allocates everything, and loads its
-    kernels, at construction."""
+    rows), read back together by ``collect``; allocates everything, loads its kernels
+    and, where the solver replays a frame graph, captures its own measurement as one
+    graph (a handful of launches a frame: on the CPU ~1 ms a frame of launching for a
+    small cloth), at construction."""
 
     def __init__(self, solver, capacity: int = 1):
         from .kernels import metrics as k
@@ -86,10 +88,19 @@ class MetricsProbe:
         self.capacity = int(capacity)
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
         self.histogram_table = wp.zeros((self.capacity, _BINS), dtype=int, device=device)
+        # One measurement accumulates here, then goes to the table row that row_index holds.
+        self.results = wp.zeros(SLOTS, dtype=float, device=device)
+        self.histogram = wp.zeros(_BINS, dtype=int, device=device)
+        self.row_index = wp.zeros(1, dtype=int, device=device)
         self.frames = [None] * self.capacity
         # The residual C + alpha~ lambda needs the lambdas of every compliant run.
         self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0
                                        for run in solver.constraint_runs)
+        self._graph = None
+        if solver.use_graph:
+            with wp.ScopedCapture(device=device) as capture:
+                self._launch_measurement()
+            self._graph = capture.graph
 
     def measure(self, frame: int) -> FrameMetrics:
         """Measure now and read the result back (waits for the device)."""
@@ -98,14 +109,22 @@ class MetricsProbe:
 
     def record(self, row: int, frame: int):
         """Queue the measurement of the current state into table row ``row`` (no waiting)."""
+        self.frames[row] = frame
+        self.row_index.fill_(row)
+        if self._graph is not None:
+            self.wp.capture_launch(self._graph)
+        else:
+            self._launch_measurement()
+
+    def _launch_measurement(self):
+        """The measurement's launches, into ``results`` and ``histogram``, then into the
+        tables' row ``row_index[0]``."""
         from .kernels import metrics as k
 
         wp, solver = self.wp, self.solver
         s, m, device = solver.state, solver.device_model, solver.device
-        self.frames[row] = frame
-        results, histogram = self.results_table[row], self.histogram_table[row]
-        results.zero_()
-        histogram.zero_()
+        results, histogram = self.results, self.histogram
+        wp.launch(k.clear_measurement, dim=max(SLOTS, _BINS), inputs=[], outputs=[results, histogram], device=device)
         if self.edge_count:
             wp.launch(k.stretch_metrics, dim=self.edge_count,
                       inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
@@ -137,6 +156,9 @@ class MetricsProbe:
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
                               colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
                               colliders.mesh_thickness, end_pose], outputs=[results], device=device)
+        wp.launch(k.store_measurement, dim=max(SLOTS, _BINS),
+                  inputs=[results, histogram, self.row_index], outputs=[self.results_table, self.histogram_table],
+                  device=device)
 
     def collect(self) -> list[FrameMetrics]:
         """Read back every recorded row, in row order."""

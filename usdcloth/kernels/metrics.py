@@ -23,6 +23,34 @@ RESIDUAL_SQUARED = wp.constant(8)
 PENETRATION_TOLERANCE = wp.constant(1.0e-5)
 
 
+@wp.kernel
+def clear_measurement(results: wp.array(dtype=float), histogram: wp.array(dtype=int)):
+    """Zero one measurement's results and histogram (a launch, so that a graph records it)."""
+    i = wp.tid()
+    if i < results.shape[0]:
+        results[i] = 0.0
+    if i < histogram.shape[0]:
+        histogram[i] = 0
+
+
+@wp.kernel
+def store_measurement(
+    results: wp.array(dtype=float),
+    histogram: wp.array(dtype=int),
+    row: wp.array(dtype=int),
+    results_table: wp.array2d(dtype=float),
+    histogram_table: wp.array2d(dtype=int),
+):
+    """Copy one measurement into row ``row[0]`` of the tables (the row read on the device,
+    so that one captured graph serves every row)."""
+    i = wp.tid()
+    r = row[0]
+    if i < results.shape[0]:
+        results_table[r, i] = results[i]
+    if i < histogram.shape[0]:
+        histogram_table[r, i] = histogram[i]
+
+
 @wp.func
 def strain_bin(strain: float, lowest_log10: float, bins_per_decade: float, bins: int):
     """Histogram bin of a strain: bin 0 holds strain <= 10^lowest_log10 (compression too)."""
