@@ -129,3 +129,25 @@ def test_a_negative_max_strain_is_one_clear_error(tmp_path, run_cli):
     edited.Save()
     with pytest.raises(UsdClothError, match="cloth:maxStrain.*must be >= 0"):
         read_stage(str(layer_path))
+
+
+def test_only_the_stages_own_solver_captures_its_graph_before_the_frames(tmp_path, monkeypatch):
+    # Capturing costs ~0.5 ms a launch on the CPU: the finer solvers of refined frames
+    # capture theirs when a frame first needs them (the 4x one of a run that never
+    # refines that far would cost seconds for nothing).
+    from usdcloth.simulate import simulate
+
+    real_prepare = Solver.prepare
+    prepared = []
+
+    def recording_prepare(self, capture=True):
+        prepared.append((self.substeps, capture))
+        real_prepare(self, capture=capture)
+
+    monkeypatch.setattr(Solver, "prepare", recording_prepare)
+    scene = read_stage(str(SAMPLES / "cape.usda"))
+    base = scene.settings.substeps
+    result = simulate(str(SAMPLES / "cape.usda"), str(tmp_path / "out.usdc"), device="cpu",
+                      options=ReadOptions(frames=(1, 4), max_strain=1.0))  # 100%: no frame refines
+    assert sorted(prepared) == sorted([(base * f, f == 1) for f in REFINE_FACTORS])
+    assert "no frame past max strain" in result.refined

@@ -122,11 +122,11 @@ def test_the_kernels_load_before_the_frames_are_timed(small_stage, tmp_path, mon
     real_prepare = solver_module.Solver.prepare
     loads = []
 
-    def slow_prepare(self):
+    def slow_prepare(self, **options):
         if not self._prepared:
             loads.append(self)
             sleep(2.0)
-        real_prepare(self)
+        real_prepare(self, **options)
 
     monkeypatch.setattr(solver_module.Solver, "prepare", slow_prepare)
     result = simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")

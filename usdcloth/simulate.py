@@ -143,8 +143,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     else:
         solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, **solver_options)
         probe = MetricsProbe(solver, capacity=scene.stage.frames[1] - scene.stage.frames[0])
+    # The finer solvers of refined frames capture their graphs when first needed: the tablecloth
+    # sample's 4x one never steps, and its capture alone took ~3 s on the CPU.
     for each in refiner.solvers if refiner is not None else [solver]:
-        each.prepare()
+        each.prepare(capture=each is solver)
     setup_seconds = time.perf_counter() - setup_started
     writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
     first, last = scene.stage.frames

@@ -522,12 +522,13 @@ class Solver:
         return modules
 
     # ---- public --------------------------------------------------------------
-    def prepare(self):
+    def prepare(self, capture: bool = True):
         """Load the Warp modules this scene needs, compiling those the kernel cache lacks
-        (seconds on a fresh machine), each for the block size it is launched with, then
-        capture the frame graph (``use_graph``; capturing records the launches without
-        running them: on the CPU ~0.5 ms a launch, 130 ms for a 32^2 grid's 10 substeps). The
-        first ``step_frame`` calls it; call it first to keep that time out of a frame's."""
+        (seconds on a fresh machine), each for the block size it is launched with, then,
+        with ``capture``, capture the frame graph (``use_graph``; capturing records the
+        launches without running them: on the CPU ~0.5 ms a launch, 130 ms for a 32^2
+        grid's 10 substeps). The first ``step_frame`` calls it; call it first to keep that
+        time out of a frame's (without ``capture`` for a solver that may never step)."""
         if not self._prepared:
             from .kernels import one_block
 
@@ -535,7 +536,7 @@ class Solver:
                 self.wp.load_module(module, device=self.device,
                                     block_dim=self.one_block_threads if module is one_block else self.block_dim)
             self._prepared = True
-        if self.use_graph and self._graph is None:  # a graph cannot compile inside its capture: modules first
+        if capture and self.use_graph and self._graph is None:  # a graph cannot compile inside its capture
             with self.wp.ScopedCapture(device=self.device) as capture:
                 self._simulate_frame()
             self._graph = capture.graph
