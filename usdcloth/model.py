@@ -359,7 +359,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     by-direction / mixed``). Another Gauss-Seidel order with the same colour count on a
     grid; on anchored cloth it lowers the strain
     (CPU, hanging grid, 10 x 1, max over the 2 s swing: 32^2 4.16% -> 3.14%, 256^2 9.25%
-    -> 6.15%), on the drapes it was mixed (the rock sample 9.60% -> 12.15%), so they keep
+    -> 6.15%), and on an H200 it ran the 1024^2 grid 1.17x faster (10 x 1, 3.639 -> 3.108
+    ms/frame); on the drapes it was mixed (the rock sample 9.60% -> 12.15%), so they keep
     the colouring's own mix of directions."""
     if colour_by_direction not in ("anchored", "all", "none"):
         raise ValueError(f"colour_by_direction must be anchored, all or none, not {colour_by_direction!r}")
