@@ -63,8 +63,8 @@ class MetricsProbe:
     """Measures a Solver's current state into row ``k`` of device tables (``capacity``
     rows), read back together by ``collect``; allocates everything, loads its kernels
     and, where the solver replays a frame graph, captures its own measurement as one
-    graph (a handful of launches a frame: on the CPU ~1 ms a frame of launching for a
-    small cloth), at construction."""
+    graph (on the CPU a record of the samples took 0.13-0.32 ms so, 0.42-0.64 ms as
+    launches), at construction."""
 
     def __init__(self, solver, capacity: int = 1):
         from .kernels import metrics as k

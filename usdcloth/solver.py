@@ -536,10 +536,10 @@ class Solver:
                 self.wp.load_module(module, device=self.device,
                                     block_dim=self.one_block_threads if module is one_block else self.block_dim)
             self._prepared = True
-        if capture and self.use_graph and self._graph is None:  # a graph cannot compile inside its capture
-            with self.wp.ScopedCapture(device=self.device) as capture:
+        if capture and self.use_graph and self._graph is None:  # after the modules: none compiles inside it
+            with self.wp.ScopedCapture(device=self.device) as recording:
                 self._simulate_frame()
-            self._graph = capture.graph
+            self._graph = recording.graph
 
     def step_frame(self):
         """Advance one frame (all substeps): a replay of the frame graph that ``prepare``
