@@ -80,6 +80,30 @@ def test_penetration_counts_points_inside_the_contact_distance():
     assert metrics.penetration_max == pytest.approx(0.105, rel=1e-4)
 
 
+def test_penetration_of_a_closed_mesh_near_its_surface_deep_inside_and_between_its_parts():
+    # Two 1 m boxes 3 m apart as one closed mesh: the gap between them is inside the mesh's
+    # bounds but outside the mesh, so only the bounded query near the surface and the
+    # inside test for points within the bounds may count a point. Contact distance 5 mm.
+    from usdcloth.reader import triangulate
+    from usdcloth.shapes import box_mesh
+
+    points, counts, indices = box_mesh()
+    two = np.concatenate([points - [1.5, 0, 0], points + [1.5, 0, 0]])
+    triangles = triangulate(np.concatenate([counts, counts]), np.concatenate([indices, indices + len(points)]))
+    rock = Collider("/Two", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.5, mesh_points=two,
+                    mesh_triangles=triangles)
+    cases = [[-1.5, 0.2, 0.0],  # inside the left box, 0.3 m from its top: depth 0.305
+             [1.5, 0.503, 0.0],  # above the right box, 3 mm off its top: depth 0.002
+             [0.0, 0.0, 0.0],  # between the boxes, 1 m from either
+             [1.5, 0.6, 0.0],  # above the right box, 10 cm off
+             [0.0, 3.0, 0.0]]  # outside the bounds
+    model = particle_model(cases, masses=[1.0] * len(cases), thickness=0.005, colliders=[rock])
+    _, probe = probe_for(model)
+    metrics = probe.measure(0)
+    assert metrics.penetration_count == 2
+    assert metrics.penetration_max == pytest.approx(0.305, rel=1e-4)
+
+
 def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_violation():
     model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]], rest_lengths=[1.0])
     _, probe = probe_for(model)
