@@ -167,3 +167,22 @@ def test_the_device_bytes_count_the_arrays_in_tables_structs_and_groups():
         kept = solver.__dict__.pop(name)
         assert total - _device_bytes(solver) == sum(a.capacity for a in arrays) > 0, name
         solver.__dict__[name] = kept
+
+
+def test_the_stage_split_leaves_a_solver_with_or_without_its_graph_as_it_was():
+    # The split runs eager frames; a solver without a graph (a deforming mesh on the CPU,
+    # whose refit Warp's CPU graph does not record) must not come back with one.
+    from usdcloth.bench import _stage_times
+    from usdcloth.model import particle_model
+    from usdcloth.solver import Solver
+
+    model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[0.0, 1.0], constraints=[[0, 1]],
+                           gravity=np.array([0.0, -9.81, 0.0]))
+    for use_graph in (False, True):
+        solver = Solver(model, frame_dt=1 / 24, substeps=4, device="cpu", use_graph=use_graph)
+        solver.step_frame()
+        graph = solver._graph
+        assert _stage_times(solver, 2)["constraints"] > 0.0
+        assert solver.use_graph == use_graph and solver._graph is graph
+        solver.step_frame()
+        assert solver._graph is graph
