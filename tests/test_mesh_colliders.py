@@ -273,3 +273,29 @@ def test_a_deforming_mesh_runs_without_a_frame_graph_on_the_cpu_only():
     for solver in (rigid, deforming):
         solver.step_frame()
     assert rigid._graph is not None and deforming._graph is None and not deforming.use_graph
+    assert len(deforming._substep_graphs) == 10  # a graph a substep, after each refit
+
+
+def test_a_deforming_mesh_on_the_cpu_steps_the_same_from_substep_graphs_as_from_launches():
+    # The wave sample's floor rolls a wave under the cloth: each substep refits its BVH
+    # eagerly, then replays that substep's graph; the same positions, bit for bit, as eager
+    # launches throughout.
+    from conftest import SAMPLES
+
+    from usdcloth.model import build_model
+    from usdcloth.reader import ReadOptions, read_stage
+
+    scene = read_stage(str(SAMPLES / "wave.usda"), ReadOptions(frames=(1, 13)))
+    model = build_model(scene)
+    solvers = [Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu",
+                      use_graph=use_graph, contact_strain_limit=scene.settings.contact_strain_limit)
+               for use_graph in (True, False)]
+    assert solvers[0]._substep_graphs is None and solvers[0].use_substep_graphs and not solvers[1].use_substep_graphs
+    start = model.particle_position.copy()
+    for frame in range(12):
+        for solver in solvers:
+            solver.step_frame()
+        graphed, eager = (solver.positions() for solver in solvers)
+        assert np.array_equal(graphed, eager), frame
+    assert solvers[1]._substep_graphs is None
+    assert np.abs(graphed - start).max() > 0.05  # it fell onto the floor and moved with it

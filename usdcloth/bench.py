@@ -144,8 +144,9 @@ def _stage_times(solver, frames: int) -> dict:
     """Per-frame ms of each stage over ``frames`` eager frames."""
     wp = solver.wp
     totals = {stage: 0.0 for stage in STAGES}
-    use_graph, graph = solver.use_graph, solver._graph  # put back as they were: a deforming mesh has none on the CPU
-    solver.use_graph, solver._graph = False, None
+    # Put back as they were after (a deforming mesh has no frame graph on the CPU).
+    kept = solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs
+    solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs = False, None, False, None
     if solver.device.is_cuda:
         wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET)
         for _ in range(frames):
@@ -165,7 +166,7 @@ def _stage_times(solver, frames: int) -> dict:
         for _ in range(frames):
             solver.step_frame()
         solver.stage_clock = None
-    solver.use_graph, solver._graph = use_graph, graph
+    solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs = kept
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 

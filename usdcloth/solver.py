@@ -108,6 +108,9 @@ class Solver:
         self._graph = None
         self._prepared = False  # prepare() has loaded the kernel modules
         self.use_graph = use_graph
+        # A graph a substep, replayed after the substep's deforming-mesh refit (CPU; _allocate).
+        self.use_substep_graphs = False
+        self._substep_graphs = None
         self.block_dim = int(block_dim)  # threads per block of every step launch (CUDA)
         self.stage_clock = None  # set by the benchmark: times each stage of a substep
         self._allocate()
@@ -159,8 +162,9 @@ class Solver:
         if self.colliders is not None and self.colliders.has_deforming and not self.device.is_cuda:
             # Warp's CPU graph does not record a mesh's BVH refit; a CUDA graph captures its
             # kernels (benchmarks/deforming_graph.py, H100: the eager launches' positions bit
-            # for bit, 2.4-2.9x faster a frame).
-            self.use_graph = False
+            # for bit, 2.4-2.9x faster a frame). On the CPU each substep after its refit is a
+            # graph of its own instead (the wave sample: 126-130 -> 54-59 ms a frame).
+            self.use_substep_graphs, self.use_graph = self.use_graph, False
         if self.has_attachments:
             self.attachment_point = array(model.attachment_point, int)
             self.attachment_local = array(model.attachment_local.astype(np.float32), wp.vec3)
@@ -453,6 +457,10 @@ class Solver:
         if self.has_colliders:
             with self._stage("collider update"):
                 self.colliders.prepare_substep(substep)
+        self._substep_after_colliders(substep)
+
+    def _substep_after_colliders(self, substep: int):
+        """A substep once its colliders have taken their shape (``_substep``)."""
         if self.one_block:
             # Attachments move their points between the prediction and the constraints.
             follows = self.has_attachments or self.has_surface_attachments
@@ -540,6 +548,12 @@ class Solver:
             with self.wp.ScopedCapture(device=self.device) as recording:
                 self._simulate_frame()
             self._graph = recording.graph
+        if capture and self.use_substep_graphs and self._substep_graphs is None:
+            self._substep_graphs = []
+            for substep in range(self.substeps):
+                with self.wp.ScopedCapture(device=self.device) as recording:
+                    self._substep_after_colliders(substep)
+                self._substep_graphs.append(recording.graph)
 
     def step_frame(self):
         """Advance one frame (all substeps): a replay of the frame graph that ``prepare``
@@ -552,10 +566,14 @@ class Solver:
         if self.has_attachments:
             self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
-        if self._graph is None and self.use_graph:
+        if (self.use_graph and self._graph is None) or (self.use_substep_graphs and self._substep_graphs is None):
             self.prepare()
         if self._graph is not None:
             wp.capture_launch(self._graph)
+        elif self._substep_graphs is not None:
+            for substep, graph in enumerate(self._substep_graphs):
+                self.colliders.prepare_substep(substep)  # the refit, which a CPU graph does not record
+                wp.capture_launch(graph)
         else:
             self._simulate_frame()
 
