@@ -46,7 +46,9 @@ def breathing_scene(size: int, frames: int, triangles: int, attach: bool = False
 def run(model, frames: int, graph: bool, device: str, timed: int = 10):
     """Positions at frames 6, 12, ... of ``frames``, then ms/frame over ``timed`` more frames."""
     solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=device, contact_strain_limit=True)
-    solver.use_graph = graph  # eager (False) or captured (True), whatever the solver would pick
+    # Eager (False) or the whole frame captured (True), whatever the solver would pick (on the
+    # CPU it picks a graph a substep after each refit: neither of the two compared here).
+    solver.use_graph, solver.use_substep_graphs = graph, False
     positions = []
     for frame in range(frames):
         solver.step_frame()
