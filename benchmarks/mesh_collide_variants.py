@@ -97,13 +97,11 @@ def collision_ms(solver, frames: int) -> float | None:
     """Event time a frame [ms] of the collision launches over ``frames`` eager frames (CUDA only)."""
     if not solver.device.is_cuda:
         return None
-    solver.use_graph, graph = False, solver._graph
-    solver._graph = None
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    for _ in range(frames):
-        solver.step_frame()
-    total = sum(r.elapsed for r in wp.timing_end() if "collide_meshes" in r.name)
-    solver.use_graph, solver._graph = True, graph
+    with solver.launching_eagerly():
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        for _ in range(frames):
+            solver.step_frame()
+        total = sum(r.elapsed for r in wp.timing_end() if "collide_meshes" in r.name)
     return total / frames
 
 

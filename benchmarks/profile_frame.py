@@ -94,15 +94,13 @@ def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = Fa
                     fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles, prolong_coarse_levels=prolong)
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
-    solver.use_graph, graph = False, solver._graph
-    solver._graph = None
-    solver.step_frame()  # eager warm-up
-    wp.synchronize_device(solver.device)
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
-    for _ in range(frames):
-        solver.step_frame()
-    results = wp.timing_end()
-    solver.use_graph, solver._graph = True, graph
+    with solver.launching_eagerly():
+        solver.step_frame()  # eager warm-up
+        wp.synchronize_device(solver.device)
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        for _ in range(frames):
+            solver.step_frame()
+        results = wp.timing_end()
     launches = expected_launches(solver)
     names = [kernel_name(r.name) for r in results]
     if len(names) != frames * len(launches) or any(

@@ -144,29 +144,26 @@ def _stage_times(solver, frames: int) -> dict:
     """Per-frame ms of each stage over ``frames`` eager frames."""
     wp = solver.wp
     totals = {stage: 0.0 for stage in STAGES}
-    # Put back as they were after (a deforming mesh has no frame graph on the CPU).
-    kept = solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs
-    solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs = False, None, False, None
-    if solver.device.is_cuda:
-        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET)
-        for _ in range(frames):
-            solver.step_frame()
-        for result in wp.timing_end():
-            name = result.name.split(" ", 2)[-1]
-            stage = next((s for prefix, s in _KERNEL_STAGES.items() if prefix in name), "other")
-            totals[stage] = totals.get(stage, 0.0) + result.elapsed
-    else:
-        @contextlib.contextmanager
-        def clock(stage):
-            started = time.perf_counter()
-            yield
-            totals[stage] += 1000.0 * (time.perf_counter() - started)
+    with solver.launching_eagerly():
+        if solver.device.is_cuda:
+            wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET)
+            for _ in range(frames):
+                solver.step_frame()
+            for result in wp.timing_end():
+                name = result.name.split(" ", 2)[-1]
+                stage = next((s for prefix, s in _KERNEL_STAGES.items() if prefix in name), "other")
+                totals[stage] = totals.get(stage, 0.0) + result.elapsed
+        else:
+            @contextlib.contextmanager
+            def clock(stage):
+                started = time.perf_counter()
+                yield
+                totals[stage] += 1000.0 * (time.perf_counter() - started)
 
-        solver.stage_clock = clock
-        for _ in range(frames):
-            solver.step_frame()
-        solver.stage_clock = None
-    solver.use_graph, solver._graph, solver.use_substep_graphs, solver._substep_graphs = kept
+            solver.stage_clock = clock
+            for _ in range(frames):
+                solver.step_frame()
+            solver.stage_clock = None
     return {stage: ms / frames for stage, ms in totals.items() if ms > 0.0}
 
 

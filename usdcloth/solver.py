@@ -626,6 +626,18 @@ class Solver:
         and attachment poses it reads."""
         self._frame_index = int(index)
 
+    @contextlib.contextmanager
+    def launching_eagerly(self):
+        """Frames stepped inside launch each kernel (for timing them one by one): no graph
+        is replayed or captured; on leaving, the graphs and the choice to use them are as
+        they were."""
+        kept = self.use_graph, self._graph, self.use_substep_graphs, self._substep_graphs
+        self.use_graph, self._graph, self.use_substep_graphs, self._substep_graphs = False, None, False, None
+        try:
+            yield self
+        finally:
+            self.use_graph, self._graph, self.use_substep_graphs, self._substep_graphs = kept
+
     def load_state(self, positions: np.ndarray, velocities: np.ndarray):
         """Start the next frame from ``positions`` [m] and end-of-substep ``velocities``
         [m/s] (as ``velocities`` returns them), (n, 3) each: the half-step velocities
