@@ -234,7 +234,7 @@ def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
         local = frame.local_points[0].astype(np.float64)
         slanted_world = (local @ slanted[:3, :3] + slanted[3, :3]) * 0.01  # [m]
         bound = writer.max_world_coordinate(PreparedFrame(3, frame.local_points, [extent_of(frame.local_points[0])],
-                                                          [slanted]))
+                                                          [slanted], [np.linalg.inv(slanted)]))
         assert np.abs(slanted_world).max() <= bound <= 2.0 * np.abs(slanted_world).max()
     world[7, 2] = np.nan
     assert np.isnan(writer.max_world_coordinate(writer.prepare_frame(3, world)))

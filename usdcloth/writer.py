@@ -98,12 +98,13 @@ def vec3f_array(points: np.ndarray):
 class PreparedFrame:
     """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
     space [stage units] (float32 (n, 3)), their extents ((2, 3): min and max) and the
-    prim's world_from_local matrix that frame (row vectors, stage units)."""
+    prim's world_from_local matrix that frame and its inverse (row vectors, stage units)."""
 
     frame_index: int
     local_points: list
     extents: list
     world_from_locals: list
+    local_from_worlds: list
 
 
 class CacheWriter:
@@ -157,15 +158,17 @@ class CacheWriter:
         extents, from world positions [m] (float32 (n, 3)); nothing authored yet, so
         that the frame can be checked first (``max_world_coordinate``)."""
         to_units = 1.0 / self.scene.stage.meters_per_unit
-        local_points, extents, world_from_locals = [], [], []
+        local_points, extents, world_from_locals, local_from_worlds = [], [], [], []
         for cloth, cloth_range in zip(self.scene.cloths, self.model.cloths):
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
             world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
-            local = to_local(positions[span], np.linalg.inv(world_from_local), to_units)
+            local_from_world = np.linalg.inv(world_from_local)
+            local = to_local(positions[span], local_from_world, to_units)
             local_points.append(local)
             extents.append(extent_of(local))
             world_from_locals.append(world_from_local)
-        return PreparedFrame(frame_index, local_points, extents, world_from_locals)
+            local_from_worlds.append(local_from_world)
+        return PreparedFrame(frame_index, local_points, extents, world_from_locals, local_from_worlds)
 
     def max_world_coordinate(self, frame: PreparedFrame) -> float:
         """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
@@ -196,8 +199,7 @@ class CacheWriter:
             self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(frame.extents[k]))
             if self.write_velocities and velocities is not None:
                 span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-                local_velocity = to_local(velocities[span], np.linalg.inv(frame.world_from_locals[k]), to_units,
-                                          translate=False)
+                local_velocity = to_local(velocities[span], frame.local_from_worlds[k], to_units, translate=False)
                 self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
 
     def commit(self) -> Path:
