@@ -79,3 +79,17 @@ def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path):
 def test_report_flags_are_checked(tmp_path, run_cli):
     code, _, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "1,zero")
     assert code == 2 and "argument --substeps: expected a whole number >= 1, got 'zero'" in err
+
+
+def test_the_report_gives_the_last_frames_max_strain_beside_the_runs(tmp_path):
+    source = swinging_stage(tmp_path)
+    results, _ = run_report(str(source), [2], [1], device="cpu", reference_substeps=8)
+    model = build_model(read_stage(source))
+    solver = Solver(model, frame_dt=1 / 24, substeps=2, iterations=1, device="cpu")
+    for _ in range(12):
+        solver.step_frame()
+    edges, rest = model.stretch_constraints()
+    positions = solver.positions()
+    last = np.max(np.abs(np.linalg.norm(positions[edges[:, 0]] - positions[edges[:, 1]], axis=1) - rest) / rest)
+    assert results[0].strain_end == pytest.approx(last, rel=1e-3)
+    assert 0 < results[0].strain_end < results[0].strain_max  # the swing's worst frame is not its last

@@ -48,6 +48,7 @@ class SettingResult:
     energy_change_percent: float  # (E_end - E_start) / |E_start|
     max_strain_target: float = 0.0  # [-] 0: every frame at ``substeps``
     refined_frames: int = 0  # frames that ran again at more substeps
+    strain_end: float = 0.0  # max edge strain at the last frame [-] (what a settling scene keeps)
     pareto: bool = False
     default: bool = False
 
@@ -138,6 +139,7 @@ def _run_setting(model, frame_dt: float, substeps: int, iterations: int, target:
         penetration_max_m=max(m.penetration_max for m in metrics),
         energy_change_percent=100 * (metrics[-1].total_energy - start_energy) / max(abs(start_energy), 1e-30),
         max_strain_target=target, refined_frames=frame_count - refiner.frames_at[1] if refiner else 0,
+        strain_end=metrics[-1].strain_max,
         default=(substeps, iterations) == DEFAULT and target == 0)
 
 
@@ -156,14 +158,14 @@ def markdown_table(results: list[SettingResult], facts: dict) -> str:
         f"cloth size {facts['cloth_size_m']:.3g} m.",
         "",
         "| substeps x iterations | ms/frame | RMS error (% size) | max error (% size) | max strain | p99 strain "
-        "| max bend error (deg) | energy change | |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
+        "| max strain, last frame | max bend error (deg) | energy change | |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- |",
     ]
     for r in sorted(results, key=lambda r: r.ms_per_frame):
         marks = ", ".join(m for m, on in (("Pareto", r.pareto), ("default", r.default)) if on)
         lines.append(f"| {setting_label(r)} | {r.ms_per_frame:.2f} | {r.rms_error_percent:.3f} | "
                      f"{r.max_error_percent:.3f} | {100 * r.strain_max:.2f}% | {100 * r.strain_p99_max:.2f}% | "
-                     f"{np.degrees(r.bend_error_max):.1f} | {r.energy_change_percent:+.2f}% | {marks} |")
+                     f"{100 * r.strain_end:.2f}% | {np.degrees(r.bend_error_max):.1f} | {r.energy_change_percent:+.2f}% | {marks} |")
     return "\n".join(lines) + "\n"
 
 
