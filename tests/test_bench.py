@@ -47,6 +47,25 @@ def test_bench_times_every_layout_with_the_same_accuracy(tmp_path, run_cli):
     assert len({r["strain_max"] for r in rows}) == 1 and len({r["constraints"] for r in rows}) == 1
 
 
+def test_bench_builds_each_layout_it_is_asked_for_once(monkeypatch):
+    import usdcloth.bench as bench
+
+    builds = []
+
+    def counted_build(scene, **options):
+        builds.append(options)
+        return build_model(scene, **options)
+
+    monkeypatch.setattr(bench, "build_model", counted_build)
+    rows = bench.run_bench(["hanging"], [8], [0], [128], [2], [1], device="cpu", frames=2,
+                           orders=("mixed", "by-direction"))
+    assert builds == [dict(colour_by_direction="none"), dict(colour_by_direction="all")]  # no default build
+    assert [r.order for r in rows] == ["mixed", "by-direction"] and all(r.build_seconds > 0 for r in rows)
+    builds.clear()
+    bench.run_bench(["hanging"], [8], [0], [128], [2], [1], device="cpu", frames=2, orders=("rows", "morton"))
+    assert builds == [{}]  # the grid's rows and the Z-order curve start from one build
+
+
 def test_bench_times_a_substep_as_a_launch_a_colour_and_as_one_block_with_the_same_accuracy(tmp_path, run_cli):
     code, _, err = run_cli("bench", "--scene", "hanging,sphere", "--sizes", "8", "--frames", "2", "--device", "cpu",
                            "--launches", "auto,per-colour,one-block", "--json", tmp_path / "b.json")

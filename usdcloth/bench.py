@@ -266,21 +266,21 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
             continue  # collider size only matters for the mesh scene
-        # One build per cloth and collider: the model does not depend on the solver
-        # settings, and a 1M-point build takes seconds.
-        started = time.perf_counter()
+        # One build per cloth, collider and layout asked for: the model does not depend on
+        # the solver settings, and a 1M-point build takes tens of seconds.
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
-        model = build_model(built)
-        build_seconds = time.perf_counter() - started
-        layout_models = {order: build_model(built, **LAYOUT_BUILDS[order]) for order in orders
-                         if order in LAYOUT_BUILDS}
+        models = {}  # build (an order of LAYOUT_BUILDS, or None for the default) -> (model, build seconds)
+        for build in dict.fromkeys(order if order in LAYOUT_BUILDS else None for order in orders):
+            started = time.perf_counter()
+            models[build] = build_model(built, **LAYOUT_BUILDS.get(build, {})), time.perf_counter() - started
         for block, s, i, order, launch, prolong, limit in product(block_dims, substeps, iterations, orders, launches,
                                                                   prolongations, contact_strain_limits):
+            model, build_seconds = models[order if order in LAYOUT_BUILDS else None]
             if not prolong and model.prolongation is None and len(prolongations) > 1:
                 continue  # the same run as with it: nothing to carry down
             if limit and not model.colliders and len(contact_strain_limits) > 1:
                 continue  # the same run as without it: no contact to limit
-            row = bench_one(scene, built, layout_models.get(order, model), build_seconds, block, s, i,
+            row = bench_one(scene, built, model, build_seconds, block, s, i,
                             device, frames, order=order, launches=launch, prolongation=prolong,
                             contact_strain_limit=limit)
             rows.append(row)
