@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 from conftest import add_grid_cloth, add_mesh, new_stage
-from pxr import Gf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.model import is_closed_mesh, particle_model
@@ -299,3 +299,57 @@ def test_a_deforming_mesh_on_the_cpu_steps_the_same_from_substep_graphs_as_from_
         assert np.array_equal(graphed, eager), frame
     assert solvers[1]._substep_graphs is None
     assert np.abs(graphed - start).max() > 0.05  # it fell onto the floor and moved with it
+
+
+def test_a_deforming_meshs_largest_move_a_substep_is_its_largest_between_frames_over_the_substeps(tmp_path):
+    from usdcloth.colliders import surface_travel_per_substep
+    from usdcloth.reader import read_stage
+
+    deforming = read_stage(str(rising_floor_stage(tmp_path, "floor.usda", deform=True))).colliders[0]
+    rigid = read_stage(str(rising_floor_stage(tmp_path, "rigid.usda", deform=False))).colliders[0]
+    # 0.3 m in 6 frames: 0.05 m a frame, 5 mm a substep at 10 substeps, 2.5 mm at 20.
+    assert surface_travel_per_substep(deforming, 10) == pytest.approx(0.005, rel=1e-5)
+    assert surface_travel_per_substep(deforming, 20) == pytest.approx(0.0025, rel=1e-5)
+    assert surface_travel_per_substep(rigid, 10) == 0.0
+
+
+def test_a_floor_sliding_by_its_points_drags_the_cloth_on_it_and_the_bounded_query_changes_nothing(tmp_path):
+    # Each point's start is carried with the deforming surface nearest it, which is how
+    # static friction drags a cloth along a floor whose points slide sideways (without the
+    # carry it would stay behind). The query for that surface looks only as far as a
+    # contact could come from (mesh_collide.carry_reach): the same positions bit for bit as
+    # with the reach unbounded (a surface travel of 1e30 m), a second, hanging cloth 1 m up
+    # included, which no bounded query reaches.
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "slide.usda", frames=(1, 13))
+    resting = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5, friction=1.0)
+    resting.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.006, 0.0))
+    resting.AddRotateXOp().Set(-90.0)
+    hanging = add_grid_cloth(stage, "/Hanging", 4, 4, size=0.3, pinnedPoints=[0, 1, 2, 3])
+    hanging.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.0, 0.0))
+    points, counts, indices = quad_grid(3, 3, 2.0, 2.0)
+    flat = points[:, [0, 2, 1]] * [1, 1, -1]  # XZ plane, normal up
+    floor = add_mesh(stage, "/Floor", flat, counts, indices, cloth=False)
+    floor.GetPrim().ApplyAPI("ClothColliderAPI")
+    floor.GetPrim().CreateAttribute("cloth:collider:friction", Sdf.ValueTypeNames.Float).Set(1.0)
+    for time in range(1, 14):
+        floor.GetPointsAttr().Set([Gf.Vec3f(*(p + [0.02 * (time - 1), 0, 0])) for p in flat], time)
+    stage.GetRootLayer().Save()
+    scene = read_stage(str(tmp_path / "slide.usda"))
+    model = build_model(scene)
+    cloth = model.cloths[0]
+    solvers = [Solver(model, frame_dt=scene.frame_dt, substeps=10, device="cpu") for _ in range(3)]
+    solvers[1].colliders.mesh_surface_travel.fill_(1.0e30)  # unbounded
+    # A reach of about the point's own move: no surface a margin away is found, nothing carried.
+    margin = float(model.particle_thickness.max() + model.colliders[0].thickness)
+    solvers[2].colliders.mesh_surface_travel.fill_(-0.5 * (margin + 1.0e-4))
+    start = model.particle_position[cloth.start:cloth.start + cloth.count, 0].mean()
+    for frame in range(12):
+        for solver in solvers:
+            solver.step_frame()
+        assert np.array_equal(solvers[0].positions(), solvers[1].positions()), frame
+    moved = [s.positions()[cloth.start:cloth.start + cloth.count, 0].mean() - start for s in solvers]
+    assert moved[0] == pytest.approx(0.24, abs=0.03)  # with the floor's 12 x 2 cm
+    assert abs(moved[2]) < 0.05  # left behind without the carry

@@ -58,6 +58,16 @@ class PoseTable:
         self.wp.copy(self.translation, self._host_translation)
 
 
+def surface_travel_per_substep(collider, substeps: int) -> float:
+    """How far any point of a deforming mesh moves in one substep at most, over the whole
+    run [m, in the mesh's own frame]: its largest move between two frame samples, split
+    evenly over the frame's substeps as the solver interpolates them; 0 for a rigid mesh."""
+    frames = collider.mesh_point_frames
+    if not collider.deforming or frames is None or len(frames) < 2:
+        return 0.0
+    return float(np.linalg.norm(np.diff(frames, axis=0), axis=2).max()) / substeps
+
+
 class DeviceColliders:
     """Everything the collision passes read; built once per run."""
 
@@ -99,6 +109,8 @@ class DeviceColliders:
             # 1 during the first frame: look for points that start inside a closed mesh.
             self.deep_check = array(np.ones(1, dtype=np.int32), int)
             self.mesh_deforming = array(np.array([int(c.deforming) for c in self.meshes], dtype=np.int32), int)
+            self.mesh_surface_travel = array(np.array([surface_travel_per_substep(c, substeps) for c in self.meshes],
+                                                      dtype=np.float32), float)
             # Per deforming mesh: its points at the frame's start and end, staged in pageable host memory.
             self.deforming = [(mesh, c, wp.empty_like(mesh.points), wp.empty_like(mesh.points),
                                wp.empty(len(c.mesh_points), dtype=wp.vec3, device="cpu"))
@@ -175,7 +187,7 @@ class DeviceColliders:
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
                                          self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
-                                         self.deep_check, substep,
+                                         self.mesh_surface_travel, self.deep_check, substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.contact_face.shape[0] > 0)],
                       outputs=outputs + [self.contact_face], device=self.device, block_dim=self.block_dim)

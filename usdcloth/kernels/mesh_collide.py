@@ -226,6 +226,17 @@ def interpolate_mesh_points(
     mesh_velocities[tid] = (b - a) * inv_frame_dt
 
 
+@wp.func
+def carry_reach(margin: float, travel: float, surface_travel: float):
+    """How near a deforming mesh's surface a point's start position must be for carrying it
+    with the surface to change anything [m]: R = 1.01 (margin + travel + 2 s + backoff) + 1e-6,
+    with travel = |p - p_previous| and s the surface's largest move in a substep. Farther off,
+    neither the query at p (within margin of it) nor the swept ray from the start, carried or
+    not (its reach from the uncarried start at most travel + 2 s + backoff), meets the
+    surface, so the point gets no contact either way; the 1% and 1e-6 m cover round-off."""
+    return 1.01 * (margin + travel + 2.0 * surface_travel + SWEEP_BACKOFF) + 1.0e-6
+
+
 @wp.kernel
 def collide_meshes(
     particle_inv_mass: wp.array(dtype=float),
@@ -240,6 +251,7 @@ def collide_meshes(
     mesh_thickness: wp.array(dtype=float),
     mesh_friction: wp.array(dtype=float),
     mesh_deforming: wp.array(dtype=int),
+    mesh_surface_travel: wp.array(dtype=float),
     deep_check: wp.array(dtype=int),
     substep: int,
     dt: float,
@@ -274,8 +286,14 @@ def collide_meshes(
                 continue
         if mesh_deforming[c] != 0:
             # Carry the start position with the surface it was nearest, so that
-            # p - p_previous is the motion relative to the deforming mesh.
-            nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, NO_HIT)
+            # p - p_previous is the motion relative to the deforming mesh. Only a surface
+            # within carry_reach can make a contact (carried or not), so the query stops
+            # there: an unbounded one costs a far point a walk over much of the BVH. (Not in
+            # the first frame, whose deep check pushes out points far inside a closed mesh.)
+            reach = NO_HIT
+            if deep_check[0] == 0:
+                reach = carry_reach(margin, wp.length(p - p_previous), mesh_surface_travel[c])
+            nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, reach)
             if nearest.result:
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
         p, previous_push, n, depth, code = mesh_contact_local(
