@@ -269,13 +269,14 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         # One build per cloth, collider and layout asked for: the model does not depend on
         # the solver settings, and a 1M-point build takes tens of seconds.
         built = build_scene(scene, size, triangles, substeps[0], iterations[0])
-        models = {}  # build (an order of LAYOUT_BUILDS, or None for the default) -> (model, build seconds)
-        for build in dict.fromkeys(order if order in LAYOUT_BUILDS else None for order in orders):
+        build_of = {order: order if order in LAYOUT_BUILDS else None for order in orders}  # None: the default
+        models = {}  # build -> (model, build seconds)
+        for build in dict.fromkeys(build_of.values()):
             started = time.perf_counter()
             models[build] = build_model(built, **LAYOUT_BUILDS.get(build, {})), time.perf_counter() - started
         for block, s, i, order, launch, prolong, limit in product(block_dims, substeps, iterations, orders, launches,
                                                                   prolongations, contact_strain_limits):
-            model, build_seconds = models[order if order in LAYOUT_BUILDS else None]
+            model, build_seconds = models[build_of[order]]
             if not prolong and model.prolongation is None and len(prolongations) > 1:
                 continue  # the same run as with it: nothing to carry down
             if limit and not model.colliders and len(contact_strain_limits) > 1:
