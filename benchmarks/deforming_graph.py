@@ -81,15 +81,16 @@ def kernel_times(model, device: str, frames: int = 5, unbounded_carry: bool = Fa
     """{kernel: (ms a frame, launches a frame)} over ``frames`` eager frames after two
     warm-up frames, CUDA events around every launch and memset (CUDA only)."""
     solver = breathing_solver(model, device, unbounded_carry)
-    solver.use_graph, solver.use_substep_graphs = False, False
-    for _ in range(2):
-        solver.step_frame()
-    wp.synchronize_device(device)
-    wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET | wp.TIMING_MEMCPY)
-    for _ in range(frames):
-        solver.step_frame()
+    with solver.launching_eagerly():
+        for _ in range(2):
+            solver.step_frame()
+        wp.synchronize_device(device)
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL | wp.TIMING_KERNEL_BUILTIN | wp.TIMING_MEMSET | wp.TIMING_MEMCPY)
+        for _ in range(frames):
+            solver.step_frame()
+        timings = wp.timing_end()
     totals = {}
-    for result in wp.timing_end():
+    for result in timings:
         name = result.name.split(" ", 2)[-1]
         ms, count = totals.get(name, (0.0, 0))
         totals[name] = (ms + result.elapsed, count + 1)
