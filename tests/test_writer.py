@@ -169,11 +169,12 @@ def test_local_points_match_the_float64_transform_and_the_identity_copies_nothin
     np.testing.assert_array_equal(extent_of(world), np.stack([world.min(axis=0), world.max(axis=0)]))
 
 
-@pytest.mark.parametrize("count", [0, 1, 1023, 1024, 5000])
+@pytest.mark.parametrize("count", [0, 1, 1023, 1024, 5000, 400_000])
 def test_extent_and_usd_arrays_of_any_count_match_numpy_and_from_numpy(count):
     # The extent is reduced in rows of 1024 points plus a remainder, and the points go
     # into their Vt array by one memory copy: both give what plain numpy and
-    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row.
+    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row, and past
+    # the 4 MB (400,000 points) from which both are split over threads.
     from pxr import Vt
 
     from usdcloth.writer import extent_of, vec3f_array

@@ -9,9 +9,10 @@ written to a temporary file beside it and renamed, so a failed run leaves none.
 from __future__ import annotations
 
 import ctypes
-import itertools
+import math
 import os
 import tempfile
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -52,45 +53,102 @@ def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, t
 
 
 _EXTENT_BLOCK = 1024  # points a row when reducing for the extent
+# From this many bytes a frame's extent and its copy into a Vt array are split over threads
+# (numpy's reductions and ctypes.memmove let go of the GIL): below it a thread's start
+# costs more than it saves.
+_PARALLEL_BYTES = 4 << 20
+_pool = None
+
+
+def _in_parallel(calls):
+    """Run the zero-argument ``calls`` on a small thread pool (at most 4 threads, no more
+    than the CPUs) and return their results in order; one call, or one CPU, runs here."""
+    global _pool
+    workers = min(4, os.cpu_count() or 1)
+    if len(calls) < 2 or workers < 2:
+        return [call() for call in calls]
+    if _pool is None:
+        _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="usdcloth-writer")
+    return [future.result() for future in [_pool.submit(call) for call in calls]]
+
+
+def _column_reduce(reduce, points: np.ndarray) -> np.ndarray:
+    """``reduce`` (np.minimum or np.maximum) of (n, 3) float32 points over n: (3,).
+
+    numpy reduces an (n, 3) array along axis 0 ~40x slower than a wide one (~10 ns a
+    value), so whole rows of 1024 points (3072 values) are reduced first, and the 1024
+    per-axis results with the remainder then as three contiguous rows."""
+    whole = len(points) // _EXTENT_BLOCK * _EXTENT_BLOCK
+    parts = [points[whole:]]
+    if whole:
+        parts.append(reduce.reduce(points[:whole].reshape(-1, 3 * _EXTENT_BLOCK), axis=0).reshape(-1, 3))
+    candidates = np.concatenate(parts) if len(parts) > 1 else parts[0]
+    return reduce.reduce(np.ascontiguousarray(candidates.T), axis=1)
 
 
 def extent_of(points: np.ndarray) -> np.ndarray:
-    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32.
+    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32 (n >= 1).
 
-    numpy reduces an (n, 3) array along axis 0 ~40x slower than a wide one, so the
-    points are reduced as rows of 1024 points (3072 values) first, then the 1024
-    per-axis results (1M points: 1.2 ms, against 4.9 ms column by column)."""
+    The minimum and the maximum are two passes (``_column_reduce``), each on a thread of
+    its own from 4 MB of points (1M points on the CPU machine: 2.0 -> 1.5 ms)."""
     points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
-    whole = len(points) // _EXTENT_BLOCK * _EXTENT_BLOCK
-    rows = points[:whole].reshape(-1, 3 * _EXTENT_BLOCK)
-    parts = [points[whole:]]
-    if len(rows):
-        parts += [rows.min(axis=0).reshape(-1, 3), rows.max(axis=0).reshape(-1, 3)]
-    candidates = np.concatenate(parts)
-    return np.array([candidates.min(axis=0), candidates.max(axis=0)], dtype=np.float32)
+    calls = [lambda: _column_reduce(np.minimum, points), lambda: _column_reduce(np.maximum, points)]
+    if points.nbytes < _PARALLEL_BYTES:
+        return np.array([call() for call in calls], dtype=np.float32)
+    return np.array(_in_parallel(calls), dtype=np.float32)
+
+
+_buffer_is_storage = None
+
+
+def _vt_buffer_is_storage() -> bool:
+    """Whether a new Vt.Vec3fArray's buffer (``np.asarray``) is the array's own storage, so
+    that writing it fills the array: checked once, on a small array, through the array's
+    own element access."""
+    global _buffer_is_storage
+    if _buffer_is_storage is None:
+        from pxr import Vt
+
+        probe = Vt.Vec3fArray(2)
+        storage = np.asarray(probe)
+        values = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], dtype=np.float32)
+        _buffer_is_storage = bool(storage.dtype == np.float32 and storage.shape == (2, 3)
+                                  and storage.__array_interface__["data"][0]
+                                  == np.asarray(probe).__array_interface__["data"][0])
+        if _buffer_is_storage:
+            ctypes.memmove(storage.ctypes.data, values.ctypes.data, values.nbytes)
+            _buffer_is_storage = list(probe[0]) == [1.0, 2.0, 3.0] and list(probe[1]) == [4.0, 5.0, 6.0]
+    return _buffer_is_storage
+
+
+def _copy_bytes(destination: int, source: int, count: int):
+    """memmove ``count`` bytes, split over threads from _PARALLEL_BYTES on (at page bounds)."""
+    if count < _PARALLEL_BYTES:
+        ctypes.memmove(destination, source, count)
+        return
+    pieces = min(4, os.cpu_count() or 1)
+    step = (-(-count // pieces) + 4095) // 4096 * 4096
+    _in_parallel([lambda offset=offset: ctypes.memmove(destination + offset, source + offset,
+                                                        min(step, count - offset))
+                  for offset in range(0, count, step)])
 
 
 def vec3f_array(points: np.ndarray):
     """A Vt.Vec3fArray holding (n, 3) float32 ``points``.
 
     Vt.Vec3fArray.FromNumpy converts element by element (~10 ms for 1M points here); a
-    new array's storage, reached through its buffer, takes one memory copy (~2 ms).
-    Where that buffer is not the array's own storage (a copy, a shape or type other
-    than expected) it falls back to FromNumpy."""
+    new array's storage, reached through its buffer, takes one memory copy (~2 ms; over
+    threads from 4 MB). Where that buffer is not the array's own storage
+    (``_vt_buffer_is_storage``) it falls back to FromNumpy."""
     from pxr import Vt
 
     points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
-    array = Vt.Vec3fArray(len(points))
-    if len(points):
-        storage = np.asarray(array)
-        same = np.asarray(array)  # a view of the array's own storage, not a fresh copy
-        if (storage.dtype == np.float32 and storage.shape == points.shape
-                and storage.__array_interface__["data"][0] == same.__array_interface__["data"][0]):
-            ctypes.memmove(storage.__array_interface__["data"][0], points.ctypes.data, points.nbytes)
-            # Read back through the array itself: its ends must hold what was copied.
-            if list(array[0]) == points[0].tolist() and list(array[len(points) - 1]) == points[-1].tolist():
-                return array
+    if not len(points):
+        return Vt.Vec3fArray(0)
+    if not _vt_buffer_is_storage():
         return Vt.Vec3fArray.FromNumpy(points)
+    array = Vt.Vec3fArray(len(points))
+    _copy_bytes(np.asarray(array).ctypes.data, points.ctypes.data, points.nbytes)
     return array
 
 
@@ -120,6 +178,12 @@ class CacheWriter:
         self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
         self._author_layer_metadata()
         self._attributes = [self._author_prim(cloth.path) for cloth in scene.cloths]
+        # Each cloth's local_from_world for each of its matrices, and whether it leaves metres
+        # as they are: inverted once, not every frame (~35 us a frame and cloth).
+        to_units = 1.0 / scene.stage.meters_per_unit
+        self._local_from_worlds = [[np.linalg.inv(m) for m in cloth.world_from_local] for cloth in scene.cloths]
+        self._keeps_world = [[to_units == 1.0 and np.array_equal(m, np.eye(4)) for m in inverses]
+                             for inverses in self._local_from_worlds]
 
     def _author_layer_metadata(self):
         from pxr import Sdf
@@ -159,11 +223,15 @@ class CacheWriter:
         that the frame can be checked first (``max_world_coordinate``)."""
         to_units = 1.0 / self.scene.stage.meters_per_unit
         local_points, extents, world_from_locals, local_from_worlds = [], [], [], []
-        for cloth, cloth_range in zip(self.scene.cloths, self.model.cloths):
+        for k, (cloth, cloth_range) in enumerate(zip(self.scene.cloths, self.model.cloths)):
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-            world_from_local = cloth.world_from_local[min(frame_index, len(cloth.world_from_local) - 1)]
-            local_from_world = np.linalg.inv(world_from_local)
-            local = to_local(positions[span], local_from_world, to_units)
+            sample = min(frame_index, len(cloth.world_from_local) - 1)
+            world_from_local = cloth.world_from_local[sample]
+            local_from_world = self._local_from_worlds[k][sample]
+            if self._keeps_world[k][sample]:
+                local = np.ascontiguousarray(positions[span], dtype=np.float32)
+            else:
+                local = to_local(positions[span], local_from_world, to_units)
             local_points.append(local)
             extents.append(extent_of(local))
             world_from_locals.append(world_from_local)
@@ -172,18 +240,27 @@ class CacheWriter:
 
     def max_world_coordinate(self, frame: PreparedFrame) -> float:
         """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
-        where a point is not finite: the largest world coordinate of each extent box's
-        eight corners (the points lie in the box, so their world positions in its image,
-        a parallelepiped whose coordinates peak at a corner). Costs 8 points a cloth,
-        where a pass over the positions costs ~2 ms at 1M points on the CPU machine."""
+        where a point is not finite: the largest world coordinate over each extent box's
+        image (the points lie in the box, so their world positions in its image, a
+        parallelepiped). Each world coordinate's range over it is the offset plus, for each
+        local axis, the smaller and the larger of the box's two ends times the matrix entry
+        (interval arithmetic: exact for an affine map, its ends at the box's corners). Costs
+        a few 3 x 3 operations a cloth, where a pass over the positions costs ~2 ms at 1M
+        points on the CPU machine."""
         bound = 0.0
+        # Plain floats: numpy's per-call cost on 3 x 3 arrays was ~40 us a frame.
         for extent, world_from_local in zip(frame.extents, frame.world_from_locals):
-            corners = np.array(list(itertools.product(*extent.T)), dtype=np.float64)  # (8, 3), local
-            world = (corners @ world_from_local[:3, :3] + world_from_local[3, :3]) * self.scene.stage.meters_per_unit
-            peak = float(np.max(np.abs(world)))
-            if not np.isfinite(peak):
+            lows, highs = extent.tolist()
+            if not all(map(math.isfinite, lows + highs)):
                 return float("nan")
-            bound = max(bound, peak)
+            rows = world_from_local.tolist()
+            for column in range(3):
+                lowest = highest = rows[3][column]
+                for axis in range(3):
+                    a, b = lows[axis] * rows[axis][column], highs[axis] * rows[axis][column]
+                    lowest, highest = lowest + min(a, b), highest + max(a, b)
+                bound = max(bound, abs(lowest) * self.scene.stage.meters_per_unit,
+                            abs(highest) * self.scene.stage.meters_per_unit)
         return bound
 
     def author_frame(self, frame: PreparedFrame, velocities: np.ndarray | None = None):
