@@ -173,8 +173,8 @@ def test_local_points_match_the_float64_transform_and_the_identity_copies_nothin
 def test_extent_and_usd_arrays_of_any_count_match_numpy_and_from_numpy(count):
     # The extent is reduced in rows of 1024 points plus a remainder, and the points go
     # into their Vt array by one memory copy: both give what plain numpy and
-    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row, and past
-    # the 4 MB (400,000 points) from which both are split over threads.
+    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row, and for a
+    # large cloth's 400,000 points.
     from pxr import Vt
 
     from usdcloth.writer import extent_of, vec3f_array

@@ -12,7 +12,6 @@ import ctypes
 import math
 import os
 import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -53,23 +52,6 @@ def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, t
 
 
 _EXTENT_BLOCK = 1024  # points a row when reducing for the extent
-# From this many bytes a frame's extent and its copy into a Vt array are split over threads
-# (numpy's reductions and ctypes.memmove let go of the GIL): below it a thread's start
-# costs more than it saves.
-_PARALLEL_BYTES = 4 << 20
-_pool = None
-
-
-def _in_parallel(calls):
-    """Run the zero-argument ``calls`` on a small thread pool (at most 4 threads, no more
-    than the CPUs) and return their results in order; one call, or one CPU, runs here."""
-    global _pool
-    workers = min(4, os.cpu_count() or 1)
-    if len(calls) < 2 or workers < 2:
-        return [call() for call in calls]
-    if _pool is None:
-        _pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="usdcloth-writer")
-    return [future.result() for future in [_pool.submit(call) for call in calls]]
 
 
 def _column_reduce(reduce, points: np.ndarray) -> np.ndarray:
@@ -87,15 +69,10 @@ def _column_reduce(reduce, points: np.ndarray) -> np.ndarray:
 
 
 def extent_of(points: np.ndarray) -> np.ndarray:
-    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32 (n >= 1).
-
-    The minimum and the maximum are two passes (``_column_reduce``), each on a thread of
-    its own from 4 MB of points (1M points on the CPU machine: 2.0 -> 1.5 ms)."""
+    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32 (n >= 1),
+    in two passes (``_column_reduce``)."""
     points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
-    calls = [lambda: _column_reduce(np.minimum, points), lambda: _column_reduce(np.maximum, points)]
-    if points.nbytes < _PARALLEL_BYTES:
-        return np.array([call() for call in calls], dtype=np.float32)
-    return np.array(_in_parallel(calls), dtype=np.float32)
+    return np.array([_column_reduce(np.minimum, points), _column_reduce(np.maximum, points)], dtype=np.float32)
 
 
 _buffer_is_storage = None
@@ -121,25 +98,13 @@ def _vt_buffer_is_storage() -> bool:
     return _buffer_is_storage
 
 
-def _copy_bytes(destination: int, source: int, count: int):
-    """memmove ``count`` bytes, split over threads from _PARALLEL_BYTES on (at page bounds)."""
-    if count < _PARALLEL_BYTES:
-        ctypes.memmove(destination, source, count)
-        return
-    pieces = min(4, os.cpu_count() or 1)
-    step = (-(-count // pieces) + 4095) // 4096 * 4096
-    _in_parallel([lambda offset=offset: ctypes.memmove(destination + offset, source + offset,
-                                                        min(step, count - offset))
-                  for offset in range(0, count, step)])
-
-
 def vec3f_array(points: np.ndarray):
     """A Vt.Vec3fArray holding (n, 3) float32 ``points``.
 
     Vt.Vec3fArray.FromNumpy converts element by element (~10 ms for 1M points here); a
-    new array's storage, reached through its buffer, takes one memory copy (~2 ms; over
-    threads from 4 MB). Where that buffer is not the array's own storage
-    (``_vt_buffer_is_storage``) it falls back to FromNumpy."""
+    new array's storage, reached through its buffer, takes one memory copy (~2 ms). Where
+    that buffer is not the array's own storage (``_vt_buffer_is_storage``) it falls back
+    to FromNumpy."""
     from pxr import Vt
 
     points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
@@ -148,7 +113,7 @@ def vec3f_array(points: np.ndarray):
     if not _vt_buffer_is_storage():
         return Vt.Vec3fArray.FromNumpy(points)
     array = Vt.Vec3fArray(len(points))
-    _copy_bytes(np.asarray(array).ctypes.data, points.ctypes.data, points.nbytes)
+    ctypes.memmove(np.asarray(array).ctypes.data, points.ctypes.data, points.nbytes)
     return array
 
 
