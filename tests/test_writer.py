@@ -237,5 +237,11 @@ def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
         bound = writer.max_world_coordinate(PreparedFrame(3, frame.local_points, [extent_of(frame.local_points[0])],
                                                           [slanted], [np.linalg.inv(slanted)]))
         assert np.abs(slanted_world).max() <= bound <= 2.0 * np.abs(slanted_world).max()
-    world[7, 2] = np.nan
-    assert np.isnan(writer.max_world_coordinate(writer.prepare_frame(3, world)))
+        # The bound is the largest world coordinate of the box's eight corners.
+        extent = extent_of(frame.local_points[0]).astype(np.float64)
+        corners = np.array([[extent[i, 0], extent[j, 1], extent[k, 2]] for i in (0, 1) for j in (0, 1)
+                            for k in (0, 1)])
+        assert bound == pytest.approx(np.abs((corners @ slanted[:3, :3] + slanted[3, :3]) * 0.01).max(), rel=1e-12)
+    for value in (np.nan, np.inf, -np.inf):
+        world[7, 2] = value
+        assert np.isnan(writer.max_world_coordinate(writer.prepare_frame(3, world)))

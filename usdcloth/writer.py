@@ -48,7 +48,9 @@ def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, t
     world = np.ascontiguousarray(world, dtype=np.float32)
     if np.array_equal(linear, np.eye(3)) and not offset.any():
         return world
-    return np.ascontiguousarray(world @ linear.astype(np.float32) + offset.astype(np.float32))
+    # An infinite point (a run blowing up, which the check after names) gives NaNs here: no warning.
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.ascontiguousarray(world @ linear.astype(np.float32) + offset.astype(np.float32))
 
 
 _EXTENT_BLOCK = 1024  # points a row when reducing for the extent
@@ -224,6 +226,10 @@ class CacheWriter:
                 for axis in range(3):
                     a, b = lows[axis] * rows[axis][column], highs[axis] * rows[axis][column]
                     lowest, highest = lowest + min(a, b), highest + max(a, b)
+                # A NaN or infinite matrix entry (the ends are finite here) makes one of these
+                # NaN or infinite, which max() below could drop.
+                if not (math.isfinite(lowest) and math.isfinite(highest)):
+                    return float("nan")
                 bound = max(bound, abs(lowest) * self.scene.stage.meters_per_unit,
                             abs(highest) * self.scene.stage.meters_per_unit)
         return bound
