@@ -95,8 +95,14 @@ def test_round_trip_samples_local_points_extents_and_untouched_input(small_stage
     assert last[:, 1].min() < first[:, 1].min() - 20.0  # cm
 
 
-def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch):
+@pytest.mark.parametrize("stream_bytes", [None, 1])
+def test_a_failed_run_leaves_no_output_file(small_stage, tmp_path, monkeypatch, stream_bytes):
+    # Also where the cache was saved into its temporary file after every frame before the failure.
     from usdcloth import solver as solver_module
+    from usdcloth import writer as writer_module
+
+    if stream_bytes is not None:
+        monkeypatch.setattr(writer_module, "STREAM_BYTES", stream_bytes)
 
     calls = {"n": 0}
     real_readback = solver_module.Solver.finish_readback
@@ -245,3 +251,38 @@ def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
     for value in (np.nan, np.inf, -np.inf):
         world[7, 2] = value
         assert np.isnan(writer.max_world_coordinate(writer.prepare_frame(3, world)))
+
+
+def test_a_usdc_cache_saved_as_it_goes_holds_what_one_saved_at_the_end_holds(small_stage, tmp_path, monkeypatch):
+    # A .usdc cache lives in a temporary file beside the output and is saved there as frames
+    # come (USD's crate writer appends): saved after every frame, it must hold every time
+    # sample of a cache saved once at the end, bit for bit, and leave no temporary file.
+    from pxr import Sdf
+
+    from usdcloth import writer as writer_module
+
+    whole = simulate(str(small_stage), str(tmp_path / "whole.usdc"), device="cpu")
+    saves = []
+    real_save = writer_module.CacheWriter._save
+
+    def counted_save(self):
+        saves.append(os.path.exists(self._temporary))
+        real_save(self)
+
+    monkeypatch.setattr(writer_module, "STREAM_BYTES", 1)
+    monkeypatch.setattr(writer_module.CacheWriter, "_save", counted_save)
+    simulate(str(small_stage), str(tmp_path / "streamed.usdc"), device="cpu")
+    assert len(saves) == whole.frames + 2 and all(saves)  # frames 0..n, then the commit's
+    assert sorted(os.listdir(tmp_path)) == ["in.usda", "streamed.usdc", "whole.usdc"]
+    a, b = Sdf.Layer.OpenAsAnonymous(str(tmp_path / "whole.usdc")), Sdf.Layer.OpenAsAnonymous(
+        str(tmp_path / "streamed.usdc"))
+    assert a.subLayerPaths == b.subLayerPaths and a.endTimeCode == b.endTimeCode
+    checked = 0
+    for name in ("points", "extent"):
+        path = Sdf.Path("/World/Cloth").AppendProperty(name)
+        times = a.ListTimeSamplesForPath(path)
+        assert times and times == b.ListTimeSamplesForPath(path)
+        for time in times:
+            assert np.array_equal(np.array(a.QueryTimeSample(path, time)), np.array(b.QueryTimeSample(path, time)))
+            checked += 1
+    assert checked == 2 * (whole.frames + 1)

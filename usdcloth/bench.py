@@ -245,13 +245,14 @@ def graph_ms_per_frame(solver, frames: int, warmup: int = 2) -> float:
 def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
     """Wall ms per frame of ``simulate``'s own loop: each frame's positions copy back
     while the next one runs and the host writes the one before into a cache layer
-    (``CacheWriter``, kept in memory, never saved)."""
+    (``CacheWriter`` on a .usdc in the temporary folder, saved as it goes, as
+    ``simulate``'s is, and discarded: the final save and rename are left out)."""
     import tempfile
 
-    writer = CacheWriter(scene, model, str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc"))
-    started = time.perf_counter()
-    solver.step_frames_reading_back(frames, writer.write_frame)
-    return 1000.0 * (time.perf_counter() - started) / frames
+    with CacheWriter(scene, model, str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc")) as writer:
+        started = time.perf_counter()
+        solver.step_frames_reading_back(frames, writer.write_frame)
+        return 1000.0 * (time.perf_counter() - started) / frames
 
 
 # The --order choices that build a model of their own: build_model's keyword arguments.

@@ -148,41 +148,42 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     for each in refiner.solvers if refiner is not None else [solver]:
         each.prepare(capture=each is solver)
     setup_seconds = time.perf_counter() - setup_started
-    writer = CacheWriter(scene, model, output_path, write_velocities=write_velocities)
-    first, last = scene.stage.frames
-    total = last - first
-    writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
-    started = time.perf_counter()
+    # A failure anywhere below (a blow-up, Ctrl-C) removes the cache's temporary file.
+    with CacheWriter(scene, model, output_path, write_velocities=write_velocities) as writer:
+        first, last = scene.stage.frames
+        total = last - first
+        writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
+        started = time.perf_counter()
 
-    def finish(index: int, positions: np.ndarray):
-        frame = writer.prepare_frame(index, positions)  # the extents bound the check: no pass of its own
-        _check_finite(positions, model, scene, first + index, bound=writer.max_world_coordinate(frame))
-        writer.author_frame(frame, solver.velocities() if write_velocities else None)
-        if progress is not None:
-            progress(index, total)
+        def finish(index: int, positions: np.ndarray):
+            frame = writer.prepare_frame(index, positions)  # the extents bound the check: no pass of its own
+            _check_finite(positions, model, scene, first + index, bound=writer.max_world_coordinate(frame))
+            writer.author_frame(frame, solver.velocities() if write_velocities else None)
+            if progress is not None:
+                progress(index, total)
 
-    if refiner is not None:
-        # Each frame's strain decides whether it runs again, so frames are not pipelined.
-        metrics = []
-        for index in range(1, total + 1):
-            frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
-            metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
-            finish(index, refiner.positions())
-    else:
-        # Metrics stay on the device until the end. Velocities are read from the live
-        # state, so writing them is not pipelined.
-        solver.step_frames_reading_back(total, finish,
-                                        after_step=lambda index: probe.record(index - 1, first + index),
-                                        pipelined=not write_velocities)
-        metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
-    tearing = tearing_warning(metrics, scene)
-    if tearing is not None:
-        scene.warnings.append(tearing)
-        if warn is not None:
-            warn(tearing)
-    if metrics_path is not None:
-        write_metrics_json(metrics_path, scene, metrics)
-    out = writer.commit()
+        if refiner is not None:
+            # Each frame's strain decides whether it runs again, so frames are not pipelined.
+            metrics = []
+            for index in range(1, total + 1):
+                frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
+                metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
+                finish(index, refiner.positions())
+        else:
+            # Metrics stay on the device until the end. Velocities are read from the live
+            # state, so writing them is not pipelined.
+            solver.step_frames_reading_back(total, finish,
+                                            after_step=lambda index: probe.record(index - 1, first + index),
+                                            pipelined=not write_velocities)
+            metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
+        tearing = tearing_warning(metrics, scene)
+        if tearing is not None:
+            scene.warnings.append(tearing)
+            if warn is not None:
+                warn(tearing)
+        if metrics_path is not None:
+            write_metrics_json(metrics_path, scene, metrics)
+        out = writer.commit()
     seconds = time.perf_counter() - started
     return SimulationResult(output_path=str(out), device=str(solver.device), frames=total,
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,

@@ -4,6 +4,10 @@ The layer sublayers the input and authors ``over``s on each cloth prim:
 time-sampled ``points`` (prim-local space, stage units), ``extent`` and,
 optionally, ``velocities``. The input file is never touched, and the output is
 written to a temporary file beside it and renamed, so a failed run leaves none.
+A ``.usdc`` cache is saved into that temporary file as the frames come
+(``STREAM_BYTES``): USD's crate writer appends what is new to a file it saved
+before, so the frames' data leaves memory during the run instead of all of it
+being held, and exported, at the end.
 """
 
 from __future__ import annotations
@@ -22,6 +26,11 @@ from .model import Model
 from .scene import Scene
 
 OUTPUT_SUFFIXES = (".usda", ".usdc", ".usd")
+# A .usdc cache is saved once this much new point data [bytes] has been authored since the
+# last save. Each save appends the new frames (~12 ms a 1M-point frame on the CPU machine,
+# whatever the file's size) and writes the small structural sections again, so saves of
+# 64 MB keep that fixed part small; the samples' frames (tens of kB) save once, at the end.
+STREAM_BYTES = 64 << 20
 # Root-layer metadata that must carry over for the output stage to mean the same.
 _CARRIED_METADATA = ("metersPerUnit", "upAxis", "kilogramsPerUnit", "defaultPrim")
 
@@ -133,16 +142,31 @@ class PreparedFrame:
 
 
 class CacheWriter:
-    """Collects frames into an in-memory layer; ``commit`` writes it atomically."""
+    """Collects frames into a layer; ``commit`` puts it at the output path atomically, and
+    ``discard`` (after a failure) leaves nothing behind. A ``.usdc`` layer lives in a
+    temporary file beside the output from the start and is saved there every
+    ``stream_bytes`` of new points [bytes] (``STREAM_BYTES`` by default); other formats stay
+    in memory until ``commit`` exports them."""
 
-    def __init__(self, scene: Scene, model: Model, output_path: str, *, write_velocities: bool = False):
+    def __init__(self, scene: Scene, model: Model, output_path: str, *, write_velocities: bool = False,
+                 stream_bytes: int | None = None):
         from pxr import Sdf
 
         self.scene = scene
         self.model = model
         self.output_path = check_output_path(output_path, scene.stage.path)
         self.write_velocities = write_velocities
-        self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
+        self.stream_bytes = STREAM_BYTES if stream_bytes is None else stream_bytes
+        self._unsaved_bytes = 0
+        self._temporary = None
+        if self.output_path.suffix.lower() == ".usdc":
+            self._temporary = temporary_beside(self.output_path)
+            self.layer = Sdf.Layer.CreateNew(self._temporary)
+            if self.layer is None:
+                self.discard()
+                raise UsdClothError("cannot write there (no layer could be made)", file=str(self.output_path))
+        else:
+            self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
         self._author_layer_metadata()
         self._attributes = [self._author_prim(cloth.path) for cloth in scene.cloths]
         # Each cloth's local_from_world for each of its matrices, and whether it leaves metres
@@ -249,10 +273,72 @@ class CacheWriter:
                 span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
                 local_velocity = to_local(velocities[span], frame.local_from_worlds[k], to_units, translate=False)
                 self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
+        self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
+        if self._temporary is not None and self._unsaved_bytes >= self.stream_bytes:
+            self._save()
+
+    def _save(self):
+        """Save the layer into its temporary file (appending what is new); on failure the
+        temporary file goes and UsdClothError names the output."""
+        from pxr import Tf
+
+        try:
+            saved = self.layer.Save()
+        except Tf.ErrorException as exc:
+            self.discard()
+            raise UsdClothError(f"could not write the file ({str(exc).strip().splitlines()[-1]})",
+                                file=str(self.output_path)) from None
+        if not saved:
+            self.discard()
+            raise UsdClothError("could not write the file", file=str(self.output_path))
+        self._unsaved_bytes = 0
 
     def commit(self) -> Path:
-        """Write the layer: a temporary file in the output's folder, then a rename."""
-        return export_layer_atomically(self.layer, self.output_path)
+        """Put the layer at the output path: saved into its temporary file and renamed there
+        (``.usdc``), or exported to a temporary file in the output's folder and renamed."""
+        if self._temporary is None:
+            return export_layer_atomically(self.layer, self.output_path)
+        self._save()
+        try:
+            move_into_place(self._temporary, self.output_path)
+        finally:
+            self.discard()
+        return self.output_path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc_info):
+        self.discard()  # after commit nothing is left to remove
+
+    def discard(self):
+        """Remove the temporary file, if any (a failed or abandoned run); idempotent."""
+        if self._temporary is not None and os.path.exists(self._temporary):
+            os.remove(self._temporary)
+        self._temporary = None
+
+
+def temporary_beside(out: Path) -> str:
+    """A new, empty temporary file in ``out``'s folder with ``out``'s suffix (hidden, named
+    after it); UsdClothError naming ``out`` where the folder takes no file."""
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
+    except OSError as exc:
+        raise UsdClothError(f"cannot write there ({exc.strerror})", file=str(out)) from None
+    os.close(handle)
+    return temporary
+
+
+def move_into_place(temporary: str, out: Path, what: str = "the file"):
+    """Give ``temporary`` ordinary permissions and rename it onto ``out``; UsdClothError
+    naming ``out`` on failure (the caller removes the temporary file)."""
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
+        os.replace(temporary, out)
+    except OSError as exc:
+        raise UsdClothError(f"could not write {what} ({exc.strerror})", file=str(out)) from None
 
 
 def replace_atomically(out, write, what: str = "the file") -> Path:
@@ -262,17 +348,10 @@ def replace_atomically(out, write, what: str = "the file") -> Path:
     from pxr import Tf
 
     out = Path(out)
-    try:
-        handle, temporary = tempfile.mkstemp(prefix=f".{out.stem}.", suffix=out.suffix, dir=out.parent)
-    except OSError as exc:
-        raise UsdClothError(f"cannot write there ({exc.strerror})", file=str(out)) from None
-    os.close(handle)
+    temporary = temporary_beside(out)
     try:
         write(temporary)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
-        os.replace(temporary, out)
+        move_into_place(temporary, out, what)
     except (OSError, Tf.ErrorException) as exc:
         detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
         raise UsdClothError(f"could not write {what} ({detail})", file=str(out)) from None
