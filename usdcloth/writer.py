@@ -47,16 +47,23 @@ def check_output_path(output_path: str, input_path: str) -> Path:
     return out
 
 
+def leaves_as_is(local_from_world: np.ndarray, to_units: float, translate: bool = True) -> bool:
+    """Whether ``to_local`` with these arguments is the identity (metres in a prim whose
+    local space is the world's), so that it hands back its input."""
+    offset_is_zero = not translate or not local_from_world[3, :3].any()
+    return offset_is_zero and np.array_equal(local_from_world[:3, :3] * to_units, np.eye(3))
+
+
 def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, translate: bool = True) -> np.ndarray:
     """World vectors [m or m/s] (n, 3) -> the prim's local space in stage units, float32:
     x_local = (to_units x) L + t for the row-vector matrix ``local_from_world`` (L its
     3 x 3 part, t its translation; no t for velocities). In float32, like the solver's
-    own positions; where that is the identity, the input itself (no copy)."""
+    own positions; where that is the identity (``leaves_as_is``), the input itself (no copy)."""
+    world = np.ascontiguousarray(world, dtype=np.float32)
+    if leaves_as_is(local_from_world, to_units, translate):
+        return world
     linear = local_from_world[:3, :3] * to_units
     offset = local_from_world[3, :3] if translate else np.zeros(3)
-    world = np.ascontiguousarray(world, dtype=np.float32)
-    if np.array_equal(linear, np.eye(3)) and not offset.any():
-        return world
     # An infinite point (a run blowing up, which the check after names) gives NaNs here: no warning.
     with np.errstate(invalid="ignore", over="ignore"):
         return np.ascontiguousarray(world @ linear.astype(np.float32) + offset.astype(np.float32))
@@ -169,12 +176,11 @@ class CacheWriter:
             self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
         self._author_layer_metadata()
         self._attributes = [self._author_prim(cloth.path) for cloth in scene.cloths]
-        # Each cloth's local_from_world for each of its matrices, and whether it leaves metres
-        # as they are: inverted once, not every frame (~35 us a frame and cloth).
+        # Each cloth's local_from_world for each of its matrices, and whether it leaves the points
+        # as they are: inverted and tested once, not every frame (~35 us a frame and cloth).
         to_units = 1.0 / scene.stage.meters_per_unit
         self._local_from_worlds = [[np.linalg.inv(m) for m in cloth.world_from_local] for cloth in scene.cloths]
-        self._keeps_world = [[to_units == 1.0 and np.array_equal(m, np.eye(4)) for m in inverses]
-                             for inverses in self._local_from_worlds]
+        self._keeps_world = [[leaves_as_is(m, to_units) for m in inverses] for inverses in self._local_from_worlds]
 
     def _author_layer_metadata(self):
         from pxr import Sdf
