@@ -291,12 +291,12 @@ class CacheWriter:
         try:
             saved = self.layer.Save()
         except Tf.ErrorException as exc:
-            self.discard()
-            raise UsdClothError(f"could not write the file ({str(exc).strip().splitlines()[-1]})",
-                                file=str(self.output_path)) from None
+            saved, error = False, write_error(exc, self.output_path)
+        else:
+            error = UsdClothError("could not write the file", file=str(self.output_path))
         if not saved:
             self.discard()
-            raise UsdClothError("could not write the file", file=str(self.output_path))
+            raise error
         self._unsaved_bytes = 0
 
     def commit(self) -> Path:
@@ -344,7 +344,14 @@ def move_into_place(temporary: str, out: Path, what: str = "the file"):
         os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
         os.replace(temporary, out)
     except OSError as exc:
-        raise UsdClothError(f"could not write {what} ({exc.strerror})", file=str(out)) from None
+        raise write_error(exc, out, what) from None
+
+
+def write_error(exc: Exception, out: Path, what: str = "the file") -> UsdClothError:
+    """The one-line error for a failed write of ``out``: the OS's reason, or the last line of
+    USD's (Tf) message."""
+    detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
+    return UsdClothError(f"could not write {what} ({detail})", file=str(out))
 
 
 def replace_atomically(out, write, what: str = "the file") -> Path:
@@ -359,8 +366,7 @@ def replace_atomically(out, write, what: str = "the file") -> Path:
         write(temporary)
         move_into_place(temporary, out, what)
     except (OSError, Tf.ErrorException) as exc:
-        detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
-        raise UsdClothError(f"could not write {what} ({detail})", file=str(out)) from None
+        raise write_error(exc, out, what) from None
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
