@@ -187,17 +187,25 @@ def test_nonsense_flags_get_one_line_and_no_output(tmp_path, run_cli, flags, exp
     assert not (tmp_path / "out.usdc").exists()
 
 
-@pytest.mark.parametrize("output, expected", [
-    ("out.txt", "out.txt: output must end in .usda, .usdc, .usd"),
-    ("nowhere/out.usdc", "folder", ),
-    ("in.usda", "output would overwrite the input"),
+@pytest.mark.parametrize("output, metrics, expected", [
+    ("out.txt", None, "out.txt: output must end in .usda, .usdc, .usd"),
+    ("nowhere/out.usdc", None, "nowhere does not exist"),
+    ("in.usda", None, "output would overwrite the input"),
+    ("a_folder.usdc", None, "a_folder.usdc: output is a folder; name a file"),
+    ("out.usdc", "nowhere/m.json", "nowhere/m.json: folder"),
+    ("out.usdc", "a_folder.usdc", "a_folder.usdc: the metrics file is a folder; name a file"),
+    ("out.usdc", "in.usda", "in.usda: the metrics file would overwrite the input"),
+    ("out.usdc", "out.usdc", "out.usdc: the metrics file would overwrite the output"),
 ])
-def test_bad_output_paths_get_one_line(tmp_path, run_cli, output, expected):
+def test_bad_output_paths_get_one_line_before_any_work(tmp_path, run_cli, output, metrics, expected):
     source = good_stage(tmp_path)
+    (tmp_path / "a_folder.usdc").mkdir()
     before = source.read_bytes()
-    code, _, err = run_cli("simulate", source, "-o", tmp_path / output, "--device", "cpu")
-    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1
+    flags = [] if metrics is None else ["--metrics", tmp_path / metrics]
+    code, out, err = run_cli("simulate", source, "-o", tmp_path / output, "--device", "cpu", *flags)
+    assert code == 2 and out == "" and expected in err and len(err.strip().splitlines()) == 1
     assert source.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a_folder.usdc", "in.usda"]
 
 
 def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
@@ -210,11 +218,20 @@ def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
                            "but self-collision is not simulated yet")
 
 
-def test_an_unwritable_output_gets_one_line_and_leaves_nothing(tmp_path, run_cli):
+@pytest.mark.parametrize("output", ["out.usdc", "out.usda"])
+def test_a_cache_that_cannot_be_put_in_place_leaves_no_metrics_file_either(tmp_path, output):
+    from usdcloth.errors import UsdClothError
+    from usdcloth.simulate import simulate
+
     source = good_stage(tmp_path)
-    blocker = tmp_path / "out.usdc"
-    blocker.mkdir()  # a folder where the file should go: the final rename fails
-    code, out, err = run_cli("simulate", source, "-o", blocker, "--device", "cpu")
-    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
-    assert "out.usdc: could not write the file" in err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda", "out.usdc"]
+    blocker = tmp_path / output
+
+    def block_the_output(done, total):
+        if done == total:  # a folder where the file should go, made after the checks: the final rename fails
+            blocker.mkdir()
+
+    with pytest.raises(UsdClothError, match=f"{output}: could not write the file"):
+        simulate(str(source), str(blocker), device="cpu", metrics_path=str(tmp_path / "metrics.json"),
+                 progress=block_the_output)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda", output]
+    assert not any(blocker.iterdir())

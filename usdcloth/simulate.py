@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -16,7 +17,7 @@ from .reader import ReadOptions, read_stage
 from .refine import FrameRefiner
 from .scene import Scene
 from .solver import Solver
-from .writer import CacheWriter, check_output_path, replace_atomically
+from .writer import CacheWriter, check_output_path, move_into_place, write_beside
 
 
 @dataclass
@@ -123,7 +124,12 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     more substeps (``refine.FrameRefiner``). Raises UsdClothError for a user's mistake;
     no output file is left behind on any failure.
     """
-    check_output_path(output_path, input_path)
+    out = check_output_path(output_path, input_path)
+    if metrics_path is not None:
+        metrics_out = check_output_path(metrics_path, input_path, suffixes=None, what="the metrics file")
+        if metrics_out.resolve() == out.resolve():
+            raise UsdClothError("the metrics file would overwrite the output; choose another file",
+                                file=metrics_path)
     scene = read_stage(input_path, options)
     for message in scene.warnings if warn is not None else ():
         warn(message)
@@ -181,9 +187,17 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             scene.warnings.append(tearing)
             if warn is not None:
                 warn(tearing)
-        if metrics_path is not None:
-            write_metrics_json(metrics_path, scene, metrics)
-        out = writer.commit()
+        # Both files are written before either is renamed into place, so that a failure
+        # leaves neither (a metrics file from this run beside an old cache, say).
+        staged_metrics = None if metrics_path is None else write_beside(
+            metrics_path, lambda temporary: _dump_json(temporary, metrics_document(scene, metrics)), "the metrics")
+        try:
+            out = writer.commit()
+            if staged_metrics is not None:
+                move_into_place(staged_metrics, metrics_out, "the metrics")
+        finally:
+            if staged_metrics is not None and os.path.exists(staged_metrics):
+                os.remove(staged_metrics)
     seconds = time.perf_counter() - started
     return SimulationResult(output_path=str(out), device=str(solver.device), frames=total,
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
@@ -192,9 +206,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
                             refined=refiner.summary() if refiner is not None else None)
 
 
-def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
-    """Write the per-frame metrics as JSON (atomically): units in the keys' docs, see FrameMetrics."""
-    document = {
+def metrics_document(scene: Scene, metrics: list[FrameMetrics]) -> dict:
+    """The per-frame metrics as a JSON-ready dict: the run's settings, the units, a dict a
+    frame (``FrameMetrics.as_dict``)."""
+    return {
         "stage": scene.stage.path,
         "substeps": scene.settings.substeps,
         "iterations": scene.settings.iterations,
@@ -205,8 +220,8 @@ def write_metrics_json(path: str, scene: Scene, metrics: list[FrameMetrics]):
         "frames": [m.as_dict() for m in metrics],
     }
 
-    def dump(temporary: str):
-        with open(temporary, "w") as stream:
-            json.dump(document, stream, indent=1)
 
-    replace_atomically(path, dump, "the metrics")
+def _dump_json(path: str, document: dict):
+    with open(path, "w") as stream:
+        json.dump(document, stream, indent=1)
+

@@ -35,15 +35,19 @@ STREAM_BYTES = 64 << 20
 _CARRIED_METADATA = ("metersPerUnit", "upAxis", "kilogramsPerUnit", "defaultPrim")
 
 
-def check_output_path(output_path: str, input_path: str) -> Path:
-    """Validate where the cache goes: a USD suffix, an existing folder, not the input."""
+def check_output_path(output_path: str, input_path: str, suffixes: tuple[str, ...] | None = OUTPUT_SUFFIXES,
+                      what: str = "output") -> Path:
+    """Validate where a file goes before any work is done: one of ``suffixes`` (any, for
+    None), in an existing folder, not a folder itself, not the input."""
     out = Path(output_path)
-    if out.suffix.lower() not in OUTPUT_SUFFIXES:
-        raise UsdClothError(f"output must end in {', '.join(OUTPUT_SUFFIXES)}", file=output_path)
+    if suffixes is not None and out.suffix.lower() not in suffixes:
+        raise UsdClothError(f"{what} must end in {', '.join(suffixes)}", file=output_path)
     if not out.parent.resolve().is_dir():
         raise UsdClothError(f"folder {out.parent} does not exist", file=output_path)
+    if out.is_dir():
+        raise UsdClothError(f"{what} is a folder; name a file", file=output_path)
     if out.exists() and out.resolve() == Path(input_path).resolve():
-        raise UsdClothError("output would overwrite the input; choose another file", file=output_path)
+        raise UsdClothError(f"{what} would overwrite the input; choose another file", file=output_path)
     return out
 
 
@@ -354,19 +358,33 @@ def write_error(exc: Exception, out: Path, what: str = "the file") -> UsdClothEr
     return UsdClothError(f"could not write {what} ({detail})", file=str(out))
 
 
-def replace_atomically(out, write, what: str = "the file") -> Path:
-    """Have ``write(temporary_path)`` write a temporary file in ``out``'s folder, give it
-    ordinary permissions and rename it onto ``out``, so that a failure leaves neither a
-    partial file nor a temporary one. Raises UsdClothError naming ``out`` on any failure."""
+def write_beside(out, write, what: str = "the file") -> str:
+    """Have ``write(temporary_path)`` write a temporary file in ``out``'s folder and return
+    its path, for ``move_into_place`` to put at ``out`` later (so that several outputs can
+    be written first and renamed last). On any failure the temporary file goes and
+    UsdClothError names ``out``."""
     from pxr import Tf
 
     out = Path(out)
     temporary = temporary_beside(out)
     try:
         write(temporary)
-        move_into_place(temporary, out, what)
     except (OSError, Tf.ErrorException) as exc:
+        os.remove(temporary)
         raise write_error(exc, out, what) from None
+    except BaseException:
+        os.remove(temporary)
+        raise
+    return temporary
+
+
+def replace_atomically(out, write, what: str = "the file") -> Path:
+    """``write_beside`` then ``move_into_place``: a failure leaves neither a partial file
+    nor a temporary one. Raises UsdClothError naming ``out`` on any failure."""
+    out = Path(out)
+    temporary = write_beside(out, write, what)
+    try:
+        move_into_place(temporary, out, what)
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
