@@ -218,6 +218,35 @@ def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
                            "but self-collision is not simulated yet")
 
 
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGHUP"])
+def test_a_run_stopped_by_a_signal_removes_its_streamed_cache(tmp_path, signal_name):
+    """A farm's timeout or the Blender add-on's Esc (Popen.terminate) mid-run: the hidden
+    temporary .usdc the frames stream into goes too, and the exit status says the signal."""
+    import signal
+
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 20000))  # far more frames than the test waits for
+    add_grid_cloth(stage, "/World/Cloth", 4, 4, pinnedPoints=[0])
+    stage.GetRootLayer().Save()
+    process = subprocess.Popen([sys.executable, "-m", "usdcloth", "simulate", str(tmp_path / "in.usda"), "-o",
+                                str(tmp_path / "out.usdc"), "--device", "cpu", "--progress-lines"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        first = process.stderr.readline()
+        assert first.startswith("progress 1/19999"), first + process.stderr.read()
+        temporary, = (p.name for p in tmp_path.iterdir() if p.name.startswith(".out."))
+        assert temporary.endswith(".usdc")
+        process.send_signal(getattr(signal, signal_name))
+        out, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    number = getattr(signal, signal_name)
+    assert process.returncode == 128 + number and out == ""
+    last = err.strip().splitlines()[-1]
+    assert last == f"usdcloth: stopped by {signal_name}; no output written"
+    assert not any(line.startswith("Traceback") for line in err.splitlines())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]
+
+
 @pytest.mark.parametrize("output", ["out.usdc", "out.usda"])
 def test_a_cache_that_cannot_be_put_in_place_leaves_no_metrics_file_either(tmp_path, output):
     from usdcloth.errors import UsdClothError

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 
 from .errors import UsdClothError
 from .scene import SolverMethod
@@ -339,17 +342,54 @@ def _run(args) -> int:
     return 0
 
 
+class _Stopped(BaseException):
+    """The process was asked to stop (SIGTERM, SIGHUP): raised in the main thread so that,
+    like Ctrl-C's KeyboardInterrupt, it unwinds the run and removes its temporary files."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+@contextlib.contextmanager
+def _stop_signals_unwind():
+    """While inside, SIGTERM and SIGHUP raise ``_Stopped`` instead of ending the process
+    at once: a farm's job timeout, a closed terminal and the Blender add-on's Esc
+    (``Popen.terminate``) would otherwise leave a streamed cache's hidden temporary file
+    beside the output. A second signal during the unwinding is ignored."""
+    if threading.current_thread() is not threading.main_thread():  # signal.signal works there only
+        yield
+        return
+
+    def stop(signum, _frame):
+        signal.signal(signum, signal.SIG_IGN)
+        raise _Stopped(signum)
+
+    previous = {number: signal.signal(number, stop)
+                for number in (getattr(signal, name, None) for name in ("SIGTERM", "SIGHUP")) if number is not None}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def main(argv=None) -> int:
-    """Entry point of the ``usdcloth`` console script; returns the exit status."""
+    """Entry point of the ``usdcloth`` console script; returns the exit status (128 + the
+    signal's number when stopped by one, as a shell reports it)."""
     args = build_parser().parse_args(argv)
     try:
-        return _run(args)
+        with _stop_signals_unwind():
+            return _run(args)
     except UsdClothError as exc:
         print(f"usdcloth: error: {exc}", file=sys.stderr)
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         print("usdcloth: interrupted; no output written", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
+    except _Stopped as stopped:
+        print(f"usdcloth: stopped by {signal.Signals(stopped.signum).name}; no output written", file=sys.stderr)
+        return 128 + stopped.signum
 
 
 if __name__ == "__main__":
