@@ -44,6 +44,9 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      one thread each) against the solver's colours on the GPU: hanging grid 256^2 at 10 and
      40 substeps, 1024^2 at 40, ms/frame of the frame graph and strain (what a chain costs
      where one thread walks 1024 points).
+ 19. the hanging 1024^2 grid's end-of-swing strain at 40 and 80 substeps from three starts
+     1e-7 m apart (strain_where.py --perturb 2): the spread of a figure that is one draw
+     where the free edge holds the largest stretch (ACCURACY.md).
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -209,6 +212,10 @@ def main():
         run("chains, 1024", [py, "benchmarks/chain_prototype.py", "--sizes", "1024", "--substeps", "40", "--chains",
                              "none,down+across", "--device", "cuda", "--json", f"{OUT}/chains1024.json"],
             0.5, minimum=120.0)
+    if "19" in steps:
+        run("end-of-swing spread, 1024", [py, "benchmarks/strain_where.py", "--sizes", "1024", "--settings",
+                                          "40x1,80x1", "--device", "cuda", "--perturb", "2", "--json",
+                                          f"{OUT}/strain1024_perturbed.json"], 0.5, minimum=120.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)
