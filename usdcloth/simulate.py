@@ -122,7 +122,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     per-frame metrics are written there as JSON too. With a max-strain target
     (``cloth:maxStrain``, ``ReadOptions.max_strain``) a frame past it runs again at
     more substeps (``refine.FrameRefiner``). Raises UsdClothError for a user's mistake;
-    no output file is left behind on any failure.
+    no output file is left behind on any failure (both outputs are written in full before
+    either is renamed; only a failed rename of the metrics file, right after the cache's,
+    would leave the cache alone).
     """
     out = check_output_path(output_path, input_path)
     if metrics_path is not None:
@@ -222,6 +224,6 @@ def metrics_document(scene: Scene, metrics: list[FrameMetrics]) -> dict:
 
 
 def _dump_json(path: str, document: dict):
+    """Write ``document`` to ``path`` as indented JSON."""
     with open(path, "w") as stream:
         json.dump(document, stream, indent=1)
-
