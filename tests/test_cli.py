@@ -4,6 +4,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from conftest import SAMPLES, add_grid_cloth, add_mesh, new_stage
@@ -206,6 +207,34 @@ def test_bad_output_paths_get_one_line_before_any_work(tmp_path, run_cli, output
     assert code == 2 and out == "" and expected in err and len(err.strip().splitlines()) == 1
     assert source.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a_folder.usdc", "in.usda"]
+
+
+@pytest.mark.parametrize("flag", ["-o", "--metrics"])
+def test_a_folder_that_takes_no_files_is_said_before_any_work(tmp_path, run_cli, monkeypatch, flag):
+    """A read-only folder (os.access says so even to root on a read-only file system; the test
+    fakes it, since CI runs as root)."""
+    import os
+
+    import usdcloth.writer
+
+    source = good_stage(tmp_path)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real_access = os.access
+    monkeypatch.setattr(usdcloth.writer.os, "access",
+                        lambda path, mode: False if Path(path) == locked.resolve() else real_access(path, mode))
+    import usdcloth.simulate
+
+    def never(*_args, **_kwargs):
+        raise AssertionError("the stage was read before the output paths were checked")
+
+    monkeypatch.setattr(usdcloth.simulate, "read_stage", never)
+    paths = {"-o": tmp_path / "out.usdc", "--metrics": tmp_path / "m.json"}
+    paths[flag] = locked / paths[flag].name
+    code, out, err = run_cli("simulate", source, "-o", paths["-o"], "--metrics", paths["--metrics"], "--device", "cpu")
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert f"cannot write in folder {locked} (read-only or not yours)" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda", "locked"] and not any(locked.iterdir())
 
 
 def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):

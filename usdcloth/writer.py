@@ -38,12 +38,16 @@ _CARRIED_METADATA = ("metersPerUnit", "upAxis", "kilogramsPerUnit", "defaultPrim
 def check_output_path(output_path: str, input_path: str, suffixes: tuple[str, ...] | None = OUTPUT_SUFFIXES,
                       what: str = "output") -> Path:
     """Validate where a file goes before any work is done: one of ``suffixes`` (any, for
-    None), in an existing folder, not a folder itself, not the input."""
+    None), in an existing folder that takes new files, not a folder itself, not the input."""
     out = Path(output_path)
     if suffixes is not None and out.suffix.lower() not in suffixes:
         raise UsdClothError(f"{what} must end in {', '.join(suffixes)}", file=output_path)
     if not out.parent.resolve().is_dir():
         raise UsdClothError(f"folder {out.parent} does not exist", file=output_path)
+    # The file is written beside its final place and renamed, so the folder must take new
+    # files (a read-only folder or file system): said now, not after simulating every frame.
+    if not os.access(out.parent.resolve(), os.W_OK | os.X_OK):
+        raise UsdClothError(f"cannot write in folder {out.parent} (read-only or not yours)", file=output_path)
     if out.is_dir():
         raise UsdClothError(f"{what} is a folder; name a file", file=output_path)
     if out.exists() and out.resolve() == Path(input_path).resolve():
