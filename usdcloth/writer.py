@@ -287,9 +287,10 @@ class CacheWriter:
                 span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
                 local_velocity = to_local(velocities[span], frame.local_from_worlds[k], to_units, translate=False)
                 self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
-        self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
-        if self._temporary is not None and self._unsaved_bytes >= self.stream_bytes:
-            self._save()
+        if self._temporary is not None:
+            self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
+            if self._unsaved_bytes >= self.stream_bytes:
+                self._save()
 
     def _save(self):
         """Save the layer into its temporary file (appending what is new); on failure the
@@ -299,12 +300,11 @@ class CacheWriter:
         try:
             saved = self.layer.Save()
         except Tf.ErrorException as exc:
-            saved, error = False, write_error(exc, self.output_path)
-        else:
-            error = UsdClothError("could not write the file", file=str(self.output_path))
+            self.discard()
+            raise write_error(exc, self.output_path) from None
         if not saved:
             self.discard()
-            raise error
+            raise UsdClothError("could not write the file", file=str(self.output_path))
         self._unsaved_bytes = 0
 
     def commit(self) -> Path:
