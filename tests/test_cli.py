@@ -215,6 +215,7 @@ def test_a_folder_that_takes_no_files_is_said_before_any_work(tmp_path, run_cli,
     fakes it, since CI runs as root)."""
     import os
 
+    import usdcloth.simulate
     import usdcloth.writer
 
     source = good_stage(tmp_path)
@@ -223,7 +224,6 @@ def test_a_folder_that_takes_no_files_is_said_before_any_work(tmp_path, run_cli,
     real_access = os.access
     monkeypatch.setattr(usdcloth.writer.os, "access",
                         lambda path, mode: False if Path(path) == locked.resolve() else real_access(path, mode))
-    import usdcloth.simulate
 
     def never(*_args, **_kwargs):
         raise AssertionError("the stage was read before the output paths were checked")
