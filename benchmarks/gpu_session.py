@@ -47,6 +47,8 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
  19. the hanging 1024^2 grid's end-of-swing strain at 40 and 80 substeps from three starts
      1e-7 m apart (strain_where.py --perturb 2): the spread of a figure that is one draw
      where the free edge holds the largest stretch (ACCURACY.md).
+ 20. far points skipping a mesh collider (``bench --far-points query,skip``, twice each): the
+     mesh drape on 100k triangles at 256^2 and 1024^2, ms/frame and the collisions' share.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -216,6 +218,10 @@ def main():
         run("end-of-swing spread, 1024", [py, "benchmarks/strain_where.py", "--sizes", "1024", "--settings",
                                           "40x1,80x1", "--device", "cuda", "--perturb", "2", "--json",
                                           f"{OUT}/strain1024_perturbed.json"], 0.5, minimum=120.0)
+    if "20" in steps:
+        run("far points", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
+                                   "--far-points", "query,skip,query,skip", "--json", f"{OUT}/far_points.json"],
+            0.5, minimum=120.0)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)

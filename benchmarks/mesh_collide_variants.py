@@ -139,7 +139,7 @@ def main():
                 solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device,
                                 contact_strain_limit=name.startswith("limit-"))
                 if name == "limit-full-pass":  # no faces kept: the second pass queries the whole mesh again
-                    solver.colliders.contact_face = wp.zeros((0, 1), dtype=int, device=args.device)
+                    solver.colliders.reuse_contact_faces = False
                 solver.load_state(*start)
                 solver.set_frame(args.settle)
                 solver.colliders.deep_check.zero_()  # as after the first frame

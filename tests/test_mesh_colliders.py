@@ -228,8 +228,6 @@ def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a
     # query) and gives the others the whole pass again. From the same settled state, one frame
     # against the whole pass for every point: the same cloth to a tenth of a millimetre; and no
     # point inside in any frame.
-    import warp as wp
-
     from usdcloth.bench import build_scene
     from usdcloth.metrics import MetricsProbe
     from usdcloth.model import build_model
@@ -240,14 +238,15 @@ def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a
     for frame in range(16):
         solver.step_frame()
         assert probe.measure(frame).penetration_count == 0, frame
-    codes = solver.colliders.contact_face.numpy()[:, 0]
-    assert (codes >= 0).sum() > 100  # points resting on the mesh, each with its face
+    # After a substep each entry is a clearance: -1 for the points resting on the mesh (a
+    # contact face in the passes), less for the free ones.
+    codes = solver.colliders.contact_state.numpy()[:, 0]
+    assert (codes == -1).sum() > 100 and (codes < -1).sum() > 100
     start = solver.positions(), solver.velocities()
     ends = []
     for kept in (True, False):
         again = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
-        if not kept:
-            again.colliders.contact_face = wp.zeros((0, 1), dtype=int, device="cpu")
+        again.colliders.reuse_contact_faces = kept
         again.load_state(*start)
         again.set_frame(16)
         again.colliders.deep_check.zero_()
@@ -345,6 +344,7 @@ def test_a_floor_sliding_by_its_points_drags_the_cloth_on_it_and_the_bounded_que
     # A reach of about the point's own move: no surface a margin away is found, nothing carried.
     margin = float(model.particle_thickness.max() + model.colliders[0].thickness)
     solvers[2].colliders.mesh_surface_travel.fill_(-0.5 * (margin + 1.0e-4))
+    solvers[2].colliders.skip_far_points = False  # its clearances assume a surface travel >= 0
     start = model.particle_position[cloth.start:cloth.start + cloth.count, 0].mean()
     for frame in range(12):
         for solver in solvers:
@@ -353,3 +353,136 @@ def test_a_floor_sliding_by_its_points_drags_the_cloth_on_it_and_the_bounded_que
     moved = [s.positions()[cloth.start:cloth.start + cloth.count, 0].mean() - start for s in solvers]
     assert moved[0] == pytest.approx(0.24, abs=0.03)  # with the floor's 12 x 2 cm
     assert abs(moved[2]) < 0.05  # left behind without the carry
+
+
+def drape_with_ground(size=24, triangles=2000):
+    """The bench's mesh drape (a cloth dropped on a lumpy sphere) with a ground plane under
+    it, an analytic collider beside the mesh."""
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+
+    scene = build_scene("mesh", size, triangles, 10, 1)
+    up = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])  # the plane's local +Z is world +Y
+    scene.colliders.append(Collider("/Ground", ColliderShape.PLANE, up, np.array([0.0, -0.25, 0.0]),
+                                    np.zeros(3), 0.0, 0.5))
+    return build_model(scene)
+
+
+def distances_beyond_margin(solver):
+    """Each point's distance [m] from the solver's first mesh collider at the end of the last
+    frame, less the margin (cloth + mesh thickness), from an unbounded closest-point query."""
+    import warp as wp
+
+    @wp.kernel
+    def distance(mesh: wp.uint64, points: wp.array(dtype=wp.vec3), out: wp.array(dtype=float)):
+        tid = wp.tid()
+        query = wp.mesh_query_point_no_sign(mesh, points[tid], 1.0e6)
+        out[tid] = wp.length(points[tid] - wp.mesh_eval_position(mesh, query.face, query.u, query.v))
+
+    # In the mesh's frame at the frame's end (its pose table's last row): p = R^T (x - t).
+    poses = solver.colliders.mesh_poses
+    rotation, translation = poses.rotation.numpy()[-1, 0], poses.translation.numpy()[-1, 0]
+    local = (solver.positions() - translation) @ rotation
+    out = wp.zeros(solver.model.particle_count, dtype=float, device="cpu")
+    wp.launch(distance, dim=len(out), inputs=[solver.colliders.mesh_objects[0].id,
+                                              wp.array(local, dtype=wp.vec3, device="cpu")],
+              outputs=[out], device="cpu")
+    margin = solver.model.particle_thickness + solver.model.mesh_colliders[0].thickness
+    return out.numpy() - margin
+
+
+@pytest.mark.parametrize("case", ["drape", "drape, contact strain limit", "drape on a ground plane",
+                                  "box at 20 m/s"])
+def test_points_far_from_a_mesh_skip_it_and_step_bit_for_bit_as_if_every_point_queried_it(tmp_path, case):
+    # Far points skip a mesh's pass (mesh_collide.far_from_mesh) where nothing could reach
+    # them; every frame's positions are those of the whole pass for every point, and each
+    # point's kept clearance is at most its true distance beyond the margin.
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+
+    if case == "box at 20 m/s":
+        scene = read_stage(str(hanging_cloth_and_moving_box(tmp_path, mesh=True)))
+        model, frames, substeps, frame_dt = build_model(scene), 5, scene.settings.substeps, scene.frame_dt
+    else:
+        from usdcloth.bench import build_scene
+
+        model = drape_with_ground() if "ground" in case else build_model(build_scene("mesh", 24, 2000, 10, 1))
+        frames, substeps, frame_dt = 30, 10, 1 / 24
+    limit = case != "drape"
+    solvers = [Solver(model, frame_dt=frame_dt, substeps=substeps, device="cpu", contact_strain_limit=limit)
+               for _ in range(2)]
+    solvers[1].colliders.skip_far_points = False
+    far = 0
+    for frame in range(frames):
+        for solver in solvers:
+            solver.step_frame()
+        assert np.array_equal(solvers[0].positions(), solvers[1].positions()), frame
+        state = solvers[0].colliders.contact_state.numpy()[:, 0]
+        kept = state < -1
+        clearance = (-1 - state[kept]) * 1.0e-6
+        assert np.all(clearance <= distances_beyond_margin(solvers[0])[kept] + 1e-7), frame
+        far = max(far, kept.mean())
+    assert far > 0.3  # most of the run some points were far enough to skip the mesh
+    assert (solvers[1].colliders.contact_state.numpy() >= -1).all()  # without skipping: no clearance kept
+
+
+def test_a_pushed_start_position_drops_the_points_clearances_and_a_jump_forgets_them():
+    # A point's clearance bounds the distance from its start position; when a collider
+    # pushes that start (a point that started inside an analytic collider), or the state or
+    # frame jumps, the bound is gone (-1: none known).
+    from usdcloth.kernels.mesh_collide import clearance_code
+
+    model = drape_with_ground(size=8)
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
+    solver.step_frame()
+    colliders, state = solver.colliders, solver.state
+    colliders.deep_check.zero_()
+    far = int(clearance_code(0.2))
+    colliders.contact_state.fill_(far)
+    previous = state.particle_position.numpy().copy()
+    previous[0] = [0.8, -0.3, 0.8]  # 5 cm under the ground (y = -0.25), far from the mesh
+    state.particle_previous.assign(previous)
+    position = previous.copy()
+    position[0, 1] += 0.001
+    state.particle_position.assign(position)
+    colliders.collide(0, solver.device_model, state)  # the first of the substep's two passes
+    kept = colliders.contact_state.numpy()[:, 0]
+    assert kept[0] == -1 and (kept[1:] == far).all()
+    assert state.particle_previous.numpy()[0, 1] > -0.26  # pushed out with the point
+    for forget in (lambda: solver.load_state(solver.positions(), solver.velocities()),
+                   lambda: solver.set_frame(7)):
+        colliders.contact_state.fill_(far)
+        forget()
+        assert (colliders.contact_state.numpy() == -1).all()
+    colliders.contact_state.fill_(far)
+    solver.set_frame(7)  # the frame that comes next: kept
+    assert (colliders.contact_state.numpy() == far).all()
+
+
+def test_a_mesh_with_slivers_or_a_deforming_one_is_never_skipped(tmp_path):
+    # Warp's closest-point queries pass over sliver faces and its rays do not, so the
+    # queries' distance bounds nothing near one: such a mesh keeps every point's pass; so
+    # does a deforming mesh (colliders.far_points_may_skip).
+    from usdcloth.colliders import far_points_may_skip, has_slivers
+    from usdcloth.reader import read_stage
+
+    floors = {deform: read_stage(str(rising_floor_stage(tmp_path, f"floor_{deform}.usda", deform=deform)))
+              for deform in (False, True)}
+    assert far_points_may_skip(floors[False].colliders[0]) and not far_points_may_skip(floors[True].colliders[0])
+
+    points, counts, indices = box_mesh((0.2, 0.2, 0.2))
+    triangles = triangulate(np.asarray(counts), np.asarray(indices))
+    assert not has_slivers(points, triangles)
+    needle = np.vstack([points, [[0.0, 0.2, 0.0], [1.0, 0.2, 0.0], [0.5, 0.2 + 1e-7, 0.0]]])
+    with_needle = np.vstack([triangles, [[len(points), len(points) + 1, len(points) + 2]]])
+    assert has_slivers(needle, with_needle)
+    kept = {}
+    for name, mesh_points, mesh_triangles in (("box", points, triangles), ("box and needle", needle, with_needle)):
+        collider = Collider("/Mesh", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.5,
+                            mesh_points=mesh_points, mesh_triangles=mesh_triangles)
+        model = particle_model([[0.0, 1.0, 0.0], [0.5, 1.5, 0.0]], masses=[1.0, 1.0], colliders=[collider])
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+        for _ in range(3):
+            solver.step_frame()
+        kept[name] = solver.colliders.contact_state.numpy()
+    assert (kept["box"] < -1).all() and (kept["box and needle"] == -1).all()

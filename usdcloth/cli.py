@@ -179,6 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="on (the default, as cloth:contactStrainLimit): after each substep's collisions, "
                             "limit stretch and collide again without friction (scenes with a collider); off: "
                             "not; off,on: both")
+    bench.add_argument("--far-points", type=_choices("skip", "query"), default=["skip"], metavar="LIST",
+                       help="skip (the default): points far from a mesh collider skip its pass, leaving them "
+                            "as a full pass would; query: every point queries every mesh in every pass; "
+                            "query,skip: both")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
@@ -290,7 +294,8 @@ def _run(args) -> int:
             print(f"{row.scene} {row.points} points, {row.collider_triangles} collider triangles, "
                   f"{row.substeps}x{row.iterations}, block {row.block_dim}, {row.order}, {row.launches}"
                   f"{', prolonged' if row.prolongation else ''}"
-                  f"{', contact strain limit' if row.contact_strain_limit else ''}: "
+                  f"{', contact strain limit' if row.contact_strain_limit else ''}"
+                  f"{', far points skip' if row.far_points_skip else ''}: "
                   f"{row.ms_per_frame:.3f} ms/frame "
                   f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
                   f"{stages} ms; max strain {100 * row.strain_max:.2f}% (mean {100 * row.strain_mean:.2f}%), "
@@ -300,7 +305,8 @@ def _run(args) -> int:
         rows = run_bench(args.scene, args.sizes, args.collider_triangles, args.block_dims, args.substeps,
                          args.iterations, device=device, frames=args.frames, progress=show, orders=args.order,
                          launches=args.launches, prolongations=[value == "on" for value in args.prolongation],
-                         contact_strain_limits=[value == "on" for value in args.contact_strain_limit])
+                         contact_strain_limits=[value == "on" for value in args.contact_strain_limit],
+                         far_points=[value == "skip" for value in args.far_points])
         written = write_bench(rows, args.json, args.csv, args.plot)
         if written:
             print("wrote " + ", ".join(written))

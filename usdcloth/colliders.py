@@ -58,6 +58,26 @@ class PoseTable:
         self.wp.copy(self.translation, self._host_translation)
 
 
+def has_slivers(points: np.ndarray, triangles: np.ndarray) -> bool:
+    """Whether a mesh has faces that Warp's closest-point queries pass over as slivers
+    (|cross(e0, e1)| / (|e0|^2 + |e1|^2 + |e2|^2) < 1e-6, taken here with 10x to spare
+    for float32): its swept rays still hit them, so the queries' distance does not bound
+    a point's distance from them, and far points do not skip such a mesh."""
+    a, b, c = (points[triangles[:, k]].astype(np.float64) for k in range(3))
+    e0, e1, e2 = b - a, c - a, c - b
+    area2 = np.linalg.norm(np.cross(e0, e1), axis=1)
+    squares = (e0 * e0).sum(axis=1) + (e1 * e1).sum(axis=1) + (e2 * e2).sum(axis=1)
+    return bool(np.any(area2 < 1.0e-5 * squares))
+
+
+def far_points_may_skip(collider) -> bool:
+    """Whether points far from a mesh collider may skip its pass: a rigid mesh (moving or not)
+    without slivers. Not a deforming one: its shape would need checking in every frame sample
+    (~60 ms for 100k triangles on the CPU machine), and its clearances run out with its
+    surface's move every substep (no gain seen on the wave sample)."""
+    return not collider.deforming and not has_slivers(collider.mesh_points, collider.mesh_triangles)
+
+
 def surface_travel_per_substep(collider, substeps: int) -> float:
     """How far any point of a deforming mesh moves in one substep at most, over the whole
     run [m, in the mesh's own frame]: its largest move between two frame samples, split
@@ -73,7 +93,9 @@ class DeviceColliders:
     def __init__(self, wp, model, substeps: int, device, frame_dt: float, block_dim: int,
                  keep_contact_faces: bool = False):
         """``keep_contact_faces``: for a frictionless second pass (``collide(frictionless=True)``),
-        the mesh pass keeps each point's contact face (4 B a point and mesh)."""
+        the mesh pass keeps each point's contact face. Each point and mesh has one int of
+        contact state (4 B): its contact face, or its clearance from the mesh, with which
+        points far from a mesh skip it (``skip_far_points``; ``mesh_collide.far_from_mesh``)."""
         self.wp = wp
         self.block_dim = block_dim
         self.device = device
@@ -83,6 +105,11 @@ class DeviceColliders:
         self.meshes = model.mesh_colliders
         self.poses = self.mesh_poses = None  # pose tables of the analytic colliders and the meshes
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
+        self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
+        # Far points skip a mesh's pass, as a whole pass would leave them (off: every point
+        # queries every mesh every pass, for comparisons).
+        self.skip_far_points = True
+        self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
 
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
@@ -116,6 +143,8 @@ class DeviceColliders:
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
+            self.mesh_skippable = array(np.array([int(far_points_may_skip(c)) for c in self.meshes],
+                                                 dtype=np.int32), int)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
             self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
@@ -123,8 +152,13 @@ class DeviceColliders:
             self.mesh_thickness = floats(self.meshes, "thickness")
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
-            self.contact_face = wp.zeros((model.particle_count if keep_contact_faces else 0, len(self.meshes)),
-                                         dtype=int, device=device)
+            self.contact_state = wp.full((model.particle_count, len(self.meshes)), -1, dtype=int, device=device)
+
+    def forget_clearances(self):
+        """Drop what the mesh passes know of each point (contact faces and clearances, which
+        bound the distance from its last position): call it when the positions or the frame
+        change other than by a step."""
+        self.contact_state.fill_(-1)
 
     @property
     def has_deforming(self) -> bool:
@@ -178,7 +212,7 @@ class DeviceColliders:
             wp.launch(collide.collide_analytic, dim=n,
                       inputs=particle + [self.shape, self.poses.rotation, self.poses.translation, self.dimensions,
                                          self.thickness, self.friction, substep, friction_scale],
-                      outputs=outputs, device=self.device, block_dim=self.block_dim)
+                      outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)
         if self.meshes:
             from .kernels import mesh_collide
 
@@ -186,7 +220,8 @@ class DeviceColliders:
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
                                          self.mesh_poses.rotation, self.mesh_poses.translation,
                                          self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
-                                         self.mesh_surface_travel, self.deep_check, substep,
+                                         self.mesh_surface_travel, self.mesh_skippable, self.deep_check, substep,
                                          self.frame_dt / self.substeps, friction_scale,
-                                         int(frictionless and self.contact_face.shape[0] > 0)],
-                      outputs=outputs + [self.contact_face], device=self.device, block_dim=self.block_dim)
+                                         int(frictionless and self.reuse_contact_faces), int(self.skip_far_points),
+                                         int(frictionless or not self.keep_contact_faces)],
+                      outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)

@@ -624,6 +624,8 @@ class Solver:
     def set_frame(self, index: int):
         """The next ``step_frame`` runs frame ``index`` of the run (0-based): the collider
         and attachment poses it reads."""
+        if self.colliders is not None and int(index) != self._frame_index:
+            self.colliders.forget_clearances()  # they hold for the frame that follows only
         self._frame_index = int(index)
 
     @contextlib.contextmanager
@@ -645,6 +647,8 @@ class Solver:
         solvers of different substeps; free fall carries on to float32 round-off)."""
         self.state.particle_position.assign(np.ascontiguousarray(positions, dtype=np.float32))
         self.state.particle_velocity.assign(self._half_step_velocities(velocities))
+        if self.colliders is not None:
+            self.colliders.forget_clearances()
 
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""

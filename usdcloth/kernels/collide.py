@@ -203,6 +203,7 @@ def collide_analytic(
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
+    mesh_contact_state: wp.array2d(dtype=int),
 ):
     """Push each movable point out of every collider to distance (cloth + collider
     thickness) from its surface, then apply friction against the collider's motion, of
@@ -210,7 +211,10 @@ def collide_analytic(
 
     Collider poses are rows ``substep`` (start of the substep) and ``substep + 1``
     (its end) of the frame's pose table: world = R local + t. A depenetration
-    push of a point that started inside moves its start and predicted positions too.
+    push of a point that started inside moves its start and predicted positions too, and
+    drops the point's clearances from the mesh colliders (``mesh_contact_state``: rows
+    (points, meshes), or none; ``mesh_collide.clearance_of``), which bound the distance
+    from its start position (-1: none known).
     """
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
@@ -229,6 +233,10 @@ def collide_analytic(
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
         )
+        if wp.length_sq(previous_push) > 0.0 and mesh_contact_state.shape[0] > 0:
+            for mesh in range(mesh_contact_state.shape[1]):
+                if mesh_contact_state[tid, mesh] < -1:
+                    mesh_contact_state[tid, mesh] = -1
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted

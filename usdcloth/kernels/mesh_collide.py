@@ -22,10 +22,21 @@ the relative motion is what is tested. Per point and mesh:
    and its start position moves with it, adding no velocity.
 
 With the contact strain limit, each point's contact face and side from the first
-pass (``contact_face``) is kept for the second, frictionless one
+pass (``contact_state``) is kept for the second, frictionless one
 (``reuse_contact_faces``): after the limit pass has moved the points a little, a
 point still over the inside of its face is pushed off that face again without a
 BVH query (``pushed_off_kept_face``); the others take the whole pass again.
+
+Points far from a rigid mesh skip it (``far_from_mesh``): each point and mesh keeps a
+clearance, a lower bound on how far beyond the margin the point's start-of-substep
+position lies from the surface. The nearest distance moves by at most the point's
+own move, so while the clearance exceeds what a pass could reach, neither the query
+nor the ray could find the surface and the pass leaves the point exactly as a full
+pass would. A pass's end carries the bound over
+(clearance minus the move) or, where it runs out, measures it again with one query
+reaching ``CLEARANCE_LOOKAHEAD`` times (move + margin) beyond the margin. It is kept
+in the same int a kept contact face uses (``contact_state``), so it costs no memory
+where the contact strain limit is on.
 
 A deforming mesh (time-sampled points) is interpolated between its frame
 samples at every substep and its BVH refit, not rebuilt; a point's start
@@ -36,12 +47,19 @@ motion relative to the mesh, as for analytic colliders.
 
 import warp as wp
 
-from .collide import into_collider_frame, respond_in_collider_frame
+from .collide import into_collider_frame, pose_local, respond_in_collider_frame
 
 NO_HIT = wp.constant(1.0e30)
 # The swept ray starts this far [m] behind the start position, so that a point
 # resting exactly on the surface still sees the face it is about to cross.
 SWEEP_BACKOFF = wp.constant(1.0e-4)
+# A point's clearance from a mesh is kept in whole micrometres, rounded down (``clearance_code``).
+CLEARANCE_UNIT = wp.constant(1.0e-6)
+CLEARANCE_MAX = wp.constant(1000.0)
+# How far beyond the margin a pass's end looks when it measures a point's clearance again, in
+# multiples of the point's move that substep plus the margin (farther costs the query more; nearer
+# runs out sooner).
+CLEARANCE_LOOKAHEAD = wp.constant(8.0)
 
 
 @wp.func
@@ -103,6 +121,67 @@ def contact_code(face: int, side: float):
     if side < 0.0:
         return 2 * face + 1
     return 2 * face
+
+
+@wp.func
+def clearance_of(state: int):
+    """The clearance [m] a ``contact_state`` entry holds: for state <= -2, (-1 - state)
+    micrometres; 0 for -1 (none known) and for a contact face (state >= 0)."""
+    if state >= -1:
+        return 0.0
+    return float(-1 - state) * CLEARANCE_UNIT
+
+
+@wp.func
+def clearance_code(clearance: float):
+    """The ``contact_state`` entry for a clearance [m]: -1 - whole micrometres (rounded down,
+    so never more than the bound; at most CLEARANCE_MAX)."""
+    return -1 - int(wp.min(wp.max(clearance, 0.0), CLEARANCE_MAX) / CLEARANCE_UNIT)
+
+
+@wp.func
+def round_off(p: wp.vec3):
+    """What float32 round-off may take off a distance computed near p [m]: 1e-6 m plus 1e-6
+    of p's largest coordinate (about 8 float32 steps there)."""
+    return 1.0e-6 + 1.0e-6 * wp.max(wp.max(wp.abs(p[0]), wp.abs(p[1])), wp.abs(p[2]))
+
+
+@wp.func
+def far_from_mesh(clearance: float, travel: float, p: wp.vec3):
+    """Whether a point whose start position lies at least margin + ``clearance`` [m] from a
+    rigid mesh, and which has moved ``travel`` [m] since (to p, in the mesh's frame), can get
+    nothing from the mesh this pass: the query reaches margin from p, the swept ray covers the
+    move and SWEEP_BACKOFF behind its start, all within travel + backoff of the start, so
+    clearance > travel + backoff (+ round-off) keeps the surface out of both."""
+    return clearance > travel + SWEEP_BACKOFF + round_off(p)
+
+
+@wp.func
+def carried_clearance(
+    mesh: wp.uint64, state: int, x: wp.vec3, x_start: wp.vec3, mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3), substep: int, c: int, margin: float, measure: bool,
+):
+    """The ``contact_state`` entry of a point at a substep's end, x [m], for the next substep
+    (a rigid mesh's): -1 after a contact (``state`` >= 0); else the clearance
+    carried over, c' = c - |p_end - p_start| (the nearest distance moves by at most the
+    point's move), or, where that runs out or ``measure`` (the
+    start position was pushed, so c no longer bounds it, or the first frame's deep check,
+    which skips nothing), measured again: the distance beyond
+    ``margin`` to the surface within margin + L, L = CLEARANCE_LOOKAHEAD (move + margin), or L
+    if none is that near; less round-off each time."""
+    if state >= 0:
+        return -1
+    p_end = pose_local(x, mesh_rotation, mesh_translation, substep + 1, c)
+    move = wp.length(p_end - pose_local(x_start, mesh_rotation, mesh_translation, substep, c))
+    clearance = clearance_of(state) - move - round_off(p_end)
+    if measure or clearance <= 0.0:
+        lookahead = CLEARANCE_LOOKAHEAD * (move + margin)
+        query = wp.mesh_query_point_no_sign(mesh, p_end, margin + lookahead)
+        clearance = lookahead
+        if query.result:
+            clearance = wp.length(p_end - wp.mesh_eval_position(mesh, query.face, query.u, query.v)) - margin
+        clearance = clearance - round_off(p_end)
+    return clearance_code(clearance)
 
 
 @wp.func
@@ -252,38 +331,52 @@ def collide_meshes(
     mesh_friction: wp.array(dtype=float),
     mesh_deforming: wp.array(dtype=int),
     mesh_surface_travel: wp.array(dtype=float),
+    mesh_skippable: wp.array(dtype=int),
     deep_check: wp.array(dtype=int),
     substep: int,
     dt: float,
     friction_scale: float,
     reuse_contact_faces: int,
+    skip_far_points: int,
+    last_pass: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
-    contact_face: wp.array2d(dtype=int),
+    contact_state: wp.array2d(dtype=int),
 ):
     """Push each movable point out of every mesh collider, then apply friction of coefficient
-    mu = friction_scale (particle + mesh) / 2 (a scale of 0: frictionless). Where
-    ``contact_face`` has rows (points, meshes), each point's ``contact_code`` goes there;
-    with ``reuse_contact_faces`` (the frictionless second pass) they are read instead, and a
-    point over the inside of its kept face of a rigid mesh is pushed off that face alone
-    (``pushed_off_kept_face``)."""
+    mu = friction_scale (particle + mesh) / 2 (a scale of 0: frictionless).
+
+    ``contact_state`` (points, meshes): a pass puts each contact's ``contact_code`` there
+    (>= 0); with ``reuse_contact_faces`` (the frictionless second pass) a point over the inside
+    of its kept face of a rigid mesh is pushed off that face alone (``pushed_off_kept_face``).
+    With ``skip_far_points``, an entry < 0 is the point's clearance (``clearance_of``) and a
+    point ``far_from_mesh`` skips that mesh (if ``mesh_skippable``: a rigid one without
+    slivers, ``colliders.far_points_may_skip``); the substep's ``last_pass`` turns every entry into
+    the clearance of the point's end position (``carried_clearance``). Without it, the first
+    pass writes -1 where there is no contact."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
     x = particle_position[tid]
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
+    x_start = x_previous
+    start_moved = bool(False)  # a push of the start position: the clearances' bound no longer holds
     for c in range(mesh_id.shape[0]):
         rotation, translation, p, p_previous = into_collider_frame(
             x, x_previous, mesh_rotation, mesh_translation, substep, c
         )
         margin = particle_thickness[tid] + mesh_thickness[c]
+        state = contact_state[tid, c]
         if reuse_contact_faces != 0 and mesh_deforming[c] == 0:
-            p_kept, kept = pushed_off_kept_face(mesh_id[c], contact_face[tid, c], p, margin)
+            p_kept, kept = pushed_off_kept_face(mesh_id[c], state, p, margin)
             if kept:
                 x = rotation * p_kept + translation
                 continue
+        may_skip = skip_far_points != 0 and mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
+        if may_skip and far_from_mesh(clearance_of(state), wp.length(p - p_previous), p):
+            continue
         if mesh_deforming[c] != 0:
             # Carry the start position with the surface it was nearest, so that
             # p - p_previous is the motion relative to the deforming mesh. Only a surface
@@ -300,8 +393,10 @@ def collide_meshes(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
             deep_check[0],
         )
-        if contact_face.shape[0] > 0 and reuse_contact_faces == 0:
-            contact_face[tid, c] = code
+        if code >= 0 or (skip_far_points == 0 and reuse_contact_faces == 0):
+            contact_state[tid, c] = code
+        if wp.length_sq(previous_push) > 0.0:
+            start_moved = True
         mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
@@ -309,4 +404,14 @@ def collide_meshes(
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted
-
+    if skip_far_points != 0 and (last_pass != 0 or start_moved):
+        for c in range(mesh_id.shape[0]):
+            state = contact_state[tid, c]
+            if last_pass != 0 and mesh_skippable[c] == 0:
+                contact_state[tid, c] = -1
+            elif last_pass != 0:
+                contact_state[tid, c] = carried_clearance(
+                    mesh_id[c], state, x, x_start, mesh_rotation, mesh_translation, substep, c,
+                    particle_thickness[tid] + mesh_thickness[c], deep_check[0] != 0 or start_moved)
+            elif state < -1:
+                contact_state[tid, c] = -1  # the next pass of this substep: none known
