@@ -344,7 +344,6 @@ def test_a_floor_sliding_by_its_points_drags_the_cloth_on_it_and_the_bounded_que
     # A reach of about the point's own move: no surface a margin away is found, nothing carried.
     margin = float(model.particle_thickness.max() + model.colliders[0].thickness)
     solvers[2].colliders.mesh_surface_travel.fill_(-0.5 * (margin + 1.0e-4))
-    solvers[2].colliders.skip_far_points = False  # its clearances assume a surface travel >= 0
     start = model.particle_position[cloth.start:cloth.start + cloth.count, 0].mean()
     for frame in range(12):
         for solver in solvers:
