@@ -163,6 +163,19 @@ def test_bench_puts_the_contact_strain_limit_beside_a_drape_without_it(tmp_path,
     assert limited["strain_max"] < 0.5 * without["strain_max"] and limited["penetration_count"] == 0
 
 
+def test_bench_puts_far_points_querying_a_mesh_beside_them_skipping_it(tmp_path, run_cli):
+    # No mesh on the hanging grid, so it runs once; on the mesh drape both ways step the same
+    # cloth (the skip leaves every point as a full pass would): the same strain to the digit.
+    code, out, err = run_cli("bench", "--scene", "hanging,mesh", "--sizes", "16", "--collider-triangles", "500",
+                             "--frames", "3", "--device", "cpu", "--far-points", "query,skip", "--json",
+                             tmp_path / "b.json")
+    assert code == 0, err
+    rows = json.loads((tmp_path / "b.json").read_text())
+    assert [(r["scene"], r["far_points_skip"]) for r in rows] == [("hanging", False), ("mesh", False), ("mesh", True)]
+    assert rows[1]["strain_max"] == rows[2]["strain_max"] and rows[1]["strain_mean"] == rows[2]["strain_mean"]
+    assert out.count("far points skip") == 1
+
+
 def test_the_device_bytes_count_the_arrays_in_tables_structs_and_groups():
     # The bench's bytes a point: the tiles' arrays (a dict), the prolongation's (a Warp
     # struct; 64^2: level 1's 3,072 points launch on their own) and the fused groups'
