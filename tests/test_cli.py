@@ -276,6 +276,30 @@ def test_a_run_stopped_by_a_signal_removes_its_streamed_cache(tmp_path, signal_n
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]
 
 
+def test_each_progress_line_is_one_write_with_its_newline(monkeypatch):
+    # A plugin reads stderr by lines; print() writes a line's end apart, and a SIGTERM that
+    # landed between the two writes put the stop message on the last progress line.
+    from usdcloth.cli import _Progress
+
+    writes = []
+
+    class Recorder:
+        def write(self, text):
+            writes.append(text)
+
+        def flush(self):
+            pass
+
+        def isatty(self):
+            return False
+
+    monkeypatch.setattr(sys, "stderr", Recorder())
+    progress = _Progress(True, lines=True)
+    progress(1, 20)
+    progress(2, 20)
+    assert writes == ["progress 1/20\n", "progress 2/20\n"]
+
+
 @pytest.mark.parametrize("output", ["out.usdc", "out.usda"])
 def test_a_cache_that_cannot_be_put_in_place_leaves_no_metrics_file_either(tmp_path, output):
     from usdcloth.errors import UsdClothError

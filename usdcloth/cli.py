@@ -224,7 +224,10 @@ class _Progress:
 
     def __call__(self, done: int, total: int):
         if self.lines:
-            print(f"progress {done}/{total}", file=sys.stderr, flush=True)
+            # One write with its newline: print() writes the end apart, and a SIGTERM between
+            # the two left the stop message on the progress line (a plugin reads lines).
+            sys.stderr.write(f"progress {done}/{total}\n")
+            sys.stderr.flush()
             return
         if not self.enabled:
             return
