@@ -390,8 +390,20 @@ def distances_beyond_margin(solver):
     return out.numpy() - margin
 
 
+def drape_on_a_box(size=24, triangles=2000):
+    """The bench's mesh drape with a second mesh collider under it: a closed 1.6 x 0.1 x 1.6 m
+    box whose top is at y = -0.25, which the sphere pokes into."""
+    from usdcloth.bench import build_scene
+    from usdcloth.model import build_model
+
+    scene = build_scene("mesh", size, triangles, 10, 1)
+    points, counts, indices = box_mesh((0.8, 0.05, 0.8))
+    scene.colliders.append(mesh_collider(points, counts, indices, friction=0.5, translation=(0.0, -0.3, 0.0)))
+    return build_model(scene)
+
+
 @pytest.mark.parametrize("case", ["drape", "drape, contact strain limit", "drape on a ground plane",
-                                  "box at 20 m/s"])
+                                  "drape on a box mesh", "box at 20 m/s"])
 def test_points_far_from_a_mesh_skip_it_and_step_bit_for_bit_as_if_every_point_queried_it(tmp_path, case):
     # Far points skip a mesh's pass (mesh_collide.far_from_mesh) where nothing could reach
     # them; every frame's positions are those of the whole pass for every point, and each
@@ -405,7 +417,8 @@ def test_points_far_from_a_mesh_skip_it_and_step_bit_for_bit_as_if_every_point_q
     else:
         from usdcloth.bench import build_scene
 
-        model = drape_with_ground() if "ground" in case else build_model(build_scene("mesh", 24, 2000, 10, 1))
+        model = (drape_with_ground() if "ground" in case else drape_on_a_box() if "box mesh" in case
+                 else build_model(build_scene("mesh", 24, 2000, 10, 1)))
         frames, substeps, frame_dt = 30, 10, 1 / 24
     limit = case != "drape"
     solvers = [Solver(model, frame_dt=frame_dt, substeps=substeps, device="cpu", contact_strain_limit=limit)
