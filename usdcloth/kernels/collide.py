@@ -187,6 +187,16 @@ def contact_push_local(p: wp.vec3, p_previous: wp.vec3, shape: int, dims: wp.vec
     return p, previous_push, n, depth
 
 
+@wp.func
+def drop_clearances(mesh_contact_state: wp.array2d(dtype=int), tid: int):
+    """Point ``tid``'s clearances from the mesh colliders (``mesh_collide.clearance_of``:
+    entries <= -2) become -1, none known: they bound the distance from its start position,
+    which a push has just moved. Kept contact faces (>= 0) stay."""
+    for mesh in range(mesh_contact_state.shape[1]):
+        if mesh_contact_state[tid, mesh] < -1:
+            mesh_contact_state[tid, mesh] = -1
+
+
 @wp.kernel
 def collide_analytic(
     particle_inv_mass: wp.array(dtype=float),
@@ -234,9 +244,7 @@ def collide_analytic(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
         )
         if wp.length_sq(previous_push) > 0.0 and mesh_contact_state.shape[0] > 0:
-            for mesh in range(mesh_contact_state.shape[1]):
-                if mesh_contact_state[tid, mesh] < -1:
-                    mesh_contact_state[tid, mesh] = -1
+            drop_clearances(mesh_contact_state, tid)
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted

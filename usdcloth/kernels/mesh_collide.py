@@ -47,7 +47,7 @@ motion relative to the mesh, as for analytic colliders.
 
 import warp as wp
 
-from .collide import into_collider_frame, pose_local, respond_in_collider_frame
+from .collide import drop_clearances, into_collider_frame, pose_local, respond_in_collider_frame
 
 NO_HIT = wp.constant(1.0e30)
 # The swept ray starts this far [m] behind the start position, so that a point
@@ -404,14 +404,13 @@ def collide_meshes(
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted
-    if skip_far_points != 0 and (last_pass != 0 or start_moved):
+    if skip_far_points != 0 and last_pass != 0:
         for c in range(mesh_id.shape[0]):
-            state = contact_state[tid, c]
-            if last_pass != 0 and mesh_skippable[c] == 0:
-                contact_state[tid, c] = -1
-            elif last_pass != 0:
-                contact_state[tid, c] = carried_clearance(
-                    mesh_id[c], state, x, x_start, mesh_rotation, mesh_translation, substep, c,
+            clearance = int(-1)
+            if mesh_skippable[c] != 0:
+                clearance = carried_clearance(
+                    mesh_id[c], contact_state[tid, c], x, x_start, mesh_rotation, mesh_translation, substep, c,
                     particle_thickness[tid] + mesh_thickness[c], deep_check[0] != 0 or start_moved)
-            elif state < -1:
-                contact_state[tid, c] = -1  # the next pass of this substep: none known
+            contact_state[tid, c] = clearance
+    elif skip_far_points != 0 and start_moved:
+        drop_clearances(contact_state, tid)  # for the substep's next pass
