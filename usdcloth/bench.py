@@ -209,7 +209,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                     tile_mesh_runs=LAUNCHES[launches][2], prolong_coarse_levels=prolongation,
                     contact_strain_limit=contact_strain_limit)
     if solver.colliders is not None:
-        solver.colliders.skip_far_points = far_points_skip  # before the first frame captures the graph
+        solver.colliders.skip_far_points = far_points_skip
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
     with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)

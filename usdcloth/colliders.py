@@ -111,10 +111,8 @@ class DeviceColliders:
         self.poses = self.mesh_poses = None  # pose tables of the analytic colliders and the meshes
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
         self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
-        # Far points skip a mesh's pass, as a whole pass would leave them (off: every point
-        # queries every mesh every pass, for comparisons).
-        self.skip_far_points = True
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
+        self._skip_far_points = True
 
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
@@ -148,8 +146,8 @@ class DeviceColliders:
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
-            self.mesh_skippable = array(np.array([int(far_points_may_skip(c)) for c in self.meshes],
-                                                 dtype=np.int32), int)
+            self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
+            self.mesh_skippable = array(self._may_skip, int)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
             self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
@@ -158,6 +156,20 @@ class DeviceColliders:
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
             self.contact_state = wp.full((model.particle_count, len(self.meshes)), -1, dtype=int, device=device)
+
+    @property
+    def skip_far_points(self) -> bool:
+        """Whether points far from a mesh skip its pass, as a whole pass would leave them
+        (``far_points_may_skip`` meshes only; off: every point queries every mesh every pass,
+        for comparisons). The kernel reads it from ``mesh_skippable``, so a frame graph follows a
+        change from its next replay."""
+        return self._skip_far_points
+
+    @skip_far_points.setter
+    def skip_far_points(self, on: bool):
+        self._skip_far_points = bool(on)
+        if self.meshes:
+            self.mesh_skippable.assign(self._may_skip if on else np.zeros_like(self._may_skip))
 
     def forget_clearances(self):
         """Drop what the mesh passes know of each point (contact faces and clearances, which
@@ -227,6 +239,6 @@ class DeviceColliders:
                                          self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
                                          self.mesh_surface_travel, self.mesh_skippable, self.deep_check, substep,
                                          self.frame_dt / self.substeps, friction_scale,
-                                         int(frictionless and self.reuse_contact_faces), int(self.skip_far_points),
+                                         int(frictionless and self.reuse_contact_faces),
                                          int(frictionless or not self.keep_contact_faces)],
                       outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)

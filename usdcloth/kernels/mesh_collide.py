@@ -337,7 +337,6 @@ def collide_meshes(
     dt: float,
     friction_scale: float,
     reuse_contact_faces: int,
-    skip_far_points: int,
     last_pass: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
@@ -350,11 +349,11 @@ def collide_meshes(
     ``contact_state`` (points, meshes): a pass puts each contact's ``contact_code`` there
     (>= 0); with ``reuse_contact_faces`` (the frictionless second pass) a point over the inside
     of its kept face of a rigid mesh is pushed off that face alone (``pushed_off_kept_face``).
-    With ``skip_far_points``, an entry < 0 is the point's clearance (``clearance_of``) and a
-    point ``far_from_mesh`` skips that mesh (if ``mesh_skippable``: a rigid one without
-    slivers, ``colliders.far_points_may_skip``); the substep's ``last_pass`` turns every entry into
-    the clearance of the point's end position (``carried_clearance``). Without it, the first
-    pass writes -1 where there is no contact."""
+    An entry < 0 is the point's clearance (``clearance_of``; -1: none known), and a point
+    ``far_from_mesh`` skips a ``mesh_skippable`` mesh (a rigid one without slivers,
+    ``colliders.far_points_may_skip``, unless skipping is off); the substep's ``last_pass``
+    turns every entry into the clearance of the point's end position (``carried_clearance``;
+    -1 for a mesh not skipped), so each substep's first pass starts from no contact face."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -374,7 +373,7 @@ def collide_meshes(
             if kept:
                 x = rotation * p_kept + translation
                 continue
-        may_skip = skip_far_points != 0 and mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
+        may_skip = mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
         if may_skip and far_from_mesh(clearance_of(state), wp.length(p - p_previous), p):
             continue
         if mesh_deforming[c] != 0:
@@ -393,7 +392,7 @@ def collide_meshes(
             mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
             deep_check[0],
         )
-        if code >= 0 or (skip_far_points == 0 and reuse_contact_faces == 0):
+        if code >= 0:
             contact_state[tid, c] = code
         if wp.length_sq(previous_push) > 0.0:
             start_moved = True
@@ -404,7 +403,7 @@ def collide_meshes(
     particle_position[tid] = x
     particle_previous[tid] = x_previous
     particle_predicted[tid] = x_predicted
-    if skip_far_points != 0 and last_pass != 0:
+    if last_pass != 0:
         for c in range(mesh_id.shape[0]):
             clearance = int(-1)
             if mesh_skippable[c] != 0:
@@ -412,5 +411,5 @@ def collide_meshes(
                     mesh_id[c], contact_state[tid, c], x, x_start, mesh_rotation, mesh_translation, substep, c,
                     particle_thickness[tid] + mesh_thickness[c], deep_check[0] != 0 or start_moved)
             contact_state[tid, c] = clearance
-    elif skip_far_points != 0 and start_moved:
+    elif start_moved:
         drop_clearances(contact_state, tid)  # for the substep's next pass
