@@ -164,16 +164,19 @@ def test_bench_puts_the_contact_strain_limit_beside_a_drape_without_it(tmp_path,
 
 
 def test_bench_puts_far_points_querying_a_mesh_beside_them_skipping_it(tmp_path, run_cli):
-    # No mesh on the hanging grid, so it runs once; on the mesh drape both ways step the same
+    # No mesh on the hanging grid, so it runs once; on the mesh drape every way steps the same
     # cloth (the skip leaves every point as a full pass would): the same strain to the digit.
+    # auto (the default) is the device's choice: skip on the CPU.
     code, out, err = run_cli("bench", "--scene", "hanging,mesh", "--sizes", "16", "--collider-triangles", "500",
-                             "--frames", "3", "--device", "cpu", "--far-points", "query,skip", "--json",
+                             "--frames", "3", "--device", "cpu", "--far-points", "query,skip,auto", "--json",
                              tmp_path / "b.json")
     assert code == 0, err
     rows = json.loads((tmp_path / "b.json").read_text())
-    assert [(r["scene"], r["far_points_skip"]) for r in rows] == [("hanging", False), ("mesh", False), ("mesh", True)]
-    assert rows[1]["strain_max"] == rows[2]["strain_max"] and rows[1]["strain_mean"] == rows[2]["strain_mean"]
-    assert out.count("far points skip") == 1
+    assert [(r["scene"], r["far_points_skip"]) for r in rows] == [
+        ("hanging", False), ("mesh", False), ("mesh", True), ("mesh", True)]
+    for row in rows[2:]:
+        assert (row["strain_max"], row["strain_mean"]) == (rows[1]["strain_max"], rows[1]["strain_mean"])
+    assert out.count("far points skip") == 2
 
 
 def test_the_device_bytes_count_the_arrays_in_tables_structs_and_groups():

@@ -498,3 +498,30 @@ def test_a_mesh_with_slivers_or_a_deforming_one_is_never_skipped(tmp_path):
             solver.step_frame()
         kept[name] = solver.colliders.contact_state.numpy()
     assert (kept["box"] < -1).all() and (kept["box and needle"] == -1).all()
+
+
+def test_far_points_skip_by_default_on_the_cpu_only_and_a_solver_that_does_not_keeps_no_clearance(monkeypatch):
+    # On a GPU the skip measured slower (colliders.skips_far_points_by_default): there the
+    # mesh pass runs for every point, as with skip_far_points off.
+    import types
+
+    import usdcloth.colliders as colliders
+    import warp as wp
+
+    assert colliders.skips_far_points_by_default(wp.get_device("cpu"))
+    assert not colliders.skips_far_points_by_default(types.SimpleNamespace(is_cpu=False))
+    points, counts, indices = box_mesh((0.2, 0.2, 0.2))
+    collider = Collider("/Mesh", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.5,
+                        mesh_points=points, mesh_triangles=triangulate(np.asarray(counts), np.asarray(indices)))
+    model = particle_model([[0.0, 1.0, 0.0], [0.5, 1.5, 0.0]], masses=[1.0, 1.0], colliders=[collider])
+    states, positions = {}, {}
+    for default in (True, False):
+        monkeypatch.setattr(colliders, "skips_far_points_by_default", lambda device: default)
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+        assert solver.colliders.skip_far_points is default
+        assert solver.colliders.mesh_skippable.numpy().tolist() == [int(default)]
+        for _ in range(3):
+            solver.step_frame()
+        states[default], positions[default] = solver.colliders.contact_state.numpy(), solver.positions()
+    assert (states[True] < -1).all() and (states[False] == -1).all()
+    assert np.array_equal(positions[True], positions[False])

@@ -183,7 +183,7 @@ def launches_used(solver: Solver) -> str:
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
               iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows",
               launches: str = "auto", prolongation: bool = True, contact_strain_limit: bool = False,
-              far_points_skip: bool = True) -> BenchRow:
+              far_points_skip: bool | None = None) -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
     in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
     expects a model built with each colour's constraints sorted by their lower point
@@ -198,7 +198,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     substep). ``prolongation``: ``Solver``'s prolong_coarse_levels (drapes only);
     ``contact_strain_limit``: ``Solver``'s contact_strain_limit (scenes with colliders);
     ``far_points_skip``: the mesh colliders' skip_far_points (off: every point queries every
-    mesh in every pass)."""
+    mesh in every pass; None: the device's default, ``colliders.skips_far_points_by_default``)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     if launches == "one-block" and model.particle_count > SHARED_POINTS:
@@ -208,7 +208,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                     block_dim=block_dim, one_block=LAUNCHES[launches][0], fuse_small_runs=LAUNCHES[launches][1],
                     tile_mesh_runs=LAUNCHES[launches][2], prolong_coarse_levels=prolongation,
                     contact_strain_limit=contact_strain_limit)
-    if solver.colliders is not None:
+    if solver.colliders is not None and far_points_skip is not None:
         solver.colliders.skip_far_points = far_points_skip
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
@@ -226,7 +226,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                     colours=model.colour_count, collider_triangles=triangles, block_dim=block_dim, order=order,
                     launches=launches_used(solver), prolongation=bool(solver.prolong_before),
                     contact_strain_limit=solver.contact_strain_limit,
-                    far_points_skip=bool(model.mesh_colliders) and far_points_skip, substeps=substeps,
+                    far_points_skip=bool(model.mesh_colliders) and solver.colliders.skip_far_points, substeps=substeps,
                     iterations=iterations, device=str(solver.device), build_seconds=build_seconds,
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
@@ -269,7 +269,7 @@ LAYOUT_BUILDS = {"sorted": dict(sort_within_colours=True), "mixed": dict(colour_
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
               progress=None, orders=("rows",), launches=("auto",), prolongations=(True,),
-              contact_strain_limits=(True,), far_points=(True,)) -> list[BenchRow]:
+              contact_strain_limits=(True,), far_points=(None,)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -289,7 +289,7 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
                 continue  # the same run as with it: nothing to carry down
             if limit and not model.colliders and len(contact_strain_limits) > 1:
                 continue  # the same run as without it: no contact to limit
-            if not skip and not model.mesh_colliders and len(far_points) > 1:
+            if not model.mesh_colliders and skip != far_points[0]:
                 continue  # the same run as with it: no mesh to skip
             row = bench_one(scene, built, model, build_seconds, block, s, i,
                             device, frames, order=order, launches=launch, prolongation=prolong,

@@ -179,10 +179,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help="on (the default, as cloth:contactStrainLimit): after each substep's collisions, "
                             "limit stretch and collide again without friction (scenes with a collider); off: "
                             "not; off,on: both")
-    bench.add_argument("--far-points", type=_choices("skip", "query"), default=["skip"], metavar="LIST",
-                       help="skip (the default): points far from a mesh collider skip its pass, leaving them "
-                            "as a full pass would; query: every point queries every mesh in every pass; "
-                            "query,skip: both")
+    bench.add_argument("--far-points", type=_choices("auto", "skip", "query"), default=["auto"], metavar="LIST",
+                       help="skip: points far from a mesh collider skip its pass, leaving them as a full pass "
+                            "would; query: every point queries every mesh in every pass; auto (the default): "
+                            "skip on the CPU, query on a GPU, where skipping measured slower; query,skip: both")
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
@@ -309,7 +309,7 @@ def _run(args) -> int:
                          args.iterations, device=device, frames=args.frames, progress=show, orders=args.order,
                          launches=args.launches, prolongations=[value == "on" for value in args.prolongation],
                          contact_strain_limits=[value == "on" for value in args.contact_strain_limit],
-                         far_points=[value == "skip" for value in args.far_points])
+                         far_points=[None if value == "auto" else value == "skip" for value in args.far_points])
         written = write_bench(rows, args.json, args.csv, args.plot)
         if written:
             print("wrote " + ", ".join(written))

@@ -83,6 +83,17 @@ def far_points_may_skip(collider) -> bool:
     return not collider.deforming and not has_slivers(collider.mesh_points, collider.mesh_triangles)
 
 
+def skips_far_points_by_default(device) -> bool:
+    """Whether points far from a mesh skip its pass unless told otherwise
+    (``DeviceColliders.skip_far_points``): on the CPU, where each point runs alone and a skip
+    saves its queries (the rock sample 1.27x a frame, a 96^2 drape on 100k triangles 1.16x);
+    not on a GPU, where a warp waits for its slowest point, the points resting on the mesh
+    query anyway, and the clearances' own longer queries cost more than the skips save (H100,
+    drape on 100k triangles, 1024^2: 1.13x slower with the contact strain limit, 1.20x without;
+    256^2: 1.02x, 1.12x; BENCHMARKS.md "Far points on a GPU")."""
+    return bool(device.is_cpu)
+
+
 def surface_travel_per_substep(collider, substeps: int) -> float:
     """How far any point of a deforming mesh moves in one substep at most, over the whole
     run [m, in the mesh's own frame]: its largest move between two frame samples, split
@@ -112,7 +123,7 @@ class DeviceColliders:
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
         self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
-        self._skip_far_points = True
+        self._skip_far_points = skips_far_points_by_default(wp.get_device(device))
 
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
@@ -147,7 +158,7 @@ class DeviceColliders:
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
             self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
-            self.mesh_skippable = array(self._may_skip, int)
+            self.mesh_skippable = array(self._may_skip if self._skip_far_points else 0 * self._may_skip, int)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
             self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
@@ -160,8 +171,9 @@ class DeviceColliders:
     @property
     def skip_far_points(self) -> bool:
         """Whether points far from a mesh skip its pass, as a whole pass would leave them
-        (``far_points_may_skip`` meshes only; off: every point queries every mesh every pass,
-        for comparisons). The kernel reads it from ``mesh_skippable``, so a frame graph follows a
+        (``far_points_may_skip`` meshes only; off: every point queries every mesh every pass).
+        On by default on the CPU, off on a GPU (``skips_far_points_by_default``). The kernel
+        reads it from ``mesh_skippable``, so a frame graph follows a
         change from its next replay."""
         return self._skip_far_points
 
