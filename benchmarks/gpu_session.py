@@ -49,6 +49,10 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      where the free edge holds the largest stretch (ACCURACY.md).
  20. far points skipping a mesh collider (``bench --far-points query,skip``, twice each): the
      mesh drape on 100k triangles at 256^2 and 1024^2, ms/frame and the collisions' share.
+ 21. far points skipping a mesh with their clearances measured 8, 2 and 0.5 (move + margin)
+     ahead against no skip (mesh_collide_variants.py: the settled mesh drape, 256^2 and 1024^2),
+     and Nsight Compute's occupancy, launch and warp-state (stall) sections of two mesh passes
+     in the 1024^2 drape's third frame.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -222,6 +226,17 @@ def main():
         run("far points", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
                                    "--far-points", "query,skip,query,skip", "--json", f"{OUT}/far_points.json"],
             0.5, minimum=120.0)
+    if "21" in steps:
+        run("far points' lookahead", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024",
+                                      "--variants", "current,skip,skip-2,skip-0.5", "--bvh", "sah:2", "--json",
+                                      f"{OUT}/far_points_lookahead.json"], 0.5, minimum=120.0)
+        # Why a mesh pass costs what it does: two collide_meshes launches in the 1024^2 drape's third frame.
+        ncu = ["ncu", "--clock-control", "none", "-k", "regex:collide_meshes", "--launch-skip", "20",
+               "--launch-count", "2", "--section", "SpeedOfLight", "--section", "Occupancy", "--section",
+               "LaunchStats", "--section", "WarpStateStats", "--csv", "--page", "details", "--log-file",
+               f"{OUT}/ncu_collide_1024.csv", py, "benchmarks/profile_frame.py", "--scene", "mesh", "--sizes",
+               "1024", "--fuse", "--eager-frames", "3"]
+        run("ncu, mesh pass", ncu, 0.5)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",
                         f"{OUT}/profile.json"], 0.3)

@@ -14,6 +14,9 @@ beside this file's output and imported as a module of its own:
 - ``no-sweep``: never the ray (not a correct kernel: what the closest-point query costs alone);
 - ``no-query``: neither the ray nor the query finding anything (not a correct kernel: what the
   launch, its loads and stores and the frame transforms cost);
+- ``skip`` and ``skip-N`` (``skip-2``, ``skip-0.5``): far points skipping the mesh, which the
+  solver leaves off on a GPU (``colliders.skips_far_points_by_default``; every other variant
+  runs without it), their clearances measured again 8 (the solver's) or N (move + margin) ahead;
 - ``limit-full-pass`` and ``limit-contact-faces`` (not edits: the kernel as it is, on the
   solver's BVH): the contact strain limit on, its second, frictionless collision pass once
   the whole mesh pass again (as before the contact faces were kept) and once
@@ -61,15 +64,26 @@ EDITS = {
     "no-query": [("sweep = travel > margin", "sweep = travel < 0.0"),
                  ("if travel > 0.0 and not sweep and query.result:", "if travel < 0.0:"),
                  ("wp.mesh_query_point_sign_normal(mesh, p, margin)", "wp.mesh_query_point_sign_normal(mesh, p, 1.0e-12)")],
+    "skip": [],
 }
+# skip-N: far points skip the mesh (colliders.skips_far_points_by_default leaves that off on a
+# GPU), their clearances measured again N (move + margin) ahead (CLEARANCE_LOOKAHEAD, 8 in the solver).
+LOOKAHEAD_LINE = f"CLEARANCE_LOOKAHEAD = wp.constant({float(mesh_collide.CLEARANCE_LOOKAHEAD)})"
+
+
+def edits_of(name: str) -> list:
+    """The source edits of variant ``name``: EDITS' own, or for skip-N the lookahead set to N."""
+    if name.startswith("skip-"):
+        return [(LOOKAHEAD_LINE, f"CLEARANCE_LOOKAHEAD = wp.constant({float(name[5:])})")]
+    return EDITS[name]
 
 
 def variant_module(name: str, folder: Path):
     """``mesh_collide`` with variant ``name``'s edits, as a module of its own (its own Warp module)."""
-    if not EDITS[name]:
+    if not edits_of(name):
         return mesh_collide
     text = SOURCE.read_text().replace("from .collide import", "from usdcloth.kernels.collide import")
-    for old, new in EDITS[name]:
+    for old, new in edits_of(name):
         if text.count(old) != 1:
             raise SystemExit(f"{SOURCE}: variant {name}: {old!r} must occur once")
         text = text.replace(old, new)
@@ -140,6 +154,7 @@ def main():
                                 contact_strain_limit=name.startswith("limit-"))
                 if name == "limit-full-pass":  # no faces kept: the second pass queries the whole mesh again
                     solver.colliders.reuse_contact_faces = False
+                solver.colliders.skip_far_points = name == "skip" or name.startswith("skip-")
                 solver.load_state(*start)
                 solver.set_frame(args.settle)
                 solver.colliders.deep_check.zero_()  # as after the first frame

@@ -115,6 +115,24 @@ def test_the_point_layouts_of_the_layout_benchmark_give_the_solvers_positions():
         assert row[f"{variant}_ms"] > 0.0
 
 
+def test_the_collision_variants_skip_n_set_the_clearances_lookahead_to_n(tmp_path):
+    # benchmarks/mesh_collide_variants.py's skip-N edits mesh_collide.py's CLEARANCE_LOOKAHEAD
+    # line; were that line to change, the variant must fail, not run the solver's 8 unnoticed.
+    import importlib.util
+    from pathlib import Path
+
+    from usdcloth.kernels import mesh_collide
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "mesh_collide_variants.py"
+    spec = importlib.util.spec_from_file_location("mesh_collide_variants", path)
+    variants = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(variants)
+    solvers = mesh_collide.CLEARANCE_LOOKAHEAD
+    assert variants.variant_module("skip", tmp_path) is mesh_collide
+    edited = variants.variant_module("skip-0.5", tmp_path)
+    assert edited.CLEARANCE_LOOKAHEAD == 0.5 != solvers and mesh_collide.CLEARANCE_LOOKAHEAD == solvers
+
+
 def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     code, _, err = run_cli("bench", "--scene", "flag")
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err
