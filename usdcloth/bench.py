@@ -290,7 +290,7 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
             if limit and not model.colliders and len(contact_strain_limits) > 1:
                 continue  # the same run as without it: no contact to limit
             if not model.mesh_colliders and skip != far_points[0]:
-                continue  # the same run as with it: no mesh to skip
+                continue  # the same run as the first: no mesh to skip
             row = bench_one(scene, built, model, build_seconds, block, s, i,
                             device, frames, order=order, launches=launch, prolongation=prolong,
                             contact_strain_limit=limit, far_points_skip=skip)

@@ -90,7 +90,7 @@ def skips_far_points_by_default(device) -> bool:
     not on a GPU, where a warp waits for its slowest point, the points resting on the mesh
     query anyway, and the clearances' own longer queries cost more than the skips save (H100,
     drape on 100k triangles, 1024^2: 1.13x slower with the contact strain limit, 1.20x without;
-    256^2: 1.02x, 1.12x; BENCHMARKS.md "Far points on a GPU")."""
+    256^2: 1.02x, 1.12x; BENCHMARKS.md, eleventh GPU run)."""
     return bool(device.is_cpu)
 
 
@@ -158,7 +158,7 @@ class DeviceColliders:
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
             self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
-            self.mesh_skippable = array(self._may_skip if self._skip_far_points else 0 * self._may_skip, int)
+            self.mesh_skippable = array(self._may_skip if self._skip_far_points else np.zeros_like(self._may_skip), int)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
             self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)

@@ -36,7 +36,8 @@ pass would. A pass's end carries the bound over
 (clearance minus the move) or, where it runs out, measures it again with one query
 reaching ``CLEARANCE_LOOKAHEAD`` times (move + margin) beyond the margin. It is kept
 in the same int a kept contact face uses (``contact_state``), so it costs no memory
-where the contact strain limit is on.
+where the contact strain limit is on. On by default on the CPU only: on a GPU it measured
+slower (``colliders.skips_far_points_by_default``).
 
 A deforming mesh (time-sampled points) is interpolated between its frame
 samples at every substep and its BVH refit, not rebuilt; a point's start
