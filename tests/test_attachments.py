@@ -17,10 +17,12 @@ def world(stage, path, time):
     return local @ matrix[:3, :3] + matrix[3, :3]
 
 
-def cape_stage(tmp_path, *, target="/Rig/Shoulders", attached=range(90, 100)):
+def cape_stage(tmp_path, *, target="/Rig/Shoulders", attached=range(90, 100), mirrored=False):
     stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 12))
     rig = UsdGeom.Xform.Define(stage, "/Rig")
     turn, hop = rig.AddRotateYOp(), rig.AddTranslateOp()
+    if mirrored:  # a rig's mirrored side: its shoulders (a collider too) and the attachment with it
+        rig.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
     for time, angle, height in ((1, 0.0, 0.0), (6, 45.0, 30.0), (12, 90.0, 0.0)):
         turn.Set(angle, time)
         hop.Set(Gf.Vec3d(0.0, height, 0.0), time)
@@ -40,8 +42,9 @@ def cape_stage(tmp_path, *, target="/Rig/Shoulders", attached=range(90, 100)):
     return tmp_path / "in.usda"
 
 
-def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millimetre(tmp_path):
-    source = cape_stage(tmp_path)
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millimetre(tmp_path, mirrored):
+    source = cape_stage(tmp_path, mirrored=mirrored)
     simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     target = UsdGeom.Xformable(out.GetPrimAtPath("/Rig/Shoulders"))

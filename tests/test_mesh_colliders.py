@@ -525,3 +525,58 @@ def test_far_points_skip_by_default_on_the_cpu_only_and_a_solver_that_does_not_k
         states[default], positions[default] = solver.colliders.contact_state.numpy(), solver.positions()
     assert (states[True] < -1).all() and (states[False] == -1).all()
     assert np.array_equal(positions[True], positions[False])
+
+
+def mirrored_box_collider(tmp_path, scale=(-1.0, 1.0, 1.0)):
+    """The unit box mesh under a mirroring transform (rotated 30 degrees about Y, scaled by
+    ``scale``), read from a stage as a user's mirrored prop is, and its points in world space
+    as USD transforms them."""
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "mirrored.usda")
+    add_grid_cloth(stage, columns=2, rows=2, size=0.1)
+    box = add_mesh(stage, "/Box", *box_mesh(), cloth=False)
+    box.AddRotateYOp().Set(30.0)
+    box.AddScaleOp().Set(Gf.Vec3f(*scale))
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    collider, = read_stage(str(tmp_path / "mirrored.usda")).colliders
+    to_world = box.ComputeLocalToWorldTransform(Usd.TimeCode.Default())
+    return collider, np.array([to_world.Transform(Gf.Vec3d(*map(float, p))) for p in box_mesh()[0]])
+
+
+def test_a_mirrored_mesh_collider_is_the_transformed_mesh_with_its_faces_outward(tmp_path):
+    # A negative scale reflects the mesh: the collider is a proper rotation of points that take
+    # the reflection, at the positions USD puts them, with the faces wound so that they still
+    # face out (a positive enclosed volume), and it holds a falling point on top and pushes one
+    # starting inside out through the nearest face, as the box without the mirror does.
+    collider, usd_world_points = mirrored_box_collider(tmp_path)
+    assert np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    world = collider.mesh_points @ collider.rotation.T + collider.translation
+    np.testing.assert_allclose(world, usd_world_points, atol=1e-12)
+    a, b, c = (world[collider.mesh_triangles[:, k]] for k in range(3))
+    assert np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0 == pytest.approx(1.0)  # outward: +volume
+    x, _ = settle([0.1, 1.0, -0.2], collider)
+    np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.2], atol=2e-4)
+    x, _ = settle([0.1, 0.3, 0.0], collider, frames=2, gravity=(0, 0, 0))
+    np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, 0.0], atol=1e-5)
+
+
+def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(tmp_path):
+    from usdcloth.errors import UsdClothError
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "flip.usda", frames=(1, 3))
+    add_grid_cloth(stage, columns=2, rows=2, size=0.1)
+    box = add_mesh(stage, "/Box", *box_mesh(), cloth=False)
+    scale = box.AddScaleOp()
+    scale.Set(Gf.Vec3f(1.0, 1.0, 1.0), 1)
+    scale.Set(Gf.Vec3f(1.0, 1.0, 1.0), 2.999)  # through zero between two substeps' poses
+    scale.Set(Gf.Vec3f(-1.0, 1.0, 1.0), 3)
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError) as error:
+        read_stage(str(tmp_path / "flip.usda"))
+    message = str(error.value)
+    assert "flip.usda" in message and "/Box" in message and "xformOpOrder" in message
+    assert "starts mirroring" in message

@@ -137,6 +137,31 @@ def test_capsule_axis_becomes_the_canonical_z(tmp_path):
     np.testing.assert_allclose(collider.dimensions[:2], [0.1, 1.0])
 
 
+def test_mirrored_analytic_colliders_keep_their_shape_under_a_proper_rotation(tmp_path):
+    # A negative scale is a reflection, which a box, sphere, capsule or cylinder centred on its
+    # origin does not see: the collider keeps its size and axis line, its rotation proper.
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    box = UsdGeom.Cube.Define(stage, "/Box")
+    box.CreateSizeAttr(2.0)
+    box.AddScaleOp().Set(Gf.Vec3f(-1.0, 0.5, 3.0))
+    rod = UsdGeom.Capsule.Define(stage, "/Rod")
+    rod.CreateAxisAttr("X")
+    rod.CreateRadiusAttr(0.1)
+    rod.CreateHeightAttr(2.0)
+    rod.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))  # the reflection along the capsule's own axis
+    for prim in (box, rod):
+        prim.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    box_collider, rod_collider = read_stage(tmp_path / "s.usda").colliders
+    for collider in (box_collider, rod_collider):
+        assert np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    np.testing.assert_allclose(box_collider.dimensions, [1.0, 0.5, 3.0])
+    np.testing.assert_allclose(np.abs(box_collider.rotation), np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(np.abs(rod_collider.rotation[:, 2]), [1, 0, 0], atol=1e-12)  # the axis, either way
+    np.testing.assert_allclose(rod_collider.dimensions[:2], [0.1, 1.0])
+
+
 def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
     add_grid_cloth(stage)

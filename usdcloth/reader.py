@@ -211,9 +211,11 @@ def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarr
 
 def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, warnings: list[str],
                  axis: str = "Z"):
-    """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit])
-    of a prim's canonical frame (``axis`` on +Z) at ``pose_times``; a single pose when
-    it does not move. An animated scale is not followed (a warning says so)."""
+    """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit],
+    mirror (3,): -1 on the canonical axis a mirroring transform reflects, else 1) of a prim's
+    canonical frame (``axis`` on +Z) at ``pose_times``; a single pose when it does not move. An
+    animated scale is not followed (a warning says so); a mirroring that comes or goes during the
+    run (a scale through zero) is an error."""
     matrices = _world_matrices(prim, pose_times)
     if np.abs(matrices - matrices[0]).max() == 0.0:
         matrices = matrices[:1]
@@ -221,7 +223,13 @@ def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, 
     scale = frames[0][2] * meters_per_unit
     if any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max() for f in frames):
         warnings.append(f"{reader.path}: animated scale; only its start-frame scale is used")
-    return np.stack([f[0] for f in frames]), np.stack([f[1] for f in frames]) * meters_per_unit, scale
+    mirror = frames[0][3]
+    changes = next((k for k, f in enumerate(frames) if not np.array_equal(f[3], mirror)), None)
+    if changes is not None:
+        raise reader.error(f"its transform {'stops' if mirror[0] < 0 else 'starts'} mirroring (a negative scale) "
+                           f"at time {pose_times[changes]:g}; a collider must keep one handedness",
+                           "xformOpOrder")
+    return np.stack([f[0] for f in frames]), np.stack([f[1] for f in frames]) * meters_per_unit, scale, mirror
 
 
 def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_per_unit: float,
@@ -241,7 +249,7 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     if not target or not target.IsA(UsdGeom.Xformable):
         raise reader.error(f"target <{targets[0]}> is not an xformable prim on the stage", "cloth:attachmentTarget")
     target_reader = _PrimReader(reader.file, target, reader.time)
-    rotations, translations, _ = _rigid_poses(target, pose_times, meters_per_unit, target_reader, warnings)
+    rotations, translations, _, _ = _rigid_poses(target, pose_times, meters_per_unit, target_reader, warnings)
     return attached, str(target.GetPath()), rotations, translations
 
 
@@ -289,9 +297,14 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
 
 
 def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
-    """Split a world matrix into rotation (columns = canonical axes), translation and per-axis scale.
+    """Split a world matrix into rotation (columns = canonical axes), translation, per-axis scale
+    and mirror (canonical order, -1 on a reflected axis).
 
-    The canonical frame puts the shape's ``axis`` on +Z. Shear is not supported.
+    The canonical frame puts the shape's ``axis`` on +Z. Shear is not supported. A mirroring
+    transform (a negative determinant, as a rig's mirrored prop has) becomes a proper rotation
+    and a reflection of the canonical X axis, which every analytic shape is symmetric in (each
+    is centred on its origin, and X is never its ``axis``) and a mesh's points take
+    (``_read_collider``).
     """
     linear = matrix[:3, :3]
     scale = np.linalg.norm(linear, axis=1)
@@ -302,15 +315,18 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
         warnings.append(f"{reader.path}: sheared transform; the collider uses its nearest rotation")
         u, _, vt = np.linalg.svd(rows)
         rows = u @ vt
-    if np.linalg.det(rows) < 0:
-        raise reader.error("has a mirroring (negative) scale; colliders need a proper rotation", "xformOpOrder")
     order = _AXIS_ROWS[axis]
-    return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)]
+    mirror = np.ones(3)
+    if np.linalg.det(rows) < 0:
+        rows[order[0]] *= -1.0
+        mirror[0] = -1.0
+    return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)], mirror
 
 
 def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, scale: np.ndarray):
-    """A mesh collider's points at every frame ([m], canonical frame), or None when they
-    are not animated. The topology must not change."""
+    """A mesh collider's points at every frame ([m], canonical frame: times ``scale``, per
+    axis [m per unit], negative on a mirrored axis), or None when they are not animated.
+    The topology must not change."""
     from pxr import UsdGeom
 
     attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
@@ -345,8 +361,8 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
-    rotations, translations, scale = _rigid_poses(reader.prim, pose_times, meters_per_unit, reader, warnings,
-                                                  axis)
+    rotations, translations, scale, mirror = _rigid_poses(reader.prim, pose_times, meters_per_unit, reader,
+                                                          warnings, axis)
 
     def radial_scale():
         if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
@@ -366,9 +382,13 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
     elif shape == ColliderShape.MESH:
         local_points, mesh_triangles = _read_mesh_geometry(reader)
-        mesh_points = local_points * scale  # canonical frame = local axes, scale baked in
+        # Canonical frame = local axes, scale and mirroring baked in; a reflection turns the
+        # faces inside out, so they are wound the other way to keep their normals outward.
+        mesh_points = local_points * scale * mirror
+        if mirror[0] < 0:
+            mesh_triangles = mesh_triangles[:, [0, 2, 1]]
         if frame_times is not None:
-            mesh_point_frames = _deforming_points(reader, frame_times, scale)
+            mesh_point_frames = _deforming_points(reader, frame_times, scale * mirror)
         dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)
