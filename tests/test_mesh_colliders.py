@@ -562,6 +562,29 @@ def test_a_mirrored_mesh_collider_is_the_transformed_mesh_with_its_faces_outward
     np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, 0.0], atol=1e-5)
 
 
+def test_a_mirrored_deforming_mesh_collider_is_where_usd_puts_it_at_every_frame(tmp_path):
+    # Time-sampled points under a mirroring transform: each frame sample takes the reflection.
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "wave.usda", frames=(1, 3))
+    add_grid_cloth(stage, columns=2, rows=2, size=0.1)
+    points, counts, indices = quad_grid(3, 3, 1.0, 1.0)
+    floor = add_mesh(stage, "/Floor", points, counts, indices, cloth=False)
+    for time in (1, 2, 3):
+        floor.GetPointsAttr().Set([Gf.Vec3f(x, y, 0.1 * time * x) for x, y, _ in points], time)
+    floor.AddRotateXOp().Set(-90.0)
+    floor.AddScaleOp().Set(Gf.Vec3f(-2.0, 1.0, 1.0))
+    floor.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    collider, = read_stage(str(tmp_path / "wave.usda")).colliders
+    assert collider.deforming and np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    to_world = floor.ComputeLocalToWorldTransform(Usd.TimeCode.Default())
+    for k, time in enumerate((1, 2, 3)):
+        expected = [to_world.Transform(Gf.Vec3d(*map(float, p))) for p in floor.GetPointsAttr().Get(time)]
+        world = collider.mesh_point_frames[k] @ collider.rotation.T + collider.translation
+        np.testing.assert_allclose(world, np.array(expected), atol=1e-12)
+
+
 def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(tmp_path):
     from usdcloth.errors import UsdClothError
     from usdcloth.reader import read_stage
