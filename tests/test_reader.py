@@ -162,6 +162,44 @@ def test_mirrored_analytic_colliders_keep_their_shape_under_a_proper_rotation(tm
     np.testing.assert_allclose(rod_collider.dimensions[:2], [0.1, 1.0])
 
 
+def instanced_props_stage(tmp_path, *, cloth_in_prop=False):
+    """A shot that references a prop asset (a Sphere collider, and a cloth Mesh if asked) twice
+    as instanceable references, 1 m apart in x, with a cloth of its own."""
+    asset = new_stage(tmp_path / "prop.usda")
+    UsdGeom.Xform.Define(asset, "/Prop")
+    ball = UsdGeom.Sphere.Define(asset, "/Prop/Ball")
+    ball.CreateRadiusAttr(0.25)
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    if cloth_in_prop:
+        add_grid_cloth(asset, "/Prop/Banner")
+    asset.SetDefaultPrim(asset.GetPrimAtPath("/Prop"))
+    asset.GetRootLayer().Save()
+    shot = new_stage(tmp_path / "shot.usda")
+    add_grid_cloth(shot)
+    for k in range(2):
+        prop = UsdGeom.Xform.Define(shot, f"/Set/Prop{k}")
+        prop.AddTranslateOp().Set(Gf.Vec3d(float(k), 0.0, 0.0))
+        prop.GetPrim().GetReferences().AddReference("./prop.usda")
+        prop.GetPrim().SetInstanceable(True)
+    shot.GetRootLayer().Save()
+    return tmp_path / "shot.usda"
+
+
+def test_colliders_inside_instanceable_references_are_read_where_each_instance_puts_them(tmp_path):
+    scene = read_stage(instanced_props_stage(tmp_path))
+    assert [c.path for c in scene.colliders] == ["/Set/Prop0/Ball", "/Set/Prop1/Ball"]
+    np.testing.assert_allclose([c.translation for c in scene.colliders], [[0, 0, 0], [1, 0, 0]])
+    assert [c.dimensions[0] for c in scene.colliders] == [0.25, 0.25]
+
+
+def test_cloth_inside_an_instance_is_an_error_naming_the_instance(tmp_path):
+    with pytest.raises(UsdClothError) as error:
+        read_stage(instanced_props_stage(tmp_path, cloth_in_prop=True))
+    message = str(error.value)
+    assert "shot.usda" in message and "</Set/Prop0/Banner>" in message
+    assert "inside the instance </Set/Prop0>" in message and "instanceable = false" in message
+
+
 def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
     add_grid_cloth(stage)

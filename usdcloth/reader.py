@@ -260,6 +260,13 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     if not reader.prim.IsA(UsdGeom.Mesh):
         type_name = reader.prim.GetTypeName() or "typeless prim"
         raise reader.error(f"{CLOTH_API} is applied to a {type_name}; cloth must be a Mesh")
+    if reader.prim.IsInstanceProxy():
+        instance = reader.prim.GetParent()
+        while not instance.IsInstance():
+            instance = instance.GetParent()
+        raise reader.error(f"is inside the instance <{instance.GetPath()}>, whose prims no layer can override, so "
+                           f"its simulated points could not be written; make <{instance.GetPath()}> not "
+                           "instanceable (instanceable = false) to simulate this cloth")
     local_points, triangles = _read_mesh_geometry(reader)
     world_from_local = _world_matrices(reader.prim, time_codes)
     start_matrix = world_from_local[0]
@@ -478,7 +485,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     or, with ``options.strict`` off, records each problem in ``Scene.problems``
     and skips that prim.
     """
-    from pxr import UsdGeom, UsdPhysics
+    from pxr import Usd, UsdGeom, UsdPhysics
 
     options = options or ReadOptions()
     path = str(path)
@@ -495,7 +502,9 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     start = float(frames[0])
 
     cloth_prims, collider_prims, scene_prims, physics_scenes = [], [], [], []
-    for prim in stage.Traverse():  # the one traversal: every prim the reader needs
+    # The one traversal: every prim the reader needs, inside instances too (a set's props are
+    # often instanceable references, and their colliders count).
+    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
         if prim.IsA(UsdPhysics.Scene):
             physics_scenes.append(prim)
         applied = prim.GetAppliedSchemas()
