@@ -585,6 +585,39 @@ def test_a_mirrored_deforming_mesh_collider_is_where_usd_puts_it_at_every_frame(
         np.testing.assert_allclose(world, np.array(expected), atol=1e-12)
 
 
+def test_a_mesh_collider_with_an_animated_scale_deforms_with_it_and_a_cloth_on_it_rises(tmp_path):
+    # Squash and stretch: a box whose scale animates is a deforming mesh (its frame samples
+    # where USD puts its points at each frame), with no warning, and cloth lying on it rides up
+    # on its rising top at the cloth's thickness, frame by frame.
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "squash.usda", frames=(1, 12))
+    cloth = add_grid_cloth(stage, columns=4, rows=4, size=0.2)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.02, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)  # level, 2 cm above the top
+    box = add_mesh(stage, "/Box", *box_mesh(), cloth=False)
+    box.AddTranslateOp().Set(Gf.Vec3d(0.0, -0.5, 0.0))
+    grow = box.AddScaleOp()
+    grow.Set(Gf.Vec3f(1.0, 1.0, 1.0), 1)
+    grow.Set(Gf.Vec3f(1.0, 1.5, 1.0), 12)  # the top rises from y = 0 to 0.25
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    scene = read_stage(str(tmp_path / "squash.usda"))
+    collider, = scene.colliders
+    assert collider.deforming and not any("animated scale" in w for w in scene.warnings)
+    for time in (1, 6, 12):
+        to_world = box.ComputeLocalToWorldTransform(time)
+        expected = [to_world.Transform(Gf.Vec3d(*map(float, p))) for p in box_mesh()[0]]
+        world = collider.mesh_point_frames[time - 1] @ collider.rotation.T + collider.translation
+        np.testing.assert_allclose(world, np.array(expected), atol=1e-12)
+    solver = Solver(build_model(scene), frame_dt=scene.frame_dt, substeps=10, device="cpu")
+    for frame in range(2, 13):
+        solver.step_frame()
+        top = 0.25 * (frame - 1) / 11
+        np.testing.assert_allclose(solver.positions()[:, 1], top + scene.cloths[0].thickness, atol=1e-3)
+
+
 def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(tmp_path):
     from usdcloth.errors import UsdClothError
     from usdcloth.reader import read_stage

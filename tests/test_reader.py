@@ -200,6 +200,23 @@ def test_cloth_inside_an_instance_is_an_error_naming_the_instance(tmp_path):
     assert "inside the instance </Set/Prop0>" in message and "instanceable = false" in message
 
 
+def test_an_analytic_collider_keeps_its_start_scale_with_a_warning_where_the_scale_animates(tmp_path):
+    # A mesh follows an animated scale (it deforms with it: test_mesh_colliders); a sphere's or
+    # box's size is one number a run.
+    stage = new_stage(tmp_path / "s.usda", frames=(1, 3))
+    add_grid_cloth(stage)
+    ball = UsdGeom.Sphere.Define(stage, "/Ball")
+    ball.CreateRadiusAttr(0.5)
+    grow = ball.AddScaleOp()
+    grow.Set(Gf.Vec3f(1.0, 1.0, 1.0), 1)
+    grow.Set(Gf.Vec3f(2.0, 2.0, 2.0), 3)
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.colliders[0].dimensions[0] == 0.5
+    assert scene.warnings == ["/Ball: animated scale; only its start-frame scale is used"]
+
+
 def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
     add_grid_cloth(stage)

@@ -210,18 +210,20 @@ def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarr
 
 
 def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, warnings: list[str],
-                 axis: str = "Z"):
+                 axis: str = "Z", follows_scale: bool = False):
     """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit],
     mirror (3,): -1 on the canonical axis a mirroring transform reflects, else 1) of a prim's
     canonical frame (``axis`` on +Z) at ``pose_times``; a single pose when it does not move. An
-    animated scale is not followed (a warning says so); a mirroring that comes or goes during the
-    run (a scale through zero) is an error."""
+    animated scale is not followed (a warning says so) unless the caller does (``follows_scale``:
+    a mesh takes it into its points, ``_frame_scales``); a mirroring that comes or goes during
+    the run (a scale through zero) is an error."""
     matrices = _world_matrices(prim, pose_times)
     if np.abs(matrices - matrices[0]).max() == 0.0:
         matrices = matrices[:1]
     frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
     scale = frames[0][2] * meters_per_unit
-    if any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max() for f in frames):
+    if not follows_scale and any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max()
+                                 for f in frames):
         warnings.append(f"{reader.path}: animated scale; only its start-frame scale is used")
     mirror = frames[0][3]
     changes = next((k for k, f in enumerate(frames) if not np.array_equal(f[3], mirror)), None)
@@ -330,17 +332,25 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
     return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)], mirror
 
 
-def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, scale: np.ndarray):
-    """A mesh collider's points at every frame ([m], canonical frame: times ``scale``, per
-    axis [m per unit], negative on a mirrored axis), or None when they are not animated.
-    The topology must not change."""
+def _frame_scales(prim, frame_times: np.ndarray, meters_per_unit: float, mirror: np.ndarray) -> np.ndarray:
+    """A mesh collider's per-axis scale at each frame [m per unit] (F, 3), negative on a
+    mirrored axis: the lengths of its world matrix's rows, as ``_canonical_frame`` takes them."""
+    return np.stack([np.linalg.norm(matrix[:3, :3], axis=1) for matrix in _world_matrices(prim, frame_times)]) * (
+        meters_per_unit * mirror)
+
+
+def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales: np.ndarray):
+    """A mesh collider's points at every frame ([m], canonical frame: each frame's points times
+    that frame's ``frame_scales``, ``_frame_scales``), or None when neither its points nor its
+    scale is animated. The topology must not change."""
     from pxr import UsdGeom
 
     attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
-    if attribute.GetNumTimeSamples() < 2:
+    scale_animates = np.abs(frame_scales - frame_scales[0]).max() > 1e-6 * np.abs(frame_scales[0]).max()
+    if attribute.GetNumTimeSamples() < 2 and not scale_animates:
         return None
     frames = []
-    for time in frame_times:
+    for time, scale in zip(frame_times, frame_scales):
         points = attribute.Get(time)
         points = np.asarray(points if points is not None else [], dtype=np.float64).reshape(-1, 3)
         if len(frames) and len(points) != len(frames[0]):
@@ -353,10 +363,11 @@ def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, scale: np.nd
 
 
 def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.ndarray,
-                   warnings: list[str], frame_times: np.ndarray | None = None) -> Collider | None:
+                   warnings: list[str], frame_times: np.ndarray) -> Collider | None:
     """Read a collider; its pose is sampled at every substep boundary in
     ``pose_times`` (USD interpolates between time samples) and kept as one pose
-    when it does not move."""
+    when it does not move; a mesh's points, where they or its scale animate, at
+    every frame of ``frame_times``."""
     type_name = reader.prim.GetTypeName()
     shape = _COLLIDER_TYPES.get(type_name)
     if shape is None:
@@ -369,7 +380,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
     rotations, translations, scale, mirror = _rigid_poses(reader.prim, pose_times, meters_per_unit, reader,
-                                                          warnings, axis)
+                                                          warnings, axis, follows_scale=shape == ColliderShape.MESH)
 
     def radial_scale():
         if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
@@ -394,8 +405,9 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_points = local_points * scale * mirror
         if mirror[0] < 0:
             mesh_triangles = mesh_triangles[:, [0, 2, 1]]
-        if frame_times is not None:
-            mesh_point_frames = _deforming_points(reader, frame_times, scale * mirror)
+        # An animated scale makes a deforming mesh, as animated points do.
+        frame_scales = _frame_scales(reader.prim, frame_times, meters_per_unit, mirror)
+        mesh_point_frames = _deforming_points(reader, frame_times, frame_scales)
         dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)
