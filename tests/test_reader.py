@@ -217,6 +217,42 @@ def test_an_analytic_collider_keeps_its_start_scale_with_a_warning_where_the_sca
     assert scene.warnings == ["/Ball: animated scale; only its start-frame scale is used"]
 
 
+def point_instancer_stage(tmp_path, *, cloth_prototype=False):
+    """Rocks scattered by a PointInstancer (a Sphere collider prototype, two instances 2 m from
+    the prototype's own place), beside a Cube collider and a cloth; with a cloth prototype if asked."""
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    UsdGeom.Cube.Define(stage, "/Table").GetPrim().ApplyAPI("ClothColliderAPI")
+    scatter = UsdGeom.PointInstancer.Define(stage, "/Scatter")
+    rock = UsdGeom.Sphere.Define(stage, "/Scatter/Prototypes/Rock")
+    rock.GetPrim().ApplyAPI("ClothColliderAPI")
+    targets = [rock.GetPath()]
+    if cloth_prototype:
+        targets.append(add_grid_cloth(stage, "/Scatter/Prototypes/Flag").GetPath())
+    scatter.CreatePrototypesRel().SetTargets(targets)
+    scatter.CreatePositionsAttr([Gf.Vec3f(2.0, 0.0, 0.0), Gf.Vec3f(-2.0, 0.0, 0.0)])
+    scatter.CreateProtoIndicesAttr([0, 0])
+    stage.GetRootLayer().Save()
+    return tmp_path / "s.usda"
+
+
+def test_a_point_instancers_collider_prototype_is_no_collider_where_it_is_defined(tmp_path):
+    # The prototype is drawn only at its instances: read where it is defined, it would be a
+    # collider nobody sees. It is skipped with a warning (instanced colliders are not read yet).
+    scene = read_stage(point_instancer_stage(tmp_path))
+    assert [c.path for c in scene.colliders] == ["/Table"]
+    assert scene.warnings == ["/Scatter/Prototypes/Rock: a prototype of the PointInstancer </Scatter>; colliders "
+                              "instanced by a PointInstancer are not supported yet; skipped"]
+
+
+def test_a_cloth_prototype_of_a_point_instancer_is_an_error_naming_it(tmp_path):
+    with pytest.raises(UsdClothError) as error:
+        read_stage(point_instancer_stage(tmp_path, cloth_prototype=True))
+    assert str(error.value) == (f"{tmp_path / 's.usda'}: </Scatter/Prototypes/Flag>: is a prototype of the "
+                                "PointInstancer </Scatter>, whose instances cannot be simulated one by one; "
+                                "simulate a copy of it outside the instancer")
+
+
 def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
     add_grid_cloth(stage)

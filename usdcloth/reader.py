@@ -256,12 +256,16 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
-                warnings: list[str]) -> ClothMesh:
+                warnings: list[str], instancer=None) -> ClothMesh:
+    """Read a cloth prim (``instancer``: the PointInstancer whose prototype it is, if any: an error)."""
     from pxr import UsdGeom
 
     if not reader.prim.IsA(UsdGeom.Mesh):
         type_name = reader.prim.GetTypeName() or "typeless prim"
         raise reader.error(f"{CLOTH_API} is applied to a {type_name}; cloth must be a Mesh")
+    if instancer is not None:
+        raise reader.error(f"is a prototype of the PointInstancer <{instancer}>, whose instances cannot be "
+                           "simulated one by one; simulate a copy of it outside the instancer")
     if reader.prim.IsInstanceProxy():
         instance = reader.prim.GetParent()
         while not instance.IsInstance():
@@ -490,6 +494,13 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
     return settings
 
 
+def _point_instancer_of(prim, prototypes: list):
+    """The path of the PointInstancer whose prototype ``prim`` is (or lies in), or None
+    (``prototypes``: (prototype path, instancer path) pairs). A prototype stands for its
+    instances and is not drawn where it is defined."""
+    return next((instancer for target, instancer in prototypes if prim.GetPath().HasPrefix(target)), None)
+
+
 def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     """Read the cloth scene of the USD file at ``path``.
 
@@ -513,12 +524,15 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     time_codes = np.arange(frames[0], frames[1] + 1, dtype=np.float64)
     start = float(frames[0])
 
-    cloth_prims, collider_prims, scene_prims, physics_scenes = [], [], [], []
+    cloth_prims, collider_prims, scene_prims, physics_scenes, prototypes = [], [], [], [], []
     # The one traversal: every prim the reader needs, inside instances too (a set's props are
     # often instanceable references, and their colliders count).
     for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
         if prim.IsA(UsdPhysics.Scene):
             physics_scenes.append(prim)
+        if prim.IsA(UsdGeom.PointInstancer):
+            prototypes += [(target, prim.GetPath())
+                           for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets()]
         applied = prim.GetAppliedSchemas()
         if SCENE_API in applied:
             scene_prims.append(prim)
@@ -533,6 +547,12 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
 
     warnings: list[str] = []
     problems: list[str] = []
+    for prim in collider_prims:  # where it is defined, a prototype's collider would be a phantom
+        instancer = _point_instancer_of(prim, prototypes)
+        if instancer is not None:
+            warnings.append(f"{prim.GetPath()}: a prototype of the PointInstancer <{instancer}>; colliders "
+                            "instanced by a PointInstancer are not supported yet; skipped")
+    collider_prims = [prim for prim in collider_prims if _point_instancer_of(prim, prototypes) is None]
 
     def attempt(read):
         try:
@@ -551,7 +571,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     pose_substeps = settings.pose_substeps
     pose_times = frames[0] + np.arange((frames[1] - frames[0]) * pose_substeps + 1) / pose_substeps
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
-                                                      pose_times, warnings))
+                                                      pose_times, warnings, _point_instancer_of(prim, prototypes)))
                           for prim in cloth_prims) if c is not None]
     colliders = [c for c in (attempt(lambda: _read_collider(_PrimReader(path, prim, start), meters_per_unit,
                                                             pose_times, warnings, time_codes))
