@@ -77,6 +77,7 @@ def test_round_trip_samples_local_points_extents_and_untouched_input(small_stage
     stage = Usd.Stage.Open(str(out))
     layer = stage.GetRootLayer()
     assert list(layer.subLayerPaths) == ["in.usda"]
+    assert set(layer.GetPrimAtPath("/World/Cloth").attributes.keys()) == {"points", "extent", "velocities"}
     assert (layer.startTimeCode, layer.endTimeCode, layer.timeCodesPerSecond) == (5, 15, 24)
     assert UsdGeom.GetStageMetersPerUnit(stage) == 0.01 and UsdGeom.GetStageUpAxis(stage) == "Y"
     mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
@@ -93,6 +94,32 @@ def test_round_trip_samples_local_points_extents_and_untouched_input(small_stage
     first, last = world_points(stage, "/World/Cloth", 5), world_points(stage, "/World/Cloth", 15)
     np.testing.assert_allclose(last[[0, 4]], first[[0, 4]], atol=1e-4)
     assert last[:, 1].min() < first[:, 1].min() - 20.0  # cm
+
+
+def test_the_cache_blocks_the_rest_shapes_authored_normals_and_leaves_the_input_alone(small_stage, tmp_path):
+    # Normals authored on the cloth (an OBJ's vn, a DCC's export) belong to the rest shape; left
+    # showing, a renderer would light the moving cloth as if it were flat. The cache blocks them
+    # (renderers then compute normals from the points); a cloth without normals gets no block.
+    from pxr import Sdf, Vt
+
+    source = Usd.Stage.Open(str(small_stage))
+    mesh = UsdGeom.Mesh(source.GetPrimAtPath("/World/Cloth"))
+    count = len(mesh.GetFaceVertexIndicesAttr().Get())
+    rest = Vt.Vec3fArray([Gf.Vec3f(0.0, 0.0, 1.0)] * count)
+    mesh.CreateNormalsAttr(rest)
+    mesh.SetNormalsInterpolation(UsdGeom.Tokens.faceVarying)
+    UsdGeom.PrimvarsAPI(mesh).CreatePrimvar("normals", Sdf.ValueTypeNames.Normal3fArray,
+                                            UsdGeom.Tokens.faceVarying).Set(rest)
+    source.GetRootLayer().Save()
+    digest = hashlib.sha256(small_stage.read_bytes()).hexdigest()
+    simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")
+    assert hashlib.sha256(small_stage.read_bytes()).hexdigest() == digest
+    cache = Usd.Stage.Open(str(tmp_path / "cache.usdc"))
+    cached = UsdGeom.Mesh(cache.GetPrimAtPath("/World/Cloth"))
+    for time in (5, 15):
+        assert cached.GetNormalsAttr().Get(time) is None
+        assert UsdGeom.PrimvarsAPI(cached).GetPrimvar("normals").Get(time) is None
+    assert len(cached.GetPointsAttr().GetTimeSamples()) == 11
 
 
 @pytest.mark.parametrize("stream_bytes", [None, 1])

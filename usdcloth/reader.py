@@ -302,6 +302,9 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         friction=reader.number("cloth:friction", minimum=0.0),
         self_collision=bool(reader.value("cloth:selfCollision")),
         world_from_local=world_from_local,
+        authored_normals=tuple((attribute.GetName(), str(attribute.GetTypeName()))
+                               for attribute in map(reader.prim.GetAttribute, ("normals", "primvars:normals"))
+                               if attribute and attribute.HasAuthoredValue()),
     )
     if attachment is not None:
         (cloth.attached_points, cloth.attachment_target, cloth.attachment_rotations,

@@ -60,6 +60,9 @@ class ClothMesh:
     attachment_translations: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
     # World-from-local matrix (row-vector convention, stage units) at each output frame.
     world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
+    # (name, value type) of the prim's authored normals ("normals", "primvars:normals"): the rest
+    # shape's, which the cache blocks so that a renderer shades the moving points.
+    authored_normals: tuple = ()
 
 
 @dataclass

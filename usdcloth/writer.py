@@ -183,7 +183,7 @@ class CacheWriter:
         else:
             self.layer = Sdf.Layer.CreateAnonymous(self.output_path.suffix)
         self._author_layer_metadata()
-        self._attributes = [self._author_prim(cloth.path) for cloth in scene.cloths]
+        self._attributes = [self._author_prim(cloth) for cloth in scene.cloths]
         # Each cloth's local_from_world for each of its matrices, and whether it leaves the points
         # as they are: inverted and tested once, not every frame (~35 us a frame and cloth).
         to_units = 1.0 / scene.stage.meters_per_unit
@@ -207,11 +207,16 @@ class CacheWriter:
         self.layer.framesPerSecond = info.time_codes_per_second
         self.layer.comment = "usdcloth simulation cache"
 
-    def _author_prim(self, path: str):
+    def _author_prim(self, cloth):
+        """The cloth prim's over: its animated attributes' paths, by name; and a block on its
+        authored normals, the rest shape's, so that renderers shade the moving points (Hydra
+        and Blender compute normals where none are authored)."""
         from pxr import Sdf
 
-        prim_spec = Sdf.CreatePrimInLayer(self.layer, path)
+        prim_spec = Sdf.CreatePrimInLayer(self.layer, cloth.path)
         prim_spec.specifier = Sdf.SpecifierOver
+        for name, type_name in cloth.authored_normals:
+            Sdf.AttributeSpec(prim_spec, name, Sdf.ValueTypeNames.Find(type_name)).default = Sdf.ValueBlock()
         names = {"points": Sdf.ValueTypeNames.Point3fArray, "extent": Sdf.ValueTypeNames.Float3Array}
         if self.write_velocities:
             names["velocities"] = Sdf.ValueTypeNames.Vector3fArray
