@@ -229,7 +229,8 @@ def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, 
     changes = next((k for k, f in enumerate(frames) if not np.array_equal(f[3], mirror)), None)
     if changes is not None:
         raise reader.error(f"its transform {'stops' if mirror[0] < 0 else 'starts'} mirroring (a negative scale) "
-                           f"at time {pose_times[changes]:g}; a collider must keep one handedness",
+                           f"at time {pose_times[changes]:g}; a collider or attachment target must keep one "
+                           "handedness over the run",
                            "xformOpOrder")
     return np.stack([f[0] for f in frames]), np.stack([f[1] for f in frames]) * meters_per_unit, scale, mirror
 
