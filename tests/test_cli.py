@@ -6,6 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from conftest import SAMPLES, add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, UsdGeom
@@ -136,6 +137,61 @@ def mesh_with_inf_velocity(stage):
 
 def no_cloth(stage):
     UsdGeom.Sphere.Define(stage, "/Ball")
+
+
+def test_cloth_lands_on_instanced_props_one_of_them_mirrored(tmp_path, run_cli):
+    # A set's props: two instanceable references to one asset, a 1 m table (a Cube collider,
+    # top at 0.5 m), the second under a mirroring scale. The cloth over them comes to rest on
+    # both tops at its thickness (nothing of it inside either).
+    from pxr import Usd
+
+    asset = new_stage(tmp_path / "table.usda")
+    UsdGeom.Xform.Define(asset, "/Table")
+    top = UsdGeom.Cube.Define(asset, "/Table/Top")
+    top.CreateSizeAttr(1.0)
+    top.GetPrim().ApplyAPI("ClothColliderAPI")
+    asset.SetDefaultPrim(asset.GetPrimAtPath("/Table"))
+    asset.GetRootLayer().Save()
+    shot = new_stage(tmp_path / "set.usda", frames=(1, 24))
+    cloth = add_grid_cloth(shot, "/Cloth", 12, 4, size=1.0)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.6, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    cloth.AddScaleOp().Set(Gf.Vec3f(2.0, 0.5, 1.0))  # 2 m by 0.5 m, level, 10 cm above the tops
+    for k, x in enumerate((-0.6, 0.6)):
+        prop = UsdGeom.Xform.Define(shot, f"/Set/Table{k}")
+        prop.AddTranslateOp().Set(Gf.Vec3d(x, 0.0, 0.0))
+        if k:
+            prop.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
+        prop.GetPrim().GetReferences().AddReference("./table.usda")
+        prop.GetPrim().SetInstanceable(True)
+    shot.GetRootLayer().Save()
+    code, out, err = run_cli("simulate", tmp_path / "set.usda", "-o", tmp_path / "out.usdc", "--device", "cpu")
+    assert code == 0, err
+    result = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    mesh = UsdGeom.Mesh(result.GetPrimAtPath("/Cloth"))
+    matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
+    world = np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3]
+    over_a_top = (np.abs(np.abs(world[:, 0]) - 0.6) < 0.4) & (np.abs(world[:, 2]) < 0.4)
+    assert over_a_top.sum() >= 10 and (world[over_a_top, 0] < 0).any() and (world[over_a_top, 0] > 0).any()
+    np.testing.assert_allclose(world[over_a_top, 1], 0.5 + 0.005, atol=2e-3)
+
+
+def test_a_cloth_inside_an_instance_gets_one_line_and_no_output(tmp_path, run_cli):
+    asset = new_stage(tmp_path / "banner.usda")
+    UsdGeom.Xform.Define(asset, "/Prop")
+    add_grid_cloth(asset, "/Prop/Banner")
+    asset.SetDefaultPrim(asset.GetPrimAtPath("/Prop"))
+    asset.GetRootLayer().Save()
+    shot = new_stage(tmp_path / "in.usda")
+    prop = UsdGeom.Xform.Define(shot, "/Set/Prop")
+    prop.GetPrim().GetReferences().AddReference("./banner.usda")
+    prop.GetPrim().SetInstanceable(True)
+    shot.GetRootLayer().Save()
+    code, out, err = run_cli("simulate", tmp_path / "in.usda", "-o", tmp_path / "out.usdc", "--device", "cpu")
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()
+    assert line.startswith("usdcloth: error: ") and "in.usda: </Set/Prop/Banner>: is inside the instance" in line
+    assert not (tmp_path / "out.usdc").exists()
 
 
 @pytest.mark.parametrize("make, expected", [
