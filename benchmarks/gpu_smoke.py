@@ -17,7 +17,7 @@ from usdcloth.reader import read_stage
 import warp as wp
 out = os.environ.get("OUT", "/tmp")
 print("device:", wp.get_device("cuda").name, flush=True)
-for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid"]:
+for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid", "props"]:
     finals = {}
     for dev in ["cpu", "cuda"]:
         path = f"/tmp/{s}_{dev}.usdc"
@@ -30,7 +30,7 @@ for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid
     print(s, "cpu vs cuda, last frame max |dx| (stage units):", float(np.abs(finals["cpu"] - finals["cuda"]).max()), flush=True)
 # one block a substep and fused small runs against a launch a colour, on CUDA (frames 1-24 of each sample)
 LAUNCHES = {"per colour": (False, False), "fused": (False, True), "one block": (True, None)}
-for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid"]:
+for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid", "props"]:
     scene = read_stage(f"samples/{s}.usda")
     model = build_model(scene)
     finals, times = {}, {}

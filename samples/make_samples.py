@@ -16,6 +16,9 @@ Each sample shows one feature and simulates in seconds on the CPU:
   it (a deforming mesh collider, kept in assets/wave_floor.usdc and referenced).
 - hanging_grid.usda: the accuracy benchmark, a cloth pinned along one edge swinging
   from horizontal, with no colliders (for ``usdcloth report``).
+- props.usda: a cloth dropped over two ramps, instanceable references to one asset
+  (assets/ramp.usda, whose wedge mesh is the collider), the second mirrored: a set's
+  props, read inside their instances and through a negative scale.
 """
 
 from __future__ import annotations
@@ -259,8 +262,49 @@ def make_hanging_grid():
     stage.GetRootLayer().Save()
 
 
+def make_props():
+    # The prop: a ramp, a closed wedge mesh 0.6 m long and 0.4 m high at its back (x = 0), 0.8 m
+    # deep, marked as a collider in the asset itself, as a set's props come.
+    asset = Usd.Stage.CreateNew(str(HERE / "assets" / "ramp.usda"))
+    UsdGeom.SetStageUpAxis(asset, "Y")
+    UsdGeom.SetStageMetersPerUnit(asset, 1.0)
+    root = UsdGeom.Xform.Define(asset, "/Ramp")
+    profile = [(0.0, 0.0), (0.6, 0.0), (0.0, 0.4)]
+    points = [Gf.Vec3f(x, y, z) for z in (0.4, -0.4) for x, y in profile]
+    wedge = UsdGeom.Mesh.Define(asset, "/Ramp/Wedge")
+    wedge.CreatePointsAttr(points)
+    # Outward: the two ends, then the bottom, the back and the slope as quads.
+    wedge.CreateFaceVertexCountsAttr([3, 3, 4, 4, 4])
+    wedge.CreateFaceVertexIndicesAttr([0, 1, 2, 3, 5, 4, 0, 3, 4, 1, 0, 2, 5, 3, 1, 4, 5, 2])
+    wedge.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    wedge.CreateExtentAttr([Gf.Vec3f(0.0, 0.0, -0.4), Gf.Vec3f(0.6, 0.4, 0.4)])
+    wedge.GetPrim().ApplyAPI("ClothColliderAPI")
+    wedge.GetPrim().GetAttribute("cloth:collider:friction").Set(0.4)
+    asset.SetDefaultPrim(root.GetPrim())
+    asset.GetRootLayer().Save()
+
+    stage = new_stage("props.usda", 1.0, "Y", (1, 48),
+                      "A 1.2 m cloth dropped over two ramps, instanceable references to one asset, the second "
+                      "mirrored (a negative scale): together a ridge.")
+    set_substeps(stage, 20)
+    for name, mirrored in (("RampRight", False), ("RampLeft", True)):
+        prop = UsdGeom.Xform.Define(stage, f"/World/Props/{name}")
+        if mirrored:
+            prop.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
+        prop.GetPrim().GetReferences().AddReference("./assets/ramp.usda")
+        prop.GetPrim().SetInstanceable(True)
+    cloth = add_cloth(stage, "/World/Cloth", 36, 24, 1.2, 0.8, pinned=[], density=0.15, friction=0.5)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.55, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Y")
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
-    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid):
+    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid,
+                 make_props):
         make()
         print(f"wrote {make.__name__[5:]}.usda")
