@@ -618,6 +618,30 @@ def test_a_mesh_collider_with_an_animated_scale_deforms_with_it_and_a_cloth_on_i
         np.testing.assert_allclose(solver.positions()[:, 1], top + scene.cloths[0].thickness, atol=1e-3)
 
 
+def test_a_point_instancers_mesh_prototype_collides_at_each_instance(tmp_path):
+    # The unit box mesh as a PointInstancer's prototype, at x = -1 and x = 1: one closed mesh
+    # collider at each instance, where USD puts its points, holding a point dropped on it.
+    from usdcloth.reader import read_stage
+
+    stage = new_stage(tmp_path / "boxes.usda")
+    add_grid_cloth(stage, columns=2, rows=2, size=0.1)
+    scatter = UsdGeom.PointInstancer.Define(stage, "/Boxes")
+    box = add_mesh(stage, "/Boxes/Prototypes/Box", *box_mesh(), cloth=False)
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    scatter.CreatePrototypesRel().SetTargets([box.GetPath()])
+    scatter.CreatePositionsAttr([Gf.Vec3f(-1.0, 0.0, 0.0), Gf.Vec3f(1.0, 0.0, 0.0)])
+    scatter.CreateProtoIndicesAttr([0, 0])
+    stage.GetRootLayer().Save()
+    colliders = read_stage(str(tmp_path / "boxes.usda")).colliders
+    assert len(colliders) == 2
+    for collider, x in zip(colliders, (-1.0, 1.0)):
+        world = collider.mesh_points @ collider.rotation.T + collider.translation
+        np.testing.assert_allclose(world, np.asarray(box_mesh()[0], dtype=float) + [x, 0.0, 0.0], atol=1e-12)
+        rest, model = settle([x + 0.1, 1.0, -0.2], collider)
+        assert model.colliders[0].mesh_closed
+        np.testing.assert_allclose(rest, [x + 0.1, 0.5 + 0.02, -0.2], atol=2e-4)
+
+
 def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(tmp_path):
     from usdcloth.errors import UsdClothError
     from usdcloth.reader import read_stage

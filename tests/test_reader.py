@@ -218,31 +218,65 @@ def test_an_analytic_collider_keeps_its_start_scale_with_a_warning_where_the_sca
 
 
 def point_instancer_stage(tmp_path, *, cloth_prototype=False):
-    """Rocks scattered by a PointInstancer (a Sphere collider prototype, two instances 2 m from
-    the prototype's own place), beside a Cube collider and a cloth; with a cloth prototype if asked."""
+    """Rocks scattered by a PointInstancer lifted 1 m: its prototype an Xform raised 0.5 m
+    holding a Sphere collider 0.1 m off its centre; three instances at x = 2 (as is), x = -2
+    (turned 90 degrees about y) and x = 5 (deactivated); beside them a Cube collider and a
+    cloth; with a cloth prototype too if asked."""
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage)
     UsdGeom.Cube.Define(stage, "/Table").GetPrim().ApplyAPI("ClothColliderAPI")
     scatter = UsdGeom.PointInstancer.Define(stage, "/Scatter")
-    rock = UsdGeom.Sphere.Define(stage, "/Scatter/Prototypes/Rock")
+    scatter.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.0, 0.0))
+    asset = UsdGeom.Xform.Define(stage, "/Scatter/Prototypes/RockAsset")
+    asset.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.5, 0.0))
+    rock = UsdGeom.Sphere.Define(stage, "/Scatter/Prototypes/RockAsset/Rock")
+    rock.CreateRadiusAttr(0.25)
+    rock.AddTranslateOp().Set(Gf.Vec3d(0.1, 0.0, 0.0))
     rock.GetPrim().ApplyAPI("ClothColliderAPI")
-    targets = [rock.GetPath()]
+    targets = [asset.GetPath()]
     if cloth_prototype:
         targets.append(add_grid_cloth(stage, "/Scatter/Prototypes/Flag").GetPath())
     scatter.CreatePrototypesRel().SetTargets(targets)
-    scatter.CreatePositionsAttr([Gf.Vec3f(2.0, 0.0, 0.0), Gf.Vec3f(-2.0, 0.0, 0.0)])
-    scatter.CreateProtoIndicesAttr([0, 0])
+    scatter.CreatePositionsAttr([Gf.Vec3f(2.0, 0.0, 0.0), Gf.Vec3f(-2.0, 0.0, 0.0), Gf.Vec3f(5.0, 0.0, 0.0)])
+    turned = Gf.Quath(Gf.Rotation(Gf.Vec3d(0, 1, 0), 90.0).GetQuat())
+    scatter.CreateOrientationsAttr([Gf.Quath(1.0), turned, Gf.Quath(1.0)])
+    scatter.CreateProtoIndicesAttr([0, 0, 0])
+    scatter.DeactivateId(2)
     stage.GetRootLayer().Save()
     return tmp_path / "s.usda"
 
 
-def test_a_point_instancers_collider_prototype_is_no_collider_where_it_is_defined(tmp_path):
-    # The prototype is drawn only at its instances: read where it is defined, it would be a
-    # collider nobody sees. It is skipped with a warning (instanced colliders are not read yet).
+def test_a_point_instancers_collider_prototype_is_a_collider_at_each_active_instance(tmp_path):
+    # The prototype is drawn only at its instances, so that is where its collider is, never where
+    # the prototype is defined: the rock's centre through its own offset, the prototype root's,
+    # each instance's position and turn, and the instancer's lift. The deactivated instance has none.
     scene = read_stage(point_instancer_stage(tmp_path))
-    assert [c.path for c in scene.colliders] == ["/Table"]
-    assert scene.warnings == ["/Scatter/Prototypes/Rock: a prototype of the PointInstancer </Scatter>; colliders "
-                              "instanced by a PointInstancer are not supported yet; skipped"]
+    rock = "/Scatter/Prototypes/RockAsset/Rock"
+    assert [c.path for c in scene.colliders] == [
+        "/Table", f"{rock} (instance 0 of </Scatter>)", f"{rock} (instance 1 of </Scatter>)"]
+    np.testing.assert_allclose([c.translation for c in scene.colliders[1:]], [[2.1, 1.5, 0.0], [-2.0, 1.5, -0.1]],
+                               atol=1e-4)  # orientations are half-precision quaternions
+    assert [c.dimensions[0] for c in scene.colliders[1:]] == [0.25, 0.25]
+    assert scene.warnings == []
+
+
+def test_many_instanced_colliders_are_read_with_a_warning_about_their_cost(tmp_path):
+    from usdcloth.reader import MANY_INSTANCED_COLLIDERS
+
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    scatter = UsdGeom.PointInstancer.Define(stage, "/Pebbles")
+    pebble = UsdGeom.Sphere.Define(stage, "/Pebbles/Prototypes/Pebble")
+    pebble.GetPrim().ApplyAPI("ClothColliderAPI")
+    scatter.CreatePrototypesRel().SetTargets([pebble.GetPath()])
+    count = MANY_INSTANCED_COLLIDERS + 1
+    scatter.CreatePositionsAttr([Gf.Vec3f(float(k), 0.0, 0.0) for k in range(count)])
+    scatter.CreateProtoIndicesAttr([0] * count)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert len(scene.colliders) == count
+    assert scene.warnings == [f"/Pebbles/Prototypes/Pebble: {count} instances from the PointInstancer </Pebbles>, "
+                              "each a collider that every cloth point tests in every collision pass (slow)"]
 
 
 def test_a_cloth_prototype_of_a_point_instancer_is_an_error_naming_it(tmp_path):

@@ -209,15 +209,15 @@ def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarr
     return np.unique(indices).astype(np.int32)
 
 
-def _rigid_poses(prim, pose_times, meters_per_unit: float, reader: _PrimReader, warnings: list[str],
-                 axis: str = "Z", follows_scale: bool = False):
+def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reader: _PrimReader,
+                 warnings: list[str], axis: str = "Z", follows_scale: bool = False):
     """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit],
     mirror (3,): -1 on the canonical axis a mirroring transform reflects, else 1) of a prim's
-    canonical frame (``axis`` on +Z) at ``pose_times``; a single pose when it does not move. An
+    canonical frame (``axis`` on +Z) from its world ``matrices`` at ``pose_times`` (K, 4, 4:
+    ``_world_matrices``); a single pose when it does not move. An
     animated scale is not followed (a warning says so) unless the caller does (``follows_scale``:
     a mesh takes it into its points, ``_frame_scales``); a mirroring that comes or goes during
     the run (a scale through zero) is an error."""
-    matrices = _world_matrices(prim, pose_times)
     if np.abs(matrices - matrices[0]).max() == 0.0:
         matrices = matrices[:1]
     frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
@@ -252,7 +252,8 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     if not target or not target.IsA(UsdGeom.Xformable):
         raise reader.error(f"target <{targets[0]}> is not an xformable prim on the stage", "cloth:attachmentTarget")
     target_reader = _PrimReader(reader.file, target, reader.time)
-    rotations, translations, _, _ = _rigid_poses(target, pose_times, meters_per_unit, target_reader, warnings)
+    rotations, translations, _, _ = _rigid_poses(_world_matrices(target, pose_times), pose_times, meters_per_unit,
+                                                 target_reader, warnings)
     return attached, str(target.GetPath()), rotations, translations
 
 
@@ -340,11 +341,11 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
     return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)], mirror
 
 
-def _frame_scales(prim, frame_times: np.ndarray, meters_per_unit: float, mirror: np.ndarray) -> np.ndarray:
+def _frame_scales(frame_matrices: np.ndarray, meters_per_unit: float, mirror: np.ndarray) -> np.ndarray:
     """A mesh collider's per-axis scale at each frame [m per unit] (F, 3), negative on a
-    mirrored axis: the lengths of its world matrix's rows, as ``_canonical_frame`` takes them."""
-    return np.stack([np.linalg.norm(matrix[:3, :3], axis=1) for matrix in _world_matrices(prim, frame_times)]) * (
-        meters_per_unit * mirror)
+    mirrored axis: the lengths of the rows of its world matrix at each frame (F, 4, 4), as
+    ``_canonical_frame`` takes them."""
+    return np.linalg.norm(frame_matrices[:, :3, :3], axis=2) * (meters_per_unit * mirror)
 
 
 def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales: np.ndarray):
@@ -371,11 +372,13 @@ def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales
 
 
 def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.ndarray,
-                   warnings: list[str], frame_times: np.ndarray) -> Collider | None:
+                   warnings: list[str], frame_times: np.ndarray, instance=None) -> Collider | None:
     """Read a collider; its pose is sampled at every substep boundary in
     ``pose_times`` (USD interpolates between time samples) and kept as one pose
     when it does not move; a mesh's points, where they or its scale animate, at
-    every frame of ``frame_times``."""
+    every frame of ``frame_times``. ``instance``: (name, world matrices at ``pose_times``,
+    at ``frame_times``) of one instance of a PointInstancer's prototype (the prim read is
+    the prototype's), instead of the prim's own path and transform."""
     type_name = reader.prim.GetTypeName()
     shape = _COLLIDER_TYPES.get(type_name)
     if shape is None:
@@ -387,17 +390,25 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
-    rotations, translations, scale, mirror = _rigid_poses(reader.prim, pose_times, meters_per_unit, reader,
+    name, pose_matrices, frame_matrices = instance or (reader.path, None, None)
+    if instance is None:
+        pose_matrices, frame_matrices = (_world_matrices(reader.prim, pose_times),
+                                         _world_matrices(reader.prim, frame_times))
+    rotations, translations, scale, mirror = _rigid_poses(pose_matrices, pose_times, meters_per_unit, reader,
                                                           warnings, axis, follows_scale=shape == ColliderShape.MESH)
 
+    # Scales within this share of each other count as one: a PointInstancer's half-precision
+    # orientations alone make them differ by ~2e-4.
+    uniform = 1e-3
+
     def radial_scale():
-        if abs(scale[0] - scale[1]) > 1e-6 * max(scale[0], scale[1]):
+        if abs(scale[0] - scale[1]) > uniform * max(scale[0], scale[1]):
             warnings.append(f"{reader.path}: non-uniform scale across the axis; the radius uses the larger one")
         return max(scale[0], scale[1])
 
     mesh_points = mesh_triangles = mesh_point_frames = None
     if shape == ColliderShape.SPHERE:
-        if np.ptp(scale) > 1e-6 * scale.max():
+        if np.ptp(scale) > uniform * scale.max():
             warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
         dimensions = (reader.number("radius", minimum=0.0, exclusive=True) * scale.max(), 0.0, 0.0)
     elif shape == ColliderShape.BOX:
@@ -414,13 +425,13 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         if mirror[0] < 0:
             mesh_triangles = mesh_triangles[:, [0, 2, 1]]
         # An animated scale makes a deforming mesh, as animated points do.
-        frame_scales = _frame_scales(reader.prim, frame_times, meters_per_unit, mirror)
+        frame_scales = _frame_scales(frame_matrices, meters_per_unit, mirror)
         mesh_point_frames = _deforming_points(reader, frame_times, frame_scales)
         dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)
     return Collider(
-        path=reader.path,
+        path=name,
         shape=shape,
         rotations=rotations,
         translations=translations,
@@ -498,6 +509,50 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
     return settings
 
 
+# More instances than this of a PointInstancer's colliders get a warning: each is a collider of
+# its own, which every cloth point tests in every collision pass.
+MANY_INSTANCED_COLLIDERS = 64
+
+
+def _instances(prim, instancer_path, prototypes: list, pose_times: np.ndarray, frame_times: np.ndarray,
+               reader: _PrimReader):
+    """(name, world matrices at ``pose_times``, at ``frame_times``) of each instance that a
+    PointInstancer (``instancer_path``) makes of the prototype ``prim`` lies in: the prim's
+    transform relative to its prototype root, then the instance's (the root's own transform
+    included, as the instancer composes it), then the instancer's world transform. Instances
+    the instancer's mask turns off at the start are left out; the instances must not change
+    in number during the run."""
+    from pxr import Usd, UsdGeom
+
+    instancer = UsdGeom.PointInstancer(prim.GetStage().GetPrimAtPath(instancer_path))
+    targets = [target for target, owner in prototypes if owner == instancer_path]
+    index = next(k for k, target in enumerate(targets) if prim.GetPath().HasPrefix(target))
+    root = prim.GetStage().GetPrimAtPath(targets[index])
+    start = Usd.TimeCode(float(frame_times[0]))
+    indices = np.asarray(instancer.GetProtoIndicesAttr().Get(start) or [], dtype=np.int64)
+    mask = instancer.ComputeMaskAtTime(start)
+    chosen = [j for j in range(len(indices)) if indices[j] == index and (not mask or mask[j])]
+
+    def world(times):
+        per_time = []
+        for time in times:
+            code = Usd.TimeCode(float(time))
+            placed = instancer.ComputeInstanceTransformsAtTime(code, start, UsdGeom.PointInstancer.IncludeProtoXform,
+                                                                 UsdGeom.PointInstancer.IgnoreMask)
+            if len(placed) != len(indices):
+                raise reader.error(f"the PointInstancer <{instancer_path}> has {len(placed)} instances at time "
+                                   f"{time:g}, {len(indices)} at the start; instanced colliders need a fixed count")
+            in_root = (_matrix(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(code))
+                       @ np.linalg.inv(_matrix(UsdGeom.Xformable(root).ComputeLocalToWorldTransform(code))))
+            on_instancer = _matrix(instancer.ComputeLocalToWorldTransform(code))
+            per_time.append([in_root @ _matrix(placed[j]) @ on_instancer for j in chosen])
+        return np.asarray(per_time).reshape(len(times), len(chosen), 4, 4)
+
+    at_poses, at_frames = world(pose_times), world(frame_times)
+    return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k], at_frames[:, k])
+            for k, j in enumerate(chosen)]
+
+
 def _point_instancer_of(prim, prototypes: list):
     """The path of the PointInstancer whose prototype ``prim`` is (or lies in), or None
     (``prototypes``: (prototype path, instancer path) pairs). A prototype stands for its
@@ -551,12 +606,6 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
 
     warnings: list[str] = []
     problems: list[str] = []
-    for prim in collider_prims:  # where it is defined, a prototype's collider would be a phantom
-        instancer = _point_instancer_of(prim, prototypes)
-        if instancer is not None:
-            warnings.append(f"{prim.GetPath()}: a prototype of the PointInstancer <{instancer}>; colliders "
-                            "instanced by a PointInstancer are not supported yet; skipped")
-    collider_prims = [prim for prim in collider_prims if _point_instancer_of(prim, prototypes) is None]
 
     def attempt(read):
         try:
@@ -577,10 +626,24 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
                                                       pose_times, warnings, _point_instancer_of(prim, prototypes)))
                           for prim in cloth_prims) if c is not None]
-    colliders = [c for c in (attempt(lambda: _read_collider(_PrimReader(path, prim, start), meters_per_unit,
-                                                            pose_times, warnings, time_codes))
-                             for prim in collider_prims) if c is not None]
+    colliders = []
+    for prim in collider_prims:
+        reader = _PrimReader(path, prim, start)
+        instancer = _point_instancer_of(prim, prototypes)
+        if instancer is None:
+            colliders.append(attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
+                                                            time_codes)))
+            continue
+        # A prototype is drawn only at its instances: each is a collider; where it is defined, none.
+        instances = attempt(lambda: _instances(prim, instancer, prototypes, pose_times, time_codes, reader)) or []
+        if len(instances) > MANY_INSTANCED_COLLIDERS:
+            warnings.append(f"{prim.GetPath()}: {len(instances)} instances from the PointInstancer <{instancer}>, "
+                            "each a collider that every cloth point tests in every collision pass (slow)")
+        colliders += [attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings, time_codes,
+                                                     instance)) for instance in instances]
+    colliders = [c for c in colliders if c is not None]
 
+    warnings[:] = dict.fromkeys(warnings)  # a prototype's instances repeat its warnings word for word
     if not cloths and not problems:
         message = f"no prim has {CLOTH_API}; apply it to a Mesh to simulate it as cloth"
         if options.strict:
