@@ -192,6 +192,33 @@ def test_colliders_inside_instanceable_references_are_read_where_each_instance_p
     assert [c.dimensions[0] for c in scene.colliders] == [0.25, 0.25]
 
 
+def test_colliders_inside_nested_instances_are_read_at_every_instance_of_every_level(tmp_path):
+    # A block of two instanced props, itself instanced twice: four balls, each where its two
+    # levels of instances put it (the prototypes are walked once each, not once an instance).
+    instanced_props_stage(tmp_path)  # writes prop.usda (and a shot with two props)
+    block = new_stage(tmp_path / "block.usda")
+    UsdGeom.Xform.Define(block, "/Block")
+    for k in range(2):
+        prop = UsdGeom.Xform.Define(block, f"/Block/Prop{k}")
+        prop.AddTranslateOp().Set(Gf.Vec3d(float(k), 0.0, 0.0))
+        prop.GetPrim().GetReferences().AddReference("./prop.usda")
+        prop.GetPrim().SetInstanceable(True)
+    block.SetDefaultPrim(block.GetPrimAtPath("/Block"))
+    block.GetRootLayer().Save()
+    street = new_stage(tmp_path / "street.usda")
+    add_grid_cloth(street)
+    for k in range(2):
+        placed = UsdGeom.Xform.Define(street, f"/Street/Block{k}")
+        placed.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 10.0 * k))
+        placed.GetPrim().GetReferences().AddReference("./block.usda")
+        placed.GetPrim().SetInstanceable(True)
+    street.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "street.usda")
+    assert [c.path for c in scene.colliders] == [f"/Street/Block{b}/Prop{p}/Ball" for b in range(2) for p in range(2)]
+    np.testing.assert_allclose([c.translation for c in scene.colliders],
+                               [[0, 0, 0], [1, 0, 0], [0, 0, 10], [1, 0, 10]])
+
+
 def test_cloth_inside_an_instance_is_an_error_naming_the_instance(tmp_path):
     with pytest.raises(UsdClothError) as error:
         read_stage(instanced_props_stage(tmp_path, cloth_in_prop=True))

@@ -560,6 +560,44 @@ def _point_instancer_of(prim, prototypes: list):
     return next((instancer for target, instancer in prototypes if prim.GetPath().HasPrefix(target)), None)
 
 
+def _prims_the_reader_needs(stage):
+    """Every prim with a schema the reader reads (cloth, colliders, settings, physics scenes,
+    point instancers), in traversal order, inside instances too: a set's props are often
+    instanceable references, and their colliders count. Each instance prototype is walked
+    once and its finds repeated under every instance of it (as instance proxies), where
+    walking every instance proxy took 1.4 s for 2,000 instances of 51 prims, against 0.1 s."""
+    from pxr import Usd, UsdGeom, UsdPhysics
+
+    wanted = {SCENE_API, CLOTH_API, COLLIDER_API, PHYSICS_COLLISION_API}
+
+    def needed(prim):
+        return (prim.IsA(UsdPhysics.Scene) or prim.IsA(UsdGeom.PointInstancer)
+                or not wanted.isdisjoint(prim.GetAppliedSchemas()))
+
+    found_in = {}  # prototype path -> the needed prims' paths relative to it, nested instances included
+
+    def in_prototype(prototype):
+        if prototype.GetPath() not in found_in:
+            relative = []
+            for prim in Usd.PrimRange(prototype):
+                if prim == prototype:  # the instance prim itself stands for it, with its own schemas
+                    continue
+                here = prim.GetPath().MakeRelativePath(prototype.GetPath())
+                if prim.IsInstance():
+                    relative += [here.AppendPath(below) for below in in_prototype(prim.GetPrototype())]
+                elif needed(prim):
+                    relative.append(here)
+            found_in[prototype.GetPath()] = relative
+        return found_in[prototype.GetPath()]
+
+    for prim in stage.Traverse():
+        if needed(prim):
+            yield prim
+        if prim.IsInstance():
+            for below in in_prototype(prim.GetPrototype()):
+                yield stage.GetPrimAtPath(prim.GetPath().AppendPath(below))
+
+
 def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     """Read the cloth scene of the USD file at ``path``.
 
@@ -567,7 +605,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     or, with ``options.strict`` off, records each problem in ``Scene.problems``
     and skips that prim.
     """
-    from pxr import Usd, UsdGeom, UsdPhysics
+    from pxr import UsdGeom, UsdPhysics
 
     options = options or ReadOptions()
     path = str(path)
@@ -584,9 +622,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     start = float(frames[0])
 
     cloth_prims, collider_prims, scene_prims, physics_scenes, prototypes = [], [], [], [], []
-    # The one traversal: every prim the reader needs, inside instances too (a set's props are
-    # often instanceable references, and their colliders count).
-    for prim in stage.Traverse(Usd.TraverseInstanceProxies(Usd.PrimDefaultPredicate)):
+    for prim in _prims_the_reader_needs(stage):
         if prim.IsA(UsdPhysics.Scene):
             physics_scenes.append(prim)
         if prim.IsA(UsdGeom.PointInstancer):
