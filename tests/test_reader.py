@@ -287,6 +287,34 @@ def test_a_point_instancers_collider_prototype_is_a_collider_at_each_active_inst
     assert scene.warnings == []
 
 
+def test_a_point_instancer_inside_instanced_assets_scatters_colliders_in_each(tmp_path):
+    # A garden asset (a PointInstancer of two rocks) referenced twice as instances, 5 m apart:
+    # four rocks, the instancer and its prototype read through each instance.
+    asset = new_stage(tmp_path / "garden.usda")
+    UsdGeom.Xform.Define(asset, "/Garden")
+    scatter = UsdGeom.PointInstancer.Define(asset, "/Garden/Scatter")
+    rock = UsdGeom.Sphere.Define(asset, "/Garden/Scatter/Prototypes/Rock")
+    rock.GetPrim().ApplyAPI("ClothColliderAPI")
+    scatter.CreatePrototypesRel().SetTargets([rock.GetPath()])
+    scatter.CreatePositionsAttr([Gf.Vec3f(1.0, 0.0, 0.0), Gf.Vec3f(-1.0, 0.0, 0.0)])
+    scatter.CreateProtoIndicesAttr([0, 0])
+    asset.SetDefaultPrim(asset.GetPrimAtPath("/Garden"))
+    asset.GetRootLayer().Save()
+    shot = new_stage(tmp_path / "shot.usda")
+    add_grid_cloth(shot)
+    for k in range(2):
+        garden = UsdGeom.Xform.Define(shot, f"/World/Garden{k}")
+        garden.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 5.0 * k))
+        garden.GetPrim().GetReferences().AddReference("./garden.usda")
+        garden.GetPrim().SetInstanceable(True)
+    shot.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "shot.usda")
+    np.testing.assert_allclose([c.translation for c in scene.colliders],
+                               [[1, 0, 0], [-1, 0, 0], [1, 0, 5], [-1, 0, 5]])
+    assert scene.colliders[2].path == ("/World/Garden1/Scatter/Prototypes/Rock "
+                                       "(instance 0 of </World/Garden1/Scatter>)")
+
+
 def test_many_instanced_colliders_are_read_with_a_warning_about_their_cost(tmp_path):
     from usdcloth.reader import MANY_INSTANCED_COLLIDERS
 
