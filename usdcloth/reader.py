@@ -258,15 +258,16 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
-                warnings: list[str], instancer=None) -> ClothMesh:
-    """Read a cloth prim (``instancer``: the PointInstancer whose prototype it is, if any: an error)."""
+                warnings: list[str], prototype=None) -> ClothMesh:
+    """Read a cloth prim (``prototype``: the (root, PointInstancer) pair whose prototype it is,
+    ``_prototype_of``, if any: an error)."""
     from pxr import UsdGeom
 
     if not reader.prim.IsA(UsdGeom.Mesh):
         type_name = reader.prim.GetTypeName() or "typeless prim"
         raise reader.error(f"{CLOTH_API} is applied to a {type_name}; cloth must be a Mesh")
-    if instancer is not None:
-        raise reader.error(f"is a prototype of the PointInstancer <{instancer}>, whose instances cannot be "
+    if prototype is not None:
+        raise reader.error(f"is a prototype of the PointInstancer <{prototype[1]}>, whose instances cannot be "
                            "simulated one by one; simulate a copy of it outside the instancer")
     if reader.prim.IsInstanceProxy():
         instance = reader.prim.GetParent()
@@ -371,14 +372,21 @@ def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales
     return np.stack(frames)
 
 
+def _at_frames(pose_values: np.ndarray, pose_times: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
+    """The rows of ``pose_values`` (one a time of ``pose_times``) at ``frame_times``: every
+    frame is a pose time (``read_stage``: the run's whole frames, pose times a whole number of
+    substeps apart), so this reads them off rather than asking USD again."""
+    return pose_values[::(len(pose_times) - 1) // (len(frame_times) - 1)]
+
+
 def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.ndarray,
                    warnings: list[str], frame_times: np.ndarray, instance=None) -> Collider | None:
     """Read a collider; its pose is sampled at every substep boundary in
     ``pose_times`` (USD interpolates between time samples) and kept as one pose
     when it does not move; a mesh's points, where they or its scale animate, at
-    every frame of ``frame_times``. ``instance``: (name, world matrices at ``pose_times``,
-    at ``frame_times``) of one instance of a PointInstancer's prototype (the prim read is
-    the prototype's), instead of the prim's own path and transform."""
+    every frame of ``frame_times``. ``instance``: (name, world matrices at ``pose_times``)
+    of one instance of a PointInstancer's prototype (the prim read is the prototype's),
+    instead of the prim's own path and transform."""
     type_name = reader.prim.GetTypeName()
     shape = _COLLIDER_TYPES.get(type_name)
     if shape is None:
@@ -390,10 +398,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
-    name, pose_matrices, frame_matrices = instance or (reader.path, None, None)
-    if instance is None:
-        pose_matrices, frame_matrices = (_world_matrices(reader.prim, pose_times),
-                                         _world_matrices(reader.prim, frame_times))
+    name, pose_matrices = instance or (reader.path, _world_matrices(reader.prim, pose_times))
     rotations, translations, scale, mirror = _rigid_poses(pose_matrices, pose_times, meters_per_unit, reader,
                                                           warnings, axis, follows_scale=shape == ColliderShape.MESH)
 
@@ -425,7 +430,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         if mirror[0] < 0:
             mesh_triangles = mesh_triangles[:, [0, 2, 1]]
         # An animated scale makes a deforming mesh, as animated points do.
-        frame_scales = _frame_scales(frame_matrices, meters_per_unit, mirror)
+        frame_scales = _frame_scales(_at_frames(pose_matrices, pose_times, frame_times), meters_per_unit, mirror)
         mesh_point_frames = _deforming_points(reader, frame_times, frame_scales)
         dimensions = (0.0, 0.0, 0.0)
     else:
@@ -514,21 +519,20 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
 MANY_INSTANCED_COLLIDERS = 64
 
 
-def _instances(prim, instancer_path, prototypes: list, pose_times: np.ndarray, frame_times: np.ndarray,
-               reader: _PrimReader):
-    """(name, world matrices at ``pose_times``, at ``frame_times``) of each instance that a
-    PointInstancer (``instancer_path``) makes of the prototype ``prim`` lies in: the prim's
-    transform relative to its prototype root, then the instance's (the root's own transform
-    included, as the instancer composes it), then the instancer's world transform. Instances
-    the instancer's mask turns off at the start are left out; the instances must not change
-    in number during the run."""
+def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
+    """(name, world matrices at ``pose_times``) of each instance that a PointInstancer makes
+    of the prototype ``prim`` lies in (``prototype``: (prototype root path, instancer path),
+    ``_prototype_of``): the prim's transform relative to its prototype root, then the
+    instance's (the root's own transform included, as the instancer composes it), then the
+    instancer's world transform. Instances the instancer's mask turns off at the start are
+    left out; the instances must not change in number during the run."""
     from pxr import Usd, UsdGeom
 
+    root_path, instancer_path = prototype
     instancer = UsdGeom.PointInstancer(prim.GetStage().GetPrimAtPath(instancer_path))
-    targets = [target for target, owner in prototypes if owner == instancer_path]
-    index = next(k for k, target in enumerate(targets) if prim.GetPath().HasPrefix(target))
-    root = prim.GetStage().GetPrimAtPath(targets[index])
-    start = Usd.TimeCode(float(frame_times[0]))
+    index = list(instancer.GetPrototypesRel().GetForwardedTargets()).index(root_path)
+    root = prim.GetStage().GetPrimAtPath(root_path)
+    start = Usd.TimeCode(float(pose_times[0]))
     indices = np.asarray(instancer.GetProtoIndicesAttr().Get(start) or [], dtype=np.int64)
     mask = instancer.ComputeMaskAtTime(start)
     chosen = [j for j in range(len(indices)) if indices[j] == index and (not mask or mask[j])]
@@ -548,16 +552,15 @@ def _instances(prim, instancer_path, prototypes: list, pose_times: np.ndarray, f
             per_time.append([in_root @ _matrix(placed[j]) @ on_instancer for j in chosen])
         return np.asarray(per_time).reshape(len(times), len(chosen), 4, 4)
 
-    at_poses, at_frames = world(pose_times), world(frame_times)
-    return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k], at_frames[:, k])
-            for k, j in enumerate(chosen)]
+    at_poses = world(pose_times)
+    return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k]) for k, j in enumerate(chosen)]
 
 
-def _point_instancer_of(prim, prototypes: list):
-    """The path of the PointInstancer whose prototype ``prim`` is (or lies in), or None
-    (``prototypes``: (prototype path, instancer path) pairs). A prototype stands for its
-    instances and is not drawn where it is defined."""
-    return next((instancer for target, instancer in prototypes if prim.GetPath().HasPrefix(target)), None)
+def _prototype_of(prim, prototypes: list):
+    """The (prototype root path, PointInstancer path) pair of ``prototypes`` whose prototype
+    ``prim`` is (or lies in), or None. A prototype stands for its instances and is not drawn
+    where it is defined."""
+    return next((pair for pair in prototypes if prim.GetPath().HasPrefix(pair[0])), None)
 
 
 def _prims_the_reader_needs(stage):
@@ -660,20 +663,20 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     pose_substeps = settings.pose_substeps
     pose_times = frames[0] + np.arange((frames[1] - frames[0]) * pose_substeps + 1) / pose_substeps
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
-                                                      pose_times, warnings, _point_instancer_of(prim, prototypes)))
+                                                      pose_times, warnings, _prototype_of(prim, prototypes)))
                           for prim in cloth_prims) if c is not None]
     colliders = []
     for prim in collider_prims:
         reader = _PrimReader(path, prim, start)
-        instancer = _point_instancer_of(prim, prototypes)
-        if instancer is None:
+        prototype = _prototype_of(prim, prototypes)
+        if prototype is None:
             colliders.append(attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
                                                             time_codes)))
             continue
         # A prototype is drawn only at its instances: each is a collider; where it is defined, none.
-        instances = attempt(lambda: _instances(prim, instancer, prototypes, pose_times, time_codes, reader)) or []
+        instances = attempt(lambda: _instances(prim, prototype, pose_times, reader)) or []
         if len(instances) > MANY_INSTANCED_COLLIDERS:
-            warnings.append(f"{prim.GetPath()}: {len(instances)} instances from the PointInstancer <{instancer}>, "
+            warnings.append(f"{prim.GetPath()}: {len(instances)} instances from the PointInstancer <{prototype[1]}>, "
                             "each a collider that every cloth point tests in every collision pass (slow)")
         colliders += [attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings, time_codes,
                                                      instance)) for instance in instances]
