@@ -123,7 +123,7 @@ class DeviceColliders:
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
         self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
-        self._skip_far_points = skips_far_points_by_default(wp.get_device(device))
+        self._may_skip = None  # per mesh, far_points_may_skip: its sliver check only where skipping is on
 
         def array(values, dtype):
             return wp.array(np.ascontiguousarray(values), dtype=dtype, device=device)
@@ -157,8 +157,7 @@ class DeviceColliders:
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
-            self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
-            self.mesh_skippable = array(self._may_skip if self._skip_far_points else np.zeros_like(self._may_skip), int)
+            self.mesh_skippable = wp.zeros(len(self.meshes), dtype=int, device=device)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
             self.mesh_lower = array(np.array([p.min(axis=0) for p in every_pose], dtype=np.float32), wp.vec3)
@@ -167,6 +166,7 @@ class DeviceColliders:
             self.mesh_friction = floats(self.meshes, "friction")
             self.mesh_poses = PoseTable(wp, self.meshes, substeps, device)
             self.contact_state = wp.full((model.particle_count, len(self.meshes)), -1, dtype=int, device=device)
+        self.skip_far_points = skips_far_points_by_default(wp.get_device(device))
 
     @property
     def skip_far_points(self) -> bool:
@@ -180,8 +180,11 @@ class DeviceColliders:
     @skip_far_points.setter
     def skip_far_points(self, on: bool):
         self._skip_far_points = bool(on)
-        if self.meshes:
-            self.mesh_skippable.assign(self._may_skip if on else np.zeros_like(self._may_skip))
+        if not self.meshes:
+            return
+        if on and self._may_skip is None:
+            self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
+        self.mesh_skippable.assign(self._may_skip if on else np.zeros(len(self.meshes), dtype=np.int32))
 
     def forget_clearances(self):
         """Drop what the mesh passes know of each point (contact faces and clearances, which
