@@ -39,6 +39,18 @@ def add_mesh(stage, path: str, points, counts, indices, *, cloth: bool = True, *
     return mesh
 
 
+def add_instance(stage, path: str, asset: str, translate=(0.0, 0.0, 0.0), scale=None):
+    """An Xform at ``path`` moved by ``translate`` (and scaled by ``scale``), referencing the
+    asset file ``asset`` (its default prim) as an instanceable reference, as a set's props are."""
+    placed = UsdGeom.Xform.Define(stage, path)
+    placed.AddTranslateOp().Set(Gf.Vec3d(*map(float, translate)))
+    if scale is not None:
+        placed.AddScaleOp().Set(Gf.Vec3f(*map(float, scale)))
+    placed.GetPrim().GetReferences().AddReference(asset)
+    placed.GetPrim().SetInstanceable(True)
+    return placed
+
+
 def add_grid_cloth(stage, path: str = "/Cloth", columns: int = 6, rows: int = 6, size: float = 1.0, **attributes):
     points, counts, indices = quad_grid(columns, rows, size, size)
     return add_mesh(stage, path, points, counts, indices, **attributes)

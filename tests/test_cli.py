@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SAMPLES, add_grid_cloth, add_mesh, new_stage
+from conftest import SAMPLES, add_grid_cloth, add_instance, add_mesh, new_stage
 from pxr import Gf, UsdGeom
 
 
@@ -158,12 +158,7 @@ def test_cloth_lands_on_instanced_props_one_of_them_mirrored(tmp_path, run_cli):
     cloth.AddRotateXOp().Set(-90.0)
     cloth.AddScaleOp().Set(Gf.Vec3f(2.0, 0.5, 1.0))  # 2 m by 0.5 m, level, 10 cm above the tops
     for k, x in enumerate((-0.6, 0.6)):
-        prop = UsdGeom.Xform.Define(shot, f"/Set/Table{k}")
-        prop.AddTranslateOp().Set(Gf.Vec3d(x, 0.0, 0.0))
-        if k:
-            prop.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
-        prop.GetPrim().GetReferences().AddReference("./table.usda")
-        prop.GetPrim().SetInstanceable(True)
+        add_instance(shot, f"/Set/Table{k}", "./table.usda", translate=(x, 0, 0), scale=(-1, 1, 1) if k else None)
     shot.GetRootLayer().Save()
     code, out, err = run_cli("simulate", tmp_path / "set.usda", "-o", tmp_path / "out.usdc", "--device", "cpu")
     assert code == 0, err
@@ -183,9 +178,7 @@ def test_a_cloth_inside_an_instance_gets_one_line_and_no_output(tmp_path, run_cl
     asset.SetDefaultPrim(asset.GetPrimAtPath("/Prop"))
     asset.GetRootLayer().Save()
     shot = new_stage(tmp_path / "in.usda")
-    prop = UsdGeom.Xform.Define(shot, "/Set/Prop")
-    prop.GetPrim().GetReferences().AddReference("./banner.usda")
-    prop.GetPrim().SetInstanceable(True)
+    add_instance(shot, "/Set/Prop", "./banner.usda")
     shot.GetRootLayer().Save()
     code, out, err = run_cli("simulate", tmp_path / "in.usda", "-o", tmp_path / "out.usdc", "--device", "cpu")
     assert code == 2 and out == ""

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, add_mesh, new_stage
+from conftest import add_grid_cloth, add_instance, add_mesh, new_stage
 from pxr import Gf, Sdf, UsdGeom, UsdPhysics
 
 from usdcloth.errors import UsdClothError
@@ -177,10 +177,7 @@ def instanced_props_stage(tmp_path, *, cloth_in_prop=False):
     shot = new_stage(tmp_path / "shot.usda")
     add_grid_cloth(shot)
     for k in range(2):
-        prop = UsdGeom.Xform.Define(shot, f"/Set/Prop{k}")
-        prop.AddTranslateOp().Set(Gf.Vec3d(float(k), 0.0, 0.0))
-        prop.GetPrim().GetReferences().AddReference("./prop.usda")
-        prop.GetPrim().SetInstanceable(True)
+        add_instance(shot, f"/Set/Prop{k}", "./prop.usda", translate=(k, 0, 0))
     shot.GetRootLayer().Save()
     return tmp_path / "shot.usda"
 
@@ -199,19 +196,13 @@ def test_colliders_inside_nested_instances_are_read_at_every_instance_of_every_l
     block = new_stage(tmp_path / "block.usda")
     UsdGeom.Xform.Define(block, "/Block")
     for k in range(2):
-        prop = UsdGeom.Xform.Define(block, f"/Block/Prop{k}")
-        prop.AddTranslateOp().Set(Gf.Vec3d(float(k), 0.0, 0.0))
-        prop.GetPrim().GetReferences().AddReference("./prop.usda")
-        prop.GetPrim().SetInstanceable(True)
+        add_instance(block, f"/Block/Prop{k}", "./prop.usda", translate=(k, 0, 0))
     block.SetDefaultPrim(block.GetPrimAtPath("/Block"))
     block.GetRootLayer().Save()
     street = new_stage(tmp_path / "street.usda")
     add_grid_cloth(street)
     for k in range(2):
-        placed = UsdGeom.Xform.Define(street, f"/Street/Block{k}")
-        placed.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 10.0 * k))
-        placed.GetPrim().GetReferences().AddReference("./block.usda")
-        placed.GetPrim().SetInstanceable(True)
+        add_instance(street, f"/Street/Block{k}", "./block.usda", translate=(0, 0, 10 * k))
     street.GetRootLayer().Save()
     scene = read_stage(tmp_path / "street.usda")
     assert [c.path for c in scene.colliders] == [f"/Street/Block{b}/Prop{p}/Ball" for b in range(2) for p in range(2)]
@@ -303,10 +294,7 @@ def test_a_point_instancer_inside_instanced_assets_scatters_colliders_in_each(tm
     shot = new_stage(tmp_path / "shot.usda")
     add_grid_cloth(shot)
     for k in range(2):
-        garden = UsdGeom.Xform.Define(shot, f"/World/Garden{k}")
-        garden.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 5.0 * k))
-        garden.GetPrim().GetReferences().AddReference("./garden.usda")
-        garden.GetPrim().SetInstanceable(True)
+        add_instance(shot, f"/World/Garden{k}", "./garden.usda", translate=(0, 0, 5 * k))
     shot.GetRootLayer().Save()
     scene = read_stage(tmp_path / "shot.usda")
     np.testing.assert_allclose([c.translation for c in scene.colliders],
