@@ -58,8 +58,8 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     # 48 x 48 points: 3 x 47^2 + 2 x 47 edges, one bending pair per interior edge, the rest
     # coarse stretch limits (the tablecloth is pinned nowhere).
     edges, interior = 3 * 47 * 47 + 2 * 47, 3 * 47 * 47 - 2 * 47
-    coarse = re.search(rf"constraints \({edges} stretch, {interior} bending, 0 long-range to anchors, "
-                       r"(\d+) coarse-level\) in ", out)
+    coarse = re.search(rf"constraints \({edges} stretch, {interior} bending, 0 long-range up to anchors, "
+                       r"0 tethers, (\d+) coarse-level\) in ", out)
     assert coarse and int(coarse.group(1)) > 0
     # 2,304 points and at most 1,121 constraints a colour: one block a substep on a GPU.
     assert "on CUDA: one launch of one block a substep (2304 points, largest colour 1121 constraints)" in out

@@ -7,8 +7,8 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import (ANCHORED, BEND, STRETCH, build_model, dihedral_angles, direction_classes,
-                            edges_and_hinges, is_unilateral, vertex_masses)
+from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, dihedral_angles, direction_classes,
+                            edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers, vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -96,16 +96,16 @@ def test_colouring_never_puts_two_constraints_on_one_moving_point_in_a_pass(pinn
 
 
 def test_attachments_sharing_only_a_pin_share_a_colour():
-    # A 20-point column under one pin: each point from the third down is attached to the pin
-    # at its level, 18 attachments on one point that never moves; one colour may hold them
-    # all, so the colours do not grow with the pin's count of attachments.
+    # A 20-point column under one pin: each point from the third down is tethered to the pin
+    # at its level, 18 tethers on one point that never moves; one colour may hold them
+    # all, so the colours do not grow with the pin's count of tethers.
     model = build_model(grid_scene(columns=2, rows=20, width=0.1, height=2.0, pinned=(0, 1)))
-    anchored = model.constraint_kind == ANCHORED
-    to_pin = anchored & (model.particle_inv_mass[model.constraint_points[:, 1]] == 0)
+    to_pin = model.constraint_kind == TETHER
+    assert (model.particle_inv_mass[model.constraint_points[to_pin, 1]] == 0).all()
     colour = np.repeat(np.arange(model.colour_count), np.diff(model.colour_offsets))
     per_colour = np.bincount(colour[to_pin])
     assert to_pin.sum() >= 36 and per_colour.max() >= 8
-    assert len(np.unique(colour[anchored])) <= 12
+    assert len(np.unique(colour[to_pin | (model.constraint_kind == ANCHORED)])) <= 12
 
 
 def test_colouring_is_balanced_and_near_the_degree_bound():
@@ -179,8 +179,6 @@ def test_constraints_between_two_pinned_points_are_dropped():
 
 
 def test_nearest_pins_follow_mesh_paths():
-    from usdcloth.model import nearest_pins
-
     # A path 0-1-2-3-4 with pins at both ends, and a shortcut-free geometry: the
     # middle point is 2 edges from either pin; ties go to whichever pin reached it first.
     points = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0.0]])
@@ -190,24 +188,97 @@ def test_nearest_pins_follow_mesh_paths():
     assert distance.tolist() == [0, 1, 2, 1, 0]
 
 
-def test_every_free_point_of_a_pinned_cloth_is_tied_to_its_pin_at_its_path_length():
+def test_every_free_point_of_a_pinned_cloth_is_tethered_to_its_pin_at_its_straight_distance():
     model = build_model(grid_scene(columns=5, rows=4, width=4.0, height=3.0, pinned=(0,)))
-    to_pin = (model.constraint_kind == ANCHORED) & (model.constraint_points[:, 1] == 0)
+    to_pin = model.constraint_kind == TETHER
+    assert (model.constraint_points[to_pin, 1] == 0).all()
     # Every point but the pin and its neighbours along the mesh (their edges hold them) has one.
     neighbours = set(model.constraint_points[(model.constraint_kind == STRETCH)
                                              & (model.constraint_points == 0).any(axis=1)].ravel().tolist()) - {0}
     assert sorted(model.constraint_points[to_pin, 0].tolist()) == sorted(set(range(1, 20)) - neighbours)
-    # Point 19 is the far corner (4, 3): 3 diagonals of sqrt(2) and one edge of 1 along the mesh.
+    # The cloth is flat and convex: a tether is as long as the straight line to the pin. Point 19
+    # is the far corner (4, 3), 5 m away; its path along the mesh is 3 diagonals and an edge.
     far = model.constraint_rest_length[to_pin & (model.constraint_points[:, 0] == 19)]
-    assert far.tolist() == [pytest.approx(3 * np.sqrt(2) + 1)]
+    assert far.tolist() == [pytest.approx(5.0)]
     assert model.particle_anchor_distance[19] == pytest.approx(3 * np.sqrt(2) + 1)
-    # Every attachment's limit is the difference of its points' anchor distances, which is
-    # all the device keeps of it (one length a point).
+    tethered = model.constraint_points[to_pin, 0]
+    np.testing.assert_allclose(model.constraint_rest_length[to_pin],
+                               np.linalg.norm(model.particle_position[tethered] - model.particle_position[0], axis=1))
+    # Every other long-range pair's limit is the difference of its points' anchor distances,
+    # which is all the device keeps of it (one length a point).
     anchored = model.constraint_kind == ANCHORED
     i, j = model.constraint_points[anchored].T
+    assert anchored.sum() > 0
     np.testing.assert_allclose(model.particle_anchor_distance[i] - model.particle_anchor_distance[j],
                                model.constraint_rest_length[anchored], rtol=1e-12)
     assert model.particle_anchor_distance[0] == 0.0
+
+
+def test_hinge_chords_cross_the_edge_unfolded():
+    # Two triangles on the edge (0, 1) from (0, 0, 0) to (1, 1, 0), opposite points 2 and 3: flat,
+    # the chord is the unit square's other diagonal; folded 90 degrees about the edge, the
+    # unfolded chord keeps its length, longer than the straight line through the air.
+    points = np.array([[0, 0, 0], [1, 1, 0], [1, 0, 0], [0, 1, 0.0]])
+    hinge = np.array([[0, 1, 2, 3]])
+    pairs, lengths = hinge_chords(points, hinge)
+    assert pairs.tolist() == [[2, 3]] and lengths == pytest.approx([np.sqrt(2)])
+    folded = points.copy()
+    folded[3] = [0.5, 0.5, np.sqrt(0.5)]  # 3 rotated about the edge until it stands straight up
+    pairs, lengths = hinge_chords(folded, hinge)
+    assert lengths == pytest.approx([np.sqrt(2)]) and np.linalg.norm(folded[3] - folded[2]) < np.sqrt(2) - 0.1
+    # A dart: the line from 2 to 3 passes beside the edge, not across it; no chord.
+    dart = np.array([[0, 0, 0], [1, 0, 0], [2, -1, 0], [2, 0.2, 0.0]])
+    assert len(hinge_chords(dart, hinge)[0]) == 0
+
+
+def cylinder_grid(columns=13, rows=9, radius=1.0, sweep=np.pi):
+    """A half cylinder meshed as a grid of square facets (rows of points around, up the axis),
+    and the same grid unrolled flat: its polygons are flat squares, so its geodesics are
+    straight lines in the unrolled grid."""
+    facet = 2 * radius * np.sin(sweep / (columns - 1) / 2)  # a facet's width, and its height
+    around, up = np.meshgrid(np.linspace(0.0, sweep, columns), np.arange(rows) * facet)
+    curved = np.stack([radius * np.cos(around), up, radius * np.sin(around)], axis=-1).reshape(-1, 3)
+    across = np.meshgrid(np.arange(columns) * facet, up[:, 0])[0]
+    flat = np.stack([across, up, np.zeros_like(up)], axis=-1).reshape(-1, 3)
+    return curved, flat, grid_triangles(columns, rows)
+
+
+def test_tethers_on_a_curved_cloth_are_never_shorter_than_its_geodesics_and_near_them():
+    columns = 13
+    curved, flat, triangles = cylinder_grid(columns=columns)
+    edges, hinges = edges_and_hinges(triangles)
+    pin = columns - 1  # the corner whose diagonal the triangles' edges do not follow
+    anchor, length = tethers(curved, triangles, edges, hinges, np.array([pin]))
+    geodesic = np.linalg.norm(flat - flat[pin], axis=1)
+    assert (anchor == pin).all() and length[pin] == 0.0
+    assert (length >= geodesic - 1e-12).all()
+    # Along the edges alone, a point on the pin's diagonal lies 41% further than its geodesic.
+    _, edge_path, _ = nearest_pins(curved, edges, np.array([pin]))
+    far = geodesic > 0
+    assert (edge_path[far] / geodesic[far]).max() > 1.41
+    # Edges and chords: at most 1 / cos(22.5 deg) long on square cells, where the two are 45 degrees apart.
+    assert (length[far] / geodesic[far]).max() <= 1.0 / np.cos(np.pi / 8) + 1e-9
+    # Flat and convex: the straight line itself.
+    _, flat_length = tethers(flat, triangles, edges, hinges, np.array([pin]))
+    np.testing.assert_allclose(flat_length, geodesic, rtol=1e-12)
+
+
+def test_tethers_on_a_flat_cloth_with_a_notch_go_round_it():
+    # An L of 3 x 3 unit squares less one corner square, pinned at the L's outer corner at (0, 2):
+    # the point at (2, 0) is 2 sqrt(2) away in a straight line, but the line crosses the notch.
+    columns, rows = 4, 4
+    points, _, _ = quad_grid(columns, rows, 3.0, 3.0)
+    points = points + [1.5, 1.5, 0.0]
+    triangles = grid_triangles(columns, rows)
+    notch = (points[triangles].mean(axis=1)[:, :2] > 2.0).all(axis=1)  # the square at (2..3, 2..3)
+    triangles = triangles[~notch]
+    edges, hinges = edges_and_hinges(triangles)
+    pin = int(np.flatnonzero((points[:, 0] == 3.0) & (points[:, 1] == 1.0))[0])
+    target = int(np.flatnonzero((points[:, 0] == 1.0) & (points[:, 1] == 3.0))[0])
+    _, length = tethers(points, triangles, edges, hinges, np.array([pin]))
+    # Round the notch's corner at (2, 2): two straight legs of sqrt(2) each.
+    assert length[target] >= 2 * np.sqrt(2) - 1e-12
+    assert length[target] == pytest.approx(2 * np.sqrt(2), rel=0.09)
 
 
 def test_dihedral_angle_of_a_folded_hinge():
@@ -242,13 +313,14 @@ def test_long_range_levels_run_coarse_to_fine_before_the_mesh_constraints():
     model = build_model(grid_scene(columns=6, rows=20, width=1.0, height=4.0, pinned=tuple(range(6))))
     colour_kinds = [set(model.constraint_kind[a:b].tolist())
                     for a, b in zip(model.colour_offsets[:-1], model.colour_offsets[1:])]
-    assert all(len(kinds) == 1 or ANCHORED not in kinds for kinds in colour_kinds)  # no colour mixes
-    first_mesh = next(c for c, kinds in enumerate(colour_kinds) if ANCHORED not in kinds)
-    assert all(ANCHORED in kinds for kinds in colour_kinds[:first_mesh])
-    assert not any(ANCHORED in kinds for kinds in colour_kinds[first_mesh:])
+    long_range = {ANCHORED, TETHER}
+    assert all(len(kinds) == 1 or not kinds & long_range for kinds in colour_kinds)  # no colour mixes them
+    first_mesh = next(c for c, kinds in enumerate(colour_kinds) if not kinds & long_range)
+    assert all(kinds & long_range for kinds in colour_kinds[:first_mesh])
+    assert not any(kinds & long_range for kinds in colour_kinds[first_mesh:])
     spans = [model.constraint_rest_length[a:b].max()
              for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]
-    # Each level starts with its attachments to the pins themselves: one colour of its own
+    # Each level starts with its tethers, to the pins themselves: one colour of its own
     # (they share only pins, which no constraint moves), never mixed with the level's others.
     to_pin = [set((model.particle_inv_mass[model.constraint_points[a:b]] == 0).any(axis=1).tolist())
               for a, b in zip(model.colour_offsets[:first_mesh], model.colour_offsets[1:first_mesh + 1])]

@@ -12,7 +12,7 @@ from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
-MAX_STRAIN_BOUND = {"flag": 0.125, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
+MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.06}
 
 

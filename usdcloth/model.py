@@ -15,7 +15,7 @@ import heapq
 
 import numpy as np
 
-from .coarse_levels import free_long_range_pairs, prolongation_tables
+from .coarse_levels import covers_its_convex_hull, free_long_range_pairs, prolongation_tables
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .scene import Collider, ColliderShape, Scene
@@ -27,7 +27,10 @@ LONG_RANGE = 2  # unilateral (acts only when stretched beyond its length): coars
 # the difference of its points' path lengths to the anchor (Model.particle_anchor_distance),
 # so the device keeps one length a point instead of one a constraint.
 ANCHORED = 3
-UNILATERAL_KINDS = (LONG_RANGE, ANCHORED)
+# Unilateral too: a point's tether to its anchor, with a length of its own (Model.constraint_rest_length):
+# the shortest way over the rest surface that ``tethers`` can bound, not the tree's edge path.
+TETHER = 4
+UNILATERAL_KINDS = (LONG_RANGE, ANCHORED, TETHER)
 
 
 def is_unilateral(kind: np.ndarray) -> np.ndarray:
@@ -116,7 +119,7 @@ class Model:
     constraint_points: np.ndarray  # (m, 2) int32
     constraint_rest_length: np.ndarray  # (m,) [m]
     constraint_compliance: np.ndarray  # (m,) [m/N]
-    constraint_kind: np.ndarray  # (m,) STRETCH, BEND, LONG_RANGE or ANCHORED
+    constraint_kind: np.ndarray  # (m,) STRETCH, BEND, LONG_RANGE, ANCHORED or TETHER
     colour_offsets: np.ndarray  # (colours + 1,)
     colliders: list[Collider]  # analytic and mesh, static or with a pose per substep boundary
     gravity: np.ndarray  # (3,) [m/s^2]
@@ -235,10 +238,11 @@ def dihedral_angles(points: np.ndarray, hinges: np.ndarray) -> np.ndarray:
     return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), e_unit), np.einsum("ij,ij->i", n1, n2))
 
 
-def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
+def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, lengths: np.ndarray | None = None):
     """Multi-source Dijkstra over the mesh edges: for every point, the nearest pin
     along the mesh, the path length to it [m] and its parent on that shortest path
-    (-1, inf and -1 where no pin is reachable; a pin is its own parent).
+    (-1, inf and -1 where no pin is reachable; a pin is its own parent). ``lengths``
+    [m]: each edge's length where it is not the straight distance (a hinge chord's).
 
     The edge-path length is never shorter than the true geodesic, so a long-range
     attachment of that length never pulls on a cloth that is not stretched.
@@ -248,7 +252,8 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
     anchor = np.full(count, -1, dtype=np.int64)
     if len(pins) == 0:
         return anchor, distance, anchor.copy()
-    lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    if lengths is None:
+        lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     # Adjacency in CSR form: neighbours of v are target[start[v]:start[v + 1]].
     source = np.concatenate([edges[:, 0], edges[:, 1]])
     target = np.concatenate([edges[:, 1], edges[:, 0]])
@@ -279,6 +284,52 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray):
                 parent_list[u] = v
                 heapq.heappush(heap, (candidate, u))
     return np.array(anchor_list, dtype=np.int64), np.array(distance_list), np.array(parent_list, dtype=np.int64)
+
+
+def hinge_chords(points: np.ndarray, hinges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each hinge's two opposite points (k, l) joined straight across its edge (i, j) with
+    the two triangles unfolded into one plane: a way over the surface that no mesh edge
+    takes (on a grid, the quads' other diagonal, which the edges make 2 edges long,
+    41% longer). Returns (pairs (c, 2), lengths (c,) [m]) for the hinges whose unfolded
+    line crosses their edge between its ends (a convex pair of triangles); the others'
+    shortest way goes through i or j, which the edges have already."""
+    i, j, k, l = (points[hinges[:, c]] for c in range(4))
+    axis = j - i
+    edge_length = np.linalg.norm(axis, axis=1)
+    axis = axis / np.maximum(edge_length, 1e-30)[:, None]
+
+    def unfolded(p):  # (along the edge, distance from its line) of p in its triangle's plane
+        along = ((p - i) * axis).sum(axis=1)
+        return along, np.linalg.norm(p - i - along[:, None] * axis, axis=1)
+
+    (k_along, k_away), (l_along, l_away) = unfolded(k), unfolded(l)
+    # k sits at (k_along, k_away) and l at (l_along, -l_away): the chord crosses the edge's line at
+    # the share k_away / (k_away + l_away) of the way from k to l.
+    apart = k_away + l_away
+    crossing = k_along + (l_along - k_along) * k_away / np.maximum(apart, 1e-30)
+    convex = (apart > 0) & (crossing > 0) & (crossing < edge_length)
+    lengths = np.hypot(l_along - k_along, apart)
+    return hinges[convex][:, 2:].astype(np.int64), lengths[convex]
+
+
+def tethers(points: np.ndarray, triangles: np.ndarray, edges: np.ndarray, hinges: np.ndarray,
+            anchors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every point's tether (Kim et al. 2012): its nearest anchor over the rest surface and
+    the most it may be from it [m], a bound on the geodesic that is never short of it (so
+    a taut tether never pulls on cloth that is not stretched) and as tight as cheaply
+    known: the straight distance on a flat cloth that covers its convex hull (exact
+    there), else the shortest path over the mesh edges and the hinges' unfolded chords
+    (``hinge_chords``; on a grid of square cells a path is then at most 1 / cos 22.5 deg,
+    8%, long, where over the edges alone a point on the pin's other diagonal gets 41% of
+    slack). Returns (anchor (n,), -1 where none is reachable; length (n,), inf there)."""
+    chords, chord_lengths = hinge_chords(points, hinges)
+    edge_lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    anchor, length, _ = nearest_pins(points, np.concatenate([edges, chords]), anchors,
+                                     np.concatenate([edge_lengths, chord_lengths]))
+    if covers_its_convex_hull(points, triangles):
+        reached = anchor >= 0
+        length[reached] = np.linalg.norm(points[reached] - points[anchor[reached]], axis=1)
+    return anchor, length
 
 
 def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -416,10 +467,21 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         if len(anchors):
             _, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors)
             pairs, limits, levels = long_range_pairs(parent, anchor_distance)
+            # The hierarchy's last pair of a point, to the anchor itself, is its tether: it takes
+            # the tighter length (and maybe another anchor) of ``tethers`` (flag sample, max
+            # strain over the run: 11.23% -> 7.73%, its cloth hanging off the pin's diagonal).
+            pair_kinds = np.full(len(pairs), ANCHORED, dtype=np.int8)
+            to_its_anchor = np.isin(pairs[:, 1], anchors)
+            if to_its_anchor.any():
+                tether_anchor, tether_length = tethers(cloth.points, cloth.triangles, edges, hinges, anchors)
+                tethered = pairs[to_its_anchor, 0]
+                pairs[to_its_anchor, 1] = tether_anchor[tethered]
+                limits[to_its_anchor] = tether_length[tethered]
+                pair_kinds[to_its_anchor] = TETHER
             constraint_points.append(pairs + offset)
             rest_lengths.append(limits)
             compliances.append(np.zeros(len(pairs)))
-            kinds.append(np.full(len(pairs), ANCHORED, dtype=np.int8))
+            kinds.append(pair_kinds)
             directions.append(np.zeros(len(pairs), dtype=np.int64))
             solve_groups.append(-levels)  # coarse levels first
         elif not len(cloth.pinned_points) and not len(cloth.attached_points):
@@ -482,10 +544,10 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     # a level, one group per kind of limit and per compliance (stiffest first): the solver
     # passes a colour's compliance as a number, keeps lambdas for compliant colours only and
     # reads an anchored colour's limits from the points' anchor distances. A level's
-    # attachments to the anchor itself go first (one colour: they share only the anchor),
+    # tethers (to the anchor itself) go first (one colour: they share only the anchors),
     # so that the rest of the level pulls towards points already in place (hanging grid,
     # 10 x 1, end of the swing, mixed in -> first: 64^2 1.79% -> 1.49%, 256^2 4.49% -> 3.33%).
-    to_anchor = (kind == ANCHORED) & (inv_mass_all[points] == 0).any(axis=1)
+    to_anchor = kind == TETHER
     _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance, direction]), axis=0,
                          return_inverse=True)
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
