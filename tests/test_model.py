@@ -247,19 +247,20 @@ def test_tethers_on_a_curved_cloth_are_never_shorter_than_its_geodesics_and_near
     columns = 13
     curved, flat, triangles = cylinder_grid(columns=columns)
     edges, hinges = edges_and_hinges(triangles)
-    pin = columns - 1  # the corner whose diagonal the triangles' edges do not follow
-    anchor, length = tethers(curved, triangles, edges, hinges, np.array([pin]))
+    pin = np.array([columns - 1])  # the corner whose diagonal the triangles' edges do not follow
+    tree_anchor, edge_path, _ = nearest_pins(curved, edges, pin)
+    anchor, length = tethers(curved, triangles, edges, hinges, pin, tree_anchor)
     geodesic = np.linalg.norm(flat - flat[pin], axis=1)
     assert (anchor == pin).all() and length[pin] == 0.0
     assert (length >= geodesic - 1e-12).all()
     # Along the edges alone, a point on the pin's diagonal lies 41% further than its geodesic.
-    _, edge_path, _ = nearest_pins(curved, edges, np.array([pin]))
     far = geodesic > 0
     assert (edge_path[far] / geodesic[far]).max() > 1.41
     # Edges and chords: at most 1 / cos(22.5 deg) long on square cells, where the two are 45 degrees apart.
     assert (length[far] / geodesic[far]).max() <= 1.0 / np.cos(np.pi / 8) + 1e-9
-    # Flat and convex: the straight line itself.
-    _, flat_length = tethers(flat, triangles, edges, hinges, np.array([pin]))
+    # Flat and convex: the straight line itself, to the anchor the edges found.
+    anchor, flat_length = tethers(flat, triangles, edges, hinges, pin, tree_anchor)
+    assert (anchor == tree_anchor).all()
     np.testing.assert_allclose(flat_length, geodesic, rtol=1e-12)
 
 
@@ -275,7 +276,8 @@ def test_tethers_on_a_flat_cloth_with_a_notch_go_round_it():
     edges, hinges = edges_and_hinges(triangles)
     pin = int(np.flatnonzero((points[:, 0] == 3.0) & (points[:, 1] == 1.0))[0])
     target = int(np.flatnonzero((points[:, 0] == 1.0) & (points[:, 1] == 3.0))[0])
-    _, length = tethers(points, triangles, edges, hinges, np.array([pin]))
+    tree_anchor, _, _ = nearest_pins(points, edges, np.array([pin]))
+    _, length = tethers(points, triangles, edges, hinges, np.array([pin]), tree_anchor)
     # Round the notch's corner at (2, 2): two straight legs of sqrt(2) each.
     assert length[target] >= 2 * np.sqrt(2) - 1e-12
     assert length[target] == pytest.approx(2 * np.sqrt(2), rel=0.09)

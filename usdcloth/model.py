@@ -313,22 +313,25 @@ def hinge_chords(points: np.ndarray, hinges: np.ndarray) -> tuple[np.ndarray, np
 
 
 def tethers(points: np.ndarray, triangles: np.ndarray, edges: np.ndarray, hinges: np.ndarray,
-            anchors: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every point's tether (Kim et al. 2012): its nearest anchor over the rest surface and
-    the most it may be from it [m], a bound on the geodesic that is never short of it (so
-    a taut tether never pulls on cloth that is not stretched) and as tight as cheaply
-    known: the straight distance on a flat cloth that covers its convex hull (exact
-    there), else the shortest path over the mesh edges and the hinges' unfolded chords
-    (``hinge_chords``; on a grid of square cells a path is then at most 1 / cos 22.5 deg,
-    8%, long, where over the edges alone a point on the pin's other diagonal gets 41% of
-    slack). Returns (anchor (n,), -1 where none is reachable; length (n,), inf there)."""
+            anchors: np.ndarray, tree_anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every point's tether (Kim et al. 2012): an anchor and the most the point may be from
+    it [m], a bound on their geodesic that is never short of it (so a taut tether never
+    pulls on cloth that is not stretched) and as tight as cheaply known. On a flat cloth
+    that covers its convex hull: the straight distance to ``tree_anchor`` (the nearest
+    along the edges, ``nearest_pins``), exact there. Elsewhere: the nearest anchor by the
+    shortest path over the mesh edges and the hinges' unfolded chords (``hinge_chords``;
+    on a grid of square cells such a path is at most 1 / cos 22.5 deg, 8%, long, where
+    over the edges alone a point on the pin's other diagonal gets 41% of slack), and that
+    path's length. Returns (anchor (n,), -1 where none is reachable; length (n,), inf there)."""
+    if covers_its_convex_hull(points, triangles):
+        reached = tree_anchor >= 0
+        length = np.full(len(points), np.inf)
+        length[reached] = np.linalg.norm(points[reached] - points[tree_anchor[reached]], axis=1)
+        return tree_anchor, length
     chords, chord_lengths = hinge_chords(points, hinges)
     edge_lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
     anchor, length, _ = nearest_pins(points, np.concatenate([edges, chords]), anchors,
                                      np.concatenate([edge_lengths, chord_lengths]))
-    if covers_its_convex_hull(points, triangles):
-        reached = anchor >= 0
-        length[reached] = np.linalg.norm(points[reached] - points[anchor[reached]], axis=1)
     return anchor, length
 
 
@@ -465,7 +468,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             anchors = np.zeros(0, dtype=np.int64)
         anchor_distance = np.full(count, np.inf)
         if len(anchors):
-            _, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors)
+            tree_anchor, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors)
             pairs, limits, levels = long_range_pairs(parent, anchor_distance)
             # The hierarchy's last pair of a point, to the anchor itself, is its tether: it takes
             # the tighter length (and maybe another anchor) of ``tethers`` (flag sample, max
@@ -473,7 +476,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             pair_kinds = np.full(len(pairs), ANCHORED, dtype=np.int8)
             to_its_anchor = np.isin(pairs[:, 1], anchors)
             if to_its_anchor.any():
-                tether_anchor, tether_length = tethers(cloth.points, cloth.triangles, edges, hinges, anchors)
+                tether_anchor, tether_length = tethers(cloth.points, cloth.triangles, edges, hinges, anchors,
+                                                       tree_anchor)
                 tethered = pairs[to_its_anchor, 0]
                 pairs[to_its_anchor, 1] = tether_anchor[tethered]
                 limits[to_its_anchor] = tether_length[tethered]
