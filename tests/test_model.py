@@ -8,7 +8,8 @@ import pytest
 from usdcloth.colouring import colour_constraints, colour_offsets
 from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, dihedral_angles, direction_classes,
-                            edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers, vertex_masses)
+                            distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers,
+                            vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -169,6 +170,16 @@ def test_only_anchored_cloth_is_coloured_by_direction_by_default():
                               build_model(free, colour_by_direction="all").constraint_points)
     with pytest.raises(ValueError, match="colour_by_direction"):
         build_model(free, colour_by_direction="yes")
+
+
+def test_distinct_row_ids_rank_rows_as_numpy_unique_does():
+    # Mixed columns as build_model's groups have them: negative levels, flags, compliances, classes.
+    rng = np.random.default_rng(7)
+    count = 5000
+    columns = [-rng.integers(0, 6, count), rng.random(count) < 0.3, rng.random(count) < 0.5,
+               rng.choice([0.0, 1e-6, 2e-6, 0.5], count), rng.integers(0, 9, count)]
+    expected = np.unique(np.column_stack(columns), axis=0, return_inverse=True)[1].reshape(-1)
+    np.testing.assert_array_equal(distinct_row_ids(columns), expected)
 
 
 def test_constraints_between_two_pinned_points_are_dropped():

@@ -552,9 +552,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     # so that the rest of the level pulls towards points already in place (hanging grid,
     # 10 x 1, end of the swing, mixed in -> first: 64^2 1.79% -> 1.49%, 256^2 4.49% -> 3.33%).
     to_anchor = kind == TETHER
-    _, group = np.unique(np.column_stack([group, kind == ANCHORED, ~to_anchor, compliance, direction]), axis=0,
-                         return_inverse=True)
-    order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group.reshape(-1))
+    group = distinct_row_ids([group, kind == ANCHORED, ~to_anchor, compliance, direction])
+    order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group)
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]
     colour_level = level[order][offsets[:-1]] if len(order) else np.zeros(0, dtype=np.int64)
@@ -591,6 +590,29 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
 
 DIRECTION_CLASSES = 8  # the commonest index offsets a structured mesh's pairs are grouped by
 
+
+def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
+    """For rows made of ``columns`` (equal lengths), each row's rank among the distinct rows
+    in lexicographic order (the first column first): ``np.unique(np.column_stack(columns),
+    axis=0, return_inverse=True)[1]``, which sorts whole rows and took 80 s for the 1M-point
+    grid's 16M constraints; here each column becomes a rank of its own (an integer column
+    its offset from its least value, any other its place among its sorted values), the
+    ranks one integer key, and the key one sort (about 3 s there)."""
+    key = np.zeros(len(columns[0]), dtype=np.int64)
+    combinations = 1
+    for column in columns:
+        column = np.asarray(column).reshape(-1)
+        if column.dtype.kind in "biu" and len(column):
+            least = int(column.min())
+            rank, radix = column.astype(np.int64) - least, int(column.max()) - least + 1
+        else:
+            values, rank = np.unique(column, return_inverse=True)
+            rank, radix = rank.reshape(-1), max(len(values), 1)
+        combinations *= radix
+        if combinations >= 2 ** 62:
+            raise ValueError("too many combinations of values for one integer key")
+        key = key * radix + rank
+    return np.unique(key, return_inverse=True)[1].reshape(-1)
 
 def direction_classes(pairs: np.ndarray, covered: float = 0.99) -> np.ndarray:
     """A class for each of one mesh's ``pairs`` (its edges, or its hinges' far points) where
