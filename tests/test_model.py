@@ -355,6 +355,27 @@ def test_compiled_colouring_gives_the_python_colouring(monkeypatch):
     np.testing.assert_array_equal(compiled, colour_constraints(constraints))
 
 
+def test_compiled_shortest_paths_give_the_python_search(monkeypatch):
+    # A grid with chords (ties everywhere), pins at a corner and twice in the middle: the heap
+    # pops points in the same (distance, point) order, so every result is the same.
+    import usdcloth.model as model
+
+    triangles = grid_triangles(30, 20)
+    points = quad_grid(30, 20, 1.5, 1.0)[0]
+    edges, hinges = edges_and_hinges(triangles)
+    chords, chord_lengths = hinge_chords(points, hinges)
+    graph = np.concatenate([edges, chords])
+    lengths = np.concatenate([np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1), chord_lengths])
+    pins = np.array([0, 317, 317, 599])
+    monkeypatch.setattr(model, "SHORTEST_PATHS_COMPILED_FROM", 10 ** 12)
+    python = nearest_pins(points, graph, pins, lengths)
+    monkeypatch.setattr(model, "SHORTEST_PATHS_COMPILED_FROM", 0)
+    compiled = nearest_pins(points, graph, pins, lengths)
+    for expected, got in zip(python, compiled):
+        np.testing.assert_array_equal(got, expected)
+    assert np.isfinite(python[1]).all() and python[2][317] == 317
+
+
 def test_colouring_past_64_colours_falls_back_to_python(monkeypatch):
     from usdcloth import colouring
 

@@ -31,6 +31,10 @@ ANCHORED = 3
 # the shortest way over the rest surface that ``tethers`` can bound, not the tree's edge path.
 TETHER = 4
 UNILATERAL_KINDS = (LONG_RANGE, ANCHORED, TETHER)
+# From this many directed edges on (a grid of about 580^2 points), nearest_pins runs its search compiled (a Warp
+# CPU kernel; 1.1-2.3 s against 8-11 s at 1024^2); below it the Python loop (1.8 s at 512^2) is done before
+# a first compile (about 7 s) would be.
+SHORTEST_PATHS_COMPILED_FROM = 2_000_000
 
 
 def is_unilateral(kind: np.ndarray) -> np.ndarray:
@@ -259,8 +263,11 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, length
     target = np.concatenate([edges[:, 1], edges[:, 0]])
     weight = np.concatenate([lengths, lengths])
     order = np.argsort(source, kind="stable")
-    target, weight = target[order].tolist(), weight[order].tolist()
-    start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))]).tolist()
+    target, weight = target[order], weight[order]
+    start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))])
+    if len(target) >= SHORTEST_PATHS_COMPILED_FROM:
+        return _nearest_pins_compiled(start, target, weight, pins, count)
+    target, weight, start = target.tolist(), weight.tolist(), start.tolist()
     distance_list = distance.tolist()
     anchor_list = anchor.tolist()
     parent_list = anchor.tolist()
@@ -284,6 +291,28 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, length
                 parent_list[u] = v
                 heapq.heappush(heap, (candidate, u))
     return np.array(anchor_list, dtype=np.int64), np.array(distance_list), np.array(parent_list, dtype=np.int64)
+
+
+def _nearest_pins_compiled(start: np.ndarray, target: np.ndarray, weight: np.ndarray, pins: np.ndarray,
+                           count: int):
+    """``nearest_pins``'s search through kernels/shortest_paths.py (the same results)."""
+    from .kernels import shortest_paths
+    from .warp_runtime import init_warp
+
+    wp = init_warp()
+
+    def host(values, dtype):
+        return wp.array(np.ascontiguousarray(values, dtype=dtype), device="cpu")
+
+    capacity = len(pins) + len(target) + 1
+    distance = host(np.full(count, np.inf), np.float64)
+    anchor, parent = host(np.full(count, -1), np.int32), host(np.full(count, -1), np.int32)
+    wp.launch(shortest_paths.multi_source_dijkstra, dim=1, device="cpu",
+              inputs=[host(start, np.int32), host(target, np.int32), host(weight, np.float64),
+                      host(pins, np.int32), wp.zeros(capacity, dtype=wp.float64, device="cpu"),
+                      wp.zeros(capacity, dtype=wp.int32, device="cpu")],
+              outputs=[distance, anchor, parent])
+    return anchor.numpy().astype(np.int64), distance.numpy(), parent.numpy().astype(np.int64)
 
 
 def hinge_chords(points: np.ndarray, hinges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
