@@ -87,8 +87,10 @@ def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[
     group = np.asarray(group)
     orders, offsets = [], [np.zeros(1, dtype=np.int64)]
     done = 0
-    for key in np.unique(group):
-        members = np.flatnonzero(group == key)
+    # Each group's members in ascending order, from one stable sort (not a scan of all a group).
+    by_group = np.argsort(group, kind="stable")
+    keys, starts = np.unique(group[by_group], return_index=True)
+    for members in np.split(by_group, starts[1:]) if len(keys) else []:
         order, group_offsets = colour_offsets(colour_constraints(constraint_points[members]))
         orders.append(members[order])
         offsets.append(done + group_offsets[1:])
