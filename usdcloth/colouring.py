@@ -87,10 +87,11 @@ def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[
     group = np.asarray(group)
     orders, offsets = [], [np.zeros(1, dtype=np.int64)]
     done = 0
-    # Each group's members in ascending order, from one stable sort (not a scan of all a group).
+    # Each group's members in ascending order, from one stable sort of all the constraints (not
+    # one scan of all of them for each group).
     by_group = np.argsort(group, kind="stable")
-    keys, starts = np.unique(group[by_group], return_index=True)
-    for members in np.split(by_group, starts[1:]) if len(keys) else []:
+    _, starts = np.unique(group[by_group], return_index=True)
+    for members in np.split(by_group, starts[1:]) if len(by_group) else []:
         order, group_offsets = colour_offsets(colour_constraints(constraint_points[members]))
         orders.append(members[order])
         offsets.append(done + group_offsets[1:])
