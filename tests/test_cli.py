@@ -53,7 +53,7 @@ def test_inspect_lists_cloth_colliders_and_settings(tmp_path, run_cli):
     assert code == 0
     assert "cloth /World/Tablecloth: 2304 points" in out
     assert "collider /World/Table: box" in out and "collider /World/Ball: sphere" in out
-    assert "40 substeps x 1 iterations (gaussSeidel, max strain 10%: frames past it run again at 2x, 4x the " \
+    assert "40 substeps x 1 iterations (gaussSeidel, max strain 10%: frames past it run again at 2x, 4x, 8x the " \
            "substeps)" in out and "0 problems" in out
     # 48 x 48 points: 3 x 47^2 + 2 x 47 edges, one bending pair per interior edge, the rest
     # coarse stretch limits (the tablecloth is pinned nowhere).

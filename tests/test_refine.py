@@ -35,7 +35,7 @@ def test_a_state_moved_between_substep_counts_keeps_free_fall_to_round_off():
 
 
 def test_poses_sampled_for_the_finest_substeps_subsample_to_the_stages_own():
-    # The cape's rig turns and hops: its poses at 4x the substeps, taken every 4th,
+    # The cape's rig turns and hops: its poses at 8x the substeps, taken every 8th,
     # are the poses read at the stage's substeps, bit for bit.
     plain = build_model(read_stage(str(SAMPLES / "cape.usda")))
     fine = build_model(read_stage(str(SAMPLES / "cape.usda"), ReadOptions(max_strain=0.05)))
@@ -53,10 +53,11 @@ def test_poses_sampled_for_the_finest_substeps_subsample_to_the_stages_own():
         Solver(fine, frame_dt=1 / 24, substeps=substeps, device="cpu")  # would read the wrong poses
 
 
-def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_4x():
+def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_the_finest():
     # Moving colliders and attachments: a target never reached is the plain run bit for
-    # bit; a target always passed runs every frame at 4x, as a plain 4x run does (the
-    # state moves between solvers each frame: float32 round-off apart).
+    # bit; a target always passed runs every frame at the finest factor (8x), as a plain
+    # run at that many substeps does (the state moves between solvers each frame:
+    # float32 round-off apart).
     frames = (1, 13)
     scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=frames, max_strain=1.0))
     substeps = scene.settings.substeps
@@ -65,19 +66,21 @@ def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_4x():
     never = FrameRefiner(refined_model, max_strain=1e6, **options)
     always = FrameRefiner(refined_model, max_strain=1e-9, **options)
     plain = Solver(build_model(read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=frames))), **options)
-    options["substeps"] = 4 * substeps
-    plain_4x = Solver(build_model(read_stage(str(SAMPLES / "cape.usda"),
-                                             ReadOptions(frames=frames, substeps=4 * substeps))), **options)
+    finest = REFINE_FACTORS[-1]
+    options["substeps"] = finest * substeps
+    plain_finest = Solver(build_model(read_stage(str(SAMPLES / "cape.usda"),
+                                                 ReadOptions(frames=frames, substeps=finest * substeps))),
+                          **options)
     for index in range(12):
         never.step_frame(index, frames[0] + 1 + index)
         always.step_frame(index, frames[0] + 1 + index)
         plain.step_frame()
-        plain_4x.step_frame()
-    assert never.frames_at == {1: 12, 2: 0, 4: 0} and always.frames_at == {1: 0, 2: 0, 4: 12}
+        plain_finest.step_frame()
+    assert never.frames_at == {1: 12, 2: 0, 4: 0, 8: 0} and always.frames_at == {1: 0, 2: 0, 4: 0, 8: 12}
     assert np.array_equal(never.solver.positions(), plain.positions())
-    moved = np.abs(plain_4x.positions() - refined_model.particle_position).max()
+    moved = np.abs(plain_finest.positions() - refined_model.particle_position).max()
     assert moved > 0.01  # [m] the rig carried the cape
-    assert np.abs(always.solver.positions() - plain_4x.positions()).max() < 1e-4 * moved
+    assert np.abs(always.solver.positions() - plain_finest.positions()).max() < 1e-4 * moved
 
 
 def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
@@ -91,7 +94,7 @@ def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
     assert document["max_strain_target"] == 0.1
     substeps = [row["substeps"] for row in document["frames"]]
     refined = sum(s == 80 for s in substeps)
-    assert set(substeps) <= {40, 80, 160} and 1 <= refined <= len(substeps) // 4
+    assert set(substeps) <= {40, 80, 160, 320} and 1 <= refined <= len(substeps) // 4
     assert max(row["strain_max"] for row in document["frames"]) <= 0.1
     assert f"{refined} frames at 2x the substeps (max strain 10%)" in out
 
@@ -133,7 +136,7 @@ def test_a_negative_max_strain_is_one_clear_error(tmp_path, run_cli):
 
 def test_only_the_stages_own_solver_captures_its_graph_before_the_frames(tmp_path, monkeypatch):
     # Capturing costs ~0.5 ms a launch on the CPU: the finer solvers of refined frames
-    # capture theirs when a frame first needs them (the 4x one of a run that never
+    # capture theirs when a frame first needs them (the 8x one of a run that never
     # refines that far would cost seconds for nothing).
     from usdcloth.simulate import simulate
 

@@ -100,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="a drape's coarse levels move their representative points only, not carried down "
                               "to the rest (cloth:coarseProlongation)")
         sub.add_argument("--max-strain", type=_strain, metavar="F",
-                         help="run a frame again at 2x, then 4x the substeps while its max edge strain passes F "
+                         help="run a frame again at 2x, 4x, then 8x the substeps while its max edge strain passes F "
                               "(0.05 for 5%%; 0 off; cloth:maxStrain)")
         sub.add_argument("--prims", type=_prim_paths, metavar="PATHS",
                          help="comma-separated prim paths: compose only these subtrees (a population mask)")

@@ -46,7 +46,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"{settings.substeps} substeps x {settings.iterations} iterations ({settings.method}"
         f"{', no contact strain limit' if unlimited else ''}"
         f"{', coarse levels not carried down' if not settings.coarse_prolongation else ''}"
-        f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x the substeps' if settings.max_strain > 0 else ''}"
+        f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x, 8x the substeps' if settings.max_strain > 0 else ''}"
         f"); gravity ({gravity}) m/s^2",
     ]
     for cloth in scene.cloths:

@@ -3,7 +3,7 @@
 
 Most of a drape's strain comes in a few frames (a landing on a table's rim), so
 instead of more substeps for every frame, a frame whose end-of-frame max edge
-strain passes the target runs again from its start at 2x, then 4x the substeps
+strain passes the target runs again from its start at 2x, 4x, then 8x the substeps
 (REFINE_FACTORS), and the last is kept whatever it gives. One solver per factor
 shares the host model; the collider and attachment poses, sampled at the finest
 factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
@@ -87,7 +87,7 @@ class FrameRefiner:
         return metrics, solver.substeps
 
     def summary(self) -> str:
-        """How many frames were kept at each factor, e.g. "9 frames at 2x, 1 at 4x"."""
+        """How many frames were kept at each factor, e.g. "9 frames at 2x, 1 frame at 4x"."""
         refined = [(factor, count) for factor, count in self.frames_at.items() if factor > 1 and count]
         if not refined:
             return f"no frame past max strain {100 * self.max_strain:g}%"

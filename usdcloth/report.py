@@ -1,7 +1,7 @@
 """``usdcloth report``: speed against error for a sweep of solver settings.
 
 For each (substeps, iterations) and max-strain target (0: none; else the frames
-past it run again at 2x, then 4x the substeps, ``refine.FrameRefiner``) the scene
+past it run again at 2x, 4x, then 8x the substeps, ``refine.FrameRefiner``) the scene
 runs on the chosen device, timed per frame after a warm-up frame, with its metrics; its trajectory is compared
 with a converged reference of the same model (``reference.ReferenceSolver``:
 float64, many more substeps) as RMS and max position error over the run, in

@@ -129,7 +129,8 @@ class StageInfo:
 
 
 # Multiples of the substeps a frame may run at when SolverSettings.max_strain is on (refine.py).
-REFINE_FACTORS = (1, 2, 4)
+# 8x reaches 1% on the hanging grid and the cape, where 4x left 1.12% and 1.70% (ACCURACY.md).
+REFINE_FACTORS = (1, 2, 4, 8)
 
 
 @dataclass
@@ -138,7 +139,7 @@ class SolverSettings:
     iterations: int = 1
     method: str = SolverMethod.GAUSS_SEIDEL
     contact_strain_limit: bool = True  # a stretch-limit pass and frictionless collisions after each substep's collisions
-    max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, then 4x the substeps; 0: off
+    max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, 4x, then 8x the substeps; 0: off
     coarse_prolongation: bool = True  # a drape's coarse levels carried down to its points (model.Prolongation)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
 

@@ -58,7 +58,7 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
     substeps: IntProperty(name="Substeps", default=10, min=1)
     max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
                               description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
-                                          "2x, then 4x the substeps; 0 is off (cloth:maxStrain)")
+                                          "2x, 4x, then 8x the substeps; 0 is off (cloth:maxStrain)")
     coarse_prolongation: BoolProperty(name="Carry coarse levels down", default=True,
                                       description="For cloth that nothing pins: the coarse stretch limits move "
                                                   "every point, not their representatives alone; less stretch, a "
