@@ -1,5 +1,6 @@
 """Frames run again at more substeps past a max-strain target (usdcloth.refine)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -77,10 +78,34 @@ def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_the_fines
         plain.step_frame()
         plain_finest.step_frame()
     assert never.frames_at == {1: 12, 2: 0, 4: 0, 8: 0} and always.frames_at == {1: 0, 2: 0, 4: 0, 8: 12}
+    # The first frame tries every factor; the others start one below the last frame's 8x.
+    assert never.substeps_run == 12 * substeps
+    assert always.substeps_run == substeps * (sum(REFINE_FACTORS) + 11 * sum(REFINE_FACTORS[-2:]))
     assert np.array_equal(never.solver.positions(), plain.positions())
     moved = np.abs(plain_finest.positions() - refined_model.particle_position).max()
     assert moved > 0.01  # [m] the rig carried the cape
     assert np.abs(always.solver.positions() - plain_finest.positions()).max() < 1e-4 * moved
+
+
+def test_a_frame_starts_one_factor_below_the_one_the_frame_before_kept(monkeypatch):
+    # Scripted strains: the first frame passes only at the finest factor, the frames after
+    # it at any; each then starts a factor lower than the one before kept, down to 1x.
+    scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=(1, 6), max_strain=0.01))
+    refiner = FrameRefiner(build_model(scene), max_strain=0.01, frame_dt=scene.frame_dt,
+                           substeps=scene.settings.substeps, device="cpu")
+    finest = len(REFINE_FACTORS) - 1
+    attempts = []
+    for level, probe in enumerate(refiner.probes):
+        def scripted(frame, level=level, measure=probe.measure):
+            attempts.append((frame, REFINE_FACTORS[level]))
+            strain = 0.02 if frame == 2 and level < finest else 0.0
+            return dataclasses.replace(measure(frame), strain_max=strain)
+
+        monkeypatch.setattr(probe, "measure", scripted)
+    for index in range(5):
+        refiner.step_frame(index, 2 + index)
+    assert attempts == [(2, 1), (2, 2), (2, 4), (2, 8), (3, 4), (4, 2), (5, 1), (6, 1)]
+    assert refiner.frames_at == {1: 2, 2: 1, 4: 1, 8: 1}
 
 
 def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):

@@ -4,7 +4,10 @@
 Most of a drape's strain comes in a few frames (a landing on a table's rim), so
 instead of more substeps for every frame, a frame whose end-of-frame max edge
 strain passes the target runs again from its start at 2x, 4x, then 8x the substeps
-(REFINE_FACTORS), and the last is kept whatever it gives. One solver per factor
+(REFINE_FACTORS), and the last is kept whatever it gives. Hard frames come in runs (a
+gust, a landing, a hop), so a frame starts one factor below the one the frame before
+kept, skipping attempts that would fail: 12-21% fewer substeps run on the hanging
+grid, cape and flag at a 1% target, the same strain (ACCURACY.md). One solver per factor
 shares the host model; the collider and attachment poses, sampled at the finest
 factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
 the others. Deciding needs the frame's strain on the host: one synchronisation a
@@ -44,7 +47,8 @@ def model_at(model: Model, substeps: int) -> Model:
 
 class FrameRefiner:
     """Steps ``model`` frame by frame at ``substeps``, running a frame again at each of
-    REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-]."""
+    REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-], from
+    one factor below the one the frame before kept."""
 
     def __init__(self, model: Model, *, max_strain: float, frame_dt: float, substeps: int, **solver_options):
         self.max_strain = float(max_strain)
@@ -52,6 +56,8 @@ class FrameRefiner:
                                **solver_options) for factor in REFINE_FACTORS]
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
+        self.substeps_run = 0  # every attempt's substeps, those not kept included
+        self._kept_level = 0  # the index in REFINE_FACTORS of the last frame's kept attempt
         # The state ``solver`` holds, on the host: the next frame's start and this one's output.
         self._state = (self.solver.positions(), self.solver.velocities())
 
@@ -69,14 +75,18 @@ class FrameRefiner:
         metrics) and leave its end state in ``solver`` (and ``positions``). Returns the
         kept attempt's metrics and substeps."""
         start = self._state
-        for level, (solver, probe) in enumerate(zip(self.solvers, self.probes)):
+        first = max(0, self._kept_level - 1)
+        for level in range(first, len(self.solvers)):
+            solver, probe = self.solvers[level], self.probes[level]
             if level > 0:
                 solver.load_state(*start)
             solver.set_frame(index)
             solver.step_frame()
+            self.substeps_run += solver.substeps
             metrics = probe.measure(frame)
-            if metrics.strain_max <= self.max_strain or level == len(self.solvers) - 1:
+            if metrics.strain_max <= self.max_strain:
                 break
+        self._kept_level = level
         self.frames_at[REFINE_FACTORS[level]] += 1
         positions = solver.positions()
         if level > 0:
