@@ -121,7 +121,9 @@ def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
     refined = sum(s == 80 for s in substeps)
     assert set(substeps) <= {40, 80, 160, 320} and 1 <= refined <= len(substeps) // 4
     assert max(row["strain_max"] for row in document["frames"]) <= 0.1
-    assert f"{refined} frames at 2x the substeps (max strain 10%)" in out
+    # Each refined frame ran at 1x, then 2x; the frame after one starts at 1x again.
+    cost = (len(substeps) + 2 * refined) / len(substeps)
+    assert f"{refined} frames at 2x the substeps (max strain 10%; {cost:.2f}x the substeps run)" in out
 
 
 def test_after_a_refined_frame_the_base_solver_holds_the_kept_attempts_state():

@@ -97,9 +97,12 @@ class FrameRefiner:
         return metrics, solver.substeps
 
     def summary(self) -> str:
-        """How many frames were kept at each factor, e.g. "9 frames at 2x, 1 frame at 4x"."""
+        """How many frames were kept at each factor and what the attempts cost, e.g. "9
+        frames at 2x, 1 frame at 4x the substeps (max strain 5%; 1.4x the substeps run)"."""
         refined = [(factor, count) for factor, count in self.frames_at.items() if factor > 1 and count]
         if not refined:
             return f"no frame past max strain {100 * self.max_strain:g}%"
         parts = [f"{count} frame{'s' if count != 1 else ''} at {factor}x" for factor, count in refined]
-        return f"{', '.join(parts)} the substeps (max strain {100 * self.max_strain:g}%)"
+        plain = self.solver.substeps * sum(self.frames_at.values())  # what the run costs without a target
+        return (f"{', '.join(parts)} the substeps (max strain {100 * self.max_strain:g}%; "
+                f"{self.substeps_run / plain:.2f}x the substeps run)")
