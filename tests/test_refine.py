@@ -78,19 +78,20 @@ def test_the_cape_refined_never_or_always_matches_plain_runs_at_1x_and_the_fines
         plain.step_frame()
         plain_finest.step_frame()
     assert never.frames_at == {1: 12, 2: 0, 4: 0, 8: 0} and always.frames_at == {1: 0, 2: 0, 4: 0, 8: 12}
-    # The first frame tries every factor; the others start one below the last frame's 8x.
+    # The first frame tries every factor; the others start at the finest, where it failed.
     assert never.substeps_run == 12 * substeps
-    assert always.substeps_run == substeps * (sum(REFINE_FACTORS) + 11 * sum(REFINE_FACTORS[-2:]))
+    assert always.substeps_run == substeps * (sum(REFINE_FACTORS) + 11 * finest)
     assert np.array_equal(never.solver.positions(), plain.positions())
     moved = np.abs(plain_finest.positions() - refined_model.particle_position).max()
     assert moved > 0.01  # [m] the rig carried the cape
     assert np.abs(always.solver.positions() - plain_finest.positions()).max() < 1e-4 * moved
 
 
-def test_a_frame_starts_one_factor_below_the_one_the_frame_before_kept(monkeypatch):
-    # Scripted strains: the first frame passes only at the finest factor, the frames after
-    # it at any; each then starts a factor lower than the one before kept, down to 1x.
-    scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=(1, 6), max_strain=0.01))
+def test_a_frame_starts_where_the_frame_before_ended(monkeypatch):
+    # Scripted strains: frame 2 passes only at the finest factor, frame 4 only from 4x, the
+    # others at any. A frame that climbed starts the next at its factor; one that passed
+    # at its first attempt lets the next start a factor lower, down to 1x.
+    scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=(1, 8), max_strain=0.01))
     refiner = FrameRefiner(build_model(scene), max_strain=0.01, frame_dt=scene.frame_dt,
                            substeps=scene.settings.substeps, device="cpu")
     finest = len(REFINE_FACTORS) - 1
@@ -98,14 +99,14 @@ def test_a_frame_starts_one_factor_below_the_one_the_frame_before_kept(monkeypat
     for level, probe in enumerate(refiner.probes):
         def scripted(frame, level=level, measure=probe.measure):
             attempts.append((frame, REFINE_FACTORS[level]))
-            strain = 0.02 if frame == 2 and level < finest else 0.0
+            strain = 0.02 if (frame == 2 and level < finest) or (frame == 5 and level < 2) else 0.0
             return dataclasses.replace(measure(frame), strain_max=strain)
 
         monkeypatch.setattr(probe, "measure", scripted)
-    for index in range(5):
+    for index in range(7):
         refiner.step_frame(index, 2 + index)
-    assert attempts == [(2, 1), (2, 2), (2, 4), (2, 8), (3, 4), (4, 2), (5, 1), (6, 1)]
-    assert refiner.frames_at == {1: 2, 2: 1, 4: 1, 8: 1}
+    assert attempts == [(2, 1), (2, 2), (2, 4), (2, 8), (3, 8), (4, 4), (5, 2), (5, 4), (6, 4), (7, 2), (8, 1)]
+    assert refiner.frames_at == {1: 1, 2: 1, 4: 3, 8: 2}
 
 
 def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
@@ -121,8 +122,13 @@ def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):
     refined = sum(s == 80 for s in substeps)
     assert set(substeps) <= {40, 80, 160, 320} and 1 <= refined <= len(substeps) // 4
     assert max(row["strain_max"] for row in document["frames"]) <= 0.1
-    # Each refined frame ran at 1x, then 2x; the frame after one starts at 1x again.
-    cost = (len(substeps) + 2 * refined) / len(substeps)
+    # What the attempts cost, from the factors kept: a frame runs every factor from where
+    # it starts up to the one it keeps (below the target, it never fails at the finest).
+    run, first = 0, 0
+    for kept in (REFINE_FACTORS.index(s // 40) for s in substeps):
+        run += sum(REFINE_FACTORS[first:kept + 1])
+        first = kept if kept > first else max(0, kept - 1)
+    cost = run / len(substeps)
     assert f"{refined} frames at 2x the substeps (max strain 10%; {cost:.2f}x the substeps run)" in out
 
 

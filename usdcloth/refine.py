@@ -5,9 +5,11 @@ Most of a drape's strain comes in a few frames (a landing on a table's rim), so
 instead of more substeps for every frame, a frame whose end-of-frame max edge
 strain passes the target runs again from its start at 2x, 4x, then 8x the substeps
 (REFINE_FACTORS), and the last is kept whatever it gives. Hard frames come in runs (a
-gust, a landing, a hop), so a frame starts one factor below the one the frame before
-kept, skipping attempts that would fail: 12-21% fewer substeps run on the hanging
-grid, cape and flag at a 1% target, the same strain (ACCURACY.md). One solver per factor
+gust, a landing, a hop), so a frame starts where the frame before ended: at the factor
+it kept if it had to climb to it (or failed at the finest), one factor lower if it
+passed at its first attempt. That skips the attempts that would fail and steps down
+one factor a frame once the run is over: at a 1% target 23-38% fewer substeps run on
+the hanging grid, cape and flag than from 1x each frame (ACCURACY.md). One solver per factor
 shares the host model; the collider and attachment poses, sampled at the finest
 factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
 the others. Deciding needs the frame's strain on the host: one synchronisation a
@@ -47,8 +49,8 @@ def model_at(model: Model, substeps: int) -> Model:
 
 class FrameRefiner:
     """Steps ``model`` frame by frame at ``substeps``, running a frame again at each of
-    REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-], from
-    one factor below the one the frame before kept."""
+    REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-],
+    starting where the frame before ended (``_first_level``)."""
 
     def __init__(self, model: Model, *, max_strain: float, frame_dt: float, substeps: int, **solver_options):
         self.max_strain = float(max_strain)
@@ -57,7 +59,9 @@ class FrameRefiner:
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
         self.substeps_run = 0  # every attempt's substeps, those not kept included
-        self._kept_level = 0  # the index in REFINE_FACTORS of the last frame's kept attempt
+        # Where the next frame starts, an index in REFINE_FACTORS: the last frame's kept
+        # factor if it climbed to it or failed at the finest, one lower if it passed at once.
+        self._first_level = 0
         # The state ``solver`` holds, on the host: the next frame's start and this one's output.
         self._state = (self.solver.positions(), self.solver.velocities())
 
@@ -75,7 +79,7 @@ class FrameRefiner:
         metrics) and leave its end state in ``solver`` (and ``positions``). Returns the
         kept attempt's metrics and substeps."""
         start = self._state
-        first = max(0, self._kept_level - 1)
+        first = self._first_level
         for level in range(first, len(self.solvers)):
             solver, probe = self.solvers[level], self.probes[level]
             if level > 0:
@@ -86,7 +90,8 @@ class FrameRefiner:
             metrics = probe.measure(frame)
             if metrics.strain_max <= self.max_strain:
                 break
-        self._kept_level = level
+        passed_at_once = level == first and metrics.strain_max <= self.max_strain
+        self._first_level = max(0, level - 1) if passed_at_once else level
         self.frames_at[REFINE_FACTORS[level]] += 1
         positions = solver.positions()
         if level > 0:
