@@ -11,7 +11,9 @@ from usdcloth.errors import UsdClothError
 from usdcloth.model import build_model
 from usdcloth.reader import read_stage
 from usdcloth.reference import ReferenceSolver
-from usdcloth.report import SettingResult, pareto_front, run_report
+from usdcloth.refine import FrameRefiner
+from usdcloth.report import SettingResult, pareto_front, run_report, setting_label
+from usdcloth.scene import REFINE_FACTORS
 from usdcloth.solver import Solver
 
 
@@ -65,13 +67,25 @@ def test_report_errors_fall_with_substeps_and_files_are_written(tmp_path, run_cl
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path):
+def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path, monkeypatch):
     # 8 x 8 cloth pinned along an edge at 2 substeps: the swing passes 3% in some frames.
     source = swinging_stage(tmp_path)
+    events = []  # the frames' timing must not hold a finer solver's first capture
+    real_prepare, real_step = Solver.prepare, FrameRefiner.step_frame
+    monkeypatch.setattr(Solver, "prepare", lambda self, capture=True: (events.append("capture" if capture else "load"),
+                                                                      real_prepare(self, capture=capture))[1])
+    monkeypatch.setattr(FrameRefiner, "step_frame", lambda self, *a: (events.append("frame"), real_step(self, *a))[1])
     results, _ = run_report(str(source), [2], [1], device="cpu", reference_substeps=32, max_strains=[0.0, 0.03])
+    assert events.count("frame") == 12 and "capture" not in events[events.index("frame"):]
     plain, refined = results
     assert plain.max_strain_target == 0.0 and plain.refined_frames == 0 and plain.default is False
     assert refined.max_strain_target == 0.03 and 1 <= refined.refined_frames <= 12
+    # A frame kept at 1x ran 2 substeps, a refined one 4 at least (2x, where the frame before
+    # climbed to it), every factor's at most.
+    assert plain.substeps_run == 2
+    assert 2 + 2 * refined.refined_frames / 12 <= refined.substeps_run <= 2 * sum(REFINE_FACTORS)
+    assert f"max 3% ({refined.refined_frames} refined, {refined.substeps_run / 2:.2f}x the substeps)" in \
+        setting_label(refined)
     assert refined.strain_max < plain.strain_max and plain.strain_max > 0.03
     assert refined.rms_error_m < plain.rms_error_m  # the refined frames move closer to the reference
 

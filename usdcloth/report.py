@@ -48,6 +48,7 @@ class SettingResult:
     energy_change_percent: float  # (E_end - E_start) / |E_start|
     max_strain_target: float = 0.0  # [-] 0: every frame at ``substeps``
     refined_frames: int = 0  # frames that ran again at more substeps
+    substeps_run: float = 0.0  # substeps a frame, every attempt of a refined frame counted (the work)
     strain_end: float = 0.0  # max edge strain at the last frame [-] (what a settling scene keeps)
     pareto: bool = False
     default: bool = False
@@ -110,6 +111,8 @@ def _run_setting(model, frame_dt: float, substeps: int, iterations: int, target:
         refiner = FrameRefiner(model, max_strain=target, frame_dt=frame_dt, substeps=substeps,
                                iterations=iterations, device=device)
         solver = refiner.solver
+        for each in refiner.solvers:  # captured here, not inside the first frame each refines
+            each.prepare()
     else:
         solver = Solver(model, frame_dt=frame_dt, substeps=substeps, iterations=iterations, device=device)
     probe = MetricsProbe(solver)
@@ -139,15 +142,18 @@ def _run_setting(model, frame_dt: float, substeps: int, iterations: int, target:
         penetration_max_m=max(m.penetration_max for m in metrics),
         energy_change_percent=100 * (metrics[-1].total_energy - start_energy) / max(abs(start_energy), 1e-30),
         max_strain_target=target, refined_frames=frame_count - refiner.frames_at[1] if refiner else 0,
+        substeps_run=refiner.substeps_run / frame_count if refiner else float(substeps),
         strain_end=metrics[-1].strain_max,
         default=(substeps, iterations) == DEFAULT and target == 0)
 
 
 def setting_label(r: SettingResult) -> str:
-    """ "10 x 1", or "10 x 1, max 3% (2 refined)" with a max-strain target."""
+    """ "10 x 1", or "10 x 1, max 3% (2 refined, 1.08x the substeps)" with a max-strain
+    target (the substeps run a frame, every attempt counted, over ``substeps``)."""
     label = f"{r.substeps} x {r.iterations}"
     if r.max_strain_target > 0:
-        label += f", max {100 * r.max_strain_target:g}% ({r.refined_frames} refined)"
+        label += (f", max {100 * r.max_strain_target:g}% ({r.refined_frames} refined, "
+                  f"{r.substeps_run / r.substeps:.2f}x the substeps)")
     return label
 
 
