@@ -103,7 +103,7 @@ class FrameRefiner:
 
     def summary(self) -> str:
         """How many frames were kept at each factor and what the attempts cost, e.g. "9
-        frames at 2x, 1 frame at 4x the substeps (max strain 5%; 1.4x the substeps run)"."""
+        frames at 2x, 1 frame at 4x the substeps (max strain 5%; 1.40x the substeps run)"."""
         refined = [(factor, count) for factor, count in self.frames_at.items() if factor > 1 and count]
         if not refined:
             return f"no frame past max strain {100 * self.max_strain:g}%"

@@ -139,7 +139,8 @@ class SolverSettings:
     iterations: int = 1
     method: str = SolverMethod.GAUSS_SEIDEL
     contact_strain_limit: bool = True  # a stretch-limit pass and frictionless collisions after each substep's collisions
-    max_strain: float = 0.0  # [-] a frame whose max edge strain passes it runs again at 2x, 4x, then 8x the substeps; 0: off
+    # [-] a frame whose max edge strain passes it runs again at 2x, 4x, then 8x the substeps; 0: off
+    max_strain: float = 0.0
     coarse_prolongation: bool = True  # a drape's coarse levels carried down to its points (model.Prolongation)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
 
