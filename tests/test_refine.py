@@ -10,7 +10,7 @@ from conftest import SAMPLES
 from usdcloth.errors import UsdClothError
 from usdcloth.model import build_model, particle_model
 from usdcloth.reader import ReadOptions, read_stage
-from usdcloth.refine import FrameRefiner, model_at
+from usdcloth.refine import EAGER_FRAMES_BEFORE_CAPTURE, FrameRefiner, model_at
 from usdcloth.scene import REFINE_FACTORS
 from usdcloth.solver import Solver
 
@@ -107,6 +107,28 @@ def test_a_frame_starts_where_the_frame_before_ended(monkeypatch):
         refiner.step_frame(index, 2 + index)
     assert attempts == [(2, 1), (2, 2), (2, 4), (2, 8), (3, 8), (4, 4), (5, 2), (5, 4), (6, 4), (7, 2), (8, 1)]
     assert refiner.frames_at == {1: 1, 2: 1, 4: 3, 8: 2}
+
+
+def test_a_finer_solver_on_the_cpu_runs_eagerly_before_it_captures_and_gives_the_same_frames():
+    # Every frame fails its target, so from the second on each starts at the finest factor;
+    # that solver launches eagerly for its first frames, then captures. The positions match a
+    # refiner whose solvers were all captured first, bit for bit.
+    scene = read_stage(str(SAMPLES / "cape.usda"), ReadOptions(frames=(1, 7), max_strain=0.01))
+    options = dict(max_strain=1e-9, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
+    model = build_model(scene)
+    lazy, captured = FrameRefiner(model, **options), FrameRefiner(model, **options)
+    for solver in captured.solvers:
+        solver.prepare()
+    finest = lazy.solvers[-1]
+    awaited = []
+    for index in range(6):
+        awaited.append(finest.awaits_capture)
+        lazy.step_frame(index, 2 + index)
+        captured.step_frame(index, 2 + index)
+        assert np.array_equal(lazy.positions(), captured.positions())
+    # Stepped eagerly in its first EAGER_FRAMES_BEFORE_CAPTURE frames, captured in the next.
+    assert awaited == [True] * (EAGER_FRAMES_BEFORE_CAPTURE + 1) + [False] * (5 - EAGER_FRAMES_BEFORE_CAPTURE)
+    assert not finest.awaits_capture
 
 
 def test_simulate_reruns_only_the_frames_past_the_target(tmp_path, run_cli):

@@ -12,7 +12,11 @@ one factor a frame once the run is over: at a 1% target 23-38% fewer substeps ru
 the hanging grid, cape and flag than from 1x each frame (ACCURACY.md). One solver per factor
 shares the host model; the collider and attachment poses, sampled at the finest
 factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
-the others. Deciding needs the frame's strain on the host: one synchronisation a
+the others. On the CPU a finer solver steps its first EAGER_FRAMES_BEFORE_CAPTURE
+frames launch by launch and captures its frame graph only when it is needed again: a
+capture costs about three eager frames there (the tablecloth's 80-substep solver: 573
+against 180 ms), so a factor that two landing frames need never pays for one. Deciding
+needs the frame's strain on the host: one synchronisation a
 frame (a run without a target keeps its pipelined readback).
 """
 
@@ -26,6 +30,11 @@ from .metrics import FrameMetrics, MetricsProbe
 from .model import Model
 from .scene import REFINE_FACTORS
 from .solver import Solver
+
+# Frames a finer solver steps launch by launch on the CPU before it captures its frame graph:
+# a capture costs about three eager frames there (ACCURACY.md), so a factor used at most this
+# often never pays for one, and one used more pays at most twice what it would have.
+EAGER_FRAMES_BEFORE_CAPTURE = 3
 
 
 def model_at(model: Model, substeps: int) -> Model:
@@ -59,6 +68,7 @@ class FrameRefiner:
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
         self.substeps_run = 0  # every attempt's substeps, those not kept included
+        self._frames_stepped = [0] * len(REFINE_FACTORS)  # attempts each solver has run
         # Where the next frame starts, an index in REFINE_FACTORS: the last frame's kept
         # factor if it climbed to it or failed at the finest, one lower if it passed at once.
         self._first_level = 0
@@ -85,7 +95,12 @@ class FrameRefiner:
             if level > 0:
                 solver.load_state(*start)
             solver.set_frame(index)
-            solver.step_frame()
+            if self._steps_eagerly(level):
+                with solver.launching_eagerly():
+                    solver.step_frame()
+            else:
+                solver.step_frame()
+            self._frames_stepped[level] += 1
             self.substeps_run += solver.substeps
             metrics = probe.measure(frame)
             if metrics.strain_max <= self.max_strain:
@@ -100,6 +115,13 @@ class FrameRefiner:
         # frame starts from exactly those).
         self._state = (positions, self.solver.velocities())
         return metrics, solver.substeps
+
+    def _steps_eagerly(self, level: int) -> bool:
+        """Whether the solver of ``level`` runs its next frame launch by launch: a finer
+        one on the CPU, for its first EAGER_FRAMES_BEFORE_CAPTURE frames, while uncaptured."""
+        solver = self.solvers[level]
+        return (level > 0 and not solver.device.is_cuda and solver.awaits_capture
+                and self._frames_stepped[level] < EAGER_FRAMES_BEFORE_CAPTURE)
 
     def summary(self) -> str:
         """How many frames were kept at each factor and what the attempts cost, e.g. "9

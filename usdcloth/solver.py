@@ -566,7 +566,7 @@ class Solver:
         if self.has_attachments:
             self.attachment_poses.refresh(self._frame_index)
         self._frame_index += 1
-        if (self.use_graph and self._graph is None) or (self.use_substep_graphs and self._substep_graphs is None):
+        if self.awaits_capture:
             self.prepare()
         if self._graph is not None:
             wp.capture_launch(self._graph)
@@ -627,6 +627,12 @@ class Solver:
         if self.colliders is not None and int(index) != self._frame_index:
             self.colliders.forget_clearances()  # they hold for the frame that follows only
         self._frame_index = int(index)
+
+    @property
+    def awaits_capture(self) -> bool:
+        """Whether the next ``step_frame`` would capture a graph first (the solver uses
+        graphs and has not captured them yet)."""
+        return (self.use_graph and self._graph is None) or (self.use_substep_graphs and self._substep_graphs is None)
 
     @contextlib.contextmanager
     def launching_eagerly(self):
