@@ -13,7 +13,7 @@ the hanging grid, cape and flag than from 1x each frame (ACCURACY.md). One solve
 shares the host model; the collider and attachment poses, sampled at the finest
 factor's substep boundaries (``SolverSettings.pose_substeps``), are subsampled for
 the others. On the CPU a finer solver steps its first EAGER_FRAMES_BEFORE_CAPTURE
-frames launch by launch and captures its frame graph only when it is needed again: a
+frames launch by launch and captures its frame graph at the frame after those: a
 capture costs about three eager frames there (the tablecloth's 80-substep solver: 573
 against 180 ms), so a factor that two landing frames need never pays for one. Deciding
 needs the frame's strain on the host: one synchronisation a
