@@ -72,9 +72,17 @@ def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path, mo
     source = swinging_stage(tmp_path)
     events = []  # the frames' timing must not hold a finer solver's first capture
     real_prepare, real_step = Solver.prepare, FrameRefiner.step_frame
-    monkeypatch.setattr(Solver, "prepare", lambda self, capture=True: (events.append("capture" if capture else "load"),
-                                                                      real_prepare(self, capture=capture))[1])
-    monkeypatch.setattr(FrameRefiner, "step_frame", lambda self, *a: (events.append("frame"), real_step(self, *a))[1])
+
+    def recording_prepare(self, capture=True):
+        events.append("capture" if capture else "load")
+        real_prepare(self, capture=capture)
+
+    def recording_step(self, *args):
+        events.append("frame")
+        return real_step(self, *args)
+
+    monkeypatch.setattr(Solver, "prepare", recording_prepare)
+    monkeypatch.setattr(FrameRefiner, "step_frame", recording_step)
     results, _ = run_report(str(source), [2], [1], device="cpu", reference_substeps=32, max_strains=[0.0, 0.03])
     assert events.count("frame") == 12 and "capture" not in events[events.index("frame"):]
     plain, refined = results

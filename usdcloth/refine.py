@@ -67,7 +67,6 @@ class FrameRefiner:
                                **solver_options) for factor in REFINE_FACTORS]
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
-        self.substeps_run = 0  # every attempt's substeps, those not kept included
         self._frames_stepped = [0] * len(REFINE_FACTORS)  # attempts each solver has run
         # Where the next frame starts, an index in REFINE_FACTORS: the last frame's kept
         # factor if it climbed to it or failed at the finest, one lower if it passed at once.
@@ -101,12 +100,11 @@ class FrameRefiner:
             else:
                 solver.step_frame()
             self._frames_stepped[level] += 1
-            self.substeps_run += solver.substeps
             metrics = probe.measure(frame)
-            if metrics.strain_max <= self.max_strain:
+            passed = metrics.strain_max <= self.max_strain
+            if passed:
                 break
-        passed_at_once = level == first and metrics.strain_max <= self.max_strain
-        self._first_level = max(0, level - 1) if passed_at_once else level
+        self._first_level = max(0, level - 1) if passed and level == first else level
         self.frames_at[REFINE_FACTORS[level]] += 1
         positions = solver.positions()
         if level > 0:
@@ -115,6 +113,11 @@ class FrameRefiner:
         # frame starts from exactly those).
         self._state = (positions, self.solver.velocities())
         return metrics, solver.substeps
+
+    @property
+    def substeps_run(self) -> int:
+        """Substeps stepped so far, every attempt counted, those not kept included."""
+        return sum(count * solver.substeps for count, solver in zip(self._frames_stepped, self.solvers))
 
     def _steps_eagerly(self, level: int) -> bool:
         """Whether the solver of ``level`` runs its next frame launch by launch: a finer
