@@ -53,6 +53,11 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      ahead against no skip (mesh_collide_variants.py: the settled mesh drape, 256^2 and 1024^2),
      and Nsight Compute's occupancy, launch and warp-state (stall) sections of two mesh passes
      in the 1024^2 drape's third frame.
+ 22. a rigid mesh's contact faces carried from one substep into the next
+     (``DeviceColliders.carry_contact_faces``, the default) against every substep's first pass
+     querying the BVH for every point (mesh_collide_variants.py ``no-carry``, ``limit-no-carry``):
+     the settled mesh drape on 100k triangles, 256^2 and 1024^2, without and with the contact
+     strain limit.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -226,6 +231,10 @@ def main():
         run("far points", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
                                    "--far-points", "query,skip,query,skip", "--json", f"{OUT}/far_points.json"],
             0.5, minimum=120.0)
+    if "22" in steps:
+        run("contact faces carried", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024", "--variants",
+                                      "no-carry,limit-contact-faces,limit-no-carry", "--bvh", "sah:2", "--json",
+                                      f"{OUT}/carried_faces.json"], 0.5, minimum=120.0)
     if "21" in steps:
         run("far points' lookahead", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024",
                                       "--variants", "current,skip,skip-2,skip-0.5", "--bvh", "sah:2", "--json",

@@ -20,7 +20,12 @@ beside this file's output and imported as a module of its own:
 - ``limit-full-pass`` and ``limit-contact-faces`` (not edits: the kernel as it is, on the
   solver's BVH): the contact strain limit on, its second, frictionless collision pass once
   the whole mesh pass again (as before the contact faces were kept) and once
-  reusing the faces the first pass found (the solver's).
+  reusing the faces the first pass found (the solver's);
+- ``no-carry`` and ``limit-no-carry`` (not edits either, on the solver's BVH): each substep's
+  first pass querying the BVH for every point instead of starting from the contact faces the
+  substep before ended on (``DeviceColliders.carry_contact_faces``), without and with the
+  contact strain limit; compare them with ``current`` on ``--bvh sah:2`` and with
+  ``limit-contact-faces``.
 
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
 (``colliders.MESH_BVH_OPTIONS``, SAH with 2 triangles a leaf; "default" is Warp's own choice,
@@ -56,6 +61,14 @@ from usdcloth.launch_plan import DEFAULT_BLOCK_DIM
 from usdcloth.solver import Solver
 
 SOURCE = Path(mesh_collide.__file__)
+# Variants that are solver settings, not edits of the kernel: (contact strain limit, the second
+# pass reusing the first pass's faces, faces carried from one substep into the next).
+SETTINGS = {
+    "limit-full-pass": (True, False, True),
+    "limit-contact-faces": (True, True, True),
+    "no-carry": (False, True, False),
+    "limit-no-carry": (True, True, False),
+}
 EDITS = {
     "current": [],
     "always-sweep": [("sweep = travel > margin", "sweep = travel > 0.0")],
@@ -134,7 +147,7 @@ def main():
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp(prefix="mesh_collide_variants_"))
     names = args.variants.split(",")
-    variants = {name: variant_module(name, folder) for name in names if not name.startswith("limit-")}
+    variants = {name: variant_module(name, folder) for name in names if name not in SETTINGS}
     rows = []
     for size in (int(s) for s in args.sizes.split(",")):
         model = build_model(build_scene("mesh", size, args.triangles, 10, 1))
@@ -150,10 +163,11 @@ def main():
             usdcloth.colliders.MESH_BVH_OPTIONS = bvh_options(bvh)
             try:
                 wp.load_module(module, device=args.device)
+                limit, reuse, carry = SETTINGS.get(name, (False, True, True))
                 solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=1, device=args.device,
-                                contact_strain_limit=name.startswith("limit-"))
-                if name == "limit-full-pass":  # no faces kept: the second pass queries the whole mesh again
-                    solver.colliders.reuse_contact_faces = False
+                                contact_strain_limit=limit)
+                solver.colliders.reuse_contact_faces = reuse  # off: the second pass queries the whole mesh again
+                solver.colliders.carry_contact_faces = carry
                 solver.colliders.skip_far_points = name == "skip" or name.startswith("skip-")
                 solver.load_state(*start)
                 solver.set_frame(args.settle)

@@ -84,6 +84,41 @@ def test_friction_on_a_mesh_stops_a_slide_at_the_coulomb_distance():
     assert solver.positions()[0, 0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
 
 
+@pytest.mark.parametrize("carry", [True, False], ids=["faces-carried", "queried-every-substep"])
+def test_a_slide_with_a_contact_margin_stops_at_the_coulomb_distance_on_the_face_under_it(carry):
+    # With a 2 cm contact thickness the point slides less than the margin a substep, so with faces
+    # carried from one substep into the next, the first pass pushes it off (and applies friction
+    # on) the face the substep before ended on, without a BVH query; the slide crosses the cells
+    # and diagonals of a fine floor, where the point takes the whole pass again. Either way it stops
+    # at v0^2 / (2 mu g), resting at the thickness, and the face it keeps is the one under it.
+    mu, v0, thickness = 0.5, 2.0, 0.02
+    points, counts, indices = quad_grid(41, 41, 10.0, 10.0)  # 0.25 m cells: the slide crosses ~5 faces
+    floor = points[:, [0, 2, 1]]
+    triangles = triangulate(counts, indices)[:, [0, 2, 1]]  # facing +y
+    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, mu,
+                      mesh_points=floor, mesh_triangles=triangles)
+    start = np.array([0.1, thickness, 0.37])
+    model = particle_model([start], masses=[1.0], velocities=[[v0, 0, 0]], gravity=G, thickness=thickness,
+                           friction=mu, colliders=[ground])
+    solver = Solver(model, frame_dt=1 / 24, substeps=40, device="cpu")
+    solver.colliders.carry_contact_faces = carry
+    for _ in range(24):
+        solver.step_frame()
+    x = solver.positions()[0].astype(float)
+    assert x[0] - start[0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
+    assert x[1] == pytest.approx(thickness, abs=1e-5) and x[2] == pytest.approx(start[2], abs=1e-6)
+    state = int(solver.colliders.contact_state.numpy()[0, 0])
+    if not carry:
+        assert state == -1  # a contact leaves no clearance, and no face for the next substep
+        return
+    assert state >= 0 and state % 2 == 0  # a face, and its front side
+    a, b, c = floor[triangles[state // 2]][:, [0, 2]]
+    # x over the face: the same sign of the 2D cross product against each of its edges.
+    u, w = x[0], x[2]
+    sides = [(q[0] - p[0]) * (w - p[1]) - (q[1] - p[1]) * (u - p[0]) for p, q in ((a, b), (b, c), (c, a))]
+    assert all(side > 0 for side in sides) or all(side < 0 for side in sides)
+
+
 def hanging_cloth_and_moving_box(tmp_path, mesh: bool):
     """A 1 m cloth pinned along its top edge, and a 0.3 m box crossing it at 20 m/s."""
     stage = new_stage(tmp_path / "in.usda", frames=(1, 6))
@@ -222,12 +257,13 @@ def test_the_closest_point_on_a_triangle_matches_a_dense_sampling_and_says_when_
         assert bool(inside.numpy()[i]) == bool(np.allclose(out.numpy()[i], projection, atol=1e-5))
 
 
-def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a_whole_mesh_pass():
+def test_passes_off_kept_and_carried_faces_leave_no_point_inside_and_the_cloth_of_whole_mesh_passes():
     # A 24^2 cloth dropped on a 2,000-triangle lumpy sphere, the contact strain limit on: its
     # frictionless second pass pushes a resting point off the face the first pass found (no BVH
-    # query) and gives the others the whole pass again. From the same settled state, one frame
-    # against the whole pass for every point: the same cloth to a tenth of a millimetre; and no
-    # point inside in any frame.
+    # query) and gives the others the whole pass again; the next substep's first pass starts from
+    # the faces the substep before ended on, the same way. From the same settled state, one frame
+    # against the whole pass for every point in either pass: the same cloth to a tenth of a
+    # millimetre; and no point inside in any frame.
     from usdcloth.bench import build_scene
     from usdcloth.metrics import MetricsProbe
     from usdcloth.model import build_model
@@ -238,21 +274,26 @@ def test_the_limits_second_pass_off_the_kept_faces_leaves_no_point_inside_like_a
     for frame in range(16):
         solver.step_frame()
         assert probe.measure(frame).penetration_count == 0, frame
-    # After a substep each entry is a clearance: -1 for the points resting on the mesh (a
-    # contact face in the passes), less for the free ones.
+    # After a substep the points resting on the mesh keep their contact face (>= 0) for the
+    # next substep; the free ones hold a clearance (< -1).
     codes = solver.colliders.contact_state.numpy()[:, 0]
-    assert (codes == -1).sum() > 100 and (codes < -1).sum() > 100
+    assert (codes >= 0).sum() > 100 and (codes < -1).sum() > 100
     start = solver.positions(), solver.velocities()
     ends = []
-    for kept in (True, False):
+    # (the second pass reusing the first pass's faces, the first pass starting from the faces the
+    # substep before ended on): the solver's, the second pass querying every point again, and the
+    # first pass querying every point.
+    for reuse, carry in ((True, True), (False, True), (True, False)):
         again = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
-        again.colliders.reuse_contact_faces = kept
+        again.colliders.reuse_contact_faces = reuse
+        again.colliders.carry_contact_faces = carry
         again.load_state(*start)
         again.set_frame(16)
         again.colliders.deep_check.zero_()
         again.step_frame()
         ends.append(again.positions())
-    assert 0 < np.abs(ends[0] - ends[1]).max() < 1e-4
+    for whole_pass in ends[1:]:
+        assert 0 < np.abs(ends[0] - whole_pass).max() < 1e-4
 
 
 def test_a_deforming_mesh_runs_without_a_frame_graph_on_the_cpu_only():

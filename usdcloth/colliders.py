@@ -122,6 +122,9 @@ class DeviceColliders:
         self.poses = self.mesh_poses = None  # pose tables of the analytic colliders and the meshes
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
         self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
+        # A rigid mesh's contact faces carried from one substep into the next (off: every
+        # substep's first pass queries the BVH for every point, as before the twentieth session).
+        self.carry_contact_faces = True
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
         self._may_skip = None  # per mesh, far_points_may_skip: its sliver check only where skipping is on
 
@@ -232,7 +235,10 @@ class DeviceColliders:
         """The collision passes of substep ``substep`` (0-based within the frame);
         ``frictionless`` with every friction coefficient 0; built with keep_contact_faces,
         it reuses the faces the pass before found (a point resting on one is pushed off it
-        again without a BVH query: ``mesh_collide.pushed_off_kept_face``)."""
+        again without a BVH query: ``mesh_collide.kept_face_contact``). With
+        ``carry_contact_faces`` (set it before the first step: a frame graph keeps the value it
+        was captured with) the substep's first pass starts from the faces the substep before
+        ended on."""
         wp = self.wp
         n = len(state.particle_position)
         outputs = [state.particle_position, state.particle_previous, state.particle_predicted]
@@ -255,5 +261,7 @@ class DeviceColliders:
                                          self.mesh_surface_travel, self.mesh_skippable, self.deep_check, substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.reuse_contact_faces),
+                                         int(not frictionless and self.carry_contact_faces),
+                                         int(self.carry_contact_faces),
                                          int(frictionless or not self.keep_contact_faces)],
                       outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)

@@ -25,7 +25,9 @@ With the contact strain limit, each point's contact face and side from the first
 pass (``contact_state``) is kept for the second, frictionless one
 (``reuse_contact_faces``): after the limit pass has moved the points a little, a
 point still over the inside of its face is pushed off that face again without a
-BVH query (``pushed_off_kept_face``); the others take the whole pass again.
+BVH query (``kept_face_contact``); the others take the whole pass again. A rigid mesh's
+contact faces are carried into the next substep too (``carry_contact_faces``): a point resting
+on a face is pushed off it again in the next substep's first pass, friction included.
 
 Points far from a rigid mesh skip it (``far_from_mesh``): each point and mesh keeps a
 clearance, a lower bound on how far beyond the margin the point's start-of-substep
@@ -186,14 +188,17 @@ def carried_clearance(
 
 
 @wp.func
-def pushed_off_kept_face(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
+def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
     """In the mesh's frame: p pushed out to distance ``margin`` from the face of ``code``
     (``contact_code``), on the side it was put, where p lies over that face's inside:
-    there the face is the nearest one, as it was when the first pass found it, for a point
-    the limit pass moved by a fraction of an edge. Returns (p, whether it did: False for
-    no kept face, or p over the face's edges or corners, where a neighbour may be nearer)."""
+    there the face is the nearest one, as it was when a pass found it, for a point moved
+    by a fraction of an edge since (on a convex stretch of the surface exactly so: the
+    mesh lies behind the face's plane). Returns (p, the outward normal n, the push
+    depth = margin - (p - c) . n (< 0: p is farther than margin, and left where it is),
+    whether p is over the face: False for no kept face, or p over the face's edges or
+    corners, where a neighbour may be nearer)."""
     if code < 0:
-        return p, False
+        return p, wp.vec3(0.0), 0.0, False
     face = code // 2
     side = 1.0 - 2.0 * float(code - 2 * face)
     # mesh_get_point takes a face-vertex index (it reads the mesh's index array itself).
@@ -201,13 +206,13 @@ def pushed_off_kept_face(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
                                                    wp.mesh_get_point(mesh, 3 * face + 1),
                                                    wp.mesh_get_point(mesh, 3 * face + 2))
     if not over_face:
-        return p, False
+        return p, wp.vec3(0.0), 0.0, False
     face_normal = wp.mesh_eval_face_normal(mesh, face)
     normal = outward_direction(p, closest, face_normal, side, wp.dot(p - closest, face_normal) * side >= 0.0)
-    separation = wp.dot(p - closest, normal)
-    if separation < margin:
-        return p + normal * (margin - separation), True
-    return p, True
+    depth = margin - wp.dot(p - closest, normal)
+    if depth > 0.0:
+        return p + normal * depth, normal, depth, True
+    return p, normal, depth, True
 
 
 @wp.func
@@ -338,6 +343,8 @@ def collide_meshes(
     dt: float,
     friction_scale: float,
     reuse_contact_faces: int,
+    use_carried_faces: int,
+    carry_contact_faces: int,
     last_pass: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
@@ -349,12 +356,17 @@ def collide_meshes(
 
     ``contact_state`` (points, meshes): a pass puts each contact's ``contact_code`` there
     (>= 0); with ``reuse_contact_faces`` (the frictionless second pass) a point over the inside
-    of its kept face of a rigid mesh is pushed off that face alone (``pushed_off_kept_face``).
+    of its kept face of a rigid mesh is pushed off that face alone (``kept_face_contact``).
+    With ``carry_contact_faces`` the substep's ``last_pass`` keeps a rigid mesh's contact face
+    for the next substep, whose first pass (``use_carried_faces``) pushes a point off it,
+    friction included, without a BVH query where the point moved at most the margin (so no
+    swept ray is needed) and lies over the face's inside within the margin; anywhere else the
+    point takes the whole pass, and the carried face is dropped (-1).
     An entry < 0 is the point's clearance (``clearance_of``; -1: none known), and a point
     ``far_from_mesh`` skips a ``mesh_skippable`` mesh (a rigid one without slivers,
     ``colliders.far_points_may_skip``, unless skipping is off); the substep's ``last_pass``
-    turns every entry into the clearance of the point's end position (``carried_clearance``;
-    -1 for a mesh not skipped), so each substep's first pass starts from no contact face."""
+    turns every other entry into the clearance of the point's end position
+    (``carried_clearance``; -1 for a mesh not skipped)."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -368,12 +380,22 @@ def collide_meshes(
             x, x_previous, mesh_rotation, mesh_translation, substep, c
         )
         margin = particle_thickness[tid] + mesh_thickness[c]
+        mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         state = contact_state[tid, c]
         if reuse_contact_faces != 0 and mesh_deforming[c] == 0:
-            p_kept, kept = pushed_off_kept_face(mesh_id[c], state, p, margin)
+            p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
             if kept:
                 x = rotation * p_kept + translation
                 continue
+        elif use_carried_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
+            if deep_check[0] == 0 and wp.length(p - p_previous) <= margin:
+                p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
+                if kept and depth >= 0.0:
+                    x, x_previous, x_predicted = respond_in_collider_frame(
+                        p_kept, p_previous, wp.vec3(0.0), n, depth, mu, rotation, translation, x, x_previous,
+                        x_predicted)
+                    continue
+            contact_state[tid, c] = -1  # the whole pass below finds the contact, if any, again
         may_skip = mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
         if may_skip and far_from_mesh(clearance_of(state), wp.length(p - p_previous), p):
             continue
@@ -397,7 +419,6 @@ def collide_meshes(
             contact_state[tid, c] = code
         if wp.length_sq(previous_push) > 0.0:
             start_moved = True
-        mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
         )
@@ -407,7 +428,10 @@ def collide_meshes(
     if last_pass != 0:
         for c in range(mesh_id.shape[0]):
             clearance = int(-1)
-            if mesh_skippable[c] != 0:
+            state = contact_state[tid, c]
+            if carry_contact_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
+                clearance = state  # the contact face, for the next substep's first pass
+            elif mesh_skippable[c] != 0:
                 clearance = carried_clearance(
                     mesh_id[c], contact_state[tid, c], x, x_start, mesh_rotation, mesh_translation, substep, c,
                     particle_thickness[tid] + mesh_thickness[c], deep_check[0] != 0 or start_moved)
