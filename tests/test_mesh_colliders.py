@@ -119,6 +119,38 @@ def test_a_slide_with_a_contact_margin_stops_at_the_coulomb_distance_on_the_face
     assert all(side > 0 for side in sides) or all(side < 0 for side in sides)
 
 
+@pytest.mark.parametrize("speed", [0.25, 0.5, 3.0])
+@pytest.mark.parametrize("overhang", [30.0, 10.0])
+def test_a_point_sliding_into_the_wedge_under_an_overhang_never_passes_through_it(overhang, speed):
+    # An open mesh: a floor, and a wall rising from its far edge at `overhang` degrees back over
+    # it. Over the floor's inside near the crease, the floor is not the nearest face: the wall is.
+    # A point resting on the floor carries the floor as its contact face from one substep into
+    # the next; it must still meet the wall (and never end a frame on the wall's far side).
+    # Carried wherever it moved less than the margin (as first committed), it went through in
+    # all six cases.
+    thickness = 0.02
+    angle = np.radians(overhang)
+    crease = [np.array([0.5, 0.0, -1.0]), np.array([0.5, 0.0, 1.0])]
+    top = np.array([0.5 - np.cos(angle), np.sin(angle), 0.0])
+    points = np.array([[-1, 0, -1], [-1, 0, 1], crease[0], crease[1], top - [0, 0, 1], top + [0, 0, 1]], float)
+    wall_normal = np.cross(points[3] - points[2], points[5] - points[2])
+    wall_normal /= np.linalg.norm(wall_normal)
+    start = np.array([0.0, thickness, 0.0])
+    wedge_side = np.sign(np.dot(start - points[2], wall_normal))
+    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.0, mesh_points=points,
+                      mesh_triangles=np.array([[0, 1, 3], [0, 3, 2], [2, 3, 5], [2, 5, 4]]))
+    model = particle_model([start], masses=[1.0], velocities=[[speed, 0, 0]], gravity=G, thickness=thickness,
+                           friction=0.0, colliders=[ground])
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    assert solver.colliders.carry_contact_faces
+    nearest_to_the_wall = np.inf
+    for _ in range(max(24, int(np.ceil(24 * 0.7 / speed)))):  # long enough to reach the wall
+        solver.step_frame()
+        x = solver.positions()[0].astype(float)
+        nearest_to_the_wall = min(nearest_to_the_wall, wedge_side * np.dot(x - points[2], wall_normal))
+    assert nearest_to_the_wall > thickness - 1e-3
+
+
 def hanging_cloth_and_moving_box(tmp_path, mesh: bool):
     """A 1 m cloth pinned along its top edge, and a 0.3 m box crossing it at 20 m/s."""
     stage = new_stage(tmp_path / "in.usda", frames=(1, 6))

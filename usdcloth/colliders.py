@@ -122,8 +122,9 @@ class DeviceColliders:
         self.poses = self.mesh_poses = None  # pose tables of the analytic colliders and the meshes
         self.deforming = []  # (mesh, collider, start points, end points, host staging) per deforming mesh
         self.keep_contact_faces = self.reuse_contact_faces = keep_contact_faces
-        # A rigid mesh's contact faces carried from one substep into the next (off: every
-        # substep's first pass queries the BVH for every point, as before the twentieth session).
+        # A rigid mesh's contact faces carried from one substep into the next, but for a frame's
+        # last substep (off: every substep's first pass queries the BVH for every point, as
+        # before the twentieth session).
         self.carry_contact_faces = True
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
         self._may_skip = None  # per mesh, far_points_may_skip: its sliver check only where skipping is on
@@ -189,6 +190,14 @@ class DeviceColliders:
             self._may_skip = np.array([int(far_points_may_skip(c)) for c in self.meshes], dtype=np.int32)
         self.mesh_skippable.assign(self._may_skip if on else np.zeros(len(self.meshes), dtype=np.int32))
 
+    @property
+    def carried_move_share(self) -> float:
+        """The share s of the contact distance a point may move a substep and keep its contact
+        face into the next: s = 1 / (2 (n - 1)) for n substeps a frame, so that over the n - 1
+        substeps between two that query every point it moves less than half the contact
+        distance on carried faces."""
+        return 0.5 / max(self.substeps - 1, 1)
+
     def forget_clearances(self):
         """Drop what the mesh passes know of each point (contact faces and clearances, which
         bound the distance from its last position): call it when the positions or the frame
@@ -238,7 +247,9 @@ class DeviceColliders:
         again without a BVH query: ``mesh_collide.kept_face_contact``). With
         ``carry_contact_faces`` (set it before the first step: a frame graph keeps the value it
         was captured with) the substep's first pass starts from the faces the substep before
-        ended on."""
+        ended on, but for the frame's last substep, whose first pass queries every point; a face
+        is carried where the point moves at most ``carried_move_share`` of the contact distance
+        a substep (``mesh_collide.collide_meshes`` says why)."""
         wp = self.wp
         n = len(state.particle_position)
         outputs = [state.particle_position, state.particle_previous, state.particle_predicted]
@@ -261,7 +272,8 @@ class DeviceColliders:
                                          self.mesh_surface_travel, self.mesh_skippable, self.deep_check, substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.reuse_contact_faces),
-                                         int(not frictionless and self.carry_contact_faces),
-                                         int(self.carry_contact_faces),
+                                         int(not frictionless and self.carry_contact_faces
+                                             and substep < self.substeps - 1),
+                                         self.carried_move_share if self.carry_contact_faces else 0.0,
                                          int(frictionless or not self.keep_contact_faces)],
                       outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)

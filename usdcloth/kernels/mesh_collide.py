@@ -63,6 +63,9 @@ CLEARANCE_MAX = wp.constant(1000.0)
 # multiples of the point's move that substep plus the margin (farther costs the query more; nearer
 # runs out sooner).
 CLEARANCE_LOOKAHEAD = wp.constant(8.0)
+# A substep's first pass pushes a point off its carried contact face where that leaves it within
+# this share of the margin of its start position (``collide_meshes``).
+CARRIED_REACH_SHARE = wp.constant(0.25)
 
 
 @wp.func
@@ -160,6 +163,18 @@ def far_from_mesh(clearance: float, travel: float, p: wp.vec3):
 
 
 @wp.func
+def substep_move(
+    x: wp.vec3, x_start: wp.vec3, mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3), substep: int, c: int,
+):
+    """How far [m] a point moved over substep ``substep`` relative to mesh ``c``: from x_start
+    in the mesh's frame at the substep's start to x in its frame at the end; and p_end, x in
+    the mesh's frame at the end."""
+    p_end = pose_local(x, mesh_rotation, mesh_translation, substep + 1, c)
+    return wp.length(p_end - pose_local(x_start, mesh_rotation, mesh_translation, substep, c)), p_end
+
+
+@wp.func
 def carried_clearance(
     mesh: wp.uint64, state: int, x: wp.vec3, x_start: wp.vec3, mesh_rotation: wp.array2d(dtype=wp.mat33),
     mesh_translation: wp.array2d(dtype=wp.vec3), substep: int, c: int, margin: float, measure: bool,
@@ -174,8 +189,7 @@ def carried_clearance(
     if none is that near; less round-off each time."""
     if state >= 0:
         return -1
-    p_end = pose_local(x, mesh_rotation, mesh_translation, substep + 1, c)
-    move = wp.length(p_end - pose_local(x_start, mesh_rotation, mesh_translation, substep, c))
+    move, p_end = substep_move(x, x_start, mesh_rotation, mesh_translation, substep, c)
     clearance = clearance_of(state) - move - round_off(p_end)
     if measure or clearance <= 0.0:
         lookahead = CLEARANCE_LOOKAHEAD * (move + margin)
@@ -344,7 +358,7 @@ def collide_meshes(
     friction_scale: float,
     reuse_contact_faces: int,
     use_carried_faces: int,
-    carry_contact_faces: int,
+    carried_move_share: float,
     last_pass: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
@@ -357,11 +371,21 @@ def collide_meshes(
     ``contact_state`` (points, meshes): a pass puts each contact's ``contact_code`` there
     (>= 0); with ``reuse_contact_faces`` (the frictionless second pass) a point over the inside
     of its kept face of a rigid mesh is pushed off that face alone (``kept_face_contact``).
-    With ``carry_contact_faces`` the substep's ``last_pass`` keeps a rigid mesh's contact face
-    for the next substep, whose first pass (``use_carried_faces``) pushes a point off it,
-    friction included, without a BVH query where the point moved at most the margin (so no
-    swept ray is needed) and lies over the face's inside within the margin; anywhere else the
-    point takes the whole pass, and the carried face is dropped (-1).
+    With ``carried_move_share`` s > 0 the substep's ``last_pass`` keeps a rigid mesh's contact
+    face for the next substep where the point moved at most s margin over the substep; that
+    substep's first pass (``use_carried_faces``) pushes the point off the face, friction
+    included, without a BVH query, where it has moved at most the margin since the substep's
+    start (so no swept ray is needed), lies over the face's inside within the margin, and the
+    push leaves it within CARRIED_REACH_SHARE (1/4) of the margin of its start. Anywhere else
+    the point takes the whole pass, and the carried face is dropped (-1). A carried face is the
+    nearest one only where the surface is convex. With s = 1 / (2 (n - 1)) and each frame's
+    last of its n substeps querying every point (``DeviceColliders.collide``), a point's
+    substep starts stay within half the margin of where the last query left it, and each
+    carried pass leaves it within a quarter more; so one resting on a face (about the margin
+    from it at the query, and so at least about that from every other face) reaches no other
+    face before the next query finds it: a crease, an overhang or another part of the mesh.
+    (Carried wherever the move is under the margin, a point sliding at 3 m/s into the wedge
+    under an overhang went through it.)
     An entry < 0 is the point's clearance (``clearance_of``; -1: none known), and a point
     ``far_from_mesh`` skips a ``mesh_skippable`` mesh (a rigid one without slivers,
     ``colliders.far_points_may_skip``, unless skipping is off); the substep's ``last_pass``
@@ -390,7 +414,7 @@ def collide_meshes(
         elif use_carried_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
             if deep_check[0] == 0 and wp.length(p - p_previous) <= margin:
                 p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
-                if kept and depth >= 0.0:
+                if kept and depth >= 0.0 and wp.length(p_kept - p_previous) <= CARRIED_REACH_SHARE * margin:
                     x, x_previous, x_predicted = respond_in_collider_frame(
                         p_kept, p_previous, wp.vec3(0.0), n, depth, mu, rotation, translation, x, x_previous,
                         x_predicted)
@@ -429,12 +453,17 @@ def collide_meshes(
         for c in range(mesh_id.shape[0]):
             clearance = int(-1)
             state = contact_state[tid, c]
-            if carry_contact_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
+            margin = particle_thickness[tid] + mesh_thickness[c]
+            carried = False
+            if carried_move_share > 0.0 and state >= 0 and mesh_deforming[c] == 0:
+                move, p_end = substep_move(x, x_start, mesh_rotation, mesh_translation, substep, c)
+                carried = move <= carried_move_share * margin
+            if carried:
                 clearance = state  # the contact face, for the next substep's first pass
             elif mesh_skippable[c] != 0:
                 clearance = carried_clearance(
-                    mesh_id[c], contact_state[tid, c], x, x_start, mesh_rotation, mesh_translation, substep, c,
-                    particle_thickness[tid] + mesh_thickness[c], deep_check[0] != 0 or start_moved)
+                    mesh_id[c], state, x, x_start, mesh_rotation, mesh_translation, substep, c, margin,
+                    deep_check[0] != 0 or start_moved)
             contact_state[tid, c] = clearance
     elif start_moved:
         drop_clearances(contact_state, tid)  # for the substep's next pass
