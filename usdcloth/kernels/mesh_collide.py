@@ -27,7 +27,8 @@ pass (``contact_state``) is kept for the second, frictionless one
 point still over the inside of its face is pushed off that face again without a
 BVH query (``kept_face_contact``); the others take the whole pass again. A rigid mesh's
 contact faces are carried into the next substep too (``carry_contact_faces``): a point resting
-on a face is pushed off it again in the next substep's first pass, friction included.
+on a face, barely moving, is pushed off it again in the next substep's first pass, friction
+included (``collide_meshes`` gives the bounds that keep it from a nearer face in a crease).
 
 Points far from a rigid mesh skip it (``far_from_mesh``): each point and mesh keeps a
 clearance, a lower bound on how far beyond the margin the point's start-of-substep
@@ -384,8 +385,8 @@ def collide_meshes(
     carried pass leaves it within a quarter more; so one resting on a face (about the margin
     from it at the query, and so at least about that from every other face) reaches no other
     face before the next query finds it: a crease, an overhang or another part of the mesh.
-    (Carried wherever the move is under the margin, a point sliding at 3 m/s into the wedge
-    under an overhang went through it.)
+    (Carried wherever the move was under the margin, a point sliding at 0.25-3 m/s into the
+    wedge under an overhang went through the overhang: tests/test_mesh_colliders.py.)
     An entry < 0 is the point's clearance (``clearance_of``; -1: none known), and a point
     ``far_from_mesh`` skips a ``mesh_skippable`` mesh (a rigid one without slivers,
     ``colliders.far_points_may_skip``, unless skipping is off); the substep's ``last_pass``
