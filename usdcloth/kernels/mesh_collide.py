@@ -407,13 +407,14 @@ def collide_meshes(
         margin = particle_thickness[tid] + mesh_thickness[c]
         mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         state = contact_state[tid, c]
+        travel = wp.length(p - p_previous)  # the move relative to the mesh since the substep's start
         if reuse_contact_faces != 0 and mesh_deforming[c] == 0:
             p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
             if kept:
                 x = rotation * p_kept + translation
                 continue
         elif use_carried_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
-            if deep_check[0] == 0 and wp.length(p - p_previous) <= margin:
+            if deep_check[0] == 0 and travel <= margin:
                 p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
                 if kept and depth >= 0.0 and wp.length(p_kept - p_previous) <= CARRIED_REACH_SHARE * margin:
                     x, x_previous, x_predicted = respond_in_collider_frame(
@@ -422,7 +423,7 @@ def collide_meshes(
                     continue
             contact_state[tid, c] = -1  # the whole pass below finds the contact, if any, again
         may_skip = mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
-        if may_skip and far_from_mesh(clearance_of(state), wp.length(p - p_previous), p):
+        if may_skip and far_from_mesh(clearance_of(state), travel, p):
             continue
         if mesh_deforming[c] != 0:
             # Carry the start position with the surface it was nearest, so that
@@ -432,7 +433,7 @@ def collide_meshes(
             # the first frame, whose deep check pushes out points far inside a closed mesh.)
             reach = NO_HIT
             if deep_check[0] == 0:
-                reach = carry_reach(margin, wp.length(p - p_previous), mesh_surface_travel[c])
+                reach = carry_reach(margin, travel, mesh_surface_travel[c])
             nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, reach)
             if nearest.result:
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
