@@ -70,17 +70,24 @@ def test_fast_point_never_tunnels_through_a_thin_closed_mesh():
     assert x[1] == pytest.approx(0.005, abs=1e-5)
 
 
-def test_friction_on_a_mesh_stops_a_slide_at_the_coulomb_distance():
-    mu, v0 = 0.5, 2.0
-    points, counts, indices = quad_grid(3, 3, 10.0, 10.0)
-    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, mu,
-                      mesh_points=points[:, [0, 2, 1]] * [1, 1, 1],
-                      mesh_triangles=triangulate(counts, indices)[:, [0, 2, 1]])
-    model = particle_model([[0.0, 0.0, 0.0]], masses=[1.0], velocities=[[v0, 0, 0]], gravity=G, thickness=0.0,
-                           friction=mu, colliders=[ground])
+def slide_on_floor(columns: int, start, thickness: float, mu: float, v0: float, carry: bool = True):
+    """A point thrown at v0 [m/s] along +x from ``start`` over a 10 m floor mesh of columns^2
+    points (y = 0, facing +y, friction mu), stepped 24 frames at 40 substeps: (solver, floor)."""
+    points, counts, indices = quad_grid(columns, columns, 10.0, 10.0)
+    triangles = triangulate(counts, indices)[:, [0, 2, 1]]  # the grid laid in XZ, facing +y
+    floor = mesh_collider(points[:, [0, 2, 1]], np.full(len(triangles), 3), triangles.ravel(), friction=mu)
+    model = particle_model([start], masses=[1.0], velocities=[[v0, 0, 0]], gravity=G, thickness=thickness,
+                           friction=mu, colliders=[floor])
     solver = Solver(model, frame_dt=1 / 24, substeps=40, device="cpu")
+    solver.colliders.carry_contact_faces = carry
     for _ in range(24):
         solver.step_frame()
+    return solver, floor
+
+
+def test_friction_on_a_mesh_stops_a_slide_at_the_coulomb_distance():
+    mu, v0 = 0.5, 2.0
+    solver, _ = slide_on_floor(3, [0.0, 0.0, 0.0], 0.0, mu, v0)
     assert solver.positions()[0, 0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
 
 
@@ -92,18 +99,10 @@ def test_a_slide_with_a_contact_margin_stops_at_the_coulomb_distance_on_the_face
     # and diagonals of a fine floor, where the point takes the whole pass again. Either way it stops
     # at v0^2 / (2 mu g), resting at the thickness, and the face it keeps is the one under it.
     mu, v0, thickness = 0.5, 2.0, 0.02
-    points, counts, indices = quad_grid(41, 41, 10.0, 10.0)  # 0.25 m cells: the slide crosses ~5 faces
-    floor = points[:, [0, 2, 1]]
-    triangles = triangulate(counts, indices)[:, [0, 2, 1]]  # facing +y
-    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, mu,
-                      mesh_points=floor, mesh_triangles=triangles)
     start = np.array([0.1, thickness, 0.37])
-    model = particle_model([start], masses=[1.0], velocities=[[v0, 0, 0]], gravity=G, thickness=thickness,
-                           friction=mu, colliders=[ground])
-    solver = Solver(model, frame_dt=1 / 24, substeps=40, device="cpu")
-    solver.colliders.carry_contact_faces = carry
-    for _ in range(24):
-        solver.step_frame()
+    # 0.25 m cells: the slide crosses ~5 faces
+    solver, ground = slide_on_floor(41, start, thickness, mu, v0, carry=carry)
+    floor, triangles = ground.mesh_points, ground.mesh_triangles
     x = solver.positions()[0].astype(float)
     assert x[0] - start[0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
     assert x[1] == pytest.approx(thickness, abs=1e-5) and x[2] == pytest.approx(start[2], abs=1e-6)
@@ -137,8 +136,7 @@ def test_a_point_sliding_into_the_wedge_under_an_overhang_never_passes_through_i
     wall_normal /= np.linalg.norm(wall_normal)
     start = np.array([0.0, thickness, 0.0])
     wedge_side = np.sign(np.dot(start - points[2], wall_normal))
-    ground = Collider("/Ground", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.0, mesh_points=points,
-                      mesh_triangles=np.array([[0, 1, 3], [0, 3, 2], [2, 3, 5], [2, 5, 4]]))
+    ground = mesh_collider(points, np.full(4, 3), [0, 1, 3, 0, 3, 2, 2, 3, 5, 2, 5, 4])
     model = particle_model([start], masses=[1.0], velocities=[[speed, 0, 0]], gravity=G, thickness=thickness,
                            friction=0.0, colliders=[ground])
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
