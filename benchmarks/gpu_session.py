@@ -51,13 +51,18 @@ Steps (each a subprocess with its own time limit, so one slow step cannot cost t
      mesh drape on 100k triangles at 256^2 and 1024^2, ms/frame and the collisions' share.
  21. far points skipping a mesh with their clearances measured 8, 2 and 0.5 (move + margin)
      ahead against no skip (mesh_collide_variants.py: the settled mesh drape, 256^2 and 1024^2),
-     and Nsight Compute's occupancy, launch and warp-state (stall) sections of two mesh passes
-     in the 1024^2 drape's third frame.
+     the mesh drape's launches timed (profile_frame.py --scene mesh, 256^2 and 1024^2), and
+     Nsight Compute's occupancy, launch, warp-state (stall) and memory sections of two mesh
+     passes in the 1024^2 drape's frames 11 to 21.
  22. a rigid mesh's contact faces carried from one substep into the next
      (``DeviceColliders.carry_contact_faces``, the default) against every substep's first pass
      querying the BVH for every point (mesh_collide_variants.py ``no-carry``, ``limit-no-carry``):
      the settled mesh drape on 100k triangles, 256^2 and 1024^2, without and with the contact
      strain limit.
+ 23. the mesh pass's register cap (``mesh_collide.MESH_PASS_MAX_REGISTERS``, 128) against none
+     and against 96 and 80 (mesh_collide_variants.py ``max-registers-N``), the settled mesh
+     drape on 100k triangles at 256^2 and 1024^2, and the drape's bench rows without and with
+     the contact strain limit.
 
     python benchmarks/gpu_session.py [--budget 560] [--steps 1,2,3,4,5,6,7,8,9]
 
@@ -235,16 +240,27 @@ def main():
         run("contact faces carried", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024", "--variants",
                                       "no-carry,limit-contact-faces,limit-no-carry", "--bvh", "sah:2", "--json",
                                       f"{OUT}/carried_faces.json"], 0.5, minimum=120.0)
+    if "23" in steps:
+        run("mesh pass registers", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024", "--variants",
+                                    "current,max-registers-none,max-registers-96,max-registers-80", "--bvh",
+                                    "sah:2", "--json", f"{OUT}/mesh_registers.json"], 0.5, minimum=120.0)
+        run("mesh drape", bench + ["--scene", "mesh", "--sizes", "256,1024", "--collider-triangles", "100000",
+                                   "--contact-strain-limit", "off,on", "--json", f"{OUT}/bench_mesh.json"],
+            0.3, minimum=60.0)
     if "21" in steps:
         run("far points' lookahead", [py, "benchmarks/mesh_collide_variants.py", "--sizes", "256,1024",
                                       "--variants", "current,skip,skip-2,skip-0.5", "--bvh", "sah:2", "--json",
                                       f"{OUT}/far_points_lookahead.json"], 0.5, minimum=120.0)
-        # Why a mesh pass costs what it does: two collide_meshes launches in the 1024^2 drape's third frame.
-        ncu = ["ncu", "--clock-control", "none", "-k", "regex:collide_meshes", "--launch-skip", "20",
+        run("profile, mesh drape", [py, "benchmarks/profile_frame.py", "--scene", "mesh", "--sizes", "256,1024",
+                                    "--fuse", "--json", f"{OUT}/profile_mesh.json"], 0.3, minimum=60.0)
+        # Why a mesh pass costs what it does: two collide_meshes launches once the 1024^2 drape has
+        # been on the mesh for a while (10 to 20 mesh passes a frame: frames 11 to 21 of 24).
+        ncu = ["ncu", "--clock-control", "none", "-k", "regex:collide_meshes", "--launch-skip", "200",
                "--launch-count", "2", "--section", "SpeedOfLight", "--section", "Occupancy", "--section",
-               "LaunchStats", "--section", "WarpStateStats", "--csv", "--page", "details", "--log-file",
+               "LaunchStats", "--section", "WarpStateStats", "--section", "MemoryWorkloadAnalysis", "--csv",
+               "--page", "details", "--log-file",
                f"{OUT}/ncu_collide_1024.csv", py, "benchmarks/profile_frame.py", "--scene", "mesh", "--sizes",
-               "1024", "--fuse", "--eager-frames", "3"]
+               "1024", "--fuse", "--eager-frames", "24"]
         run("ncu, mesh pass", ncu, 0.5)
     if "9" in steps:
         run("profile", [py, "benchmarks/profile_frame.py", "--sizes", "64,256,1024", "--json",

@@ -14,6 +14,10 @@ beside this file's output and imported as a module of its own:
 - ``no-sweep``: never the ray (not a correct kernel: what the closest-point query costs alone);
 - ``no-query``: neither the ray nor the query finding anything (not a correct kernel: what the
   launch, its loads and stores and the frame transforms cost);
+- ``max-registers-N`` (``max-registers-96``, ``max-registers-none``): the collision kernel
+  compiled for at most N registers a thread instead of the solver's 128
+  (``mesh_collide.MESH_PASS_MAX_REGISTERS``; fewer: more threads resident on an SM, more spilled
+  to local memory; none: as many as the compiler picks; CUDA only);
 - ``skip`` and ``skip-N`` (``skip-2``, ``skip-0.5``): far points skipping the mesh, which the
   solver leaves off on a GPU (``colliders.skips_far_points_by_default``; every other variant
   runs without it), their clearances measured again 8 (the solver's) or N (move + margin) ahead;
@@ -30,7 +34,7 @@ beside this file's output and imported as a module of its own:
 ``--bvh`` also runs the current kernel on each mesh BVH given as constructor:leaf size
 (``colliders.MESH_BVH_OPTIONS``, SAH with 2 triangles a leaf; "default" is Warp's own choice,
 LBVH with 4 triangles a leaf on CUDA; listed again at the end, it shows the run-to-run noise).
-The variants run on Warp's own choice. ``--samples`` times the named
+Every variant runs on the solver's BVH. ``--samples`` times the named
 samples' frame graphs (24 frames from the start, the solver's own launches) on each of them,
 and on Warp's BVH at each of ``--sample-block-dims`` (threads a block of the launches a point:
 the collisions, the prediction and the velocity update; not the one-block substep).
@@ -84,8 +88,15 @@ EDITS = {
 LOOKAHEAD_LINE = f"CLEARANCE_LOOKAHEAD = wp.constant({float(mesh_collide.CLEARANCE_LOOKAHEAD)})"
 
 
+REGISTERS_LINE = f"MESH_PASS_MAX_REGISTERS = {mesh_collide.MESH_PASS_MAX_REGISTERS}"
+
+
 def edits_of(name: str) -> list:
-    """The source edits of variant ``name``: EDITS' own, or for skip-N the lookahead set to N."""
+    """The source edits of variant ``name``: EDITS' own, for skip-N the lookahead set to N, for
+    max-registers-N the collision kernel's register cap."""
+    if name.startswith("max-registers-"):
+        cap = name[len("max-registers-"):]
+        return [(REGISTERS_LINE, f"MESH_PASS_MAX_REGISTERS = {None if cap == 'none' else int(cap)}")]
     if name.startswith("skip-"):
         return [(LOOKAHEAD_LINE, f"CLEARANCE_LOOKAHEAD = wp.constant({float(name[5:])})")]
     return EDITS[name]
@@ -110,6 +121,7 @@ def variant_module(name: str, folder: Path):
 
 
 SOLVER_BVH = dict(usdcloth.colliders.MESH_BVH_OPTIONS)
+SOLVER_BVH_TEXT = f"{SOLVER_BVH['bvh_constructor']}:{SOLVER_BVH['bvh_leaf_size']}"
 
 
 def bvh_options(text: str) -> dict:
@@ -155,7 +167,7 @@ def main():
         for _ in range(args.settle):
             settled.step_frame()
         start = settled.positions(), settled.velocities()
-        runs = [(name, "default" if name in variants else "sah:2") for name in names] + [
+        runs = [(name, SOLVER_BVH_TEXT) for name in names] + [
             ("current", bvh) for bvh in args.bvh.split(",")]
         for name, bvh in runs:
             module = variants.get(name, mesh_collide)
@@ -171,7 +183,7 @@ def main():
                 solver.colliders.skip_far_points = name == "skip" or name.startswith("skip-")
                 solver.load_state(*start)
                 solver.set_frame(args.settle)
-                solver.colliders.deep_check.zero_()  # as after the first frame
+                solver.colliders.first_frame_pending = False  # it carries on from the settled state
                 ms = graph_ms_per_frame(solver, args.frames, warmup=2)
                 collide = collision_ms(solver, args.frames)
                 metrics = MetricsProbe(solver).measure(0)

@@ -14,8 +14,9 @@ colours in tiles (``Solver(tile_mesh_runs=True)``: one ``solve_runs_in_tiles`` r
 counted as 16 B read and 12 B written a point and 20 B an interior constraint: its two
 indices, its length and its points' two places in their tile).
 
-``--eager-frames`` only runs that many frames without a graph and no timing (for ncu:
-``ncu --launch-skip ... python benchmarks/profile_frame.py --sizes 1024 --eager-frames 2``).
+``--eager-frames`` only runs that many frames of the scene (with ``--fuse`` / ``--tiles`` as
+given) without a graph and no timing, for ncu to replay chosen launches:
+``ncu --launch-skip ... python benchmarks/profile_frame.py --sizes 1024 --eager-frames 2``.
 """
 from __future__ import annotations
 
@@ -87,11 +88,19 @@ def tile_bytes(solver: Solver) -> int:
     return 28 * solver.model.particle_count + 20 * solver.tiles.interior_count
 
 
+def scene_solver(size: int, scene: str = "hanging", fuse: bool = False, tiles: bool = False,
+                 prolong: bool = True, use_graph: bool = True) -> Solver:
+    """The built-in scene at ``size``^2 points (the mesh scene on 100k triangles), 10 x 1, on CUDA."""
+    wp_model = build_model(build_scene(scene, size, 100_000 if scene == "mesh" else 0, 10, 1))
+    return Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
+                  fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles, prolong_coarse_levels=prolong,
+                  use_graph=use_graph)
+
+
 def profile(size: int, frames: int = 20, scene: str = "hanging", fuse: bool = False, tiles: bool = False,
             prolong: bool = True) -> dict:
-    wp_model = build_model(build_scene(scene, size, 100_000 if scene == "mesh" else 0, 10, 1))
-    solver = Solver(wp_model, frame_dt=1 / 24, substeps=10, iterations=1, device="cuda", one_block=False,
-                    fuse_small_runs=fuse or tiles, tile_mesh_runs=tiles, prolong_coarse_levels=prolong)
+    solver = scene_solver(size, scene, fuse, tiles, prolong)
+    wp_model = solver.model
     wp = solver.wp
     graph_ms = graph_ms_per_frame(solver, frames, warmup=3)
     with solver.launching_eagerly():
@@ -148,8 +157,8 @@ def main():
     sizes = [int(s) for s in args.sizes.split(",")]
     if args.eager_frames:
         for size in sizes:
-            solver = Solver(build_model(build_scene("hanging", size, 0, 10, 1)), frame_dt=1 / 24, device="cuda",
-                            use_graph=False, one_block=False, fuse_small_runs=False)
+            # the scene and launches asked for (ncu replays these eager launches one by one)
+            solver = scene_solver(size, args.scene, args.fuse, args.tiles, not args.no_prolongation, use_graph=False)
             for _ in range(args.eager_frames):
                 solver.step_frame()
             solver.wp.synchronize_device(solver.device)

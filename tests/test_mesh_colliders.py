@@ -54,6 +54,29 @@ def test_point_starting_inside_a_closed_mesh_leaves_through_the_nearest_face_wit
     np.testing.assert_allclose(x, expected, atol=1e-5)  # and it stays there: no velocity was added
 
 
+def test_the_first_frame_stepped_looks_for_points_inside_whatever_its_index_and_no_later_frame_does(monkeypatch):
+    # Only a point that starts the run inside can be there, so the inside check is a kernel
+    # of its own, launched in the first frame a solver steps (here the run's sixth), one
+    # launch before each mesh pass; the frames after run the mesh pass alone.
+    import warp as wp
+
+    model = particle_model([[0.1, 0.3, 0.0]], masses=[1.0], velocities=[[0, 0, 0]], gravity=(0, 0, 0),
+                           thickness=0.02, colliders=[mesh_collider(*box_mesh())])
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", use_graph=False)
+    solver.set_frame(5)
+    launched = []
+    launch = wp.launch
+    monkeypatch.setattr(wp, "launch", lambda kernel, *args, **kwargs: (launched.append(kernel.key),
+                                                                      launch(kernel, *args, **kwargs)))
+    per_frame = []
+    for _ in range(2):
+        launched.clear()
+        solver.step_frame()
+        per_frame.append((launched.count("push_out_started_inside"), launched.count("collide_meshes")))
+    assert per_frame == [(10, 10), (0, 10)]
+    np.testing.assert_allclose(solver.positions()[0], [0.1, 0.5 + 0.02, 0.0], atol=1e-5)
+
+
 def test_open_mesh_keeps_each_point_on_the_side_it_started_on():
     points, counts, indices = quad_grid(5, 5, 2.0, 2.0)
     sheet = points[:, [0, 2, 1]]  # the grid laid flat in XZ at y = 0; its normal points down
@@ -319,7 +342,7 @@ def test_passes_off_kept_and_carried_faces_leave_no_point_inside_and_the_cloth_o
         again.colliders.carry_contact_faces = carry
         again.load_state(*start)
         again.set_frame(16)
-        again.colliders.deep_check.zero_()
+        again.colliders.first_frame_pending = False  # it carries on a settled run
         again.step_frame()
         ends.append(again.positions())
     for whole_pass in ends[1:]:
@@ -519,7 +542,6 @@ def test_a_pushed_start_position_drops_the_points_clearances_and_a_jump_forgets_
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=True)
     solver.step_frame()
     colliders, state = solver.colliders, solver.state
-    colliders.deep_check.zero_()
     far = int(clearance_code(0.2))
     colliders.contact_state.fill_(far)
     previous = state.particle_position.numpy().copy()

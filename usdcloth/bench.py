@@ -54,7 +54,7 @@ _KERNEL_STAGES = {
     "solve_substep_in_one_block": "constraints",  # the prediction and velocities too, where it does them
     "solve_small_runs_in_one_block": "constraints", "solve_runs_in_tiles": "constraints",
     "prolong_level": "constraints",
-    "collide_analytic": "collisions", "collide_meshes": "collisions",
+    "collide_analytic": "collisions", "collide_meshes": "collisions", "push_out_started_inside": "collisions",
     "update_velocities": "velocities",
 }
 

@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--no-contact-strain-limit", action="store_const", const=False, default=None,
                          dest="contact_strain_limit",
                          help="no stretch-limit pass and frictionless collisions after each substep's collisions "
-                              "(cloth:contactStrainLimit, on by default: 1.15-1.8x the time a frame on a GPU, "
+                              "(cloth:contactStrainLimit, on by default: 1.15-2.1x the time a frame on a GPU, "
                               "1.25-1.4x on the CPU, for 1.2-3x less max strain on drapes)")
         sub.add_argument("--no-coarse-prolongation", action="store_const", const=False, default=None,
                          dest="coarse_prolongation",

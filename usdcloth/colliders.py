@@ -127,6 +127,9 @@ class DeviceColliders:
         # before the twentieth session).
         self.carry_contact_faces = True
         self.contact_state = wp.zeros((0, 0), dtype=int, device=device)
+        # The first frame a solver steps looks for points that start inside a closed mesh
+        # (``collide(first_frame=True)``); the solver launches it eagerly, outside its frame graph.
+        self.first_frame_pending = bool(self.meshes)
         self._may_skip = None  # per mesh, far_points_may_skip: its sliver check only where skipping is on
 
         def array(values, dtype):
@@ -150,8 +153,6 @@ class DeviceColliders:
                         **MESH_BVH_OPTIONS)
                 for c in self.meshes
             ]
-            # 1 during the first frame: look for points that start inside a closed mesh.
-            self.deep_check = array(np.ones(1, dtype=np.int32), int)
             self.mesh_deforming = array(np.array([int(c.deforming) for c in self.meshes], dtype=np.int32), int)
             self.mesh_surface_travel = array(np.array([surface_travel_per_substep(c, substeps) for c in self.meshes],
                                                       dtype=np.float32), float)
@@ -217,8 +218,6 @@ class DeviceColliders:
 
     def upload_frame(self, frame_index: int):
         """Poses of frame ``frame_index`` for animated colliders (call before the frame runs)."""
-        if frame_index == 1 and self.meshes:
-            self.deep_check.zero_()  # the first frame has pushed out every point that started inside
         for table in (self.poses, self.mesh_poses):
             if table is not None:
                 table.refresh(frame_index)
@@ -240,9 +239,12 @@ class DeviceColliders:
                            block_dim=self.block_dim)
             mesh.refit()
 
-    def collide(self, substep: int, model_arrays, state, frictionless: bool = False):
+    def collide(self, substep: int, model_arrays, state, frictionless: bool = False, first_frame: bool = False):
         """The collision passes of substep ``substep`` (0-based within the frame);
-        ``frictionless`` with every friction coefficient 0; built with keep_contact_faces,
+        ``frictionless`` with every friction coefficient 0; ``first_frame`` (the first frame a
+        solver steps, ``first_frame_pending``) first pushes out the points that start inside a
+        closed mesh (``mesh_collide.push_out_started_inside``) and runs the mesh pass whole for
+        every point; built with keep_contact_faces,
         it reuses the faces the pass before found (a point resting on one is pushed off it
         again without a BVH query: ``mesh_collide.kept_face_contact``). With
         ``carry_contact_faces`` (set it before the first step: a frame graph keeps the value it
@@ -265,11 +267,15 @@ class DeviceColliders:
         if self.meshes:
             from .kernels import mesh_collide
 
+            meshes = [self.mesh_poses.rotation, self.mesh_poses.translation, self.mesh_thickness, self.mesh_friction]
+            if first_frame:
+                wp.launch(mesh_collide.push_out_started_inside, dim=n,
+                          inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
+                                             *meshes, substep, friction_scale],
+                          outputs=outputs, device=self.device, block_dim=self.block_dim)
             wp.launch(mesh_collide.collide_meshes, dim=n,
-                      inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
-                                         self.mesh_poses.rotation, self.mesh_poses.translation,
-                                         self.mesh_thickness, self.mesh_friction, self.mesh_deforming,
-                                         self.mesh_surface_travel, self.mesh_skippable, self.deep_check, substep,
+                      inputs=particle + [self.mesh_id, self.mesh_closed, *meshes, self.mesh_deforming,
+                                         self.mesh_surface_travel, self.mesh_skippable, int(first_frame), substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.reuse_contact_faces),
                                          int(not frictionless and self.carry_contact_faces

@@ -453,14 +453,15 @@ class Solver:
                                 s.particle_predicted, self._pass_start_position],
                        device=self.device, block_dim=self.one_block_threads)
 
-    def _substep(self, substep: int):
+    def _substep(self, substep: int, first_frame: bool = False):
         if self.has_colliders:
             with self._stage("collider update"):
                 self.colliders.prepare_substep(substep)
-        self._substep_after_colliders(substep)
+        self._substep_after_colliders(substep, first_frame)
 
-    def _substep_after_colliders(self, substep: int):
-        """A substep once its colliders have taken their shape (``_substep``)."""
+    def _substep_after_colliders(self, substep: int, first_frame: bool = False):
+        """A substep once its colliders have taken their shape (``_substep``); ``first_frame``:
+        of the first frame stepped (``DeviceColliders.first_frame_pending``)."""
         if self.one_block:
             # Attachments move their points between the prediction and the constraints.
             follows = self.has_attachments or self.has_surface_attachments
@@ -470,23 +471,23 @@ class Solver:
             with self._stage("constraints"):
                 self._solve_substep_in_one_block(predict=not follows, update_velocities=not self.has_colliders)
             if self.has_colliders:
-                self._collide_and_update_velocities(substep)
+                self._collide_and_update_velocities(substep, first_frame)
             return
         with self._stage("prediction"):
             self._predict(substep)
         if self.model.constraint_count:
             with self._stage("constraints"):
                 self._project()
-        self._collide_and_update_velocities(substep)
+        self._collide_and_update_velocities(substep, first_frame)
 
-    def _collide_and_update_velocities(self, substep: int):
+    def _collide_and_update_velocities(self, substep: int, first_frame: bool = False):
         """The collisions (with colliders) and the velocity update: the substep's end."""
         from .kernels import integrate
 
         s = self.state
         if self.has_colliders:
             with self._stage("collisions"):
-                self.colliders.collide(substep, self.device_model, s)
+                self.colliders.collide(substep, self.device_model, s, first_frame=first_frame)
         if self.contact_strain_limit:
             from .kernels import constraints
 
@@ -497,14 +498,14 @@ class Solver:
                                  [run.start, run.length_start, m.constraint_points, m.constraint_rest_length,
                                   m.particle_inv_mass], [s.particle_position])
             with self._stage("collisions"):
-                self.colliders.collide(substep, m, s, frictionless=True)
+                self.colliders.collide(substep, m, s, frictionless=True, first_frame=first_frame)
         with self._stage("velocities"):
             self._launch(integrate.update_velocities, self.model.particle_count,
                          [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
 
-    def _simulate_frame(self):
+    def _simulate_frame(self, first_frame: bool = False):
         for substep in range(self.substeps):
-            self._substep(substep)
+            self._substep(substep, first_frame)
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
@@ -559,7 +560,10 @@ class Solver:
         """Advance one frame (all substeps): a replay of the frame graph that ``prepare``
         captured (a CUDA graph on the GPU; Warp's CPU graph on the CPU where Warp has one;
         the first call prepares where nothing has), or the launches themselves without a
-        graph; nothing is allocated per frame."""
+        graph; nothing is allocated per frame. The first frame stepped with mesh colliders
+        launches eagerly, looking for points that start inside a closed mesh
+        (``DeviceColliders.first_frame_pending``), so that the graph every other frame replays
+        carries no such check."""
         wp = self.wp
         if self.has_colliders:
             self.colliders.upload_frame(self._frame_index)
@@ -568,7 +572,10 @@ class Solver:
         self._frame_index += 1
         if self.awaits_capture:
             self.prepare()
-        if self._graph is not None:
+        if self.has_colliders and self.colliders.first_frame_pending:
+            self._simulate_frame(first_frame=True)
+            self.colliders.first_frame_pending = False
+        elif self._graph is not None:
             wp.capture_launch(self._graph)
         elif self._substep_graphs is not None:
             for substep, graph in enumerate(self._substep_graphs):

@@ -17,9 +17,12 @@ the relative motion is what is tested. Per point and mesh:
    point started on).
 3. Inside a closed mesh: only a point that starts the run intersecting can be
    there (afterwards the swept test stops every crossing), so in the first
-   frame a point inside the mesh's bounds and not near its surface gets the
-   closest point with the ray-vote sign; if inside, it goes out to ``margin``
-   and its start position moves with it, adding no velocity.
+   frame a solver steps, before each pass, a point inside the mesh's bounds and
+   not near its surface gets the closest point with the ray-vote sign; if
+   inside, it goes out to ``margin`` and its start position moves with it,
+   adding no velocity (``push_out_started_inside``: a kernel of its own, launched
+   in that frame only, so that the pass every frame runs does not carry its
+   registers).
 
 With the contact strain limit, each point's contact face and side from the first
 pass (``contact_state``) is kept for the second, frictionless one
@@ -67,6 +70,12 @@ CLEARANCE_LOOKAHEAD = wp.constant(8.0)
 # A substep's first pass pushes a point off its carried contact face where that leaves it within
 # this share of the margin of its start position (``collide_meshes``).
 CARRIED_REACH_SHARE = wp.constant(0.25)
+# Registers a thread of the mesh pass may use on CUDA: 128 lets 4 blocks of 128 threads share an
+# SM (16 warps; the 167 the compiler picks leave room for 3), its stack 432 -> 576 B a thread
+# (the spill, mostly in L1). The settled 1024^2 drape over 100k triangles on an H100: 12.06 ->
+# 11.40 ms a frame (collisions 5.76 -> 5.09 ms); the 256^2 one 1-2% slower; 96 and 80 gain 1-2%
+# more at 1024^2 and lose 5-9% at 256^2 (BENCHMARKS.md, thirteenth GPU run).
+MESH_PASS_MAX_REGISTERS = 128
 
 
 @wp.func
@@ -184,8 +193,8 @@ def carried_clearance(
     (a rigid mesh's): -1 after a contact (``state`` >= 0); else the clearance
     carried over, c' = c - |p_end - p_start| (the nearest distance moves by at most the
     point's move), or, where that runs out or ``measure`` (the
-    start position was pushed, so c no longer bounds it, or the first frame's deep check,
-    which skips nothing), measured again: the distance beyond
+    start position was pushed, so c no longer bounds it, or the first frame, whose passes
+    skip nothing), measured again: the distance beyond
     ``margin`` to the surface within margin + L, L = CLEARANCE_LOOKAHEAD (move + margin), or L
     if none is that near; less round-off each time."""
     if state >= 0:
@@ -231,10 +240,7 @@ def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
 
 
 @wp.func
-def mesh_contact_local(
-    mesh: wp.uint64, closed: int, bounds_lower: wp.vec3, bounds_upper: wp.vec3, p: wp.vec3, p_previous: wp.vec3,
-    margin: float, deep_check: int,
-):
+def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.vec3, margin: float):
     """In the mesh's frame: return (pushed p, push of the start position, normal, depth,
     ``contact_code`` of the face pushed off, -1 for none)."""
     code = int(-1)
@@ -293,19 +299,81 @@ def mesh_contact_local(
                 if closed != 0 and query.sign < 0.0:
                     previous_push = normal * depth
                 code = contact_code(query.face, side)
-        elif closed != 0 and deep_check != 0:
-            inside_bounds = (p[0] > bounds_lower[0] and p[1] > bounds_lower[1] and p[2] > bounds_lower[2]
-                             and p[0] < bounds_upper[0] and p[1] < bounds_upper[1] and p[2] < bounds_upper[2])
-            if inside_bounds:
-                deep = wp.mesh_query_point(mesh, p, NO_HIT)
-                if deep.result and deep.sign < 0.0:
-                    closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
-                    normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False)
-                    depth = wp.length(closest - p) + margin
-                    p = closest + normal * margin
-                    previous_push = normal * depth
-                    code = contact_code(deep.face, 1.0)
     return p, previous_push, normal, depth, code
+
+
+@wp.func
+def inside_box(p: wp.vec3, lower: wp.vec3, upper: wp.vec3):
+    """Whether p lies strictly inside the axis-aligned box lower..upper [m]."""
+    return (p[0] > lower[0] and p[1] > lower[1] and p[2] > lower[2]
+            and p[0] < upper[0] and p[1] < upper[1] and p[2] < upper[2])
+
+
+@wp.func
+def push_out_from_deep_inside(mesh: wp.uint64, p: wp.vec3, margin: float):
+    """In a closed mesh's frame, for a point p [m] with no surface within ``margin``: where the
+    closest point c of the whole mesh (sign by ray votes) has p inside, p goes to c + n margin,
+    n the outward direction at c. Returns (pushed p, push of the start position n (|c - p| +
+    margin), n, depth |c - p| + margin; depth 0: p is outside, and left where it is)."""
+    deep = wp.mesh_query_point(mesh, p, NO_HIT)
+    if deep.result and deep.sign < 0.0:
+        closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
+        normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False)
+        depth = wp.length(closest - p) + margin
+        return closest + normal * margin, normal * depth, normal, depth
+    return p, wp.vec3(0.0), wp.vec3(0.0), 0.0
+
+
+@wp.kernel
+def push_out_started_inside(
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    particle_friction: wp.array(dtype=float),
+    mesh_id: wp.array(dtype=wp.uint64),
+    mesh_closed: wp.array(dtype=int),
+    mesh_bounds_lower: wp.array(dtype=wp.vec3),
+    mesh_bounds_upper: wp.array(dtype=wp.vec3),
+    mesh_rotation: wp.array2d(dtype=wp.mat33),
+    mesh_translation: wp.array2d(dtype=wp.vec3),
+    mesh_thickness: wp.array(dtype=float),
+    mesh_friction: wp.array(dtype=float),
+    substep: int,
+    friction_scale: float,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+):
+    """The first frame's check for points that start inside a closed mesh, before each of its
+    mesh passes: a movable point inside a closed mesh's bounds (over the whole run) with no
+    surface within its margin, and inside the mesh, is pushed out to the margin
+    (``push_out_from_deep_inside``), its start and predicted positions with it (no velocity
+    added), friction mu = friction_scale (particle + mesh) / 2 on its motion relative to the
+    mesh. A point within the margin of the surface is left to the pass (``mesh_contact_local``)."""
+    tid = wp.tid()
+    if particle_inv_mass[tid] == 0.0:
+        return
+    x = particle_position[tid]
+    x_previous = particle_previous[tid]
+    x_predicted = particle_predicted[tid]
+    for c in range(mesh_id.shape[0]):
+        if mesh_closed[c] == 0:
+            continue
+        rotation, translation, p, p_previous = into_collider_frame(
+            x, x_previous, mesh_rotation, mesh_translation, substep, c
+        )
+        margin = particle_thickness[tid] + mesh_thickness[c]
+        if not inside_box(p, mesh_bounds_lower[c], mesh_bounds_upper[c]):
+            continue
+        if wp.mesh_query_point_no_sign(mesh_id[c], p, margin).result:
+            continue
+        p, previous_push, n, depth = push_out_from_deep_inside(mesh_id[c], p, margin)
+        mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
+        x, x_previous, x_predicted = respond_in_collider_frame(
+            p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
+        )
+    particle_position[tid] = x
+    particle_previous[tid] = x_previous
+    particle_predicted[tid] = x_predicted
 
 
 @wp.kernel
@@ -337,15 +405,13 @@ def carry_reach(margin: float, travel: float, surface_travel: float):
     return 1.01 * (margin + travel + 2.0 * surface_travel + SWEEP_BACKOFF) + 1.0e-6
 
 
-@wp.kernel
+@wp.kernel(cuda_max_registers=MESH_PASS_MAX_REGISTERS)
 def collide_meshes(
     particle_inv_mass: wp.array(dtype=float),
     particle_thickness: wp.array(dtype=float),
     particle_friction: wp.array(dtype=float),
     mesh_id: wp.array(dtype=wp.uint64),
     mesh_closed: wp.array(dtype=int),
-    mesh_bounds_lower: wp.array(dtype=wp.vec3),
-    mesh_bounds_upper: wp.array(dtype=wp.vec3),
     mesh_rotation: wp.array2d(dtype=wp.mat33),
     mesh_translation: wp.array2d(dtype=wp.vec3),
     mesh_thickness: wp.array(dtype=float),
@@ -353,7 +419,7 @@ def collide_meshes(
     mesh_deforming: wp.array(dtype=int),
     mesh_surface_travel: wp.array(dtype=float),
     mesh_skippable: wp.array(dtype=int),
-    deep_check: wp.array(dtype=int),
+    first_frame: int,
     substep: int,
     dt: float,
     friction_scale: float,
@@ -391,7 +457,11 @@ def collide_meshes(
     ``far_from_mesh`` skips a ``mesh_skippable`` mesh (a rigid one without slivers,
     ``colliders.far_points_may_skip``, unless skipping is off); the substep's ``last_pass``
     turns every other entry into the clearance of the point's end position
-    (``carried_clearance``; -1 for a mesh not skipped)."""
+    (``carried_clearance``; -1 for a mesh not skipped).
+
+    ``first_frame`` 1 in the first frame a solver steps, after ``push_out_started_inside``:
+    every point takes the whole pass (no carried faces, no skipping), a deforming mesh's
+    surface carries start positions from any distance, and the clearances are measured anew."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -414,7 +484,7 @@ def collide_meshes(
                 x = rotation * p_kept + translation
                 continue
         elif use_carried_faces != 0 and state >= 0 and mesh_deforming[c] == 0:
-            if deep_check[0] == 0 and travel <= margin:
+            if first_frame == 0 and travel <= margin:
                 p_kept, n, depth, kept = kept_face_contact(mesh_id[c], state, p, margin)
                 if kept and depth >= 0.0 and wp.length(p_kept - p_previous) <= CARRIED_REACH_SHARE * margin:
                     x, x_previous, x_predicted = respond_in_collider_frame(
@@ -422,7 +492,7 @@ def collide_meshes(
                         x_predicted)
                     continue
             contact_state[tid, c] = -1  # the whole pass below finds the contact, if any, again
-        may_skip = mesh_skippable[c] != 0 and deep_check[0] == 0 and not start_moved
+        may_skip = mesh_skippable[c] != 0 and first_frame == 0 and not start_moved
         if may_skip and far_from_mesh(clearance_of(state), travel, p):
             continue
         if mesh_deforming[c] != 0:
@@ -430,17 +500,14 @@ def collide_meshes(
             # p - p_previous is the motion relative to the deforming mesh. Only a surface
             # within carry_reach can make a contact (carried or not), so the query stops
             # there: an unbounded one costs a far point a walk over much of the BVH. (Not in
-            # the first frame, whose deep check pushes out points far inside a closed mesh.)
+            # the first frame, when points may start far inside a closed mesh.)
             reach = NO_HIT
-            if deep_check[0] == 0:
+            if first_frame == 0:
                 reach = carry_reach(margin, travel, mesh_surface_travel[c])
             nearest = wp.mesh_query_point_no_sign(mesh_id[c], p_previous, reach)
             if nearest.result:
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
-        p, previous_push, n, depth, code = mesh_contact_local(
-            mesh_id[c], mesh_closed[c], mesh_bounds_lower[c], mesh_bounds_upper[c], p, p_previous, margin,
-            deep_check[0],
-        )
+        p, previous_push, n, depth, code = mesh_contact_local(mesh_id[c], mesh_closed[c], p, p_previous, margin)
         if code >= 0:
             contact_state[tid, c] = code
         if wp.length_sq(previous_push) > 0.0:
@@ -465,7 +532,7 @@ def collide_meshes(
             elif mesh_skippable[c] != 0:
                 clearance = carried_clearance(
                     mesh_id[c], state, x, x_start, mesh_rotation, mesh_translation, substep, c, margin,
-                    deep_check[0] != 0 or start_moved)
+                    first_frame != 0 or start_moved)
             contact_state[tid, c] = clearance
     elif start_moved:
         drop_clearances(contact_state, tid)  # for the substep's next pass

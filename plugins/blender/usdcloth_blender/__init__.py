@@ -66,7 +66,7 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
     contact_strain_limit: BoolProperty(name="Let friction-held stretch go", default=True,
                                        description="After each substep's collisions, shorten stretched edges and "
                                                    "collide again without friction: less stretch where the cloth "
-                                                   "rests on colliders, 1.15-1.8x the time a frame on a GPU "
+                                                   "rests on colliders, 1.15-2.1x the time a frame on a GPU "
                                                    "(cloth:contactStrainLimit)")
     # Each run writes new files: USD keeps a loaded layer open, so a path is never rewritten.
     run: IntProperty(name="Run", default=0, options={"HIDDEN"})
