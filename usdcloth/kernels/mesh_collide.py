@@ -72,9 +72,9 @@ CLEARANCE_LOOKAHEAD = wp.constant(8.0)
 CARRIED_REACH_SHARE = wp.constant(0.25)
 # Registers a thread of the mesh pass may use on CUDA: 128 lets 4 blocks of 128 threads share an
 # SM (16 warps; the 167 the compiler picks leave room for 3), its stack 432 -> 576 B a thread
-# (the spill, which L1 and L2 mostly keep). The settled 1024^2 drape over 100k triangles on an H100: 12.06 ->
-# 11.40 ms a frame (collisions 5.76 -> 5.09 ms); the 256^2 one 1-2% slower; 96 and 80 gain 1-2%
-# more at 1024^2 and lose 4-8% at 256^2 (BENCHMARKS.md, thirteenth GPU run).
+# (the spill, which L1 and L2 mostly keep). The settled 1024^2 drape over 100k triangles on an
+# H100: 12.06 -> 11.40 ms a frame (collisions 5.76 -> 5.09 ms); the 256^2 one 1-2% slower; 96
+# and 80 gain 1-2% more at 1024^2 and lose 4-8% at 256^2 (BENCHMARKS.md, thirteenth GPU run).
 MESH_PASS_MAX_REGISTERS = 128
 
 
