@@ -75,6 +75,13 @@ def test_the_first_frame_stepped_looks_for_points_inside_whatever_its_index_and_
         per_frame.append((launched.count("push_out_started_inside"), launched.count("collide_meshes")))
     assert per_frame == [(10, 10), (0, 10)]
     np.testing.assert_allclose(solver.positions()[0], [0.1, 0.5 + 0.02, 0.0], atol=1e-5)
+    # An open mesh has no inside: its first frame launches the mesh pass alone.
+    points, counts, indices = quad_grid(5, 5, 2.0, 2.0)
+    sheet = particle_model([[0.2, 0.5, 0.1]], masses=[1.0], velocities=[[0, 0, 0]], gravity=G, thickness=0.02,
+                           colliders=[mesh_collider(points[:, [0, 2, 1]], counts, indices)])
+    launched.clear()
+    Solver(sheet, frame_dt=1 / 24, substeps=10, device="cpu", use_graph=False).step_frame()
+    assert (launched.count("push_out_started_inside"), launched.count("collide_meshes")) == (0, 10)
 
 
 def test_open_mesh_keeps_each_point_on_the_side_it_started_on():

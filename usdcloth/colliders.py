@@ -162,6 +162,8 @@ class DeviceColliders:
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
+            # Only a closed mesh has an inside for a point to start in (push_out_started_inside).
+            self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)
             self.mesh_skippable = wp.zeros(len(self.meshes), dtype=int, device=device)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
@@ -243,7 +245,8 @@ class DeviceColliders:
         """The collision passes of substep ``substep`` (0-based within the frame);
         ``frictionless`` with every friction coefficient 0; ``first_frame`` (the first frame a
         solver steps, ``first_frame_pending``) first pushes out the points that start inside a
-        closed mesh (``mesh_collide.push_out_started_inside``) and runs the mesh pass whole for
+        closed mesh (``mesh_collide.push_out_started_inside``, launched only where a mesh is
+        closed) and runs the mesh pass whole for
         every point; built with keep_contact_faces,
         it reuses the faces the pass before found (a point resting on one is pushed off it
         again without a BVH query: ``mesh_collide.kept_face_contact``). With
@@ -267,14 +270,16 @@ class DeviceColliders:
         if self.meshes:
             from .kernels import mesh_collide
 
-            meshes = [self.mesh_poses.rotation, self.mesh_poses.translation, self.mesh_thickness, self.mesh_friction]
-            if first_frame:
+            # What both kernels read of each mesh, in their order: its poses, thickness and friction.
+            pose_and_contact = [self.mesh_poses.rotation, self.mesh_poses.translation, self.mesh_thickness,
+                                self.mesh_friction]
+            if first_frame and self.has_closed_mesh:
                 wp.launch(mesh_collide.push_out_started_inside, dim=n,
                           inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
-                                             *meshes, substep, friction_scale],
+                                             *pose_and_contact, substep, friction_scale],
                           outputs=outputs, device=self.device, block_dim=self.block_dim)
             wp.launch(mesh_collide.collide_meshes, dim=n,
-                      inputs=particle + [self.mesh_id, self.mesh_closed, *meshes, self.mesh_deforming,
+                      inputs=particle + [self.mesh_id, self.mesh_closed, *pose_and_contact, self.mesh_deforming,
                                          self.mesh_surface_travel, self.mesh_skippable, int(first_frame), substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.reuse_contact_faces),
