@@ -1,14 +1,18 @@
 """Host cost of writing one frame into the cache, per part, at a given cloth size: what
-``simulate`` does with each frame's positions after they reach the host (the copy out
-of the pinned buffer, the NaN / runaway check, and CacheWriter.write_frame: prim-local
-points, the extent, the Vt array and the time sample; the check as a pass of its own and
-from the extents, as simulate makes it). No solver runs.
+``simulate`` does with each frame's positions after they reach the host (the NaN /
+runaway check from the extents, and CacheWriter's prim-local points, extent, Vt array and
+time sample, the layer saved as it goes), for a cloth whose local space is the world's
+and for one turned, moved and in centimetres (every shipped sample's cloth has a
+transform). No solver runs. Only CacheWriter's prepare_frame / max_world_coordinate /
+author_frame are called, so the same script times an older tree's writer too
+(``PYTHONPATH=old_tree python benchmarks/host_write.py``).
 
-    python benchmarks/host_write.py [--size 1024] [--frames 10]
+    python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6]
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import tempfile
 import time
 import types
@@ -18,65 +22,69 @@ import numpy as np
 from usdcloth.bench import build_scene
 from usdcloth.model import ClothRange
 from usdcloth.simulate import _check_finite
-from usdcloth.writer import CacheWriter, extent_of, vec3f_array
+from usdcloth.writer import CacheWriter
+
+
+def turned_and_moved(scene):
+    """The scene with its cloth prim turned 30 degrees about y, moved and in cm units."""
+    angle = np.radians(30.0)
+    world_from_local = np.eye(4)
+    world_from_local[:3, :3] = [[np.cos(angle), 0.0, -np.sin(angle)], [0.0, 1.0, 0.0],
+                                [np.sin(angle), 0.0, np.cos(angle)]]
+    world_from_local[3, :3] = [20.0, 150.0, -5.0]
+    cloth = dataclasses.replace(scene.cloths[0], world_from_local=world_from_local[None])
+    stage = dataclasses.replace(scene.stage, meters_per_unit=0.01)
+    return dataclasses.replace(scene, cloths=[cloth], stage=stage)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--size", type=int, default=1024, help="points per side of the hanging grid")
-    parser.add_argument("--frames", type=int, default=10)
-    parser.add_argument("--repeats", type=int, default=6, help="runs of each way of writing a frame, alternating")
+    parser.add_argument("--frames", type=int, default=10, help="frames a run")
+    parser.add_argument("--repeats", type=int, default=6, help="runs of each cloth, alternating")
     args = parser.parse_args()
-    scene = build_scene("hanging", args.size, 0, 10, 1)
-    count = len(scene.cloths[0].points)
-    model = types.SimpleNamespace(cloths=[ClothRange(scene.cloths[0].path, 0, count)], particle_count=count)
-    writer = CacheWriter(scene, model, str(tempfile.gettempdir() + "/usdcloth_host_write.usdc"))
+    scenes = {"local space = world": build_scene("hanging", args.size, 0, 10, 1)}
+    scenes["turned, moved, cm"] = turned_and_moved(scenes["local space = world"])
+    count = len(scenes["local space = world"].cloths[0].points)
+    model = types.SimpleNamespace(cloths=[ClothRange("/Cloth", 0, count)], particle_count=count)
     positions = np.random.default_rng(0).random((count, 3), dtype=np.float32)
-    frame = iter(range(10 ** 9))
-    prepared = writer.prepare_frame(0, positions)
+    out = str(tempfile.gettempdir() + "/usdcloth_host_write.usdc")
 
-    parts = {
-        "copy from the pinned buffer": lambda: positions.copy(),
-        "NaN / runaway check, a pass over the positions": lambda: _check_finite(positions, model, scene, 0),
-        "NaN / runaway check from the extents (simulate's)":
-            lambda: _check_finite(positions, model, scene, 0, bound=writer.max_world_coordinate(prepared)),
-        "extent": lambda: extent_of(positions),
-        "Vt array": lambda: vec3f_array(positions),
-        "write_frame (all of it)": lambda: writer.write_frame(next(frame), positions),
-    }
-    for name, part in parts.items():
-        part()
-        started = time.perf_counter()
-        for _ in range(args.frames):
-            part()
-        print(f"{count} points, {name}: {1000 * (time.perf_counter() - started) / args.frames:.2f} ms/frame")
-
-    def with_a_pass(target, index):
-        """simulate's frame before the twelfth session: the check's own pass, then write_frame."""
-        _check_finite(positions, model, scene, index)
-        target.write_frame(index, positions)
-
-    def from_the_extents(target, index):
-        """simulate's frame now (its ``finish``): the check bounded by the extents."""
-        this = target.prepare_frame(index, positions)
-        _check_finite(positions, model, scene, index, bound=target.max_world_coordinate(this))
-        target.author_frame(this)
-
-    # A fresh writer for each run, the two ways alternating: the layer's growing store of
-    # frames, and this machine's noise, would bias a fixed order.
-    runs = {with_a_pass: [], from_the_extents: []}
-    for repeat in range(args.repeats):
-        for way in (with_a_pass, from_the_extents) if repeat % 2 == 0 else (from_the_extents, with_a_pass):
-            target = CacheWriter(scene, model, str(tempfile.gettempdir() + "/usdcloth_host_write.usdc"))
-            way(target, 0)
+    def run(scene) -> tuple[float, dict]:
+        """ms a frame of simulate's frame handling (its ``finish``), and of each part."""
+        writer = CacheWriter(scene, model, out)
+        parts = {"prepare_frame (local points and extent)": 0.0, "check from the extents": 0.0,
+                 "author_frame (Vt array, time sample, saves)": 0.0}
+        try:
+            writer.author_frame(writer.prepare_frame(0, positions))
             started = time.perf_counter()
             for index in range(1, args.frames + 1):
-                way(target, index)
-            runs[way].append(1000 * (time.perf_counter() - started) / args.frames)
-    labels = {with_a_pass: "the check a pass of its own (before)", from_the_extents: "the check from the extents (now)"}
-    for way, times in runs.items():
-        print(f"{count} points, a frame as simulate writes it, {labels[way]}: median {np.median(times):.2f} "
-              f"ms/frame over {len(times)} runs ({', '.join(f'{t:.2f}' for t in times)})")
+                t0 = time.perf_counter()
+                frame = writer.prepare_frame(index, positions)
+                t1 = time.perf_counter()
+                _check_finite(positions, model, scene, index, bound=writer.max_world_coordinate(frame))
+                t2 = time.perf_counter()
+                writer.author_frame(frame)
+                t3 = time.perf_counter()
+                for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
+                    parts[name] += seconds
+            total = time.perf_counter() - started
+        finally:
+            writer.discard()
+        return 1000.0 * total / args.frames, {name: 1000.0 * s / args.frames for name, s in parts.items()}
+
+    results = {name: [] for name in scenes}
+    names = list(scenes)
+    for repeat in range(args.repeats):
+        for name in names if repeat % 2 == 0 else names[::-1]:
+            results[name].append(run(scenes[name]))
+    for name, runs in results.items():
+        totals = [total for total, _ in runs]
+        print(f"{count} points, {name}: a frame as simulate writes it, median {np.median(totals):.2f} ms "
+              f"over {len(totals)} runs ({', '.join(f'{t:.2f}' for t in totals)})")
+        for part in runs[0][1]:
+            print(f"    {part}: median {np.median([parts[part] for _, parts in runs]):.2f} ms")
+
 
 if __name__ == "__main__":
     main()

@@ -11,6 +11,7 @@ from pxr import Gf, Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
 from usdcloth.simulate import simulate
+from usdcloth.writer import COMPILED_PASS_MIN_POINTS, COMPILED_PASS_MIN_POINTS_IN_WORLD
 
 
 def world_points(stage, path, time):
@@ -179,11 +180,15 @@ def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_sta
         assert np.array_equal(a, b), time
 
 
-def test_local_points_match_the_float64_transform_and_the_identity_copies_nothing():
-    from usdcloth.writer import extent_of, to_local
+@pytest.mark.parametrize("count", [500, COMPILED_PASS_MIN_POINTS + 500, COMPILED_PASS_MIN_POINTS_IN_WORLD + 500])
+def test_local_points_match_the_float64_transform_and_the_identity_copies_exactly(count):
+    # numpy for small clouds, the compiled pass for large ones (from fewer points under a
+    # transform than without one): the same answers, and the pass's recorded launch gives
+    # them again for other points, another matrix and another output.
+    from usdcloth.writer import local_points
 
     rng = np.random.default_rng(3)
-    world = rng.uniform(-2.0, 2.0, (500, 3)).astype(np.float32)
+    world = rng.uniform(-2.0, 2.0, (count, 3)).astype(np.float32)
     angle = 0.7
     world_from_local = np.eye(4)
     world_from_local[:3, :3] = [[np.cos(angle), np.sin(angle), 0.0], [-np.sin(angle), np.cos(angle), 0.0],
@@ -192,33 +197,58 @@ def test_local_points_match_the_float64_transform_and_the_identity_copies_nothin
     world_from_local[3, :3] = [0.5, -1.0, 2.0]
     local_from_world = np.linalg.inv(world_from_local)
     expected = (world.astype(np.float64) * 100.0) @ local_from_world[:3, :3] + local_from_world[3, :3]
-    local = to_local(world, local_from_world, 100.0)
-    assert local.dtype == np.float32 and local.flags.c_contiguous
+    local, extent = local_points(world, local_from_world, 100.0)
+    assert local.dtype == np.float32 and local.flags.c_contiguous and local.shape == world.shape
     # float32 like the solver: a few float32 ulps of the largest coordinate.
     np.testing.assert_allclose(local, expected, rtol=0, atol=8 * np.finfo(np.float32).eps * np.abs(expected).max())
-    velocity = to_local(world, local_from_world, 100.0, translate=False)
+    np.testing.assert_array_equal(extent, np.stack([local.min(axis=0), local.max(axis=0)]))
+    velocity, _ = local_points(world, local_from_world, 100.0, translate=False)
     np.testing.assert_allclose(velocity, (world * 100.0) @ local_from_world[:3, :3], rtol=1e-5, atol=1e-2)
-    assert to_local(world, np.eye(4), 1.0) is world  # metres, identity: written as it is
-    np.testing.assert_array_equal(extent_of(world), np.stack([world.min(axis=0), world.max(axis=0)]))
+    same, _ = local_points(world, np.eye(4), 1.0)  # metres, identity: the points bit for bit
+    assert np.array_equal(same.view(np.uint32), world.view(np.uint32)) and same is not world
+    passes = {}
+    for turn in (0.7, -1.9):
+        world_from_local[:3, :3] = np.array([[np.cos(turn), 0.0, -np.sin(turn)], [0.0, 1.0, 0.0],
+                                             [np.sin(turn), 0.0, np.cos(turn)]]) * 0.01
+        local_from_world = np.linalg.inv(world_from_local)
+        moved = world + np.float32(turn)
+        expected = (moved.astype(np.float64) * 100.0) @ local_from_world[:3, :3] + local_from_world[3, :3]
+        local, extent = local_points(moved, local_from_world, 100.0, out=np.empty_like(world), passes=passes)
+        np.testing.assert_allclose(local, expected, rtol=0, atol=8 * np.finfo(np.float32).eps * np.abs(expected).max())
+        np.testing.assert_array_equal(extent, np.stack([local.min(axis=0), local.max(axis=0)]))
+    assert len(passes) == (count >= COMPILED_PASS_MIN_POINTS)  # one pass for the size, recorded once
 
 
-@pytest.mark.parametrize("count", [0, 1, 1023, 1024, 5000, 400_000])
-def test_extent_and_usd_arrays_of_any_count_match_numpy_and_from_numpy(count):
-    # The extent is reduced in rows of 1024 points plus a remainder, and the points go
-    # into their Vt array by one memory copy: both give what plain numpy and
-    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row, and for a
-    # large cloth's 400,000 points.
+@pytest.mark.parametrize("count", [0, 1, 1023, 1024, 1025, 5000, COMPILED_PASS_MIN_POINTS_IN_WORLD,
+                                   COMPILED_PASS_MIN_POINTS_IN_WORLD + 1, COMPILED_PASS_MIN_POINTS_IN_WORLD + 1023,
+                                   400_000])
+def test_extents_and_usd_arrays_of_any_count_match_numpy_and_a_point_not_finite_spoils_the_extent(count):
+    # The points go into their Vt array by one memory copy after numpy's extent (rows of
+    # 1024 points and a remainder), or, from COMPILED_PASS_MIN_POINTS_IN_WORLD on, one compiled pass
+    # that also reduces the extent in chunks of 1024 points: both give what plain numpy and
+    # Vt.Vec3fArray.FromNumpy give, for counts on either side of a whole row or chunk, and
+    # for a large cloth's 400,000 points; a NaN or an infinity anywhere (the last chunk's
+    # last point too) leaves the extent not finite, for the blow-up check.
     from pxr import Vt
 
-    from usdcloth.writer import extent_of, vec3f_array
+    from usdcloth.writer import local_points, vec3f_array
 
     points = np.random.default_rng(count).normal(size=(count, 3)).astype(np.float32)
     array = vec3f_array(points)
     assert isinstance(array, Vt.Vec3fArray) and len(array) == count
     np.testing.assert_array_equal(np.asarray(array).reshape(-1, 3), points)
     assert array == Vt.Vec3fArray.FromNumpy(points)
-    if count:
-        np.testing.assert_array_equal(extent_of(points), np.stack([points.min(axis=0), points.max(axis=0)]))
+    if not count:
+        return
+    filled = Vt.Vec3fArray(count)
+    local, extent = local_points(points, np.eye(4), 1.0, out=np.asarray(filled))
+    assert filled == array and np.shares_memory(local, np.asarray(filled))
+    np.testing.assert_array_equal(extent, np.stack([points.min(axis=0), points.max(axis=0)]))
+    for value in (np.nan, np.inf, -np.inf):
+        for where in {0, count // 2, count - 1}:
+            spoiled = points.copy()
+            spoiled[where, 1] = value
+            assert not np.isfinite(local_points(spoiled, np.eye(4), 1.0)[1]).all(), (value, where)
 
 
 def test_a_nan_or_a_runaway_point_stops_the_run_naming_the_prim():
@@ -249,7 +279,7 @@ def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
     # extents under a turn of 0.7 rad about a slanted axis (a parallelepiped: a bound above).
     from usdcloth.model import build_model
     from usdcloth.reader import read_stage
-    from usdcloth.writer import CacheWriter, PreparedFrame, extent_of
+    from usdcloth.writer import CacheWriter, PreparedFrame
 
     landing_stage(tmp_path / "cm.usda", meters_per_unit=0.01, up_axis="Y")
     scene = read_stage(str(tmp_path / "cm.usda"))
@@ -267,11 +297,13 @@ def test_the_extents_bound_every_world_coordinate_and_pass_a_nan_on(tmp_path):
         assert writer.max_world_coordinate(frame) == pytest.approx(float(np.abs(world).max()), rel=1e-5)
         local = frame.local_points[0].astype(np.float64)
         slanted_world = (local @ slanted[:3, :3] + slanted[3, :3]) * 0.01  # [m]
-        bound = writer.max_world_coordinate(PreparedFrame(3, frame.local_points, [extent_of(frame.local_points[0])],
-                                                          [slanted], [np.linalg.inv(slanted)]))
+        box = np.stack([frame.local_points[0].min(axis=0), frame.local_points[0].max(axis=0)])
+        np.testing.assert_array_equal(frame.extents[0], box)
+        bound = writer.max_world_coordinate(PreparedFrame(3, frame.local_points, [box], [slanted],
+                                                          [np.linalg.inv(slanted)]))
         assert np.abs(slanted_world).max() <= bound <= 2.0 * np.abs(slanted_world).max()
         # The bound is the largest world coordinate of the box's eight corners.
-        extent = extent_of(frame.local_points[0]).astype(np.float64)
+        extent = box.astype(np.float64)
         corners = np.array([[extent[i, 0], extent[j, 1], extent[k, 2]] for i in (0, 1) for j in (0, 1)
                             for k in (0, 1)])
         assert bound == pytest.approx(np.abs((corners @ slanted[:3, :3] + slanted[3, :3]) * 0.01).max(), rel=1e-12)
@@ -284,22 +316,33 @@ def test_a_usdc_cache_saved_as_it_goes_holds_what_one_saved_at_the_end_holds(sma
     # A .usdc cache lives in a temporary file beside the output and is saved there as frames
     # come (USD's crate writer appends): saved after every frame, it must hold every time
     # sample of a cache saved once at the end, bit for bit, and leave no temporary file.
+    # Each frame after the first refills the array the save before let go of (a saved layer
+    # reads its samples from the file), so the frames are the same only if that holds.
     from pxr import Sdf
 
     from usdcloth import writer as writer_module
 
+    assert writer_module._saved_layer_lets_go_of_arrays()  # this USD's: else nothing is refilled
     whole = simulate(str(small_stage), str(tmp_path / "whole.usdc"), device="cpu")
-    saves = []
-    real_save = writer_module.CacheWriter._save
+    saves, refills = [], []
+    real_save, real_points_array = writer_module.CacheWriter._save, writer_module.CacheWriter._points_array
 
     def counted_save(self):
         saves.append(os.path.exists(self._temporary))
         real_save(self)
 
+    def counted_points_array(self, count):
+        spares = {id(spare) for spare in self._spare_arrays.get(count, [])}
+        array, storage = real_points_array(self, count)
+        refills.append(id(array) in spares)
+        return array, storage
+
     monkeypatch.setattr(writer_module, "STREAM_BYTES", 1)
     monkeypatch.setattr(writer_module.CacheWriter, "_save", counted_save)
+    monkeypatch.setattr(writer_module.CacheWriter, "_points_array", counted_points_array)
     simulate(str(small_stage), str(tmp_path / "streamed.usdc"), device="cpu")
     assert len(saves) == whole.frames + 2 and all(saves)  # frames 0..n, then the commit's
+    assert refills == [False] + [True] * whole.frames
     assert sorted(os.listdir(tmp_path)) == ["in.usda", "streamed.usdc", "whole.usdc"]
     a, b = Sdf.Layer.OpenAsAnonymous(str(tmp_path / "whole.usdc")), Sdf.Layer.OpenAsAnonymous(
         str(tmp_path / "streamed.usdc"))

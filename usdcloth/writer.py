@@ -7,7 +7,11 @@ written to a temporary file beside it and renamed, so a failed run leaves none.
 A ``.usdc`` cache is saved into that temporary file as the frames come
 (``STREAM_BYTES``): USD's crate writer appends what is new to a file it saved
 before, so the frames' data leaves memory during the run instead of all of it
-being held, and exported, at the end.
+being held, and exported, at the end. The saved layer reads those frames from its
+file, so their Vt arrays are refilled for the frames after (no new 12 MB array a
+frame at 1M points). A large cloth's points go into their array in one compiled
+pass that transforms them into the prim's space and reduces their extent on the
+way (``local_points``).
 """
 
 from __future__ import annotations
@@ -56,20 +60,87 @@ def check_output_path(output_path: str, input_path: str, suffixes: tuple[str, ..
 
 
 def leaves_as_is(local_from_world: np.ndarray, to_units: float, translate: bool = True) -> bool:
-    """Whether ``to_local`` with these arguments is the identity (metres in a prim whose
-    local space is the world's), so that it hands back its input."""
+    """Whether ``local_points`` with these arguments is the identity (metres in a prim whose
+    local space is the world's), so that it copies the points exactly."""
     offset_is_zero = not translate or not local_from_world[3, :3].any()
     return offset_is_zero and np.array_equal(local_from_world[:3, :3] * to_units, np.eye(3))
 
 
+# Where ``local_points`` takes the compiled pass, measured on the CPU machine (ms a call, numpy
+# against the pass): under a transform 0.37 / 0.31 at 16k points, 1.3-2.3 / 0.64 at 64k, 26-38 /
+# 7.4-7.9 at 1M; in world space, where numpy only copies and reduces (cache-resident up to a
+# few 100k points), 1.1 / 1.3-1.5 at 256k, 5.2-6.5 / 4.0-4.1 at 1M. The pass's fixed cost is
+# ~0.2 ms a call with its launch recorded (``LocalPointsPass``).
+COMPILED_PASS_MIN_POINTS = 16384
+COMPILED_PASS_MIN_POINTS_IN_WORLD = 524288
+
+
+def local_points(world: np.ndarray, local_from_world: np.ndarray, to_units: float, *, translate: bool = True,
+                 out: np.ndarray | None = None, passes: dict | None = None,
+                 identity: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """World vectors [m or m/s] (n >= 1, 3) -> the prim's local space in stage units, float32:
+    x_local = (to_units x) L + t for the row-vector matrix ``local_from_world`` (L its 3 x 3
+    part, t its translation; no t for velocities), computed in float32 like the solver's own
+    positions; exactly x where that is the identity (``leaves_as_is``). Written into ``out``
+    ((n, 3) float32, C-contiguous; a Vt array's storage, ``CacheWriter``) or a new array.
+    Returns (the local points, their extent [[min x, min y, min z], [max x, max y, max z]],
+    not finite where a point is not). For large clouds (COMPILED_PASS_MIN_POINTS) one
+    compiled pass on the CPU does it all (``LocalPointsPass``, kept in ``passes`` by size
+    for the next call); for small ones, numpy (``to_local``, ``extent_of``, a copy).
+    ``identity``: ``leaves_as_is``' answer where the caller has it (~10 us a call)."""
+    world = np.ascontiguousarray(world, dtype=np.float32).reshape(-1, 3)
+    if identity is None:
+        identity = leaves_as_is(local_from_world, to_units, translate)
+    out = np.empty_like(world) if out is None else out
+    if len(world) < (COMPILED_PASS_MIN_POINTS_IN_WORLD if identity else COMPILED_PASS_MIN_POINTS):
+        local = world if identity else to_local(world, local_from_world, to_units, translate)
+        ctypes.memmove(out.ctypes.data, local.ctypes.data, local.nbytes)
+        return out, extent_of(local)
+    passes = {} if passes is None else passes
+    compiled = passes.get(len(world))
+    if compiled is None:
+        compiled = passes[len(world)] = LocalPointsPass(len(world))
+    linear = (local_from_world[:3, :3] * to_units).T.astype(np.float32)
+    offset = local_from_world[3, :3].astype(np.float32) if translate else np.zeros(3, dtype=np.float32)
+    return out, compiled(world, linear, offset, identity, out)
+
+
+class LocalPointsPass:
+    """``points_to_local`` over clouds of ``count`` points, its launch recorded once and its
+    partial boxes allocated once: a call costs ~0.2 ms besides the pass, where a launch of
+    its own cost ~0.6 ms."""
+
+    def __init__(self, count: int):
+        from .kernels.cache_points import POINTS_PER_CHUNK
+
+        self.wp = _cpu_warp()
+        self.chunks = -(-count // POINTS_PER_CHUNK)
+        self._lower, self._upper = (self.wp.empty(self.chunks, dtype=self.wp.vec3, device="cpu") for _ in range(2))
+        self._boxes = self._lower.numpy(), self._upper.numpy()  # views of the same memory
+        self._launch = None
+
+    def __call__(self, world: np.ndarray, linear: np.ndarray, offset: np.ndarray, identity: bool,
+                 out: np.ndarray) -> np.ndarray:
+        """Write linear world + offset (``points_to_local``'s arguments; float32 (count, 3)
+        C-contiguous ``world`` and ``out``) into ``out``; returns their extent."""
+        from .kernels.cache_points import points_to_local
+
+        wp = self.wp
+        inputs = [_cpu_view(wp, world), wp.mat33(*linear.reshape(-1)), wp.vec3(*offset), int(identity),
+                  _cpu_view(wp, out)]
+        if self._launch is None:
+            self._launch = wp.launch(points_to_local, dim=self.chunks, device="cpu",
+                                     inputs=inputs + [self._lower, self._upper], record_cmd=True)
+        else:
+            for index, value in enumerate(inputs):
+                self._launch.set_param_at_index(index, value)
+        self._launch.launch()
+        lower, upper = self._boxes
+        return np.stack([lower.min(axis=0), upper.max(axis=0)])
+
+
 def to_local(world: np.ndarray, local_from_world: np.ndarray, to_units: float, translate: bool = True) -> np.ndarray:
-    """World vectors [m or m/s] (n, 3) -> the prim's local space in stage units, float32:
-    x_local = (to_units x) L + t for the row-vector matrix ``local_from_world`` (L its
-    3 x 3 part, t its translation; no t for velocities). In float32, like the solver's
-    own positions; where that is the identity (``leaves_as_is``), the input itself (no copy)."""
-    world = np.ascontiguousarray(world, dtype=np.float32)
-    if leaves_as_is(local_from_world, to_units, translate):
-        return world
+    """``local_points``' transform in numpy, (n, 3) float32 (a float32 matmul and add)."""
     linear = local_from_world[:3, :3] * to_units
     offset = local_from_world[3, :3] if translate else np.zeros(3)
     # An infinite point (a run blowing up, which the check after names) gives NaNs here: no warning.
@@ -95,10 +166,32 @@ def _column_reduce(reduce, points: np.ndarray) -> np.ndarray:
 
 
 def extent_of(points: np.ndarray) -> np.ndarray:
-    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points, float32 (n >= 1),
-    in two passes (``_column_reduce``)."""
-    points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
+    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) float32 points (n >= 1), in
+    two passes (``_column_reduce``); NaN passes on."""
     return np.array([_column_reduce(np.minimum, points), _column_reduce(np.maximum, points)], dtype=np.float32)
+
+
+_warp_for_points = None
+
+
+def _cpu_warp():
+    """Warp, initialised quietly, with ``cache_points`` loaded for the CPU (once)."""
+    global _warp_for_points
+    if _warp_for_points is None:
+        from .kernels import cache_points
+        from .warp_runtime import init_warp
+
+        wp = init_warp()
+        wp.load_module(cache_points, device="cpu")
+        _warp_for_points = wp
+    return _warp_for_points
+
+
+def _cpu_view(wp, points: np.ndarray):
+    """A Warp array over (n, 3) float32 C-contiguous host memory, no copy (a read-only numpy
+    view of a Vt array's storage included: the kernel writes there on purpose)."""
+    assert points.dtype == np.float32 and points.flags.c_contiguous and points.shape[-1] == 3
+    return wp.array(ptr=points.ctypes.data, dtype=wp.vec3, shape=len(points), device="cpu")
 
 
 _buffer_is_storage = None
@@ -128,9 +221,9 @@ def vec3f_array(points: np.ndarray):
     """A Vt.Vec3fArray holding (n, 3) float32 ``points``.
 
     Vt.Vec3fArray.FromNumpy converts element by element (~10 ms for 1M points here); a
-    new array's storage, reached through its buffer, takes one memory copy (~2 ms). Where
+    new array's storage, reached through its buffer, takes one memory copy (~3 ms). Where
     that buffer is not the array's own storage (``_vt_buffer_is_storage``) it falls back
-    to FromNumpy."""
+    to FromNumpy. (``CacheWriter`` fills its arrays' storage itself: ``local_points``.)"""
     from pxr import Vt
 
     points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
@@ -143,17 +236,56 @@ def vec3f_array(points: np.ndarray):
     return array
 
 
+_saved_layer_lets_go = None
+
+
+def _saved_layer_lets_go_of_arrays() -> bool:
+    """Whether a .usdc layer, once saved, reads its time samples from the file and no longer
+    shares the arrays that were set (so that refilling one changes nothing the layer holds):
+    checked once, on a two-point layer in the temporary folder; False where that cannot be
+    written. Before the save the layer shares them, so only saved arrays are refilled."""
+    global _saved_layer_lets_go
+    if _saved_layer_lets_go is None:
+        from pxr import Sdf, Tf
+
+        _saved_layer_lets_go = False
+        try:
+            handle, probe_path = tempfile.mkstemp(prefix=".usdcloth_probe.", suffix=".usdc")
+        except OSError:
+            return False
+        os.close(handle)
+        try:
+            layer = Sdf.Layer.CreateNew(probe_path)
+            spec = Sdf.CreatePrimInLayer(layer, "/Probe")
+            attribute = Sdf.AttributeSpec(spec, "points", Sdf.ValueTypeNames.Point3fArray).path
+            original = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]], dtype=np.float32)
+            array = vec3f_array(original)
+            layer.SetTimeSample(attribute, 1.0, array)
+            if layer.Save():
+                local_points(original + 10.0, np.eye(4), 1.0, out=np.asarray(array))  # refilled in place
+                kept = np.array(layer.QueryTimeSample(attribute, 1.0), dtype=np.float32)
+                _saved_layer_lets_go = bool(np.array_equal(kept, original))
+        except (OSError, Tf.ErrorException):
+            pass
+        finally:
+            os.remove(probe_path)
+    return _saved_layer_lets_go
+
+
 @dataclass
 class PreparedFrame:
     """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
     space [stage units] (float32 (n, 3)), their extents ((2, 3): min and max) and the
-    prim's world_from_local matrix that frame and its inverse (row vectors, stage units)."""
+    prim's world_from_local matrix that frame and its inverse (row vectors, stage units);
+    ``point_arrays``, where given, the Vt.Vec3fArrays whose storage ``local_points`` view,
+    authored as they are."""
 
     frame_index: int
     local_points: list
     extents: list
     world_from_locals: list
     local_from_worlds: list
+    point_arrays: list | None = None
 
 
 class CacheWriter:
@@ -173,6 +305,10 @@ class CacheWriter:
         self.write_velocities = write_velocities
         self.stream_bytes = STREAM_BYTES if stream_bytes is None else stream_bytes
         self._unsaved_bytes = 0
+        # Vt arrays set since the last save (the layer shares them) and, once a save has let
+        # go of them, spare ones to refill, by length (``vec3f_array``'s ``reuse``).
+        self._unsaved_arrays = []
+        self._spare_arrays = {}
         self._temporary = None
         if self.output_path.suffix.lower() == ".usdc":
             self._temporary = temporary_beside(self.output_path)
@@ -189,6 +325,12 @@ class CacheWriter:
         to_units = 1.0 / scene.stage.meters_per_unit
         self._local_from_worlds = [[np.linalg.inv(m) for m in cloth.world_from_local] for cloth in scene.cloths]
         self._keeps_world = [[leaves_as_is(m, to_units) for m in inverses] for inverses in self._local_from_worlds]
+        self._passes = {}  # local_points' compiled passes, by cloth size
+        # Set-up, not the frames' time: the points' kernel compiles (where not cached), and
+        # whether saved arrays may be refilled is settled (a small layer saved and read back).
+        _cpu_warp()
+        if self._temporary is not None:
+            _saved_layer_lets_go_of_arrays()
 
     def _author_layer_metadata(self):
         from pxr import Sdf
@@ -229,24 +371,23 @@ class CacheWriter:
 
     def prepare_frame(self, frame_index: int, positions: np.ndarray) -> PreparedFrame:
         """Frame ``frame_index``'s points in each cloth prim's local space and their
-        extents, from world positions [m] (float32 (n, 3)); nothing authored yet, so
-        that the frame can be checked first (``max_world_coordinate``)."""
+        extents, from world positions [m] (float32 (n, 3)), each cloth's in one pass
+        straight into the Vt array it is authored from (``local_points``); nothing
+        authored yet, so that the frame can be checked first (``max_world_coordinate``)."""
         to_units = 1.0 / self.scene.stage.meters_per_unit
-        local_points, extents, world_from_locals, local_from_worlds = [], [], [], []
+        frame = PreparedFrame(frame_index, [], [], [], [], [])
         for k, (cloth, cloth_range) in enumerate(zip(self.scene.cloths, self.model.cloths)):
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
             sample = min(frame_index, len(cloth.world_from_local) - 1)
-            world_from_local = cloth.world_from_local[sample]
-            local_from_world = self._local_from_worlds[k][sample]
-            if self._keeps_world[k][sample]:
-                local = np.ascontiguousarray(positions[span], dtype=np.float32)
-            else:
-                local = to_local(positions[span], local_from_world, to_units)
-            local_points.append(local)
-            extents.append(extent_of(local))
-            world_from_locals.append(world_from_local)
-            local_from_worlds.append(local_from_world)
-        return PreparedFrame(frame_index, local_points, extents, world_from_locals, local_from_worlds)
+            array, storage = self._points_array(cloth_range.count)
+            local, extent = local_points(positions[span], self._local_from_worlds[k][sample], to_units, out=storage,
+                                         passes=self._passes, identity=self._keeps_world[k][sample])
+            frame.point_arrays.append(array)
+            frame.local_points.append(local)
+            frame.extents.append(extent)
+            frame.world_from_locals.append(cloth.world_from_local[sample])
+            frame.local_from_worlds.append(self._local_from_worlds[k][sample])
+        return frame
 
     def max_world_coordinate(self, frame: PreparedFrame) -> float:
         """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
@@ -286,20 +427,45 @@ class CacheWriter:
         time = float(info.frames[0] + frame.frame_index)
         to_units = 1.0 / info.meters_per_unit
         for k, (cloth_range, attributes) in enumerate(zip(self.model.cloths, self._attributes)):
-            self.layer.SetTimeSample(attributes["points"], time, vec3f_array(frame.local_points[k]))
+            points = frame.point_arrays[k] if frame.point_arrays else None
+            self.layer.SetTimeSample(attributes["points"], time,
+                                     vec3f_array(frame.local_points[k]) if points is None else points)
             self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(frame.extents[k]))
             if self.write_velocities and velocities is not None:
                 span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-                local_velocity = to_local(velocities[span], frame.local_from_worlds[k], to_units, translate=False)
-                self.layer.SetTimeSample(attributes["velocities"], time, vec3f_array(local_velocity))
+                array, storage = self._points_array(cloth_range.count)
+                local_velocity, _ = local_points(velocities[span], frame.local_from_worlds[k], to_units,
+                                                 translate=False, out=storage, passes=self._passes)
+                self.layer.SetTimeSample(attributes["velocities"], time,
+                                         vec3f_array(local_velocity) if array is None else array)
         if self._temporary is not None:
             self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
             if self._unsaved_bytes >= self.stream_bytes:
                 self._save()
 
+    def _points_array(self, count: int):
+        """A Vt.Vec3fArray of ``count`` points for a time sample, and its storage as a
+        writable (count, 3) float32 numpy array to fill; (None, None) where that storage
+        cannot be reached (``_vt_buffer_is_storage``: the caller goes through
+        ``vec3f_array``). In a .usdc layer that lets go of saved arrays
+        (``_saved_layer_lets_go_of_arrays``), a spare one the last save left, where there
+        is one: a new array costs its zero fill and first touch of its pages (~3-9 ms at
+        1M points on the CPU machine)."""
+        from pxr import Vt
+
+        if not _vt_buffer_is_storage():
+            return None, None
+        reuses = self._temporary is not None and _saved_layer_lets_go_of_arrays()
+        spares = self._spare_arrays.get(count) if reuses else None
+        array = spares.pop() if spares else Vt.Vec3fArray(count)
+        if reuses:
+            self._unsaved_arrays.append(array)
+        return array, np.asarray(array)  # read-only to numpy; local_points writes it on purpose
+
     def _save(self):
         """Save the layer into its temporary file (appending what is new); on failure the
-        temporary file goes and UsdClothError names the output."""
+        temporary file goes and UsdClothError names the output. The arrays set since the
+        last save become spares (the saved layer reads them from the file)."""
         from pxr import Tf
 
         try:
@@ -311,6 +477,9 @@ class CacheWriter:
             self.discard()
             raise UsdClothError("could not write the file", file=str(self.output_path))
         self._unsaved_bytes = 0
+        for array in self._unsaved_arrays:
+            self._spare_arrays.setdefault(len(array), []).append(array)
+        self._unsaved_arrays = []
 
     def commit(self) -> Path:
         """Put the layer at the output path: saved into its temporary file and renamed there

@@ -1,0 +1,67 @@
+"""``simulate`` end to end on a large cloth, as a user runs it: a stage with one
+size x size hanging grid (1 m, pinned along one edge, like the bench's), placed by a
+transform (turned 90 degrees about x to lie horizontal, moved up 1.5 m) as every shipped
+sample's cloth is, simulated into a .usdc cache; prints the run's summary line and its
+ms a frame (stepping, read-back and writing the cache, pipelined). Only
+``usdcloth.simulate.simulate`` is called, so the same script times an older tree
+(``PYTHONPATH=old_tree python benchmarks/simulate_large.py``).
+
+    python benchmarks/simulate_large.py [--size 1024] [--frames 24] [--device cuda] [--folder DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+import usdcloth  # noqa: F401  (registers the schema)
+from pxr import Gf, Usd, UsdGeom, Vt
+from usdcloth.shapes import quad_grid
+from usdcloth.simulate import simulate
+
+
+def write_stage(path: Path, size: int, frames: int):
+    """The hanging grid of ``size`` x ``size`` points under a transform, frames 1 .. frames + 1."""
+    stage = Usd.Stage.CreateNew(str(path))
+    UsdGeom.SetStageMetersPerUnit(stage, 1.0)
+    UsdGeom.SetStageUpAxis(stage, "Y")
+    stage.SetStartTimeCode(1)
+    stage.SetEndTimeCode(frames + 1)
+    stage.SetTimeCodesPerSecond(24)
+    points, counts, indices = quad_grid(size, size, 1.0, 1.0)
+    mesh = UsdGeom.Mesh.Define(stage, "/World/Cloth")
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr(Vt.IntArray.FromNumpy(counts.astype(np.int32)))
+    mesh.CreateFaceVertexIndicesAttr(Vt.IntArray.FromNumpy(indices.astype(np.int32)))
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.5, 0.0))
+    mesh.AddRotateXOp().Set(90.0)
+    prim = mesh.GetPrim()
+    prim.ApplyAPI("ClothAPI")
+    prim.GetAttribute("cloth:pinnedPoints").Set(Vt.IntArray(list(range(size))))
+    prim.GetAttribute("cloth:density").Set(0.2)
+    stage.GetRootLayer().Save()
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--size", type=int, default=1024, help="points per side")
+    parser.add_argument("--frames", type=int, default=24)
+    parser.add_argument("--device", default=None, help="cpu, cuda (default: CUDA where there is one)")
+    parser.add_argument("--folder", default=None, help="where the stage and cache go (default: a temporary one)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as scratch:
+        folder = Path(args.folder or scratch)
+        stage_path = folder / f"hanging_{args.size}.usdc"
+        if not stage_path.exists():
+            write_stage(stage_path, args.size, args.frames)
+        result = simulate(str(stage_path), str(folder / f"hanging_{args.size}_sim.usdc"), device=args.device)
+        print(result.summary())
+        print(f"{args.size}^2 under a transform, {result.frames} frames on {result.device}: "
+              f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s)")
+
+
+if __name__ == "__main__":
+    main()
