@@ -165,8 +165,30 @@ def test_the_kernels_load_before_the_frames_are_timed(small_stage, tmp_path, mon
     monkeypatch.setattr(solver_module.Solver, "prepare", slow_prepare)
     result = simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")
     assert len(loads) == 1 and result.setup_seconds >= 2.0
-    assert result.seconds < 2.0  # the 15 frames of an 8 x 8 cloth, without the 2 s
+    assert result.seconds < 2.0  # the 10 frames of a 5 x 5 cloth, without the 2 s
     assert f"after {result.setup_seconds:.1f} s of setup" in result.summary()
+
+
+def test_the_writers_kernel_loads_in_set_up_and_only_for_a_cloth_that_takes_it(small_stage, tmp_path, monkeypatch):
+    # The cache's compiled points pass compiles on a fresh machine (~6 s): set-up, and only
+    # where a cloth is large enough to take it; the 25-point cloth is not, unless the
+    # threshold says so.
+    from usdcloth import writer as writer_module
+
+    real_cpu_warp, loads = writer_module._cpu_warp, []
+
+    def slow_cpu_warp():
+        if not loads:  # a compile, once a process
+            sleep(2.0)
+        loads.append(1)
+        return real_cpu_warp()
+
+    monkeypatch.setattr(writer_module, "_cpu_warp", slow_cpu_warp)
+    simulate(str(small_stage), str(tmp_path / "small.usdc"), device="cpu")
+    assert loads == []
+    monkeypatch.setattr(writer_module, "COMPILED_PASS_MIN_POINTS", 25)  # its prim has a transform
+    result = simulate(str(small_stage), str(tmp_path / "passed.usdc"), device="cpu")
+    assert loads and result.setup_seconds >= 2.0 and result.seconds < 2.0
 
 
 def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_stage, tmp_path):

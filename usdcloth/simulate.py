@@ -155,9 +155,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     # sample's 4x one never steps, and its capture alone took ~3 s on the CPU.
     for each in refiner.solvers if refiner is not None else [solver]:
         each.prepare(capture=each is solver)
-    setup_seconds = time.perf_counter() - setup_started
     # A failure anywhere below (a blow-up, Ctrl-C) removes the cache's temporary file.
     with CacheWriter(scene, model, output_path, write_velocities=write_velocities) as writer:
+        setup_seconds = time.perf_counter() - setup_started  # the writer's kernel too, where it has one
         first, last = scene.stage.frames
         total = last - first
         writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)

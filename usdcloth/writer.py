@@ -75,6 +75,12 @@ COMPILED_PASS_MIN_POINTS = 16384
 COMPILED_PASS_MIN_POINTS_IN_WORLD = 524288
 
 
+def takes_compiled_pass(count: int, in_world: bool) -> bool:
+    """Whether ``local_points`` gives ``count`` points to the compiled pass: from
+    COMPILED_PASS_MIN_POINTS under a transform, COMPILED_PASS_MIN_POINTS_IN_WORLD without."""
+    return count >= (COMPILED_PASS_MIN_POINTS_IN_WORLD if in_world else COMPILED_PASS_MIN_POINTS)
+
+
 def local_points(world: np.ndarray, local_from_world: np.ndarray, to_units: float, *, translate: bool = True,
                  out: np.ndarray | None = None, passes: dict | None = None,
                  identity: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -92,7 +98,7 @@ def local_points(world: np.ndarray, local_from_world: np.ndarray, to_units: floa
     if identity is None:
         identity = leaves_as_is(local_from_world, to_units, translate)
     out = np.empty_like(world) if out is None else out
-    if len(world) < (COMPILED_PASS_MIN_POINTS_IN_WORLD if identity else COMPILED_PASS_MIN_POINTS):
+    if not takes_compiled_pass(len(world), identity):
         local = world if identity else to_local(world, local_from_world, to_units, translate)
         ctypes.memmove(out.ctypes.data, local.ctypes.data, local.nbytes)
         return out, extent_of(local)
@@ -326,9 +332,11 @@ class CacheWriter:
         self._local_from_worlds = [[np.linalg.inv(m) for m in cloth.world_from_local] for cloth in scene.cloths]
         self._keeps_world = [[leaves_as_is(m, to_units) for m in inverses] for inverses in self._local_from_worlds]
         self._passes = {}  # local_points' compiled passes, by cloth size
-        # Set-up, not the frames' time: the points' kernel compiles (where not cached), and
-        # whether saved arrays may be refilled is settled (a small layer saved and read back).
-        _cpu_warp()
+        # Set-up, not the frames' time: the points' kernel compiles (where not cached: ~6 s on
+        # the CPU machine) for a cloth large enough to take it (``local_points``), and whether
+        # saved arrays may be refilled is settled (a small layer saved and read back).
+        if any(takes_compiled_pass(c.count, all(keeps)) for c, keeps in zip(model.cloths, self._keeps_world)):
+            _cpu_warp()
         if self._temporary is not None:
             _saved_layer_lets_go_of_arrays()
 
