@@ -7,7 +7,7 @@ transform). No solver runs. Only CacheWriter's prepare_frame / max_world_coordin
 author_frame are called, so the same script times an older tree's writer too
 (``PYTHONPATH=old_tree python benchmarks/host_write.py``).
 
-    python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6]
+    python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6] [--pass-threads N]
 """
 from __future__ import annotations
 
@@ -42,7 +42,13 @@ def main():
     parser.add_argument("--size", type=int, default=1024, help="points per side of the hanging grid")
     parser.add_argument("--frames", type=int, default=10, help="frames a run")
     parser.add_argument("--repeats", type=int, default=6, help="runs of each cloth, alternating")
+    parser.add_argument("--pass-threads", type=int, default=None,
+                        help="threads of the compiled points pass (writer.PASS_THREADS; default: the writer's)")
     args = parser.parse_args()
+    if args.pass_threads is not None:
+        import usdcloth.writer
+
+        usdcloth.writer.PASS_THREADS = args.pass_threads
     scenes = {"local space = world": build_scene("hanging", args.size, 0, 10, 1)}
     scenes["turned, moved, cm"] = turned_and_moved(scenes["local space = world"])
     count = len(scenes["local space = world"].cloths[0].points)

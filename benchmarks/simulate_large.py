@@ -2,7 +2,9 @@
 size x size hanging grid (1 m, pinned along one edge, like the bench's), placed by a
 transform (turned 90 degrees about x to lie horizontal, moved up 1.5 m) as every shipped
 sample's cloth is, simulated into a .usdc cache; prints the run's summary line and its
-ms a frame (stepping, read-back and writing the cache, pipelined). Only
+ms a frame (stepping, read-back and writing the cache, pipelined; at 1M points a
+run writes ~300 MB, and the disk's write-back of the runs before it can decide the
+figure: compare runs of one call, alternating). Only
 ``usdcloth.simulate.simulate`` is called, so the same script times an older tree
 (``PYTHONPATH=old_tree python benchmarks/simulate_large.py``).
 
@@ -57,7 +59,9 @@ def main():
         stage_path = folder / f"hanging_{args.size}.usdc"
         if not stage_path.exists():
             write_stage(stage_path, args.size, args.frames)
-        result = simulate(str(stage_path), str(folder / f"hanging_{args.size}_sim.usdc"), device=args.device)
+        cache = folder / f"hanging_{args.size}_sim.usdc"
+        cache.unlink(missing_ok=True)  # each run writes into the same folder state
+        result = simulate(str(stage_path), str(cache), device=args.device)
         print(result.summary())
         print(f"{args.size}^2 under a transform, {result.frames} frames on {result.device}: "
               f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s)")

@@ -241,6 +241,29 @@ def test_local_points_match_the_float64_transform_and_the_identity_copies_exactl
     assert len(passes) == (count >= COMPILED_PASS_MIN_POINTS)  # one pass for the size, recorded once
 
 
+def test_the_compiled_pass_in_slices_on_threads_gives_one_threads_points_bit_for_bit():
+    # A large cloth's pass runs in slices on threads (Warp's CPU launch lets go of Python's
+    # lock): 1, 2 or 3 slices, ends on whole chunks but the last, give the same points and
+    # an extent equal to numpy's, and a NaN in the last slice reaches it.
+    from usdcloth.writer import POINTS_PER_PASS_THREAD, LocalPointsPass
+
+    count = 3 * POINTS_PER_PASS_THREAD + 777
+    world = np.random.default_rng(8).normal(size=(count, 3)).astype(np.float32)
+    turn = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32) * 100.0
+    outputs = []
+    for threads in (1, 2, 3):
+        compiled = LocalPointsPass(count, threads=threads)
+        assert len(compiled.slices) == threads and compiled.slices[-1][1] == count
+        out = np.empty_like(world)
+        extent = compiled(world, turn, np.array([1.0, 2.0, 3.0], np.float32), False, out)
+        np.testing.assert_array_equal(extent, np.stack([out.min(axis=0), out.max(axis=0)]))
+        outputs.append(out)
+        spoiled = world.copy()
+        spoiled[-1, 0] = np.nan
+        assert np.isnan(compiled(spoiled, turn, np.zeros(3, np.float32), False, np.empty_like(world))).all()
+    assert all(np.array_equal(o.view(np.uint32), outputs[0].view(np.uint32)) for o in outputs)
+
+
 @pytest.mark.parametrize("count", [0, 1, 1023, 1024, 1025, 5000, COMPILED_PASS_MIN_POINTS_IN_WORLD,
                                    COMPILED_PASS_MIN_POINTS_IN_WORLD + 1, COMPILED_PASS_MIN_POINTS_IN_WORLD + 1023,
                                    400_000])

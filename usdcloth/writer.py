@@ -111,36 +111,59 @@ def local_points(world: np.ndarray, local_from_world: np.ndarray, to_units: floa
     return out, compiled(world, linear, offset, identity, out)
 
 
-class LocalPointsPass:
-    """``points_to_local`` over clouds of ``count`` points, its launch recorded once and its
-    partial boxes allocated once: a call costs ~0.2 ms besides the pass, where a launch of
-    its own cost ~0.6 ms."""
+# Points a thread of the compiled pass takes at least (``LocalPointsPass``): Warp's CPU launches
+# let go of Python's lock, so a large cloth's pass runs on up to PASS_THREADS cores in slices.
+POINTS_PER_PASS_THREAD = 262144
+PASS_THREADS = max(1, min(4, os.cpu_count() or 1))
+_pass_pool = None
 
-    def __init__(self, count: int):
+
+class LocalPointsPass:
+    """``points_to_local`` over clouds of ``count`` points, in slices of at least
+    POINTS_PER_PASS_THREAD points run on up to PASS_THREADS threads at once, each slice's
+    launch recorded once and its partial boxes allocated once: a call costs ~0.2 ms besides
+    the pass, where a launch of its own cost ~0.6 ms."""
+
+    def __init__(self, count: int, threads: int | None = None):
         from .kernels.cache_points import POINTS_PER_CHUNK
 
         self.wp = _cpu_warp()
-        self.chunks = -(-count // POINTS_PER_CHUNK)
-        self._lower, self._upper = (self.wp.empty(self.chunks, dtype=self.wp.vec3, device="cpu") for _ in range(2))
+        threads = max(1, min(PASS_THREADS if threads is None else threads, count // POINTS_PER_PASS_THREAD))
+        # Slice ends on whole chunks, so that every chunk but the last holds POINTS_PER_CHUNK points.
+        chunks = -(-count // POINTS_PER_CHUNK)
+        ends = [min(count, round(chunks * k / threads) * POINTS_PER_CHUNK) for k in range(threads + 1)]
+        self.slices = [(a, b) for a, b in zip(ends[:-1], ends[1:]) if b > a]
+        self._lower, self._upper = (self.wp.empty(chunks, dtype=self.wp.vec3, device="cpu") for _ in range(2))
         self._boxes = self._lower.numpy(), self._upper.numpy()  # views of the same memory
-        self._launch = None
+        self._launches = [None] * len(self.slices)
 
     def __call__(self, world: np.ndarray, linear: np.ndarray, offset: np.ndarray, identity: bool,
                  out: np.ndarray) -> np.ndarray:
         """Write linear world + offset (``points_to_local``'s arguments; float32 (count, 3)
         C-contiguous ``world`` and ``out``) into ``out``; returns their extent."""
-        from .kernels.cache_points import points_to_local
+        from .kernels.cache_points import POINTS_PER_CHUNK, points_to_local
 
+        global _pass_pool
         wp = self.wp
-        inputs = [_cpu_view(wp, world), wp.mat33(*linear.reshape(-1)), wp.vec3(*offset), int(identity),
-                  _cpu_view(wp, out)]
-        if self._launch is None:
-            self._launch = wp.launch(points_to_local, dim=self.chunks, device="cpu",
-                                     inputs=inputs + [self._lower, self._upper], record_cmd=True)
+        matrix = [wp.mat33(*linear.reshape(-1)), wp.vec3(*offset), int(identity)]
+        for k, (a, b) in enumerate(self.slices):
+            inputs = [_cpu_view(wp, world[a:b])] + matrix + [_cpu_view(wp, out[a:b])]
+            if self._launches[k] is None:
+                boxes = [box[a // POINTS_PER_CHUNK:-(-b // POINTS_PER_CHUNK)] for box in (self._lower, self._upper)]
+                self._launches[k] = wp.launch(points_to_local, dim=len(boxes[0]), device="cpu",
+                                              inputs=inputs + boxes, record_cmd=True)
+            else:
+                for index, value in enumerate(inputs):
+                    self._launches[k].set_param_at_index(index, value)
+        if len(self._launches) == 1:
+            self._launches[0].launch()
         else:
-            for index, value in enumerate(inputs):
-                self._launch.set_param_at_index(index, value)
-        self._launch.launch()
+            if _pass_pool is None:
+                from concurrent.futures import ThreadPoolExecutor
+
+                _pass_pool = ThreadPoolExecutor(PASS_THREADS, thread_name_prefix="usdcloth-points")
+            for done in [_pass_pool.submit(launch.launch) for launch in self._launches]:
+                done.result()
         lower, upper = self._boxes
         return np.stack([lower.min(axis=0), upper.max(axis=0)])
 
