@@ -195,8 +195,9 @@ def _column_reduce(reduce, points: np.ndarray) -> np.ndarray:
 
 
 def extent_of(points: np.ndarray) -> np.ndarray:
-    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) float32 points (n >= 1), in
+    """[[min x, min y, min z], [max x, max y, max z]] of (n, 3) points (n >= 1), float32, in
     two passes (``_column_reduce``); NaN passes on."""
+    points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 3)
     return np.array([_column_reduce(np.minimum, points), _column_reduce(np.maximum, points)], dtype=np.float32)
 
 
