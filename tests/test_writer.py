@@ -191,15 +191,39 @@ def test_the_writers_kernel_loads_in_set_up_and_only_for_a_cloth_that_takes_it(s
     assert loads and result.setup_seconds >= 2.0 and result.seconds < 2.0
 
 
-def test_pipelined_readback_writes_the_same_frames_as_waiting_for_each(small_stage, tmp_path):
-    # Writing velocities reads each frame back before the next runs; points alone are pipelined.
-    simulate(str(small_stage), str(tmp_path / "piped.usdc"), device="cpu")
-    simulate(str(small_stage), str(tmp_path / "waited.usdc"), device="cpu", write_velocities=True)
-    piped, waited = Usd.Stage.Open(str(tmp_path / "piped.usdc")), Usd.Stage.Open(str(tmp_path / "waited.usdc"))
+def test_pipelined_readback_hands_over_the_same_frames_as_waiting_for_each(small_stage, tmp_path):
+    # Frame k copies back (points, and velocities where asked) while frame k + 1 runs: the
+    # handler gets what the live state held after each frame, bit for bit, and a cache
+    # with velocities has the same points as one without.
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+    from usdcloth.solver import Solver
+
+    model = build_model(read_stage(str(small_stage)))
+    runs = {}
+    for pipelined in (True, False):
+        solver, got = Solver(model, frame_dt=1 / 24, substeps=5, device="cpu"), []
+        live = solver.velocities if not pipelined else None
+
+        def keep(index, positions, velocities, got=got, live=live):
+            if live is not None:
+                assert np.array_equal(velocities, live())
+            got.append((index, positions.copy(), velocities))
+
+        solver.step_frames_reading_back(6, keep, pipelined=pipelined, velocities=True)
+        runs[pipelined] = got
+    assert [k for k, _, _ in runs[True]] == list(range(1, 7))
+    for (_, x, v), (_, y, w) in zip(runs[True], runs[False]):
+        assert np.array_equal(x, y) and np.array_equal(v, w) and np.abs(v).max() > 0.0
+    simulate(str(small_stage), str(tmp_path / "points.usdc"), device="cpu")
+    simulate(str(small_stage), str(tmp_path / "both.usdc"), device="cpu", write_velocities=True)
+    points, both = Usd.Stage.Open(str(tmp_path / "points.usdc")), Usd.Stage.Open(str(tmp_path / "both.usdc"))
     for time in range(5, 16):
-        a = np.array(UsdGeom.Mesh(piped.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
-        b = np.array(UsdGeom.Mesh(waited.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
+        a = np.array(UsdGeom.Mesh(points.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
+        b = np.array(UsdGeom.Mesh(both.GetPrimAtPath("/World/Cloth")).GetPointsAttr().Get(time))
         assert np.array_equal(a, b), time
+    assert UsdGeom.Mesh(both.GetPrimAtPath("/World/Cloth")).GetVelocitiesAttr().GetTimeSamples() == list(
+        map(float, range(5, 16)))
 
 
 @pytest.mark.parametrize("count", [500, COMPILED_PASS_MIN_POINTS + 500, COMPILED_PASS_MIN_POINTS_IN_WORLD + 500])

@@ -163,10 +163,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
         writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
         started = time.perf_counter()
 
-        def finish(index: int, positions: np.ndarray):
+        def finish(index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
             frame = writer.prepare_frame(index, positions)  # the extents bound the check: no pass of its own
             _check_finite(positions, model, scene, first + index, bound=writer.max_world_coordinate(frame))
-            writer.author_frame(frame, solver.velocities() if write_velocities else None)
+            writer.author_frame(frame, velocities)
             if progress is not None:
                 progress(index, total)
 
@@ -176,13 +176,12 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             for index in range(1, total + 1):
                 frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
                 metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
-                finish(index, refiner.positions())
+                finish(index, refiner.positions(), solver.velocities() if write_velocities else None)
         else:
-            # Metrics stay on the device until the end. Velocities are read from the live
-            # state, so writing them is not pipelined.
+            # Metrics stay on the device until the end; velocities copy back with the points.
             solver.step_frames_reading_back(total, finish,
                                             after_step=lambda index: probe.record(index - 1, first + index),
-                                            pipelined=not write_velocities)
+                                            velocities=write_velocities)
             metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
         tearing = tearing_warning(metrics, scene)
         if tearing is not None:

@@ -186,6 +186,7 @@ class Solver:
                                 for _ in range(2)]
         self._readback_events = [None, None]
         self._readback_slot = 0
+        self._host_velocities = None  # the same for velocities, made when first read back
 
     def _half_step_velocities(self, velocities: np.ndarray) -> np.ndarray:
         """End-of-substep ``velocities`` [m/s], (n, 3), as the half-step velocities the
@@ -584,14 +585,20 @@ class Solver:
         else:
             self._simulate_frame()
 
-    def begin_readback(self) -> int:
-        """Queue a copy of the current positions into a pinned host buffer and return its
-        slot for ``finish_readback``. On CUDA it does not wait: the host can write the
-        previous frame while this one is copied and the next one runs."""
+    def begin_readback(self, velocities: bool = False) -> int:
+        """Queue a copy of the current positions (and, with ``velocities``, velocities) into
+        pinned host buffers and return their slot for ``finish_readback`` (and
+        ``finish_velocities``). On CUDA it does not wait: the host can write the previous
+        frame while this one is copied and the next one runs."""
         wp = self.wp
         slot = self._readback_slot
         self._readback_slot ^= 1
         wp.copy(self._host_positions[slot], self.state.particle_position)
+        if velocities:
+            if self._host_velocities is None:
+                self._host_velocities = [wp.empty_like(self._host_positions[0], pinned=self.device.is_cuda)
+                                         for _ in range(2)]
+            wp.copy(self._host_velocities[slot], self.state.particle_velocity)
         if self.device.is_cuda:
             self._readback_events[slot] = wp.record_event()
         return slot
@@ -606,27 +613,43 @@ class Solver:
         positions = self._host_positions[slot].numpy()
         return positions.copy() if copy else positions
 
-    def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, pipelined: bool = True):
+    def finish_velocities(self, slot: int) -> np.ndarray:
+        """Velocities [m/s] at the end of the frame queued in ``slot`` with ``velocities``
+        (after its ``finish_readback``), as ``velocities`` gives them: (n, 3) float32, a
+        new array."""
+        return self._frame_end_velocities(self._host_velocities[slot].numpy())
+
+    def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, pipelined: bool = True,
+                                 velocities: bool = False):
         """Step ``frames`` frames and hand frame k's positions [m] to ``handle_frame(k,
-        positions)``, k = 1 .. frames: a view of a pinned host buffer, valid during the call
-        (copy what is kept). ``after_step(k)`` runs once frame k is queued. Pipelined, frame
-        k's positions copy back while frame k + 1 runs and the host handles frame k - 1;
-        else (``pipelined`` False: the handler reads the live state too) each frame is
-        handled before the next one is stepped."""
+        positions)`` (with ``velocities``, ``handle_frame(k, positions, velocities)``, the
+        velocities [m/s] as ``velocities`` gives them), k = 1 .. frames: positions a view
+        of a pinned host buffer, valid during the call (copy what is kept). ``after_step(k)``
+        runs once frame k is queued. Pipelined, frame k copies back while frame k + 1 runs
+        and the host handles frame k - 1; else (``pipelined`` False: the handler reads the
+        live state too) each frame is handled before the next one is stepped."""
+
+        def handle(index: int, slot: int):
+            positions = self.finish_readback(slot, copy=False)
+            if velocities:
+                handle_frame(index, positions, self.finish_velocities(slot))
+            else:
+                handle_frame(index, positions)
+
         pending = None
         for index in range(1, frames + 1):
             self.step_frame()
             if after_step is not None:
                 after_step(index)
-            slot = self.begin_readback()
+            slot = self.begin_readback(velocities)
             if not pipelined:
-                handle_frame(index, self.finish_readback(slot, copy=False))
+                handle(index, slot)
                 continue
             if pending is not None:
-                handle_frame(pending[0], self.finish_readback(pending[1], copy=False))
+                handle(*pending)
             pending = (index, slot)
         if pending is not None:
-            handle_frame(pending[0], self.finish_readback(pending[1], copy=False))
+            handle(*pending)
 
     def set_frame(self, index: int):
         """The next ``step_frame`` runs frame ``index`` of the run (0-based): the collider
@@ -672,7 +695,11 @@ class Solver:
 
         The solver holds half-step velocities; adding g dt / 2 for free points
         gives the end-of-substep velocity."""
-        velocity = self.state.particle_velocity.numpy()
+        return self._frame_end_velocities(self.state.particle_velocity.numpy())
+
+    def _frame_end_velocities(self, velocity: np.ndarray) -> np.ndarray:
+        """End-of-substep velocities [m/s] from the half-step ones the solver holds (n, 3):
+        v + g dt / 2 for free points, 0 for the others; float32."""
         free = (self.model.particle_inv_mass > 0)[:, None]
         return np.where(free, velocity + 0.5 * self.dt * self.model.gravity.astype(np.float32), 0.0).astype(
             np.float32)
