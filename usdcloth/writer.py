@@ -336,7 +336,7 @@ class CacheWriter:
         self.stream_bytes = STREAM_BYTES if stream_bytes is None else stream_bytes
         self._unsaved_bytes = 0
         # Vt arrays set since the last save (the layer shares them) and, once a save has let
-        # go of them, spare ones to refill, by length (``vec3f_array``'s ``reuse``).
+        # go of them, spare ones to refill, by length (``_points_array``).
         self._unsaved_arrays = []
         self._spare_arrays = {}
         self._temporary = None
@@ -477,8 +477,9 @@ class CacheWriter:
 
     def _points_array(self, count: int):
         """A Vt.Vec3fArray of ``count`` points for a time sample, and its storage as a
-        writable (count, 3) float32 numpy array to fill; (None, None) where that storage
-        cannot be reached (``_vt_buffer_is_storage``: the caller goes through
+        (count, 3) float32 numpy view for ``local_points`` to fill (read-only to numpy:
+        the compiled pass and the copy write it through its address); (None, None) where
+        that storage cannot be reached (``_vt_buffer_is_storage``: the caller goes through
         ``vec3f_array``). In a .usdc layer that lets go of saved arrays
         (``_saved_layer_lets_go_of_arrays``), a spare one the last save left, where there
         is one: a new array costs its zero fill and first touch of its pages (~3-9 ms at
@@ -492,7 +493,7 @@ class CacheWriter:
         array = spares.pop() if spares else Vt.Vec3fArray(count)
         if reuses:
             self._unsaved_arrays.append(array)
-        return array, np.asarray(array)  # read-only to numpy; local_points writes it on purpose
+        return array, np.asarray(array)
 
     def _save(self):
         """Save the layer into its temporary file (appending what is new); on failure the
