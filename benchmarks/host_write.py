@@ -5,9 +5,12 @@ time sample, the layer saved as it goes), for a cloth whose local space is the w
 and for one turned, moved and in centimetres (every shipped sample's cloth has a
 transform). No solver runs. Only CacheWriter's prepare_frame / max_world_coordinate /
 author_frame are called, so the same script times an older tree's writer too
-(``PYTHONPATH=old_tree python benchmarks/host_write.py``).
+(``PYTHONPATH=old_tree python benchmarks/host_write.py``). With ``--writers N`` (N >= 2) the
+frames go to ClipCacheWriter's N writer processes, and a run's time includes waiting for
+them to take the last frame (``drain``; their last saves, like the layer's final save, are
+left out).
 
-    python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6] [--pass-threads N]
+    python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6] [--pass-threads N] [--writers N]
 """
 from __future__ import annotations
 
@@ -44,6 +47,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=6, help="runs of each cloth, alternating")
     parser.add_argument("--pass-threads", type=int, default=None,
                         help="threads of the compiled points pass (writer.PASS_THREADS; default: the writer's)")
+    parser.add_argument("--writers", type=int, default=1, help="writer processes (>= 2: value clips)")
     args = parser.parse_args()
     if args.pass_threads is not None:
         import usdcloth.writer
@@ -58,9 +62,14 @@ def main():
 
     def run(scene) -> tuple[float, dict]:
         """ms a frame of simulate's frame handling (its ``finish``), and of each part."""
-        writer = CacheWriter(scene, model, out)
+        if args.writers > 1:
+            from usdcloth.clip_writer import ClipCacheWriter
+
+            writer = ClipCacheWriter(scene, model, out, writers=args.writers)
+        else:
+            writer = CacheWriter(scene, model, out)
         parts = {"prepare_frame (local points and extent)": 0.0, "check from the extents": 0.0,
-                 "author_frame (Vt array, time sample, saves)": 0.0}
+                 "author_frame (Vt array, time sample, saves)": 0.0, "drain (writers take the last frames)": 0.0}
         try:
             writer.author_frame(writer.prepare_frame(0, positions))
             started = time.perf_counter()
@@ -74,6 +83,10 @@ def main():
                 t3 = time.perf_counter()
                 for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
                     parts[name] += seconds
+            t3 = time.perf_counter()
+            if args.writers > 1:
+                writer.drain()
+            parts["drain (writers take the last frames)"] += time.perf_counter() - t3
             total = time.perf_counter() - started
         finally:
             writer.discard()

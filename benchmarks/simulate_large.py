@@ -8,11 +8,12 @@ figure: compare runs of one call, alternating). Only
 ``usdcloth.simulate.simulate`` is called, so the same script times an older tree
 (``PYTHONPATH=old_tree python benchmarks/simulate_large.py``).
 
-    python benchmarks/simulate_large.py [--size 1024] [--frames 24] [--device cuda] [--folder DIR]
+    python benchmarks/simulate_large.py [--size 1024] [--frames 24] [--device cuda] [--folder DIR] [--writers N]
 """
 from __future__ import annotations
 
 import argparse
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -22,6 +23,10 @@ import usdcloth  # noqa: F401  (registers the schema)
 from pxr import Gf, Usd, UsdGeom, Vt
 from usdcloth.shapes import quad_grid
 from usdcloth.simulate import simulate
+
+
+def clips_folder_for(cache: Path) -> Path:
+    return cache.with_name(f"{cache.stem}.clips")  # clip_writer's (an older tree has none)
 
 
 def write_stage(path: Path, size: int, frames: int):
@@ -53,6 +58,7 @@ def main():
     parser.add_argument("--frames", type=int, default=24)
     parser.add_argument("--device", default=None, help="cpu, cuda (default: CUDA where there is one)")
     parser.add_argument("--folder", default=None, help="where the stage and cache go (default: a temporary one)")
+    parser.add_argument("--writers", type=int, default=1, help="cache writer processes (simulate --writers)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(args.folder or scratch)
@@ -61,7 +67,9 @@ def main():
             write_stage(stage_path, args.size, args.frames)
         cache = folder / f"hanging_{args.size}_sim.usdc"
         cache.unlink(missing_ok=True)  # each run writes into the same folder state
-        result = simulate(str(stage_path), str(cache), device=args.device)
+        shutil.rmtree(clips_folder_for(cache), ignore_errors=True)
+        kwargs = {"writers": args.writers} if args.writers > 1 else {}  # an older tree has no writers
+        result = simulate(str(stage_path), str(cache), device=args.device, **kwargs)
         print(result.summary())
         print(f"{args.size}^2 under a transform, {result.frames} frames on {result.device}: "
               f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s)")

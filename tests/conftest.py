@@ -56,6 +56,19 @@ def add_grid_cloth(stage, path: str = "/Cloth", columns: int = 6, rows: int = 6,
     return add_mesh(stage, path, points, counts, indices, **attributes)
 
 
+def swinging_cloth_stage(path: Path):
+    """A stage in cm, frames 5..15, with a 5 x 5 cloth 40 cm wide under a group moved up 1 m,
+    turned 30 degrees about y and lying horizontal, pinned at two corners of one edge: it
+    swings down from there. Returned unsaved, to add to."""
+    stage = new_stage(path, meters_per_unit=0.01, frames=(5, 15))
+    group = UsdGeom.Xform.Define(stage, "/World")
+    group.AddTranslateOp().Set(Gf.Vec3d(0.0, 100.0, 0.0))
+    cloth = add_grid_cloth(stage, "/World/Cloth", 5, 5, size=40.0, pinnedPoints=[0, 4])
+    cloth.AddRotateYOp().Set(30.0)
+    cloth.AddRotateXOp().Set(-90.0)
+    return stage
+
+
 @pytest.fixture
 def run_cli(capsys):
     """Run ``usdcloth`` in-process: returns (exit code, stdout, stderr)."""

@@ -58,3 +58,34 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # The second run's files replaced the first's; Clear Cache removed them too.
     assert data["files_before_clear"] == ["Scene_0002_cloth.usdc", "Scene_0002_input.usdc"]
     assert data["files_after_clear"] == []
+
+
+def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):
+    # ``simulate --writers``' value clips, in blocks of 3 frames over 2 writers: Blender's own
+    # USD importer plays the same points as from the one-layer cache, at every frame.
+    from conftest import add_grid_cloth, new_stage
+
+    from usdcloth import clip_writer
+    from usdcloth.simulate import simulate
+
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 10))
+    flag = add_grid_cloth(stage, "/Flag", 6, 6, pinnedPoints=[0, 1, 2, 3, 4, 5])
+    flag.AddRotateXOp().Set(-90.0)  # horizontal: it swings down from its pinned edge
+    stage.GetRootLayer().Save()
+    simulate(str(tmp_path / "in.usda"), str(tmp_path / "one.usdc"), device="cpu")
+    monkeypatch.setattr(clip_writer, "STREAM_BYTES", 1)
+    monkeypatch.setattr(clip_writer, "MIN_BLOCK_FRAMES", 3)
+    simulate(str(tmp_path / "in.usda"), str(tmp_path / "clips.usdc"), device="cpu", writers=2)
+    report = tmp_path / "report.json"
+    frames = list(range(1, 11))
+    result = subprocess.run([BPY_PYTHON, str(REPO_ROOT / "tests" / "blender" / "read_cache.py"), str(report), "Flag",
+                             ",".join(map(str, frames)), str(tmp_path / "one.usdc"), str(tmp_path / "clips.usdc")],
+                            cwd=tmp_path, env=dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "blender_user")),
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    data = json.loads(report.read_text())
+    one, clips = data[str(tmp_path / "one.usdc")], data[str(tmp_path / "clips.usdc")]
+    assert one["modifiers"] == clips["modifiers"] == ["MESH_SEQUENCE_CACHE"]
+    for frame in map(str, frames):
+        assert np.array_equal(np.array(one["evaluated"][frame]), np.array(clips["evaluated"][frame])), frame
+    assert np.abs(np.array(clips["evaluated"]["10"]) - np.array(clips["evaluated"]["1"])).max() > 0.1  # it fell

@@ -6,7 +6,7 @@ from time import sleep
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, new_stage
+from conftest import add_grid_cloth, new_stage, swinging_cloth_stage
 from pxr import Gf, Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
@@ -58,12 +58,7 @@ def test_cm_y_up_and_m_z_up_stages_move_the_same(tmp_path):
 @pytest.fixture
 def small_stage(tmp_path):
     path = tmp_path / "in.usda"
-    stage = new_stage(path, meters_per_unit=0.01, frames=(5, 15))
-    group = UsdGeom.Xform.Define(stage, "/World")
-    group.AddTranslateOp().Set(Gf.Vec3d(0.0, 100.0, 0.0))
-    cloth = add_grid_cloth(stage, "/World/Cloth", 5, 5, size=40.0, pinnedPoints=[0, 4])
-    cloth.AddRotateYOp().Set(30.0)
-    cloth.AddRotateXOp().Set(-90.0)  # horizontal: it swings down from its pinned edge
+    stage = swinging_cloth_stage(path)
     stage.GetRootLayer().Save()
     return path
 
@@ -394,21 +389,21 @@ def test_a_usdc_cache_saved_as_it_goes_holds_what_one_saved_at_the_end_holds(sma
     assert writer_module._saved_layer_lets_go_of_arrays()  # this USD's: else nothing is refilled
     whole = simulate(str(small_stage), str(tmp_path / "whole.usdc"), device="cpu")
     saves, refills = [], []
-    real_save, real_points_array = writer_module.CacheWriter._save, writer_module.CacheWriter._points_array
+    real_save, real_take = writer_module.CacheWriter._save, writer_module.RefilledArrays.take
 
     def counted_save(self):
         saves.append(os.path.exists(self._temporary))
         real_save(self)
 
-    def counted_points_array(self, count):
-        spares = {id(spare) for spare in self._spare_arrays.get(count, [])}
-        array, storage = real_points_array(self, count)
+    def counted_take(self, count):
+        spares = {id(spare) for spare in self._spares.get(count, [])}
+        array, storage = real_take(self, count)
         refills.append(id(array) in spares)
         return array, storage
 
     monkeypatch.setattr(writer_module, "STREAM_BYTES", 1)
     monkeypatch.setattr(writer_module.CacheWriter, "_save", counted_save)
-    monkeypatch.setattr(writer_module.CacheWriter, "_points_array", counted_points_array)
+    monkeypatch.setattr(writer_module.RefilledArrays, "take", counted_take)
     simulate(str(small_stage), str(tmp_path / "streamed.usdc"), device="cpu")
     assert len(saves) == whole.frames + 2 and all(saves)  # frames 0..n, then the commit's
     assert refills == [False] + [True] * whole.frames

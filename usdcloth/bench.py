@@ -41,7 +41,7 @@ from .reader import triangulate
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from .shapes import lumpy_sphere, quad_grid
 from .solver import Solver
-from .writer import CacheWriter
+from .clip_writer import cache_writer
 
 SCENES = ("hanging", "sphere", "mesh")
 STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities")
@@ -86,6 +86,7 @@ class BenchRow:
     strain_mean: float
     penetration_count: int
     device_bytes_per_point: float
+    writers: int = 1  # cache writer processes of the with-output loop (>= 2: value clips, ClipCacheWriter)
 
 
 def build_scene(scene: str, size: int, collider_triangles: int, substeps: int, iterations: int) -> Scene:
@@ -183,7 +184,7 @@ def launches_used(solver: Solver) -> str:
 def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_dim: int, substeps: int,
               iterations: int, device: str | None, frames: int, warmup: int = 2, order: str = "rows",
               launches: str = "auto", prolongation: bool = True, contact_strain_limit: bool = False,
-              far_points_skip: bool | None = None) -> BenchRow:
+              far_points_skip: bool | None = None, writers: int = 1) -> BenchRow:
     """One benchmark row: ``model`` (built from ``scene``, the built-in ``scene_name``,
     in ``build_seconds``) stepped at one block size and setting. ``order`` "sorted"
     expects a model built with each colour's constraints sorted by their lower point
@@ -198,7 +199,8 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
     substep). ``prolongation``: ``Solver``'s prolong_coarse_levels (drapes only);
     ``contact_strain_limit``: ``Solver``'s contact_strain_limit (scenes with colliders);
     ``far_points_skip``: the mesh colliders' skip_far_points (off: every point queries every
-    mesh in every pass; None: the device's default, ``colliders.skips_far_points_by_default``)."""
+    mesh in every pass; None: the device's default, ``colliders.skips_far_points_by_default``);
+    ``writers``: the with-output loop's cache writer processes (``clip_writer.cache_writer``)."""
     if order == "morton":
         model = reorder_particles(model, morton_order(model.particle_position, model.cloths))
     if launches == "one-block" and model.particle_count > SHARED_POINTS:
@@ -212,7 +214,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
         solver.colliders.skip_far_points = far_points_skip
     probe = MetricsProbe(solver)
     graph_ms = graph_ms_per_frame(solver, frames, warmup)
-    with_output_ms = _ms_per_frame_writing(solver, scene, model, frames)
+    with_output_ms = _ms_per_frame_writing(solver, scene, model, frames, writers)
     strains, means, inside = [], [], []
     for frame in range(frames):
         solver.step_frame()
@@ -231,7 +233,7 @@ def bench_one(scene_name: str, scene: Scene, model, build_seconds: float, block_
                     ms_per_frame=graph_ms, ms_per_frame_with_output=with_output_ms,
                     output_share=max(0.0, 1.0 - graph_ms / with_output_ms), stage_ms=stage_ms,
                     strain_max=max(strains), strain_mean=float(np.mean(means)), penetration_count=max(inside),
-                    device_bytes_per_point=_device_bytes(solver) / model.particle_count)
+                    device_bytes_per_point=_device_bytes(solver) / model.particle_count, writers=writers)
 
 
 def graph_ms_per_frame(solver, frames: int, warmup: int = 2) -> float:
@@ -249,16 +251,21 @@ def graph_ms_per_frame(solver, frames: int, warmup: int = 2) -> float:
     return 1000.0 * (time.perf_counter() - started) / frames
 
 
-def _ms_per_frame_writing(solver, scene: Scene, model, frames: int) -> float:
+def _ms_per_frame_writing(solver, scene: Scene, model, frames: int, writers: int = 1) -> float:
     """Wall ms per frame of ``simulate``'s own loop: each frame's positions copy back
     while the next one runs and the host writes the one before into a cache layer
     (``CacheWriter`` on a .usdc in the temporary folder, saved as it goes, as
-    ``simulate``'s is, and discarded: the final save and rename are left out)."""
+    ``simulate``'s is, and discarded: the final save and rename are left out). With
+    ``writers`` > 1, ``ClipCacheWriter``'s processes (started before the clock), the
+    time they take to hold the last frame included (their last saves left out)."""
     import tempfile
 
-    with CacheWriter(scene, model, str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc")) as writer:
+    out = str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc")
+    with cache_writer(scene, model, out, writers=writers) as writer:
         started = time.perf_counter()
         solver.step_frames_reading_back(frames, writer.write_frame)
+        if writers > 1:
+            writer.drain()
         return 1000.0 * (time.perf_counter() - started) / frames
 
 
@@ -269,7 +276,7 @@ LAYOUT_BUILDS = {"sorted": dict(sort_within_colours=True), "mixed": dict(colour_
 
 def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iterations, *, device=None, frames=20,
               progress=None, orders=("rows",), launches=("auto",), prolongations=(True,),
-              contact_strain_limits=(True,), far_points=(None,)) -> list[BenchRow]:
+              contact_strain_limits=(True,), far_points=(None,), writers=(1,)) -> list[BenchRow]:
     rows = []
     for scene, size, triangles in product(scenes, sizes, collider_triangles):
         if scene != "mesh" and triangles != collider_triangles[0]:
@@ -282,8 +289,9 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
         for build in dict.fromkeys(build_of.values()):
             started = time.perf_counter()
             models[build] = build_model(built, **LAYOUT_BUILDS.get(build, {})), time.perf_counter() - started
-        for block, s, i, order, launch, prolong, limit, skip in product(
-                block_dims, substeps, iterations, orders, launches, prolongations, contact_strain_limits, far_points):
+        for block, s, i, order, launch, prolong, limit, skip, processes in product(
+                block_dims, substeps, iterations, orders, launches, prolongations, contact_strain_limits, far_points,
+                writers):
             model, build_seconds = models[build_of[order]]
             if not prolong and model.prolongation is None and len(prolongations) > 1:
                 continue  # the same run as with it: nothing to carry down
@@ -293,7 +301,7 @@ def run_bench(scenes, sizes, collider_triangles, block_dims, substeps, iteration
                 continue  # the same run as the first: no mesh to skip
             row = bench_one(scene, built, model, build_seconds, block, s, i,
                             device, frames, order=order, launches=launch, prolongation=prolong,
-                            contact_strain_limit=limit, far_points_skip=skip)
+                            contact_strain_limit=limit, far_points_skip=skip, writers=processes)
             rows.append(row)
             if progress is not None:
                 progress(row)

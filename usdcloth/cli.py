@@ -111,6 +111,10 @@ def build_parser() -> argparse.ArgumentParser:
                           help="output layer (.usda text or .usdc binary); sublayers IN")
     simulate.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N (default: cuda if present)")
     simulate.add_argument("--velocities", action="store_true", help="also write time-sampled velocities")
+    simulate.add_argument("--writers", type=_positive_int, default=1, metavar="N",
+                          help="write the cache with N processes, as value clips in OUT's folder "
+                               "(<OUT name>.clips/) that OUT names: for large cloths, where writing bounds "
+                               "the run (default 1: one layer)")
     simulate.add_argument("--metrics", metavar="JSON", help="also write per-frame accuracy metrics to this JSON file")
     simulate.add_argument("--no-progress", action="store_true", help="no progress bar")
     simulate.add_argument("--progress-lines", action="store_true",
@@ -186,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--substeps", type=_positive_ints, default=[10], metavar="LIST")
     bench.add_argument("--iterations", type=_positive_ints, default=[1], metavar="LIST")
     bench.add_argument("--frames", type=_positive_int, default=20, metavar="N", help="timed frames (default 20)")
+    bench.add_argument("--writers", type=_positive_ints, default=[1], metavar="LIST",
+                       help="cache writer processes of the with-output loop, as simulate --writers (default 1)")
     bench.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
     bench.add_argument("--json", default="bench.json", metavar="PATH")
     bench.add_argument("--csv", metavar="PATH")
@@ -300,7 +306,8 @@ def _run(args) -> int:
                   f"{', contact strain limit' if row.contact_strain_limit else ''}"
                   f"{', far points skip' if row.far_points_skip else ''}: "
                   f"{row.ms_per_frame:.3f} ms/frame "
-                  f"({row.ms_per_frame_with_output:.3f} with output, {100 * row.output_share:.0f}% of wall); "
+                  f"({row.ms_per_frame_with_output:.3f} with output"
+                  f"{f' by {row.writers} writers' if row.writers > 1 else ''}, {100 * row.output_share:.0f}% of wall); "
                   f"{stages} ms; max strain {100 * row.strain_max:.2f}% (mean {100 * row.strain_mean:.2f}%), "
                   f"{row.penetration_count} inside; "
                   f"{row.device_bytes_per_point:.0f} B/point", flush=True)
@@ -309,7 +316,8 @@ def _run(args) -> int:
                          args.iterations, device=device, frames=args.frames, progress=show, orders=args.order,
                          launches=args.launches, prolongations=[value == "on" for value in args.prolongation],
                          contact_strain_limits=[value == "on" for value in args.contact_strain_limit],
-                         far_points=[None if value == "auto" else value == "skip" for value in args.far_points])
+                         far_points=[None if value == "auto" else value == "skip" for value in args.far_points],
+                         writers=args.writers)
         written = write_bench(rows, args.json, args.csv, args.plot)
         if written:
             print("wrote " + ", ".join(written))
@@ -344,7 +352,7 @@ def _run(args) -> int:
         result = simulate(args.input, args.output, options=_read_options(args), device=args.device,
                           write_velocities=args.velocities, progress=progress,
                           warn=lambda message: print(f"usdcloth: warning: {message}", file=sys.stderr),
-                          metrics_path=args.metrics)
+                          metrics_path=args.metrics, writers=args.writers)
     finally:
         progress.close()
     print(result.summary())

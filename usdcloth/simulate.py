@@ -7,6 +7,7 @@ import json
 import os
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -17,7 +18,8 @@ from .reader import ReadOptions, read_stage
 from .refine import FrameRefiner
 from .scene import Scene
 from .solver import Solver
-from .writer import CacheWriter, check_output_path, move_into_place, write_beside
+from .clip_writer import cache_writer, clips_folder_for
+from .writer import check_output_path, move_into_place, write_beside
 
 
 @dataclass
@@ -32,6 +34,7 @@ class SimulationResult:
     metrics: list[FrameMetrics] = field(default_factory=list)  # one per simulated frame
     warnings: list[str] = field(default_factory=list)
     refined: str | None = None  # with a max-strain target: how many frames ran at more substeps
+    writers: int = 1  # cache writer processes (> 1: the frames in value clips, ``clip_writer``)
 
     @property
     def max_strain(self) -> float:
@@ -60,12 +63,15 @@ class SimulationResult:
         count, depth = self.max_penetration
         inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
         refined = f"; {self.refined}" if self.refined else ""
+        clips = ""
+        if self.writers > 1:
+            clips = f" (value clips by {self.writers} writers in {clips_folder_for(Path(self.output_path)).name})"
         at = f" at frame {self.max_strain_frame}" if self.metrics else ""
         return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
                 f"{self.ms_per_frame:.1f} ms/frame after {self.setup_seconds:.1f} s of setup, "
                 f"max strain {100 * self.max_strain:.2f}%{at} "
-                f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}")
+                f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}{clips}")
 
 
 BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
@@ -113,7 +119,7 @@ def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int,
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
              device: str | None = None, write_velocities: bool = False, progress=None,
-             warn=None, metrics_path: str | None = None) -> SimulationResult:
+             warn=None, metrics_path: str | None = None, writers: int = 1) -> SimulationResult:
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
     ``warn(message)`` is called for each reader warning before stepping starts
@@ -121,7 +127,8 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     after each frame. With ``metrics_path``, the
     per-frame metrics are written there as JSON too. With a max-strain target
     (``cloth:maxStrain``, ``ReadOptions.max_strain``) a frame past it runs again at
-    more substeps (``refine.FrameRefiner``). Raises UsdClothError for a user's mistake;
+    more substeps (``refine.FrameRefiner``). With ``writers`` > 1 the cache is written by
+    that many processes as value clips (``clip_writer``). Raises UsdClothError for a user's mistake;
     no output file is left behind on any failure (both outputs are written in full before
     either is renamed; only a failed rename of the metrics file, right after the cache's,
     would leave the cache alone).
@@ -156,7 +163,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     for each in refiner.solvers if refiner is not None else [solver]:
         each.prepare(capture=each is solver)
     # A failure anywhere below (a blow-up, Ctrl-C) removes the cache's temporary file.
-    with CacheWriter(scene, model, output_path, write_velocities=write_velocities) as writer:
+    with cache_writer(scene, model, output_path, writers=writers, write_velocities=write_velocities) as writer:
         setup_seconds = time.perf_counter() - setup_started  # the writer's kernel too, where it has one
         first, last = scene.stage.frames
         total = last - first
@@ -204,7 +211,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
                             setup_seconds=setup_seconds,
                             metrics=metrics, warnings=scene.warnings,
-                            refined=refiner.summary() if refiner is not None else None)
+                            refined=refiner.summary() if refiner is not None else None, writers=writers)
 
 
 def metrics_document(scene: Scene, metrics: list[FrameMetrics]) -> dict:

@@ -302,6 +302,55 @@ def _saved_layer_lets_go_of_arrays() -> bool:
     return _saved_layer_lets_go
 
 
+def author_animated_attributes(layer, prim_path: str, write_velocities: bool) -> dict:
+    """An ``over`` at ``prim_path`` in ``layer`` (where there is none yet) declaring the
+    cache's animated attributes: points, extent and, with ``write_velocities``,
+    velocities. Returns their paths by name."""
+    from pxr import Sdf
+
+    prim_spec = layer.GetPrimAtPath(prim_path) or Sdf.CreatePrimInLayer(layer, prim_path)
+    if prim_spec.specifier != Sdf.SpecifierDef:
+        prim_spec.specifier = Sdf.SpecifierOver
+    names = {"points": Sdf.ValueTypeNames.Point3fArray, "extent": Sdf.ValueTypeNames.Float3Array}
+    if write_velocities:
+        names["velocities"] = Sdf.ValueTypeNames.Vector3fArray
+    return {name: Sdf.AttributeSpec(prim_spec, name, type_name).path for name, type_name in names.items()}
+
+
+class RefilledArrays:
+    """Vt.Vec3fArrays for a layer's time samples. With ``refills`` (a .usdc layer that lets
+    go of saved arrays, ``_saved_layer_lets_go_of_arrays``), the arrays taken before a
+    save become spares once it is done and are handed out again: a new array costs its
+    zero fill and first touch of its pages (~3-9 ms at 1M points on the CPU machine).
+    Before the save the layer shares them, so only saved ones are refilled."""
+
+    def __init__(self, refills: bool):
+        self.refills = refills
+        self._unsaved = []  # taken since the last save (the layer shares them)
+        self._spares = {}  # by length
+
+    def take(self, count: int):
+        """A Vt.Vec3fArray of ``count`` points and its storage as a (count, 3) float32
+        numpy view to fill (read-only to numpy: the compiled pass and the copy write it
+        through its address); (None, None) where that storage cannot be reached
+        (``_vt_buffer_is_storage``: the caller goes through ``vec3f_array``)."""
+        from pxr import Vt
+
+        if not _vt_buffer_is_storage():
+            return None, None
+        spares = self._spares.get(count) if self.refills else None
+        array = spares.pop() if spares else Vt.Vec3fArray(count)
+        if self.refills:
+            self._unsaved.append(array)
+        return array, np.asarray(array)
+
+    def saved(self):
+        """The layer has been saved: the arrays taken since the last save are spares."""
+        for array in self._unsaved:
+            self._spares.setdefault(len(array), []).append(array)
+        self._unsaved = []
+
+
 @dataclass
 class PreparedFrame:
     """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
@@ -316,6 +365,7 @@ class PreparedFrame:
     world_from_locals: list
     local_from_worlds: list
     point_arrays: list | None = None
+    slot: int | None = None  # where the points lie in a ClipCacheWriter's shared buffer
 
 
 class CacheWriter:
@@ -324,6 +374,8 @@ class CacheWriter:
     temporary file beside the output from the start and is saved there every
     ``stream_bytes`` of new points [bytes] (``STREAM_BYTES`` by default); other formats stay
     in memory until ``commit`` exports them."""
+
+    saves_as_it_goes = True  # a .usdc layer lives in its temporary file (a clip writer's top layer does not)
 
     def __init__(self, scene: Scene, model: Model, output_path: str, *, write_velocities: bool = False,
                  stream_bytes: int | None = None):
@@ -335,12 +387,8 @@ class CacheWriter:
         self.write_velocities = write_velocities
         self.stream_bytes = STREAM_BYTES if stream_bytes is None else stream_bytes
         self._unsaved_bytes = 0
-        # Vt arrays set since the last save (the layer shares them) and, once a save has let
-        # go of them, spare ones to refill, by length (``_points_array``).
-        self._unsaved_arrays = []
-        self._spare_arrays = {}
         self._temporary = None
-        if self.output_path.suffix.lower() == ".usdc":
+        if self.output_path.suffix.lower() == ".usdc" and self.saves_as_it_goes:
             self._temporary = temporary_beside(self.output_path)
             self.layer = Sdf.Layer.CreateNew(self._temporary)
             if self.layer is None:
@@ -361,8 +409,8 @@ class CacheWriter:
         # saved arrays may be refilled is settled (a small layer saved and read back).
         if any(takes_compiled_pass(c.count, all(keeps)) for c, keeps in zip(model.cloths, self._keeps_world)):
             _cpu_warp()
-        if self._temporary is not None:
-            _saved_layer_lets_go_of_arrays()
+        # A .usdc layer's saved arrays are refilled where its saves let go of them.
+        self._arrays = RefilledArrays(self._temporary is not None and _saved_layer_lets_go_of_arrays())
 
     def _author_layer_metadata(self):
         from pxr import Sdf
@@ -387,14 +435,11 @@ class CacheWriter:
         and Blender compute normals where none are authored)."""
         from pxr import Sdf
 
-        prim_spec = Sdf.CreatePrimInLayer(self.layer, cloth.path)
-        prim_spec.specifier = Sdf.SpecifierOver
+        attributes = author_animated_attributes(self.layer, cloth.path, self.write_velocities)
+        prim_spec = self.layer.GetPrimAtPath(cloth.path)
         for name, type_name in cloth.authored_normals:
             Sdf.AttributeSpec(prim_spec, name, Sdf.ValueTypeNames.Find(type_name)).default = Sdf.ValueBlock()
-        names = {"points": Sdf.ValueTypeNames.Point3fArray, "extent": Sdf.ValueTypeNames.Float3Array}
-        if self.write_velocities:
-            names["velocities"] = Sdf.ValueTypeNames.Vector3fArray
-        return {name: Sdf.AttributeSpec(prim_spec, name, type_name).path for name, type_name in names.items()}
+        return attributes
 
     def write_frame(self, frame_index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
         """Author frame ``frame_index`` (0 = the first frame of the range) from world
@@ -408,10 +453,10 @@ class CacheWriter:
         authored yet, so that the frame can be checked first (``max_world_coordinate``)."""
         to_units = 1.0 / self.scene.stage.meters_per_unit
         frame = PreparedFrame(frame_index, [], [], [], [], [])
-        for k, (cloth, cloth_range) in enumerate(zip(self.scene.cloths, self.model.cloths)):
+        for k, (cloth, cloth_range, (array, storage)) in enumerate(
+                zip(self.scene.cloths, self.model.cloths, self._frame_arrays(frame))):
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
             sample = min(frame_index, len(cloth.world_from_local) - 1)
-            array, storage = self._points_array(cloth_range.count)
             local, extent = local_points(positions[span], self._local_from_worlds[k][sample], to_units, out=storage,
                                          passes=self._passes, identity=self._keeps_world[k][sample])
             frame.point_arrays.append(array)
@@ -420,6 +465,10 @@ class CacheWriter:
             frame.world_from_locals.append(cloth.world_from_local[sample])
             frame.local_from_worlds.append(self._local_from_worlds[k][sample])
         return frame
+
+    def _frame_arrays(self, frame: PreparedFrame) -> list:
+        """Each cloth's (Vt array, its storage) for ``frame``'s points (``RefilledArrays.take``)."""
+        return [self._arrays.take(cloth_range.count) for cloth_range in self.model.cloths]
 
     def max_world_coordinate(self, frame: PreparedFrame) -> float:
         """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
@@ -465,7 +514,7 @@ class CacheWriter:
             self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(frame.extents[k]))
             if self.write_velocities and velocities is not None:
                 span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-                array, storage = self._points_array(cloth_range.count)
+                array, storage = self._arrays.take(cloth_range.count)
                 local_velocity, _ = local_points(velocities[span], frame.local_from_worlds[k], to_units,
                                                  translate=False, out=storage, passes=self._passes)
                 self.layer.SetTimeSample(attributes["velocities"], time,
@@ -474,26 +523,6 @@ class CacheWriter:
             self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
             if self._unsaved_bytes >= self.stream_bytes:
                 self._save()
-
-    def _points_array(self, count: int):
-        """A Vt.Vec3fArray of ``count`` points for a time sample, and its storage as a
-        (count, 3) float32 numpy view for ``local_points`` to fill (read-only to numpy:
-        the compiled pass and the copy write it through its address); (None, None) where
-        that storage cannot be reached (``_vt_buffer_is_storage``: the caller goes through
-        ``vec3f_array``). In a .usdc layer that lets go of saved arrays
-        (``_saved_layer_lets_go_of_arrays``), a spare one the last save left, where there
-        is one: a new array costs its zero fill and first touch of its pages (~3-9 ms at
-        1M points on the CPU machine)."""
-        from pxr import Vt
-
-        if not _vt_buffer_is_storage():
-            return None, None
-        reuses = self._temporary is not None and _saved_layer_lets_go_of_arrays()
-        spares = self._spare_arrays.get(count) if reuses else None
-        array = spares.pop() if spares else Vt.Vec3fArray(count)
-        if reuses:
-            self._unsaved_arrays.append(array)
-        return array, np.asarray(array)
 
     def _save(self):
         """Save the layer into its temporary file (appending what is new); on failure the
@@ -510,9 +539,7 @@ class CacheWriter:
             self.discard()
             raise UsdClothError("could not write the file", file=str(self.output_path))
         self._unsaved_bytes = 0
-        for array in self._unsaved_arrays:
-            self._spare_arrays.setdefault(len(array), []).append(array)
-        self._unsaved_arrays = []
+        self._arrays.saved()
 
     def commit(self) -> Path:
         """Put the layer at the output path: saved into its temporary file and renamed there
