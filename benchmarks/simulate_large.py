@@ -9,6 +9,10 @@ figure: compare runs of one call, alternating). Only
 (``PYTHONPATH=old_tree python benchmarks/simulate_large.py``).
 
     python benchmarks/simulate_large.py [--size 1024] [--frames 24] [--device cuda] [--folder DIR] [--writers N]
+                                        [--parts]
+
+``--parts`` also prints the wall time a frame inside each of the loop's calls (stepping,
+read-back waits, metrics, the writer's calls, its commit), each timed where it is called.
 """
 from __future__ import annotations
 
@@ -59,7 +63,9 @@ def main():
     parser.add_argument("--device", default=None, help="cpu, cuda (default: CUDA where there is one)")
     parser.add_argument("--folder", default=None, help="where the stage and cache go (default: a temporary one)")
     parser.add_argument("--writers", type=int, default=1, help="cache writer processes (simulate --writers)")
+    parser.add_argument("--parts", action="store_true", help="also time the loop's calls, each where it is called")
     args = parser.parse_args()
+    parts = timed_parts() if args.parts else None
     with tempfile.TemporaryDirectory() as scratch:
         folder = Path(args.folder or scratch)
         stage_path = folder / f"hanging_{args.size}.usdc"
@@ -73,6 +79,38 @@ def main():
         print(result.summary())
         print(f"{args.size}^2 under a transform, {result.frames} frames on {result.device}: "
               f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s)")
+        for name, seconds in (parts or {}).items():
+            print(f"    {name}: {1000.0 * seconds / result.frames:.2f} ms a frame")
+
+
+def timed_parts() -> dict:
+    """Wrap the calls of simulate's loop with wall timers; returns the totals [s] by name,
+    filled as the run goes."""
+    import functools
+    import time
+
+    from usdcloth import clip_writer, metrics, solver, writer
+
+    totals = {}
+    targets = [(solver.Solver, "step_frame"), (solver.Solver, "begin_readback"), (solver.Solver, "finish_readback"),
+               (metrics.MetricsProbe, "record"), (writer.CacheWriter, "prepare_frame"),
+               (writer.CacheWriter, "author_frame"), (writer.CacheWriter, "commit")]
+    targets += [(getattr(clip_writer, "ClipCacheWriter"), name) for name in ("author_frame", "commit")
+                if hasattr(clip_writer, "ClipCacheWriter")]
+    for owner, name in targets:
+        original = getattr(owner, name)
+        label = f"{owner.__name__}.{name}"
+        totals[label] = 0.0
+
+        def timed(*args, __original=original, __label=label, **kwargs):
+            started = time.perf_counter()
+            try:
+                return __original(*args, **kwargs)
+            finally:
+                totals[__label] += time.perf_counter() - started
+
+        setattr(owner, name, functools.wraps(original)(timed))
+    return totals
 
 
 if __name__ == "__main__":

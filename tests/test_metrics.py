@@ -36,6 +36,43 @@ def test_strain_mean_max_and_percentile():
     assert 0.5 <= metrics.strain_p99 <= 0.5 * 10 ** (1 / 24) * 1.0001  # the bin holding the largest
 
 
+def test_reductions_over_many_chunks_match_numpy():
+    # 1,000 links (31 threads of 32 and one of 8) with strains in runs and scattered, and
+    # 1,001 points with masses and velocities: every chunk's partial reaches the results.
+    from usdcloth.kernels.metrics import REDUCTION_CHUNK
+    from usdcloth.metrics import _BINS, _BINS_PER_DECADE, _LOWEST_LOG10
+
+    links = 1000
+    assert links % int(REDUCTION_CHUNK) and links > 30 * int(REDUCTION_CHUNK)
+    rng = np.random.default_rng(3)
+    stretch = np.repeat(rng.uniform(-0.01, 0.2, links // 10), 10)  # runs of equal strain
+    stretch[::7] = rng.uniform(0.0, 0.5, len(stretch[::7]))  # and scattered ones
+    x = np.concatenate([[0.0], np.cumsum(1.0 + stretch)])
+    rest = np.stack([np.arange(links + 1.0), np.zeros(links + 1), np.zeros(links + 1)], axis=1)
+    masses = rng.uniform(0.5, 2.0, links + 1)
+    masses[0] = 0.0  # pinned: no energy
+    velocities = rng.normal(size=(links + 1, 3))
+    model = particle_model(rest, masses=masses, velocities=velocities,
+                           constraints=[[i, i + 1] for i in range(links)], gravity=G)
+    heights = np.cumsum(rng.choice([0.0, 0.01], links + 1))  # a slope now and then: some potential energy
+    positions = np.stack([x, heights, np.zeros(links + 1)], axis=1)
+    solver, probe = probe_for(model, positions)
+    metrics = probe.measure(1)
+    strain = np.linalg.norm(np.diff(positions.astype(np.float32), axis=0), axis=1) - 1.0
+    assert metrics.strain_max == pytest.approx(strain.max(), rel=1e-5)
+    assert metrics.strain_mean == pytest.approx(strain.mean(), rel=1e-4)
+    bins = np.where(strain <= 0, 0, np.clip(((np.log10(np.maximum(strain, 1e-30)) - _LOWEST_LOG10)
+                                             * _BINS_PER_DECADE).astype(int) + 1, 0, _BINS - 1))
+    histogram = probe.histogram_table.numpy()[0]
+    assert histogram.sum() == links
+    assert np.abs(histogram - np.bincount(bins, minlength=_BINS)).sum() <= 2  # float32 log10 at bin edges
+    moving = masses > 0
+    v_end = solver.state.particle_velocity.numpy() + G * 0.5 * solver.dt
+    kinetic = 0.5 * (masses[moving] * (v_end[moving] ** 2).sum(axis=1)).sum()
+    assert metrics.kinetic_energy == pytest.approx(kinetic, rel=1e-5)
+    assert metrics.potential_energy == pytest.approx(-(masses[moving] * (positions[moving] @ G)).sum(), rel=1e-5)
+
+
 def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
     assert percentile_from_histogram(np.zeros(10, dtype=int), 0.99) == 0.0
     assert percentile_from_histogram(np.array([5, 0, 0]), 0.99) == 0.0

@@ -317,10 +317,10 @@ class ClipCacheWriter(CacheWriter):
         try:
             for writer in range(self.writers):
                 self._send(writer, ("finish",))
+            # A writer that said it finished has saved and closed its clip; its exit (Python's
+            # and USD's teardown, ~0.2-0.3 s on the CPU machine) is not waited for.
             while len(self._finished) < self.writers:
                 self._replies(WRITER_ANSWER_SECONDS, "save its clip")
-            for process in self._processes:
-                process.join(WRITER_ANSWER_SECONDS)
             self._write_manifest(Path(self._staging) / MANIFEST_NAME)
             folder = f"./{self.clips_folder.name}"
             clips = {
@@ -373,9 +373,11 @@ class ClipCacheWriter(CacheWriter):
             shutil.rmtree(earlier, ignore_errors=True)
 
     def discard(self):
-        """Stop the writers, let go of the shared buffer and remove the staged clips
-        (idempotent)."""
-        for process in self._processes:
+        """Stop the writers that have not finished, let go of the shared buffer and remove
+        the staged clips (idempotent)."""
+        for k, process in enumerate(self._processes):
+            if k in self._finished:
+                continue  # done with its clip and exiting on its own
             if process.exitcode is None:
                 process.terminate()
             process.join(WRITER_ANSWER_SECONDS)

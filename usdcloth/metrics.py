@@ -59,6 +59,13 @@ def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
     return float(10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE))
 
 
+def _chunks(count: int) -> int:
+    """Threads of a reduction over ``count`` elements (``kernels.metrics.REDUCTION_CHUNK`` a thread)."""
+    from .kernels.metrics import REDUCTION_CHUNK
+
+    return -(-count // int(REDUCTION_CHUNK))
+
+
 class MetricsProbe:
     """Measures a Solver's current state into row ``k`` of device tables (``capacity``
     rows), read back together by ``collect``; allocates everything, loads its kernels
@@ -126,22 +133,23 @@ class MetricsProbe:
         results, histogram = self.results, self.histogram
         wp.launch(k.clear_measurement, dim=max(SLOTS, _BINS), inputs=[], outputs=[results, histogram], device=device)
         if self.edge_count:
-            wp.launch(k.stretch_metrics, dim=self.edge_count,
-                      inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
+            wp.launch(k.stretch_metrics, dim=_chunks(self.edge_count),
+                      inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE,
+                              self.edge_count],
                       outputs=[results, histogram], device=device)
         if self.hinge_count:
-            wp.launch(k.bending_metrics, dim=self.hinge_count,
-                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position], outputs=[results],
-                      device=device)
+            wp.launch(k.bending_metrics, dim=_chunks(self.hinge_count),
+                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position, self.hinge_count],
+                      outputs=[results], device=device)
         n = solver.model.particle_count
-        wp.launch(k.energy_metrics, dim=n,
+        wp.launch(k.energy_metrics, dim=_chunks(n),
                   inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
-                          0.5 * solver.dt], outputs=[results], device=device)
+                          0.5 * solver.dt, n], outputs=[results], device=device)
         # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it
         # (a launch a run, 24 on a 32^2 grid: most of the probe's launches).
         for run in solver.constraint_runs if self.residual_measurable else ():
-            wp.launch(k.residual_metrics, dim=run.count,
-                      inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2,
+            wp.launch(k.residual_metrics, dim=_chunks(run.count),
+                      inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2, run.count,
                               m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
                               s.particle_position],
                       outputs=[results], device=device)

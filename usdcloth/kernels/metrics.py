@@ -1,5 +1,8 @@
 """Per-frame accuracy figures, reduced on the device with atomics into one small
-results array (read back once a frame).
+results array (read back once a frame). Each thread of a reduction takes
+REDUCTION_CHUNK neighbouring elements and adds its partial sum (and extreme, and
+each run of equal histogram bins) with one atomic: one atomic an element on one
+address serialises millions of them a frame at 1M points.
 
 Slots of ``results``: see usdcloth.metrics.SLOTS. Strains also fill a histogram
 of log-spaced bins, from which percentiles are read to within a bin.
@@ -19,6 +22,8 @@ PENETRATION_MAX = wp.constant(5)
 KINETIC = wp.constant(6)
 POTENTIAL = wp.constant(7)
 RESIDUAL_SQUARED = wp.constant(8)
+# Elements (edges, hinges, points, constraints) a thread of a reduction takes.
+REDUCTION_CHUNK = wp.constant(32)
 # Depth [m] below which a point counts as resting on a surface, not inside it.
 PENETRATION_TOLERANCE = wp.constant(1.0e-5)
 
@@ -60,6 +65,12 @@ def strain_bin(strain: float, lowest_log10: float, bins_per_decade: float, bins:
     return wp.clamp(b, 0, bins - 1)
 
 
+@wp.func
+def chunk_end(chunk: int, count: int):
+    """One past the last element of thread ``chunk``'s REDUCTION_CHUNK elements of ``count``."""
+    return wp.min((chunk + 1) * REDUCTION_CHUNK, count)
+
+
 @wp.kernel
 def stretch_metrics(
     edge_points: wp.array(dtype=wp.vec2i),
@@ -67,17 +78,33 @@ def stretch_metrics(
     particle_position: wp.array(dtype=wp.vec3),
     lowest_log10: float,
     bins_per_decade: float,
+    edge_count: int,
     results: wp.array(dtype=float),
     histogram: wp.array(dtype=int),
 ):
-    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram."""
-    e = wp.tid()
-    ij = edge_points[e]
-    rest = edge_rest_length[e]
-    strain = (wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - rest) / rest
-    wp.atomic_max(results, STRAIN_MAX, strain)
-    wp.atomic_add(results, STRAIN_SUM, strain)
-    wp.atomic_add(histogram, strain_bin(strain, lowest_log10, bins_per_decade, histogram.shape[0]), 1)
+    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram, REDUCTION_CHUNK
+    edges a thread (a neighbouring edge's strain mostly falls in the same bin: a run of
+    equal bins is one atomic)."""
+    chunk = wp.tid()
+    largest = float(-1.0e30)
+    total = float(0.0)
+    run_bin = int(0)
+    run_length = int(0)
+    for e in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, edge_count)):
+        ij = edge_points[e]
+        rest = edge_rest_length[e]
+        strain = (wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - rest) / rest
+        largest = wp.max(largest, strain)
+        total += strain
+        b = strain_bin(strain, lowest_log10, bins_per_decade, histogram.shape[0])
+        if b != run_bin and run_length > 0:
+            wp.atomic_add(histogram, run_bin, run_length)
+            run_length = 0
+        run_bin = b
+        run_length += 1
+    wp.atomic_max(results, STRAIN_MAX, largest)
+    wp.atomic_add(results, STRAIN_SUM, total)
+    wp.atomic_add(histogram, run_bin, run_length)
 
 
 @wp.func
@@ -94,18 +121,25 @@ def bending_metrics(
     hinge_points: wp.array(dtype=wp.vec4i),
     hinge_rest_angle: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
+    hinge_count: int,
     results: wp.array(dtype=float),
 ):
-    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad]."""
-    h = wp.tid()
-    p = hinge_points[h]
-    theta = dihedral_angle(particle_position[p[0]], particle_position[p[1]], particle_position[p[2]],
-                           particle_position[p[3]])
-    error = wp.abs(theta - hinge_rest_angle[h])
-    if error > wp.pi:
-        error = 2.0 * wp.pi - error
-    wp.atomic_max(results, BEND_MAX, error)
-    wp.atomic_add(results, BEND_SUM, error)
+    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad],
+    REDUCTION_CHUNK hinges a thread."""
+    chunk = wp.tid()
+    largest = float(0.0)
+    total = float(0.0)
+    for h in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, hinge_count)):
+        p = hinge_points[h]
+        theta = dihedral_angle(particle_position[p[0]], particle_position[p[1]], particle_position[p[2]],
+                               particle_position[p[3]])
+        error = wp.abs(theta - hinge_rest_angle[h])
+        if error > wp.pi:
+            error = 2.0 * wp.pi - error
+        largest = wp.max(largest, error)
+        total += error
+    wp.atomic_max(results, BEND_MAX, largest)
+    wp.atomic_add(results, BEND_SUM, total)
 
 
 @wp.kernel
@@ -116,17 +150,22 @@ def energy_metrics(
     particle_inv_mass: wp.array(dtype=float),
     gravity: wp.vec3,
     half_dt: float,
+    particle_count: int,
     results: wp.array(dtype=float),
 ):
     """Kinetic m |v|^2 / 2 (v at the substep's end: the half-step velocity + g dt / 2)
-    and potential -m g . x energy of the moving points [J]."""
-    i = wp.tid()
-    if particle_inv_mass[i] == 0.0:
-        return
-    m = particle_mass[i]
-    v = particle_velocity[i] + gravity * half_dt
-    wp.atomic_add(results, KINETIC, 0.5 * m * wp.dot(v, v))
-    wp.atomic_add(results, POTENTIAL, -m * wp.dot(gravity, particle_position[i]))
+    and potential -m g . x energy of the moving points [J], REDUCTION_CHUNK points a thread."""
+    chunk = wp.tid()
+    kinetic = float(0.0)
+    potential = float(0.0)
+    for i in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, particle_count)):
+        if particle_inv_mass[i] != 0.0:
+            m = particle_mass[i]
+            v = particle_velocity[i] + gravity * half_dt
+            kinetic += 0.5 * m * wp.dot(v, v)
+            potential += -m * wp.dot(gravity, particle_position[i])
+    wp.atomic_add(results, KINETIC, kinetic)
+    wp.atomic_add(results, POTENTIAL, potential)
 
 
 @wp.kernel
@@ -135,6 +174,7 @@ def residual_metrics(
     length_start: int,
     lambda_start: int,
     alpha_tilde: float,
+    run_count: int,
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     particle_anchor_distance: wp.array(dtype=float),
@@ -144,23 +184,26 @@ def residual_metrics(
 ):
     """XPBD residual of one run of constraints (one compliance) after the last substep,
     C + alpha~ lambda [m]: sum of squares (a slack unilateral constraint, negative
-    length -L and C <= 0, has none). A run without lambdas (lambda_start -1) has
-    alpha~ lambda = 0; one of attachments to anchors (length_start -1) has the limit
-    L = d_i - d_j from the anchor distances d (``anchored_signed_rest``)."""
-    tid = wp.tid()
-    ij = constraint_points[run_start + tid]
-    signed_rest = float(0.0)
-    if length_start < 0:
-        signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
-    else:
-        signed_rest = constraint_rest_length[length_start + tid]
-    C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
-    if signed_rest < 0.0 and C <= 0.0:
-        return
-    r = C
-    if lambda_start >= 0:
-        r = C + alpha_tilde * constraint_lambda[lambda_start + tid]
-    wp.atomic_add(results, RESIDUAL_SQUARED, r * r)
+    length -L and C <= 0, has none), REDUCTION_CHUNK constraints a thread. A run without
+    lambdas (lambda_start -1) has alpha~ lambda = 0; one of attachments to anchors
+    (length_start -1) has the limit L = d_i - d_j from the anchor distances d
+    (``anchored_signed_rest``)."""
+    chunk = wp.tid()
+    total = float(0.0)
+    for k in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, run_count)):
+        ij = constraint_points[run_start + k]
+        signed_rest = float(0.0)
+        if length_start < 0:
+            signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
+        else:
+            signed_rest = constraint_rest_length[length_start + k]
+        C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
+        if signed_rest >= 0.0 or C > 0.0:
+            r = C
+            if lambda_start >= 0:
+                r = C + alpha_tilde * constraint_lambda[lambda_start + k]
+            total += r * r
+    wp.atomic_add(results, RESIDUAL_SQUARED, total)
 
 
 @wp.func
