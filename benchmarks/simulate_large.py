@@ -2,9 +2,9 @@
 size x size hanging grid (1 m, pinned along one edge, like the bench's), placed by a
 transform (turned 90 degrees about x to lie horizontal, moved up 1.5 m) as every shipped
 sample's cloth is, simulated into a .usdc cache; prints the run's summary line and its
-ms a frame (stepping, read-back and writing the cache, pipelined; at 1M points a
-run writes ~300 MB, and the disk's write-back of the runs before it can decide the
-figure: compare runs of one call, alternating). Only
+ms a frame (stepping, the per-frame metrics, read-back and writing the cache,
+pipelined; at 1M points a run writes ~300 MB, and the disk's write-back of the runs
+before it may move the figure: compare runs of one call, alternating). Only
 ``usdcloth.simulate.simulate`` is called, so the same script times an older tree
 (``PYTHONPATH=old_tree python benchmarks/simulate_large.py``).
 
