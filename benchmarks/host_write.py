@@ -11,6 +11,7 @@ them to take the last frame (``drain``; their last saves, like the layer's final
 left out).
 
     python benchmarks/host_write.py [--size 1024] [--frames 10] [--repeats 6] [--pass-threads N] [--writers N]
+                                    [--slots N]
 """
 from __future__ import annotations
 
@@ -46,13 +47,19 @@ def main():
     parser.add_argument("--frames", type=int, default=10, help="frames a run")
     parser.add_argument("--repeats", type=int, default=6, help="runs of each cloth, alternating")
     parser.add_argument("--pass-threads", type=int, default=None,
-                        help="threads of the compiled points pass (writer.PASS_THREADS; default: the writer's)")
+                        help="threads of the compiled points pass (writer.PASS_THREADS, and slices small enough "
+                             "for that many; default: the writer's)")
     parser.add_argument("--writers", type=int, default=1, help="writer processes (>= 2: value clips)")
+    parser.add_argument("--slots", type=int, default=None, help="frames the writers' shared buffer holds "
+                        "(default: ClipCacheWriter's)")
     args = parser.parse_args()
     if args.pass_threads is not None:
         import usdcloth.writer
 
         usdcloth.writer.PASS_THREADS = args.pass_threads
+        # Slices of at least POINTS_PER_PASS_THREAD: lowered so that this cloth makes that many.
+        usdcloth.writer.POINTS_PER_PASS_THREAD = min(usdcloth.writer.POINTS_PER_PASS_THREAD,
+                                                     max(1024, args.size * args.size // args.pass_threads))
     scenes = {"local space = world": build_scene("hanging", args.size, 0, 10, 1)}
     scenes["turned, moved, cm"] = turned_and_moved(scenes["local space = world"])
     count = len(scenes["local space = world"].cloths[0].points)
@@ -65,7 +72,7 @@ def main():
         if args.writers > 1:
             from usdcloth.clip_writer import ClipCacheWriter
 
-            writer = ClipCacheWriter(scene, model, out, writers=args.writers)
+            writer = ClipCacheWriter(scene, model, out, writers=args.writers, slots=args.slots)
         else:
             writer = CacheWriter(scene, model, out)
         parts = {"prepare_frame (local points and extent)": 0.0, "check from the extents": 0.0,

@@ -168,24 +168,26 @@ class ClipCacheWriter(CacheWriter):
     """``CacheWriter``'s frames written by ``writers`` (>= 2) processes as value clips
     (the module's docstring); ``drain`` waits until every frame handed over is in a
     writer's layer. Same calls, same failures: ``commit`` puts the clips folder and the
-    top layer in place, ``discard`` stops the writers and leaves nothing behind."""
+    top layer in place, ``discard`` stops the writers and leaves nothing behind.
+    ``block_frames`` and ``slots`` (frames the shared buffer holds) override the
+    defaults, for tests and benchmarks."""
 
     saves_as_it_goes = False  # the top layer is small: exported at commit
 
     def __init__(self, scene: Scene, model: Model, output_path: str, *, writers: int, write_velocities: bool = False,
-                 block_frames: int | None = None, memory_file: bool | None = None):
+                 block_frames: int | None = None, memory_file: bool | None = None, slots: int | None = None):
         if writers < 2:
             raise ValueError("a clip cache needs at least 2 writers (1 is CacheWriter's single layer)")
         super().__init__(scene, model, output_path, write_velocities=write_velocities)
         self._processes, self._connections, self._shared, self._staging = [], [], None, None
         self._finished = set()  # writers that saved their clip and stopped
         try:
-            self._start(scene, model, writers, block_frames, memory_file)
+            self._start(scene, model, writers, block_frames, memory_file, slots)
         except BaseException:
             self.discard()
             raise
 
-    def _start(self, scene, model, writers, block_frames, memory_file):
+    def _start(self, scene, model, writers, block_frames, memory_file, slots):
         self.writers = writers
         self.clips_folder = clips_folder_for(self.output_path)
         check_clips_folder(self.clips_folder, scene.stage.path)
@@ -201,11 +203,11 @@ class ClipCacheWriter(CacheWriter):
             os.chmod(self._staging, 0o777 & ~umask)  # mkdtemp makes 0700; the clips folder is an ordinary one
         except OSError as exc:
             raise write_error(exc, self.output_path) from None
-        # Points, then velocities, of every particle; a slot for each writer and two more, so
-        # that the main process fills one while the writers copy theirs.
+        # Points, then velocities, of every particle; by default a slot for each writer and two
+        # more, so that the main process fills one while the writers copy theirs.
         self._velocity_float = 3 * model.particle_count
         floats = self._velocity_float * (2 if self.write_velocities else 1)
-        self._shared = SharedFrames(writers + 2, floats, memory_file=memory_file)
+        self._shared = SharedFrames(slots or writers + 2, floats, memory_file=memory_file)
         self._free_slots = list(range(self._shared.slots))
         self._slot_users = {}
         layout = [(cloth.path, 3 * cloth_range.start, cloth_range.count)
