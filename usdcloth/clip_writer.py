@@ -357,6 +357,7 @@ class ClipCacheWriter(CacheWriter):
         try:
             if self.clips_folder.exists():
                 earlier = tempfile.mkdtemp(prefix=f".{self.clips_folder.name}.old.", dir=self.output_path.parent)
+                os.rmdir(earlier)  # a fresh name: renaming onto an empty folder is POSIX's only
                 os.replace(self.clips_folder, earlier)
             os.replace(self._staging, self.clips_folder)
         except OSError as exc:

@@ -309,8 +309,7 @@ def author_animated_attributes(layer, prim_path: str, write_velocities: bool) ->
     from pxr import Sdf
 
     prim_spec = layer.GetPrimAtPath(prim_path) or Sdf.CreatePrimInLayer(layer, prim_path)
-    if prim_spec.specifier != Sdf.SpecifierDef:
-        prim_spec.specifier = Sdf.SpecifierOver
+    prim_spec.specifier = Sdf.SpecifierOver
     names = {"points": Sdf.ValueTypeNames.Point3fArray, "extent": Sdf.ValueTypeNames.Float3Array}
     if write_velocities:
         names["velocities"] = Sdf.ValueTypeNames.Vector3fArray
