@@ -45,29 +45,16 @@ def composed(stage, prim: str, name: str, time):
     return None if value is None else np.array(value)
 
 
-@pytest.mark.parametrize("memory_file, velocities", [(True, False), (False, True)],
-                         ids=["memory-file, read back into the shared slots", "shared-memory, with velocities"])
+@pytest.mark.parametrize("memory_file", [True, False], ids=["memory-file", "shared-memory"])
 def test_clips_compose_to_the_single_layer_cache_at_and_between_frames(two_cloths, tmp_path, monkeypatch,
-                                                                       memory_file, velocities):
-    single = simulate(str(two_cloths), str(tmp_path / "single.usdc"), device="cpu", write_velocities=velocities)
+                                                                       memory_file):
+    single = simulate(str(two_cloths), str(tmp_path / "single.usdc"), device="cpu", write_velocities=True)
     # Blocks of 3 frames, so that 10 frames make 4 blocks on 3 writers (one writer takes two).
     monkeypatch.setattr(clip_writer, "STREAM_BYTES", 1)
     monkeypatch.setattr(clip_writer, "MIN_BLOCK_FRAMES", 3)
     monkeypatch.setattr(clip_writer, "SharedFrames", functools.partial(SharedFrames, memory_file=memory_file))
-    # Without velocities, every simulated frame is read back into a shared slot and goes to the
-    # writers in world space (they transform and check it); with them, through the main process.
-    in_world = []
-    real_prepare = ClipCacheWriter.prepare_frame
-
-    def counted_prepare(self, frame_index, positions):
-        frame = real_prepare(self, frame_index, positions)
-        in_world.append(frame.in_world)
-        return frame
-
-    monkeypatch.setattr(ClipCacheWriter, "prepare_frame", counted_prepare)
-    clipped = simulate(str(two_cloths), str(tmp_path / "clipped.usda"), device="cpu", write_velocities=velocities,
+    clipped = simulate(str(two_cloths), str(tmp_path / "clipped.usda"), device="cpu", write_velocities=True,
                        writers=3)
-    assert in_world == [False] + [not velocities] * 10
     assert clipped.max_strain == single.max_strain
     assert sorted(os.listdir(tmp_path)) == ["clipped.clips", "clipped.usda", "in.usda", "single.usdc"]
     assert sorted(os.listdir(tmp_path / "clipped.clips")) == ["clip_0.usdc", "clip_1.usdc", "clip_2.usdc",
@@ -85,7 +72,7 @@ def test_clips_compose_to_the_single_layer_cache_at_and_between_frames(two_cloth
     times = [5.0 + k / 4 for k in range(41)] + [Usd.TimeCode.Default(), 16.5]  # quarter frames, past the end
     reference = Usd.Stage.Open(str(tmp_path / "single.usdc"))
     for prim in ("/World/Cloth", "/Flag"):
-        for name in ("points", "extent", "velocities") if velocities else ("points", "extent"):
+        for name in ("points", "extent", "velocities"):
             for time in times:
                 a, b = composed(reference, prim, name, time), composed(stage, prim, name, time)
                 assert (a is None) == (b is None) and (a is None or np.array_equal(a, b)), (prim, name, time)
@@ -131,31 +118,6 @@ def test_a_writer_that_stops_ends_the_run_with_one_line_and_leaves_nothing(tmp_p
     writer.discard()  # again: nothing left to do
 
 
-def test_a_frame_that_blows_up_in_a_writer_stops_the_run_naming_frame_and_prim(tmp_path):
-    # Read back into the shared slots, a frame reaches the writers in world space and they
-    # check it: a NaN in frame 2 is never authored, and the next wait raises the run's error.
-    from usdcloth.solver import Solver
-
-    scene = build_scene("hanging", 8, 0, 10, 1)
-    model = build_model(scene)
-    solver = Solver(model, frame_dt=1 / 24, substeps=2, device="cpu")
-    writer = ClipCacheWriter(scene, model, str(tmp_path / "cache.usdc"), writers=2, block_frames=2)
-    writer.write_frame(0, model.particle_position)
-
-    def handle(index, positions):
-        if index == 2:
-            positions[5] = np.nan  # the slot itself: what the writer will read
-        writer.write_frame(index, positions)
-
-    solver.step_frames_reading_back(3, handle, into=writer.readback_targets(solver))
-    with pytest.raises(UsdClothError) as raised:
-        writer.drain()
-    frame = scene.stage.frames[0] + 2
-    assert str(raised.value) == (f"{scene.stage.path}: <{scene.cloths[0].path}>: simulation blew up at frame "
-                                 f"{frame} (NaN, infinite or runaway points); try more substeps or larger compliance")
-    assert os.listdir(tmp_path) == []
-
-
 def test_a_failed_run_leaves_no_clips(two_cloths, tmp_path, monkeypatch):
     # The run's blow-up check raises in the middle of the frames: the writers stop, and
     # neither the output nor its clips, staged or earlier, are left.
@@ -188,25 +150,3 @@ def test_clips_refuse_the_input_folder_and_one_writer(tmp_path):
     scene = build_scene("hanging", 4, 0, 10, 1)
     with pytest.raises(ValueError, match="at least 2 writers"):
         ClipCacheWriter(scene, build_model(scene), str(tmp_path / "x.usdc"), writers=1)
-
-
-def test_writers_put_a_large_cloth_into_its_space_with_the_compiled_pass(tmp_path):
-    # 16,384 points under a transform take the compiled points pass (writer.takes_compiled_pass):
-    # the writer processes run it on the world positions read back into their slots, and the
-    # clips hold what the one-layer cache's main-process pass wrote, bit for bit.
-    from usdcloth.writer import COMPILED_PASS_MIN_POINTS
-
-    stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 4))
-    cloth = add_grid_cloth(stage, "/Big", 128, 128, size=100.0, pinnedPoints=list(range(128)))
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 150.0, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    stage.GetRootLayer().Save()
-    assert 128 * 128 >= COMPILED_PASS_MIN_POINTS
-    simulate(str(tmp_path / "in.usda"), str(tmp_path / "one.usdc"), device="cpu")
-    simulate(str(tmp_path / "in.usda"), str(tmp_path / "clips.usdc"), device="cpu", writers=2)
-    one, clips = Usd.Stage.Open(str(tmp_path / "one.usdc")), Usd.Stage.Open(str(tmp_path / "clips.usdc"))
-    for time in (1, 2, 2.5, 3, 4):
-        for name in ("points", "extent"):
-            a, b = composed(one, "/Big", name, time), composed(clips, "/Big", name, time)
-            assert np.array_equal(a, b), (name, time)
-    assert not np.array_equal(composed(clips, "/Big", "points", 4), composed(clips, "/Big", "points", 1))

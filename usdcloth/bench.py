@@ -263,7 +263,7 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int, writers: int
     out = str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc")
     with cache_writer(scene, model, out, writers=writers) as writer:
         started = time.perf_counter()
-        solver.step_frames_reading_back(frames, writer.write_frame, into=writer.readback_targets(solver))
+        solver.step_frames_reading_back(frames, writer.write_frame)
         if writers > 1:
             writer.drain()
         return 1000.0 * (time.perf_counter() - started) / frames

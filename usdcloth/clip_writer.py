@@ -15,18 +15,11 @@ Frames go to the writers in blocks of ``block_frames`` frames, block j to writer
 j mod writers: clip j's file is active from the block's first frame to the next
 block's, and holds that next block's first frame too, so that a time between the two
 (a renderer's motion blur) interpolates as it would in one layer. A writer saves its
-layer once a block is complete, while the next writers take the frames after.
-
-The frames reach the writers through slots of a buffer they share with the main
-process (``SharedFrames``). In ``simulate``'s pipelined loop each frame's positions
-copy back from the device straight into a free slot (``readback_targets``: the
-buffer is page-locked for CUDA, so the copy does not wait), and the writer puts them
-into each prim's space and reduces their extents (``local_points``, one thread a
-writer), checks them from the extents (a blow-up is reported back and raised by the
-main process, naming frame and prim) and authors them: the main process only hands
-slots over. Other frames (the first, the refiner's, velocities written too) are put
-into the prim's space and checked by the main process as ``CacheWriter`` does, into a
-slot that the writer copies as it is.
+layer once a block is complete, while the next writers take the frames after. The
+main process still puts each frame's points into the prim's space and reduces their
+extents (``local_points``) and checks them (``CacheWriter.max_world_coordinate``),
+but into a slot of a buffer shared with the writers (``SharedFrames``); the writer
+copies the slot into the Vt array it authors and frees the slot.
 
 Nothing appears at the output until ``commit``: the clips are written into a hidden
 folder beside it, renamed into place, and the top layer written atomically after them.
@@ -47,14 +40,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BLOW_UP_DISTANCE, UsdClothError, blow_up_error
+from .errors import UsdClothError
 from .model import Model
 from .scene import Scene
 from .writer import (STREAM_BYTES, CacheWriter, PreparedFrame, RefilledArrays, author_animated_attributes,
-                     export_layer_atomically, local_points, vec3f_array, world_coordinate_bound, write_error)
+                     export_layer_atomically, local_points, vec3f_array, write_error)
 
 CLIP_SET = "usdcloth"
-CU_MEMHOSTREGISTER_PORTABLE = 0x01  # page-locked for every CUDA context
 MANIFEST_NAME = "manifest.usda"
 CLIP_NAME = re.compile(r"clip_\d+\.usdc")
 # A block is at least this many frames, so that the frame each clip repeats from the next
@@ -107,7 +99,6 @@ class SharedFrames:
         self.slots, self.floats = slots, floats
         size = max(1, slots * floats * 4)
         self._fd = self._shared_memory = None
-        self._locked_in = None  # (the CUDA driver, the device) while page-locked
         if memory_file is None:
             memory_file = hasattr(os, "memfd_create") and os.path.isdir(f"/proc/{os.getpid()}/fd")
         if memory_file:
@@ -127,40 +118,11 @@ class SharedFrames:
         """(count, 3) float32 points of ``slot`` from its float ``first_float`` on (writable)."""
         return self.array[slot, first_float:first_float + 3 * count].reshape(count, 3)
 
-    def address(self, slot: int) -> int:
-        """Where ``slot`` starts in this process's memory."""
-        return self.array[slot].ctypes.data
-
-    def page_lock(self, device) -> bool:
-        """Page-lock the memory for CUDA ``device``'s copies (``cuMemHostRegister``, so that
-        a frame's positions copy back into a slot without waiting, as into Warp's pinned
-        buffers); False where the driver cannot be reached or refuses."""
-        if self._locked_in is not None:
-            return True
-        try:
-            driver = ctypes.CDLL("libcuda.so.1")
-            register = getattr(driver, "cuMemHostRegister_v2", None) or driver.cuMemHostRegister
-        except (OSError, AttributeError):
-            return False
-        register.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_uint]
-        register.restype = ctypes.c_int
-        with device.context_guard:  # the driver call needs the device's context current
-            locked = register(self.address(0), self.array.nbytes, CU_MEMHOSTREGISTER_PORTABLE) == 0
-        if locked:
-            self._locked_in = (driver, device)
-        return locked
-
     def close(self):
         """Let go of the memory (idempotent): unmapped here once no view of it is left (a
         frame's points may still be referenced), and gone once the writers have stopped."""
         if self.array is None:
             return
-        if self._locked_in is not None:
-            driver, device = self._locked_in
-            driver.cuMemHostUnregister.argtypes = [ctypes.c_void_p]
-            with device.context_guard:
-                driver.cuMemHostUnregister(self.address(0))
-            self._locked_in = None
         self.array = None
         try:
             (self._shared_memory or self._buffer).close()
@@ -241,14 +203,13 @@ class ClipCacheWriter(CacheWriter):
             os.chmod(self._staging, 0o777 & ~umask)  # mkdtemp makes 0700; the clips folder is an ordinary one
         except OSError as exc:
             raise write_error(exc, self.output_path) from None
-        # Points, then velocities, of every particle; by default a slot for each writer and four
-        # more: two frames in flight from the device (``readback_targets``), one being filled.
+        # Points, then velocities, of every particle; by default a slot for each writer and two
+        # more, so that the main process fills one while the writers copy theirs.
         self._velocity_float = 3 * model.particle_count
         floats = self._velocity_float * (2 if self.write_velocities else 1)
-        self._shared = SharedFrames(slots or writers + 4, floats, memory_file=memory_file)
+        self._shared = SharedFrames(slots or writers + 2, floats, memory_file=memory_file)
         self._free_slots = list(range(self._shared.slots))
         self._slot_users = {}
-        self._readback_slots = set()  # taken by readback_targets, not yet handed to prepare_frame
         layout = [(cloth.path, 3 * cloth_range.start, cloth_range.count)
                   for cloth, cloth_range in zip(scene.cloths, model.cloths)]
         context = multiprocessing.get_context("spawn")  # no fork of a process that holds CUDA
@@ -257,8 +218,7 @@ class ClipCacheWriter(CacheWriter):
             process = context.Process(
                 target=write_clip, name=f"usdcloth-writer-{k}", daemon=True,
                 args=(theirs, os.path.join(self._staging, f"clip_{k}.usdc"), self._shared.handle,
-                      self._shared.slots, floats, layout, self._velocity_float, self.write_velocities,
-                      scene.stage.meters_per_unit))
+                      self._shared.slots, floats, layout, self._velocity_float, self.write_velocities))
             process.start()
             theirs.close()
             self._processes.append(process)
@@ -292,11 +252,6 @@ class ClipCacheWriter(CacheWriter):
                     self._free_slots.append(message[1])
             elif message[0] == "finished":
                 self._finished.add(k)
-            elif message[0] == "blown":  # a frame handed over in world space failed the writer's check
-                _, frame_index, cloth = message
-                self.discard()
-                raise blow_up_error(self.scene.stage.path, self.scene.stage.frames[0] + frame_index,
-                                    self.scene.cloths[cloth].path)
             elif message[0] == "error":
                 self.discard()
                 raise UsdClothError(f"could not write clip_{k}.usdc ({message[1]})", file=str(self.output_path))
@@ -306,58 +261,13 @@ class ClipCacheWriter(CacheWriter):
                 self._stopped(stopped[0].exitcode, doing)
         return replies
 
-    def _take_slot(self) -> int:
-        """A free slot of the shared buffer (waiting for the writers to free one)."""
+    def _frame_arrays(self, frame: PreparedFrame) -> list:
+        """A free slot of the shared buffer for ``frame`` (waiting for one): each cloth's
+        (no Vt array, its points' view there)."""
         while not self._free_slots:
             self._replies(WRITER_ANSWER_SECONDS, "take a frame")
-        return self._free_slots.pop()
-
-    def _frame_arrays(self, frame: PreparedFrame) -> list:
-        """A free slot of the shared buffer for ``frame``: each cloth's (no Vt array, its
-        points' view there)."""
-        frame.slot = self._take_slot()
+        frame.slot = self._free_slots.pop()
         return [(None, self._shared.view(frame.slot, 3 * c.start, c.count)) for c in self.model.cloths]
-
-    def readback_targets(self, solver):
-        """``Solver.step_frames_reading_back``'s ``into``: each frame's world positions copy
-        back straight into a free slot of the shared buffer (page-locked on CUDA, so the
-        copy still does not wait), and the writers put them into each prim's space, bound
-        and check them (``write_clip``): the main process hands the slot over and does no
-        pass of its own. None, the main process's pass as before, where velocities are
-        written too or CUDA cannot page-lock the buffer."""
-        if self.write_velocities or (solver.device.is_cuda and not self._shared.page_lock(solver.device)):
-            return None
-        wp, count, targets = solver.wp, self.model.particle_count, {}
-
-        def into(index: int):
-            slot = self._take_slot()
-            self._readback_slots.add(slot)
-            if slot not in targets:
-                targets[slot] = wp.array(ptr=self._shared.address(slot), dtype=wp.vec3, shape=count, device="cpu")
-            return targets[slot]
-
-        return into
-
-    def prepare_frame(self, frame_index: int, positions: np.ndarray) -> PreparedFrame:
-        """``CacheWriter.prepare_frame``, or, for positions that lie in a slot taken by
-        ``readback_targets``, that slot as it is (``PreparedFrame.in_world``)."""
-        address = positions.__array_interface__["data"][0]
-        slot = next((k for k in self._readback_slots if self._shared.address(k) == address), None)
-        if slot is None:
-            return super().prepare_frame(frame_index, positions)
-        self._readback_slots.discard(slot)
-        frame = PreparedFrame(frame_index, [], [], [], [], slot=slot, in_world=True)
-        for k, cloth in enumerate(self.scene.cloths):
-            sample = min(frame_index, len(cloth.world_from_local) - 1)
-            frame.world_from_locals.append(cloth.world_from_local[sample])
-            frame.local_from_worlds.append(self._local_from_worlds[k][sample])
-        return frame
-
-    def max_world_coordinate(self, frame: PreparedFrame) -> float:
-        """``CacheWriter.max_world_coordinate``; 0 for a frame still in world space, whose
-        writers check it instead and report a blow-up (``write_clip``), which the next
-        call that waits on them raises."""
-        return 0.0 if frame.in_world else super().max_world_coordinate(frame)
 
     def author_frame(self, frame: PreparedFrame, velocities: np.ndarray | None = None):
         """Hand a ``prepare_frame`` frame (and its velocities [m/s], float32 (n, 3), into the
@@ -374,16 +284,8 @@ class ClipCacheWriter(CacheWriter):
                              passes=self._passes)
         blocks = blocks_of_frame(frame.frame_index, self.block_frames, self._last_frame)
         self._slot_users[frame.slot] = len(blocks)
-        time = float(info.frames[0] + frame.frame_index)
-        if frame.in_world:
-            sample = [min(frame.frame_index, len(cloth.world_from_local) - 1) for cloth in self.scene.cloths]
-            message = ("world", time, frame.slot, frame.frame_index,
-                       [(local_from_world, world_from_local, self._keeps_world[k][sample[k]])
-                        for k, (local_from_world, world_from_local)
-                        in enumerate(zip(frame.local_from_worlds, frame.world_from_locals))])
-        else:
-            message = ("frame", time, frame.slot, [np.asarray(extent, dtype=np.float32) for extent in frame.extents],
-                       with_velocities)
+        message = ("frame", float(info.frames[0] + frame.frame_index), frame.slot,
+                   [np.asarray(extent, dtype=np.float32) for extent in frame.extents], with_velocities)
         for block in blocks:
             self._blocks.add(block)
             self._send(block % self.writers, message)
@@ -495,34 +397,25 @@ class ClipCacheWriter(CacheWriter):
 
 
 def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: int, layout, velocity_float: int,
-               write_velocities: bool, meters_per_unit: float):
+               write_velocities: bool):
     """A writer process: author the frames it is handed from the shared buffer into the
     clip layer at ``clip_path``, one Vt array a prim a frame (``RefilledArrays``), and
     save it when told. ``layout``: each cloth's (prim path, first float in a slot, point
-    count); velocities start at ``velocity_float``. A "frame" message's slot holds each
-    prim's local points (its extents come with it), copied as they are; a "world" one's
-    the world positions [m] as read back, which go into the prim's space
-    (``local_points``, one thread) and are checked from their extents
-    (``world_coordinate_bound``) first. Answers ("ready",), ("free", slot) once a slot
-    is copied, ("blown", frame index, cloth) for a frame that failed the check (not
-    authored), ("finished",) after the last save, or ("error", reason) and stops."""
+    count); velocities start at ``velocity_float``. Answers ("ready",), ("free", slot)
+    once a frame's slot is copied, ("finished",) after the last save, or ("error",
+    reason) and stops."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
-    # The points' pass runs on Warp's CPU backend: a writer needs no CUDA context of its own.
-    os.environ["CUDA_VISIBLE_DEVICES"] = ""
     from pxr import Sdf, Vt
 
-    from . import writer as writer_module
+    from .writer import _saved_layer_lets_go_of_arrays
 
-    writer_module.PASS_THREADS = 1  # the writers are the parallelism
-    to_units = 1.0 / meters_per_unit
-    passes = {}
     try:
         shared, _mapped = open_shared_frames(shared_handle, slots, floats)
         layer = Sdf.Layer.CreateNew(clip_path)
         if layer is None:
             raise OSError("no layer could be made")
         attributes = [author_animated_attributes(layer, path, write_velocities) for path, _, _ in layout]
-        arrays = RefilledArrays(writer_module._saved_layer_lets_go_of_arrays())
+        arrays = RefilledArrays(_saved_layer_lets_go_of_arrays())
 
         def save():
             if not layer.Save():
@@ -535,22 +428,6 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
                 return vec3f_array(source)
             ctypes.memmove(storage.ctypes.data, source.ctypes.data, source.nbytes)
             return array
-
-        def in_prim_space(slot: int, placements):
-            """Each cloth's (Vt array, extent) from world positions in ``slot``, and the
-            first cloth that failed the check (None)."""
-            prepared, failed = [], None
-            for k, ((path, start, count), (local_from_world, world_from_local, identity)) in enumerate(
-                    zip(layout, placements)):
-                array, storage = arrays.take(count)
-                local, extent = local_points(shared[slot, start:start + 3 * count].reshape(count, 3),
-                                             local_from_world, to_units, out=storage, passes=passes,
-                                             identity=identity)
-                if failed is None and not world_coordinate_bound([extent], [world_from_local],
-                                                                 meters_per_unit) <= BLOW_UP_DISTANCE:
-                    failed = k  # NaN fails the comparison too
-                prepared.append((vec3f_array(local) if array is None else array, extent))
-            return prepared, failed
 
         connection.send(("ready",))
         while True:
@@ -565,17 +442,6 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
                         moving = shared[slot, velocity_float + start:velocity_float + start + 3 * count]
                         layer.SetTimeSample(names["velocities"], time, authored(moving.reshape(count, 3)))
                 connection.send(("free", slot))
-            elif message[0] == "world":
-                _, time, slot, frame_index, placements = message
-                prepared, failed = in_prim_space(slot, placements)
-                if failed is not None:  # said before the slot is freed: a wait for it sees this first
-                    connection.send(("blown", frame_index, failed))
-                connection.send(("free", slot))
-                if failed is not None:
-                    continue
-                for names, (points, extent) in zip(attributes, prepared):
-                    layer.SetTimeSample(names["points"], time, points)
-                    layer.SetTimeSample(names["extent"], time, Vt.Vec3fArray.FromNumpy(extent))
             elif message[0] == "save":
                 save()
             elif message[0] == "finish":

@@ -31,13 +31,3 @@ class UsdClothError(Exception):
 
     def __str__(self) -> str:
         return f"{self.where}: {self.message}" if self.where else self.message
-
-
-BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
-
-
-def blow_up_error(stage_path: str, frame: int, prim: str) -> UsdClothError:
-    """The error that stops a run whose points went NaN, infinite or past BLOW_UP_DISTANCE
-    at ``frame`` (the stage's time code) in cloth prim ``prim``."""
-    return UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
-                         "try more substeps or larger compliance", file=stage_path, prim=prim)

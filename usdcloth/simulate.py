@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BLOW_UP_DISTANCE, UsdClothError, blow_up_error
+from .errors import UsdClothError
 from .metrics import FrameMetrics, MetricsProbe
 from .model import Model, build_model
 from .reader import ReadOptions, read_stage
@@ -74,6 +74,7 @@ class SimulationResult:
                 f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}{clips}")
 
 
+BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
 # Edges stretched this much mean the solver is losing the cloth (a drape tearing and
 # sliding off its collider): worth a warning, with what to change.
 TEARING_STRAIN = 0.5
@@ -112,7 +113,8 @@ def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int,
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         prim = next(c.path for c in model.cloths if c.start <= first < c.start + c.count)
-        raise blow_up_error(scene.stage.path, frame, prim)
+        raise UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
+                            "try more substeps or larger compliance", file=scene.stage.path, prim=prim)
 
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
@@ -183,11 +185,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
                 metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
                 finish(index, refiner.positions(), solver.velocities() if write_velocities else None)
         else:
-            # Metrics stay on the device until the end; velocities copy back with the points, and
-            # the points into a clip writer's shared buffer where it takes them so.
+            # Metrics stay on the device until the end; velocities copy back with the points.
             solver.step_frames_reading_back(total, finish,
                                             after_step=lambda index: probe.record(index - 1, first + index),
-                                            velocities=write_velocities, into=writer.readback_targets(solver))
+                                            velocities=write_velocities)
             metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
         tearing = tearing_warning(metrics, scene)
         if tearing is not None:

@@ -185,7 +185,6 @@ class Solver:
         self._host_positions = [wp.empty(n, dtype=wp.vec3, device="cpu", pinned=self.device.is_cuda)
                                 for _ in range(2)]
         self._readback_events = [None, None]
-        self._readback_targets = [None, None]  # a caller's buffer a slot copied into instead (``into``)
         self._readback_slot = 0
         self._host_velocities = None  # the same for velocities, made when first read back
 
@@ -586,18 +585,15 @@ class Solver:
         else:
             self._simulate_frame()
 
-    def begin_readback(self, velocities: bool = False, into=None) -> int:
+    def begin_readback(self, velocities: bool = False) -> int:
         """Queue a copy of the current positions (and, with ``velocities``, velocities) into
         pinned host buffers and return their slot for ``finish_readback`` (and
         ``finish_velocities``). On CUDA it does not wait: the host can write the previous
-        frame while this one is copied and the next one runs. ``into``: a Warp CPU array
-        of the points (on CUDA, page-locked memory: ``clip_writer.SharedFrames``) that
-        takes the positions instead of the slot's own buffer."""
+        frame while this one is copied and the next one runs."""
         wp = self.wp
         slot = self._readback_slot
         self._readback_slot ^= 1
-        self._readback_targets[slot] = into
-        wp.copy(self._host_positions[slot] if into is None else into, self.state.particle_position)
+        wp.copy(self._host_positions[slot], self.state.particle_position)
         if velocities:
             if self._host_velocities is None:
                 self._host_velocities = [wp.empty_like(self._host_positions[0], pinned=self.device.is_cuda)
@@ -609,14 +605,12 @@ class Solver:
 
     def finish_readback(self, slot: int, copy: bool = True) -> np.ndarray:
         """Positions [m] of the frame queued in ``slot``, (n, 3) float32 host copy; with
-        ``copy`` False, a view of the buffer they were copied into instead (the slot's
-        pinned buffer, valid until the second ``begin_readback`` after this one reuses
-        the slot, or the caller's ``into``), for a writer that copies it at once: 12 MB
-        less to copy a frame at 1M points."""
+        ``copy`` False, a view of the slot's pinned buffer instead, valid until the
+        second ``begin_readback`` after this one reuses the slot (for a writer that
+        copies it at once: 12 MB less to copy a frame at 1M points)."""
         if self.device.is_cuda:
             self.wp.synchronize_event(self._readback_events[slot])
-        target = self._readback_targets[slot]
-        positions = (self._host_positions[slot] if target is None else target).numpy()
+        positions = self._host_positions[slot].numpy()
         return positions.copy() if copy else positions
 
     def finish_velocities(self, slot: int) -> np.ndarray:
@@ -626,16 +620,14 @@ class Solver:
         return self._frame_end_velocities(self._host_velocities[slot].numpy())
 
     def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, pipelined: bool = True,
-                                 velocities: bool = False, into=None):
+                                 velocities: bool = False):
         """Step ``frames`` frames and hand frame k's positions [m] to ``handle_frame(k,
         positions)`` (with ``velocities``, ``handle_frame(k, positions, velocities)``, the
         velocities [m/s] as ``velocities`` gives them), k = 1 .. frames: positions a view
         of a pinned host buffer, valid during the call (copy what is kept). ``after_step(k)``
         runs once frame k is queued. Pipelined, frame k copies back while frame k + 1 runs
         and the host handles frame k - 1; else (``pipelined`` False: the handler reads the
-        live state too) each frame is handled before the next one is stepped. ``into(k)``,
-        where given, returns the buffer frame k's positions copy into (``begin_readback``'s
-        ``into``; a writer's, ``CacheWriter.readback_targets``), handed to ``handle_frame``."""
+        live state too) each frame is handled before the next one is stepped."""
 
         def handle(index: int, slot: int):
             positions = self.finish_readback(slot, copy=False)
@@ -649,7 +641,7 @@ class Solver:
             self.step_frame()
             if after_step is not None:
                 after_step(index)
-            slot = self.begin_readback(velocities, None if into is None else into(index))
+            slot = self.begin_readback(velocities)
             if not pipelined:
                 handle(index, slot)
                 continue

@@ -350,35 +350,6 @@ class RefilledArrays:
         self._unsaved = []
 
 
-def world_coordinate_bound(extents, world_from_locals, meters_per_unit: float) -> float:
-    """An upper bound [m] of |x|, |y| and |z| over world positions whose local points
-    [stage units] lie in ``extents`` (each (2, 3): min and max) under the row-vector
-    matrices ``world_from_locals``; NaN where an extent or matrix is not finite: the
-    largest world coordinate over each box's image (a parallelepiped). Each world
-    coordinate's range over it is the offset plus, for each local axis, the smaller and
-    the larger of the box's two ends times the matrix entry (interval arithmetic: exact
-    for an affine map, its ends at the box's corners). Costs a few 3 x 3 operations a
-    cloth, where a pass over the positions costs ~2 ms at 1M points on the CPU machine."""
-    bound = 0.0
-    # Plain floats: numpy's per-call cost on 3 x 3 arrays was ~40 us a frame.
-    for extent, world_from_local in zip(extents, world_from_locals):
-        lows, highs = np.asarray(extent).tolist()
-        if not all(map(math.isfinite, lows + highs)):
-            return float("nan")
-        rows = np.asarray(world_from_local).tolist()
-        for column in range(3):
-            lowest = highest = rows[3][column]
-            for axis in range(3):
-                a, b = lows[axis] * rows[axis][column], highs[axis] * rows[axis][column]
-                lowest, highest = lowest + min(a, b), highest + max(a, b)
-            # A NaN or infinite matrix entry (the ends are finite here) makes one of these
-            # NaN or infinite, which max() below could drop.
-            if not (math.isfinite(lowest) and math.isfinite(highest)):
-                return float("nan")
-            bound = max(bound, abs(lowest) * meters_per_unit, abs(highest) * meters_per_unit)
-    return bound
-
-
 @dataclass
 class PreparedFrame:
     """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
@@ -394,9 +365,6 @@ class PreparedFrame:
     local_from_worlds: list
     point_arrays: list | None = None
     slot: int | None = None  # where the points lie in a ClipCacheWriter's shared buffer
-    # The slot holds the world positions as read back (``ClipCacheWriter.readback_targets``):
-    # local_points and extents stay empty, and the writer processes transform, bound and check them.
-    in_world: bool = False
 
 
 class CacheWriter:
@@ -503,14 +471,32 @@ class CacheWriter:
 
     def max_world_coordinate(self, frame: PreparedFrame) -> float:
         """An upper bound [m] of |x|, |y| and |z| over the frame's world positions, NaN
-        where a point is not finite (``world_coordinate_bound`` of its extents)."""
-        return world_coordinate_bound(frame.extents, frame.world_from_locals, self.scene.stage.meters_per_unit)
-
-    def readback_targets(self, solver):
-        """Where ``Solver.step_frames_reading_back`` may copy each frame's positions for
-        this writer (its ``into``): None, its own pinned buffers (a ClipCacheWriter hands
-        out the writers' shared slots)."""
-        return None
+        where a point is not finite: the largest world coordinate over each extent box's
+        image (the points lie in the box, so their world positions in its image, a
+        parallelepiped). Each world coordinate's range over it is the offset plus, for each
+        local axis, the smaller and the larger of the box's two ends times the matrix entry
+        (interval arithmetic: exact for an affine map, its ends at the box's corners). Costs
+        a few 3 x 3 operations a cloth, where a pass over the positions costs ~2 ms at 1M
+        points on the CPU machine."""
+        bound = 0.0
+        # Plain floats: numpy's per-call cost on 3 x 3 arrays was ~40 us a frame.
+        for extent, world_from_local in zip(frame.extents, frame.world_from_locals):
+            lows, highs = extent.tolist()
+            if not all(map(math.isfinite, lows + highs)):
+                return float("nan")
+            rows = world_from_local.tolist()
+            for column in range(3):
+                lowest = highest = rows[3][column]
+                for axis in range(3):
+                    a, b = lows[axis] * rows[axis][column], highs[axis] * rows[axis][column]
+                    lowest, highest = lowest + min(a, b), highest + max(a, b)
+                # A NaN or infinite matrix entry (the ends are finite here) makes one of these
+                # NaN or infinite, which max() below could drop.
+                if not (math.isfinite(lowest) and math.isfinite(highest)):
+                    return float("nan")
+                bound = max(bound, abs(lowest) * self.scene.stage.meters_per_unit,
+                            abs(highest) * self.scene.stage.meters_per_unit)
+        return bound
 
     def author_frame(self, frame: PreparedFrame, velocities: np.ndarray | None = None):
         """Write a ``prepare_frame`` frame's points and extents (and velocities [m/s] of
