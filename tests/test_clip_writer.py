@@ -150,3 +150,25 @@ def test_clips_refuse_the_input_folder_and_one_writer(tmp_path):
     scene = build_scene("hanging", 4, 0, 10, 1)
     with pytest.raises(ValueError, match="at least 2 writers"):
         ClipCacheWriter(scene, build_model(scene), str(tmp_path / "x.usdc"), writers=1)
+
+
+def test_a_large_cloth_goes_into_its_space_in_the_compiled_pass_and_reaches_the_clips_as_it_is(tmp_path):
+    # 16,384 points under a transform take the compiled points pass (writer.takes_compiled_pass),
+    # here into a slot of the writers' shared buffer: the clips hold what the one-layer cache's
+    # pass wrote into its Vt arrays, bit for bit.
+    from usdcloth.writer import COMPILED_PASS_MIN_POINTS
+
+    stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 4))
+    cloth = add_grid_cloth(stage, "/Big", 128, 128, size=100.0, pinnedPoints=list(range(128)))
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 150.0, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    assert 128 * 128 >= COMPILED_PASS_MIN_POINTS
+    simulate(str(tmp_path / "in.usda"), str(tmp_path / "one.usdc"), device="cpu")
+    simulate(str(tmp_path / "in.usda"), str(tmp_path / "clips.usdc"), device="cpu", writers=2)
+    one, clips = Usd.Stage.Open(str(tmp_path / "one.usdc")), Usd.Stage.Open(str(tmp_path / "clips.usdc"))
+    for time in (1, 2, 2.5, 3, 4):
+        for name in ("points", "extent"):
+            a, b = composed(one, "/Big", name, time), composed(clips, "/Big", name, time)
+            assert np.array_equal(a, b), (name, time)
+    assert not np.array_equal(composed(clips, "/Big", "points", 4), composed(clips, "/Big", "points", 1))
