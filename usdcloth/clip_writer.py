@@ -31,6 +31,7 @@ import ctypes
 import mmap
 import multiprocessing
 import multiprocessing.connection
+import multiprocessing.reduction
 import os
 import re
 import shutil
@@ -92,7 +93,8 @@ def check_clips_folder(folder: Path, input_path: str):
 class SharedFrames:
     """``slots`` frames of ``floats`` float32 each in memory the writer processes map too:
     an anonymous memory file (Linux: not bounded by /dev/shm's size, which containers
-    often keep at 64 MB) where there is one, else ``multiprocessing.shared_memory``.
+    often keep at 64 MB), its descriptor passed to each writer over its pipe
+    (``send_to``), where there is one; else ``multiprocessing.shared_memory``, by name.
     ``handle`` tells ``open_shared_frames`` in another process how to reach it."""
 
     def __init__(self, slots: int, floats: int, *, memory_file: bool | None = None):
@@ -100,12 +102,12 @@ class SharedFrames:
         size = max(1, slots * floats * 4)
         self._fd = self._shared_memory = None
         if memory_file is None:
-            memory_file = hasattr(os, "memfd_create") and os.path.isdir(f"/proc/{os.getpid()}/fd")
+            memory_file = hasattr(os, "memfd_create") and multiprocessing.reduction.HAVE_SEND_HANDLE
         if memory_file:
             self._fd = os.memfd_create("usdcloth-frames")
             os.ftruncate(self._fd, size)
             self._buffer = mmap.mmap(self._fd, size)
-            self.handle = ("memfd", f"/proc/{os.getpid()}/fd/{self._fd}", size)
+            self.handle = ("memfd", None, size)
         else:
             from multiprocessing import shared_memory
 
@@ -113,6 +115,12 @@ class SharedFrames:
             self._buffer = self._shared_memory.buf
             self.handle = ("shm", self._shared_memory.name, size)
         self.array = np.frombuffer(self._buffer, dtype=np.float32, count=slots * floats).reshape(slots, floats)
+
+    def send_to(self, connection, pid: int):
+        """Give the writer process ``pid`` at the other end of ``connection`` the memory
+        file's descriptor, where the memory is one (``open_shared_frames`` takes it)."""
+        if self._fd is not None:
+            multiprocessing.reduction.send_handle(connection, self._fd, pid)
 
     def view(self, slot: int, first_float: int, count: int) -> np.ndarray:
         """(count, 3) float32 points of ``slot`` from its float ``first_float`` on (writable)."""
@@ -134,12 +142,13 @@ class SharedFrames:
             os.close(self._fd)
 
 
-def open_shared_frames(handle, slots: int, floats: int):
-    """A writer process's (slots, floats) float32 view of ``SharedFrames.handle``'s memory,
-    and what keeps it mapped."""
+def open_shared_frames(handle, slots: int, floats: int, connection):
+    """A writer process's (slots, floats) float32 view of ``SharedFrames.handle``'s memory
+    (a memory file's descriptor comes over ``connection``: ``SharedFrames.send_to``), and
+    what keeps it mapped."""
     kind, name, size = handle
     if kind == "memfd":
-        fd = os.open(name, os.O_RDWR)
+        fd = multiprocessing.reduction.recv_handle(connection)
         try:
             keeper = buffer = mmap.mmap(fd, size)
         finally:
@@ -221,6 +230,10 @@ class ClipCacheWriter(CacheWriter):
                       self._shared.slots, floats, layout, self._velocity_float, self.write_velocities))
             process.start()
             theirs.close()
+            try:
+                self._shared.send_to(ours, process.pid)
+            except OSError:
+                pass  # it stopped already: the wait for it to start below says so
             self._processes.append(process)
             self._connections.append(ours)
         waiting = set(range(writers))
@@ -410,7 +423,7 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
     from .writer import _saved_layer_lets_go_of_arrays
 
     try:
-        shared, _mapped = open_shared_frames(shared_handle, slots, floats)
+        shared, _mapped = open_shared_frames(shared_handle, slots, floats, connection)
         layer = Sdf.Layer.CreateNew(clip_path)
         if layer is None:
             raise OSError("no layer could be made")
