@@ -8,11 +8,11 @@ small top layer at the output path. The top layer is the single-layer cache's wi
 its time samples: it sublayers the input, carries the frame range and the normals'
 blocks, and names the clips in ``clips`` metadata on each cloth prim (clip set
 ``usdcloth``), which USD composes back into one animation for every reader (usdview,
-Blender, Houdini, ``usdcloth show``). The clips and their manifest lie in a folder
+Blender, Houdini, ``usdcloth preview``). The clips and their manifest lie in a folder
 beside the output, ``<output name>.clips`` (``clips_folder_for``).
 
 Frames go to the writers in blocks of ``block_frames`` frames, block j to writer
-j mod writers: clip j's file is active from the block's first frame to the next
+j mod writers: that writer's clip is active from the block's first frame to the next
 block's, and holds that next block's first frame too, so that a time between the two
 (a renderer's motion blur) interpolates as it would in one layer. A writer saves its
 layer once a block is complete, while the next writers take the frames after. The
@@ -79,7 +79,7 @@ def check_clips_folder(folder: Path, input_path: str):
     """Refuse a clips folder that would replace something not a clip cache's: a file, a
     folder holding anything but clip layers and their manifest, or the input's folder."""
     if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
-        raise UsdClothError("the clips would replace a file; choose another output", file=str(folder))
+        raise UsdClothError("the clips would replace a file or a link; choose another output", file=str(folder))
     if Path(input_path).resolve().is_relative_to(folder.resolve()):
         raise UsdClothError("the clips would replace the folder of the input; choose another output",
                             file=str(folder))
