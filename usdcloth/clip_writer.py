@@ -7,8 +7,8 @@ frames into ``writers`` .usdc clip layers, each in a process of its own, and put
 small top layer at the output path. The top layer is the single-layer cache's without
 its time samples: it sublayers the input, carries the frame range and the normals'
 blocks, and names the clips in ``clips`` metadata on each cloth prim (clip set
-``usdcloth``), which USD composes back into one animation for every reader (usdview,
-Blender, Houdini, ``usdcloth preview``). The clips and their manifest lie in a folder
+``usdcloth``), which USD composes back into one animation for every reader (tested
+with usd-core, Blender 5.0's importer and ``usdcloth preview``). The clips and their manifest lie in a folder
 beside the output, ``<output name>.clips`` (``clips_folder_for``).
 
 Frames go to the writers in blocks of ``block_frames`` frames, block j to writer
