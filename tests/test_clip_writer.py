@@ -96,6 +96,11 @@ def test_a_second_run_replaces_the_clip_cache_and_nothing_else(two_cloths, tmp_p
     assert code != 0 and "other.clips: exists and is not a usdcloth clips folder" in stderr
     assert len(stderr.strip().splitlines()) == 1
     assert os.listdir(tmp_path / "other.clips") == ["notes.txt"] and not (tmp_path / "other.usdc").exists()
+    # Nor are the clips of another output of the same stem (cache.usda would take cache.clips).
+    code, _, stderr = run_cli("simulate", str(two_cloths), "-o", str(tmp_path / "cache.usda"), "--writers", "2",
+                              "--device", "cpu", "--no-progress")
+    assert code != 0 and "cache.clips: holds the clips of cache.usdc; choose another output name" in stderr
+    assert len(os.listdir(tmp_path / "cache.clips")) == 3 and not (tmp_path / "cache.usda").exists()
 
 
 def test_a_writer_that_stops_ends_the_run_with_one_line_and_leaves_nothing(tmp_path):

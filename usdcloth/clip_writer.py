@@ -49,6 +49,7 @@ from .writer import (STREAM_BYTES, CacheWriter, PreparedFrame, RefilledArrays, a
 
 CLIP_SET = "usdcloth"
 MANIFEST_NAME = "manifest.usda"
+MANIFEST_OWNER = "usdcloth:clipsOf"  # the manifest's custom layer data: the output's file name
 CLIP_NAME = re.compile(r"clip_\d+\.usdc")
 # A block is at least this many frames, so that the frame each clip repeats from the next
 # block adds at most 1/MIN_BLOCK_FRAMES to the writing; past that, about STREAM_BYTES of
@@ -75,19 +76,33 @@ def clips_folder_for(output: Path) -> Path:
     return output.with_name(f"{output.stem}.clips")
 
 
-def check_clips_folder(folder: Path, input_path: str):
-    """Refuse a clips folder that would replace something not a clip cache's: a file, a
-    folder holding anything but clip layers and their manifest, or the input's folder."""
+def check_clips_folder(folder: Path, input_path: str, output: Path):
+    """Refuse a clips folder that would replace something not this output's clip cache: a
+    file or link, a folder holding anything but clip layers and their manifest, the
+    clips of another output of the same stem (cache.usda beside cache.usdc: the manifest
+    names its output, MANIFEST_OWNER), or the input's folder."""
     if folder.is_symlink() or (folder.exists() and not folder.is_dir()):
         raise UsdClothError("the clips would replace a file or a link; choose another output", file=str(folder))
     if Path(input_path).resolve().is_relative_to(folder.resolve()):
         raise UsdClothError("the clips would replace the folder of the input; choose another output",
                             file=str(folder))
-    if folder.is_dir():
-        names = os.listdir(folder)
-        if MANIFEST_NAME not in names or not all(name == MANIFEST_NAME or CLIP_NAME.fullmatch(name) for name in names):
-            raise UsdClothError("exists and is not a usdcloth clips folder (only clip_N.usdc and manifest.usda "
-                                "are replaced); move it or choose another output", file=str(folder))
+    if not folder.is_dir():
+        return
+    from pxr import Sdf, Tf
+
+    names = os.listdir(folder)
+    owner = None
+    if MANIFEST_NAME in names and all(name == MANIFEST_NAME or CLIP_NAME.fullmatch(name) for name in names):
+        try:
+            manifest = Sdf.Layer.OpenAsAnonymous(str(folder / MANIFEST_NAME))
+        except Tf.ErrorException:
+            manifest = None
+        owner = manifest.customLayerData.get(MANIFEST_OWNER) if manifest is not None else None
+    if owner is None:
+        raise UsdClothError("exists and is not a usdcloth clips folder (only clip_N.usdc and manifest.usda "
+                            "are replaced); move it or choose another output", file=str(folder))
+    if owner != output.name:
+        raise UsdClothError(f"holds the clips of {owner}; choose another output name", file=str(folder))
 
 
 class SharedFrames:
@@ -199,7 +214,7 @@ class ClipCacheWriter(CacheWriter):
     def _start(self, scene, model, writers, block_frames, memory_file, slots):
         self.writers = writers
         self.clips_folder = clips_folder_for(self.output_path)
-        check_clips_folder(self.clips_folder, scene.stage.path)
+        check_clips_folder(self.clips_folder, scene.stage.path, self.output_path)
         first, last = scene.stage.frames
         self._last_frame = last - first
         frame_bytes = 12 * max(1, model.particle_count)
@@ -357,6 +372,7 @@ class ClipCacheWriter(CacheWriter):
         from pxr import Sdf
 
         manifest = Sdf.Layer.CreateAnonymous(".usda")
+        manifest.customLayerData = {MANIFEST_OWNER: self.output_path.name}
         for cloth in self.scene.cloths:
             author_animated_attributes(manifest, cloth.path, self.write_velocities)
         if not manifest.Export(str(path)):
@@ -365,7 +381,7 @@ class ClipCacheWriter(CacheWriter):
     def _put_in_place(self):
         """Rename the staged clips onto ``clips_folder`` (an earlier one moved aside first
         and removed last, or put back where the top layer cannot be written)."""
-        check_clips_folder(self.clips_folder, self.scene.stage.path)  # again: the run took a while
+        check_clips_folder(self.clips_folder, self.scene.stage.path, self.output_path)  # again: the run took a while
         earlier = None
         try:
             if self.clips_folder.exists():
