@@ -242,7 +242,8 @@ class ClipCacheWriter(CacheWriter):
             process = context.Process(
                 target=write_clip, name=f"usdcloth-writer-{k}", daemon=True,
                 args=(theirs, os.path.join(self._staging, f"clip_{k}.usdc"), self._shared.handle,
-                      self._shared.slots, floats, layout, self._velocity_float, self.write_velocities))
+                      self._shared.slots, floats, layout, self._velocity_float, self.write_velocities,
+                      scene.stage.time_codes_per_second))
             process.start()
             theirs.close()
             try:
@@ -373,6 +374,7 @@ class ClipCacheWriter(CacheWriter):
 
         manifest = Sdf.Layer.CreateAnonymous(".usda")
         manifest.customLayerData = {MANIFEST_OWNER: self.output_path.name}
+        manifest.timeCodesPerSecond = manifest.framesPerSecond = self.scene.stage.time_codes_per_second
         for cloth in self.scene.cloths:
             author_animated_attributes(manifest, cloth.path, self.write_velocities)
         if not manifest.Export(str(path)):
@@ -426,7 +428,7 @@ class ClipCacheWriter(CacheWriter):
 
 
 def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: int, layout, velocity_float: int,
-               write_velocities: bool):
+               write_velocities: bool, time_codes_per_second: float):
     """A writer process: author the frames it is handed from the shared buffer into the
     clip layer at ``clip_path``, one Vt array a prim a frame (``RefilledArrays``), and
     save it when told. ``layout``: each cloth's (prim path, first float in a slot, point
@@ -443,6 +445,8 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
         layer = Sdf.Layer.CreateNew(clip_path)
         if layer is None:
             raise OSError("no layer could be made")
+        # The stage's rate, as the top layer has it: the clips' time codes are the stage's.
+        layer.timeCodesPerSecond = layer.framesPerSecond = time_codes_per_second
         attributes = [author_animated_attributes(layer, path, write_velocities) for path, _, _ in layout]
         arrays = RefilledArrays(_saved_layer_lets_go_of_arrays())
 
