@@ -91,7 +91,7 @@ def main():
                 for name, seconds in zip(parts, (t1 - t0, t2 - t1, t3 - t2)):
                     parts[name] += seconds
             t3 = time.perf_counter()
-            if args.writers > 1:
+            if args.writers > 1:  # an older tree's CacheWriter has no drain
                 writer.drain()
             parts["drain (writers take the last frames)"] += time.perf_counter() - t3
             total = time.perf_counter() - started

@@ -264,8 +264,7 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int, writers: int
     with cache_writer(scene, model, out, writers=writers) as writer:
         started = time.perf_counter()
         solver.step_frames_reading_back(frames, writer.write_frame)
-        if writers > 1:
-            writer.drain()
+        writer.drain()
         return 1000.0 * (time.perf_counter() - started) / frames
 
 

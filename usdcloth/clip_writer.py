@@ -45,7 +45,8 @@ from .errors import UsdClothError
 from .model import Model
 from .scene import Scene
 from .writer import (STREAM_BYTES, CacheWriter, PreparedFrame, RefilledArrays, author_animated_attributes,
-                     export_layer_atomically, local_points, vec3f_array, write_error)
+                     export_layer_atomically, give_ordinary_permissions, vec3f_array, write_error,
+                     _saved_layer_lets_go_of_arrays)
 
 CLIP_SET = "usdcloth"
 MANIFEST_NAME = "manifest.usda"
@@ -222,9 +223,7 @@ class ClipCacheWriter(CacheWriter):
         self._blocks = set()
         try:
             self._staging = tempfile.mkdtemp(prefix=f".{self.clips_folder.name}.", dir=self.output_path.parent)
-            umask = os.umask(0)
-            os.umask(umask)
-            os.chmod(self._staging, 0o777 & ~umask)  # mkdtemp makes 0700; the clips folder is an ordinary one
+            give_ordinary_permissions(self._staging, 0o777)
         except OSError as exc:
             raise write_error(exc, self.output_path) from None
         # Points, then velocities, of every particle; by default a slot for each writer and two
@@ -236,6 +235,7 @@ class ClipCacheWriter(CacheWriter):
         self._slot_users = {}
         layout = [(cloth.path, 3 * cloth_range.start, cloth_range.count)
                   for cloth, cloth_range in zip(scene.cloths, model.cloths)]
+        refills = _saved_layer_lets_go_of_arrays()  # settled once here, not in every writer
         context = multiprocessing.get_context("spawn")  # no fork of a process that holds CUDA
         for k in range(writers):
             ours, theirs = context.Pipe()
@@ -243,7 +243,7 @@ class ClipCacheWriter(CacheWriter):
                 target=write_clip, name=f"usdcloth-writer-{k}", daemon=True,
                 args=(theirs, os.path.join(self._staging, f"clip_{k}.usdc"), self._shared.handle,
                       self._shared.slots, floats, layout, self._velocity_float, self.write_velocities,
-                      scene.stage.time_codes_per_second))
+                      scene.stage.time_codes_per_second, refills))
             process.start()
             theirs.close()
             try:
@@ -305,12 +305,9 @@ class ClipCacheWriter(CacheWriter):
         info = self.scene.stage
         with_velocities = self.write_velocities and velocities is not None
         if with_velocities:
-            to_units = 1.0 / info.meters_per_unit
             for k, cloth_range in enumerate(self.model.cloths):
-                span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
                 out = self._shared.view(frame.slot, self._velocity_float + 3 * cloth_range.start, cloth_range.count)
-                local_points(velocities[span], frame.local_from_worlds[k], to_units, translate=False, out=out,
-                             passes=self._passes)
+                self._local_velocities(frame, k, velocities, out)
         blocks = blocks_of_frame(frame.frame_index, self.block_frames, self._last_frame)
         self._slot_users[frame.slot] = len(blocks)
         message = ("frame", float(info.frames[0] + frame.frame_index), frame.slot,
@@ -428,17 +425,16 @@ class ClipCacheWriter(CacheWriter):
 
 
 def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: int, layout, velocity_float: int,
-               write_velocities: bool, time_codes_per_second: float):
+               write_velocities: bool, time_codes_per_second: float, refills: bool):
     """A writer process: author the frames it is handed from the shared buffer into the
     clip layer at ``clip_path``, one Vt array a prim a frame (``RefilledArrays``), and
     save it when told. ``layout``: each cloth's (prim path, first float in a slot, point
-    count); velocities start at ``velocity_float``. Answers ("ready",), ("free", slot)
+    count); velocities start at ``velocity_float``; ``refills``: the main process's
+    ``_saved_layer_lets_go_of_arrays``. Answers ("ready",), ("free", slot)
     once a frame's slot is copied, ("finished",) after the last save, or ("error",
     reason) and stops."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the main process's to handle
     from pxr import Sdf, Vt
-
-    from .writer import _saved_layer_lets_go_of_arrays
 
     try:
         shared, _mapped = open_shared_frames(shared_handle, slots, floats, connection)
@@ -448,7 +444,7 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
         # The stage's rate, as the top layer has it: the clips' time codes are the stage's.
         layer.timeCodesPerSecond = layer.framesPerSecond = time_codes_per_second
         attributes = [author_animated_attributes(layer, path, write_velocities) for path, _, _ in layout]
-        arrays = RefilledArrays(_saved_layer_lets_go_of_arrays())
+        arrays = RefilledArrays(refills)
 
         def save():
             if not layer.Save():

@@ -503,25 +503,35 @@ class CacheWriter:
         all particles, float32 (n, 3)) as time samples."""
         from pxr import Vt
 
-        info = self.scene.stage
-        time = float(info.frames[0] + frame.frame_index)
-        to_units = 1.0 / info.meters_per_unit
+        time = float(self.scene.stage.frames[0] + frame.frame_index)
         for k, (cloth_range, attributes) in enumerate(zip(self.model.cloths, self._attributes)):
             points = frame.point_arrays[k] if frame.point_arrays else None
             self.layer.SetTimeSample(attributes["points"], time,
                                      vec3f_array(frame.local_points[k]) if points is None else points)
             self.layer.SetTimeSample(attributes["extent"], time, Vt.Vec3fArray.FromNumpy(frame.extents[k]))
             if self.write_velocities and velocities is not None:
-                span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
                 array, storage = self._arrays.take(cloth_range.count)
-                local_velocity, _ = local_points(velocities[span], frame.local_from_worlds[k], to_units,
-                                                 translate=False, out=storage, passes=self._passes)
+                local_velocity = self._local_velocities(frame, k, velocities, storage)
                 self.layer.SetTimeSample(attributes["velocities"], time,
                                          vec3f_array(local_velocity) if array is None else array)
         if self._temporary is not None:
             self._unsaved_bytes += sum(points.nbytes for points in frame.local_points)
             if self._unsaved_bytes >= self.stream_bytes:
                 self._save()
+
+    def _local_velocities(self, frame: PreparedFrame, cloth: int, velocities: np.ndarray,
+                          out: np.ndarray | None) -> np.ndarray:
+        """Cloth ``cloth``'s velocities [m/s] of all particles' ``velocities`` in its prim's
+        space and stage units a second (no translation), written into ``out`` where given."""
+        cloth_range = self.model.cloths[cloth]
+        span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
+        local, _ = local_points(velocities[span], frame.local_from_worlds[cloth], 1.0 / self.scene.stage.meters_per_unit,
+                                translate=False, out=out, passes=self._passes)
+        return local
+
+    def drain(self):
+        """Wait until every frame handed over is in the layer: ``author_frame`` has put it
+        there already (a ClipCacheWriter's writers take theirs later)."""
 
     def _save(self):
         """Save the layer into its temporary file (appending what is new); on failure the
@@ -576,13 +586,19 @@ def temporary_beside(out: Path) -> str:
     return temporary
 
 
+def give_ordinary_permissions(path: str, mode: int):
+    """chmod ``path`` to ``mode`` less the process's umask, as a file or folder made by open()
+    or mkdir() would have (mkstemp and mkdtemp make them the owner's only)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(path, mode & ~umask)
+
+
 def move_into_place(temporary: str, out: Path, what: str = "the file"):
     """Give ``temporary`` ordinary permissions and rename it onto ``out``; UsdClothError
     naming ``out`` on failure (the caller removes the temporary file)."""
     try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(temporary, 0o666 & ~umask)  # mkstemp makes 0600; the output is an ordinary file
+        give_ordinary_permissions(temporary, 0o666)  # mkstemp makes 0600; the output is an ordinary file
         os.replace(temporary, out)
     except OSError as exc:
         raise write_error(exc, out, what) from None
