@@ -25,8 +25,7 @@ import numpy as np
 
 from usdcloth.bench import build_scene
 from usdcloth.model import ClothRange
-from usdcloth.simulate import _check_finite
-from usdcloth.writer import CacheWriter
+from usdcloth.writer import CacheWriter, check_finite
 
 
 def turned_and_moved(scene):
@@ -84,7 +83,7 @@ def main():
                 t0 = time.perf_counter()
                 frame = writer.prepare_frame(index, positions)
                 t1 = time.perf_counter()
-                _check_finite(positions, model, scene, index, bound=writer.max_world_coordinate(frame))
+                check_finite(positions, model, scene.stage.path, index, bound=writer.max_world_coordinate(frame))
                 t2 = time.perf_counter()
                 writer.author_frame(frame)
                 t3 = time.perf_counter()

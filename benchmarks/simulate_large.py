@@ -95,8 +95,17 @@ def timed_parts() -> dict:
     targets = [(solver.Solver, "step_frame"), (solver.Solver, "begin_readback"), (solver.Solver, "finish_readback"),
                (metrics.MetricsProbe, "record"), (writer.CacheWriter, "prepare_frame"),
                (writer.CacheWriter, "author_frame"), (writer.CacheWriter, "commit")]
-    targets += [(getattr(clip_writer, "ClipCacheWriter"), name) for name in ("author_frame", "commit")
-                if hasattr(clip_writer, "ClipCacheWriter")]
+    clips = getattr(clip_writer, "ClipCacheWriter", None)
+    targets += [(clips, name) for name in ("author_frame", "commit", "_frame_from_device")
+                if clips is not None and name in vars(clips)]
+    # The frames' device pass and what the writers make of it (an older tree has neither).
+    targets += [(writer.CacheWriter, "_frame_from_device")] if hasattr(writer.CacheWriter, "_frame_from_device") else []
+    try:
+        from usdcloth import device_points
+
+        targets += [(device_points.DevicePoints, "begin"), (device_points.DevicePoints, "finish")]
+    except ImportError:
+        pass
     for owner, name in targets:
         original = getattr(owner, name)
         label = f"{owner.__name__}.{name}"

@@ -126,18 +126,18 @@ def test_a_writer_that_stops_ends_the_run_with_one_line_and_leaves_nothing(tmp_p
 def test_a_failed_run_leaves_no_clips(two_cloths, tmp_path, monkeypatch):
     # The run's blow-up check raises in the middle of the frames: the writers stop, and
     # neither the output nor its clips, staged or earlier, are left.
-    from usdcloth import simulate as simulate_module
+    from usdcloth import writer as writer_module
 
     calls = []
-    real_check = simulate_module._check_finite
+    real_check = writer_module.check_finite
 
-    def failing_check(positions, model, scene, frame, bound=None):
+    def failing_check(positions, model, stage_path, frame, bound=None):
         calls.append(frame)
         if len(calls) == 6:
-            raise UsdClothError("simulation blew up at frame 11", file=scene.stage.path)
-        real_check(positions, model, scene, frame, bound)
+            raise UsdClothError("simulation blew up at frame 11", file=stage_path)
+        real_check(positions, model, stage_path, frame, bound)
 
-    monkeypatch.setattr(simulate_module, "_check_finite", failing_check)
+    monkeypatch.setattr(writer_module, "check_finite", failing_check)
     with pytest.raises(UsdClothError, match="blew up"):
         simulate(str(two_cloths), str(tmp_path / "cache.usdc"), device="cpu", writers=2)
     assert os.listdir(tmp_path) == ["in.usda"]

@@ -316,22 +316,18 @@ def test_extents_and_usd_arrays_of_any_count_match_numpy_and_a_point_not_finite_
 
 
 def test_a_nan_or_a_runaway_point_stops_the_run_naming_the_prim():
-    from usdcloth.errors import UsdClothError
+    from usdcloth.errors import BLOW_UP_DISTANCE, UsdClothError
     from usdcloth.model import ClothRange
-    from usdcloth.simulate import BLOW_UP_DISTANCE, _check_finite
+    from usdcloth.writer import check_finite
 
-    class Stage:
-        path = "scene.usda"
-
-    scene = type("S", (), {"stage": Stage()})()
     model = type("M", (), {"cloths": [ClothRange("/A", 0, 4), ClothRange("/B", 4, 4)]})()
     fine = np.zeros((8, 3), dtype=np.float32)
-    _check_finite(fine, model, scene, 3)
+    check_finite(fine, model, "scene.usda", 3)
     for value in (np.nan, np.inf, -np.inf, 2 * BLOW_UP_DISTANCE, -2 * BLOW_UP_DISTANCE):
         bad = fine.copy()
         bad[5, 1] = value
         with pytest.raises(UsdClothError, match="frame 3") as caught:
-            _check_finite(bad, model, scene, 3)
+            check_finite(bad, model, "scene.usda", 3)
         assert "/B" in str(caught.value) and "scene.usda" in str(caught.value)
 
 

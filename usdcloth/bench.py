@@ -255,15 +255,17 @@ def _ms_per_frame_writing(solver, scene: Scene, model, frames: int, writers: int
     """Wall ms per frame of ``simulate``'s own loop: each frame's positions copy back
     while the next one runs and the host writes the one before into a cache layer
     (``CacheWriter`` on a .usdc in the temporary folder, saved as it goes, as
-    ``simulate``'s is, and discarded: the final save and rename are left out). With
+    ``simulate``'s is, and discarded: the final save and rename are left out), through
+    the frames' device pass where ``simulate`` takes it (``CacheWriter.write_frames``). With
     ``writers`` > 1, ``ClipCacheWriter``'s processes (started before the clock), the
     time they take to hold the last frame included (their last saves left out)."""
     import tempfile
 
     out = str(Path(tempfile.gettempdir()) / "usdcloth_bench.usdc")
     with cache_writer(scene, model, out, writers=writers) as writer:
+        writer.prepare_for(solver)
         started = time.perf_counter()
-        solver.step_frames_reading_back(frames, writer.write_frame)
+        writer.write_frames(solver, frames)
         writer.drain()
         return 1000.0 * (time.perf_counter() - started) / frames
 

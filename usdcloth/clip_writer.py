@@ -15,11 +15,14 @@ Frames go to the writers in blocks of ``block_frames`` frames, block j to writer
 j mod writers: that writer's clip is active from the block's first frame to the next
 block's, and holds that next block's first frame too, so that a time between the two
 (a renderer's motion blur) interpolates as it would in one layer. A writer saves its
-layer once a block is complete, while the next writers take the frames after. The
-main process still puts each frame's points into the prim's space and reduces their
-extents (``local_points``) and checks them (``CacheWriter.max_world_coordinate``),
-but into a slot of a buffer shared with the writers (``SharedFrames``); the writer
-copies the slot into the Vt array it authors and frees the slot.
+layer once a block is complete, while the next writers take the frames after. Each
+frame's local points and extents reach the writers through a slot of a buffer shared
+with them (``SharedFrames``); the writer copies the slot into the Vt array it authors
+and frees the slot. On CUDA (no velocities written) the frame is put into the prims'
+space, bounded and checked on the device, and copied back straight into the slot,
+page-locked for it (``device_points``): the main process only hands slots over. Else
+the main process puts each frame's points into the slot (``local_points``) and checks
+them (``CacheWriter.max_world_coordinate``).
 
 Nothing appears at the output until ``commit``: the clips are written into a hidden
 folder beside it, renamed into place, and the top layer written atomically after them.
@@ -49,6 +52,7 @@ from .writer import (STREAM_BYTES, CacheWriter, PreparedFrame, RefilledArrays, a
                      _saved_layer_lets_go_of_arrays)
 
 CLIP_SET = "usdcloth"
+CU_MEMHOSTREGISTER_PORTABLE = 0x01  # page-locked for every CUDA context
 MANIFEST_NAME = "manifest.usda"
 MANIFEST_OWNER = "usdcloth:clipsOf"  # the manifest's custom layer data: the output's file name
 CLIP_NAME = re.compile(r"clip_\d+\.usdc")
@@ -117,6 +121,7 @@ class SharedFrames:
         self.slots, self.floats = slots, floats
         size = max(1, slots * floats * 4)
         self._fd = self._shared_memory = None
+        self._locked_in = None  # (the CUDA driver, the device) while page-locked (``page_lock``)
         if memory_file is None:
             memory_file = hasattr(os, "memfd_create") and multiprocessing.reduction.HAVE_SEND_HANDLE
         if memory_file:
@@ -142,11 +147,40 @@ class SharedFrames:
         """(count, 3) float32 points of ``slot`` from its float ``first_float`` on (writable)."""
         return self.array[slot, first_float:first_float + 3 * count].reshape(count, 3)
 
+    def address(self, slot: int) -> int:
+        """Where ``slot`` starts in this process's memory."""
+        return self.array[slot].ctypes.data
+
+    def page_lock(self, device) -> bool:
+        """Page-lock the memory for CUDA ``device``'s copies (``cuMemHostRegister``), so that
+        a frame copies back into a slot without waiting, as into Warp's pinned buffers;
+        False where the driver cannot be reached or refuses."""
+        if self._locked_in is not None:
+            return True
+        try:
+            driver = ctypes.CDLL("libcuda.so.1")
+            register = getattr(driver, "cuMemHostRegister_v2", None) or driver.cuMemHostRegister
+        except (OSError, AttributeError):
+            return False
+        register.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_uint]
+        register.restype = ctypes.c_int
+        with device.context_guard:  # the driver call needs the device's context current
+            locked = register(self.address(0), self.array.nbytes, CU_MEMHOSTREGISTER_PORTABLE) == 0
+        if locked:
+            self._locked_in = (driver, device)
+        return locked
+
     def close(self):
         """Let go of the memory (idempotent): unmapped here once no view of it is left (a
         frame's points may still be referenced), and gone once the writers have stopped."""
         if self.array is None:
             return
+        if self._locked_in is not None:
+            driver, device = self._locked_in
+            driver.cuMemHostUnregister.argtypes = [ctypes.c_void_p]
+            with device.context_guard:
+                driver.cuMemHostUnregister(self.address(0))
+            self._locked_in = None
         self.array = None
         try:
             (self._shared_memory or self._buffer).close()
@@ -290,13 +324,41 @@ class ClipCacheWriter(CacheWriter):
                 self._stopped(stopped[0].exitcode, doing)
         return replies
 
-    def _frame_arrays(self, frame: PreparedFrame) -> list:
-        """A free slot of the shared buffer for ``frame`` (waiting for one): each cloth's
-        (no Vt array, its points' view there)."""
+    def _take_slot(self) -> int:
+        """A free slot of the shared buffer (waiting for the writers to free one)."""
         while not self._free_slots:
             self._replies(WRITER_ANSWER_SECONDS, "take a frame")
-        frame.slot = self._free_slots.pop()
+        return self._free_slots.pop()
+
+    def _frame_arrays(self, frame: PreparedFrame) -> list:
+        """A free slot of the shared buffer for ``frame``: each cloth's (no Vt array, its
+        points' view there)."""
+        frame.slot = self._take_slot()
         return [(None, self._shared.view(frame.slot, 3 * c.start, c.count)) for c in self.model.cloths]
+
+    def _device_targets(self, solver):
+        """``DevicePoints``' targets: the free slots of the shared buffer, page-locked on CUDA,
+        so that a frame's local points copy back straight into the memory the writers copy
+        from; (None, 0), the host's pass, where CUDA cannot page-lock it."""
+        if solver.device.is_cuda and not self._shared.page_lock(solver.device):
+            return None, 0
+        wp, count = solver.wp, self.model.particle_count
+        targets = [wp.array(ptr=self._shared.address(slot), dtype=wp.vec3, shape=count, device="cpu")
+                   for slot in range(self._shared.slots)]
+
+        def take_target():
+            slot = self._take_slot()
+            return slot, targets[slot]
+
+        return take_target, len(targets)
+
+    def _frame_from_device(self, frame_index: int, done) -> PreparedFrame:
+        """``prepare_frame`` for a ``DeviceFrame``: its slot, which holds the local points
+        already."""
+        frame = self._device_frame(frame_index, done)
+        frame.slot = done.target
+        frame.local_points = [self._shared.view(frame.slot, 3 * c.start, c.count) for c in self.model.cloths]
+        return frame
 
     def author_frame(self, frame: PreparedFrame, velocities: np.ndarray | None = None):
         """Hand a ``prepare_frame`` frame (and its velocities [m/s], float32 (n, 3), into the

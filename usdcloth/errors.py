@@ -31,3 +31,12 @@ class UsdClothError(Exception):
 
     def __str__(self) -> str:
         return f"{self.where}: {self.message}" if self.where else self.message
+
+
+BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
+
+
+def blow_up_error(stage_path: str, frame: int, prim: str) -> UsdClothError:
+    """The one line for a run stopped at ``frame`` by NaN, infinite or runaway points of ``prim``."""
+    return UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
+                         "try more substeps or larger compliance", file=stage_path, prim=prim)

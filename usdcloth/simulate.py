@@ -9,11 +9,9 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .errors import UsdClothError
 from .metrics import FrameMetrics, MetricsProbe
-from .model import Model, build_model
+from .model import build_model
 from .reader import ReadOptions, read_stage
 from .refine import FrameRefiner
 from .scene import Scene
@@ -74,7 +72,6 @@ class SimulationResult:
                 f"(p99 {100 * p99:.2f}%){inside}{refined} -> {self.output_path}{clips}")
 
 
-BLOW_UP_DISTANCE = 1e5  # [m] a point this far from the origin has left any scene
 # Edges stretched this much mean the solver is losing the cloth (a drape tearing and
 # sliding off its collider): worth a warning, with what to change.
 TEARING_STRAIN = 0.5
@@ -96,25 +93,6 @@ def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
     return (f"{scene.stage.path}: {prims}: edges stretched by {100 * worst.strain_max:.0f}% at frame "
             f"{worst.frame} (most {100 * peak.strain_max:.0f}% at frame {peak.frame}); the solver is "
             f"losing the cloth: raise cloth:substeps (now {scene.settings.substeps})")
-
-
-def _check_finite(positions: np.ndarray, model: Model, scene: Scene, frame: int, bound: float | None = None):
-    """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE.
-    ``bound`` [m], an upper bound of the positions' |coordinates| (NaN where one is not
-    finite; CacheWriter.max_world_coordinate), settles the usual case without a pass."""
-    if bound is not None and bound <= BLOW_UP_DISTANCE:  # NaN fails the comparison
-        return
-    flat = positions.reshape(-1)
-    # Two flat reductions settle the usual case (a NaN fails both comparisons): the
-    # per-point test below costs ~70 ms at 1M points on the CPU machine.
-    if not flat.size or (flat.max() <= BLOW_UP_DISTANCE and flat.min() >= -BLOW_UP_DISTANCE):
-        return
-    bad = ~np.isfinite(positions).all(axis=1) | (np.abs(positions).max(axis=1) > BLOW_UP_DISTANCE)
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        prim = next(c.path for c in model.cloths if c.start <= first < c.start + c.count)
-        raise UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
-                            "try more substeps or larger compliance", file=scene.stage.path, prim=prim)
 
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
@@ -164,16 +142,15 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
         each.prepare(capture=each is solver)
     # A failure anywhere below (a blow-up, Ctrl-C) removes the cache's temporary file.
     with cache_writer(scene, model, output_path, writers=writers, write_velocities=write_velocities) as writer:
+        if refiner is None:
+            writer.prepare_for(solver)  # the frames' device pass, where they take one
         setup_seconds = time.perf_counter() - setup_started  # the writer's kernel too, where it has one
         first, last = scene.stage.frames
         total = last - first
         writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
         started = time.perf_counter()
 
-        def finish(index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
-            frame = writer.prepare_frame(index, positions)  # the extents bound the check: no pass of its own
-            _check_finite(positions, model, scene, first + index, bound=writer.max_world_coordinate(frame))
-            writer.author_frame(frame, velocities)
+        def written(index: int):
             if progress is not None:
                 progress(index, total)
 
@@ -183,12 +160,12 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             for index in range(1, total + 1):
                 frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
                 metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
-                finish(index, refiner.positions(), solver.velocities() if write_velocities else None)
+                writer.write_frame(index, refiner.positions(), solver.velocities() if write_velocities else None)
+                written(index)
         else:
             # Metrics stay on the device until the end; velocities copy back with the points.
-            solver.step_frames_reading_back(total, finish,
-                                            after_step=lambda index: probe.record(index - 1, first + index),
-                                            velocities=write_velocities)
+            writer.write_frames(solver, total, after_step=lambda index: probe.record(index - 1, first + index),
+                                progress=written)
             metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
         tearing = tearing_warning(metrics, scene)
         if tearing is not None:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UsdClothError
+from .errors import BLOW_UP_DISTANCE, UsdClothError, blow_up_error
 from .model import Model
 from .scene import Scene
 
@@ -350,6 +350,24 @@ class RefilledArrays:
         self._unsaved = []
 
 
+def check_finite(positions: np.ndarray, model: Model, stage_path: str, frame: int, bound: float | None = None):
+    """Stop the run, naming frame and prim, on NaN, infinity or a point flung past BLOW_UP_DISTANCE.
+    ``bound`` [m], an upper bound of the positions' |coordinates| (NaN where one is not
+    finite; CacheWriter.max_world_coordinate), settles the usual case without a pass."""
+    if bound is not None and bound <= BLOW_UP_DISTANCE:  # NaN fails the comparison
+        return
+    flat = positions.reshape(-1)
+    # Two flat reductions settle the usual case (a NaN fails both comparisons): the
+    # per-point test below costs ~70 ms at 1M points on the CPU machine.
+    if not flat.size or (flat.max() <= BLOW_UP_DISTANCE and flat.min() >= -BLOW_UP_DISTANCE):
+        return
+    bad = ~np.isfinite(positions).all(axis=1) | (np.abs(positions).max(axis=1) > BLOW_UP_DISTANCE)
+    if bad.any():
+        first = int(np.flatnonzero(bad)[0])
+        prim = next(c.path for c in model.cloths if c.start <= first < c.start + c.count)
+        raise blow_up_error(stage_path, frame, prim)
+
+
 @dataclass
 class PreparedFrame:
     """One frame for ``CacheWriter.author_frame``: each cloth prim's points in its local
@@ -403,6 +421,7 @@ class CacheWriter:
         self._local_from_worlds = [[np.linalg.inv(m) for m in cloth.world_from_local] for cloth in scene.cloths]
         self._keeps_world = [[leaves_as_is(m, to_units) for m in inverses] for inverses in self._local_from_worlds]
         self._passes = {}  # local_points' compiled passes, by cloth size
+        self._device_points = None  # ``prepare_for``'s
         # Set-up, not the frames' time: the points' kernel compiles (where not cached: ~6 s on
         # the CPU machine) for a cloth large enough to take it (``local_points``), and whether
         # saved arrays may be refilled is settled (a small layer saved and read back).
@@ -442,8 +461,105 @@ class CacheWriter:
 
     def write_frame(self, frame_index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
         """Author frame ``frame_index`` (0 = the first frame of the range) from world
-        positions [m] (and velocities [m/s]) of all particles, float32 (n, 3)."""
-        self.author_frame(self.prepare_frame(frame_index, positions), velocities)
+        positions [m] (and velocities [m/s]) of all particles, float32 (n, 3), once they
+        pass the blow-up check (``check_frame``: a NaN never reaches the cache)."""
+        frame = self.prepare_frame(frame_index, positions)
+        self.check_frame(frame, positions)
+        self.author_frame(frame, velocities)
+
+    def check_frame(self, frame: PreparedFrame, positions: np.ndarray):
+        """UsdClothError naming the frame and the first prim whose world ``positions`` [m]
+        blew up (``check_finite``), the frame's extents settling the usual case."""
+        check_finite(positions, self.model, self.scene.stage.path, self.scene.stage.frames[0] + frame.frame_index,
+                     bound=self.max_world_coordinate(frame))
+
+    def write_frames(self, solver, frames: int, *, after_step=None, progress=None):
+        """Step ``solver`` ``frames`` frames and write frames 1 .. ``frames`` as they come,
+        each checked as ``write_frame`` does, pipelined (``Solver.step_frames_reading_back``;
+        ``after_step(k)`` once frame k is queued, ``progress(k)`` once it is written). Where
+        the solver runs on CUDA and no velocities are written, each frame goes into the
+        prims' space and is checked on the device, and only its local points and bounds
+        copy back (``device_points``, made by ``prepare_for``)."""
+
+        def written(index: int):
+            if progress is not None:
+                progress(index)
+
+        on_device = self.prepare_for(solver)
+        if on_device is None:
+            def handle(index: int, positions: np.ndarray, velocities: np.ndarray | None = None):
+                self.write_frame(index, positions, velocities)
+                written(index)
+
+            solver.step_frames_reading_back(frames, handle, after_step=after_step, velocities=self.write_velocities)
+        else:
+            def handle(index: int, done):
+                self.author_frame(self._frame_from_device(index, done))
+                written(index)
+
+            solver.step_frames_reading_back(frames, handle, after_step=after_step, readback=on_device)
+
+    # The device pass on the CPU too (tests: the kernel CUDA runs, on the CPU machine).
+    device_points_on_cpu = False
+
+    def prepare_for(self, solver):
+        """The ``device_points.DevicePoints`` that ``write_frames`` hands ``solver``'s frames
+        through (made, and its kernel loaded, on the first call: call it in set-up), or
+        None where the host's pass takes them (the CPU, velocities written)."""
+        if self.write_velocities or not (solver.device.is_cuda or self.device_points_on_cpu):
+            return None
+        if self._device_points is None:
+            from .device_points import DevicePoints
+
+            take_target, keys = self._device_targets(solver)
+            if take_target is None:
+                return None
+            self._device_points = DevicePoints(solver, self.model.cloths, self._local_from_worlds, self._keeps_world,
+                                               1.0 / self.scene.stage.meters_per_unit, take_target, keys)
+        return self._device_points
+
+    def _device_targets(self, solver):
+        """``DevicePoints``' ``take_target`` and its count of keys: two pinned buffers of
+        every particle's points, in turn (frame k's copies back while frame k - 1 is
+        written); (None, 0) where there are none."""
+        wp = solver.wp
+        targets = [wp.empty(self.model.particle_count, dtype=wp.vec3, device="cpu", pinned=solver.device.is_cuda)
+                   for _ in range(2)]
+        turn = [0]
+
+        def take_target():
+            turn[0] ^= 1
+            return turn[0], targets[turn[0]]
+
+        return take_target, len(targets)
+
+    def _device_frame(self, frame_index: int, done) -> PreparedFrame:
+        """A ``DeviceFrame`` as a ``PreparedFrame`` without its points (each cloth's extent and
+        matrices); UsdClothError naming frame and prim where it blew up."""
+        if done.blown is not None:
+            raise blow_up_error(self.scene.stage.path, self.scene.stage.frames[0] + frame_index,
+                                self.scene.cloths[done.blown].path)
+        frame = PreparedFrame(frame_index, [], list(done.extents), [], [], [])
+        for k, cloth in enumerate(self.scene.cloths):
+            sample = min(frame_index, len(cloth.world_from_local) - 1)
+            frame.world_from_locals.append(cloth.world_from_local[sample])
+            frame.local_from_worlds.append(self._local_from_worlds[k][sample])
+        return frame
+
+    def _frame_from_device(self, frame_index: int, done) -> PreparedFrame:
+        """``prepare_frame`` for a ``DeviceFrame``: its local points copied into the Vt
+        arrays they are authored from (``RefilledArrays.take``)."""
+        frame = self._device_frame(frame_index, done)
+        for cloth_range, (array, storage) in zip(self.model.cloths, self._frame_arrays(frame)):
+            local = done.points[cloth_range.start:cloth_range.start + cloth_range.count]
+            if storage is None:
+                local = local.copy()  # the buffer is the next frame but one's
+            else:
+                ctypes.memmove(storage.ctypes.data, local.ctypes.data, local.nbytes)
+                local = storage
+            frame.point_arrays.append(array)
+            frame.local_points.append(local)
+        return frame
 
     def prepare_frame(self, frame_index: int, positions: np.ndarray) -> PreparedFrame:
         """Frame ``frame_index``'s points in each cloth prim's local space and their
