@@ -6,7 +6,7 @@ import types
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, new_stage, swinging_cloth_stage
+from conftest import add_grid_cloth, new_stage
 from pxr import Gf, Usd
 
 from usdcloth import device_points, writer as writer_module
@@ -48,7 +48,8 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
     assert [c.count for c in model.cloths] == [12, 128 * 128, 20] and 128 * 128 >= COMPILED_PASS_MIN_POINTS
     writer = CacheWriter(scene, model, str(tmp_path / "cache.usdc"))
     wp = init_warp()
-    solver = types.SimpleNamespace(wp=wp, device=wp.get_device("cpu"))
+    solver = types.SimpleNamespace(wp=wp, device=wp.get_device("cpu"),
+                                   scratch_between_frames=wp.empty(model.particle_count, dtype=wp.vec3, device="cpu"))
     targets = [wp.empty(model.particle_count, dtype=wp.vec3, device="cpu") for _ in range(2)]
     turn = [0]
 
@@ -88,21 +89,23 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
 
 def test_a_device_pass_cache_composes_the_same_through_clips_and_near_the_host_pass(tmp_path, device_pass_on_cpu,
                                                                                    monkeypatch):
-    path = tmp_path / "in.usda"
-    stage = swinging_cloth_stage(path)
-    add_grid_cloth(stage, "/Flag", 4, 6, size=30.0, pinnedPoints=[0, 1, 2, 3])  # cm, no transform
-    stage.GetRootLayer().Save()
+    # The pass writes its local points into the solver's predicted positions between frames
+    # (Solver.scratch_between_frames): the simulation is the host pass's run bit for bit, which
+    # the untransformed /Plain shows, and the other cloths' points within float32 round-off.
+    path = three_cloths_stage(tmp_path / "in.usda")
     device = simulate(str(path), str(tmp_path / "device.usdc"), device="cpu")
     clips = simulate(str(path), str(tmp_path / "clips.usdc"), device="cpu", writers=2)
     monkeypatch.setattr(CacheWriter, "device_points_on_cpu", False)
     host = simulate(str(path), str(tmp_path / "host.usdc"), device="cpu")
     assert device.max_strain == clips.max_strain == host.max_strain
     stages = [Usd.Stage.Open(str(tmp_path / f"{name}.usdc")) for name in ("device", "clips", "host")]
-    for prim in ("/World/Cloth", "/Flag"):
-        for time in [5.0 + k / 4 for k in range(41)]:
+    for prim in ("/Plain", "/Big", "/Group/Small"):
+        for time in [1.0 + k / 4 for k in range(21)]:
             points, clipped, hosted = (np.array(s.GetPrimAtPath(prim).GetAttribute("points").Get(time))
                                        for s in stages)
             assert np.array_equal(points, clipped), (prim, time)
+            if prim == "/Plain":
+                assert np.array_equal(points, hosted), time
             np.testing.assert_allclose(points, hosted, rtol=0, atol=8 * np.finfo(np.float32).eps * np.abs(hosted).max())
             extents = [np.array(s.GetPrimAtPath(prim).GetAttribute("extent").Get(time)) for s in stages]
             assert np.array_equal(extents[0], extents[1]), (prim, time)

@@ -67,8 +67,8 @@ class DevicePoints:
         def on_device(values, dtype=wp.int32):
             return wp.array(values, dtype=dtype, device=self.device)
 
-        count = sum(c.count for c in cloths)
-        self._local = wp.empty(count, dtype=wp.vec3, device=self.device)
+        # The solver's buffer that is free between frames: no device memory of its own a point.
+        self._local = solver.scratch_between_frames
         self._bounds_floats = cache_points.BOUND_FLOATS * self._cloth_count
         start = np.tile(np.array([np.inf] * 3 + [-np.inf] * 3 + [0.0], dtype=np.float32), self._cloth_count)
         self._unset_bounds = on_device(start, wp.float32)

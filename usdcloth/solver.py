@@ -659,6 +659,14 @@ class Solver:
         if pending is not None:
             handle(*pending)
 
+    @property
+    def scratch_between_frames(self):
+        """An (n,) vec3 device array that is free between frames: nothing reads it from a
+        frame's end until the next frame's first prediction writes it (the predicted
+        positions), so work queued after ``step_frame`` may write it (``device_points``: a
+        frame's local points), without 12 B a point of its own on the device."""
+        return self.state.particle_predicted
+
     def set_frame(self, index: int):
         """The next ``step_frame`` runs frame ``index`` of the run (0-based): the collider
         and attachment poses it reads."""

@@ -11,7 +11,8 @@ being held, and exported, at the end. The saved layer reads those frames from it
 file, so their Vt arrays are refilled for the frames after (no new 12 MB array a
 frame at 1M points). A large cloth's points go into their array in one compiled
 pass that transforms them into the prim's space and reduces their extent on the
-way (``local_points``).
+way (``local_points``); on CUDA the device does that instead and only the local
+points copy back (``write_frames``, ``device_points``).
 """
 
 from __future__ import annotations
