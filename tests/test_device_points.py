@@ -2,6 +2,8 @@
 kernel CUDA runs: the local points, extents and blow-up check of the host's pass, and a
 cache that composes the same through one layer or value clips."""
 
+import functools
+import itertools
 import types
 
 import numpy as np
@@ -51,14 +53,8 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
     solver = types.SimpleNamespace(wp=wp, device=wp.get_device("cpu"),
                                    scratch_between_frames=wp.empty(model.particle_count, dtype=wp.vec3, device="cpu"))
     targets = [wp.empty(model.particle_count, dtype=wp.vec3, device="cpu") for _ in range(2)]
-    turn = [0]
-
-    def take_target():
-        turn[0] ^= 1
-        return turn[0], targets[turn[0]]
-
     on_device = device_points.DevicePoints(solver, model.cloths, writer._local_from_worlds, writer._keeps_world,
-                                           1.0, take_target, len(targets))
+                                           1.0, functools.partial(next, itertools.cycle(enumerate(targets))), 2)
     rng = np.random.default_rng(5)
     spans = [slice(c.start, c.start + c.count) for c in model.cloths]
     for frame in range(6):  # the moving cloth's matrix changes every frame

@@ -18,6 +18,8 @@ points copy back (``write_frames``, ``device_points``).
 from __future__ import annotations
 
 import ctypes
+import functools
+import itertools
 import math
 import os
 import tempfile
@@ -526,13 +528,7 @@ class CacheWriter:
         wp = solver.wp
         targets = [wp.empty(self.model.particle_count, dtype=wp.vec3, device="cpu", pinned=solver.device.is_cuda)
                    for _ in range(2)]
-        turn = [0]
-
-        def take_target():
-            turn[0] ^= 1
-            return turn[0], targets[turn[0]]
-
-        return take_target, len(targets)
+        return functools.partial(next, itertools.cycle(enumerate(targets))), len(targets)
 
     def _device_frame(self, frame_index: int, done) -> PreparedFrame:
         """A ``DeviceFrame`` as a ``PreparedFrame`` without its points (each cloth's extent and
