@@ -101,6 +101,14 @@ def test_a_second_run_replaces_the_clip_cache_and_nothing_else(two_cloths, tmp_p
                               "--device", "cpu", "--no-progress")
     assert code != 0 and "cache.clips: holds the clips of cache.usdc; choose another output name" in stderr
     assert len(os.listdir(tmp_path / "cache.clips")) == 3 and not (tmp_path / "cache.usda").exists()
+    # A one-layer run to OUT removes the clips its earlier clip run left (OUT no longer names
+    # them), and leaves a folder of that name it did not make.
+    for name in ("cache", "other"):
+        code, _, _ = run_cli("simulate", str(two_cloths), "-o", str(tmp_path / f"{name}.usdc"), "--device", "cpu",
+                             "--no-progress")
+        assert code == 0
+    assert sorted(os.listdir(tmp_path)) == ["cache.usdc", "in.usda", "other.clips", "other.usdc"]
+    assert os.listdir(tmp_path / "other.clips") == ["notes.txt"]
 
 
 def test_a_writer_that_stops_ends_the_run_with_one_line_and_leaves_nothing(tmp_path):

@@ -110,6 +110,20 @@ def check_clips_folder(folder: Path, input_path: str, output: Path):
         raise UsdClothError(f"holds the clips of {owner}; choose another output name", file=str(folder))
 
 
+def remove_earlier_clips(output: Path, input_path: str):
+    """After a one-layer cache is put at ``output``: remove the clips folder an earlier clip
+    cache at ``output`` left, which the new file no longer names (only where a clip run
+    would replace it: ``check_clips_folder``); anything else there stays as it is."""
+    folder = clips_folder_for(output)
+    if not folder.is_dir():
+        return
+    try:
+        check_clips_folder(folder, input_path, output)
+    except UsdClothError:
+        return
+    shutil.rmtree(folder, ignore_errors=True)
+
+
 class SharedFrames:
     """``slots`` frames of ``floats`` float32 each in memory the writer processes map too:
     an anonymous memory file (Linux: not bounded by /dev/shm's size, which containers

@@ -16,7 +16,7 @@ from .reader import ReadOptions, read_stage
 from .refine import FrameRefiner
 from .scene import Scene
 from .solver import Solver
-from .clip_writer import cache_writer, clips_folder_for
+from .clip_writer import cache_writer, clips_folder_for, remove_earlier_clips
 from .writer import check_output_path, move_into_place, write_beside
 
 
@@ -178,6 +178,8 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             metrics_path, lambda temporary: _dump_json(temporary, metrics_document(scene, metrics)), "the metrics")
         try:
             out = writer.commit()
+            if writers == 1:
+                remove_earlier_clips(out, input_path)  # an earlier clip run's, which OUT no longer names
             if staged_metrics is not None:
                 move_into_place(staged_metrics, metrics_out, "the metrics")
         finally:
