@@ -4,6 +4,8 @@ replaces only an earlier clip cache; a failure leaves nothing behind."""
 
 import functools
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -185,3 +187,15 @@ def test_a_large_cloth_goes_into_its_space_in_the_compiled_pass_and_reaches_the_
             a, b = composed(one, "/Big", name, time), composed(clips, "/Big", name, time)
             assert np.array_equal(a, b), (name, time)
     assert not np.array_equal(composed(clips, "/Big", "points", 4), composed(clips, "/Big", "points", 1))
+
+
+def test_a_script_without_the_main_guard_is_told_so_and_leaves_nothing(two_cloths, tmp_path):
+    # Writers are spawned: each imports the script again, which without the guard runs
+    # simulate again in the writer, and that writer stops before it could start.
+    script = tmp_path / "run.py"
+    script.write_text("from usdcloth.simulate import simulate\n"
+                      f"simulate({str(two_cloths)!r}, {str(tmp_path / 'cache.usdc')!r}, device='cpu', writers=2)\n")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode != 0
+    assert "before it could start (a script that calls simulate with writers needs the" in done.stderr
+    assert sorted(os.listdir(tmp_path)) == ["in.usda", "run.py"]

@@ -404,7 +404,10 @@ class ClipCacheWriter(CacheWriter):
 
     def _stopped(self, exit_code, doing: str):
         self.discard()
-        raise UsdClothError(f"a cache writer process stopped (exit code {exit_code}) before it could {doing}",
+        # A script without the guard has each writer, spawned, run the script again and fail.
+        hint = (" (a script that calls simulate with writers needs the 'if __name__ == \"__main__\":' guard)"
+                if doing == "start" else "")
+        raise UsdClothError(f"a cache writer process stopped (exit code {exit_code}) before it could {doing}{hint}",
                             file=str(self.output_path))
 
     def drain(self):
