@@ -23,6 +23,7 @@ from usdcloth.writer import COMPILED_PASS_MIN_POINTS, CacheWriter
 @pytest.fixture
 def device_pass_on_cpu(monkeypatch):
     monkeypatch.setattr(CacheWriter, "device_points_on_cpu", True)
+    monkeypatch.setattr(CacheWriter, "device_points_min_points", 0)  # the small test scenes too
 
 
 def three_cloths_stage(path, frames=(1, 6)):
@@ -52,6 +53,10 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
     wp = init_warp()
     solver = types.SimpleNamespace(wp=wp, device=wp.get_device("cpu"),
                                    scratch_between_frames=wp.empty(model.particle_count, dtype=wp.vec3, device="cpu"))
+    # On CUDA a run this small keeps the host's pass (DEVICE_POINTS_MIN_POINTS), as the CPU does.
+    cuda_like = types.SimpleNamespace(wp=wp, device=types.SimpleNamespace(is_cuda=True))
+    assert model.particle_count < writer_module.DEVICE_POINTS_MIN_POINTS and writer.prepare_for(cuda_like) is None
+    assert writer.prepare_for(solver) is None
     targets = [wp.empty(model.particle_count, dtype=wp.vec3, device="cpu") for _ in range(2)]
     on_device = device_points.DevicePoints(solver, model.cloths, writer._local_from_worlds, writer._keeps_world,
                                            1.0, functools.partial(next, itertools.cycle(enumerate(targets))), 2)

@@ -8,6 +8,11 @@ on an H100 host's CPU whatever its threads (BENCHMARKS.md, fifteenth run), again
 cloth in one launch (``kernels.cache_points.points_to_prim_space``), and copies back the
 local points and each cloth's bounds only: the host copies the points into the arrays
 it authors, or hands them to the writer processes as they are (``clip_writer``).
+On the sixteenth run's H100 host (BENCHMARKS.md) that was even at 1M points with 8
+writers (4.35-4.38 against 4.36-4.67 ms a frame with output), the host's pass being
+hidden there behind the GPU's frame; it leaves the main process's cores free (the
+host's pass under a transform took 3.1 ms a frame of 4 threads there), for hosts whose
+pass bounds the run. Below ``writer.DEVICE_POINTS_MIN_POINTS`` the host's pass stays.
 
 It is ``Solver.step_frames_reading_back``'s ``readback``: ``begin`` queues frame k's
 pass and copies behind the solver's step on the same stream (no wait on CUDA), and

@@ -78,6 +78,15 @@ COMPILED_PASS_MIN_POINTS = 16384
 COMPILED_PASS_MIN_POINTS_IN_WORLD = 524288
 
 
+# Points (all cloths') from which ``CacheWriter.write_frames`` takes the frames' device pass on
+# CUDA: the host's compiled pass in world space starts there too, a pass of milliseconds a frame
+# from then on. Below it the device pass's four stream operations a frame cost more than they
+# save: with output on an H100, 0.617 against 0.576 ms a frame at 64^2 and 0.883 against 0.849
+# at 256^2, where at 1M they were even (4.35-4.38 against 4.36-4.67 ms; BENCHMARKS.md,
+# sixteenth run).
+DEVICE_POINTS_MIN_POINTS = COMPILED_PASS_MIN_POINTS_IN_WORLD
+
+
 def takes_compiled_pass(count: int, in_world: bool) -> bool:
     """Whether ``local_points`` gives ``count`` points to the compiled pass: from
     COMPILED_PASS_MIN_POINTS under a transform, COMPILED_PASS_MIN_POINTS_IN_WORLD without."""
@@ -502,14 +511,17 @@ class CacheWriter:
 
             solver.step_frames_reading_back(frames, handle, after_step=after_step, readback=on_device)
 
-    # The device pass on the CPU too (tests: the kernel CUDA runs, on the CPU machine).
+    # The device pass on the CPU too, and for small runs (tests: the kernel CUDA runs, on the CPU machine).
     device_points_on_cpu = False
+    device_points_min_points = DEVICE_POINTS_MIN_POINTS
 
     def prepare_for(self, solver):
         """The ``device_points.DevicePoints`` that ``write_frames`` hands ``solver``'s frames
         through (made, and its kernel loaded, on the first call: call it in set-up), or
-        None where the host's pass takes them (the CPU, velocities written)."""
-        if self.write_velocities or not (solver.device.is_cuda or self.device_points_on_cpu):
+        None where the host's pass takes them (the CPU, velocities written, fewer than
+        DEVICE_POINTS_MIN_POINTS points)."""
+        if (self.write_velocities or self.model.particle_count < self.device_points_min_points
+                or not (solver.device.is_cuda or self.device_points_on_cpu)):
             return None
         if self._device_points is None:
             from .device_points import DevicePoints
