@@ -191,6 +191,9 @@ class SharedFrames:
             return
         if self._locked_in is not None:
             driver, device = self._locked_in
+            import warp
+
+            warp.synchronize_device(device)  # a copy still queued into a slot (a failed run) lands first
             driver.cuMemHostUnregister.argtypes = [ctypes.c_void_p]
             with device.context_guard:
                 driver.cuMemHostUnregister(self.address(0))
