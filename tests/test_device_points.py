@@ -133,3 +133,20 @@ def test_a_blow_up_found_on_the_device_stops_the_run_as_the_host_check_does(tmp_
         assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]  # nothing written
     assert messages[0] == messages[1] == messages[2]
     assert "in.usda: </Falling>: simulation blew up at frame 7" in messages[0]
+
+
+@pytest.mark.parametrize("sample", ["props", "cape"])
+def test_the_device_pass_leaves_collisions_and_attachments_as_they_were(sample, tmp_path, device_pass_on_cpu,
+                                                                        monkeypatch):
+    # The predicted positions the pass writes between frames are read again only after each
+    # substep's prediction: with colliders (props: analytic shapes and meshes) and attachments
+    # (cape: a moving body) every frame's metrics are the host pass's run exactly.
+    import json
+    from pathlib import Path
+
+    path = str(Path(__file__).parent.parent / "samples" / f"{sample}.usda")
+    simulate(path, str(tmp_path / "device.usdc"), device="cpu", metrics_path=str(tmp_path / "device.json"))
+    monkeypatch.setattr(CacheWriter, "device_points_on_cpu", False)
+    simulate(path, str(tmp_path / "host.usdc"), device="cpu", metrics_path=str(tmp_path / "host.json"))
+    device, host = (json.loads((tmp_path / f"{name}.json").read_text())["frames"] for name in ("device", "host"))
+    assert len(device) == len(host) > 40 and device == host
