@@ -81,7 +81,7 @@ COMPILED_PASS_MIN_POINTS_IN_WORLD = 524288
 # Points (all cloths') from which ``CacheWriter.write_frames`` takes the frames' device pass on
 # CUDA: the host's compiled pass in world space starts there too, a pass of milliseconds a frame
 # from then on. Below it the device pass's four stream operations a frame cost more than they
-# save: with output on an H100, 0.617 against 0.576 ms a frame at 64^2 and 0.883 against 0.849
+# save (34-41 us): with output on an H100, 0.617 against 0.576 ms a frame at 64^2 and 0.883 against 0.849
 # at 256^2, where at 1M they were even (4.35-4.38 against 4.36-4.67 ms; BENCHMARKS.md,
 # sixteenth run).
 DEVICE_POINTS_MIN_POINTS = COMPILED_PASS_MIN_POINTS_IN_WORLD
