@@ -48,7 +48,7 @@ from .errors import UsdClothError
 from .model import Model
 from .scene import Scene
 from .writer import (STREAM_BYTES, CacheWriter, PreparedFrame, RefilledArrays, author_animated_attributes,
-                     export_layer_atomically, give_ordinary_permissions, vec3f_array, write_error,
+                     export_layer_atomically, give_ordinary_permissions, write_error,
                      _saved_layer_lets_go_of_arrays)
 
 CLIP_SET = "usdcloth"
@@ -533,13 +533,6 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
                 raise OSError("the layer could not be saved")
             arrays.saved()
 
-        def authored(source: np.ndarray):
-            array, storage = arrays.take(len(source))
-            if array is None:
-                return vec3f_array(source)
-            ctypes.memmove(storage.ctypes.data, source.ctypes.data, source.nbytes)
-            return array
-
         connection.send(("ready",))
         while True:
             message = connection.recv()
@@ -547,11 +540,11 @@ def write_clip(connection, clip_path: str, shared_handle, slots: int, floats: in
                 _, time, slot, extents, with_velocities = message
                 for (path, start, count), names, extent in zip(layout, attributes, extents):
                     points = shared[slot, start:start + 3 * count].reshape(count, 3)
-                    layer.SetTimeSample(names["points"], time, authored(points))
+                    layer.SetTimeSample(names["points"], time, arrays.holding(points))
                     layer.SetTimeSample(names["extent"], time, Vt.Vec3fArray.FromNumpy(extent))
                     if with_velocities:
                         moving = shared[slot, velocity_float + start:velocity_float + start + 3 * count]
-                        layer.SetTimeSample(names["velocities"], time, authored(moving.reshape(count, 3)))
+                        layer.SetTimeSample(names["velocities"], time, arrays.holding(moving.reshape(count, 3)))
                 connection.send(("free", slot))
             elif message[0] == "save":
                 save()

@@ -355,6 +355,16 @@ class RefilledArrays:
             self._unsaved.append(array)
         return array, np.asarray(array)
 
+    def holding(self, points: np.ndarray):
+        """A Vt.Vec3fArray holding a copy of (n, 3) float32 C-contiguous ``points``: a taken
+        array (``take``) filled with one memory copy, or ``vec3f_array``'s where its storage
+        cannot be reached."""
+        array, storage = self.take(len(points))
+        if array is None:
+            return vec3f_array(points)
+        ctypes.memmove(storage.ctypes.data, points.ctypes.data, points.nbytes)
+        return array
+
     def saved(self):
         """The layer has been saved: the arrays taken since the last save are spares."""
         for array in self._unsaved:
@@ -548,25 +558,18 @@ class CacheWriter:
         if done.blown is not None:
             raise blow_up_error(self.scene.stage.path, self.scene.stage.frames[0] + frame_index,
                                 self.scene.cloths[done.blown].path)
-        frame = PreparedFrame(frame_index, [], list(done.extents), [], [], [])
-        for k, cloth in enumerate(self.scene.cloths):
-            sample = min(frame_index, len(cloth.world_from_local) - 1)
-            frame.world_from_locals.append(cloth.world_from_local[sample])
-            frame.local_from_worlds.append(self._local_from_worlds[k][sample])
+        frame, _ = self._placed_frame(frame_index)
+        frame.extents = list(done.extents)
         return frame
 
     def _frame_from_device(self, frame_index: int, done) -> PreparedFrame:
         """``prepare_frame`` for a ``DeviceFrame``: its local points copied into the Vt
-        arrays they are authored from (``RefilledArrays.take``)."""
+        arrays they are authored from (``RefilledArrays.holding``; ``local_points`` stay
+        views of the buffer, which ``author_frame`` only counts the bytes of)."""
         frame = self._device_frame(frame_index, done)
-        for cloth_range, (array, storage) in zip(self.model.cloths, self._frame_arrays(frame)):
+        for cloth_range in self.model.cloths:
             local = done.points[cloth_range.start:cloth_range.start + cloth_range.count]
-            if storage is None:
-                local = local.copy()  # the buffer is the next frame but one's
-            else:
-                ctypes.memmove(storage.ctypes.data, local.ctypes.data, local.nbytes)
-                local = storage
-            frame.point_arrays.append(array)
+            frame.point_arrays.append(self._arrays.holding(local))
             frame.local_points.append(local)
         return frame
 
@@ -576,19 +579,25 @@ class CacheWriter:
         straight into the Vt array it is authored from (``local_points``); nothing
         authored yet, so that the frame can be checked first (``max_world_coordinate``)."""
         to_units = 1.0 / self.scene.stage.meters_per_unit
-        frame = PreparedFrame(frame_index, [], [], [], [], [])
-        for k, (cloth, cloth_range, (array, storage)) in enumerate(
-                zip(self.scene.cloths, self.model.cloths, self._frame_arrays(frame))):
+        frame, samples = self._placed_frame(frame_index)
+        for k, (cloth_range, sample, (array, storage)) in enumerate(
+                zip(self.model.cloths, samples, self._frame_arrays(frame))):
             span = slice(cloth_range.start, cloth_range.start + cloth_range.count)
-            sample = min(frame_index, len(cloth.world_from_local) - 1)
-            local, extent = local_points(positions[span], self._local_from_worlds[k][sample], to_units, out=storage,
+            local, extent = local_points(positions[span], frame.local_from_worlds[k], to_units, out=storage,
                                          passes=self._passes, identity=self._keeps_world[k][sample])
             frame.point_arrays.append(array)
             frame.local_points.append(local)
             frame.extents.append(extent)
-            frame.world_from_locals.append(cloth.world_from_local[sample])
-            frame.local_from_worlds.append(self._local_from_worlds[k][sample])
         return frame
+
+    def _placed_frame(self, frame_index: int) -> tuple[PreparedFrame, list]:
+        """A ``PreparedFrame`` of ``frame_index`` holding each cloth's matrices that frame, no
+        points yet, and which of the cloths' transform samples they are (the last past the
+        transform's end)."""
+        samples = [min(frame_index, len(cloth.world_from_local) - 1) for cloth in self.scene.cloths]
+        frame = PreparedFrame(frame_index, [], [], [c.world_from_local[s] for c, s in zip(self.scene.cloths, samples)],
+                              [inverses[s] for inverses, s in zip(self._local_from_worlds, samples)], [])
+        return frame, samples
 
     def _frame_arrays(self, frame: PreparedFrame) -> list:
         """Each cloth's (Vt array, its storage) for ``frame``'s points (``RefilledArrays.take``)."""
