@@ -195,18 +195,18 @@ def test_pipelined_readback_hands_over_the_same_frames_as_waiting_for_each(small
     from usdcloth.solver import Solver
 
     model = build_model(read_stage(str(small_stage)))
-    runs = {}
-    for pipelined in (True, False):
-        solver, got = Solver(model, frame_dt=1 / 24, substeps=5, device="cpu"), []
-        live = solver.velocities if not pipelined else None
-
-        def keep(index, positions, velocities, got=got, live=live):
-            if live is not None:
-                assert np.array_equal(velocities, live())
-            got.append((index, positions.copy(), velocities))
-
-        solver.step_frames_reading_back(6, keep, pipelined=pipelined, velocities=True)
-        runs[pipelined] = got
+    runs = {True: [], False: []}
+    solver = Solver(model, frame_dt=1 / 24, substeps=5, device="cpu")
+    solver.step_frames_reading_back(
+        6, lambda index, positions, velocities: runs[True].append((index, positions.copy(), velocities)),
+        velocities=True)
+    solver = Solver(model, frame_dt=1 / 24, substeps=5, device="cpu")
+    for index in range(1, 7):  # waiting for each frame, the live state beside it
+        solver.step_frame()
+        slot = solver.begin_readback(velocities=True)
+        positions, velocities = solver.finish_readback(slot), solver.finish_velocities(slot)
+        assert np.array_equal(velocities, solver.velocities())
+        runs[False].append((index, positions, velocities))
     assert [k for k, _, _ in runs[True]] == list(range(1, 7))
     for (_, x, v), (_, y, w) in zip(runs[True], runs[False]):
         assert np.array_equal(x, y) and np.array_equal(v, w) and np.abs(v).max() > 0.0

@@ -619,16 +619,14 @@ class Solver:
         new array."""
         return self._frame_end_velocities(self._host_velocities[slot].numpy())
 
-    def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, pipelined: bool = True,
-                                 velocities: bool = False, readback=None):
+    def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, velocities: bool = False,
+                                 readback=None):
         """Step ``frames`` frames and hand frame k's positions [m] to ``handle_frame(k,
         positions)`` (with ``velocities``, ``handle_frame(k, positions, velocities)``, the
         velocities [m/s] as ``velocities`` gives them), k = 1 .. frames: positions a view
         of a pinned host buffer, valid during the call (copy what is kept). ``after_step(k)``
-        runs once frame k is queued. Pipelined, frame k copies back while frame k + 1 runs
-        and the host handles frame k - 1; else (``pipelined`` False: the handler reads the
-        live state too) each frame is handled before the next one is stepped.
-        ``readback``, where given, takes the copy's place: ``readback.begin(k, device
+        runs once frame k is queued. Pipelined: frame k copies back while frame k + 1 runs
+        and the host handles frame k - 1. ``readback``, where given, takes the copy's place: ``readback.begin(k, device
         positions)`` queues what frame k needs copied back and returns a token, and
         ``handle_frame(k, readback.finish(token))`` gets what it returns
         (``device_points.DevicePoints``)."""
@@ -650,9 +648,6 @@ class Solver:
                 after_step(index)
             slot = (self.begin_readback(velocities) if readback is None
                     else readback.begin(index, self.state.particle_position))
-            if not pipelined:
-                handle(index, slot)
-                continue
             if pending is not None:
                 handle(*pending)
             pending = (index, slot)
