@@ -25,7 +25,7 @@ import numpy as np
 
 from usdcloth.bench import build_scene
 from usdcloth.model import ClothRange
-from usdcloth.writer import CacheWriter, check_finite
+from usdcloth.writer import CacheWriter
 
 
 def turned_and_moved(scene):
@@ -83,7 +83,7 @@ def main():
                 t0 = time.perf_counter()
                 frame = writer.prepare_frame(index, positions)
                 t1 = time.perf_counter()
-                check_finite(positions, model, scene.stage.path, index, bound=writer.max_world_coordinate(frame))
+                writer.check_frame(frame, positions)
                 t2 = time.perf_counter()
                 writer.author_frame(frame)
                 t3 = time.perf_counter()
