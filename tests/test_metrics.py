@@ -3,6 +3,9 @@
 import json
 import os
 import stat
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -36,14 +39,13 @@ def test_strain_mean_max_and_percentile():
     assert 0.5 <= metrics.strain_p99 <= 0.5 * 10 ** (1 / 24) * 1.0001  # the bin holding the largest
 
 
-def test_reductions_over_many_chunks_match_numpy():
-    # 1,000 links (31 threads of 32 and one of 8) with strains in runs and scattered, and
-    # 1,001 points with masses and velocities: every chunk's partial reaches the results.
-    from usdcloth.kernels.metrics import REDUCTION_CHUNK
-    from usdcloth.metrics import _BINS, _BINS_PER_DECADE, _LOWEST_LOG10
+def check_reductions_match_numpy():
+    """1,000 links with strains in runs and scattered, and 1,001 points with masses and
+    velocities, measured: every block's and every lane's partial reaches the results."""
+    from usdcloth.kernels.metrics import STRAIN_BINS
+    from usdcloth.metrics import _BINS_PER_DECADE, _LOWEST_LOG10
 
     links = 1000
-    assert links % int(REDUCTION_CHUNK) and links > 30 * int(REDUCTION_CHUNK)
     rng = np.random.default_rng(3)
     stretch = np.repeat(rng.uniform(-0.01, 0.2, links // 10), 10)  # runs of equal strain
     stretch[::7] = rng.uniform(0.0, 0.5, len(stretch[::7]))  # and scattered ones
@@ -57,20 +59,60 @@ def test_reductions_over_many_chunks_match_numpy():
     heights = np.cumsum(rng.choice([0.0, 0.01], links + 1))  # a slope now and then: some potential energy
     positions = np.stack([x, heights, np.zeros(links + 1)], axis=1)
     solver, probe = probe_for(model, positions)
-    metrics = probe.measure(1)
-    strain = np.linalg.norm(np.diff(positions.astype(np.float32), axis=0), axis=1) - 1.0
-    assert metrics.strain_max == pytest.approx(strain.max(), rel=1e-5)
-    assert metrics.strain_mean == pytest.approx(strain.mean(), rel=1e-4)
-    bins = np.where(strain <= 0, 0, np.clip(((np.log10(np.maximum(strain, 1e-30)) - _LOWEST_LOG10)
-                                             * _BINS_PER_DECADE).astype(int) + 1, 0, _BINS - 1))
-    histogram = probe.histogram_table.numpy()[0]
-    assert histogram.sum() == links
-    assert np.abs(histogram - np.bincount(bins, minlength=_BINS)).sum() <= 2  # float32 log10 at bin edges
-    moving = masses > 0
-    v_end = solver.state.particle_velocity.numpy() + G * 0.5 * solver.dt
-    kinetic = 0.5 * (masses[moving] * (v_end[moving] ** 2).sum(axis=1)).sum()
-    assert metrics.kinetic_energy == pytest.approx(kinetic, rel=1e-5)
-    assert metrics.potential_energy == pytest.approx(-(masses[moving] * (positions[moving] @ G)).sum(), rel=1e-5)
+    for row in range(2):  # the second measurement starts from the zeros the first left
+        metrics = probe.measure(1)
+        strain = np.linalg.norm(np.diff(positions.astype(np.float32), axis=0), axis=1) - 1.0
+        assert metrics.strain_max == pytest.approx(strain.max(), rel=1e-5)
+        assert metrics.strain_mean == pytest.approx(strain.mean(), rel=1e-4)
+        bins = np.where(strain <= 0, 0, np.clip(((np.log10(np.maximum(strain, 1e-30)) - _LOWEST_LOG10)
+                                                 * _BINS_PER_DECADE).astype(int) + 1, 0, int(STRAIN_BINS) - 1))
+        histogram = probe.histogram_table.numpy()[0]
+        assert histogram.sum() == links
+        assert np.abs(histogram - np.bincount(bins, minlength=int(STRAIN_BINS))).sum() <= 2  # float32 log10 at bin edges
+        moving = masses > 0
+        v_end = solver.state.particle_velocity.numpy() + G * 0.5 * solver.dt
+        kinetic = 0.5 * (masses[moving] * (v_end[moving] ** 2).sum(axis=1)).sum()
+        assert metrics.kinetic_energy == pytest.approx(kinetic, rel=1e-5)
+        assert metrics.potential_energy == pytest.approx(-(masses[moving] * (positions[moving] @ G)).sum(), rel=1e-5)
+    return probe
+
+
+def test_reductions_over_many_threads_match_numpy(monkeypatch):
+    # On the CPU a block is one lane taking 1024 neighbours: 1,000 links in one thread, and
+    # with 100 a thread in 10 threads.
+    probe = check_reductions_match_numpy()
+    assert probe.lanes == 1
+    import usdcloth.metrics as metrics
+
+    monkeypatch.setattr(metrics, "_CPU_PER_THREAD", 100)
+    probe = check_reductions_match_numpy()
+    assert probe.lanes == 1
+
+
+def test_reduction_shape_fills_the_gpu_before_a_lane_takes_more():
+    from usdcloth.metrics import reduction_shape
+
+    assert reduction_shape(2500, 1) == (3, 1024)  # the CPU's 1024 a thread
+    assert reduction_shape(8064, 256) == (32 * 256, 1)  # the 64^2 grid's edges: 32 blocks, one edge a lane
+    assert reduction_shape(2 * 1024 * 1023, 256) == (1023 * 256, 8)  # 1M: 8 a lane fill 1023 blocks
+    assert reduction_shape(10 ** 9, 256)[1] == 32  # at most 32 a lane
+    assert reduction_shape(0, 256) == (256, 1)  # one block, which adds nothing
+
+
+@pytest.mark.skipif(not hasattr(__import__("warp").config, "enable_cpu_blocks"), reason="Warp without CPU blocks")
+def test_reductions_in_blocks_of_many_lanes_match_numpy():
+    # Warp's CPU blocks run 8 lanes as the GPU's would: 16 blocks of 8 lanes taking 8 links each
+    # (strided by 8), the last block partly empty.
+    script = (
+        "import sys; sys.path.insert(0, 'tests')\n"
+        "import warp as wp; wp.config.quiet = True; wp.config.enable_cpu_blocks = True\n"
+        "import usdcloth.metrics as metrics, test_metrics\n"
+        "metrics.MetricsProbe.cpu_lanes = 8; metrics._GPU_REDUCTION_BLOCKS = 16\n"
+        "assert metrics.reduction_shape(1000, 8) == (128, 8)\n"
+        "probe = test_metrics.check_reductions_match_numpy(); assert probe.lanes == 8; print('checked')\n")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 0 and "checked" in done.stdout, done.stderr[-3000:]
 
 
 def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
@@ -147,6 +189,40 @@ def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_v
     assert probe.measure(0).residual_rms == pytest.approx(0.0, abs=1e-7)
     _, probe = probe_for(model, [[0, 0, 0], [1.2, 0, 0]])
     assert probe.measure(0).residual_rms == pytest.approx(0.2, rel=1e-5)
+
+
+def test_the_residual_of_every_run_in_one_launch_matches_numpy_run_by_run():
+    # The bench's hanging grid at 2 iterations: stiff stretch runs, compliant bending runs with
+    # lambdas, and attachments to the pins whose limits come from anchor distances, in one
+    # launch, each constraint finding its run; summed run by run in float64 here.
+    from usdcloth.bench import build_scene
+
+    model = build_model(build_scene("hanging", 12, 0, 10, 2))
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, iterations=2, device="cpu")
+    for _ in range(6):
+        solver.step_frame()
+    runs = solver.constraint_runs
+    assert {run.length_start < 0 for run in runs} == {True, False}
+    assert {run.lambda_start >= 0 for run in runs} == {True, False} and len({run.compliance for run in runs}) > 1
+    x = solver.state.particle_position.numpy().astype(np.float64)
+    pairs = solver.device_model.constraint_points.numpy()
+    lengths = solver.device_model.constraint_rest_length.numpy()
+    anchor = solver.device_model.particle_anchor_distance.numpy()
+    lam = solver.state.constraint_lambda.numpy()
+    squares = 0.0
+    for run in runs:
+        ij = pairs[run.start:run.start + run.count]
+        if run.length_start < 0:
+            signed_rest = anchor[ij[:, 1]] - anchor[ij[:, 0]]
+        else:
+            signed_rest = lengths[run.length_start:run.length_start + run.count].astype(np.float64)
+        C = np.linalg.norm(x[ij[:, 0]] - x[ij[:, 1]], axis=1) - np.abs(signed_rest)
+        r = C + (run.compliance / solver.dt ** 2 * lam[run.lambda_start:run.lambda_start + run.count]
+                 if run.lambda_start >= 0 else 0.0)
+        squares += (r[(signed_rest >= 0) | (C > 0)] ** 2).sum()
+    expected = np.sqrt(squares / model.constraint_count)
+    assert expected > 1e-5  # something to measure
+    assert MetricsProbe(solver).measure(6).residual_rms == pytest.approx(expected, rel=1e-4)
 
 
 def test_a_residual_without_lambdas_is_nan_and_costs_no_launch(monkeypatch):

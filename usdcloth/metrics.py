@@ -19,8 +19,15 @@ import numpy as np
 SLOTS = 9
 MIN_MEASURABLE_LENGTH = 1e-6  # [m] shorter edges (duplicate points, needles) are left out of strain figures
 # Strain histogram: bin 0 for strain <= 1e-7 (and compression), then 24 bins per
-# decade up to 1e3 (percentiles good to about 10%).
-_LOWEST_LOG10, _BINS_PER_DECADE, _BINS = -7.0, 24.0, 1 + 24 * 10
+# decade up to 1e3 (kernels.metrics.STRAIN_BINS of them; percentiles good to about 10%).
+_LOWEST_LOG10, _BINS_PER_DECADE = -7.0, 24.0
+# A GPU reduction's lanes take more than one element each only past this many blocks
+# (an H100's 132 SMs hold about 8 blocks of 256 threads each).
+_GPU_REDUCTION_BLOCKS = 1024
+_MOST_PER_THREAD = 32  # elements a GPU lane at most
+# Elements a CPU thread (a one-lane block) takes: Warp runs a CPU launch's threads one
+# after another, so only each block's set-up and histogram flush (STRAIN_BINS) count.
+_CPU_PER_THREAD = 1024
 
 
 @dataclass
@@ -59,11 +66,17 @@ def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
     return float(10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE))
 
 
-def _chunks(count: int) -> int:
-    """Threads of a reduction over ``count`` elements (``kernels.metrics.REDUCTION_CHUNK`` a thread)."""
-    from .kernels.metrics import REDUCTION_CHUNK
-
-    return -(-count // int(REDUCTION_CHUNK))
+def reduction_shape(count: int, lanes: int) -> tuple[int, int]:
+    """(threads, per_thread) of a reduction over ``count`` elements in blocks of ``lanes``
+    threads (``kernels.metrics.reduction_element``): one element a thread where
+    _GPU_REDUCTION_BLOCKS blocks cover them, at most _MOST_PER_THREAD; a one-lane (CPU)
+    block takes _CPU_PER_THREAD."""
+    if lanes == 1:
+        per_thread = _CPU_PER_THREAD
+    else:
+        per_thread = min(max(-(-count // (lanes * _GPU_REDUCTION_BLOCKS)), 1), _MOST_PER_THREAD)
+    blocks = max(-(-count // (lanes * per_thread)), 1)
+    return blocks * lanes, per_thread
 
 
 class MetricsProbe:
@@ -71,7 +84,10 @@ class MetricsProbe:
     rows), read back together by ``collect``; allocates everything, loads its kernels
     and, where the solver replays a frame graph, captures its own measurement as one
     graph (on the CPU a record of the samples took 0.13-0.32 ms so, 0.42-0.64 ms as
-    launches), at construction."""
+    launches), at construction. ``cpu_lanes``: a CPU reduction block's threads (1; more
+    only where ``warp.config.enable_cpu_blocks`` runs them as lanes, as a test does)."""
+
+    cpu_lanes = 1
 
     def __init__(self, solver, capacity: int = 1):
         from .kernels import metrics as k
@@ -94,15 +110,28 @@ class MetricsProbe:
         self.mass = wp.array(model.particle_mass.astype(np.float32), dtype=float, device=device)
         self.capacity = int(capacity)
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
-        self.histogram_table = wp.zeros((self.capacity, _BINS), dtype=int, device=device)
-        # One measurement accumulates here, then goes to the table row that row_index holds.
+        self.histogram_table = wp.zeros((self.capacity, k.STRAIN_BINS), dtype=int, device=device)
+        # One measurement accumulates here, then goes to the table row that row_index holds
+        # (and these are zeroed for the next).
         self.results = wp.zeros(SLOTS, dtype=float, device=device)
-        self.histogram = wp.zeros(_BINS, dtype=int, device=device)
+        self.histogram = wp.zeros(k.STRAIN_BINS, dtype=int, device=device)
+        self.lanes = k.REDUCTION_LANES if device.is_cuda else self.cpu_lanes
         self.row_index = wp.zeros(1, dtype=int, device=device)
         self.frames = [None] * self.capacity
         # The residual C + alpha~ lambda needs the lambdas of every compliant run.
-        self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0
-                                       for run in solver.constraint_runs)
+        runs = solver.constraint_runs
+        self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0 for run in runs)
+        if self.residual_measurable and runs:
+            # One launch for every run's constraints, each finding its run among the starts.
+            starts = np.array([run.start for run in runs])
+            assert starts[0] == 0 and np.array_equal(starts[1:], (starts + [run.count for run in runs])[:-1])
+            self.run_start = wp.array(starts.astype(np.int32), dtype=int, device=device)
+            self.run_length_start = wp.array(np.array([run.length_start for run in runs], np.int32), dtype=int,
+                                             device=device)
+            self.run_lambda_start = wp.array(np.array([run.lambda_start for run in runs], np.int32), dtype=int,
+                                             device=device)
+            self.run_alpha_tilde = wp.array(np.array([run.compliance / solver.dt ** 2 for run in runs], np.float32),
+                                            dtype=float, device=device)
         self._graph = None
         if solver.use_graph:
             with wp.ScopedCapture(device=device) as capture:
@@ -130,29 +159,29 @@ class MetricsProbe:
 
         wp, solver = self.wp, self.solver
         s, m, device = solver.state, solver.device_model, solver.device
-        results, histogram = self.results, self.histogram
-        wp.launch(k.clear_measurement, dim=max(SLOTS, _BINS), inputs=[], outputs=[results, histogram], device=device)
+        results, histogram, lanes = self.results, self.histogram, self.lanes
+
+        def reduce(kernel, count: int, inputs: list, outputs: list):
+            threads, per_thread = reduction_shape(count, lanes)
+            wp.launch(kernel, dim=threads, inputs=inputs + [count, lanes, per_thread], outputs=outputs,
+                      device=device, block_dim=lanes)
+
         if self.edge_count:
-            wp.launch(k.stretch_metrics, dim=_chunks(self.edge_count),
-                      inputs=[self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE,
-                              self.edge_count],
-                      outputs=[results, histogram], device=device)
+            reduce(k.stretch_metrics, self.edge_count,
+                   [self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
+                   [results, histogram])
         if self.hinge_count:
-            wp.launch(k.bending_metrics, dim=_chunks(self.hinge_count),
-                      inputs=[self.hinge_points, self.hinge_rest, s.particle_position, self.hinge_count],
-                      outputs=[results], device=device)
+            reduce(k.bending_metrics, self.hinge_count, [self.hinge_points, self.hinge_rest, s.particle_position],
+                   [results])
         n = solver.model.particle_count
-        wp.launch(k.energy_metrics, dim=_chunks(n),
-                  inputs=[s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass, solver.gravity,
-                          0.5 * solver.dt, n], outputs=[results], device=device)
-        # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it
-        # (a launch a run, 24 on a 32^2 grid: most of the probe's launches).
-        for run in solver.constraint_runs if self.residual_measurable else ():
-            wp.launch(k.residual_metrics, dim=_chunks(run.count),
-                      inputs=[run.start, run.length_start, run.lambda_start, run.compliance / solver.dt ** 2, run.count,
-                              m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
-                              s.particle_position],
-                      outputs=[results], device=device)
+        reduce(k.energy_metrics, n, [s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass,
+                                     solver.gravity, 0.5 * solver.dt], [results])
+        # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it.
+        if self.residual_measurable and solver.constraint_runs:
+            reduce(k.residual_metrics, solver.model.constraint_count,
+                   [self.run_start, self.run_length_start, self.run_lambda_start, self.run_alpha_tilde,
+                    m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
+                    s.particle_position], [results])
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:
             wp.launch(k.analytic_penetration, dim=n,
@@ -164,9 +193,8 @@ class MetricsProbe:
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
                               colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
                               colliders.mesh_thickness, end_pose], outputs=[results], device=device)
-        wp.launch(k.store_measurement, dim=max(SLOTS, _BINS),
-                  inputs=[results, histogram, self.row_index], outputs=[self.results_table, self.histogram_table],
-                  device=device)
+        wp.launch(k.store_measurement, dim=max(SLOTS, k.STRAIN_BINS), inputs=[self.row_index],
+                  outputs=[results, histogram, self.results_table, self.histogram_table], device=device)
 
     def collect(self) -> list[FrameMetrics]:
         """Read back every recorded row, in row order."""

@@ -1,8 +1,15 @@
-"""Per-frame accuracy figures, reduced on the device with atomics into one small
-results array (read back once a frame). Each thread of a reduction takes
-REDUCTION_CHUNK neighbouring elements and adds its partial sum (and extreme, and
-each run of equal histogram bins) with one atomic: one atomic an element on one
-address serialises millions of them a frame at 1M points.
+"""Per-frame accuracy figures, reduced on the device into one small results array
+(read back once a frame).
+
+A reduction runs in blocks of ``lanes`` threads (REDUCTION_LANES on the GPU; one on
+the CPU, which runs a block's lanes as one thread). Lane l of block b takes elements
+(b per_thread + k) lanes + l, k < per_thread: a warp reads neighbouring elements
+together, and a CPU thread its per_thread neighbours. The block's lanes combine their
+partials (Warp tiles) and add them with one atomic a block; the strain histogram
+gathers in shared memory and adds each non-empty bin with one atomic a block. One
+atomic an element on one address serialises millions of them a frame at 1M points;
+one thread taking 32 neighbours in turn, as before, left 8,000 edges (64^2) to 250
+threads, each waiting on 32 gathers in a row.
 
 Slots of ``results``: see usdcloth.metrics.SLOTS. Strains also fill a histogram
 of log-spaced bins, from which percentiles are read to within a bin.
@@ -22,38 +29,58 @@ PENETRATION_MAX = wp.constant(5)
 KINETIC = wp.constant(6)
 POTENTIAL = wp.constant(7)
 RESIDUAL_SQUARED = wp.constant(8)
-# Elements (edges, hinges, points, constraints) a thread of a reduction takes.
-REDUCTION_CHUNK = wp.constant(32)
+# Strain histogram bins (usdcloth.metrics gives their edges); at most REDUCTION_LANES,
+# so that each lane of a GPU block adds at most one bin.
+STRAIN_BINS = wp.constant(1 + 24 * 10)
+# Threads a block of a reduction on the GPU.
+REDUCTION_LANES = 256
 # Depth [m] below which a point counts as resting on a surface, not inside it.
 PENETRATION_TOLERANCE = wp.constant(1.0e-5)
 
 
 @wp.kernel
-def clear_measurement(results: wp.array(dtype=float), histogram: wp.array(dtype=int)):
-    """Zero one measurement's results and histogram (a launch, so that a graph records it)."""
-    i = wp.tid()
-    if i < results.shape[0]:
-        results[i] = 0.0
-    if i < histogram.shape[0]:
-        histogram[i] = 0
-
-
-@wp.kernel
 def store_measurement(
+    row: wp.array(dtype=int),
     results: wp.array(dtype=float),
     histogram: wp.array(dtype=int),
-    row: wp.array(dtype=int),
     results_table: wp.array2d(dtype=float),
     histogram_table: wp.array2d(dtype=int),
 ):
     """Copy one measurement into row ``row[0]`` of the tables (the row read on the device,
-    so that one captured graph serves every row)."""
+    so that one captured graph serves every row) and zero it for the next."""
     i = wp.tid()
     r = row[0]
     if i < results.shape[0]:
         results_table[r, i] = results[i]
+        results[i] = 0.0
     if i < histogram.shape[0]:
         histogram_table[r, i] = histogram[i]
+        histogram[i] = 0
+
+
+@wp.func
+def reduction_element(thread: int, lanes: int, k: int, per_thread: int):
+    """Element ``k`` (< per_thread) of reduction thread ``thread`` in blocks of ``lanes``:
+    (b per_thread + k) lanes + l for lane l of block b."""
+    block = thread / lanes
+    return (block * per_thread + k) * lanes + thread - block * lanes
+
+
+@wp.func
+def block_total(value: float):
+    """The sum of ``value`` over the lanes of this thread's block (every lane must call it)."""
+    return wp.tile_extract(wp.tile_sum(wp.tile(value)), 0)
+
+
+@wp.func
+def block_largest(value: float):
+    """The largest ``value`` over the lanes of this thread's block (every lane must call it)."""
+    return wp.tile_extract(wp.tile_max(wp.tile(value)), 0)
+
+
+@wp.func
+def is_first_lane(thread: int, lanes: int):
+    return thread % lanes == 0
 
 
 @wp.func
@@ -65,12 +92,6 @@ def strain_bin(strain: float, lowest_log10: float, bins_per_decade: float, bins:
     return wp.clamp(b, 0, bins - 1)
 
 
-@wp.func
-def chunk_end(chunk: int, count: int):
-    """One past the last element of thread ``chunk``'s REDUCTION_CHUNK elements of ``count``."""
-    return wp.min((chunk + 1) * REDUCTION_CHUNK, count)
-
-
 @wp.kernel
 def stretch_metrics(
     edge_points: wp.array(dtype=wp.vec2i),
@@ -79,32 +100,37 @@ def stretch_metrics(
     lowest_log10: float,
     bins_per_decade: float,
     edge_count: int,
+    lanes: int,
+    per_thread: int,
     results: wp.array(dtype=float),
     histogram: wp.array(dtype=int),
 ):
-    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram, REDUCTION_CHUNK
-    edges a thread (a neighbouring edge's strain mostly falls in the same bin: a run of
-    equal bins is one atomic)."""
-    chunk = wp.tid()
+    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram (STRAIN_BINS,
+    gathered in shared memory, one atomic a non-empty bin a block)."""
+    thread = wp.tid()
     largest = float(-1.0e30)
     total = float(0.0)
-    run_bin = int(0)
-    run_length = int(0)
-    for e in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, edge_count)):
-        ij = edge_points[e]
-        rest = edge_rest_length[e]
-        strain = (wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - rest) / rest
-        largest = wp.max(largest, strain)
-        total += strain
-        b = strain_bin(strain, lowest_log10, bins_per_decade, histogram.shape[0])
-        if b != run_bin and run_length > 0:
-            wp.atomic_add(histogram, run_bin, run_length)
-            run_length = 0
-        run_bin = b
-        run_length += 1
-    wp.atomic_max(results, STRAIN_MAX, largest)
-    wp.atomic_add(results, STRAIN_SUM, total)
-    wp.atomic_add(histogram, run_bin, run_length)
+    bins = wp.tile_zeros(shape=STRAIN_BINS, dtype=int, storage="shared")
+    for k in range(per_thread):
+        e = reduction_element(thread, lanes, k, per_thread)
+        b = int(0)
+        if e < edge_count:
+            ij = edge_points[e]
+            rest = edge_rest_length[e]
+            strain = (wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - rest) / rest
+            largest = wp.max(largest, strain)
+            total += strain
+            b = strain_bin(strain, lowest_log10, bins_per_decade, STRAIN_BINS)
+        wp.tile_scatter_add(bins, b, 1, e < edge_count)
+    block_max = block_largest(largest)
+    block_sum = block_total(total)
+    if is_first_lane(thread, lanes):
+        wp.atomic_max(results, STRAIN_MAX, block_max)
+        wp.atomic_add(results, STRAIN_SUM, block_sum)
+    for b in range(thread % lanes, STRAIN_BINS, lanes):
+        count = bins[b]
+        if count > 0:
+            wp.atomic_add(histogram, b, count)
 
 
 @wp.func
@@ -122,24 +148,30 @@ def bending_metrics(
     hinge_rest_angle: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     hinge_count: int,
+    lanes: int,
+    per_thread: int,
     results: wp.array(dtype=float),
 ):
-    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad],
-    REDUCTION_CHUNK hinges a thread."""
-    chunk = wp.tid()
+    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad]."""
+    thread = wp.tid()
     largest = float(0.0)
     total = float(0.0)
-    for h in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, hinge_count)):
-        p = hinge_points[h]
-        theta = dihedral_angle(particle_position[p[0]], particle_position[p[1]], particle_position[p[2]],
-                               particle_position[p[3]])
-        error = wp.abs(theta - hinge_rest_angle[h])
-        if error > wp.pi:
-            error = 2.0 * wp.pi - error
-        largest = wp.max(largest, error)
-        total += error
-    wp.atomic_max(results, BEND_MAX, largest)
-    wp.atomic_add(results, BEND_SUM, total)
+    for k in range(per_thread):
+        h = reduction_element(thread, lanes, k, per_thread)
+        if h < hinge_count:
+            p = hinge_points[h]
+            theta = dihedral_angle(particle_position[p[0]], particle_position[p[1]], particle_position[p[2]],
+                                   particle_position[p[3]])
+            error = wp.abs(theta - hinge_rest_angle[h])
+            if error > wp.pi:
+                error = 2.0 * wp.pi - error
+            largest = wp.max(largest, error)
+            total += error
+    block_max = block_largest(largest)
+    block_sum = block_total(total)
+    if is_first_lane(thread, lanes):
+        wp.atomic_max(results, BEND_MAX, block_max)
+        wp.atomic_add(results, BEND_SUM, block_sum)
 
 
 @wp.kernel
@@ -151,59 +183,89 @@ def energy_metrics(
     gravity: wp.vec3,
     half_dt: float,
     particle_count: int,
+    lanes: int,
+    per_thread: int,
     results: wp.array(dtype=float),
 ):
     """Kinetic m |v|^2 / 2 (v at the substep's end: the half-step velocity + g dt / 2)
-    and potential -m g . x energy of the moving points [J], REDUCTION_CHUNK points a thread."""
-    chunk = wp.tid()
+    and potential -m g . x energy of the moving points [J]."""
+    thread = wp.tid()
     kinetic = float(0.0)
     potential = float(0.0)
-    for i in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, particle_count)):
-        if particle_inv_mass[i] != 0.0:
-            m = particle_mass[i]
-            v = particle_velocity[i] + gravity * half_dt
-            kinetic += 0.5 * m * wp.dot(v, v)
-            potential += -m * wp.dot(gravity, particle_position[i])
-    wp.atomic_add(results, KINETIC, kinetic)
-    wp.atomic_add(results, POTENTIAL, potential)
+    for k in range(per_thread):
+        i = reduction_element(thread, lanes, k, per_thread)
+        if i < particle_count:
+            if particle_inv_mass[i] != 0.0:
+                m = particle_mass[i]
+                v = particle_velocity[i] + gravity * half_dt
+                kinetic += 0.5 * m * wp.dot(v, v)
+                potential += -m * wp.dot(gravity, particle_position[i])
+    block_kinetic = block_total(kinetic)
+    block_potential = block_total(potential)
+    if is_first_lane(thread, lanes):
+        wp.atomic_add(results, KINETIC, block_kinetic)
+        wp.atomic_add(results, POTENTIAL, block_potential)
+
+
+@wp.func
+def run_holding(constraint: int, run_start: wp.array(dtype=int)):
+    """The run holding ``constraint``, of runs that follow each other from constraint 0:
+    the last r with run_start[r] <= constraint (a binary search)."""
+    low = int(0)
+    high = run_start.shape[0] - 1
+    while low < high:
+        middle = (low + high + 1) / 2
+        if run_start[middle] <= constraint:
+            low = middle
+        else:
+            high = middle - 1
+    return low
 
 
 @wp.kernel
 def residual_metrics(
-    run_start: int,
-    length_start: int,
-    lambda_start: int,
-    alpha_tilde: float,
-    run_count: int,
+    run_start: wp.array(dtype=int),
+    run_length_start: wp.array(dtype=int),
+    run_lambda_start: wp.array(dtype=int),
+    run_alpha_tilde: wp.array(dtype=float),
     constraint_points: wp.array(dtype=wp.vec2i),
     constraint_rest_length: wp.array(dtype=float),
     particle_anchor_distance: wp.array(dtype=float),
     constraint_lambda: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
+    constraint_count: int,
+    lanes: int,
+    per_thread: int,
     results: wp.array(dtype=float),
 ):
-    """XPBD residual of one run of constraints (one compliance) after the last substep,
-    C + alpha~ lambda [m]: sum of squares (a slack unilateral constraint, negative
-    length -L and C <= 0, has none), REDUCTION_CHUNK constraints a thread. A run without
-    lambdas (lambda_start -1) has alpha~ lambda = 0; one of attachments to anchors
-    (length_start -1) has the limit L = d_i - d_j from the anchor distances d
+    """XPBD residual C + alpha~ lambda [m] of every constraint after the last substep,
+    each with its run's compliance (alpha~ = compliance / dt^2), lengths and lambdas: sum
+    of squares (a slack unilateral constraint, negative length -L and C <= 0, has none).
+    A run without lambdas (lambda start -1) has alpha~ lambda = 0; one of attachments to
+    anchors (length start -1) has the limit L = d_i - d_j from the anchor distances d
     (``anchored_signed_rest``)."""
-    chunk = wp.tid()
+    thread = wp.tid()
     total = float(0.0)
-    for k in range(chunk * REDUCTION_CHUNK, chunk_end(chunk, run_count)):
-        ij = constraint_points[run_start + k]
-        signed_rest = float(0.0)
-        if length_start < 0:
-            signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
-        else:
-            signed_rest = constraint_rest_length[length_start + k]
-        C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
-        if signed_rest >= 0.0 or C > 0.0:
-            r = C
-            if lambda_start >= 0:
-                r = C + alpha_tilde * constraint_lambda[lambda_start + k]
-            total += r * r
-    wp.atomic_add(results, RESIDUAL_SQUARED, total)
+    for j in range(per_thread):
+        c = reduction_element(thread, lanes, j, per_thread)
+        if c < constraint_count:
+            run = run_holding(c, run_start)
+            k = c - run_start[run]
+            ij = constraint_points[c]
+            signed_rest = float(0.0)
+            if run_length_start[run] < 0:
+                signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
+            else:
+                signed_rest = constraint_rest_length[run_length_start[run] + k]
+            C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
+            if signed_rest >= 0.0 or C > 0.0:
+                r = C
+                if run_lambda_start[run] >= 0:
+                    r = C + run_alpha_tilde[run] * constraint_lambda[run_lambda_start[run] + k]
+                total += r * r
+    block_sum = block_total(total)
+    if is_first_lane(thread, lanes):
+        wp.atomic_add(results, RESIDUAL_SQUARED, block_sum)
 
 
 @wp.func
