@@ -67,20 +67,21 @@ def reduction_element(thread: int, lanes: int, k: int, per_thread: int):
 
 
 @wp.func
-def block_total(value: float):
-    """The sum of ``value`` over the lanes of this thread's block (every lane must call it)."""
-    return wp.tile_extract(wp.tile_sum(wp.tile(value)), 0)
+def add_block_sum(value: float, thread: int, lanes: int, results: wp.array(dtype=float), slot: int):
+    """results[slot] += the sum of ``value`` over the lanes of this thread's block, one
+    atomic a block (every lane must call it)."""
+    total = wp.tile_extract(wp.tile_sum(wp.tile(value)), 0)
+    if thread % lanes == 0:
+        wp.atomic_add(results, slot, total)
 
 
 @wp.func
-def block_largest(value: float):
-    """The largest ``value`` over the lanes of this thread's block (every lane must call it)."""
-    return wp.tile_extract(wp.tile_max(wp.tile(value)), 0)
-
-
-@wp.func
-def is_first_lane(thread: int, lanes: int):
-    return thread % lanes == 0
+def add_block_max(value: float, thread: int, lanes: int, results: wp.array(dtype=float), slot: int):
+    """results[slot] = max(results[slot], the largest ``value`` over the lanes of this
+    thread's block), one atomic a block (every lane must call it)."""
+    largest = wp.tile_extract(wp.tile_max(wp.tile(value)), 0)
+    if thread % lanes == 0:
+        wp.atomic_max(results, slot, largest)
 
 
 @wp.func
@@ -122,11 +123,8 @@ def stretch_metrics(
             total += strain
             b = strain_bin(strain, lowest_log10, bins_per_decade, STRAIN_BINS)
         wp.tile_scatter_add(bins, b, 1, e < edge_count)
-    block_max = block_largest(largest)
-    block_sum = block_total(total)
-    if is_first_lane(thread, lanes):
-        wp.atomic_max(results, STRAIN_MAX, block_max)
-        wp.atomic_add(results, STRAIN_SUM, block_sum)
+    add_block_max(largest, thread, lanes, results, STRAIN_MAX)
+    add_block_sum(total, thread, lanes, results, STRAIN_SUM)
     for b in range(thread % lanes, STRAIN_BINS, lanes):
         count = bins[b]
         if count > 0:
@@ -167,11 +165,8 @@ def bending_metrics(
                 error = 2.0 * wp.pi - error
             largest = wp.max(largest, error)
             total += error
-    block_max = block_largest(largest)
-    block_sum = block_total(total)
-    if is_first_lane(thread, lanes):
-        wp.atomic_max(results, BEND_MAX, block_max)
-        wp.atomic_add(results, BEND_SUM, block_sum)
+    add_block_max(largest, thread, lanes, results, BEND_MAX)
+    add_block_sum(total, thread, lanes, results, BEND_SUM)
 
 
 @wp.kernel
@@ -200,11 +195,8 @@ def energy_metrics(
                 v = particle_velocity[i] + gravity * half_dt
                 kinetic += 0.5 * m * wp.dot(v, v)
                 potential += -m * wp.dot(gravity, particle_position[i])
-    block_kinetic = block_total(kinetic)
-    block_potential = block_total(potential)
-    if is_first_lane(thread, lanes):
-        wp.atomic_add(results, KINETIC, block_kinetic)
-        wp.atomic_add(results, POTENTIAL, block_potential)
+    add_block_sum(kinetic, thread, lanes, results, KINETIC)
+    add_block_sum(potential, thread, lanes, results, POTENTIAL)
 
 
 @wp.func
@@ -263,9 +255,7 @@ def residual_metrics(
                 if run_lambda_start[run] >= 0:
                     r = C + run_alpha_tilde[run] * constraint_lambda[run_lambda_start[run] + k]
                 total += r * r
-    block_sum = block_total(total)
-    if is_first_lane(thread, lanes):
-        wp.atomic_add(results, RESIDUAL_SQUARED, block_sum)
+    add_block_sum(total, thread, lanes, results, RESIDUAL_SQUARED)
 
 
 @wp.func
