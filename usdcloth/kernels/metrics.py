@@ -5,7 +5,7 @@ A reduction runs in blocks of ``lanes`` threads (REDUCTION_LANES on the GPU; one
 the CPU, which runs a block's lanes as one thread). Lane l of block b takes elements
 (b per_thread + k) lanes + l, k < per_thread: a warp reads neighbouring elements
 together, and a CPU thread its per_thread neighbours. The block's lanes combine their
-partials (Warp tiles) and add them with one atomic a block; the strain histogram
+partials (Warp tiles, ``block_reduce``) and add them with one atomic a block; the strain histogram
 gathers in shared memory and adds each non-empty bin with one atomic a block. One
 atomic an element on one address serialises millions of them a frame at 1M points;
 one thread taking 32 neighbours in turn, as before, left 8,000 edges (64^2) to 250
@@ -17,6 +17,7 @@ of log-spaced bins, from which percentiles are read to within a bin.
 
 import warp as wp
 
+from .block_reduce import add_block_max, add_block_sum
 from .collide import collider_signed_distance, pose_local
 from .constraints import anchored_signed_rest
 
@@ -64,24 +65,6 @@ def reduction_element(thread: int, lanes: int, k: int, per_thread: int):
     (b per_thread + k) lanes + l for lane l of block b."""
     block = thread / lanes
     return (block * per_thread + k) * lanes + thread - block * lanes
-
-
-@wp.func
-def add_block_sum(value: float, thread: int, lanes: int, results: wp.array(dtype=float), slot: int):
-    """results[slot] += the sum of ``value`` over the lanes of this thread's block, one
-    atomic a block (every lane must call it)."""
-    total = wp.tile_extract(wp.tile_sum(wp.tile(value)), 0)
-    if thread % lanes == 0:
-        wp.atomic_add(results, slot, total)
-
-
-@wp.func
-def add_block_max(value: float, thread: int, lanes: int, results: wp.array(dtype=float), slot: int):
-    """results[slot] = max(results[slot], the largest ``value`` over the lanes of this
-    thread's block), one atomic a block (every lane must call it)."""
-    largest = wp.tile_extract(wp.tile_max(wp.tile(value)), 0)
-    if thread % lanes == 0:
-        wp.atomic_max(results, slot, largest)
 
 
 @wp.func
