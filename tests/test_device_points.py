@@ -4,10 +4,7 @@ cache that composes the same through one layer or value clips."""
 
 import functools
 import itertools
-import subprocess
-import sys
 import types
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -48,9 +45,7 @@ def three_cloths_stage(path, frames=(1, 6)):
     return path
 
 
-def check_the_device_pass_against_the_host_pass(tmp_path):
-    """The three cloths' local points, extents and blow-up check from the device pass,
-    against the float64 transform and the host's pass; returns the pass."""
+def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_up(tmp_path):
     scene = read_stage(str(three_cloths_stage(tmp_path / "in.usda")))
     model = build_model(scene)
     assert [c.count for c in model.cloths] == [12, 128 * 128, 20] and 128 * 128 >= COMPILED_PASS_MIN_POINTS
@@ -91,28 +86,6 @@ def check_the_device_pass_against_the_host_pass(tmp_path):
                 world[spans[k].start + 7, 2] = value
             done = on_device.finish(on_device.begin(2, wp.array(world, dtype=wp.vec3, device="cpu")))
             assert done.blown == (None if value == BLOW_UP_DISTANCE else min(cloths)), (value, cloths)
-    return on_device
-
-
-def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_up(tmp_path):
-    assert check_the_device_pass_against_the_host_pass(tmp_path)._lanes == 1  # on the CPU, blocks of one
-
-
-@pytest.mark.skipif(not hasattr(__import__("warp").config, "enable_cpu_blocks"), reason="Warp without CPU blocks")
-def test_the_device_pass_in_blocks_of_many_lanes_bounds_each_cloth(tmp_path):
-    # Warp's CPU blocks run 8 lanes as the GPU's would: each cloth's threads are whole blocks
-    # (12 and 20 points: one block each, mostly empty lanes; 16,384: 256 blocks), whose lanes
-    # add their bounds together.
-    script = (
-        "import sys; from pathlib import Path; sys.path.insert(0, 'tests')\n"
-        "import warp as wp; wp.config.quiet = True; wp.config.enable_cpu_blocks = True\n"
-        "from usdcloth import device_points; import test_device_points\n"
-        "device_points.DevicePoints.cpu_lanes = 8\n"
-        "done = test_device_points.check_the_device_pass_against_the_host_pass(Path(sys.argv[1]))\n"
-        "assert done._lanes == 8 and len(done._arrays[0]) == 8 + 16384 // 64 * 8 + 8; print('checked')\n")
-    checked = subprocess.run([sys.executable, "-c", script, str(tmp_path)], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parents[1])
-    assert checked.returncode == 0 and "checked" in checked.stdout, checked.stderr[-3000:]
 
 
 def test_a_device_pass_cache_composes_the_same_through_clips_and_near_the_host_pass(tmp_path, device_pass_on_cpu,

@@ -49,11 +49,7 @@ class DevicePoints:
     them, and whether each leaves the points as they are (``writer.leaves_as_is``);
     ``to_units``: stage units a metre. ``take_target()`` returns (key, a Warp CPU array of
     every particle's vec3, page-locked on CUDA) for the next frame, ``keys`` distinct keys
-    in all: a buffer the caller is done with by the time it hands it out again.
-    ``cpu_lanes``: a CPU block's threads (1; more only where ``warp.config.enable_cpu_blocks``
-    runs them as lanes, as a test does)."""
-
-    cpu_lanes = 1
+    in all: a buffer the caller is done with by the time it hands it out again."""
 
     def __init__(self, solver, cloths, local_from_worlds: list, keeps_world: list, to_units: float,
                  take_target, keys: int):
@@ -63,9 +59,7 @@ class DevicePoints:
         self.device = solver.device
         self._take_target = take_target
         self._cloth_count = len(cloths)
-        # Whole blocks a cloth on the GPU, so that a block's lanes share their cloth's bounds.
-        self._lanes = cache_points.DEVICE_LANES if self.device.is_cuda else self.cpu_lanes
-        threads = [-(-c.count // (cache_points.POINTS_PER_DEVICE_THREAD * self._lanes)) * self._lanes for c in cloths]
+        threads = [-(-c.count // cache_points.POINTS_PER_DEVICE_THREAD) for c in cloths]
         first_thread = np.concatenate([[0], np.cumsum(threads)[:-1]]).astype(np.int32)
         samples = [len(matrices) for matrices in local_from_worlds]
         first_sample = np.concatenate([[0], np.cumsum(samples)[:-1]]).astype(np.int32)
@@ -107,8 +101,8 @@ class DevicePoints:
         if self._launch is None:
             threads = len(self._arrays[0])
             self._launch = wp.launch(cache_points.points_to_prim_space, dim=threads, device=self.device,
-                                     inputs=[positions, *self._arrays, index, BLOW_UP_DISTANCE, self._lanes,
-                                             self._local, self._bounds], block_dim=self._lanes, record_cmd=True)
+                                     inputs=[positions, *self._arrays, index, BLOW_UP_DISTANCE, self._local,
+                                             self._bounds], record_cmd=True)
         else:
             self._launch.set_param_at_index(0, positions)
             self._launch.set_param_at_index(self._frame_parameter, index)

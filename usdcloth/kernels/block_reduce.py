@@ -1,7 +1,8 @@
 """A block of threads' partials into one atomic each (Warp tiles).
 
 A reduction that adds every thread's partial with its own atomic onto one address
-serialises them: tens of thousands a launch at 1M points. Here the lanes of a block
+serialises them (the metrics at 1M points, 32 elements a thread: 0.98 ms a frame on an
+H100; in blocks, 0.105 ms; BENCHMARKS.md, seventeenth run). Here the lanes of a block
 combine their partials first (``wp.tile_sum`` and kin, in shared memory) and the
 block's first lane adds the result. Every lane of the block must call these (they
 wait for each other); a launch with ``block_dim=lanes`` and thread t in block
@@ -25,11 +26,3 @@ def add_block_max(value: float, thread: int, lanes: int, results: wp.array(dtype
     largest = wp.tile_extract(wp.tile_max(wp.tile(value)), 0)
     if thread % lanes == 0:
         wp.atomic_max(results, slot, largest)
-
-
-@wp.func
-def add_block_min(value: float, thread: int, lanes: int, results: wp.array(dtype=float), slot: int):
-    """results[slot] = min(results[slot], the smallest ``value`` over the lanes of this thread's block)."""
-    smallest = wp.tile_extract(wp.tile_min(wp.tile(value)), 0)
-    if thread % lanes == 0:
-        wp.atomic_min(results, slot, smallest)

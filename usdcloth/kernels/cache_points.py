@@ -10,8 +10,6 @@ and their bounds copy back (``device_points``)."""
 
 import warp as wp
 
-from .block_reduce import add_block_max, add_block_min
-
 # Points a thread takes in order (``points_to_local``): its partial box is one of n / CHUNK
 # that the host reduces. A loop over all points in one thread ran ~2x slower on the CPU.
 POINTS_PER_CHUNK = 1024
@@ -59,12 +57,10 @@ def points_to_local(
 
 
 # Points a thread of ``points_to_prim_space`` takes at most: a cloth of n points gets
-# ceil(n / POINTS_PER_DEVICE_THREAD) threads, rounded up to whole blocks of DEVICE_LANES on
-# the GPU; thread j takes points j, j + threads, j + 2 threads, ... (neighbouring threads
-# read neighbouring points, as a GPU's memory wants), and each block adds its partial box
-# with one atomic a coordinate (``block_reduce``).
-POINTS_PER_DEVICE_THREAD = 8
-DEVICE_LANES = 256
+# ceil(n / POINTS_PER_DEVICE_THREAD) threads, thread j takes points j, j + threads, j + 2 threads,
+# ... (neighbouring threads read neighbouring points, as a GPU's memory wants), and adds its
+# partial box with one atomic a coordinate.
+POINTS_PER_DEVICE_THREAD = 32
 # A cloth's floats in ``points_to_prim_space``'s bounds: min x, y, z, max x, y, z, and whether a
 # point blew up (0 or 1).
 BOUND_FLOATS = 7
@@ -85,7 +81,6 @@ def points_to_prim_space(
     sample_identity: wp.array(dtype=wp.int32),
     frame: int,
     blow_up: float,
-    lanes: int,
     local: wp.array(dtype=wp.vec3),
     bounds: wp.array(dtype=wp.float32),
 ):
@@ -98,8 +93,7 @@ def points_to_prim_space(
     local_i] per axis, and 1 past them where a world coordinate [m] is not finite or
     |world_i| > ``blow_up`` in one (the run's blow-up check, exact: NaN fails every
     comparison). Thread t is thread j = t - cloth_first_thread[c] of its cloth c =
-    thread_cloth[t], and takes points j, j + T, j + 2T, ... (T = cloth_threads[c]); a
-    cloth's threads are whole blocks of ``lanes``, which add their bounds together."""
+    thread_cloth[t], and takes points j, j + T, j + 2T, ... (T = cloth_threads[c])."""
     t = wp.tid()
     c = thread_cloth[t]
     stride = cloth_threads[c]
@@ -125,6 +119,7 @@ def points_to_prim_space(
         i += stride
     first = BOUND_FLOATS * c
     for axis in range(3):
-        add_block_min(lower[axis], t, lanes, bounds, first + axis)
-        add_block_max(upper[axis], t, lanes, bounds, first + 3 + axis)
-    add_block_max(blown, t, lanes, bounds, first + 6)
+        wp.atomic_min(bounds, first + axis, lower[axis])
+        wp.atomic_max(bounds, first + 3 + axis, upper[axis])
+    if blown > 0.0:
+        wp.atomic_max(bounds, first + 6, blown)
