@@ -5,11 +5,12 @@ A reduction runs in blocks of ``lanes`` threads (REDUCTION_LANES on the GPU; one
 the CPU, which runs a block's lanes as one thread). Lane l of block b takes elements
 (b per_thread + k) lanes + l, k < per_thread: a warp reads neighbouring elements
 together, and a CPU thread its per_thread neighbours. The block's lanes combine their
-partials (Warp tiles, ``block_reduce``) and add them with one atomic a block; the strain histogram
-gathers in shared memory and adds each non-empty bin with one atomic a block. One
-atomic an element on one address serialises millions of them a frame at 1M points;
-one thread taking 32 neighbours in turn, as before, left 8,000 edges (64^2) to 250
-threads, each waiting on 32 gathers in a row.
+partials (Warp tiles, ``block_reduce``) and add them with one atomic a block; the
+strain histogram gathers in shared memory and adds each non-empty bin with one
+atomic a block. One atomic an element on one address serialises millions of them a
+frame at 1M points; one thread taking 32 neighbours in turn with an atomic each left
+8,000 edges (64^2) to 250 threads, each waiting on 32 gathers in a row (H100: the
+metrics 0.098 ms a frame that way at 64^2, 0.019 in blocks; 0.98 and 0.105 at 1M).
 
 Slots of ``results``: see usdcloth.metrics.SLOTS. Strains also fill a histogram
 of log-spaced bins, from which percentiles are read to within a bin.
@@ -30,8 +31,7 @@ PENETRATION_MAX = wp.constant(5)
 KINETIC = wp.constant(6)
 POTENTIAL = wp.constant(7)
 RESIDUAL_SQUARED = wp.constant(8)
-# Strain histogram bins (usdcloth.metrics gives their edges); at most REDUCTION_LANES,
-# so that each lane of a GPU block adds at most one bin.
+# Strain histogram bins (usdcloth.metrics gives their edges).
 STRAIN_BINS = wp.constant(1 + 24 * 10)
 # Threads a block of a reduction on the GPU.
 REDUCTION_LANES = 256
