@@ -102,14 +102,16 @@ def test_reduction_shape_fills_the_gpu_before_a_lane_takes_more():
 @pytest.mark.skipif(not hasattr(__import__("warp").config, "enable_cpu_blocks"), reason="Warp without CPU blocks")
 def test_reductions_in_blocks_of_many_lanes_match_numpy():
     # Warp's CPU blocks run 8 lanes as the GPU's would: 16 blocks of 8 lanes taking 8 links each
-    # (strided by 8), the last block partly empty.
+    # (strided by 8), the last block partly empty; and the residual's runs, each lane stepping
+    # through them as its constraints pass their ends.
     script = (
         "import sys; sys.path.insert(0, 'tests')\n"
         "import warp as wp; wp.config.quiet = True; wp.config.enable_cpu_blocks = True\n"
         "import usdcloth.metrics as metrics, test_metrics\n"
         "metrics.MetricsProbe.cpu_lanes = 8; metrics._GPU_REDUCTION_BLOCKS = 16\n"
         "assert metrics.reduction_shape(1000, 8) == (128, 8)\n"
-        "probe = test_metrics.check_reductions_match_numpy(); assert probe.lanes == 8; print('checked')\n")
+        "probe = test_metrics.check_reductions_match_numpy(); assert probe.lanes == 8\n"
+        "assert test_metrics.check_residual_matches_numpy().lanes == 8; print('checked')\n")
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                           cwd=Path(__file__).resolve().parents[1])
     assert done.returncode == 0 and "checked" in done.stdout, done.stderr[-3000:]
@@ -192,9 +194,14 @@ def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_v
 
 
 def test_the_residual_of_every_run_in_one_launch_matches_numpy_run_by_run():
-    # The bench's hanging grid at 2 iterations: stiff stretch runs, compliant bending runs with
-    # lambdas, and attachments to the pins whose limits come from anchor distances, in one
-    # launch, each constraint finding its run; summed run by run in float64 here.
+    assert check_residual_matches_numpy().lanes == 1
+
+
+def check_residual_matches_numpy():
+    """The bench's hanging grid at 2 iterations: stiff stretch runs, compliant bending runs
+    with lambdas, and attachments to the pins whose limits come from anchor distances, in
+    one launch, each constraint finding its run; summed run by run in float64 here.
+    Returns the probe."""
     from usdcloth.bench import build_scene
 
     model = build_model(build_scene("hanging", 12, 0, 10, 2))
@@ -222,7 +229,9 @@ def test_the_residual_of_every_run_in_one_launch_matches_numpy_run_by_run():
         squares += (r[(signed_rest >= 0) | (C > 0)] ** 2).sum()
     expected = np.sqrt(squares / model.constraint_count)
     assert expected > 1e-5  # something to measure
-    assert MetricsProbe(solver).measure(6).residual_rms == pytest.approx(expected, rel=1e-4)
+    probe = MetricsProbe(solver)
+    assert probe.measure(6).residual_rms == pytest.approx(expected, rel=1e-4)
+    return probe
 
 
 def test_a_residual_without_lambdas_is_nan_and_costs_no_launch(monkeypatch):

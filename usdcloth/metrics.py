@@ -122,9 +122,10 @@ class MetricsProbe:
         runs = solver.constraint_runs
         self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0 for run in runs)
         if self.residual_measurable and runs:
-            # One launch for every run's constraints, each finding its run among the starts.
-            starts = np.array([run.start for run in runs])
-            assert starts[0] == 0 and np.array_equal(starts[1:], (starts + [run.count for run in runs])[:-1])
+            # One launch for every run's constraints, each finding its run among the starts
+            # (the runs follow each other from constraint 0; the constraint count last).
+            starts = np.array([run.start for run in runs] + [solver.model.constraint_count])
+            assert starts[0] == 0 and np.array_equal(starts[1:], starts[:-1] + [run.count for run in runs])
             self.run_start = wp.array(starts.astype(np.int32), dtype=int, device=device)
             self.run_length_start = wp.array(np.array([run.length_start for run in runs], np.int32), dtype=int,
                                              device=device)

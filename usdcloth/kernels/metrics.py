@@ -184,10 +184,11 @@ def energy_metrics(
 
 @wp.func
 def run_holding(constraint: int, run_start: wp.array(dtype=int)):
-    """The run holding ``constraint``, of runs that follow each other from constraint 0:
-    the last r with run_start[r] <= constraint (a binary search)."""
+    """The run holding ``constraint``: runs r = 0 .. R - 1 hold constraints run_start[r]
+    .. run_start[r + 1] - 1 (R + 1 entries, the last the constraint count); the last r
+    with run_start[r] <= constraint, clamped to R - 1 (a binary search)."""
     low = int(0)
-    high = run_start.shape[0] - 1
+    high = run_start.shape[0] - 2
     while low < high:
         middle = (low + high + 1) / 2
         if run_start[middle] <= constraint:
@@ -199,7 +200,7 @@ def run_holding(constraint: int, run_start: wp.array(dtype=int)):
 
 @wp.kernel
 def residual_metrics(
-    run_start: wp.array(dtype=int),
+    run_start: wp.array(dtype=int),  # R + 1: each run's first constraint, then the count
     run_length_start: wp.array(dtype=int),
     run_lambda_start: wp.array(dtype=int),
     run_alpha_tilde: wp.array(dtype=float),
@@ -221,22 +222,35 @@ def residual_metrics(
     (``anchored_signed_rest``)."""
     thread = wp.tid()
     total = float(0.0)
+    # A thread's constraints come in increasing order: one search, then steps forward.
+    run = run_holding(reduction_element(thread, lanes, 0, per_thread), run_start)
+    first = run_start[run]
+    end = run_start[run + 1]
+    length_start = run_length_start[run]
+    lambda_start = run_lambda_start[run]
+    alpha_tilde = run_alpha_tilde[run]
     for j in range(per_thread):
         c = reduction_element(thread, lanes, j, per_thread)
         if c < constraint_count:
-            run = run_holding(c, run_start)
-            k = c - run_start[run]
+            while c >= end:
+                run += 1
+                first = end
+                end = run_start[run + 1]
+                length_start = run_length_start[run]
+                lambda_start = run_lambda_start[run]
+                alpha_tilde = run_alpha_tilde[run]
+            k = c - first
             ij = constraint_points[c]
             signed_rest = float(0.0)
-            if run_length_start[run] < 0:
+            if length_start < 0:
                 signed_rest = anchored_signed_rest(ij, particle_anchor_distance)
             else:
-                signed_rest = constraint_rest_length[run_length_start[run] + k]
+                signed_rest = constraint_rest_length[length_start + k]
             C = wp.length(particle_position[ij[0]] - particle_position[ij[1]]) - wp.abs(signed_rest)
             if signed_rest >= 0.0 or C > 0.0:
                 r = C
-                if run_lambda_start[run] >= 0:
-                    r = C + run_alpha_tilde[run] * constraint_lambda[run_lambda_start[run] + k]
+                if lambda_start >= 0:
+                    r = C + alpha_tilde * constraint_lambda[lambda_start + k]
                 total += r * r
     add_block_sum(total, thread, lanes, results, RESIDUAL_SQUARED)
 
