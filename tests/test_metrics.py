@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 from conftest import add_grid_cloth, new_stage
 
-from usdcloth.metrics import MetricsProbe, percentile_from_histogram
+from usdcloth.metrics import (_BINS_PER_DECADE, _LOWEST_LOG10, MetricsProbe, percentile_from_histogram,
+                              percentiles_from_histograms)
 from usdcloth.model import build_model, particle_model
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.solver import Solver
@@ -120,6 +121,20 @@ def test_reductions_in_blocks_of_many_lanes_match_numpy():
 def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
     assert percentile_from_histogram(np.zeros(10, dtype=int), 0.99) == 0.0
     assert percentile_from_histogram(np.array([5, 0, 0]), 0.99) == 0.0
+
+
+def test_each_rows_percentile_is_the_upper_edge_of_the_bin_its_quantile_reaches():
+    # A run's rows at once (collect): 100 in bin 5; 98 in bin 2 and 2 in bin 9 (the 99th of
+    # 100 is in bin 9); 99 in bin 3 and 1 in bin 200 (the 99th is the last of bin 3); none.
+    histograms = np.zeros((4, 241), dtype=np.int32)
+    histograms[0, 5] = 100
+    histograms[1, 2], histograms[1, 9] = 98, 2
+    histograms[2, 3], histograms[2, 200] = 99, 1
+    edge = lambda index: 10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE)
+    expected = [edge(5), edge(9), edge(3), 0.0]
+    assert percentiles_from_histograms(histograms, 0.99).tolist() == expected
+    assert [percentile_from_histogram(row, 0.99) for row in histograms] == expected
+    assert percentiles_from_histograms(histograms, 1.0).tolist() == [edge(5), edge(9), edge(200), 0.0]
 
 
 def test_free_fall_energy_is_conserved_and_kinetic_energy_is_half_m_v_squared():
@@ -274,7 +289,7 @@ def test_the_captured_measurement_fills_each_row_as_the_launches_do():
         probe.record(row, 10 + row)
         eager_probe.record(row, 10 + row)
     rows, eager_rows = probe.collect(), eager_probe.collect()
-    assert [m.frame for m in rows] == [10, 11, 12]
+    assert [m.frame for m in rows] == [10, 11, 12] and {m.substeps for m in probe.collect(substeps=4)} == {4}
     np.testing.assert_equal([m.as_dict() for m in rows], [m.as_dict() for m in eager_rows])  # NaN residuals too
     assert len({m.strain_max for m in rows}) == 3 and len({m.kinetic_energy for m in rows}) == 3  # three states
 

@@ -57,13 +57,17 @@ class FrameMetrics:
 
 def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
     """Upper edge of the strain bin holding the ``fraction`` quantile (0 if all in bin 0)."""
-    total = histogram.sum()
-    if total == 0:
-        return 0.0
-    index = int(np.searchsorted(np.cumsum(histogram), fraction * total))
-    if index == 0:
-        return 0.0
-    return float(10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE))
+    return float(percentiles_from_histograms(np.asarray(histogram)[None], fraction)[0])
+
+
+def percentiles_from_histograms(histograms: np.ndarray, fraction: float) -> np.ndarray:
+    """``percentile_from_histogram`` of each row of ``histograms`` ((rows, bins) counts) at
+    once: (rows,) float64, 0 where the quantile is in bin 0 or a row is empty (one numpy
+    pass for a run's rows, where a call a row cost ~60 us)."""
+    cumulative = np.cumsum(histograms, axis=1)
+    # The first bin whose running count reaches fraction x total (searchsorted's left side).
+    index = (cumulative < fraction * cumulative[:, -1:]).sum(axis=1)
+    return np.where(index == 0, 0.0, 10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE))
 
 
 def reduction_shape(count: int, lanes: int) -> tuple[int, int]:
@@ -197,26 +201,24 @@ class MetricsProbe:
         wp.launch(k.store_measurement, dim=max(SLOTS, k.STRAIN_BINS), inputs=[self.row_index],
                   outputs=[results, histogram, self.results_table, self.histogram_table], device=device)
 
-    def collect(self) -> list[FrameMetrics]:
-        """Read back every recorded row, in row order."""
-        values_table = self.results_table.numpy()
-        histogram_table = self.histogram_table.numpy()
-        return [self._metrics(frame, values_table[row], histogram_table[row])
-                for row, frame in enumerate(self.frames) if frame is not None]
-
-    def _metrics(self, frame, values, histogram) -> FrameMetrics:
-        constraint_count = self.solver.model.constraint_count
-        return FrameMetrics(
-            frame=frame,
-            strain_mean=float(values[1] / max(self.edge_count, 1)),
-            strain_max=float(max(values[0], 0.0)),
-            strain_p99=percentile_from_histogram(histogram, 0.99),
-            bend_error_mean=float(values[3] / max(self.hinge_count, 1)),
-            bend_error_max=float(values[2]),
-            penetration_count=int(round(values[4])),
-            penetration_max=float(values[5]),
-            kinetic_energy=float(values[6]),
-            potential_energy=float(values[7]),
-            residual_rms=(float(np.sqrt(values[8] / max(constraint_count, 1))) if self.residual_measurable
-                          else float("nan")),
-        )
+    def collect(self, substeps: int = 0) -> list[FrameMetrics]:
+        """Read back every recorded row, in row order (each with ``substeps``, the frames'
+        substeps where the caller records them). The rows are worked in columns, in float32
+        as the device's figures come (a row at a time cost ~100 us on the CPU machine, 25 ms
+        over a 240-frame run)."""
+        rows = [row for row, frame in enumerate(self.frames) if frame is not None]
+        values = self.results_table.numpy()[rows]
+        if self.residual_measurable:
+            residual = np.sqrt(values[:, 8] / max(self.solver.model.constraint_count, 1)).tolist()
+        else:
+            residual = [float("nan")] * len(rows)
+        columns = zip(
+            (self.frames[row] for row in rows),
+            (values[:, 1] / max(self.edge_count, 1)).tolist(),
+            np.maximum(values[:, 0], 0.0).tolist(),
+            percentiles_from_histograms(self.histogram_table.numpy()[rows], 0.99).tolist(),
+            (values[:, 3] / max(self.hinge_count, 1)).tolist(),
+            values[:, 2].tolist(),
+            np.rint(values[:, 4]).astype(np.int64).tolist(),
+            values[:, 5].tolist(), values[:, 6].tolist(), values[:, 7].tolist(), residual)
+        return [FrameMetrics(*row, substeps=substeps) for row in columns]

@@ -166,7 +166,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             # Metrics stay on the device until the end; velocities copy back with the points.
             writer.write_frames(solver, total, after_step=lambda index: probe.record(index - 1, first + index),
                                 progress=written)
-            metrics = [dataclasses.replace(m, substeps=settings.substeps) for m in probe.collect()]
+            metrics = probe.collect(substeps=settings.substeps)
         tearing = tearing_warning(metrics, scene)
         if tearing is not None:
             scene.warnings.append(tearing)
