@@ -24,6 +24,7 @@ from usdcloth.writer import COMPILED_PASS_MIN_POINTS, CacheWriter
 def device_pass_on_cpu(monkeypatch):
     monkeypatch.setattr(CacheWriter, "device_points_on_cpu", True)
     monkeypatch.setattr(CacheWriter, "device_points_min_points", 0)  # the small test scenes too
+    monkeypatch.setattr(CacheWriter, "device_points_min_points_moved", 0)
 
 
 def three_cloths_stage(path, frames=(1, 6)):
@@ -53,9 +54,8 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
     wp = init_warp()
     solver = types.SimpleNamespace(wp=wp, device=wp.get_device("cpu"),
                                    scratch_between_frames=wp.empty(model.particle_count, dtype=wp.vec3, device="cpu"))
-    # On CUDA a run this small keeps the host's pass (DEVICE_POINTS_MIN_POINTS), as the CPU does.
-    cuda_like = types.SimpleNamespace(wp=wp, device=types.SimpleNamespace(is_cuda=True))
-    assert model.particle_count < writer_module.DEVICE_POINTS_MIN_POINTS and writer.prepare_for(cuda_like) is None
+    # Cloths under a transform with 16k points and more take the device pass on CUDA, not the CPU.
+    assert model.particle_count >= writer_module.DEVICE_POINTS_MIN_POINTS_MOVED and writer.takes_device_pass()
     assert writer.prepare_for(solver) is None
     targets = [wp.empty(model.particle_count, dtype=wp.vec3, device="cpu") for _ in range(2)]
     on_device = device_points.DevicePoints(solver, model.cloths, writer._local_from_worlds, writer._keeps_world,
@@ -86,6 +86,30 @@ def test_the_device_pass_puts_points_where_the_host_pass_does_and_finds_a_blow_u
                 world[spans[k].start + 7, 2] = value
             done = on_device.finish(on_device.begin(2, wp.array(world, dtype=wp.vec3, device="cpu")))
             assert done.blown == (None if value == BLOW_UP_DISTANCE else min(cloths)), (value, cloths)
+
+
+def test_the_device_pass_is_taken_from_16k_points_under_a_transform_and_512k_in_world(tmp_path):
+    """Where the host's pass is its compiled one (``takes_compiled_pass``) the device takes it:
+    a cloth's points in world space need no more than a copy up to 512k points."""
+    def writer_for(count_side: int, moved: bool, name: str) -> CacheWriter:
+        stage = new_stage(tmp_path / f"{name}.usda")
+        cloth = add_grid_cloth(stage, "/Cloth", count_side, count_side, pinnedPoints=[0])
+        if moved:
+            cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.5, 0.0))
+        stage.GetRootLayer().Save()
+        scene = read_stage(str(tmp_path / f"{name}.usda"))
+        return CacheWriter(scene, build_model(scene), str(tmp_path / f"{name}_cache.usdc"))
+
+    moved_least = writer_module.DEVICE_POINTS_MIN_POINTS_MOVED
+    assert moved_least == COMPILED_PASS_MIN_POINTS == 128 * 128
+    assert writer_module.DEVICE_POINTS_MIN_POINTS == writer_module.COMPILED_PASS_MIN_POINTS_IN_WORLD == 512 * 1024
+    assert writer_for(128, True, "moved_128").takes_device_pass()
+    assert not writer_for(127, True, "moved_127").takes_device_pass()  # 16129 points
+    assert not writer_for(128, False, "world_128").takes_device_pass()
+    # Velocities go through the host's pass whatever the size.
+    velocities = writer_for(128, True, "velocities")
+    velocities.write_velocities = True
+    assert velocities.prepare_for(types.SimpleNamespace(device=types.SimpleNamespace(is_cuda=True))) is None
 
 
 def test_a_device_pass_cache_composes_the_same_through_clips_and_near_the_host_pass(tmp_path, device_pass_on_cpu,

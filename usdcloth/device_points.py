@@ -12,7 +12,8 @@ On the sixteenth run's H100 host (BENCHMARKS.md) that was even at 1M points with
 writers (4.35-4.38 against 4.36-4.67 ms a frame with output), the host's pass being
 hidden there behind the GPU's frame; it leaves the main process's cores free (the
 host's pass under a transform took 3.1 ms a frame of 4 threads there), for hosts whose
-pass bounds the run. Below ``writer.DEVICE_POINTS_MIN_POINTS`` the host's pass stays.
+pass bounds the run. Below ``CacheWriter.takes_device_pass``'s sizes (16k points under a
+transform, 512k in world space) the host's pass stays.
 
 It is ``Solver.step_frames_reading_back``'s ``readback``: ``begin`` queues frame k's
 pass and copies behind the solver's step on the same stream (no wait on CUDA), and

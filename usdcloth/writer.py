@@ -79,12 +79,18 @@ COMPILED_PASS_MIN_POINTS_IN_WORLD = 524288
 
 
 # Points (all cloths') from which ``CacheWriter.write_frames`` takes the frames' device pass on
-# CUDA: the host's compiled pass in world space starts there too, a pass of milliseconds a frame
-# from then on. Below it the device pass's four stream operations a frame cost more than they
-# save (34-41 us): with output on an H100, 0.617 against 0.576 ms a frame at 64^2 and 0.883 against 0.849
-# at 256^2, where at 1M they were even (4.35-4.38 against 4.36-4.67 ms; BENCHMARKS.md,
-# sixteenth run).
+# CUDA: where the host's pass is the compiled one (``takes_compiled_pass``), a pass of ~10 ns a
+# point on a GPU machine's host. Where every cloth stays in world space that is from 512k points;
+# below it the host only copies, and the device pass's four stream operations a frame cost more
+# than they save (34-41 us): with output on an H100, 0.617 against 0.576 ms a frame at 64^2 and
+# 0.883 against 0.849 at 256^2, where at 1M they were even (4.35-4.38 against 4.36-4.67 ms;
+# BENCHMARKS.md, sixteenth run). Under a transform, as every shipped sample's cloth is, it is
+# from 16k points: there the host's pass (0.51-0.57 ms a frame at 128^2, 0.75-0.85 at 256^2, 2.5
+# at 512^2 on an H200 host) bounded ``simulate`` (eighteenth run: 256^2 1.47-1.62 -> 1.34-1.41 ms
+# a frame, 512^2 4.56 -> 3.16, 128^2 0.88-0.98 -> 0.87), while at 4k and 9k points the device
+# pass cost 0.00-0.05 ms a frame (64^2 0.64-0.65 -> 0.69, 96^2 0.76-0.79 -> 0.79).
 DEVICE_POINTS_MIN_POINTS = COMPILED_PASS_MIN_POINTS_IN_WORLD
+DEVICE_POINTS_MIN_POINTS_MOVED = COMPILED_PASS_MIN_POINTS
 
 
 def takes_compiled_pass(count: int, in_world: bool) -> bool:
@@ -524,13 +530,22 @@ class CacheWriter:
     # The device pass on the CPU too, and for small runs (tests: the kernel CUDA runs, on the CPU machine).
     device_points_on_cpu = False
     device_points_min_points = DEVICE_POINTS_MIN_POINTS
+    device_points_min_points_moved = DEVICE_POINTS_MIN_POINTS_MOVED
+
+    def takes_device_pass(self) -> bool:
+        """Whether the run has points enough for the frames' device pass on CUDA:
+        DEVICE_POINTS_MIN_POINTS where every cloth stays in world space,
+        DEVICE_POINTS_MIN_POINTS_MOVED where any is under a transform (or in other units)."""
+        in_world = all(all(keeps) for keeps in self._keeps_world)
+        least = self.device_points_min_points if in_world else self.device_points_min_points_moved
+        return self.model.particle_count >= least
 
     def prepare_for(self, solver):
         """The ``device_points.DevicePoints`` that ``write_frames`` hands ``solver``'s frames
         through (made, and its kernel loaded, on the first call: call it in set-up), or
-        None where the host's pass takes them (the CPU, velocities written, fewer than
-        DEVICE_POINTS_MIN_POINTS points)."""
-        if (self.write_velocities or self.model.particle_count < self.device_points_min_points
+        None where the host's pass takes them (the CPU, velocities written, too few points:
+        ``takes_device_pass``)."""
+        if (self.write_velocities or not self.takes_device_pass()
                 or not (solver.device.is_cuda or self.device_points_on_cpu)):
             return None
         if self._device_points is None:
