@@ -1,5 +1,7 @@
 """Stage reader: units, axes, transforms, settings and the population mask."""
 
+import types
+
 import numpy as np
 import pytest
 from conftest import add_grid_cloth, add_instance, add_mesh, new_stage
@@ -391,3 +393,46 @@ def test_pinned_points_and_initial_velocities_are_read(tmp_path):
     cloth = read_stage(tmp_path / "s.usda").cloths[0]
     assert cloth.pinned_points.tolist() == [0, 8]
     np.testing.assert_allclose(cloth.velocities, np.tile([0, 1.0, 0], (9, 1)))
+
+
+def test_canonical_frames_split_every_pose_into_rotation_scale_and_mirror_at_once():
+    # Poses as a rig's collider has them (one a substep): random rotations R, per-axis scales
+    # s and translations t, every third one mirrored (its first row negated). Each must come
+    # back as a proper rotation, with linear[canonical order] = diag(scale x mirror) rotation^T.
+    from usdcloth.reader import _AXIS_ROWS, _canonical_frames
+
+    rng = np.random.default_rng(3)
+    count = 30
+    rotations = np.linalg.qr(rng.normal(size=(count, 3, 3)))[0]
+    rotations[np.linalg.det(rotations) < 0, 0] *= -1.0
+    scales = rng.uniform(0.2, 3.0, size=(count, 3))
+    signs = np.where(np.arange(count) % 3 == 0, -1.0, 1.0)
+    matrices = np.zeros((count, 4, 4))
+    matrices[:, :3, :3] = scales[:, :, None] * rotations
+    matrices[:, 0, :3] *= signs[:, None]
+    matrices[:, 3, :3] = rng.normal(size=(count, 3))
+    matrices[:, 3, 3] = 1.0
+    reader = types.SimpleNamespace(path="/Rig/Arm", error=lambda message, attribute: UsdClothError(message))
+    for axis, order in _AXIS_ROWS.items():
+        warnings = []
+        rotation, translation, scale, mirror = _canonical_frames(matrices, axis, reader, warnings)
+        assert warnings == []
+        np.testing.assert_allclose(rotation @ rotation.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (count, 3, 3)),
+                                   atol=1e-12)
+        np.testing.assert_allclose(np.linalg.det(rotation), 1.0, atol=1e-12)
+        np.testing.assert_allclose(matrices[:, list(order), :3],
+                                   (scale * mirror)[:, :, None] * rotation.transpose(0, 2, 1), atol=1e-12)
+        np.testing.assert_allclose(scale, scales[:, list(order)], rtol=1e-14)
+        np.testing.assert_array_equal(mirror[:, 0], signs)
+        assert (mirror[:, 1:] == 1.0).all()
+        np.testing.assert_array_equal(translation, matrices[:, 3, :3])
+    # A sheared pose among them: one warning for the prim, its nearest rotation used.
+    sheared = matrices.copy()
+    sheared[5, 0, :3] += 0.3 * sheared[5, 1, :3]
+    warnings = []
+    rotation, _, _, _ = _canonical_frames(sheared, "Z", reader, warnings)
+    assert warnings == ["/Rig/Arm: sheared transform; the collider uses its nearest rotation"]
+    np.testing.assert_allclose(rotation[5] @ rotation[5].T, np.eye(3), atol=1e-12)
+    sheared[7, 2, :3] = 0.0
+    with pytest.raises(UsdClothError, match="zero scale"):
+        _canonical_frames(sheared, "Z", reader, [])

@@ -220,19 +220,18 @@ def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reade
     the run (a scale through zero) is an error."""
     if np.abs(matrices - matrices[0]).max() == 0.0:
         matrices = matrices[:1]
-    frames = [_canonical_frame(matrix, axis, reader, warnings) for matrix in matrices]
-    scale = frames[0][2] * meters_per_unit
-    if not follows_scale and any(np.abs(f[2] * meters_per_unit - scale).max() > 1e-6 * scale.max()
-                                 for f in frames):
+    rotations, translations, scales, mirrors = _canonical_frames(matrices, axis, reader, warnings)
+    scale = scales[0] * meters_per_unit
+    if not follows_scale and (np.abs(scales * meters_per_unit - scale).max() > 1e-6 * scale.max()):
         warnings.append(f"{reader.path}: animated scale; only its start-frame scale is used")
-    mirror = frames[0][3]
-    changes = next((k for k, f in enumerate(frames) if not np.array_equal(f[3], mirror)), None)
-    if changes is not None:
+    mirror = mirrors[0]
+    changes = np.flatnonzero(mirrors[:, 0] != mirror[0])  # only the canonical X axis is ever reflected
+    if changes.size:
         raise reader.error(f"its transform {'stops' if mirror[0] < 0 else 'starts'} mirroring (a negative scale) "
-                           f"at time {pose_times[changes]:g}; a collider or attachment target must keep one "
+                           f"at time {pose_times[changes[0]]:g}; a collider or attachment target must keep one "
                            "handedness over the run",
                            "xformOpOrder")
-    return np.stack([f[0] for f in frames]), np.stack([f[1] for f in frames]) * meters_per_unit, scale, mirror
+    return rotations, translations * meters_per_unit, scale, mirror
 
 
 def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_per_unit: float,
@@ -315,9 +314,11 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     return cloth
 
 
-def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
-    """Split a world matrix into rotation (columns = canonical axes), translation, per-axis scale
-    and mirror (canonical order, -1 on a reflected axis).
+def _canonical_frames(matrices: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
+    """Split world matrices (K, 4, 4) into rotations (K, 3, 3: columns = canonical axes),
+    translations (K, 3), per-axis scales (K, 3) and mirrors (K, 3: canonical order, -1 on a
+    reflected axis), all K at once (a pose a substep: an animated rig's collider has
+    thousands, at ~160 us each one by one).
 
     The canonical frame puts the shape's ``axis`` on +Z. Shear is not supported. A mirroring
     transform (a negative determinant, as a rig's mirrored prop has) becomes a proper rotation
@@ -325,27 +326,28 @@ def _canonical_frame(matrix: np.ndarray, axis: str, reader: _PrimReader, warning
     is centred on its origin, and X is never its ``axis``) and a mesh's points take
     (``_read_collider``).
     """
-    linear = matrix[:3, :3]
-    scale = np.linalg.norm(linear, axis=1)
-    if np.any(scale < 1e-12):
+    linear = matrices[:, :3, :3]
+    scales = np.linalg.norm(linear, axis=2)
+    if np.any(scales < 1e-12):
         raise reader.error("has a zero scale", "xformOpOrder")
-    rows = linear / scale[:, None]
-    if np.abs(rows @ rows.T - np.eye(3)).max() > 1e-5:
+    rows = linear / scales[:, :, None]
+    sheared = np.abs(rows @ rows.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2)) > 1e-5
+    if sheared.any():
         warnings.append(f"{reader.path}: sheared transform; the collider uses its nearest rotation")
-        u, _, vt = np.linalg.svd(rows)
-        rows = u @ vt
-    order = _AXIS_ROWS[axis]
-    mirror = np.ones(3)
-    if np.linalg.det(rows) < 0:
-        rows[order[0]] *= -1.0
-        mirror[0] = -1.0
-    return rows[list(order)].T.copy(), matrix[3, :3].copy(), scale[list(order)], mirror
+        u, _, vt = np.linalg.svd(rows[sheared])
+        rows[sheared] = u @ vt
+    order = list(_AXIS_ROWS[axis])
+    mirrors = np.ones((len(matrices), 3))
+    mirrored = np.linalg.det(rows) < 0
+    rows[mirrored, order[0]] *= -1.0
+    mirrors[mirrored, 0] = -1.0
+    return rows[:, order].transpose(0, 2, 1).copy(), matrices[:, 3, :3].copy(), scales[:, order], mirrors
 
 
 def _frame_scales(frame_matrices: np.ndarray, meters_per_unit: float, mirror: np.ndarray) -> np.ndarray:
     """A mesh collider's per-axis scale at each frame [m per unit] (F, 3), negative on a
     mirrored axis: the lengths of the rows of its world matrix at each frame (F, 4, 4), as
-    ``_canonical_frame`` takes them."""
+    ``_canonical_frames`` takes them."""
     return np.linalg.norm(frame_matrices[:, :3, :3], axis=2) * (meters_per_unit * mirror)
 
 
