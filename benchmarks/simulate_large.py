@@ -78,7 +78,8 @@ def main():
         result = simulate(str(stage_path), str(cache), device=args.device, **kwargs)
         print(result.summary())
         print(f"{args.size}^2 under a transform, {result.frames} frames on {result.device}: "
-              f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s)")
+              f"{result.ms_per_frame:.2f} ms/frame (setup {result.setup_seconds:.1f} s, "
+              f"the scene {getattr(result, 'scene_seconds', float('nan')):.1f} s)")
         for name, seconds in (parts or {}).items():
             print(f"    {name}: {1000.0 * seconds / result.frames:.2f} ms a frame")
 

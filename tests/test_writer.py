@@ -161,7 +161,24 @@ def test_the_kernels_load_before_the_frames_are_timed(small_stage, tmp_path, mon
     result = simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")
     assert len(loads) == 1 and result.setup_seconds >= 2.0
     assert result.seconds < 2.0  # the 10 frames of a 5 x 5 cloth, without the 2 s
-    assert f"after {result.setup_seconds:.1f} s of setup" in result.summary()
+    assert f"and {result.setup_seconds:.1f} s of setup" in result.summary()
+
+
+def test_reading_the_scene_and_building_its_model_are_timed_apart_from_set_up(small_stage, tmp_path, monkeypatch):
+    # A large cloth's model takes seconds to build (17 s at 1M points on the CPU machine):
+    # the summary says so rather than leaving it out of both figures.
+    from usdcloth import simulate as simulate_module
+
+    real_build = simulate_module.build_model
+
+    def slow_build(scene):
+        sleep(1.0)
+        return real_build(scene)
+
+    monkeypatch.setattr(simulate_module, "build_model", slow_build)
+    result = simulate(str(small_stage), str(tmp_path / "cache.usdc"), device="cpu")
+    assert result.scene_seconds >= 1.0 and result.seconds < 1.0
+    assert f"after {result.scene_seconds:.1f} s reading the scene and " in result.summary()
 
 
 def test_the_writers_kernel_loads_in_set_up_and_only_for_a_cloth_that_takes_it(small_stage, tmp_path, monkeypatch):
