@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from usdcloth.colouring import colour_constraints, colour_offsets
+from usdcloth.colouring import colour_constraints, colour_in_groups, colour_offsets
 from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, dihedral_angles, direction_classes,
                             distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers,
@@ -180,6 +180,48 @@ def test_distinct_row_ids_rank_rows_as_numpy_unique_does():
                rng.choice([0.0, 1e-6, 2e-6, 0.5], count), rng.integers(0, 9, count)]
     expected = np.unique(np.column_stack(columns), axis=0, return_inverse=True)[1].reshape(-1)
     np.testing.assert_array_equal(distinct_row_ids(columns), expected)
+
+
+def test_ranks_among_distinct_values_are_numpy_uniques_on_each_path():
+    # Bounded integers (marked present), long runs of equals (compliances by kind), and the rest.
+    from usdcloth.model import ranks_among_distinct
+
+    rng = np.random.default_rng(11)
+    bounded = rng.integers(0, 50, 4000) * 3
+    runs = np.repeat(rng.choice([0.0, 1e-6, 2e-6, 0.5, np.nan], 40), rng.integers(50, 150, 40))
+    scattered = rng.random(3000)
+    for values, bound in ((bounded, 150), (runs, None), (scattered, None), (bounded, None), (np.zeros(1), None)):
+        distinct, expected = np.unique(values, return_inverse=True)
+        ranks, count = ranks_among_distinct(values, bound)
+        np.testing.assert_array_equal(ranks, expected.reshape(-1))
+        assert count == len(distinct)
+
+
+def test_stable_argsort_of_small_integers_is_numpys_stable_argsort():
+    from usdcloth.colouring import stable_argsort_of_small
+
+    rng = np.random.default_rng(12)
+    for values in (rng.integers(0, 40, 10000), rng.integers(0, 2 ** 20, 1000), np.zeros(0, dtype=np.int64)):
+        np.testing.assert_array_equal(stable_argsort_of_small(values), np.argsort(values, kind="stable"))
+
+
+def test_groups_coloured_compiled_together_give_the_python_colouring(monkeypatch):
+    # Past COMPILED_FROM constraints in all, every group takes the compiled loop, small ones too.
+    from usdcloth import colouring
+
+    edges, hinges = edges_and_hinges(grid_triangles(30, 30))
+    constraints = np.concatenate([edges, hinges[:, 2:]])
+    group = np.arange(len(constraints)) % 3
+    monkeypatch.setattr(colouring, "COMPILED_FROM", 10 ** 12)
+    python = colour_in_groups(constraints, group)
+    calls = []
+    real_compiled = colouring._colour_compiled
+    monkeypatch.setattr(colouring, "_colour_compiled", lambda points: calls.append(len(points)) or real_compiled(points))
+    monkeypatch.setattr(colouring, "COMPILED_FROM", len(constraints))  # each group below it, all of them at it
+    compiled = colouring.colour_in_groups(constraints, group)
+    assert sorted(calls) == sorted(np.bincount(group).tolist())
+    for expected, got in zip(python, compiled):
+        np.testing.assert_array_equal(got, expected)
 
 
 def test_constraints_between_two_pinned_points_are_dropped():

@@ -12,18 +12,20 @@ import numpy as np
 COMPILED_FROM = 200_000
 
 
-def colour_constraints(constraint_points: np.ndarray) -> np.ndarray:
+def colour_constraints(constraint_points: np.ndarray, compiled: bool | None = None) -> np.ndarray:
     """Greedy balanced colouring: each constraint takes, among the colours none
     of its points already has, the one used least so far (a new colour only when
     every existing colour conflicts).
 
     ``constraint_points`` is (m, k) point indices per constraint. Returns (m,)
     int32 colours. The count is at most max point degree * k - k + 1 colours.
+    ``compiled``: whether the compiled loop runs it (the same colours; past its 64
+    colours the Python loop does); by default from COMPILED_FROM constraints.
     """
     constraint_points = np.asarray(constraint_points)
     if constraint_points.size == 0:
         return np.zeros(0, dtype=np.int32)
-    if len(constraint_points) >= COMPILED_FROM:
+    if len(constraint_points) >= COMPILED_FROM if compiled is None else compiled:
         colours = _colour_compiled(constraint_points)
         if colours is not None:
             return colours
@@ -72,10 +74,19 @@ def _colour_compiled(constraint_points: np.ndarray) -> np.ndarray | None:
 def colour_offsets(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Return (order, offsets): ``order`` sorts constraints by colour (stable),
     and colour c holds sorted constraints offsets[c]:offsets[c + 1]."""
-    order = np.argsort(colours, kind="stable")
+    order = stable_argsort_of_small(colours)
     counts = np.bincount(colours, minlength=int(colours.max()) + 1 if colours.size else 0)
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
     return order, offsets
+
+
+def stable_argsort_of_small(values: np.ndarray) -> np.ndarray:
+    """``np.argsort(values, kind="stable")`` of non-negative integers: as 16-bit ones where
+    they fit, which numpy sorts by radix (0.34 s -> ~0.05 s for the 1M-point grid's 16M
+    constraints' groups), the same order (a stable sort has only one)."""
+    if values.size and 0 <= int(values.min()) and int(values.max()) < 2 ** 15:
+        values = values.astype(np.int16)
+    return np.argsort(values, kind="stable")
 
 
 def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -89,10 +100,15 @@ def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[
     done = 0
     # Each group's members in ascending order, from one stable sort of all the constraints (not
     # one scan of all of them for each group).
-    by_group = np.argsort(group, kind="stable")
-    _, starts = np.unique(group[by_group], return_index=True)
-    for members in np.split(by_group, starts[1:]) if len(by_group) else []:
-        order, group_offsets = colour_offsets(colour_constraints(constraint_points[members]))
+    by_group = stable_argsort_of_small(group) if group.dtype.kind in "iu" else np.argsort(group, kind="stable")
+    grouped = group[by_group]
+    starts = np.flatnonzero(grouped[1:] != grouped[:-1]) + 1
+    # Where the constraints come to COMPILED_FROM in all, every group takes the compiled loop:
+    # its kernel loads once, and groups below the size would cost more in the Python loop
+    # (the 1M-point grid's 8 smallest groups, 261k constraints).
+    compiled = len(constraint_points) >= COMPILED_FROM
+    for members in np.split(by_group, starts) if len(by_group) else []:
+        order, group_offsets = colour_offsets(colour_constraints(constraint_points[members], compiled))
         orders.append(members[order])
         offsets.append(done + group_offsets[1:])
         done += len(members)

@@ -626,7 +626,8 @@ def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
     axis=0, return_inverse=True)[1]``, which sorts whole rows and took 80 s for the 1M-point
     grid's 16M constraints; here each column becomes a rank of its own (an integer column
     its offset from its least value, any other its place among its sorted values), the
-    ranks one integer key, and the key one sort (about 3 s there)."""
+    ranks one integer key, and the key its rank among the keys present (``ranks_among_distinct``:
+    2.6 s there with two sorts, ~0.5 s without)."""
     key = np.zeros(len(columns[0]), dtype=np.int64)
     combinations = 1
     for column in columns:
@@ -635,13 +636,35 @@ def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
             least = int(column.min())
             rank, radix = column.astype(np.int64) - least, int(column.max()) - least + 1
         else:
-            values, rank = np.unique(column, return_inverse=True)
-            rank, radix = rank.reshape(-1), max(len(values), 1)
+            rank, radix = ranks_among_distinct(column)
+            radix = max(radix, 1)
         combinations *= radix
         if combinations >= 2 ** 62:
             raise ValueError("too many combinations of values for one integer key")
         key = key * radix + rank
-    return np.unique(key, return_inverse=True)[1].reshape(-1)
+    return ranks_among_distinct(key, combinations)[0]
+
+
+def ranks_among_distinct(values: np.ndarray, bound: int | None = None) -> tuple[np.ndarray, int]:
+    """(each value's rank among the distinct values in ascending order, how many there are):
+    ``np.unique(values, return_inverse=True)``'s inverse and length, without its sort where
+    that can be avoided: non-negative integers below ``bound`` (not much above the count)
+    by marking those present, values that come in long runs of equals (a constraint kind's
+    compliance) by their runs."""
+    values = np.asarray(values).reshape(-1)
+    if bound is not None and values.dtype.kind in "iu" and 0 < bound <= 4 * len(values) + 65536:
+        present = np.zeros(bound, dtype=bool)
+        present[values] = True
+        rank_of = np.cumsum(present) - 1
+        return rank_of[values], int(rank_of[-1]) + 1
+    if len(values) > 1:
+        run_starts = np.concatenate([[0], np.flatnonzero(values[1:] != values[:-1]) + 1])
+        if len(run_starts) * 8 <= len(values):
+            distinct, run_rank = np.unique(values[run_starts], return_inverse=True)
+            return np.repeat(run_rank.reshape(-1), np.diff(np.append(run_starts, len(values)))), len(distinct)
+    distinct, rank = np.unique(values, return_inverse=True)
+    return rank.reshape(-1), len(distinct)
+
 
 def direction_classes(pairs: np.ndarray, covered: float = 0.99) -> np.ndarray:
     """A class for each of one mesh's ``pairs`` (its edges, or its hinges' far points) where
