@@ -627,7 +627,7 @@ def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
     grid's 16M constraints; here each column becomes a rank of its own (an integer column
     its offset from its least value, any other its place among its sorted values), the
     ranks one integer key, and the key its rank among the keys present (``ranks_among_distinct``:
-    2.6 s there with two sorts, ~0.5 s without)."""
+    2.7 s there with two sorts, 0.7 s without)."""
     key = np.zeros(len(columns[0]), dtype=np.int64)
     combinations = 1
     for column in columns:
