@@ -124,7 +124,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     for message in scene.warnings if warn is not None else ():
         warn(message)
     model = build_model(scene)
-    scene_seconds = time.perf_counter() - scene_started  # ~17 s for a 1M-point grid on the CPU machine
+    scene_seconds = time.perf_counter() - scene_started  # ~16 s for a 1M-point grid on the CPU machine
     settings = scene.settings
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
     solver_options = dict(iterations=settings.iterations, method=settings.method, device=device,
