@@ -309,8 +309,9 @@ def test_a_run_stopped_by_a_signal_removes_its_streamed_cache(tmp_path, signal_n
                                 str(tmp_path / "out.usdc"), "--device", "cpu", "--progress-lines"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        first = process.stderr.readline()
-        assert first.startswith("progress 1/19999"), first + process.stderr.read()
+        first, second = process.stderr.readline(), process.stderr.readline()
+        assert first.startswith("progress 0/19999"), first + process.stderr.read()  # the stage read
+        assert second.startswith("progress 1/19999"), second + process.stderr.read()
         temporary, = (p.name for p in tmp_path.iterdir() if p.name.startswith(".out."))
         assert temporary.endswith(".usdc")
         process.send_signal(getattr(signal, signal_name))
@@ -323,6 +324,41 @@ def test_a_run_stopped_by_a_signal_removes_its_streamed_cache(tmp_path, signal_n
     assert last == f"usdcloth: stopped by {signal_name}; no output written"
     assert not any(line.startswith("Traceback") for line in err.splitlines())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.usda"]
+
+
+def test_progress_starts_at_zero_once_the_stage_is_read_then_counts_each_frame(tmp_path):
+    from usdcloth.simulate import simulate
+
+    calls = []
+    simulate(str(good_stage(tmp_path)), str(tmp_path / "out.usdc"), device="cpu",
+             progress=lambda done, total: calls.append((done, total)))
+    total = calls[0][1]
+    assert total >= 2 and calls == [(done, total) for done in range(total + 1)]
+
+
+def test_the_terminal_bar_moves_to_each_count_it_is_given(monkeypatch):
+    # tqdm's bar is moved to the count, not one a call: the first call (0) only shows it.
+    from usdcloth.cli import _Progress
+
+    class Bar:
+        def __init__(self, total, **options):
+            self.n, self.total = 0, total
+
+        def update(self, count):
+            self.n += count
+
+        def close(self):
+            pass
+
+    monkeypatch.setitem(sys.modules, "tqdm", type(sys)("tqdm"))
+    sys.modules["tqdm"].tqdm = Bar
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    progress = _Progress(True)
+    progress(0, 5)
+    assert progress.bar.n == 0 and progress.bar.total == 5
+    for done in range(1, 6):
+        progress(done, 5)
+    assert progress.bar.n == 5
 
 
 def test_each_progress_line_is_one_write_with_its_newline(monkeypatch):

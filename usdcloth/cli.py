@@ -221,7 +221,8 @@ def _read_options(args):
 
 class _Progress:
     """A progress bar on a terminal: tqdm when installed, else a plain counter; or, for
-    a plugin reading stderr, one 'progress DONE/TOTAL' line a frame."""
+    a plugin reading stderr, one 'progress DONE/TOTAL' line a frame (and 'progress 0/TOTAL'
+    once the stage is read)."""
 
     def __init__(self, enabled: bool, lines: bool = False):
         self.lines = lines
@@ -245,7 +246,7 @@ class _Progress:
             except ImportError:
                 self.bar = False
         if self.bar:
-            self.bar.update(1)
+            self.bar.update(done - self.bar.n)  # from 0: shown while the model builds
         else:
             sys.stderr.write(f"\rframe {done}/{total}")
             sys.stderr.flush()

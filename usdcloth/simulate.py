@@ -103,8 +103,9 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
     ``warn(message)`` is called for each reader warning before stepping starts
-    and, after it, if the cloth tore (``tearing_warning``); ``progress(done, total)``
-    after each frame. With ``metrics_path``, the
+    and, after it, if the cloth tore (``tearing_warning``); ``progress(0, total)`` once the
+    stage is read (building the model and set-up follow: seconds for a large cloth), then
+    ``progress(done, total)`` after each frame. With ``metrics_path``, the
     per-frame metrics are written there as JSON too. With a max-strain target
     (``cloth:maxStrain``, ``ReadOptions.max_strain``) a frame past it runs again at
     more substeps (``refine.FrameRefiner``). With ``writers`` > 1 the cache is written by
@@ -123,6 +124,8 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     scene = read_stage(input_path, options)
     for message in scene.warnings if warn is not None else ():
         warn(message)
+    if progress is not None:
+        progress(0, scene.stage.frames[1] - scene.stage.frames[0])
     model = build_model(scene)
     scene_seconds = time.perf_counter() - scene_started  # ~16 s for a 1M-point grid on the CPU machine
     settings = scene.settings
