@@ -81,10 +81,10 @@ def colour_offsets(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stable_argsort_of_small(values: np.ndarray) -> np.ndarray:
-    """``np.argsort(values, kind="stable")`` of non-negative integers: as 16-bit ones where
-    they fit, which numpy sorts by radix (0.34 s -> ~0.05 s for the 1M-point grid's 16M
-    constraints' groups), the same order (a stable sort has only one)."""
-    if values.size and 0 <= int(values.min()) and int(values.max()) < 2 ** 15:
+    """``np.argsort(values, kind="stable")``, with non-negative integers sorted as 16-bit
+    ones where they fit, which numpy sorts by radix (0.34 s -> ~0.05 s for the 1M-point
+    grid's 16M constraints' groups), the same order (a stable sort has only one)."""
+    if values.dtype.kind in "iu" and values.size and 0 <= int(values.min()) and int(values.max()) < 2 ** 15:
         values = values.astype(np.int16)
     return np.argsort(values, kind="stable")
 
@@ -100,7 +100,7 @@ def colour_in_groups(constraint_points: np.ndarray, group: np.ndarray) -> tuple[
     done = 0
     # Each group's members in ascending order, from one stable sort of all the constraints (not
     # one scan of all of them for each group).
-    by_group = stable_argsort_of_small(group) if group.dtype.kind in "iu" else np.argsort(group, kind="stable")
+    by_group = stable_argsort_of_small(group)
     grouped = group[by_group]
     starts = np.flatnonzero(grouped[1:] != grouped[:-1]) + 1
     # Where the constraints come to COMPILED_FROM in all, every group takes the compiled loop:
