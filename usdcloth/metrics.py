@@ -125,6 +125,7 @@ class MetricsProbe:
         # The residual C + alpha~ lambda needs the lambdas of every compliant run.
         runs = solver.constraint_runs
         self.residual_measurable = all(run.lambda_start >= 0 or run.compliance == 0.0 for run in runs)
+        self.run_start = None  # the residual's run table, where it is measured and there are runs
         if self.residual_measurable and runs:
             # One launch for every run's constraints, each finding its run among the starts
             # (the runs follow each other from constraint 0; the constraint count last).
@@ -182,7 +183,7 @@ class MetricsProbe:
         reduce(k.energy_metrics, n, [s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass,
                                      solver.gravity, 0.5 * solver.dt], [results])
         # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it.
-        if self.residual_measurable and solver.constraint_runs:
+        if self.run_start is not None:
             reduce(k.residual_metrics, solver.model.constraint_count,
                    [self.run_start, self.run_length_start, self.run_lambda_start, self.run_alpha_tilde,
                     m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
