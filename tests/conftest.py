@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
-from pxr import Gf, Usd, UsdGeom
+from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import quad_grid
 
@@ -67,6 +67,34 @@ def swinging_cloth_stage(path: Path):
     cloth.AddRotateYOp().Set(30.0)
     cloth.AddRotateXOp().Set(-90.0)
     return stage
+
+
+def cape_rig_stage(tmp_path: Path, *, target="/Rig/Shoulders", attached=range(90, 100), mirrored=False):
+    """A 10 x 10 cape 50 cm wide (cm stage, frames 1..12) hung by ``attached`` (its top row) from
+    ``target``, the shoulders of a rig that turns and hops: a capsule collider, moving poses and
+    an attachment. Saved as tmp_path / "in.usda", which it returns."""
+    stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 12))
+    rig = UsdGeom.Xform.Define(stage, "/Rig")
+    turn, hop = rig.AddRotateYOp(), rig.AddTranslateOp()
+    if mirrored:  # a rig's mirrored side: its shoulders (a collider too) and the attachment with it
+        rig.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
+    for time, angle, height in ((1, 0.0, 0.0), (6, 45.0, 30.0), (12, 90.0, 0.0)):
+        turn.Set(angle, time)
+        hop.Set(Gf.Vec3d(0.0, height, 0.0), time)
+    shoulders = UsdGeom.Capsule.Define(stage, "/Rig/Shoulders")
+    shoulders.CreateAxisAttr("X")
+    shoulders.CreateRadiusAttr(8.0)
+    shoulders.CreateHeightAttr(30.0)
+    shoulders.AddTranslateOp().Set(Gf.Vec3d(0.0, 150.0, 0.0))
+    shoulders.GetPrim().ApplyAPI("ClothColliderAPI")
+    cape = add_grid_cloth(stage, "/Cape", 10, 10, size=50.0)
+    cape.AddTranslateOp().Set(Gf.Vec3d(0.0, 135.0, -12.0))
+    prim = cape.GetPrim()
+    prim.GetAttribute("cloth:attachedPoints").Set(list(attached))  # the top row
+    if target:
+        prim.GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path(target)])
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
 
 
 @pytest.fixture

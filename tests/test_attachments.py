@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, new_stage
+from conftest import add_grid_cloth, cape_rig_stage, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
@@ -17,34 +17,9 @@ def world(stage, path, time):
     return local @ matrix[:3, :3] + matrix[3, :3]
 
 
-def cape_stage(tmp_path, *, target="/Rig/Shoulders", attached=range(90, 100), mirrored=False):
-    stage = new_stage(tmp_path / "in.usda", meters_per_unit=0.01, frames=(1, 12))
-    rig = UsdGeom.Xform.Define(stage, "/Rig")
-    turn, hop = rig.AddRotateYOp(), rig.AddTranslateOp()
-    if mirrored:  # a rig's mirrored side: its shoulders (a collider too) and the attachment with it
-        rig.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
-    for time, angle, height in ((1, 0.0, 0.0), (6, 45.0, 30.0), (12, 90.0, 0.0)):
-        turn.Set(angle, time)
-        hop.Set(Gf.Vec3d(0.0, height, 0.0), time)
-    shoulders = UsdGeom.Capsule.Define(stage, "/Rig/Shoulders")
-    shoulders.CreateAxisAttr("X")
-    shoulders.CreateRadiusAttr(8.0)
-    shoulders.CreateHeightAttr(30.0)
-    shoulders.AddTranslateOp().Set(Gf.Vec3d(0.0, 150.0, 0.0))
-    shoulders.GetPrim().ApplyAPI("ClothColliderAPI")
-    cape = add_grid_cloth(stage, "/Cape", 10, 10, size=50.0)
-    cape.AddTranslateOp().Set(Gf.Vec3d(0.0, 135.0, -12.0))
-    prim = cape.GetPrim()
-    prim.GetAttribute("cloth:attachedPoints").Set(list(attached))  # the top row
-    if target:
-        prim.GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path(target)])
-    stage.GetRootLayer().Save()
-    return tmp_path / "in.usda"
-
-
 @pytest.mark.parametrize("mirrored", [False, True])
 def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millimetre(tmp_path, mirrored):
-    source = cape_stage(tmp_path, mirrored=mirrored)
+    source = cape_rig_stage(tmp_path, mirrored=mirrored)
     simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     target = UsdGeom.Xformable(out.GetPrimAtPath("/Rig/Shoulders"))
@@ -62,17 +37,17 @@ def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millim
 
 def test_attached_points_without_a_target_are_an_error(tmp_path):
     with pytest.raises(UsdClothError, match=r"</Cape>\.cloth:attachmentTarget: .*exactly one target"):
-        read_stage(cape_stage(tmp_path, target=None))
+        read_stage(cape_rig_stage(tmp_path, target=None))
 
 
 def test_an_attachment_target_must_exist(tmp_path):
     with pytest.raises(UsdClothError, match=r"target </Nowhere> is not an xformable prim"):
-        read_stage(cape_stage(tmp_path, target="/Nowhere"))
+        read_stage(cape_rig_stage(tmp_path, target="/Nowhere"))
 
 
 def test_attached_point_indices_are_checked(tmp_path):
     with pytest.raises(UsdClothError, match=r"cloth:attachedPoints: index 100 is out of range for 100 points"):
-        read_stage(cape_stage(tmp_path, attached=[5, 100]))
+        read_stage(cape_rig_stage(tmp_path, attached=[5, 100]))
 
 
 def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):

@@ -4,15 +4,15 @@ import json
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, new_stage
+from conftest import add_grid_cloth, cape_rig_stage, new_stage
 from pxr import Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
 from usdcloth.model import build_model
-from usdcloth.reader import read_stage
+from usdcloth.reader import ReadOptions, read_stage
 from usdcloth.reference import ReferenceSolver
 from usdcloth.refine import FrameRefiner
-from usdcloth.report import SettingResult, pareto_front, run_report, setting_label
+from usdcloth.report import SettingResult, default_reference_substeps, pareto_front, run_report, setting_label
 from usdcloth.scene import REFINE_FACTORS
 from usdcloth.solver import Solver
 
@@ -35,13 +35,84 @@ def test_the_float64_reference_mirrors_the_solver_to_float32_round_off(tmp_path)
     np.testing.assert_allclose(solver.positions(), reference.positions(), atol=1e-4)
 
 
-def test_the_report_refuses_colliders(tmp_path):
+def trajectory(source, substeps, **read):
+    """Positions at every frame end of ``source`` read and stepped at ``substeps`` as simulate would."""
+    scene = read_stage(str(source), ReadOptions(substeps=substeps, **read))
+    solver = Solver(build_model(scene), frame_dt=scene.frame_dt, substeps=substeps, device="cpu",
+                    contact_strain_limit=scene.settings.contact_strain_limit)
+    frames = []
+    for _ in range(scene.stage.frames[1] - scene.stage.frames[0]):
+        solver.step_frame()
+        frames.append(solver.positions().astype(np.float64))
+    return frames
+
+
+def test_a_stage_with_a_moving_collider_and_an_attachment_is_measured_against_the_float32_solver(tmp_path):
+    source = cape_rig_stage(tmp_path)
+    results, facts = run_report(str(source), [4, 16], [1], device="cpu", reference_substeps=16)
+    assert facts["reference_precision"] == "float32" and facts["colliders"] == 1
+    coarse, same = results
+    # The reference is the solver itself at 16 substeps, its poses sampled at 16: the same run to the bit.
+    assert same.rms_error_m == 0.0 and same.max_error_m == 0.0
+    # The 4-substep run takes every 4th pose of those: the same as the stage read at 4 substeps.
+    truth, run = trajectory(source, 16), trajectory(source, 4)
+    distances = np.concatenate([np.linalg.norm(a - b, axis=1) for a, b in zip(run, truth)])
+    assert coarse.rms_error_m == pytest.approx(np.sqrt(np.mean(distances ** 2)), rel=1e-12)
+    assert coarse.max_error_m == pytest.approx(distances.max(), rel=1e-12) and coarse.max_error_m > 1e-3
+    assert coarse.penetration_max_m == 0.0 and same.penetration_max_m == 0.0
+    # The reference's own uncertainty: the same solver at 8 substeps against it.
+    half = trajectory(source, 8)
+    distances = np.concatenate([np.linalg.norm(a - b, axis=1) for a, b in zip(half, truth)])
+    assert facts["reference_half_rms_percent"] == pytest.approx(
+        100 * np.sqrt(np.mean(distances ** 2)) / facts["cloth_size_m"], rel=1e-9)
+    assert 0 < facts["reference_half_rms_percent"] < coarse.rms_error_percent
+
+
+def test_moving_poses_need_substeps_that_divide_the_references(tmp_path):
+    with pytest.raises(UsdClothError, match=r"in.usda: the colliders or attachments move.*16 substeps a frame, "
+                                            r"which 3, 6 \(swept"):
+        run_report(str(cape_rig_stage(tmp_path)), [3, 4, 6], [1], device="cpu", reference_substeps=16)
+
+
+def test_the_float64_reference_is_refused_for_colliders_with_the_file_named(tmp_path, run_cli):
+    code, _, err = run_cli("report", cape_rig_stage(tmp_path), "--reference-precision", "float64", "--device", "cpu",
+                           "-o", tmp_path / "report")
+    assert code == 2 and "in.usda: the float64 reference handles cloth and pins only" in err
+    assert not (tmp_path / "report").exists()
+
+
+def test_float32_and_float64_references_give_the_same_errors_on_a_pinned_grid(tmp_path):
+    source = swinging_stage(tmp_path)
+    float64, facts64 = run_report(str(source), [1, 4, 16], [1], device="cpu", reference_substeps=64)
+    float32, facts32 = run_report(str(source), [1, 4, 16], [1], device="cpu", reference_substeps=64,
+                                  reference_precision="float32")
+    assert (facts64["reference_precision"], facts32["reference_precision"]) == ("float64", "float32")
+    for a, b in zip(float64, float32):
+        assert b.rms_error_m == pytest.approx(a.rms_error_m, rel=2e-3)
+    assert facts32["reference_half_rms_percent"] == pytest.approx(facts64["reference_half_rms_percent"], rel=1e-2)
+
+
+@pytest.mark.parametrize("substeps, targets, expected", [
+    ([1, 2, 5, 10, 20], [0.0], 320),  # 16 x 20 is a multiple of 20 already
+    ([3, 7], [0.0], 126),  # lcm 21: 112 rounded up
+    ([2], [0.0, 0.03], 32),  # runs 2, 4, 8 and 16
+    ([3], [0.01], 48),  # runs 3, 6, 12 and 24
+    ([3, 7, 11, 13], [0.0], 208),  # lcm 3003 > 64 x 13: 16 x 13 unrounded
+])
+def test_the_default_reference_substeps(substeps, targets, expected):
+    assert default_reference_substeps(substeps, targets) == expected
+
+
+def test_the_stages_own_setting_is_marked(tmp_path):
     source = swinging_stage(tmp_path)
     stage = Usd.Stage.Open(str(source))
-    UsdGeom.Sphere.Define(stage, "/Ball").GetPrim().ApplyAPI("ClothColliderAPI")
+    scene = UsdGeom.Scope.Define(stage, "/Settings").GetPrim()
+    scene.ApplyAPI("ClothSceneAPI")
+    scene.GetAttribute("cloth:substeps").Set(4)
     stage.GetRootLayer().Save()
-    with pytest.raises(UsdClothError, match="without colliders"):
-        run_report(str(source), [1], [1])
+    results, facts = run_report(str(source), [2, 4], [1], device="cpu", reference_substeps=16)
+    assert [r.default for r in results] == [False, True]
+    assert facts["stage_setting"] == {"substeps": 4, "iterations": 1, "max_strain": 0.0}
 
 
 def result(ms, error, s=1, i=1):

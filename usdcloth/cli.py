@@ -11,6 +11,7 @@ import threading
 from .errors import UsdClothError
 from .scene import SolverMethod
 from .launch_plan import DEFAULT_BLOCK_DIM
+from .reference import REFERENCE_PRECISIONS
 
 EXIT_USER_ERROR = 2
 
@@ -137,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
     show.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
 
     report = commands.add_parser("report", help="speed against error for a sweep of substeps and iterations")
-    report.add_argument("input", metavar="IN", help="USD stage with cloth (no colliders or attachments)")
+    report.add_argument("input", metavar="IN", help="USD stage with cloth")
     report.add_argument("--substeps", type=_positive_ints, default=[1, 2, 5, 10, 20], metavar="LIST",
                         help="comma-separated substep counts (default 1,2,5,10,20)")
     report.add_argument("--iterations", type=_positive_ints, default=[1, 2, 5], metavar="LIST",
@@ -147,7 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
                         help="max-strain targets to sweep too (0.03 for 3%%; 0, the default, runs every frame at "
                              "its substeps)")
     report.add_argument("--reference-substeps", type=_positive_int, metavar="N",
-                        help="substeps of the float64 reference (default 16 x the largest in --substeps)")
+                        help="substeps of the reference (default 16 x the largest in --substeps, rounded up to "
+                             "a common multiple of the counts swept)")
+    report.add_argument("--reference-precision", choices=REFERENCE_PRECISIONS, default="auto",
+                        help="float64: numpy on the host, cloth and pins only; float32: the solver itself on "
+                             "--device (colliders and attachments too, ~25x faster on the CPU); auto (the "
+                             "default): float64 where the stage allows it")
     report.add_argument("--frames", type=_frame_range, metavar="A:B", help="frame range (default: the stage's)")
     report.add_argument("--device", metavar="D", help="cpu, cuda or cuda:N")
     report.add_argument("-o", "--output", default="report", metavar="FOLDER",
@@ -328,7 +334,8 @@ def _run(args) -> int:
 
         results, facts = run_report(args.input, args.substeps, args.iterations, device=args.device,
                                     reference_substeps=args.reference_substeps, frames=args.frames,
-                                    max_strains=args.max_strains, progress=lambda line: print(line, file=sys.stderr))
+                                    max_strains=args.max_strains, reference_precision=args.reference_precision,
+                                    progress=lambda line: print(line, file=sys.stderr))
         written = write_report(results, facts, args.output)
         print(markdown_table(results, facts), end="")
         print("wrote " + ", ".join(str(p) for p in written))

@@ -50,6 +50,7 @@ class ReadOptions:
     max_strain: float | None = None
     coarse_prolongation: bool | None = None
     prim_paths: tuple[str, ...] | None = None
+    finest_substeps: int | None = None  # SolverSettings.finest_substeps: poses for finer runs than the stage's
     strict: bool = True  # raise on the first problem; else record it and skip the prim
 
 
@@ -509,7 +510,8 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
         settings.contact_strain_limit = reader.flag("cloth:contactStrainLimit")
         settings.coarse_prolongation = reader.flag("cloth:coarseProlongation")
         settings.max_strain = reader.number("cloth:maxStrain", minimum=0.0)
-    for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain", "coarse_prolongation"):
+    for name in ("substeps", "iterations", "method", "contact_strain_limit", "max_strain", "coarse_prolongation",
+                 "finest_substeps"):
         override = getattr(options, name)
         if override is not None:
             setattr(settings, name, override)

@@ -5,7 +5,8 @@ Gauss-Seidel XPBD distance constraints, long-range attachments, velocities)
 in double precision (the coarse levels of free cloth carried down too), so that running it with many more substeps than a
 setting under test gives a converged trajectory of our own model to measure
 that setting's error against. Colliders and attachments are not mirrored:
-``ReferenceSolver`` refuses scenes that have them.
+``ReferenceSolver`` refuses scenes that have them (``usdcloth report`` takes the
+float32 solver itself at many substeps there).
 """
 
 from __future__ import annotations
@@ -16,11 +17,21 @@ from .errors import UsdClothError
 from .model import Model, is_unilateral
 
 
+# ``usdcloth report --reference-precision``: float64 (this mirror), float32 (the solver itself), or
+# auto (float64 where this mirrors the stage).
+REFERENCE_PRECISIONS = ("auto", "float64", "float32")
+
+
 class ReferenceSolver:
     """Float64 Gauss-Seidel XPBD on the host: ``step_frame`` and ``positions`` like Solver."""
 
+    @staticmethod
+    def mirrors(model: Model) -> bool:
+        """Whether the model has only what this mirror steps: cloth and pins (no colliders or attachments)."""
+        return not (model.colliders or len(model.attachment_point) or len(model.surface_attachment_point))
+
     def __init__(self, model: Model, *, frame_dt: float, substeps: int, iterations: int = 1):
-        if model.colliders or len(model.attachment_point) or len(model.surface_attachment_point):
+        if not self.mirrors(model):
             raise UsdClothError("the float64 reference handles cloth and pins only (no colliders or "
                                 "attachments)")
         self.model = model

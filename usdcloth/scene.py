@@ -143,12 +143,16 @@ class SolverSettings:
     max_strain: float = 0.0
     coarse_prolongation: bool = True  # a drape's coarse levels carried down to its points (model.Prolongation)
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, -9.81, 0.0]))  # [m/s^2]
+    # Substeps a frame to sample the poses at where runs finer than these settings need them
+    # (``usdcloth report``'s reference); 0: the finest these settings run (pose_substeps).
+    finest_substeps: int = 0
 
     @property
     def pose_substeps(self) -> int:
         """Substeps a frame at whose boundaries collider and attachment poses are sampled:
-        the finest a frame may run at (REFINE_FACTORS' last with a max-strain target)."""
-        return self.substeps * (REFINE_FACTORS[-1] if self.max_strain > 0 else 1)
+        ``finest_substeps`` where set, else the finest a frame may run at (REFINE_FACTORS'
+        last with a max-strain target)."""
+        return self.finest_substeps or self.substeps * (REFINE_FACTORS[-1] if self.max_strain > 0 else 1)
 
 
 @dataclass
