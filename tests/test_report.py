@@ -109,10 +109,13 @@ def test_the_stages_own_setting_is_marked(tmp_path):
     scene = UsdGeom.Scope.Define(stage, "/Settings").GetPrim()
     scene.ApplyAPI("ClothSceneAPI")
     scene.GetAttribute("cloth:substeps").Set(4)
+    scene.GetAttribute("cloth:maxStrain").Set(0.03)  # a float: 0.029999999329447746
     stage.GetRootLayer().Save()
-    results, facts = run_report(str(source), [2, 4], [1], device="cpu", reference_substeps=16)
-    assert [r.default for r in results] == [False, True]
-    assert facts["stage_setting"] == {"substeps": 4, "iterations": 1, "max_strain": 0.0}
+    results, facts = run_report(str(source), [2, 4], [1], device="cpu", reference_substeps=32,
+                                max_strains=[0.0, 0.03])
+    assert [(r.substeps, r.max_strain_target, r.default) for r in results] == [
+        (2, 0.0, False), (2, 0.03, False), (4, 0.0, False), (4, 0.03, True)]
+    assert facts["stage_setting"] == {"substeps": 4, "iterations": 1, "max_strain": pytest.approx(0.03)}
 
 
 def result(ms, error, s=1, i=1):

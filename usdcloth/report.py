@@ -176,7 +176,8 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
             for target in max_strains:
                 results.append(_run_setting(model, scene.frame_dt, s, i, target, solver_options, truth, size))
                 r = results[-1]
-                r.default = (s, i, target) == stage_setting
+                # cloth:maxStrain is a float attribute: 0.1 there is 0.1 to float32's round-off only.
+                r.default = (s, i) == stage_setting[:2] and math.isclose(target, stage_setting[2], rel_tol=1e-6)
                 if progress is not None:
                     refined = f", target {100 * target:g}% ({r.refined_frames} frames refined)" if target else ""
                     progress(f"{s} x {i}{refined}: {r.ms_per_frame:.2f} ms/frame, RMS error "
