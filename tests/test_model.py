@@ -7,7 +7,7 @@ import pytest
 
 from usdcloth.colouring import colour_constraints, colour_in_groups, colour_offsets
 from usdcloth.shapes import quad_grid
-from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, dihedral_angles, direction_classes,
+from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, cross_rows, dihedral_angles, direction_classes,
                             distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers,
                             vertex_masses)
 from usdcloth.reader import triangulate
@@ -450,3 +450,13 @@ def test_renumbering_particles_along_a_z_curve_changes_no_position(scene_name):
     original, moved = (solver.positions() for solver in solvers)
     assert np.abs(original - model.particle_position).max() > 0.01
     assert np.array_equal(original[order], moved)  # the same Gauss-Seidel, bit for bit
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_cross_rows_gives_np_cross_to_the_bit(dtype):
+    rng = np.random.default_rng(7)
+    a, b = (rng.normal(size=(1000, 3)).astype(dtype) for _ in range(2))
+    for left, right in ((a, b), (b, a), (a[:1], b)):  # a row against every row too
+        product = cross_rows(left, right)
+        assert product.dtype == dtype and np.array_equal(product, np.cross(left, right))
+    np.testing.assert_array_equal(cross_rows(np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])), [[0, 0, 1.0]])

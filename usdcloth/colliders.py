@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import cross_rows
+
 # How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
 # closest-point queries are most of a draped cloth's collision time; against Warp's choice on
 # CUDA (LBVH, 4 triangles a leaf), SAH with 2 a leaf cut them by 19-22% on an H100 (the mesh
@@ -67,7 +69,7 @@ def has_slivers(points: np.ndarray, triangles: np.ndarray) -> bool:
     corners = np.asarray(points, dtype=np.float32)
     a, b, c = (corners[triangles[:, k]] for k in range(3))
     e0, e1, e2 = b - a, c - a, c - b
-    normal = np.cross(e0, e1)
+    normal = cross_rows(e0, e1)
 
     def squared(v):
         return np.einsum("ij,ij->i", v, v)
