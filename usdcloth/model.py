@@ -222,8 +222,11 @@ def vertex_masses(points: np.ndarray, triangles: np.ndarray, density: float) -> 
 def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Unique edges (e, 2) and, for every interior edge shared by exactly two
     triangles, its hinge (i, j, k, l): the edge's points i, j and the points k, l
-    opposite it in its two triangles (h, 4). Found by sorting half-edges."""
-    triangles = np.asarray(triangles, dtype=np.int64)
+    opposite it in its two triangles (h, 4). Found by sorting half-edges, in int32 where the
+    indices fit (half the bytes to sort and gather: 1.6 -> 0.9 s for the 1M-point grid)."""
+    triangles = np.asarray(triangles)
+    fits = triangles.size == 0 or int(triangles.max()) < np.iinfo(np.int32).max
+    triangles = triangles.astype(np.int32 if fits else np.int64, copy=False)
     half_a = triangles.reshape(-1)
     half_b = np.roll(triangles, -1, axis=1).reshape(-1)
     opposite = np.roll(triangles, -2, axis=1).reshape(-1)
@@ -237,8 +240,8 @@ def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     run_start = np.flatnonzero(new_edge)
     run_length = np.diff(np.append(run_start, lo.size))
     pairs = run_start[run_length == 2]
+    pairs = pairs[opposite[pairs] != opposite[pairs + 1]]  # not two copies of one triangle
     hinges = np.stack([lo[pairs], hi[pairs], opposite[pairs], opposite[pairs + 1]], axis=1)
-    hinges = hinges[hinges[:, 2] != hinges[:, 3]]
     return edges.astype(np.int32), hinges.astype(np.int32)
 
 
@@ -571,17 +574,19 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         ranges.append(ClothRange(cloth.path, offset, count))
         offset += count
 
-    points = np.concatenate(constraint_points).astype(np.int32)
-    rest = np.concatenate(rest_lengths)
-    compliance = np.concatenate(compliances)
-    kind = np.concatenate(kinds)
-    group = np.concatenate(solve_groups)
-    direction = np.concatenate(directions)
-    # Constraints with both ends pinned can never move anything: drop them.
+    # Constraints with both ends pinned can never move anything: drop them, from each part
+    # before they are joined (only the parts that have such: the mesh's constraints along a
+    # pinned edge; ~2.5 -> ~0.35 s for the 1M-point grid's 16M constraints).
     inv_mass_all = np.concatenate(inv_masses)
-    movable = (inv_mass_all[points[:, 0]] + inv_mass_all[points[:, 1]]) > 0
-    points, rest, compliance, kind, group, direction = (points[movable], rest[movable], compliance[movable],
-                                                        kind[movable], group[movable], direction[movable])
+    free = inv_mass_all > 0
+    parts = [constraint_points, rest_lengths, compliances, kinds, solve_groups, directions]
+    for index, ends in enumerate(constraint_points):
+        movable = free[ends[:, 0]] | free[ends[:, 1]]
+        if not movable.all():
+            for part in parts:
+                part[index] = part[index][movable]
+    points, rest, compliance, kind, group, direction = (np.concatenate(part) for part in parts)
+    points = points.astype(np.int32, copy=False)  # int32 already unless a part's offset outgrew it
     level = -group  # the coarse level, 0 for the mesh's constraints
     # Long-range levels coarse to fine before the mesh's own constraints: like a multigrid
     # V-cycle's way down, each level starts from one its ancestors already settled. Within
