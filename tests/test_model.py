@@ -8,8 +8,8 @@ import pytest
 from usdcloth.colouring import colour_constraints, colour_in_groups, colour_offsets
 from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, cross_rows, dihedral_angles, direction_classes,
-                            distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, nearest_pins, tethers,
-                            vertex_masses)
+                            distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, movable_points_only,
+                            nearest_pins, tethers, vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -416,6 +416,19 @@ def test_compiled_shortest_paths_give_the_python_search(monkeypatch):
     for expected, got in zip(python, compiled):
         np.testing.assert_array_equal(got, expected)
     assert np.isfinite(python[1]).all() and python[2][317] == 317
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_an_end_that_never_moves_conflicts_with_nothing(compiled):
+    # 70 tethers from one pinned point (-1, movable_points_only) and a chain 0-1-2-3 beside them.
+    star = np.stack([np.full(70, -1), np.arange(10, 80)], axis=1)
+    chain = np.array([[0, 1], [1, 2], [2, 3]])
+    colours = colour_constraints(np.concatenate([star, chain]), compiled)
+    assert (colours[:70] == colours[0]).all() and len(set(colours[70:].tolist())) == 2
+    assert colours[70] != colours[71] != colours[72]
+    inv_mass = np.array([0.0, 1.0, 1.0])
+    np.testing.assert_array_equal(movable_points_only(np.array([[0, 1], [1, 2], [2, 0]]), inv_mass),
+                                  [[-1, 1], [1, 2], [2, -1]])
 
 
 def test_colouring_past_64_colours_falls_back_to_python(monkeypatch):

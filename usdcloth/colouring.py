@@ -17,8 +17,9 @@ def colour_constraints(constraint_points: np.ndarray, compiled: bool | None = No
     of its points already has, the one used least so far (a new colour only when
     every existing colour conflicts).
 
-    ``constraint_points`` is (m, k) point indices per constraint. Returns (m,)
-    int32 colours. The count is at most max point degree * k - k + 1 colours.
+    ``constraint_points`` is (m, k) point indices per constraint; an index below 0 is a
+    point that never moves, which conflicts with nothing (``model.movable_points_only``).
+    Returns (m,) int32 colours. The count is at most max point degree * k - k + 1 colours.
     ``compiled``: whether the compiled loop runs it (the same colours; past its 64
     colours the Python loop does); by default from COMPILED_FROM constraints.
     """
@@ -33,6 +34,7 @@ def colour_constraints(constraint_points: np.ndarray, compiled: bool | None = No
     sizes: list[int] = []
     colours = np.empty(len(constraint_points), dtype=np.int32)
     for index, points in enumerate(constraint_points.tolist()):
+        points = [point for point in points if point >= 0]
         busy = 0
         for point in points:
             busy |= point_masks.get(point, 0)
@@ -59,7 +61,7 @@ def _colour_compiled(constraint_points: np.ndarray) -> np.ndarray | None:
 
     wp = init_warp()
     points = wp.array(np.ascontiguousarray(constraint_points, dtype=np.int32), dtype=wp.int32, device="cpu")
-    point_count = int(constraint_points.max()) + 1
+    point_count = max(int(constraint_points.max()) + 1, 1)  # the ends below 0 have no mask
     point_mask = wp.zeros(point_count, dtype=wp.int64, device="cpu")
     colour_size = wp.zeros(64, dtype=wp.int32, device="cpu")
     colours = wp.zeros(len(constraint_points), dtype=wp.int32, device="cpu")

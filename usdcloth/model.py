@@ -417,13 +417,12 @@ def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarr
 
 def movable_points_only(constraint_points: np.ndarray, inv_mass: np.ndarray) -> np.ndarray:
     """The constraints' points for colouring: each end that never moves (inverse mass 0:
-    pinned or attached) replaced by an index of its own past the last point. Constraints
-    that share only such a point do not conflict (none of them moves it), so one pass can
-    hold them all: every point's attachment to one pin would otherwise need as many
-    colours, one launch each, as the pin has attachments."""
+    pinned or attached) replaced by -1, which ``colour_constraints`` takes for a point that
+    conflicts with nothing. Constraints that share only such a point do not conflict (none
+    of them moves it), so one pass can hold them all: every point's attachment to one pin
+    would otherwise need as many colours, one launch each, as the pin has attachments."""
     points = np.array(constraint_points, dtype=np.int64, copy=True)
-    fixed = inv_mass[points] == 0.0
-    points[fixed] = len(inv_mass) + np.flatnonzero(fixed.reshape(-1))
+    points[inv_mass[points] == 0.0] = -1
     return points
 
 

@@ -16,7 +16,8 @@ def greedy_balanced_colour(
     overflow: wp.array(dtype=wp.int32),
 ):
     """Launched with dim 1: each constraint in turn takes the least-used colour none of
-    its points has (a new colour only when every colour in use conflicts)."""
+    its points has (a new colour only when every colour in use conflicts); a point index
+    below 0 never moves and conflicts with nothing."""
     count = constraint_points.shape[0]
     arity = constraint_points.shape[1]
     used = int(0)
@@ -24,7 +25,9 @@ def greedy_balanced_colour(
     for index in range(count):
         busy = wp.int64(0)
         for a in range(arity):
-            busy = busy | point_mask[constraint_points[index, a]]
+            p = constraint_points[index, a]
+            if p >= 0:
+                busy = busy | point_mask[p]
         best = int(-1)
         best_size = int(0)
         for colour in range(used):
@@ -43,4 +46,5 @@ def greedy_balanced_colour(
         bit = one << wp.int64(best)
         for a in range(arity):
             p = constraint_points[index, a]
-            point_mask[p] = point_mask[p] | bit
+            if p >= 0:
+                point_mask[p] = point_mask[p] | bit
