@@ -165,7 +165,7 @@ def test_the_kernels_load_before_the_frames_are_timed(small_stage, tmp_path, mon
 
 
 def test_reading_the_scene_and_building_its_model_are_timed_apart_from_set_up(small_stage, tmp_path, monkeypatch):
-    # A large cloth's model takes seconds to build (~16 s at 1M points on the CPU machine):
+    # A large cloth's model takes seconds to build (~10 s at 1M points on the CPU machine):
     # the summary says so rather than leaving it out of both figures.
     from usdcloth import simulate as simulate_module
 

@@ -127,7 +127,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     if progress is not None:
         progress(0, scene.stage.frames[1] - scene.stage.frames[0])
     model = build_model(scene)
-    scene_seconds = time.perf_counter() - scene_started  # ~16 s for a 1M-point grid on the CPU machine
+    scene_seconds = time.perf_counter() - scene_started  # ~12 s for a 1M-point grid on the CPU machine
     settings = scene.settings
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
     solver_options = dict(iterations=settings.iterations, method=settings.method, device=device,
