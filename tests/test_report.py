@@ -136,6 +136,11 @@ def test_report_errors_fall_with_substeps_and_files_are_written(tmp_path, run_cl
     errors = [s["rms_error_m"] for s in document["settings"]]
     assert errors[0] > errors[1] > errors[2] > 0
     assert document["facts"]["reference_substeps"] == 64
+    # The reference's own lines come first: it runs before every setting.
+    lines = err.splitlines()
+    assert lines[0] == "reference: float64, 64 substeps x 1 iterations, 12 frames, then at half the substeps"
+    half = document["facts"]["reference_half_rms_percent"]
+    assert lines[1].endswith(f"at half its substeps {half:.3f}% RMS of size from it") and lines[2].startswith("1 x 1:")
     assert "| 16 x 1 |" in out and (tmp_path / "report" / "report.md").read_text().count("\n| ") >= 4
     png = tmp_path / "report" / "report.png"
     assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -157,6 +157,9 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     precision = reference_precision_for(model, settings.method, reference_precision, path)
     solver_options = dict(method=settings.method, contact_strain_limit=settings.contact_strain_limit, device=device)
     frame_count = scene.stage.frames[1] - scene.stage.frames[0]
+    if progress is not None:  # the reference alone can take minutes (the tablecloth's: 2 on the CPU)
+        progress(f"reference: {precision}, {reference_substeps} substeps x {max(iterations)} iterations, "
+                 f"{frame_count} frames, then at half the substeps")
     started = time.perf_counter()
     truth = reference_trajectory(model, scene.frame_dt, reference_substeps, max(iterations), frame_count,
                                  solver_options, precision)
@@ -166,9 +169,12 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     half_rms = half_max = None  # no half where moving poses sampled at an odd count have none
     if reference_substeps >= 2 and (reference_substeps % 2 == 0 or not model.has_moving_poses):
         half = reference_trajectory(model, scene.frame_dt, reference_substeps // 2, max(iterations), frame_count,
-                                       solver_options, precision)
+                                    solver_options, precision)
         half_rms, half_max = (100 * value / size for value in
                               rms_and_max([np.linalg.norm(a - b, axis=1) for a, b in zip(half, truth)]))
+        if progress is not None:
+            progress(f"reference: {reference_seconds:.1f} s; at half its substeps {half_rms:.3f}% RMS of size "
+                     "from it")
     stage_setting = (settings.substeps, settings.iterations, settings.max_strain)
     results = []
     for s in substeps:
