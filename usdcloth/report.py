@@ -157,17 +157,19 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     precision = reference_precision_for(model, settings.method, reference_precision, path)
     solver_options = dict(method=settings.method, contact_strain_limit=settings.contact_strain_limit, device=device)
     frame_count = scene.stage.frames[1] - scene.stage.frames[0]
+    # Moving poses sampled at an odd count have no half of them to run the reference at.
+    runs_half = reference_substeps >= 2 and (reference_substeps % 2 == 0 or not model.has_moving_poses)
     if progress is not None:  # the reference alone can take minutes (the tablecloth's: 2 on the CPU)
         progress(f"reference: {precision}, {reference_substeps} substeps x {max(iterations)} iterations, "
-                 f"{frame_count} frames, then at half the substeps")
+                 f"{frame_count} frames" + (", then at half the substeps" if runs_half else ""))
     started = time.perf_counter()
     truth = reference_trajectory(model, scene.frame_dt, reference_substeps, max(iterations), frame_count,
                                  solver_options, precision)
     reference_seconds = time.perf_counter() - started
     extent = model.particle_position.max(axis=0) - model.particle_position.min(axis=0)
     size = float(np.linalg.norm(extent))
-    half_rms = half_max = None  # no half where moving poses sampled at an odd count have none
-    if reference_substeps >= 2 and (reference_substeps % 2 == 0 or not model.has_moving_poses):
+    half_rms = half_max = None
+    if runs_half:
         half = reference_trajectory(model, scene.frame_dt, reference_substeps // 2, max(iterations), frame_count,
                                     solver_options, precision)
         half_rms, half_max = (100 * value / size for value in
