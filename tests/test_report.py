@@ -12,7 +12,8 @@ from usdcloth.model import build_model
 from usdcloth.reader import ReadOptions, read_stage
 from usdcloth.reference import ReferenceSolver
 from usdcloth.refine import FrameRefiner
-from usdcloth.report import SettingResult, default_reference_substeps, pareto_front, run_report, setting_label
+from usdcloth.report import (SettingResult, default_reference_substeps, markdown_table, pareto_front, run_report,
+                             setting_label)
 from usdcloth.scene import REFINE_FACTORS
 from usdcloth.solver import Solver
 
@@ -72,6 +73,13 @@ def test_moving_poses_need_substeps_that_divide_the_references(tmp_path):
     with pytest.raises(UsdClothError, match=r"in.usda: the colliders or attachments move.*16 substeps a frame, "
                                             r"which 3, 6 \(swept"):
         run_report(str(cape_rig_stage(tmp_path)), [3, 4, 6], [1], device="cpu", reference_substeps=16)
+
+
+def test_moving_poses_sampled_at_an_odd_count_give_no_half_substeps_figure(tmp_path):
+    results, facts = run_report(str(cape_rig_stage(tmp_path)), [3], [1], device="cpu", reference_substeps=9,
+                                frames=(1, 4))
+    assert facts["reference_half_rms_percent"] is None and results[0].rms_error_m > 0
+    assert "half its substeps" not in markdown_table(results, facts)
 
 
 def test_the_float64_reference_is_refused_for_colliders_with_the_file_named(tmp_path, run_cli):
