@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 from conftest import add_grid_cloth, new_stage
 
-from usdcloth.metrics import (_BINS_PER_DECADE, _LOWEST_LOG10, MetricsProbe, percentile_from_histogram,
-                              percentiles_from_histograms)
+from usdcloth.metrics import _BINS_PER_DECADE, _LOWEST_LOG10, MetricsProbe, percentiles_from_histograms
 from usdcloth.model import build_model, particle_model
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.solver import Solver
@@ -119,8 +118,8 @@ def test_reductions_in_blocks_of_many_lanes_match_numpy():
 
 
 def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
-    assert percentile_from_histogram(np.zeros(10, dtype=int), 0.99) == 0.0
-    assert percentile_from_histogram(np.array([5, 0, 0]), 0.99) == 0.0
+    assert percentiles_from_histograms(np.zeros((1, 10), dtype=int), 0.99).tolist() == [0.0]
+    assert percentiles_from_histograms(np.array([[5, 0, 0]]), 0.99).tolist() == [0.0]
 
 
 def test_each_rows_percentile_is_the_upper_edge_of_the_bin_its_quantile_reaches():
@@ -133,7 +132,7 @@ def test_each_rows_percentile_is_the_upper_edge_of_the_bin_its_quantile_reaches(
     edge = lambda index: 10.0 ** (_LOWEST_LOG10 + index / _BINS_PER_DECADE)
     expected = [edge(5), edge(9), edge(3), 0.0]
     assert percentiles_from_histograms(histograms, 0.99).tolist() == expected
-    assert [percentile_from_histogram(row, 0.99) for row in histograms] == expected
+    assert [percentiles_from_histograms(row[None], 0.99)[0] for row in histograms] == expected  # each row alone
     assert percentiles_from_histograms(histograms, 1.0).tolist() == [edge(5), edge(9), edge(200), 0.0]
 
 

@@ -55,15 +55,10 @@ class FrameMetrics:
         return row
 
 
-def percentile_from_histogram(histogram: np.ndarray, fraction: float) -> float:
-    """Upper edge of the strain bin holding the ``fraction`` quantile (0 if all in bin 0)."""
-    return float(percentiles_from_histograms(np.asarray(histogram)[None], fraction)[0])
-
-
 def percentiles_from_histograms(histograms: np.ndarray, fraction: float) -> np.ndarray:
-    """``percentile_from_histogram`` of each row of ``histograms`` ((rows, bins) counts) at
-    once: (rows,) float64, 0 where the quantile is in bin 0 or a row is empty (one numpy
-    pass for a run's rows, where a call a row cost ~60 us)."""
+    """For each row of ``histograms`` ((rows, bins) strain counts), the upper edge of the bin
+    holding its ``fraction`` quantile: (rows,) float64, 0 where the quantile is in bin 0 or a
+    row is empty (one numpy pass for a run's rows, where a call a row cost ~60 us)."""
     cumulative = np.cumsum(histograms, axis=1)
     # The first bin whose running count reaches fraction x total (searchsorted's left side).
     index = (cumulative < fraction * cumulative[:, -1:]).sum(axis=1)
