@@ -56,6 +56,12 @@ def model_at(model: Model, substeps: int) -> Model:
                                pose_substeps=substeps)
 
 
+def solver_at(model: Model, substeps: int, **solver_options) -> Solver:
+    """A ``Solver`` of ``model`` at ``substeps`` a frame (a divisor of model.pose_substeps),
+    its moving poses subsampled to them (``model_at``)."""
+    return Solver(model_at(model, substeps), substeps=substeps, **solver_options)
+
+
 class FrameRefiner:
     """Steps ``model`` frame by frame at ``substeps``, running a frame again at each of
     REFINE_FACTORS' multiples while its max edge strain passes ``max_strain`` [-],
@@ -63,8 +69,8 @@ class FrameRefiner:
 
     def __init__(self, model: Model, *, max_strain: float, frame_dt: float, substeps: int, **solver_options):
         self.max_strain = float(max_strain)
-        self.solvers = [Solver(model_at(model, substeps * factor), frame_dt=frame_dt, substeps=substeps * factor,
-                               **solver_options) for factor in REFINE_FACTORS]
+        self.solvers = [solver_at(model, substeps * factor, frame_dt=frame_dt, **solver_options)
+                        for factor in REFINE_FACTORS]
         self.probes = [MetricsProbe(solver) for solver in self.solvers]
         self.frames_at = {factor: 0 for factor in REFINE_FACTORS}  # frames kept at each factor
         self._frames_stepped = [0] * len(REFINE_FACTORS)  # attempts each solver has run

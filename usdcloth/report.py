@@ -33,9 +33,8 @@ from .metrics import MetricsProbe
 from .model import Model, build_model
 from .reader import ReadOptions, read_stage
 from .reference import REFERENCE_PRECISIONS, ReferenceSolver
-from .refine import FrameRefiner, model_at
+from .refine import FrameRefiner, solver_at
 from .scene import REFINE_FACTORS, SolverMethod
-from .solver import Solver
 from .warp_runtime import init_warp, resolve_device
 
 # The reference's substeps by default: this many times the largest count swept, or more
@@ -116,8 +115,7 @@ def reference_trajectory(model: Model, frame_dt: float, substeps: int, iteration
     if precision == "float64":
         reference = ReferenceSolver(model, frame_dt=frame_dt, substeps=substeps, iterations=iterations)
     else:
-        reference = Solver(model_at(model, substeps), frame_dt=frame_dt, substeps=substeps, iterations=iterations,
-                           **solver_options)
+        reference = solver_at(model, substeps, frame_dt=frame_dt, iterations=iterations, **solver_options)
     truth = []
     for _ in range(frame_count):
         reference.step_frame()
@@ -215,8 +213,7 @@ def _run_setting(model, frame_dt: float, substeps: int, iterations: int, target:
         for each in refiner.solvers:  # captured here, not inside the first frame each refines
             each.prepare()
     else:
-        solver = Solver(model_at(model, substeps), frame_dt=frame_dt, substeps=substeps, iterations=iterations,
-                        **solver_options)
+        solver = solver_at(model, substeps, frame_dt=frame_dt, iterations=iterations, **solver_options)
     probe = MetricsProbe(solver)
     start_energy = probe.measure(0).total_energy
     errors, metrics, seconds = [], [], 0.0
