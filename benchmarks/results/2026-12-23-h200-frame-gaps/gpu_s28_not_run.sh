@@ -1,8 +1,8 @@
 #!/bin/bash
 # Not run: no device machine could be had in the twenty-eighth session (2026-12-24).
-# Twenty-eighth session: HEAD against cde01c5 (ab_head_pkg) end to end, simulate under a
-# transform at 64^2 and 256^2 (one writer); building the 1M grid's model on this host, both
-# trees; usdcloth report on the cape sample on the GPU (the float32 reference there).
+# The twenty-seventh session's unrun comparison, HEAD against cde01c5 (ab_head_pkg): simulate
+# end to end under a transform at 64^2 and 256^2 (one writer) and building the 1M grid's model on
+# this host, both trees; then usdcloth report on the cape sample on the GPU (the float32 reference).
 export PYTHONPATH=/tmp/site:$PWD WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1
 R=$OUT/r; mkdir -p $R
 HEAD_TREE="env PYTHONPATH=$PWD/ab_head_pkg:/tmp/site"
