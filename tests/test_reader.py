@@ -1,5 +1,6 @@
 """Stage reader: units, axes, transforms, settings and the population mask."""
 
+import re
 import types
 
 import numpy as np
@@ -383,6 +384,21 @@ def test_population_mask_reads_only_the_named_subtrees(tmp_path):
     assert [c.path for c in scene.cloths] == ["/A/Cloth"]
     with pytest.raises(UsdClothError, match="cloth:density"):
         read_stage(tmp_path / "s.usda")
+
+
+@pytest.mark.parametrize("prim_path, message", [
+    ("/A/Clth", "</A/Clth>: no such prim on the stage"),
+    ("A", "not an absolute prim path: 'A'"),
+    ("/A/../B", "not an absolute prim path"),
+])
+def test_population_mask_names_a_path_that_is_not_a_prim_of_the_stage(tmp_path, prim_path, message):
+    # A typo in --prims would otherwise mask every prim out and read as "no cloth on the stage".
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage, "/A/Cloth")
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=re.escape(message)) as error:
+        read_stage(tmp_path / "s.usda", ReadOptions(prim_paths=("/A/Cloth", prim_path)))
+    assert str(error.value).startswith(str(tmp_path / "s.usda"))
 
 
 def test_pinned_points_and_initial_velocities_are_read(tmp_path):

@@ -67,8 +67,10 @@ def open_stage(path: str, prim_paths=None):
         if prim_paths:
             mask = Usd.StagePopulationMask()
             for prim_path in prim_paths:
-                if not Sdf.Path.IsValidPathString(prim_path):
-                    raise UsdClothError(f"not a prim path: {prim_path!r}", file=path)
+                if not (Sdf.Path.IsValidPathString(prim_path) and Sdf.Path(prim_path).IsAbsolutePath()
+                        and Sdf.Path(prim_path).IsPrimPath()):
+                    raise UsdClothError(f"not an absolute prim path: {prim_path!r} (such as /World/Cloth)",
+                                        file=path)
                 mask.Add(Sdf.Path(prim_path))
             stage = Usd.Stage.OpenMasked(path, mask)
         else:
@@ -79,6 +81,10 @@ def open_stage(path: str, prim_paths=None):
         raise UsdClothError(f"cannot open as USD ({detail})", file=path) from None
     if stage is None:
         raise UsdClothError("cannot open as USD", file=path)
+    for prim_path in prim_paths or ():
+        # A mistyped path masks everything out; say which one, not "no cloth".
+        if not stage.GetPrimAtPath(prim_path):
+            raise UsdClothError("no such prim on the stage (a --prims path)", file=path, prim=prim_path)
     return stage
 
 
