@@ -207,7 +207,8 @@ def test_bad_stage_gets_one_line_and_no_output(tmp_path, run_cli, make, expected
 
 @pytest.mark.parametrize("input_name, content, expected", [
     ("missing.usda", None, "missing.usda: no such file"),
-    ("garbage.usda", "#usda 1.0\ndef Mesh \"A\" {{{ oops\n", "garbage.usda: cannot open as USD"),
+    # USD's root cause with its line, not the outer "Failed to open layer"
+    ("garbage.usda", "#usda 1.0\ndef Mesh \"A\" {{{ oops\n", "garbage.usda: cannot open as USD ("),
     ("empty.usdc", "", "empty.usdc: cannot open as USD"),
 ])
 def test_unreadable_files_get_one_line(tmp_path, run_cli, input_name, content, expected):
@@ -216,8 +217,24 @@ def test_unreadable_files_get_one_line(tmp_path, run_cli, input_name, content, e
     code, out, err = run_cli("simulate", tmp_path / input_name, "-o", tmp_path / "out.usdc")
     assert code == 2 and out == ""
     line, = err.strip().splitlines()
-    assert expected in line
+    assert expected in line and "pxrInternal" not in line and "Failed to open layer" not in line
+    if input_name == "garbage.usda":
+        assert f"{tmp_path / input_name}:2:" in line  # where in the file the parse failed
     assert not (tmp_path / "out.usdc").exists()
+
+
+def test_tf_error_detail_is_the_root_cause_without_usds_source_and_namespace():
+    from usdcloth.errors import tf_error_detail
+
+    text = ("\n\tError in 'pxrInternal_v0_26_11__pxrReserved__::Sdf_TextFileFormatParser::_Raise' at line 48 "
+            "in file /opt/USD/pxr/usd/sdf/textParserHelpers.h : '/a.usda:4:1: parse error matching "
+            "pxrInternal_v0_26_11__pxrReserved__::Sdf_TextFileFormatParser::ListValueClose at '}' in </A.points>\n'"
+            "\n\tError in 'pxrInternal_v0_26_11__pxrReserved__::UsdStage::Open' at line 1287 in file "
+            "/opt/USD/pxr/usd/usd/stage.cpp : 'Failed to open layer @a.usda@'")
+    assert tf_error_detail(RuntimeError(text)) == (
+        "/a.usda:4:1: parse error matching Sdf_TextFileFormatParser::ListValueClose at '}' in </A.points>")
+    assert tf_error_detail(RuntimeError("first\nlast line")) == "last line"
+    assert tf_error_detail(RuntimeError("")) == "unknown error"
 
 
 @pytest.mark.parametrize("flags, expected", [

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 
 class UsdClothError(Exception):
     """A problem with the user's input, reported as one line and a non-zero exit.
@@ -40,3 +42,17 @@ def blow_up_error(stage_path: str, frame: int, prim: str) -> UsdClothError:
     """The one line for a run stopped at ``frame`` by NaN, infinite or runaway points of ``prim``."""
     return UsdClothError(f"simulation blew up at frame {frame} (NaN, infinite or runaway points); "
                          "try more substeps or larger compliance", file=stage_path, prim=prim)
+
+
+_TF_ERROR = re.compile(r"Error in '[^']*' at line \d+ in file [^:]* : '(.*?)'\s*(?=\n\s*Error in |\Z)", re.S)
+_USD_NAMESPACE = re.compile(r"pxrInternal_v\w+?__pxrReserved__::")
+
+
+def tf_error_detail(exc: Exception) -> str:
+    """The first (root-cause) message of a USD ``Tf.ErrorException`` on one line, without
+    USD's source file and namespace: ``"/a.usda:4:1: parse error ..."`` rather than
+    the last, outermost ``"Failed to open layer"``. Other text is kept as its last line."""
+    text = str(exc).strip()
+    messages = _TF_ERROR.findall(text)
+    detail = messages[0] if messages else (text.splitlines()[-1] if text else "unknown error")
+    return " ".join(_USD_NAMESPACE.sub("", detail).split())

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import register_schema
-from .errors import UsdClothError
+from .errors import UsdClothError, tf_error_detail
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
 
 CLOTH_API = "ClothAPI"
@@ -76,9 +76,7 @@ def open_stage(path: str, prim_paths=None):
         else:
             stage = Usd.Stage.Open(path)
     except Tf.ErrorException as exc:
-        first = str(exc).strip().splitlines()
-        detail = first[-1].strip() if first else "unknown error"
-        raise UsdClothError(f"cannot open as USD ({detail})", file=path) from None
+        raise UsdClothError(f"cannot open as USD ({tf_error_detail(exc)})", file=path) from None
     if stage is None:
         raise UsdClothError("cannot open as USD", file=path)
     for prim_path in prim_paths or ():

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import BLOW_UP_DISTANCE, UsdClothError, blow_up_error
+from .errors import BLOW_UP_DISTANCE, UsdClothError, blow_up_error, tf_error_detail
 from .model import Model
 from .scene import Scene
 
@@ -754,9 +754,9 @@ def move_into_place(temporary: str, out: Path, what: str = "the file"):
 
 
 def write_error(exc: Exception, out: Path, what: str = "the file") -> UsdClothError:
-    """The one-line error for a failed write of ``out``: the OS's reason, or the last line of
-    USD's (Tf) message."""
-    detail = getattr(exc, "strerror", None) or str(exc).strip().splitlines()[-1]
+    """The one-line error for a failed write of ``out``: the OS's reason, or USD's (Tf)
+    root-cause message."""
+    detail = getattr(exc, "strerror", None) or tf_error_detail(exc)
     return UsdClothError(f"could not write {what} ({detail})", file=str(out))
 
 
