@@ -1,5 +1,6 @@
 """Stage reader: units, axes, transforms, settings and the population mask."""
 
+import math
 import re
 import types
 
@@ -399,6 +400,33 @@ def test_population_mask_names_a_path_that_is_not_a_prim_of_the_stage(tmp_path, 
     with pytest.raises(UsdClothError, match=re.escape(message)) as error:
         read_stage(tmp_path / "s.usda", ReadOptions(prim_paths=("/A/Cloth", prim_path)))
     assert str(error.value).startswith(str(tmp_path / "s.usda"))
+
+
+@pytest.mark.parametrize("where", ["cloth's parent", "animated sphere", "attachment target"])
+def test_a_nan_or_infinite_transform_is_one_error_naming_its_prim_and_time(tmp_path, where):
+    # Before, a collider's or a target's reached the solver, which stopped with "blew up at frame 2".
+    stage = new_stage(tmp_path / "s.usda", frames=(1, 4))
+    cloth = add_grid_cloth(stage, "/Group/Cloth", 3, 3)
+    bad, named, time = {"cloth's parent": ("/Group", "/Group/Cloth", 1),
+                        "animated sphere": ("/Ball", "/Ball", 2.5),  # the substep interpolating to inf
+                        "attachment target": ("/Target", "/Target", 1)}[where]
+    if where == "animated sphere":
+        ball = UsdGeom.Sphere.Define(stage, "/Ball")
+        ball.GetPrim().ApplyAPI("ClothColliderAPI")
+        move = ball.AddTranslateOp()
+        move.Set(Gf.Vec3d(0, -1, 0), 1)
+        move.Set(Gf.Vec3d(0, -1, 0), 2)
+        move.Set(Gf.Vec3d(math.inf, -1, 0), 3)
+    else:
+        UsdGeom.Xform.Define(stage, bad).AddTranslateOp().Set(Gf.Vec3d(0, math.nan, 0))
+    if where == "attachment target":
+        cloth.GetPrim().GetAttribute("cloth:attachedPoints").Set([0])
+        cloth.GetPrim().GetRelationship("cloth:attachmentTarget").SetTargets([bad])
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError) as error:
+        read_stage(tmp_path / "s.usda", ReadOptions(substeps=2))
+    assert str(error.value) == (f"{tmp_path / 's.usda'}: <{named}>.xformOpOrder: its world transform is NaN or "
+                                f"infinite at time {time} (the xformOps of it or an ancestor)")
 
 
 def test_pinned_points_and_initial_velocities_are_read(tmp_path):

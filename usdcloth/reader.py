@@ -214,6 +214,16 @@ def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarr
     return np.unique(indices).astype(np.int32)
 
 
+def _require_finite_transforms(matrices: np.ndarray, times, reader: _PrimReader) -> None:
+    """Raise, naming the prim and the first time, where a world matrix (K, 4, 4, at ``times``)
+    holds a NaN or an infinity: it would otherwise reach the solver as runaway points."""
+    finite = np.isfinite(matrices.reshape(len(matrices), -1)).all(axis=1)
+    if not finite.all():
+        first = times[int(np.flatnonzero(~finite)[0])]
+        raise reader.error(f"its world transform is NaN or infinite at time {float(first):g} "
+                           "(the xformOps of it or an ancestor)", "xformOpOrder")
+
+
 def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reader: _PrimReader,
                  warnings: list[str], axis: str = "Z", follows_scale: bool = False):
     """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit],
@@ -222,7 +232,8 @@ def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reade
     ``_world_matrices``); a single pose when it does not move. An
     animated scale is not followed (a warning says so) unless the caller does (``follows_scale``:
     a mesh takes it into its points, ``_frame_scales``); a mirroring that comes or goes during
-    the run (a scale through zero) is an error."""
+    the run (a scale through zero) is an error, as is a NaN or infinite transform."""
+    _require_finite_transforms(matrices, pose_times, reader)
     if np.abs(matrices - matrices[0]).max() == 0.0:
         matrices = matrices[:1]
     rotations, translations, scales, mirrors = _canonical_frames(matrices, axis, reader, warnings)
@@ -282,6 +293,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
                            "instanceable (instanceable = false) to simulate this cloth")
     local_points, triangles = _read_mesh_geometry(reader)
     world_from_local = _world_matrices(reader.prim, time_codes)
+    _require_finite_transforms(world_from_local, time_codes, reader)
     start_matrix = world_from_local[0]
     points = _transform_points(local_points, start_matrix) * meters_per_unit
     velocities = np.zeros_like(points)
