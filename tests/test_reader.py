@@ -376,6 +376,16 @@ def test_unsupported_collider_types_are_skipped_with_a_warning(tmp_path):
     assert scene.colliders == [] and any("/Group" in w for w in scene.warnings)
 
 
+def test_a_cloth_marked_as_a_collider_too_is_cloth_with_a_warning(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage).GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert [c.path for c in scene.cloths] == ["/Cloth"] and scene.colliders == []
+    assert scene.warnings == ["/Cloth: has ClothAPI and ClothColliderAPI; simulated as cloth, not a collider "
+                              "(cloth does not collide with cloth yet)"]
+
+
 def test_population_mask_reads_only_the_named_subtrees(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage, "/A/Cloth")

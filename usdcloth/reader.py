@@ -644,7 +644,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     time_codes = np.arange(frames[0], frames[1] + 1, dtype=np.float64)
     start = float(frames[0])
 
-    cloth_prims, collider_prims, scene_prims, physics_scenes, prototypes = [], [], [], [], []
+    cloth_prims, collider_prims, scene_prims, physics_scenes, prototypes, both_apis = [], [], [], [], [], []
     for prim in _prims_the_reader_needs(stage):
         if prim.IsA(UsdPhysics.Scene):
             physics_scenes.append(prim)
@@ -656,6 +656,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             scene_prims.append(prim)
         if CLOTH_API in applied:
             cloth_prims.append(prim)
+            if COLLIDER_API in applied:
+                both_apis.append(str(prim.GetPath()))
         elif COLLIDER_API in applied or PHYSICS_COLLISION_API in applied:
             if PHYSICS_COLLISION_API in applied and COLLIDER_API not in applied:
                 enabled = prim.GetAttribute("physics:collisionEnabled")
@@ -663,7 +665,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                     continue
             collider_prims.append(prim)
 
-    warnings: list[str] = []
+    warnings: list[str] = [f"{prim_path}: has {CLOTH_API} and {COLLIDER_API}; simulated as cloth, not a collider "
+                           "(cloth does not collide with cloth yet)" for prim_path in both_apis]
     problems: list[str] = []
 
     def attempt(read):
