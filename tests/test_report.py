@@ -190,6 +190,16 @@ def test_report_flags_are_checked(tmp_path, run_cli):
     assert code == 2 and "argument --substeps: expected a whole number >= 1, got 'zero'" in err
 
 
+def test_a_report_of_one_frame_is_refused_since_only_frames_after_the_first_are_timed(tmp_path, run_cli):
+    # It printed 0.00 ms/frame for every setting and could not draw its log-scaled plot.
+    code, out, err = run_cli("report", swinging_stage(tmp_path), "--frames", "5:6", "--device", "cpu",
+                             "-o", tmp_path / "report")
+    assert code == 2 and out == ""
+    assert err.strip().endswith("grid.usda: frames 5:6 step 1 frame; the report times every frame after the first, "
+                                "so it needs at least 2 (--frames A:B with B >= A + 2)")
+    assert not (tmp_path / "report").exists()
+
+
 def test_the_report_gives_the_last_frames_max_strain_beside_the_runs(tmp_path):
     source = swinging_stage(tmp_path)
     results, _ = run_report(str(source), [2], [1], device="cpu", reference_substeps=8)

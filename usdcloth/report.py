@@ -143,6 +143,10 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     ``reference_substeps`` (their poses are sampled at it)."""
     reference_substeps = reference_substeps or default_reference_substeps(substeps, max_strains)
     scene = read_stage(path, ReadOptions(frames=frames, finest_substeps=reference_substeps))
+    first, last = scene.stage.frames
+    if last - first < 2:  # the first frame compiles and captures, so it is never timed
+        raise UsdClothError(f"frames {first}:{last} step {last - first} frame; the report times every frame after "
+                            "the first, so it needs at least 2 (--frames A:B with B >= A + 2)", file=path)
     model = build_model(scene)
     if model.has_moving_poses:
         undivided = [count for count in substep_counts_run(substeps, max_strains) if reference_substeps % count]
