@@ -7,9 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
-# From this many constraints on, the same greedy loop runs compiled (a Warp CPU kernel);
-# below it the Python loop is done before the kernel would load.
-COMPILED_FROM = 200_000
+# From this many constraints on, the same greedy loop runs compiled (a Warp CPU kernel). Once
+# Warp has cached the kernel (every run after the first on a machine) it loads in ~3 ms
+# and colours in ~40 ns a constraint, where the Python loop takes ~3.5 us: the hanging
+# grid's build at 64^2 (44k constraints) 0.16 -> 0.03 s, 128^2 (194k) 0.77 -> 0.17 s. Its
+# first compile costs ~0.4 s beside the solver's own CPU kernels, ~5 s where it is the
+# first CPU kernel a process compiles (simulating on a GPU); below this count (the
+# samples: 6-16k) the runs that would pay that back are too many.
+COMPILED_FROM = 30_000
 
 
 def colour_constraints(constraint_points: np.ndarray, compiled: bool | None = None) -> np.ndarray:

@@ -31,10 +31,11 @@ ANCHORED = 3
 # the shortest way over the rest surface that ``tethers`` can bound, not the tree's edge path.
 TETHER = 4
 UNILATERAL_KINDS = (LONG_RANGE, ANCHORED, TETHER)
-# From this many directed edges on (a grid of about 580^2 points), nearest_pins runs its search compiled (a Warp
-# CPU kernel; 1.1-2.3 s against 8-11 s at 1024^2); below it the Python loop (1.8 s at 512^2) is done before
-# a first compile (about 7 s) would be.
-SHORTEST_PATHS_COMPILED_FROM = 2_000_000
+# From this many directed edges on (a grid of about 130^2 points, whose colouring is compiled too:
+# colouring.COMPILED_FROM), nearest_pins runs its search compiled (a Warp CPU kernel; the same
+# results). Cached, it is 4-7x faster than the Python loop: 128^2 74 -> 11 ms, 256^2 0.30 -> 0.04 s,
+# 512^2 1.40 -> 0.21 s. Its first compile costs ~0.8 s once the colouring's has started Warp's compiler.
+SHORTEST_PATHS_COMPILED_FROM = 100_000
 
 
 def is_unilateral(kind: np.ndarray) -> np.ndarray:
