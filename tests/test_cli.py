@@ -26,6 +26,9 @@ def test_simulate_prints_a_one_line_summary(tmp_path, run_cli):
     assert line.startswith("simulated 3 frames of 1 cloth prim (16 points) on cpu:")
     assert "ms/frame" in line and "max strain" in line and line.endswith("out.usdc")
     assert (tmp_path / "out.usdc").is_file()
+    code, out, err = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "one.usdc", "--device", "cpu",
+                             "--frames", "1:2")
+    assert code == 0 and out.startswith("simulated 1 frame of 1 cloth prim (16 points) on cpu:"), err
 
 
 def test_summary_names_the_frame_of_the_largest_strain(tmp_path, run_cli):

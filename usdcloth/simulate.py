@@ -66,7 +66,7 @@ class SimulationResult:
         if self.writers > 1:
             clips = f" (value clips by {self.writers} writers in {clips_folder_for(Path(self.output_path)).name})"
         at = f" at frame {self.max_strain_frame}" if self.metrics else ""
-        return (f"simulated {self.frames} frames of {self.cloth_count} cloth prim"
+        return (f"simulated {self.frames} frame{'s' if self.frames != 1 else ''} of {self.cloth_count} cloth prim"
                 f"{'s' if self.cloth_count != 1 else ''} ({self.point_count} points) on {self.device}: "
                 f"{self.ms_per_frame:.1f} ms/frame after {self.scene_seconds:.1f} s reading the scene and "
                 f"{self.setup_seconds:.1f} s of setup, "
