@@ -9,7 +9,7 @@ from usdcloth.colouring import colour_constraints, colour_in_groups, colour_offs
 from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, cross_rows, dihedral_angles, direction_classes,
                             distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, movable_points_only,
-                            nearest_pins, tethers, vertex_masses)
+                            nearest_pins, point_distances, tethers, vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
@@ -473,3 +473,18 @@ def test_cross_rows_gives_np_cross_to_the_bit(dtype):
         product = cross_rows(left, right)
         assert product.dtype == dtype and np.array_equal(product, np.cross(left, right))
     np.testing.assert_array_equal(cross_rows(np.array([[1.0, 0, 0]]), np.array([[0, 1.0, 0]])), [[0, 0, 1.0]])
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_point_distances_give_the_norm_of_the_differences_to_the_bit(dtype):
+    # The stretch rest lengths and the shortest paths' weights came from np.linalg.norm; the
+    # models must stay the same.
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(500, 3)).astype(dtype)
+    first, second = rng.integers(0, 500, size=(2, 4000))
+    distances = point_distances(points, first, second)
+    assert distances.dtype == dtype
+    assert np.array_equal(distances, np.linalg.norm(points[first] - points[second], axis=1))
+    np.testing.assert_array_equal(point_distances(np.array([[0.0, 0, 0], [3.0, 4.0, 12.0]]), [0], [1]), [13.0])
+    assert point_distances(points, first[:0], second[:0]).shape == (0,)
+

@@ -204,6 +204,20 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return out
 
 
+def point_distances(points: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """|points[first] - points[second]| row by row [m]: ``np.linalg.norm`` of the rows'
+    differences, summed in its order (x^2 + y^2, then + z^2), from one coordinate's
+    column at a time, which numpy gathers 3x faster than whole rows (3M random pairs
+    of 1M points: 1.08 -> 0.37 s on the CPU machine)."""
+    squared = None
+    for column in np.asarray(points).T:
+        column = np.ascontiguousarray(column)
+        difference = column[first] - column[second]
+        difference *= difference
+        squared = difference if squared is None else squared + difference
+    return np.sqrt(squared) if squared is not None else np.zeros(0)
+
+
 def triangle_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Area of each triangle, 0.5 |(b - a) x (c - a)| [m^2]."""
     a, b, c = (points[triangles[:, k]] for k in range(3))
@@ -261,7 +275,8 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, length
     """Multi-source Dijkstra over the mesh edges: for every point, the nearest pin
     along the mesh, the path length to it [m] and its parent on that shortest path
     (-1, inf and -1 where no pin is reachable; a pin is its own parent). ``lengths``
-    [m]: each edge's length where it is not the straight distance (a hinge chord's).
+    [m]: each edge's length, where known or where it is not the straight distance
+    (a hinge chord's); by default the straight distance.
 
     The edge-path length is never shorter than the true geodesic, so a long-range
     attachment of that length never pulls on a cloth that is not stretched.
@@ -272,7 +287,7 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, length
     if len(pins) == 0:
         return anchor, distance, anchor.copy()
     if lengths is None:
-        lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+        lengths = point_distances(points, edges[:, 0], edges[:, 1])
     # Adjacency in CSR form: neighbours of v are target[start[v]:start[v + 1]].
     source = np.concatenate([edges[:, 0], edges[:, 1]])
     target = np.concatenate([edges[:, 1], edges[:, 0]])
@@ -357,7 +372,8 @@ def hinge_chords(points: np.ndarray, hinges: np.ndarray) -> tuple[np.ndarray, np
 
 
 def tethers(points: np.ndarray, triangles: np.ndarray, edges: np.ndarray, hinges: np.ndarray,
-            anchors: np.ndarray, tree_anchor: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            anchors: np.ndarray, tree_anchor: np.ndarray,
+            edge_lengths: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Every point's tether (Kim et al. 2012): an anchor and the most the point may be from
     it [m], a bound on their geodesic that is never short of it (so a taut tether never
     pulls on cloth that is not stretched) and as tight as cheaply known. On a flat cloth
@@ -366,14 +382,16 @@ def tethers(points: np.ndarray, triangles: np.ndarray, edges: np.ndarray, hinges
     shortest path over the mesh edges and the hinges' unfolded chords (``hinge_chords``;
     on a grid of square cells such a path is at most 1 / cos 22.5 deg, 8%, long, where
     over the edges alone a point on the pin's other diagonal gets 41% of slack), and that
-    path's length. Returns (anchor (n,), -1 where none is reachable; length (n,), inf there)."""
+    path's length (``edge_lengths`` [m]: the edges' own, where known). Returns (anchor (n,),
+    -1 where none is reachable; length (n,), inf there)."""
     if covers_its_convex_hull(points, triangles):
         reached = tree_anchor >= 0
         length = np.full(len(points), np.inf)
-        length[reached] = np.linalg.norm(points[reached] - points[tree_anchor[reached]], axis=1)
+        length[reached] = point_distances(points, reached, tree_anchor[reached])
         return tree_anchor, length
     chords, chord_lengths = hinge_chords(points, hinges)
-    edge_lengths = np.linalg.norm(points[edges[:, 0]] - points[edges[:, 1]], axis=1)
+    if edge_lengths is None:
+        edge_lengths = point_distances(points, edges[:, 0], edges[:, 1])
     anchor, length, _ = nearest_pins(points, np.concatenate([edges, chords]), anchors,
                                      np.concatenate([edge_lengths, chord_lengths]))
     return anchor, length
@@ -500,6 +518,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             targets.append(AttachmentTarget(cloth.attachment_target, cloth.attachment_rotations,
                                             cloth.attachment_translations))
         edges, hinges = edges_and_hinges(cloth.triangles)
+        edge_lengths = point_distances(cloth.points, edges[:, 0], edges[:, 1])  # [m]; the stretch rest lengths
         bends = hinges[:, 2:]
         hinge_points.append(hinges + offset)
         hinge_rest_angles.append(dihedral_angles(cloth.points, hinges))
@@ -511,7 +530,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             anchors = np.zeros(0, dtype=np.int64)
         anchor_distance = np.full(count, np.inf)
         if len(anchors):
-            tree_anchor, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors)
+            tree_anchor, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors, edge_lengths)
             pairs, limits, levels = long_range_pairs(parent, anchor_distance)
             # The hierarchy's last pair of a point, to the anchor itself, is its tether: it takes
             # the tighter length (and maybe another anchor) of ``tethers`` (flag sample, max
@@ -520,7 +539,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             to_its_anchor = np.isin(pairs[:, 1], anchors)
             if to_its_anchor.any():
                 tether_anchor, tether_length = tethers(cloth.points, cloth.triangles, edges, hinges, anchors,
-                                                       tree_anchor)
+                                                       tree_anchor, edge_lengths)
                 tethered = pairs[to_its_anchor, 0]
                 pairs[to_its_anchor, 1] = tether_anchor[tethered]
                 limits[to_its_anchor] = tether_length[tethered]
@@ -535,7 +554,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             # Held by nothing but contact: coarse stretch limits between representatives,
             # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
             # one value a level, so that each colour has one compliance).
-            edge = float(np.median(np.linalg.norm(cloth.points[edges[:, 0]] - cloth.points[edges[:, 1]], axis=1)))
+            edge = float(np.median(edge_lengths))
             level_representatives = {}  # computed once, for the pairs and the prolongation
             pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge, level_representatives)
             constraint_points.append(pairs + offset)
@@ -552,7 +571,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         by_direction = colour_by_direction == "all" or (colour_by_direction == "anchored" and len(anchors) > 0)
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
-            rest = np.linalg.norm(cloth.points[pairs[:, 0]] - cloth.points[pairs[:, 1]], axis=1)
+            rest = edge_lengths if kind == STRETCH else point_distances(cloth.points, pairs[:, 0], pairs[:, 1])
             constraint_points.append(pairs + offset)
             rest_lengths.append(rest)
             compliances.append(np.full(len(pairs), compliance))
@@ -718,7 +737,7 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
     inv_mass = np.divide(1.0, masses, out=np.zeros(n), where=masses > 0)
     pairs = np.asarray(constraints, dtype=np.int32).reshape(-1, 2)
     if rest_lengths is None:
-        rest_lengths = np.linalg.norm(positions[pairs[:, 0]] - positions[pairs[:, 1]], axis=1)
+        rest_lengths = point_distances(positions, pairs[:, 0], pairs[:, 1])
     order, offsets = colour_offsets(colour_constraints(pairs))
     return Model(
         particle_position=positions,
