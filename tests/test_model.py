@@ -180,6 +180,12 @@ def test_distinct_row_ids_rank_rows_as_numpy_unique_does():
                rng.choice([0.0, 1e-6, 2e-6, 0.5], count), rng.integers(0, 9, count)]
     expected = np.unique(np.column_stack(columns), axis=0, return_inverse=True)[1].reshape(-1)
     np.testing.assert_array_equal(distinct_row_ids(columns), expected)
+    # Narrow and unsigned integer columns are added into the int64 key as they are.
+    narrow = [rng.integers(-100, 100, count).astype(np.int8), rng.integers(0, 70000, count).astype(np.uint32),
+              rng.integers(2 ** 40, 2 ** 40 + 3, count).astype(np.uint64), rng.random(count) < 0.5]
+    expected = np.unique(np.column_stack([c.astype(np.int64) for c in narrow]), axis=0,
+                         return_inverse=True)[1].reshape(-1)
+    np.testing.assert_array_equal(distinct_row_ids(narrow), expected)
 
 
 def test_ranks_among_distinct_values_are_numpy_uniques_on_each_path():

@@ -441,7 +441,8 @@ def movable_points_only(constraint_points: np.ndarray, inv_mass: np.ndarray) -> 
     of them moves it), so one pass can hold them all: every point's attachment to one pin
     would otherwise need as many colours, one launch each, as the pin has attachments."""
     points = np.array(constraint_points, dtype=np.int64, copy=True)
-    points[inv_mass[points] == 0.0] = -1
+    fixed = np.asarray(inv_mass) == 0.0  # a byte a point: the gather below reads 8x less than inv_mass
+    points[fixed[points]] = -1
     return points
 
 
@@ -667,16 +668,21 @@ def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
     combinations = 1
     for column in columns:
         column = np.asarray(column).reshape(-1)
+        least = 0
         if column.dtype.kind in "biu" and len(column):
             least = int(column.min())
-            rank, radix = column.astype(np.int64) - least, int(column.max()) - least + 1
+            rank, radix = column, int(column.max()) - least + 1
         else:
             rank, radix = ranks_among_distinct(column)
             radix = max(radix, 1)
         combinations *= radix
         if combinations >= 2 ** 62:
             raise ValueError("too many combinations of values for one integer key")
-        key = key * radix + rank
+        # key * radix + (column - least), in place: no 16M-entry temporaries (1.4 -> 0.5 s for the
+        # 1M-point grid). Exact: int64 wraps modulo 2^64 and the key stays below 2^62.
+        key *= radix
+        np.add(key, rank, out=key, casting="unsafe")
+        key -= least
     return ranks_among_distinct(key, combinations)[0]
 
 
