@@ -483,6 +483,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     positions, velocities, masses, inv_masses = [], [], [], []
     damping, thickness, friction, anchor_distances = [], [], [], []
     constraint_points, rest_lengths, compliances, kinds = [], [], [], []
+    # Small integers kept narrow (int8, int16), since 16M of them are joined, filtered and gathered at 1M points.
     directions = []  # direction_classes of each cloth's constraints (0: coloured as a mix)
     solve_groups = []  # Gauss-Seidel order: long-range levels coarse to fine, then the mesh constraints
     prolongations = []  # coarse_levels.prolongation_tables of the free cloths, points offset
@@ -549,8 +550,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             rest_lengths.append(limits)
             compliances.append(np.zeros(len(pairs)))
             kinds.append(pair_kinds)
-            directions.append(np.zeros(len(pairs), dtype=np.int64))
-            solve_groups.append(-levels)  # coarse levels first
+            directions.append(np.zeros(len(pairs), dtype=np.int8))
+            solve_groups.append((-levels).astype(np.int16))  # coarse levels first
         elif not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
             # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
@@ -562,8 +563,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             rest_lengths.append(limits)
             compliances.append(cloth.stretch_compliance * 2.0 ** levels)
             kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
-            directions.append(np.zeros(len(pairs), dtype=np.int64))
-            solve_groups.append(-levels)
+            directions.append(np.zeros(len(pairs), dtype=np.int8))
+            solve_groups.append((-levels).astype(np.int16))
             if len(levels) and scene.settings.coarse_prolongation:
                 prolongations += [(level, targets + offset, starts, corners + offset, weights) for
                                   level, targets, starts, corners, weights in
@@ -579,10 +580,10 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             kinds.append(np.full(len(pairs), kind, dtype=np.int8))
             # A kind's own classes (bending's after stretch's), so that the two never share a group.
             classes = direction_classes(pairs) if by_direction else np.zeros(len(pairs), dtype=np.int64)
-            directions.append(classes + (DIRECTION_CLASSES + 1) * (kind == BEND) * (classes > 0))
+            directions.append((classes + (DIRECTION_CLASSES + 1) * (kind == BEND) * (classes > 0)).astype(np.int8))
             if classes.any() and cloth.path not in by_direction_paths:
                 by_direction_paths.append(cloth.path)
-            solve_groups.append(np.zeros(len(pairs), dtype=np.int64))
+            solve_groups.append(np.zeros(len(pairs), dtype=np.int16))
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
         masses.append(mass)
@@ -621,7 +622,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group)
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]
-    colour_level = level[order][offsets[:-1]] if len(order) else np.zeros(0, dtype=np.int64)
+    colour_level = level[order[offsets[:-1]]].astype(np.int64) if len(order) else np.zeros(0, dtype=np.int64)
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
