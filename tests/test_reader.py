@@ -386,6 +386,23 @@ def test_a_cloth_marked_as_a_collider_too_is_cloth_with_a_warning(tmp_path):
                               "(cloth does not collide with cloth yet)"]
 
 
+def test_an_attachment_to_a_cloth_warns_that_only_its_transform_is_followed(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    shirt = add_grid_cloth(stage, "/Shirt", 3, 3)
+    button = add_grid_cloth(stage, "/Button", 3, 3, attachedPoints=[0])
+    button.GetPrim().GetRelationship("cloth:attachmentTarget").SetTargets([shirt.GetPath()])
+    shirt.GetPrim().GetAttribute("cloth:attachedPoints").Set([4])
+    shirt.GetPrim().GetRelationship("cloth:attachmentTarget").SetTargets([shirt.GetPath()])
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert sorted(scene.warnings) == [
+        "/Button: cloth:attachmentTarget is a cloth; the attached points follow the cloth </Shirt>'s transform, "
+        "not its simulated points",
+        "/Shirt: cloth:attachmentTarget is a cloth; the attached points follow its own transform, "
+        "not its simulated points"]
+    assert {c.path: c.attached_points.tolist() for c in scene.cloths} == {"/Shirt": [4], "/Button": [0]}
+
+
 def test_population_mask_reads_only_the_named_subtrees(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage, "/A/Cloth")

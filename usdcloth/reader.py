@@ -266,6 +266,12 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     target = reader.prim.GetStage().GetPrimAtPath(targets[0])
     if not target or not target.IsA(UsdGeom.Xformable):
         raise reader.error(f"target <{targets[0]}> is not an xformable prim on the stage", "cloth:attachmentTarget")
+    if target.HasAPI(CLOTH_API):
+        # Cloth-to-cloth attachment (a button on a shirt) would follow the other cloth's simulated
+        # surface; only the target prim's transform is followed.
+        whose = "its own" if target == reader.prim else f"the cloth <{target.GetPath()}>'s"
+        warnings.append(f"{reader.path}: cloth:attachmentTarget is a cloth; the attached points follow {whose} "
+                        "transform, not its simulated points")
     target_reader = _PrimReader(reader.file, target, reader.time)
     rotations, translations, _, _ = _rigid_poses(_world_matrices(target, pose_times), pose_times, meters_per_unit,
                                                  target_reader, warnings)
