@@ -207,7 +207,8 @@ def test_stable_argsort_of_small_integers_is_numpys_stable_argsort():
     from usdcloth.colouring import stable_argsort_of_small
 
     rng = np.random.default_rng(12)
-    for values in (rng.integers(0, 40, 10000), rng.integers(0, 2 ** 20, 1000), np.zeros(0, dtype=np.int64)):
+    for values in (rng.integers(0, 40, 10000), rng.integers(0, 128, 10000), rng.integers(0, 129, 10000),
+                   rng.integers(0, 2 ** 15 + 1, 10000), rng.integers(0, 2 ** 20, 1000), np.zeros(0, dtype=np.int64)):
         np.testing.assert_array_equal(stable_argsort_of_small(values), np.argsort(values, kind="stable"))
 
 

@@ -88,11 +88,16 @@ def colour_offsets(colours: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def stable_argsort_of_small(values: np.ndarray) -> np.ndarray:
-    """``np.argsort(values, kind="stable")``, with non-negative integers sorted as 16-bit
-    ones where they fit, which numpy sorts by radix (0.34 s -> ~0.05 s for the 1M-point
-    grid's 16M constraints' groups), the same order (a stable sort has only one)."""
-    if values.dtype.kind in "iu" and values.size and 0 <= int(values.min()) and int(values.max()) < 2 ** 15:
-        values = values.astype(np.int16)
+    """``np.argsort(values, kind="stable")``, with non-negative integers sorted as 8- or
+    16-bit ones where they fit, which numpy sorts by radix (0.34 s -> ~0.05 s for the
+    1M-point grid's 16M constraints' groups as 16-bit; 8-bit takes one pass of the two:
+    0.37-0.57 -> 0.31 s for 16M), the same order (a stable sort has only one)."""
+    if values.dtype.kind in "iu" and values.size and 0 <= int(values.min()):
+        largest = int(values.max())
+        if largest < 2 ** 7:
+            values = values.astype(np.int8)
+        elif largest < 2 ** 15:
+            values = values.astype(np.int16)
     return np.argsort(values, kind="stable")
 
 
