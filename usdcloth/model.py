@@ -207,8 +207,8 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def point_distances(points: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """|points[first] - points[second]| row by row [m]: ``np.linalg.norm`` of the rows'
     differences, summed in its order (x^2 + y^2, then + z^2), from one coordinate's
-    column at a time, which numpy gathers 3x faster than whole rows (3M random pairs
-    of 1M points: 1.08 -> 0.37 s on the CPU machine)."""
+    column at a time, which numpy gathers faster than whole rows (on the CPU machine, 3M
+    random pairs of 1M points 1.08 -> 0.37 s; the 1M-point grid's 3.1M edges 0.27 -> 0.19 s)."""
     squared = None
     for column in np.asarray(points).T:
         column = np.ascontiguousarray(column)
@@ -679,7 +679,7 @@ def distinct_row_ids(columns: list[np.ndarray]) -> np.ndarray:
         combinations *= radix
         if combinations >= 2 ** 62:
             raise ValueError("too many combinations of values for one integer key")
-        # key * radix + (column - least), in place: no 16M-entry temporaries (1.4 -> 0.5 s for the
+        # key * radix + (column - least), in place: no 16M-entry temporaries (1.3 -> 0.9 s for the
         # 1M-point grid). Exact: int64 wraps modulo 2^64 and the key stays below 2^62.
         key *= radix
         np.add(key, rank, out=key, casting="unsafe")
