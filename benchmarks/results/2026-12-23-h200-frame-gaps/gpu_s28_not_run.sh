@@ -1,5 +1,5 @@
 #!/bin/bash
-# Not run: no device machine could be had in the twenty-eighth session (2026-12-24).
+# Not run: no device machine could be had in the twenty-eighth session (2026-12-24) nor in the twenty-ninth (the same day: 21 calls, about half of them failed starts and the rest refused, spent 1,486 s of the 1,800).
 # The twenty-seventh session's unrun comparison, HEAD against cde01c5 (ab_head_pkg): simulate
 # end to end under a transform at 64^2 and 256^2 (one writer) and building the 1M grid's model on
 # this host, both trees; then usdcloth report on the cape sample on the GPU (the float32 reference).
