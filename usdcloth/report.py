@@ -144,8 +144,9 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     reference_substeps = reference_substeps or default_reference_substeps(substeps, max_strains)
     scene = read_stage(path, ReadOptions(frames=frames, finest_substeps=reference_substeps))
     first, last = scene.stage.frames
-    if last - first < 2:  # the first frame compiles and captures, so it is never timed
-        raise UsdClothError(f"frames {first}:{last} step {last - first} frame; the report times every frame after "
+    frame_count = last - first
+    if frame_count < 2:  # the first frame compiles and captures, so it is never timed
+        raise UsdClothError(f"frames {first}:{last} step {frame_count} frame; the report times every frame after "
                             "the first, so it needs at least 2 (--frames A:B with B >= A + 2)", file=path)
     model = build_model(scene)
     if model.has_moving_poses:
@@ -158,7 +159,6 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     settings = scene.settings
     precision = reference_precision_for(model, settings.method, reference_precision, path)
     solver_options = dict(method=settings.method, contact_strain_limit=settings.contact_strain_limit, device=device)
-    frame_count = scene.stage.frames[1] - scene.stage.frames[0]
     # Moving poses sampled at an odd count have no half of them to run the reference at.
     runs_half = reference_substeps >= 2 and (reference_substeps % 2 == 0 or not model.has_moving_poses)
     if progress is not None:  # the reference alone can take minutes (the tablecloth's: 2 on the CPU)
