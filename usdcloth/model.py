@@ -209,13 +209,8 @@ def point_distances(points: np.ndarray, first: np.ndarray, second: np.ndarray) -
     differences, summed in its order (x^2 + y^2, then + z^2), from one coordinate's
     column at a time, which numpy gathers faster than whole rows (on the CPU machine, 3M
     random pairs of 1M points 1.08 -> 0.37 s; the 1M-point grid's 3.1M edges 0.27 -> 0.19 s)."""
-    squared = None
-    for column in np.asarray(points).T:
-        column = np.ascontiguousarray(column)
-        difference = column[first] - column[second]
-        difference *= difference
-        squared = difference if squared is None else squared + difference
-    return np.sqrt(squared) if squared is not None else np.zeros(0)
+    dx, dy, dz = (column[first] - column[second] for column in map(np.ascontiguousarray, np.asarray(points).T))
+    return np.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def triangle_areas(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
