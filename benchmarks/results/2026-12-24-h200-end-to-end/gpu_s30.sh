@@ -1,5 +1,6 @@
 #!/bin/bash
-# Not run: no device machine could be had in the twenty-eighth session (2026-12-24) nor in the twenty-ninth (the same day: 21 calls, about half of them failed starts and the rest refused, spent 1,486 s of the 1,800).
+# Ran in the thirtieth session (2026-12-24, one H200, commit b34bc84; results beside it). It was prepared in the
+# twenty-eighth session as gpu_s28_not_run.sh, and no device machine could be had then nor in the twenty-ninth.
 # The twenty-seventh session's unrun comparison, HEAD against cde01c5 (ab_head_pkg): simulate
 # end to end under a transform at 64^2 and 256^2 (one writer) and building the 1M grid's model on
 # this host, both trees; then usdcloth report on the cape sample on the GPU (the float32 reference).
