@@ -140,6 +140,10 @@ def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     assert code == 2 and "expected some of hanging, sphere, mesh, got 'flag'" in err
     code, _, err = run_cli("bench", "--sizes", "1")
     assert code == 2 and "a cloth needs at least 2 points a side, got '1'" in err
+    code, _, err = run_cli("bench", "--scene", "hanging,")  # a trailing comma is an empty item
+    assert code == 2 and "argument --scene: expected comma-separated names from hanging, sphere, mesh, got 'hanging,'" in err
+    code, _, err = run_cli("bench", "--sizes", ",")  # ran no scene and wrote an empty bench.json
+    assert code == 2 and "argument --sizes: expected comma-separated whole numbers >= 1, got ','" in err
 
 
 def test_every_kernel_a_step_launches_has_a_stage_for_the_gpu_split():

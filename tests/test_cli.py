@@ -248,6 +248,8 @@ def test_tf_error_detail_is_the_root_cause_without_usds_source_and_namespace():
     (["--solver", "newton"], "argument --solver: invalid choice: 'newton'"),
     (["--device", "tpu"], "--device must be cpu, cuda or cuda:N, got 'tpu'"),
     (["--wind", "3"], "unrecognized arguments: --wind 3"),
+    (["--prims", ""], "argument --prims: expected comma-separated prim paths, got ''"),  # was no mask at all
+    (["--prims", "/World/Cloth,,/World/Rock"], "argument --prims: expected comma-separated prim paths"),
 ])
 def test_nonsense_flags_get_one_line_and_no_output(tmp_path, run_cli, flags, expected):
     code, out, err = run_cli("simulate", good_stage(tmp_path), "-o", tmp_path / "out.usdc", *flags)

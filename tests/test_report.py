@@ -185,9 +185,20 @@ def test_a_max_strain_target_refines_frames_and_lowers_their_strain(tmp_path, mo
     assert refined.rms_error_m < plain.rms_error_m  # the refined frames move closer to the reference
 
 
-def test_report_flags_are_checked(tmp_path, run_cli):
-    code, _, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "1,zero")
-    assert code == 2 and "argument --substeps: expected a whole number >= 1, got 'zero'" in err
+@pytest.mark.parametrize("flags, expected", [
+    (["--substeps", "1,zero"], "argument --substeps: expected a whole number >= 1, got 'zero'"),
+    # An empty list or item was read as fewer settings: "" swept none and died in max() with a traceback.
+    (["--substeps", ""], "argument --substeps: expected comma-separated whole numbers >= 1, got ''"),
+    (["--iterations", "1,,2"], "argument --iterations: expected comma-separated whole numbers >= 1, got '1,,2'"),
+    (["--max-strain", ""], "argument --max-strain: expected comma-separated strains >= 0, got ''"),
+    (["--max-strain", "0.01,-1"], "argument --max-strain: expected a finite strain >= 0 (0.05 for 5%), got '-1'"),
+])
+def test_report_flags_are_checked(tmp_path, run_cli, flags, expected):
+    code, out, err = run_cli("report", swinging_stage(tmp_path), *flags, "-o", tmp_path / "report")
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()
+    assert expected in line
+    assert not (tmp_path / "report").exists()
 
 
 def test_a_report_of_one_frame_is_refused_since_only_frames_after_the_first_are_timed(tmp_path, run_cli):

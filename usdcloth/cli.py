@@ -54,8 +54,21 @@ def _strain(text: str) -> float:
     return value
 
 
+def _comma_list(text: str, parse_item, what: str) -> list:
+    """The items of a comma-separated list, each parsed by ``parse_item``. An empty list or an
+    empty item (``1,,2``, a trailing comma) is refused rather than read as fewer items."""
+    parts = [part.strip() for part in text.split(",")]
+    if not all(parts):
+        raise argparse.ArgumentTypeError(f"expected comma-separated {what}, got {text!r}")
+    return [parse_item(part) for part in parts]
+
+
 def _positive_ints(text: str) -> list[int]:
-    return [_positive_int(part) for part in text.split(",") if part]
+    return _comma_list(text, _positive_int, "whole numbers >= 1")
+
+
+def _strains(text: str) -> list[float]:
+    return _comma_list(text, _strain, "strains >= 0")
 
 
 def _grid_sizes(text: str) -> list[int]:
@@ -66,18 +79,21 @@ def _grid_sizes(text: str) -> list[int]:
 
 
 def _choices(*allowed):
+    names = ", ".join(allowed)
+
+    def allowed_name(name: str) -> str:
+        if name not in allowed:
+            raise argparse.ArgumentTypeError(f"expected some of {names}, got {name!r}")
+        return name
+
     def parse(text: str) -> list[str]:
-        names = [part for part in text.split(",") if part]
-        unknown = [n for n in names if n not in allowed]
-        if unknown or not names:
-            raise argparse.ArgumentTypeError(f"expected some of {', '.join(allowed)}, got {text!r}")
-        return names
+        return _comma_list(text, allowed_name, f"names from {names}")
 
     return parse
 
 
 def _prim_paths(text: str) -> tuple[str, ...]:
-    return tuple(p for p in text.split(",") if p)
+    return tuple(_comma_list(text, str, "prim paths"))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -143,7 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="comma-separated substep counts (default 1,2,5,10,20)")
     report.add_argument("--iterations", type=_positive_ints, default=[1, 2, 5], metavar="LIST",
                         help="comma-separated iteration counts (default 1,2,5)")
-    report.add_argument("--max-strain", type=lambda text: [_strain(part) for part in text.split(",") if part],
+    report.add_argument("--max-strain", type=_strains,
                         default=[0.0], metavar="LIST", dest="max_strains",
                         help="max-strain targets to sweep too (0.03 for 3%%; 0, the default, runs every frame at "
                              "its substeps)")
