@@ -144,6 +144,21 @@ def test_bench_rejects_an_unknown_scene_and_a_one_point_cloth(run_cli):
     assert code == 2 and "argument --scene: expected comma-separated names from hanging, sphere, mesh, got 'hanging,'" in err
     code, _, err = run_cli("bench", "--sizes", ",")  # ran no scene and wrote an empty bench.json
     assert code == 2 and "argument --sizes: expected comma-separated whole numbers >= 1, got ','" in err
+    code, _, err = run_cli("bench", "--block-dims", "128,2048")  # a traceback from Warp's launch
+    assert code == 2 and "argument --block-dims: a block holds at most 1024 threads, got '2048'" in err
+
+
+@pytest.mark.parametrize("flag, name, expected", [
+    ("--json", "missing/bench.json", "missing/bench.json: folder {tmp}/missing does not exist"),
+    ("--csv", "bench.txt", "bench.txt: --csv must end in .csv"),
+    ("--plot", "bench.txt", "bench.txt: --plot must end in .png, .svg, .pdf"),  # matplotlib's traceback at the end
+])
+def test_bench_outputs_are_checked_before_the_scenes_run(tmp_path, run_cli, flag, name, expected):
+    code, out, err = run_cli("bench", "--sizes", "4", "--frames", "2", "--device", "cpu", flag, tmp_path / name)
+    assert code == 2 and out == ""  # no scene's line: nothing ran
+    line, = err.strip().splitlines()
+    assert line.endswith(expected.format(tmp=tmp_path))
+    assert not (tmp_path / name).exists()
 
 
 def test_every_kernel_a_step_launches_has_a_stage_for_the_gpu_split():

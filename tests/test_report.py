@@ -75,6 +75,30 @@ def test_moving_poses_need_substeps_that_divide_the_references(tmp_path):
         run_report(str(cape_rig_stage(tmp_path)), [3, 4, 6], [1], device="cpu", reference_substeps=16)
 
 
+@pytest.mark.parametrize("substeps, max_strains, reference, finest", [
+    ([4, 16], [0.0], 8, 16),
+    ([2], [0.0, 0.03], 8, 16),  # a target's frames are refined at up to REFINE_FACTORS[-1] x 2
+])
+def test_a_reference_coarser_than_a_swept_count_is_refused(tmp_path, substeps, max_strains, reference, finest):
+    # It ran, and measured each setting against a trajectory less converged than the setting.
+    assert max(REFINE_FACTORS) * 2 == 16
+    with pytest.raises(UsdClothError, match=rf"grid.usda: the reference's {reference} substeps a frame are coarser "
+                                            rf"than the {finest} the sweep runs"):
+        run_report(str(swinging_stage(tmp_path)), substeps, [1], device="cpu", reference_substeps=reference,
+                   max_strains=max_strains)
+
+
+def test_a_report_folder_that_is_a_file_is_refused_before_the_sweep(tmp_path, run_cli):
+    taken = tmp_path / "report"
+    taken.write_text("notes")
+    code, out, err = run_cli("report", swinging_stage(tmp_path), "--substeps", "2", "--iterations", "1",
+                             "--device", "cpu", "-o", taken)
+    assert code == 2 and out == ""
+    line, = err.strip().splitlines()  # no "reference: ..." progress line: nothing ran
+    assert line.endswith("report: the report's folder is a file; name a folder")
+    assert taken.read_text() == "notes"
+
+
 def test_moving_poses_sampled_at_an_odd_count_give_no_half_substeps_figure(tmp_path):
     results, facts = run_report(str(cape_rig_stage(tmp_path)), [3], [1], device="cpu", reference_substeps=9,
                                 frames=(1, 4))

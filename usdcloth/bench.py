@@ -45,6 +45,7 @@ from .clip_writer import cache_writer
 
 SCENES = ("hanging", "sphere", "mesh")
 STAGES = ("collider update", "prediction", "constraints", "collisions", "velocities")
+PLOT_SUFFIXES = (".png", ".svg", ".pdf")  # formats every matplotlib backend writes
 # Kernel name prefixes -> stage, for the CUDA activity timing.
 _KERNEL_STAGES = {
     "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",

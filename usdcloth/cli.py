@@ -10,7 +10,7 @@ import threading
 
 from .errors import UsdClothError
 from .scene import SolverMethod
-from .launch_plan import DEFAULT_BLOCK_DIM
+from .launch_plan import DEFAULT_BLOCK_DIM, MAX_BLOCK_DIM
 from .reference import REFERENCE_PRECISIONS
 
 EXIT_USER_ERROR = 2
@@ -69,6 +69,16 @@ def _positive_ints(text: str) -> list[int]:
 
 def _strains(text: str) -> list[float]:
     return _comma_list(text, _strain, "strains >= 0")
+
+
+def _block_dims(text: str) -> list[int]:
+    def block_dim(part: str) -> int:
+        value = _positive_int(part)
+        if value > MAX_BLOCK_DIM:
+            raise argparse.ArgumentTypeError(f"a block holds at most {MAX_BLOCK_DIM} threads, got {part!r}")
+        return value
+
+    return _comma_list(text, block_dim, "block sizes")
 
 
 def _grid_sizes(text: str) -> list[int]:
@@ -182,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="cloth points per side (default 32,64,128)")
     bench.add_argument("--collider-triangles", type=_positive_ints, default=[10000], metavar="LIST",
                        help="triangles of the mesh scene's collider (default 10000)")
-    bench.add_argument("--block-dims", type=_positive_ints, default=[DEFAULT_BLOCK_DIM], metavar="LIST",
+    bench.add_argument("--block-dims", type=_block_dims, default=[DEFAULT_BLOCK_DIM], metavar="LIST",
                        help=f"CUDA threads per block (default {DEFAULT_BLOCK_DIM})")
     bench.add_argument("--order", type=_choices("rows", "morton", "sorted", "mixed", "by-direction"),
                        default=["rows"], metavar="LIST",
@@ -316,10 +326,15 @@ def _run(args) -> int:
         print(_env_line(args.shell))
         return 0
     if args.command == "bench":
-        from .bench import run_bench, write_bench
+        from .bench import PLOT_SUFFIXES, run_bench, write_bench
         from .warp_runtime import resolve_device
+        from .writer import check_output_path
 
         device = resolve_device(args.device)
+        for path, suffixes, what in ((args.json, (".json",), "--json"), (args.csv, (".csv",), "--csv"),
+                                     (args.plot, PLOT_SUFFIXES, "--plot")):
+            if path:  # said before the scenes run, not after
+                check_output_path(path, None, suffixes, what)
 
         def show(row):
             stages = ", ".join(f"{stage} {ms:.3f}" for stage, ms in row.stage_ms.items())
@@ -347,7 +362,9 @@ def _run(args) -> int:
         return 0
     if args.command == "report":
         from .report import markdown_table, run_report, write_report
+        from .writer import check_output_folder
 
+        check_output_folder(args.output, "the report's folder")  # before the sweep, which may take minutes
         results, facts = run_report(args.input, args.substeps, args.iterations, device=args.device,
                                     reference_substeps=args.reference_substeps, frames=args.frames,
                                     max_strains=args.max_strains, reference_precision=args.reference_precision,

@@ -29,6 +29,7 @@ ONE_BLOCK_MAX_CONSTRAINTS_PER_COLOUR = 1536
 # 0.857 / 0.865, 1024^2 4.123 / 4.181 (one reading); sphere drape, fused, 64^2 0.808 / 0.843,
 # 256^2 1.507 / 1.704; 32 and 64 no better than 128 (32 slower at 1024^2: 4.750).
 DEFAULT_BLOCK_DIM = 128
+MAX_BLOCK_DIM = 1024  # threads a block, on CUDA and in Warp's CPU launches
 # Fewest runs worth a fused launch: two runs (hanging 64^2: 1,280 constraints on 2,368
 # points) ran 0.94x as fast fused, the gathering and scattering of their points costing
 # more than the launch saved; 24-35 runs ran 1.07-1.52x as fast. Four is between the two,

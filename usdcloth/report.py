@@ -138,10 +138,16 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     them: their RMS and max distance over the run (``reference_half_*`` facts) is what the
     reference itself does not settle (the swing of the hanging grid sample amplifies any
     difference: 1.3% of its size there in float64, 320 against 160 substeps), so errors
-    near it tell settings apart no further. Raises UsdClothError where the stage's
-    colliders or attachments move and a swept substep count does not divide
-    ``reference_substeps`` (their poses are sampled at it)."""
+    near it tell settings apart no further. Raises UsdClothError where
+    ``reference_substeps`` is below a count the sweep runs, and where the stage's colliders
+    or attachments move and a swept substep count does not divide it (their poses are
+    sampled at it)."""
     reference_substeps = reference_substeps or default_reference_substeps(substeps, max_strains)
+    finest_swept = max(substep_counts_run(substeps, max_strains))
+    if reference_substeps < finest_swept:
+        raise UsdClothError(f"the reference's {reference_substeps} substeps a frame are coarser than the "
+                            f"{finest_swept} the sweep runs (a max-strain target's multiples included): pass "
+                            f"--reference-substeps {finest_swept} or more, or leave it to its default", file=path)
     scene = read_stage(path, ReadOptions(frames=frames, finest_substeps=reference_substeps))
     first, last = scene.stage.frames
     frame_count = last - first
@@ -322,10 +328,13 @@ def plot(results: list[SettingResult], facts: dict, path: Path) -> bool:
 def write_report(results: list[SettingResult], facts: dict, folder: str) -> list[Path]:
     """Write report.md, report.json and report.png (if matplotlib is installed) into ``folder``."""
     out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
     written = [out / "report.md", out / "report.json"]
-    written[0].write_text(markdown_table(results, facts))
-    written[1].write_text(json.dumps({"facts": facts, "settings": [asdict(r) for r in results]}, indent=1))
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written[0].write_text(markdown_table(results, facts))
+        written[1].write_text(json.dumps({"facts": facts, "settings": [asdict(r) for r in results]}, indent=1))
+    except OSError as error:  # a full disk, or a folder the checks before the sweep could not foresee
+        raise UsdClothError(f"cannot write the report: {error.strerror or error}", file=folder) from None
     if plot(results, facts, out / "report.png"):
         written.append(out / "report.png")
     return written

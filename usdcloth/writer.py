@@ -42,10 +42,11 @@ STREAM_BYTES = 64 << 20
 _CARRIED_METADATA = ("metersPerUnit", "upAxis", "kilogramsPerUnit", "defaultPrim")
 
 
-def check_output_path(output_path: str, input_path: str, suffixes: tuple[str, ...] | None = OUTPUT_SUFFIXES,
+def check_output_path(output_path: str, input_path: str | None, suffixes: tuple[str, ...] | None = OUTPUT_SUFFIXES,
                       what: str = "output") -> Path:
     """Validate where a file goes before any work is done: one of ``suffixes`` (any, for
-    None), in an existing folder that takes new files, not a folder itself, not the input."""
+    None), in an existing folder that takes new files, not a folder itself, not the input
+    (where there is one)."""
     out = Path(output_path)
     if suffixes is not None and out.suffix.lower() not in suffixes:
         raise UsdClothError(f"{what} must end in {', '.join(suffixes)}", file=output_path)
@@ -57,8 +58,23 @@ def check_output_path(output_path: str, input_path: str, suffixes: tuple[str, ..
         raise UsdClothError(f"cannot write in folder {out.parent} (read-only or not yours)", file=output_path)
     if out.is_dir():
         raise UsdClothError(f"{what} is a folder; name a file", file=output_path)
-    if out.exists() and out.resolve() == Path(input_path).resolve():
+    if input_path is not None and out.exists() and out.resolve() == Path(input_path).resolve():
         raise UsdClothError(f"{what} would overwrite the input; choose another file", file=output_path)
+    return out
+
+
+def check_output_folder(folder: str, what: str = "output folder") -> Path:
+    """Validate, before any work, a folder that files will be written into (created with its
+    parents where missing): not an existing file, and its nearest existing folder takes new
+    ones."""
+    out = Path(folder)
+    if out.exists() and not out.is_dir():
+        raise UsdClothError(f"{what} is a file; name a folder", file=folder)
+    existing = out.resolve()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+        raise UsdClothError(f"cannot write in folder {existing} (read-only, not yours, or a file)", file=folder)
     return out
 
 
