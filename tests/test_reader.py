@@ -7,7 +7,7 @@ import types
 import numpy as np
 import pytest
 from conftest import add_grid_cloth, add_instance, add_mesh, new_stage
-from pxr import Gf, Sdf, UsdGeom, UsdPhysics
+from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 
 from usdcloth.errors import UsdClothError
 from usdcloth.shapes import quad_grid
@@ -307,6 +307,48 @@ def test_a_point_instancer_inside_instanced_assets_scatters_colliders_in_each(tm
                                        "(instance 0 of </World/Garden1/Scatter>)")
 
 
+@pytest.mark.parametrize("animate", ["nothing", "positions", "velocities", "prototype root"])
+def test_a_point_instancers_colliders_follow_whatever_moves_its_instances(tmp_path, animate):
+    # Instances read once where nothing can move them (USD's per-time calls were 0.8 s of the
+    # stones sample's 0.83 s read), at every substep otherwise: each pose is USD's own.
+    stage = new_stage(tmp_path / "s.usda", frames=(1, 4))
+    add_grid_cloth(stage)
+    scatter = UsdGeom.PointInstancer.Define(stage, "/Pebbles")
+    root = UsdGeom.Xform.Define(stage, "/Pebbles/Prototypes/PebbleAsset")
+    pebble = UsdGeom.Sphere.Define(stage, "/Pebbles/Prototypes/PebbleAsset/Pebble")
+    pebble.GetPrim().ApplyAPI("ClothColliderAPI")
+    scatter.CreatePrototypesRel().SetTargets([root.GetPath()])
+    scatter.CreateProtoIndicesAttr([0, 0])
+    start, end = [Gf.Vec3f(1.0, 0.0, 0.0), Gf.Vec3f(-1.0, 0.0, 0.0)], [Gf.Vec3f(1.0, 2.0, 0.0), Gf.Vec3f(-1.0, 0.0, 3.0)]
+    positions = scatter.CreatePositionsAttr(start)
+    if animate == "positions":
+        positions.Set(start, 1.0)
+        positions.Set(end, 4.0)
+    elif animate == "velocities":  # static positions carried along their velocities (m/s at 24 fps)
+        positions.Set(start, 1.0)
+        scatter.CreateVelocitiesAttr().Set([Gf.Vec3f(0.0, 4.0, 0.0), Gf.Vec3f(0.0, 0.0, -8.0)], 1.0)
+    elif animate == "prototype root":
+        shift = root.AddTranslateOp()
+        shift.Set(Gf.Vec3d(0.0, 0.0, 0.0), 1.0)
+        shift.Set(Gf.Vec3d(0.0, 0.5, 0.0), 4.0)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    substeps = scene.settings.substeps
+    times = 1.0 + np.arange(3 * substeps + 1) / substeps
+    expected = []
+    for time in times:
+        code = Usd.TimeCode(float(time))
+        placed = scatter.ComputeInstanceTransformsAtTime(code, Usd.TimeCode(1.0))  # the root's transform in it
+        expected.append([np.array(matrix).reshape(4, 4)[3, :3] for matrix in placed])
+    expected = np.array(expected)
+    assert [c.path for c in scene.colliders] == [f"{pebble.GetPath()} (instance {k} of </Pebbles>)" for k in (0, 1)]
+    for k, collider in enumerate(scene.colliders):
+        poses = np.broadcast_to(collider.translations, (len(times), 3))
+        np.testing.assert_allclose(poses, expected[:, k], atol=1e-6)
+    moved = np.abs(expected - expected[:1]).max()
+    assert moved == 0.0 if animate == "nothing" else moved > 0.4
+
+
 def test_many_instanced_colliders_are_read_with_a_warning_about_their_cost(tmp_path):
     from usdcloth.reader import MANY_INSTANCED_COLLIDERS
 
@@ -470,7 +512,7 @@ def test_canonical_frames_split_every_pose_into_rotation_scale_and_mirror_at_onc
     # Poses as a rig's collider has them (one a substep): random rotations R, per-axis scales
     # s and translations t, every third one mirrored (its first row negated). Each must come
     # back as a proper rotation, with linear[canonical order] = diag(scale x mirror) rotation^T.
-    from usdcloth.reader import _AXIS_ROWS, _canonical_frames
+    from usdcloth.reader import _AXIS_ROWS, SHEAR_WARNED, _canonical_frames
 
     rng = np.random.default_rng(3)
     count = 30
@@ -507,3 +549,18 @@ def test_canonical_frames_split_every_pose_into_rotation_scale_and_mirror_at_onc
     sheared[7, 2, :3] = 0.0
     with pytest.raises(UsdClothError, match="zero scale"):
         _canonical_frames(sheared, "Z", reader, [])
+    # Half-precision orientations (a PointInstancer's) skew the rows by up to ~1.2e-3: no
+    # warning, and still a rotation.
+    half_precision = matrices.copy()
+    half_precision[:, :3, :3] = half_precision[:, :3, :3].astype(np.float16)
+    assert 1e-4 < _off_orthogonal(half_precision).max() < SHEAR_WARNED
+    warnings = []
+    rotation, _, _, _ = _canonical_frames(half_precision, "Z", reader, warnings)
+    assert warnings == []
+    np.testing.assert_allclose(rotation @ rotation.transpose(0, 2, 1), np.broadcast_to(np.eye(3), (count, 3, 3)),
+                               atol=1e-12)
+
+
+def _off_orthogonal(matrices):
+    rows = matrices[:, :3, :3] / np.linalg.norm(matrices[:, :3, :3], axis=2)[:, :, None]
+    return np.abs(rows @ rows.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))

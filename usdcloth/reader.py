@@ -345,6 +345,15 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     return cloth
 
 
+# A transform's rows (normalised) further than ORTHOGONAL_ROWS from orthogonal are replaced by
+# their nearest rotation; further than SHEAR_WARNED, the prim is warned of as sheared. A
+# PointInstancer's half-precision orientations alone leave rows up to 1.2e-3 from orthogonal
+# (the worst of 20,000 random ones; 0.5e-6 to 3.5e-4 for the stones sample's 14), a shear no
+# one authored; double-precision rotations stay within ~1e-15.
+ORTHOGONAL_ROWS = 1e-7
+SHEAR_WARNED = 3e-3
+
+
 def _canonical_frames(matrices: np.ndarray, axis: str, reader: _PrimReader, warnings: list[str]):
     """Split world matrices (K, 4, 4) into rotations (K, 3, 3: columns = canonical axes),
     translations (K, 3), per-axis scales (K, 3) and mirrors (K, 3: canonical order, -1 on a
@@ -362,11 +371,13 @@ def _canonical_frames(matrices: np.ndarray, axis: str, reader: _PrimReader, warn
     if np.any(scales < 1e-12):
         raise reader.error("has a zero scale", "xformOpOrder")
     rows = linear / scales[:, :, None]
-    sheared = np.abs(rows @ rows.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2)) > 1e-5
-    if sheared.any():
+    off_orthogonal = np.abs(rows @ rows.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+    skewed = off_orthogonal > ORTHOGONAL_ROWS
+    if skewed.any():
+        u, _, vt = np.linalg.svd(rows[skewed])
+        rows[skewed] = u @ vt
+    if (off_orthogonal > SHEAR_WARNED).any():
         warnings.append(f"{reader.path}: sheared transform; the collider uses its nearest rotation")
-        u, _, vt = np.linalg.svd(rows[sheared])
-        rows[sheared] = u @ vt
     order = list(_AXIS_ROWS[axis])
     mirrors = np.ones((len(matrices), 3))
     mirrored = np.linalg.det(rows) < 0
@@ -586,8 +597,23 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
             per_time.append([in_root @ _matrix(placed[j]) @ on_instancer for j in chosen])
         return np.asarray(per_time).reshape(len(times), len(chosen), 4, 4)
 
-    at_poses = world(pose_times)
+    if _instancing_might_vary(instancer, prim, root):
+        at_poses = world(pose_times)
+    else:  # USD called once, not at each substep time: the stones sample read 0.80 -> 0.03 s (160 substeps: 5.1 -> 0.08)
+        at_poses = np.repeat(world(pose_times[:1]), len(pose_times), axis=0)
     return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k]) for k, j in enumerate(chosen)]
+
+
+def _instancing_might_vary(instancer, prim, root) -> bool:
+    """Whether the instances' transforms may change with time: the instancer's per-instance
+    attributes time-sampled, or motion authored at all (velocities extrapolate the positions),
+    or the transform of the prim, its prototype root or the instancer."""
+    placing = (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
+               instancer.GetScalesAttr(), instancer.GetProtoIndicesAttr())
+    motion = (instancer.GetVelocitiesAttr(), instancer.GetAngularVelocitiesAttr(), instancer.GetAccelerationsAttr())
+    return (any(attribute.ValueMightBeTimeVarying() for attribute in placing)
+            or any(attribute.HasAuthoredValue() for attribute in motion)
+            or any(_transform_might_vary(p) for p in (prim, root, instancer.GetPrim())))
 
 
 def _prototype_of(prim, prototypes: list):
