@@ -19,6 +19,8 @@ Each sample shows one feature and simulates in seconds on the CPU:
 - props.usda: a cloth dropped over two ramps, instanceable references to one asset
   (assets/ramp.usda, whose wedge mesh is the collider), the second mirrored: a set's
   props, read inside their instances and through a negative scale.
+- stones.usda: a cloth dropped over stones (Sphere) and blocks (Cube) that a PointInstancer
+  scatters on the ground: each instance a collider where it puts its prototype.
 """
 
 from __future__ import annotations
@@ -302,9 +304,55 @@ def make_props():
     stage.GetRootLayer().Save()
 
 
+def make_stones():
+    stage = new_stage("stones.usda", 1.0, "Y", (1, 48),
+                      "A 1 m cloth dropped over stones and blocks that a PointInstancer scatters on the ground: "
+                      "each instance a collider where it puts its prototype.")
+    # A landing on small, hard shapes: 20 substeps stretch it to 13-16% (drops 0.24-0.27 m), 40 to 6.4-7.2%.
+    set_substeps(stage, 40)
+    scatter = UsdGeom.PointInstancer.Define(stage, "/World/Scatter")
+    # The prototypes sit under the instancer, as a layout tool makes them; each is a collider
+    # only where an instance puts it (position, orientation, scale), never where it is defined.
+    stone = UsdGeom.Sphere.Define(stage, "/World/Scatter/Prototypes/Stone")
+    stone.CreateRadiusAttr(1.0)
+    block = UsdGeom.Cube.Define(stage, "/World/Scatter/Prototypes/Block")
+    block.CreateSizeAttr(2.0)
+    for prototype in (stone, block):
+        prototype.GetPrim().ApplyAPI("ClothColliderAPI")
+        prototype.GetPrim().GetAttribute("cloth:collider:friction").Set(0.6)
+    scatter.CreatePrototypesRel().SetTargets([stone.GetPath(), block.GetPath()])
+    # A fixed scatter (the same every time the samples are made): half-buried stones and tilted blocks.
+    rng = np.random.default_rng(7)
+    count = 14
+    angles = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False) + rng.uniform(-0.2, 0.2, count)
+    reach = rng.uniform(0.1, 0.42, count)
+    sizes = rng.uniform(0.05, 0.11, count)
+    kinds = (np.arange(count) % 3 == 2).astype(int)  # every third a block
+    heights = np.where(kinds == 0, 0.4 * sizes, 0.5 * sizes)
+    positions = np.stack([reach * np.cos(angles), heights, reach * np.sin(angles)], axis=1)
+    tilts = rng.uniform(-0.5, 0.5, (count, 3))
+    tilts[:, 1] = rng.uniform(0.0, np.pi, count)
+    orientations = []
+    for x_angle, y_angle, z_angle in tilts:
+        rotation = (Gf.Rotation(Gf.Vec3d(0, 1, 0), np.degrees(y_angle)) * Gf.Rotation(Gf.Vec3d(1, 0, 0), np.degrees(
+            x_angle)) * Gf.Rotation(Gf.Vec3d(0, 0, 1), np.degrees(z_angle))).GetQuat()
+        orientations.append(Gf.Quath(rotation.GetReal(), Gf.Vec3h(*rotation.GetImaginary())))
+    scatter.CreateProtoIndicesAttr(kinds.tolist())
+    scatter.CreatePositionsAttr([Gf.Vec3f(*p) for p in positions])
+    scatter.CreateOrientationsAttr(orientations)
+    scatter.CreateScalesAttr([Gf.Vec3f(float(r), float(r), float(r)) for r in sizes])
+    cloth = add_cloth(stage, "/World/Cloth", 32, 32, 1.0, 1.0, pinned=[], density=0.15, friction=0.5)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.25, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Y")
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
     for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid,
-                 make_props):
+                 make_props, make_stones):
         make()
         print(f"wrote {make.__name__[5:]}.usda")
