@@ -68,6 +68,23 @@ def add_cloth(stage, path: str, columns: int, rows: int, width: float, height: f
     return mesh
 
 
+def add_dropped_cloth(stage, columns: int, rows: int, width: float, height: float, position, **attributes):
+    """A free cloth at /World/Cloth lying horizontal (the grid's XY plane turned onto the Y-up
+    stage's XZ) at ``position``, to drop onto what lies below."""
+    cloth = add_cloth(stage, "/World/Cloth", columns, rows, width, height, pinned=[], **attributes)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(*position))
+    cloth.AddRotateXOp().Set(-90.0)
+    return cloth
+
+
+def add_ground(stage):
+    """An infinite ground plane at y = 0 (Y-up), a collider."""
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Y")
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    return ground
+
+
 def set_substeps(stage, substeps: int):
     """Solver settings on a ClothSceneAPI prim: vertex-only XPBD with one
     iteration needs small substeps where few points carry a lot of weight."""
@@ -205,12 +222,8 @@ def make_rock():
     placed.GetPayloads().AddPayload("./assets/rock.usdc")
     UsdGeom.Xformable(placed).AddTranslateOp().Set(Gf.Vec3d(0.0, 0.55, 0.0))
     placed.ApplyAPI("ClothColliderAPI")
-    cloth = add_cloth(stage, "/World/Cloth", 48, 48, 1.2, 1.2, pinned=[], density=0.15, friction=0.6)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.1, 1.35, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
-    ground.CreateAxisAttr("Y")
-    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_dropped_cloth(stage, 48, 48, 1.2, 1.2, (0.1, 1.35, 0.0), density=0.15, friction=0.6)
+    add_ground(stage)
     stage.GetRootLayer().Save()
 
 
@@ -246,9 +259,7 @@ def make_wave():
     placed.GetReferences().AddReference("./assets/wave_floor.usdc")
     placed.ApplyAPI("ClothColliderAPI")
     placed.GetAttribute("cloth:collider:friction").Set(0.6)
-    cloth = add_cloth(stage, "/World/Cloth", 32, 32, 1.0, 1.0, pinned=[], density=0.15)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.25, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
+    add_dropped_cloth(stage, 32, 32, 1.0, 1.0, (0.0, 0.25, 0.0), density=0.15)
     stage.GetRootLayer().Save()
 
 
@@ -295,12 +306,8 @@ def make_props():
             prop.AddScaleOp().Set(Gf.Vec3f(-1.0, 1.0, 1.0))
         prop.GetPrim().GetReferences().AddReference("./assets/ramp.usda")
         prop.GetPrim().SetInstanceable(True)
-    cloth = add_cloth(stage, "/World/Cloth", 36, 24, 1.2, 0.8, pinned=[], density=0.15, friction=0.5)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.55, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
-    ground.CreateAxisAttr("Y")
-    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_dropped_cloth(stage, 36, 24, 1.2, 0.8, (0.0, 0.55, 0.0), density=0.15, friction=0.5)
+    add_ground(stage)
     stage.GetRootLayer().Save()
 
 
@@ -341,12 +348,8 @@ def make_stones():
     scatter.CreatePositionsAttr([Gf.Vec3f(*p) for p in positions])
     scatter.CreateOrientationsAttr(orientations)
     scatter.CreateScalesAttr([Gf.Vec3f(float(r), float(r), float(r)) for r in sizes])
-    cloth = add_cloth(stage, "/World/Cloth", 32, 32, 1.0, 1.0, pinned=[], density=0.15, friction=0.5)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.25, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
-    ground.CreateAxisAttr("Y")
-    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_dropped_cloth(stage, 32, 32, 1.0, 1.0, (0.0, 0.25, 0.0), density=0.15, friction=0.5)
+    add_ground(stage)
     stage.GetRootLayer().Save()
 
 
