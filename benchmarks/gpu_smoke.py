@@ -7,6 +7,7 @@ eager frames, and the mesh-collider scaling on both devices. Results print; JSON
     python benchmarks/gpu_smoke.py [--quick]    (--quick: no mesh-collider scaling)
 """
 import os, sys, time, subprocess
+from pathlib import Path
 import numpy as np
 import usdcloth
 from pxr import Usd, UsdGeom
@@ -16,8 +17,9 @@ from usdcloth.solver import Solver
 from usdcloth.reader import read_stage
 import warp as wp
 out = os.environ.get("OUT", "/tmp")
+SAMPLES = sorted(path.stem for path in Path("samples").glob("*.usda"))  # every shipped sample
 print("device:", wp.get_device("cuda").name, flush=True)
-for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid", "props"]:
+for s in SAMPLES:
     finals = {}
     for dev in ["cpu", "cuda"]:
         path = f"/tmp/{s}_{dev}.usdc"
@@ -30,7 +32,7 @@ for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid
     print(s, "cpu vs cuda, last frame max |dx| (stage units):", float(np.abs(finals["cpu"] - finals["cuda"]).max()), flush=True)
 # one block a substep and fused small runs against a launch a colour, on CUDA (frames 1-24 of each sample)
 LAUNCHES = {"per colour": (False, False), "fused": (False, True), "one block": (True, None)}
-for s in ["flag", "tablecloth", "curtain", "cape", "rock", "wave", "hanging_grid", "props"]:
+for s in SAMPLES:
     scene = read_stage(f"samples/{s}.usda")
     model = build_model(scene)
     finals, times = {}, {}
