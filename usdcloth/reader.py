@@ -599,7 +599,7 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
 
     if _instancing_might_vary(instancer, prim, root):
         at_poses = world(pose_times)
-    else:  # USD called once, not at each substep time: the stones sample read 0.80 -> 0.03 s (160 substeps: 5.1 -> 0.08)
+    else:  # USD called once, not at each substep time: the stones sample's read 0.80 -> 0.03 s
         at_poses = np.repeat(world(pose_times[:1]), len(pose_times), axis=0)
     return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k]) for k, j in enumerate(chosen)]
 

@@ -333,8 +333,8 @@ def write_report(results: list[SettingResult], facts: dict, folder: str) -> list
         out.mkdir(parents=True, exist_ok=True)
         written[0].write_text(markdown_table(results, facts))
         written[1].write_text(json.dumps({"facts": facts, "settings": [asdict(r) for r in results]}, indent=1))
+        if plot(results, facts, out / "report.png"):
+            written.append(out / "report.png")
     except OSError as error:  # a full disk, or a folder the checks before the sweep could not foresee
         raise UsdClothError(f"cannot write the report: {error.strerror or error}", file=folder) from None
-    if plot(results, facts, out / "report.png"):
-        written.append(out / "report.png")
     return written
