@@ -13,7 +13,7 @@ from usdcloth.reader import ReadOptions, read_stage
 from usdcloth.reference import ReferenceSolver
 from usdcloth.refine import FrameRefiner
 from usdcloth.report import (SettingResult, default_reference_substeps, markdown_table, pareto_front, run_report,
-                             setting_label)
+                             setting_label, write_report)
 from usdcloth.scene import REFINE_FACTORS
 from usdcloth.solver import Solver
 
@@ -97,6 +97,14 @@ def test_a_report_folder_that_is_a_file_is_refused_before_the_sweep(tmp_path, ru
     line, = err.strip().splitlines()  # no "reference: ..." progress line: nothing ran
     assert line.endswith("report: the report's folder is a file; name a folder")
     assert taken.read_text() == "notes"
+
+
+def test_a_report_that_cannot_be_written_is_one_error_naming_the_folder(tmp_path):
+    results, facts = run_report(str(swinging_stage(tmp_path, frames=(1, 4))), [2], [1], device="cpu",
+                                reference_substeps=4)
+    (tmp_path / "taken").write_text("a file where a folder would go")
+    with pytest.raises(UsdClothError, match=r"taken/report: cannot write the report: Not a directory"):
+        write_report(results, facts, str(tmp_path / "taken" / "report"))
 
 
 def test_moving_poses_sampled_at_an_odd_count_give_no_half_substeps_figure(tmp_path):
