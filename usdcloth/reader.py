@@ -198,20 +198,21 @@ def _transform_might_vary(prim) -> bool:
 
 def _world_matrices(prim, time_codes) -> np.ndarray:
     """World-from-local matrices at ``time_codes`` (one, repeated, when nothing animates)."""
-    from pxr import Usd, UsdGeom
+    from pxr import Usd, UsdGeom, Vt
 
     xformable = UsdGeom.Xformable(prim)
     if not _transform_might_vary(prim):
         return np.repeat(_matrix(xformable.ComputeLocalToWorldTransform(time_codes[0]))[None], len(time_codes), 0)
     # One XformCache moved from time to time, and one conversion of all the matrices: the same
     # matrices as ComputeLocalToWorldTransform at each time, about 2x faster (a rig's prim at
-    # 15k substep times: 0.40 -> 0.21 s).
+    # 15k substep times: 0.40 -> 0.21 s). Through a Vt array, whose buffer numpy copies at once:
+    # 6x faster than numpy reading each Gf.Matrix4d (40k matrices 95 -> 14 ms).
     cache = UsdGeom.XformCache()
     matrices = []
     for time in time_codes:
         cache.SetTime(Usd.TimeCode(float(time)))
         matrices.append(cache.GetLocalToWorldTransform(prim))
-    return np.array(matrices, dtype=np.float64).reshape(len(time_codes), 4, 4)
+    return np.array(Vt.Matrix4dArray(matrices), dtype=np.float64).reshape(len(time_codes), 4, 4)
 
 
 def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarray:
