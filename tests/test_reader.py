@@ -349,6 +349,49 @@ def test_a_point_instancers_colliders_follow_whatever_moves_its_instances(tmp_pa
     assert moved == 0.0 if animate == "nothing" else moved > 0.4
 
 
+def test_world_matrices_at_many_times_are_usds_to_the_bit(tmp_path, monkeypatch):
+    # Static prims under an animated rig take the rig's matrices, asked of USD once, times their
+    # own transforms: through a Scope, an animated grandchild, a reset of the xform stack, and
+    # rotations and scales whose products round.
+    import usdcloth.reader as reader
+
+    stage = new_stage(tmp_path / "s.usda", frames=(1, 4))
+    rig = UsdGeom.Xform.Define(stage, "/Rig")
+    turn = rig.AddRotateXYZOp()
+    for time, angles in ((1.0, (0.0, 0.0, 0.0)), (2.5, (10.0, 37.0, -5.0)), (4.0, (30.0, 95.0, 12.0))):
+        turn.Set(Gf.Vec3f(*angles), time)
+    rig.AddTranslateOp().Set(Gf.Vec3d(0.1, 0.2, 0.3))
+    UsdGeom.Scope.Define(stage, "/Rig/Parts")
+    arm = UsdGeom.Xform.Define(stage, "/Rig/Parts/Arm")
+    arm.AddTranslateOp().Set(Gf.Vec3d(0.7, -0.3, 0.25))
+    arm.AddRotateZOp().Set(33.0)
+    arm.AddScaleOp().Set(Gf.Vec3f(1.3, 0.7, 1.1))
+    hand = UsdGeom.Sphere.Define(stage, "/Rig/Parts/Arm/Hand")
+    hand.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.4, 0.0))
+    finger = UsdGeom.Xform.Define(stage, "/Rig/Parts/Arm/Hand/Finger")
+    bend = finger.AddRotateXOp()
+    bend.Set(0.0, 1.0)
+    bend.Set(80.0, 4.0)
+    tip = UsdGeom.Sphere.Define(stage, "/Rig/Parts/Arm/Hand/Finger/Tip")
+    tip.AddTranslateOp().Set(Gf.Vec3d(0.05, 0.0, 0.0))
+    apart = UsdGeom.Sphere.Define(stage, "/Rig/Parts/Arm/Apart")  # ignores the rig's transform
+    apart.SetResetXformStack(True)
+    apart.AddTranslateOp().Set(Gf.Vec3d(2.0, 0.0, 0.0))
+    still = UsdGeom.Sphere.Define(stage, "/Still")
+    still.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.0, 0.0))
+    times = 1.0 + np.arange(3 * 7 + 1) / 7
+    asked = []
+    sampled = reader._sampled_world_matrices
+    monkeypatch.setattr(reader, "_sampled_world_matrices",
+                        lambda prim, codes: asked.append(str(prim.GetPath())) or sampled(prim, codes))
+    worlds = reader._WorldMatrices()
+    for prim in (arm, hand, tip, apart, still, hand):
+        expected = np.array([np.array(prim.ComputeLocalToWorldTransform(float(t))) for t in times])
+        np.testing.assert_array_equal(worlds(prim.GetPrim(), times), expected)
+    # The rig once for the arm and the hand (twice), the finger for its tip, the reset prim its own.
+    assert asked == ["/Rig", "/Rig/Parts/Arm/Hand/Finger", "/Rig/Parts/Arm/Apart"]
+
+
 def test_many_instanced_colliders_are_read_with_a_warning_about_their_cost(tmp_path):
     from usdcloth.reader import MANY_INSTANCED_COLLIDERS
 

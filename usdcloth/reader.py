@@ -98,11 +98,12 @@ def _transform_points(points: np.ndarray, matrix: np.ndarray) -> np.ndarray:
 class _PrimReader:
     """Reads and validates one prim's attributes, naming file, prim and attribute on error."""
 
-    def __init__(self, file: str, prim, time):
+    def __init__(self, file: str, prim, time, worlds: _WorldMatrices | None = None):
         self.file = file
         self.prim = prim
         self.path = str(prim.GetPath())
         self.time = time
+        self.worlds = worlds or _WorldMatrices()  # one a stage's read, shared by its prims' readers
 
     def error(self, message: str, attribute: str | None = None) -> UsdClothError:
         return UsdClothError(message, file=self.file, prim=self.path, attribute=attribute)
@@ -196,13 +197,10 @@ def _transform_might_vary(prim) -> bool:
     return False
 
 
-def _world_matrices(prim, time_codes) -> np.ndarray:
-    """World-from-local matrices at ``time_codes`` (one, repeated, when nothing animates)."""
+def _sampled_world_matrices(prim, time_codes) -> np.ndarray:
+    """World-from-local matrices (K, 4, 4) at each of ``time_codes``, from USD."""
     from pxr import Usd, UsdGeom, Vt
 
-    xformable = UsdGeom.Xformable(prim)
-    if not _transform_might_vary(prim):
-        return np.repeat(_matrix(xformable.ComputeLocalToWorldTransform(time_codes[0]))[None], len(time_codes), 0)
     # One XformCache moved from time to time, and one conversion of all the matrices: the same
     # matrices as ComputeLocalToWorldTransform at each time, about 2x faster (a rig's prim at
     # 15k substep times: 0.40 -> 0.21 s). Through a Vt array, whose buffer numpy copies at once:
@@ -213,6 +211,61 @@ def _world_matrices(prim, time_codes) -> np.ndarray:
         cache.SetTime(Usd.TimeCode(float(time)))
         matrices.append(cache.GetLocalToWorldTransform(prim))
     return np.array(Vt.Matrix4dArray(matrices), dtype=np.float64).reshape(len(time_codes), 4, 4)
+
+
+def _times_each(local: np.ndarray, worlds: np.ndarray) -> np.ndarray:
+    """local (4, 4) x worlds[k] (K, 4, 4) for each k, the products summed in Gf.Matrix4d's order
+    (row i of the result: local[i, 0] worlds[k, 0] + ... + local[i, 3] worlds[k, 3], left to
+    right), so that they are XformCache's matrices to the bit."""
+    out = np.empty_like(worlds)
+    for i in range(4):
+        out[:, i] = (local[i, 0] * worlds[:, 0] + local[i, 1] * worlds[:, 1] + local[i, 2] * worlds[:, 2]
+                     + local[i, 3] * worlds[:, 3])
+    return out
+
+
+class _WorldMatrices:
+    """World-from-local matrices of one stage's prims at many times (one, repeated, for a prim
+    that nothing animates), for one read. A prim whose
+    own xformOps are static, under an animated ancestor (a rig's colliders under its animated
+    root), takes that ancestor's matrices, asked of USD once for all the prims under it, times
+    its own static local transforms, multiplied as XformCache multiplies them: the same bits,
+    for one call to USD a time instead of one a prim and a time (the cape's three colliders and
+    attachment target: the read 0.81 -> 0.48 s at 160 substeps, 3.3 -> 1.2 s at 640)."""
+
+    def __init__(self):
+        self._sampled = {}  # (prim path, the times' bytes) -> (K, 4, 4)
+
+    def __call__(self, prim, time_codes) -> np.ndarray:
+        from pxr import Usd, UsdGeom
+
+        time_codes = np.asarray(time_codes, dtype=np.float64)
+        if not _transform_might_vary(prim):
+            still = _matrix(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(float(time_codes[0])))
+            return np.repeat(still[None], len(time_codes), 0)
+        static_chain = []  # the prim and its static ancestors below the nearest animated one
+        animated = prim
+        while True:
+            xformable = UsdGeom.Xformable(animated)
+            if xformable and xformable.TransformMightBeTimeVarying():
+                break
+            if xformable and xformable.GetResetXformStack():  # its parents' transforms do not reach it
+                return self._sample(prim, time_codes)
+            static_chain.append(animated)
+            animated = animated.GetParent()
+        world = self._sample(animated, time_codes)
+        start = Usd.TimeCode(float(time_codes[0]))
+        for below in reversed(static_chain):
+            xformable = UsdGeom.Xformable(below)
+            if xformable:  # a prim that is not xformable (a Scope) passes its parent's transform on
+                world = _times_each(_matrix(xformable.GetLocalTransformation(start)), world)
+        return world
+
+    def _sample(self, prim, time_codes: np.ndarray) -> np.ndarray:
+        key = (str(prim.GetPath()), time_codes.tobytes())
+        if key not in self._sampled:
+            self._sampled[key] = _sampled_world_matrices(prim, time_codes)
+        return self._sampled[key]
 
 
 def _point_indices(reader: _PrimReader, name: str, point_count: int) -> np.ndarray:
@@ -238,7 +291,7 @@ def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reade
     """(rotations (K, 3, 3), translations (K, 3) [m], per-axis scale at the start [m per unit],
     mirror (3,): -1 on the canonical axis a mirroring transform reflects, else 1) of a prim's
     canonical frame (``axis`` on +Z) from its world ``matrices`` at ``pose_times`` (K, 4, 4:
-    ``_world_matrices``); a single pose when it does not move. An
+    ``_WorldMatrices``); a single pose when it does not move. An
     animated scale is not followed (a warning says so) unless the caller does (``follows_scale``:
     a mesh takes it into its points, ``_frame_scales``); a mirroring that comes or goes during
     the run (a scale through zero) is an error, as is a NaN or infinite transform."""
@@ -281,8 +334,8 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
         whose = "its own" if target == reader.prim else f"the cloth <{target.GetPath()}>'s"
         warnings.append(f"{reader.path}: cloth:attachmentTarget is a cloth; the attached points follow {whose} "
                         "transform, not its simulated points")
-    target_reader = _PrimReader(reader.file, target, reader.time)
-    rotations, translations, _, _ = _rigid_poses(_world_matrices(target, pose_times), pose_times, meters_per_unit,
+    target_reader = _PrimReader(reader.file, target, reader.time, reader.worlds)
+    rotations, translations, _, _ = _rigid_poses(reader.worlds(target, pose_times), pose_times, meters_per_unit,
                                                  target_reader, warnings)
     return attached, str(target.GetPath()), rotations, translations
 
@@ -307,7 +360,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
                            f"its simulated points could not be written; make <{instance.GetPath()}> not "
                            "instanceable (instanceable = false) to simulate this cloth")
     local_points, triangles = _read_mesh_geometry(reader)
-    world_from_local = _world_matrices(reader.prim, time_codes)
+    world_from_local = reader.worlds(reader.prim, time_codes)
     _require_finite_transforms(world_from_local, time_codes, reader)
     start_matrix = world_from_local[0]
     points = _transform_points(local_points, start_matrix) * meters_per_unit
@@ -443,7 +496,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
-    name, pose_matrices = instance or (reader.path, _world_matrices(reader.prim, pose_times))
+    name, pose_matrices = instance or (reader.path, reader.worlds(reader.prim, pose_times))
     rotations, translations, scale, mirror = _rigid_poses(pose_matrices, pose_times, meters_per_unit, reader,
                                                           warnings, axis, follows_scale=shape == ColliderShape.MESH)
 
@@ -726,12 +779,14 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     # substeps a frame may run at (refine.py subsamples them for the others).
     pose_substeps = settings.pose_substeps
     pose_times = frames[0] + np.arange((frames[1] - frames[0]) * pose_substeps + 1) / pose_substeps
-    cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start), meters_per_unit, time_codes,
-                                                      pose_times, warnings, _prototype_of(prim, prototypes)))
+    worlds = _WorldMatrices()
+    cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start, worlds), meters_per_unit,
+                                                      time_codes, pose_times, warnings,
+                                                      _prototype_of(prim, prototypes)))
                           for prim in cloth_prims) if c is not None]
     colliders = []
     for prim in collider_prims:
-        reader = _PrimReader(path, prim, start)
+        reader = _PrimReader(path, prim, start, worlds)
         prototype = _prototype_of(prim, prototypes)
         if prototype is None:
             colliders.append(attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
