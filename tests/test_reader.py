@@ -282,6 +282,27 @@ def test_a_point_instancers_collider_prototype_is_a_collider_at_each_active_inst
     assert scene.warnings == []
 
 
+@pytest.mark.parametrize("attribute, value, expected", [
+    # USD warned and placed no instance ("has 0 instances at time 1, 3 at the start"), or NaN ones
+    # (blamed on the prototype's xformOpOrder).
+    ("protoIndices", [0, 0, 2], "index 2 is out of range for 1 prototypes at time 1"),
+    ("positions", [Gf.Vec3f(0.0)] * 2, "has 2 entries at time 1, for 3 instances (protoIndices)"),
+    ("positions", [Gf.Vec3f(0.0), Gf.Vec3f(0.0, float("nan"), 0.0), Gf.Vec3f(0.0)],
+     "instance 1 is NaN or infinite at time 1"),
+    ("orientations", [Gf.Quath(1.0)] * 2 + [Gf.Quath(float("inf"))], "instance 2 is NaN or infinite at time 1"),
+    ("scales", [Gf.Vec3f(1.0), Gf.Vec3f(1.0, 0.0, 1.0), Gf.Vec3f(1.0)], "instance 1 has a zero scale at time 1"),
+])
+def test_a_point_instancer_that_cannot_place_its_instances_is_an_error_naming_it(tmp_path, attribute, value,
+                                                                                 expected):
+    path = point_instancer_stage(tmp_path)
+    stage = Usd.Stage.Open(str(path))
+    stage.GetPrimAtPath("/Scatter").GetAttribute(attribute).Set(value)
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError) as error:
+        read_stage(path)
+    assert str(error.value) == f"{path}: </Scatter>.{attribute}: {expected}"
+
+
 def test_a_point_instancer_inside_instanced_assets_scatters_colliders_in_each(tmp_path):
     # A garden asset (a PointInstancer of two rocks) referenced twice as instances, 5 m apart:
     # four rocks, the instancer and its prototype read through each instance.

@@ -629,9 +629,11 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
 
     root_path, instancer_path = prototype
     instancer = UsdGeom.PointInstancer(prim.GetStage().GetPrimAtPath(instancer_path))
-    index = list(instancer.GetPrototypesRel().GetForwardedTargets()).index(root_path)
+    prototype_paths = list(instancer.GetPrototypesRel().GetForwardedTargets())
+    index = prototype_paths.index(root_path)
     root = prim.GetStage().GetPrimAtPath(root_path)
     start = Usd.TimeCode(float(pose_times[0]))
+    _check_instancer(instancer, len(prototype_paths), start, reader.file)
     indices = np.asarray(instancer.GetProtoIndicesAttr().Get(start) or [], dtype=np.int64)
     mask = instancer.ComputeMaskAtTime(start)
     chosen = [j for j in range(len(indices)) if indices[j] == index and (not mask or mask[j])]
@@ -656,6 +658,46 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
     else:  # USD called once, not at each substep time: the stones sample's read 0.80 -> 0.03 s
         at_poses = np.repeat(world(pose_times[:1]), len(pose_times), axis=0)
     return [(f"{prim.GetPath()} (instance {j} of <{instancer_path}>)", at_poses[:, k]) for k, j in enumerate(chosen)]
+
+
+def _check_instancer(instancer, prototype_count: int, start, file: str) -> None:
+    """Raise, naming the PointInstancer and its attribute, where its instances cannot be placed:
+    a prototype index out of range, a per-instance array of another length than protoIndices,
+    a NaN or infinite value, or a zero scale (at the start and at each authored time sample).
+    USD would print a warning and place no instance, or NaN ones."""
+    from pxr import Usd
+
+    def error(message: str, attribute) -> UsdClothError:
+        return UsdClothError(message, file=file, prim=str(instancer.GetPath()), attribute=attribute.GetName())
+
+    def values(attribute):
+        for time in [start] + [Usd.TimeCode(t) for t in attribute.GetTimeSamples()]:
+            value = attribute.Get(time)
+            if value is not None:
+                array = np.asarray(value, dtype=np.float64)
+                yield time, array[:, None] if array.ndim == 1 else array
+
+    count_attribute = instancer.GetProtoIndicesAttr()
+    for time, indices in values(count_attribute):
+        bad = indices[(indices < 0) | (indices >= prototype_count)]
+        if bad.size:
+            raise error(f"index {int(bad[0])} is out of range for {prototype_count} prototypes "
+                        f"at time {time.GetValue():g}", count_attribute)
+    count = len(count_attribute.Get(start) or [])
+    for attribute in (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
+                      instancer.GetScalesAttr()):
+        if not attribute.HasAuthoredValue():
+            continue
+        for time, array in values(attribute):
+            if len(array) != count:
+                raise error(f"has {len(array)} entries at time {time.GetValue():g}, for {count} instances "
+                            "(protoIndices)", attribute)
+            if not np.isfinite(array).all():
+                raise error(f"instance {int(np.flatnonzero(~np.isfinite(array).all(axis=1))[0])} is NaN or infinite "
+                            f"at time {time.GetValue():g}", attribute)
+            if attribute.GetName() == "scales" and (array == 0.0).any():
+                raise error(f"instance {int(np.flatnonzero((array == 0.0).any(axis=1))[0])} has a zero scale "
+                            f"at time {time.GetValue():g}", attribute)
 
 
 def _instancing_might_vary(instancer, prim, root) -> bool:
