@@ -291,6 +291,7 @@ def test_a_point_instancers_collider_prototype_is_a_collider_at_each_active_inst
      "instance 1 is NaN or infinite at time 1"),
     ("orientations", [Gf.Quath(1.0)] * 2 + [Gf.Quath(float("inf"))], "instance 2 is NaN or infinite at time 1"),
     ("scales", [Gf.Vec3f(1.0), Gf.Vec3f(1.0, 0.0, 1.0), Gf.Vec3f(1.0)], "instance 1 has a zero scale at time 1"),
+    ("velocities", [Gf.Vec3f(0.0)] * 2 + [Gf.Vec3f(float("nan"))], "instance 2 is NaN or infinite at time 1"),
 ])
 def test_a_point_instancer_that_cannot_place_its_instances_is_an_error_naming_it(tmp_path, attribute, value,
                                                                                  expected):

@@ -662,8 +662,9 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
 
 def _check_instancer(instancer, prototype_count: int, start, file: str) -> None:
     """Raise, naming the PointInstancer and its attribute, where its instances cannot be placed:
-    a prototype index out of range, a per-instance array of another length than protoIndices,
-    a NaN or infinite value, or a zero scale (at the start and at each authored time sample).
+    a prototype index out of range, a per-instance array (placement or motion) of another
+    length than protoIndices, a NaN or infinite value, or a zero scale (at the start and at
+    each authored time sample).
     USD would print a warning and place no instance, or NaN ones."""
     from pxr import Usd
 
@@ -685,7 +686,8 @@ def _check_instancer(instancer, prototype_count: int, start, file: str) -> None:
                         f"at time {time.GetValue():g}", count_attribute)
     count = len(count_attribute.Get(start) or [])
     for attribute in (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
-                      instancer.GetScalesAttr()):
+                      instancer.GetScalesAttr(), instancer.GetVelocitiesAttr(), instancer.GetAngularVelocitiesAttr(),
+                      instancer.GetAccelerationsAttr()):
         if not attribute.HasAuthoredValue():
             continue
         for time, array in values(attribute):
