@@ -135,6 +135,47 @@ def test_friction_stops_a_slide_at_the_coulomb_distance():
     assert x[0] == pytest.approx(v0 ** 2 / (2 * mu * 9.81), rel=0.03)
 
 
+@pytest.mark.parametrize("shape, dims", [(1, (0.3, 0.0, 0.0)), (2, (0.2, 0.5, 0.05)), (3, (0.1, 0.4, 0.0)),
+                                          (4, (0.25, 0.1, 0.0))])
+def test_a_point_clear_of_a_colliders_bounding_sphere_is_one_it_would_not_push(shape, dims):
+    # collide_analytic skips a collider's distances where clear_of_collider holds: sound only if
+    # contact_push_local would leave such a point alone. 200k random starts and moves around each
+    # shape, many just past the bound (where float32's rounding could tell).
+    import warp as wp
+
+    from usdcloth.kernels import collide
+    from usdcloth.warp_runtime import init_warp
+
+    init_warp()
+
+    @wp.kernel
+    def check(p: wp.array(dtype=wp.vec3), p_previous: wp.array(dtype=wp.vec3), shape: int, dims: wp.vec3,
+              margin: float, clear: wp.array(dtype=int), moved: wp.array(dtype=float)):
+        tid = wp.tid()
+        if collide.clear_of_collider(shape, dims, p[tid], p_previous[tid], margin):
+            clear[tid] = 1
+        pushed, previous_push, n, depth = collide.contact_push_local(p[tid], p_previous[tid], shape, dims, margin)
+        moved[tid] = wp.length(pushed - p[tid]) + wp.length(previous_push) + wp.max(depth, 0.0)
+
+    rng = np.random.default_rng(3)
+    count = 200_000
+    radius = {1: 0.3, 2: float(np.linalg.norm(dims)), 3: 0.5, 4: float(np.hypot(0.25, 0.1))}[shape]
+    margin = 0.01
+    direction = rng.normal(size=(count, 3))
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    move = rng.normal(size=(count, 3)) * rng.choice([1e-4, 1e-2, 0.3], size=(count, 1))
+    start = direction * (radius + margin + np.linalg.norm(move, axis=1)[:, None]) * rng.uniform(0.98, 1.05, (count, 1))
+    as_vec3 = lambda a: wp.array(a.astype(np.float32), dtype=wp.vec3, device="cpu")
+    clear = wp.zeros(count, dtype=int, device="cpu")
+    moved = wp.zeros(count, dtype=float, device="cpu")
+    wp.launch(check, dim=count, inputs=[as_vec3(start + move), as_vec3(start), shape, wp.vec3(*dims), margin],
+              outputs=[clear, moved], device="cpu")
+    clear, moved = clear.numpy().astype(bool), moved.numpy()
+    assert 0.2 * count < clear.sum() < 0.8 * count  # both sides of the bound are exercised
+    assert (moved[clear] == 0.0).all()
+    assert (moved[~clear] > 0.0).any()  # and the test can see a push
+
+
 def test_a_scene_without_colliders_compiles_no_collision_kernels():
     from usdcloth.kernels import collide, constraints, integrate, jacobi
 

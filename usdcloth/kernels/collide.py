@@ -103,6 +103,37 @@ def collider_signed_distance(shape: int, p: wp.vec3, dims: wp.vec3):
 
 
 @wp.func
+def bounding_radius(shape: int, dims: wp.vec3):
+    """Radius [m] of a sphere about the canonical origin that holds the shape: r for a sphere,
+    |h| for a box of half extents h, r + h for a capsule, sqrt(r^2 + h^2) for a cylinder
+    (half height h); -1 for a plane, which no sphere holds."""
+    if shape == SHAPE_SPHERE:
+        return dims[0]
+    if shape == SHAPE_BOX:
+        return wp.length(dims)
+    if shape == SHAPE_CAPSULE:
+        return dims[0] + dims[1]
+    if shape == SHAPE_CYLINDER:
+        return wp.sqrt(dims[0] * dims[0] + dims[1] * dims[1])
+    return -1.0
+
+
+@wp.func
+def clear_of_collider(shape: int, dims: wp.vec3, p: wp.vec3, p_previous: wp.vec3, margin: float):
+    """True where ``contact_push_local`` would find no contact, for certain: the start
+    p_prev is further than R + margin + |p - p_prev| from the origin, R the shape's
+    ``bounding_radius``. Then the start's distance to the shape d_prev >= |p_prev| - R, its
+    tangent plane leaves the end at least d_prev - |p - p_prev| > margin out, and the end's
+    own distance >= |p| - R > margin: no push. (0.01% and 1 um more, for float32's rounding
+    of the distances.) A point far from every instance of a scatter skips their distances."""
+    radius = bounding_radius(shape, dims)
+    if radius < 0.0:
+        return False
+    reach = (radius + margin + wp.length(p - p_previous)) * 1.0001 + 1.0e-6
+    return wp.length_sq(p_previous) > reach * reach
+
+
+@wp.func
 def friction_correction(displacement: wp.vec3, normal: wp.vec3, depth: float, mu: float):
     """Position-based Coulomb friction: the tangential part dt of the substep's
     motion is removed entirely if |dt| < mu * depth (static), else shortened by
@@ -237,6 +268,8 @@ def collide_analytic(
             x, x_previous, collider_rotation, collider_translation, substep, c
         )
         margin = particle_thickness[tid] + collider_thickness[c]
+        if clear_of_collider(collider_shape[c], collider_dimensions[c], p, p_previous, margin):
+            continue
         p, previous_push, n, depth = contact_push_local(p, p_previous, collider_shape[c], collider_dimensions[c],
                                                         margin)
         mu = friction_scale * 0.5 * (particle_friction[tid] + collider_friction[c])
