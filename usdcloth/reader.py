@@ -639,18 +639,19 @@ def _instances(prim, prototype, pose_times: np.ndarray, reader: _PrimReader):
     chosen = [j for j in range(len(indices)) if indices[j] == index and (not mask or mask[j])]
 
     def world(times):
+        # The prim's, its prototype root's and the instancer's world matrices from the read's
+        # shared _WorldMatrices (the same matrices as ComputeLocalToWorldTransform at each time).
+        prim_world, root_world, instancer_world = (reader.worlds(p, times) for p in (prim, root, instancer.GetPrim()))
         per_time = []
-        for time in times:
+        for k, time in enumerate(times):
             code = Usd.TimeCode(float(time))
             placed = instancer.ComputeInstanceTransformsAtTime(code, start, UsdGeom.PointInstancer.IncludeProtoXform,
                                                                  UsdGeom.PointInstancer.IgnoreMask)
             if len(placed) != len(indices):
                 raise reader.error(f"the PointInstancer <{instancer_path}> has {len(placed)} instances at time "
                                    f"{time:g}, {len(indices)} at the start; instanced colliders need a fixed count")
-            in_root = (_matrix(UsdGeom.Xformable(prim).ComputeLocalToWorldTransform(code))
-                       @ np.linalg.inv(_matrix(UsdGeom.Xformable(root).ComputeLocalToWorldTransform(code))))
-            on_instancer = _matrix(instancer.ComputeLocalToWorldTransform(code))
-            per_time.append([in_root @ _matrix(placed[j]) @ on_instancer for j in chosen])
+            in_root = prim_world[k] @ np.linalg.inv(root_world[k])
+            per_time.append([in_root @ _matrix(placed[j]) @ instancer_world[k] for j in chosen])
         return np.asarray(per_time).reshape(len(times), len(chosen), 4, 4)
 
     if _instancing_might_vary(instancer, prim, root):
@@ -685,10 +686,9 @@ def _check_instancer(instancer, prototype_count: int, start, file: str) -> None:
             raise error(f"index {int(bad[0])} is out of range for {prototype_count} prototypes "
                         f"at time {time.GetValue():g}", count_attribute)
     count = len(count_attribute.Get(start) or [])
-    for attribute in (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
-                      instancer.GetScalesAttr(), instancer.GetVelocitiesAttr(), instancer.GetAngularVelocitiesAttr(),
-                      instancer.GetAccelerationsAttr()):
-        if not attribute.HasAuthoredValue():
+    placing, motion = _per_instance_attributes(instancer)
+    for attribute in placing + motion:
+        if attribute.GetName() == "protoIndices" or not attribute.HasAuthoredValue():
             continue
         for time, array in values(attribute):
             if len(array) != count:
@@ -702,13 +702,20 @@ def _check_instancer(instancer, prototype_count: int, start, file: str) -> None:
                             f"at time {time.GetValue():g}", attribute)
 
 
+def _per_instance_attributes(instancer) -> tuple[tuple, tuple]:
+    """A PointInstancer's per-instance attributes that place its instances (protoIndices among
+    them), and those that move them from their samples (velocities extrapolate the positions)."""
+    placing = (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
+               instancer.GetScalesAttr(), instancer.GetProtoIndicesAttr())
+    motion = (instancer.GetVelocitiesAttr(), instancer.GetAngularVelocitiesAttr(), instancer.GetAccelerationsAttr())
+    return placing, motion
+
+
 def _instancing_might_vary(instancer, prim, root) -> bool:
     """Whether the instances' transforms may change with time: the instancer's per-instance
     attributes time-sampled, or motion authored at all (velocities extrapolate the positions),
     or the transform of the prim, its prototype root or the instancer."""
-    placing = (instancer.GetPositionsAttr(), instancer.GetOrientationsAttr(), instancer.GetOrientationsfAttr(),
-               instancer.GetScalesAttr(), instancer.GetProtoIndicesAttr())
-    motion = (instancer.GetVelocitiesAttr(), instancer.GetAngularVelocitiesAttr(), instancer.GetAccelerationsAttr())
+    placing, motion = _per_instance_attributes(instancer)
     return (any(attribute.ValueMightBeTimeVarying() for attribute in placing)
             or any(attribute.HasAuthoredValue() for attribute in motion)
             or any(_transform_might_vary(p) for p in (prim, root, instancer.GetPrim())))
