@@ -143,7 +143,8 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     or attachments move and a swept substep count does not divide it (their poses are
     sampled at it)."""
     reference_substeps = reference_substeps or default_reference_substeps(substeps, max_strains)
-    finest_swept = max(substep_counts_run(substeps, max_strains))
+    counts_run = substep_counts_run(substeps, max_strains)
+    finest_swept = max(counts_run)
     if reference_substeps < finest_swept:
         raise UsdClothError(f"the reference's {reference_substeps} substeps a frame are coarser than the "
                             f"{finest_swept} the sweep runs (a max-strain target's multiples included): pass "
@@ -156,7 +157,7 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
                             "the first, so it needs at least 2 (--frames A:B with B >= A + 2)", file=path)
     model = build_model(scene)
     if model.has_moving_poses:
-        undivided = [count for count in substep_counts_run(substeps, max_strains) if reference_substeps % count]
+        undivided = [count for count in counts_run if reference_substeps % count]
         if undivided:
             raise UsdClothError(f"the colliders or attachments move, and their poses are sampled at the reference's "
                                 f"{reference_substeps} substeps a frame, which {', '.join(map(str, undivided))} "
