@@ -21,6 +21,9 @@ Each sample shows one feature and simulates in seconds on the CPU:
   props, read inside their instances and through a negative scale.
 - stones.usda: a cloth dropped over stones (Sphere) and blocks (Cube) that a PointInstancer
   scatters on the ground: each instance a collider where it puts its prototype.
+- layers.usda: two cloths with cloth:selfCollision dropped one after the other onto a ball:
+  the second lands on the first instead of passing through it, and the first's folds keep
+  off each other.
 """
 
 from __future__ import annotations
@@ -68,11 +71,15 @@ def add_cloth(stage, path: str, columns: int, rows: int, width: float, height: f
     return mesh
 
 
-def add_dropped_cloth(stage, columns: int, rows: int, width: float, height: float, position, **attributes):
-    """A free cloth at /World/Cloth lying horizontal (the grid's XY plane turned onto the Y-up
-    stage's XZ) at ``position``, to drop onto what lies below."""
-    cloth = add_cloth(stage, "/World/Cloth", columns, rows, width, height, pinned=[], **attributes)
+def add_dropped_cloth(stage, columns: int, rows: int, width: float, height: float, position, *,
+                      path: str = "/World/Cloth", turn: float = 0.0, **attributes):
+    """A free cloth at ``path`` lying horizontal (the grid's XY plane turned onto the Y-up
+    stage's XZ, then ``turn`` degrees about the vertical) at ``position``, to drop onto what
+    lies below."""
+    cloth = add_cloth(stage, path, columns, rows, width, height, pinned=[], **attributes)
     cloth.AddTranslateOp().Set(Gf.Vec3d(*position))
+    if turn:
+        cloth.AddRotateYOp().Set(turn)
     cloth.AddRotateXOp().Set(-90.0)
     return cloth
 
@@ -353,9 +360,29 @@ def make_stones():
     stage.GetRootLayer().Save()
 
 
+def make_layers():
+    stage = new_stage("layers.usda", 1.0, "Y", (1, 48),
+                      "Two cloths with cloth:selfCollision dropped one after the other onto a ball: the upper one "
+                      "lands on the lower one, and the lower one's folds keep off each other.")
+    # 20 substeps leave a few edges crossing a triangle from the landing on (3-4 of ~4,700); 40 none.
+    set_substeps(stage, 40)
+    ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    ball.CreateRadiusAttr(0.2)
+    ball.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.2, 0.0))
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    # 2.7 cm edges against a 1 cm contact distance (thickness 5 mm each side): fine enough
+    # that no triangle lets a point through between its corners.
+    add_dropped_cloth(stage, 32, 32, 0.84, 0.84, (0.0, 0.5, 0.0), path="/World/Lower", density=0.15,
+                      friction=0.4, selfCollision=True)
+    add_dropped_cloth(stage, 24, 24, 0.6, 0.6, (0.04, 0.65, -0.03), path="/World/Upper", turn=30.0, density=0.15,
+                      friction=0.4, selfCollision=True)
+    add_ground(stage)
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
     for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid,
-                 make_props, make_stones):
+                 make_props, make_stones, make_layers):
         make()
         print(f"wrote {make.__name__[5:]}.usda")

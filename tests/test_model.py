@@ -456,6 +456,9 @@ def test_renumbering_particles_along_a_z_curve_changes_no_position(scene_name):
     model = build_model(build_scene(scene_name, 24, 0, 10, 1))
     order = morton_order(model.particle_position, model.cloths)
     assert sorted(order.tolist()) == list(range(model.particle_count)) and (order != np.arange(len(order))).any()
+    triangles = model.hinge_points[:, :3]  # an edge and one of its opposite corners: a triangle each
+    touching = reorder_particles(dataclasses.replace(model, self_collision_triangles=triangles), order)
+    assert np.array_equal(order[touching.self_collision_triangles], triangles)  # the same corners, renumbered
     renumbered = reorder_particles(model, order)
     for start, end in zip(renumbered.colour_offsets[:-1], renumbered.colour_offsets[1:]):
         lower = renumbered.constraint_points[start:end].min(axis=1)

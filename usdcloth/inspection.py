@@ -56,7 +56,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
             f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
-               else ""))
+               else "")
+            + ("; self-collision" if cloth.self_collision else ""))
     lines.extend(_describe_collider(c) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:

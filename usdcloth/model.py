@@ -155,6 +155,9 @@ class Model:
     # Cloth prims whose stretch and bending constraints were coloured one direction of
     # their grid at a time (build_model's colour_by_direction, direction_classes).
     cloths_by_direction: tuple[str, ...] = ()
+    # The triangles of the cloths with cloth:selfCollision (t, 3), each point of them kept off
+    # every one that is not its own (kernels.self_collide); none: no self-collision pass.
+    self_collision_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int32))
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
@@ -485,6 +488,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     attached_points, attached_local, attached_target, targets = [], [], [], []
     surface_points, surface_meshes = [], []
     hinge_points, hinge_rest_angles = [], []
+    self_collision_triangles = []
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in scene.colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
     ranges = []
@@ -579,6 +583,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             if classes.any() and cloth.path not in by_direction_paths:
                 by_direction_paths.append(cloth.path)
             solve_groups.append(np.zeros(len(pairs), dtype=np.int16))
+        if cloth.self_collision:
+            self_collision_triangles.append(cloth.triangles + offset)
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
         masses.append(mass)
@@ -646,6 +652,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         pose_substeps=scene.settings.pose_substeps,
         prolongation=merge_prolongation(prolongations, colour_level),
         cloths_by_direction=tuple(by_direction_paths),
+        self_collision_triangles=np.concatenate(self_collision_triangles or [np.zeros((0, 3))]).astype(
+            np.int32).reshape(-1, 3),
     )
 
 
@@ -818,6 +826,7 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
         attachment_point=new_index[model.attachment_point].astype(np.int32),
         surface_attachment_point=new_index[model.surface_attachment_point].astype(np.int32),
         hinge_points=new_index[model.hinge_points].astype(np.int32).reshape(-1, 4),
+        self_collision_triangles=new_index[model.self_collision_triangles].astype(np.int32).reshape(-1, 3),
         prolongation=None if model.prolongation is None else replace(
             model.prolongation, point=new_index[model.prolongation.point].astype(np.int32),
             corner=new_index[model.prolongation.corner].astype(np.int32)),

@@ -858,9 +858,6 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
         if options.strict:
             raise UsdClothError(message, file=path)
         problems.append(f"{path}: {message}")
-    for cloth in cloths:
-        if cloth.self_collision:
-            warnings.append(f"{cloth.path}: cloth:selfCollision is on, but self-collision is not simulated yet")
 
     info = StageInfo(path=path, meters_per_unit=meters_per_unit, up_axis=up_axis,
                      time_codes_per_second=time_codes_per_second, frames=frames)

@@ -15,7 +15,7 @@ from .colliders import DeviceColliders, PoseTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
 from .model import STRETCH, Model, is_unilateral
 from .scene import SolverMethod, contact_strain_limit_runs
-from .warp_runtime import init_warp, resolve_device
+from .warp_runtime import graphs_record_refits, init_warp, resolve_device
 
 
 @dataclass
@@ -24,8 +24,8 @@ class DeviceModel:
 
     particle_inv_mass: object
     particle_damping: object
-    particle_thickness: object | None  # [m]; with colliders only
-    particle_friction: object | None  # with colliders only
+    particle_thickness: object | None  # [m]; with colliders or self-collision only
+    particle_friction: object | None  # with colliders or self-collision only
     constraint_points: object
     constraint_rest_length: object  # [m], as ConstraintRun.length_start says; -L for unilateral ones
     particle_anchor_distance: object  # [m] path length to the anchor; empty without long-range attachments
@@ -38,7 +38,7 @@ class State:
 
     particle_position: object
     particle_velocity: object
-    particle_previous: object  # positions at the substep's start (for colliders; empty without)
+    particle_previous: object  # positions at the substep's start (for contacts; empty without)
     particle_predicted: object  # positions after prediction, before constraints
     constraint_lambda: object  # of compliant constraints iterated or measured only (see ConstraintRun)
 
@@ -102,6 +102,8 @@ class Solver:
             raise ValueError(f"the model's poses were sampled at {model.pose_substeps} substeps a frame, not "
                              f"{self.substeps}: read the stage with the solver's substeps (or use refine.py's models)")
         self.has_colliders = len(model.colliders) > 0
+        self.has_self_collision = len(model.self_collision_triangles) > 0
+        self.has_contacts = self.has_colliders or self.has_self_collision  # a pass needs each substep's start
         self.contact_strain_limit = contact_strain_limit_runs(contact_strain_limit, method, self.has_colliders)
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
@@ -129,9 +131,9 @@ class Solver:
             particle_inv_mass=array(model.particle_inv_mass.astype(np.float32), float),
             particle_damping=array(model.particle_damping.astype(np.float32), float),
             particle_thickness=(array(model.particle_thickness.astype(np.float32), float)
-                                if self.has_colliders else None),
+                                if self.has_contacts else None),
             particle_friction=(array(model.particle_friction.astype(np.float32), float)
-                               if self.has_colliders else None),
+                               if self.has_contacts else None),
             constraint_points=array(self._constraint_points.astype(np.int32).reshape(-1, 2), wp.vec2i),
             constraint_rest_length=array(stored_lengths, float),
             particle_anchor_distance=array(model.particle_anchor_distance.astype(np.float32)
@@ -143,7 +145,7 @@ class Solver:
         self.state = State(
             particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
             particle_velocity=array(self._half_step_velocities(model.particle_velocity), wp.vec3),
-            particle_previous=wp.zeros(n if self.has_colliders else 0, dtype=wp.vec3, device=device),
+            particle_previous=wp.zeros(n if self.has_contacts else 0, dtype=wp.vec3, device=device),
             particle_predicted=wp.zeros(n, dtype=wp.vec3, device=device),
             constraint_lambda=wp.zeros(self.lambda_count, dtype=float, device=device),
         )
@@ -159,6 +161,14 @@ class Solver:
             kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]
             self.stretch_limit_runs = [run for run in self.constraint_runs
                                        if run.length_start >= 0 and kind[run.start] == STRETCH]
+        self.self_collision = None
+        if self.has_self_collision:
+            from .self_collision import DeviceSelfCollision
+
+            self.self_collision = DeviceSelfCollision(wp, model, self.state.particle_position, device,
+                                                      self.block_dim)
+            if not graphs_record_refits(self.device):  # its BVH refits every pass
+                self.use_graph = False
         if self.colliders is not None and self.colliders.has_deforming and not self.device.is_cuda:
             # Warp's CPU graph does not record a mesh's BVH refit; a CUDA graph captures its
             # kernels (benchmarks/deforming_graph.py, H100: the eager launches' positions bit
@@ -470,8 +480,8 @@ class Solver:
                 with self._stage("prediction"):
                     self._predict(substep)
             with self._stage("constraints"):
-                self._solve_substep_in_one_block(predict=not follows, update_velocities=not self.has_colliders)
-            if self.has_colliders:
+                self._solve_substep_in_one_block(predict=not follows, update_velocities=not self.has_contacts)
+            if self.has_contacts:
                 self._collide_and_update_velocities(substep, first_frame)
             return
         with self._stage("prediction"):
@@ -482,10 +492,14 @@ class Solver:
         self._collide_and_update_velocities(substep, first_frame)
 
     def _collide_and_update_velocities(self, substep: int, first_frame: bool = False):
-        """The collisions (with colliders) and the velocity update: the substep's end."""
+        """The collisions (cloth against cloth first, where a cloth asks for it; then the
+        colliders, whose push has the last word) and the velocity update: the substep's end."""
         from .kernels import integrate
 
         s = self.state
+        if self.has_self_collision:
+            with self._stage("collisions"):
+                self.self_collision.collide(self.device_model, s)
         if self.has_colliders:
             with self._stage("collisions"):
                 self.colliders.collide(substep, self.device_model, s, first_frame=first_frame)
@@ -513,8 +527,8 @@ class Solver:
         from .kernels import attachments, constraints, integrate, jacobi, one_block
 
         follows = self.has_attachments or self.has_surface_attachments
-        # One block predicts and updates velocities itself, unless attachments or colliders come between.
-        modules = [integrate] if not self.one_block or follows or self.has_colliders else []
+        # One block predicts and updates velocities itself, unless attachments or contacts come between.
+        modules = [integrate] if not self.one_block or follows or self.has_contacts else []
         if self.one_block or self.small_run_groups or self.tiles is not None:
             modules.append(one_block)
         if not self.one_block and self.model.constraint_count:
@@ -529,6 +543,10 @@ class Solver:
             modules.append(attachments)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())
+        if self.has_self_collision:
+            from .kernels import self_collide
+
+            modules.append(self_collide)
         return modules
 
     # ---- public --------------------------------------------------------------

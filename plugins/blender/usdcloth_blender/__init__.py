@@ -51,6 +51,8 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
     collider_thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, unit="LENGTH",
                                       description="Extra distance kept from this collider")
     friction: FloatProperty(name="Friction", default=0.5, min=0.0)
+    self_collision: BoolProperty(name="Self collision", default=False,
+                                 description="Keep the cloth off itself and off other cloths with it on (slower)")
     pin_group: StringProperty(name="Pin group", description="Vertex group of points that do not move")
 
 
@@ -128,6 +130,7 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:damping", Sdf.ValueTypeNames.Float, settings.damping)
                 author("cloth:thickness", Sdf.ValueTypeNames.Float, settings.thickness)
                 author("cloth:friction", Sdf.ValueTypeNames.Float, settings.friction)
+                author("cloth:selfCollision", Sdf.ValueTypeNames.Bool, settings.self_collision)
                 group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
                 if group is not None:
                     pinned = [v.index for v in obj.data.vertices
@@ -345,7 +348,8 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         layout, settings = self.layout, context.object.usdcloth
         layout.prop(settings, "role")
         if settings.role == "CLOTH":
-            for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction"):
+            for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction",
+                         "self_collision"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
         elif settings.role == "COLLIDER":

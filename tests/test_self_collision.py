@@ -1,0 +1,245 @@
+"""Cloth against cloth (cloth:selfCollision): points held at the contact distance from the
+triangles that are not their own, a crossed point taken back to its side with momentum kept,
+nothing changed where no cloth touches itself, and the layers sample free of crossings."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import SAMPLES, add_grid_cloth, new_stage
+from pxr import Gf, Usd, UsdGeom
+
+from usdcloth.model import build_model, edges_and_hinges, particle_model
+from usdcloth.reader import read_stage, triangulate
+from usdcloth.shapes import quad_grid
+from usdcloth.simulate import simulate
+from usdcloth.solver import Solver
+from usdcloth.warp_runtime import init_warp
+
+THICKNESS = 0.005  # [m] each side: a contact distance of 1 cm
+
+
+def with_triangles(model, triangles):
+    return dataclasses.replace(model, self_collision_triangles=np.asarray(triangles, dtype=np.int32).reshape(-1, 3))
+
+
+def pinned_floor():
+    """A 1 m, 5 x 5 grid of pinned points in the plane y = 0, triangulated."""
+    points, counts, indices = quad_grid(5, 5, 1.0, 1.0)
+    return points[:, [0, 2, 1]], triangulate(counts, indices)
+
+
+def test_points_dropped_onto_a_pinned_sheet_rest_at_the_contact_distance():
+    # 20 free 1 cm triangles (no constraints) dropped from 5-30 cm onto the sheet: every
+    # corner comes to rest at thickness + thickness = 1 cm above it, and falls through it
+    # without self-collision.
+    floor, floor_triangles = pinned_floor()
+    rng = np.random.default_rng(1)
+    centres = np.column_stack([rng.uniform(-0.4, 0.4, 20), rng.uniform(0.05, 0.3, 20), rng.uniform(-0.4, 0.4, 20)])
+    drops = (centres[:, None, :] + np.array([[0.0, 0.0, 0.0], [0.01, 0.0, 0.0], [0.0, 0.0, 0.01]])).reshape(-1, 3)
+    model = particle_model(np.vstack([floor, drops]), masses=np.r_[np.zeros(len(floor)), np.full(len(drops), 0.01)],
+                           thickness=THICKNESS)
+    drop_triangles = len(floor) + np.arange(len(drops)).reshape(-1, 3)
+    heights = {}
+    for label, triangles in (("on", np.vstack([floor_triangles, drop_triangles])), ("off", drop_triangles)):
+        solver = Solver(with_triangles(model, triangles), frame_dt=1 / 24, substeps=10, device="cpu")
+        for _ in range(48):
+            solver.step_frame()
+        heights[label] = solver.positions()[len(floor):, 1]
+    np.testing.assert_allclose(heights["on"], 2 * THICKNESS, atol=5e-5)
+    assert heights["off"].max() < -1.0
+
+
+def one_pass(model, previous, positions):
+    """One self-collision pass from substep start ``previous`` to ``positions`` [m]; the result."""
+    solver = Solver(model, frame_dt=1 / 24, substeps=1, device="cpu")
+    state = solver.state
+    state.particle_previous.assign(previous.astype(np.float32))
+    state.particle_position.assign(positions.astype(np.float32))
+    solver.self_collision.collide(solver.device_model, state)
+    return state.particle_position.numpy().astype(np.float64)
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.5])
+def test_a_point_that_crossed_a_free_triangle_goes_back_to_its_side_with_momentum_kept(friction):
+    # The point started 4 mm over a free triangle and ended 3 mm under it, moving 2 cm sideways:
+    # one pass puts it the contact distance over the triangle's plane, the triangle pushed
+    # the other way, sum m dx = 0; friction only shortens their relative sideways move.
+    triangle = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    start = np.vstack([triangle, [0.25, 0.004, 0.25]])
+    end = np.vstack([triangle, [0.27, -0.003, 0.25]])
+    masses = np.array([0.1, 0.2, 0.3, 0.05])
+    rest = np.vstack([triangle, [0.25, 0.1, 0.25]])  # the input shape: 10 cm apart
+    model = with_triangles(particle_model(rest, masses=masses, thickness=THICKNESS, friction=friction),
+                           [[0, 1, 2], [3, 3, 3]])
+    after = one_pass(model, start, end)
+    corners = after[:3]
+    normal = np.cross(corners[1] - corners[0], corners[2] - corners[0])
+    normal /= np.linalg.norm(normal)
+    height = np.dot(after[3] - corners[0], normal) * np.sign(normal[1])
+    # (Friction moves the corners sideways by their inverse masses, which tilts the triangle a little.)
+    assert height == pytest.approx(2 * THICKNESS, abs=1e-6 if friction == 0.0 else 5e-5)
+    np.testing.assert_allclose(((after - end) * masses[:, None]).sum(axis=0), 0.0, atol=1e-8)
+    sideways = after[3, 0] - start[3, 0]
+    assert (sideways == pytest.approx(0.02, abs=1e-6)) if friction == 0.0 else (0.0 <= sideways < 0.02)
+
+
+def test_neighbours_closer_than_the_contact_distance_keep_their_input_distance():
+    # Two free points 4 mm over a pinned triangle at the start (closer than the 1 cm contact
+    # distance): pressed to 2 mm, they go back to 4 mm, not out to 1 cm.
+    floor, floor_triangles = pinned_floor()
+    start = np.vstack([floor, [[0.1, 0.004, 0.05], [0.11, 0.004, 0.05], [0.1, 0.004, 0.06]]])
+    pressed = start.copy()
+    pressed[-3:, 1] = 0.002
+    model = with_triangles(particle_model(start, masses=np.r_[np.zeros(len(floor)), np.full(3, 0.01)],
+                                          thickness=THICKNESS),
+                           np.vstack([floor_triangles, [len(floor), len(floor) + 1, len(floor) + 2]]))
+    after = one_pass(model, start, pressed)
+    np.testing.assert_allclose(after[-3:, 1], 0.004, atol=1e-6)
+
+
+def test_a_cloth_that_never_touches_itself_steps_the_same_with_self_collision_on():
+    # The hanging grid swings free: no pair comes within the contact distance, so the
+    # positions are those without self-collision, bit for bit.
+    scene = read_stage(str(SAMPLES / "hanging_grid.usda"))
+    touching = dataclasses.replace(scene, cloths=[dataclasses.replace(c, self_collision=True) for c in scene.cloths])
+    positions = []
+    for each in (scene, touching):
+        solver = Solver(build_model(each), frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
+        for _ in range(24):
+            solver.step_frame()
+        positions.append(solver.positions())
+    assert solver.self_collision is not None
+    assert np.array_equal(*positions)
+
+
+def two_sheets_stage(path, self_collision: bool):
+    """A 12 x 12, 1 m sheet pinned along its border at y = 0.5, and a free 0.6 m sheet 20 cm over it."""
+    stage = new_stage(path, frames=(1, 24))
+    border = [k for k in range(144) if k // 12 in (0, 11) or k % 12 in (0, 11)]
+    lower = add_grid_cloth(stage, "/Lower", 12, 12, 1.0, pinnedPoints=border, selfCollision=self_collision)
+    lower.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.5, 0.0))
+    lower.AddRotateXOp().Set(-90.0)
+    upper = add_grid_cloth(stage, "/Upper", 12, 12, 0.6, selfCollision=self_collision)
+    upper.AddTranslateOp().Set(Gf.Vec3d(0.03, 0.7, 0.02))
+    upper.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+
+
+def heights_under(points, surface, triangles):
+    """The height y [m] of the surface (``triangles`` over ``surface``) straight under each of ``points``."""
+    corners = [surface[triangles[:, k]] for k in range(3)]
+    heights = np.full(len(points), np.nan)
+    for i, p in enumerate(points):
+        e1, e2, to_p = (corners[1] - corners[0])[:, [0, 2]], (corners[2] - corners[0])[:, [0, 2]], \
+            p[[0, 2]] - corners[0][:, [0, 2]]
+        det = e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]
+        v = (to_p[:, 0] * e2[:, 1] - e2[:, 0] * to_p[:, 1]) / det
+        w = (e1[:, 0] * to_p[:, 1] - to_p[:, 0] * e1[:, 1]) / det
+        inside = np.flatnonzero((v >= 0) & (w >= 0) & (v + w <= 1))
+        k = inside[0]
+        heights[i] = corners[0][k, 1] + v[k] * (corners[1][k, 1] - corners[0][k, 1]) + w[k] * (
+            corners[2][k, 1] - corners[0][k, 1])
+    return heights
+
+
+def test_a_sheet_dropped_onto_another_lands_on_it_at_the_contact_distance(tmp_path):
+    gaps = {}
+    for on in (True, False):
+        path = tmp_path / f"sheets_{int(on)}.usda"
+        two_sheets_stage(path, on)
+        scene = read_stage(str(path))
+        model = build_model(scene)
+        solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
+        for _ in range(23):
+            solver.step_frame()
+        x = solver.positions().astype(np.float64)
+        lower, upper = model.cloths
+        below = x[lower.start:lower.start + lower.count]
+        over = x[upper.start:upper.start + upper.count]
+        gaps[on] = over[:, 1] - heights_under(over, below, scene.cloths[0].triangles)
+    # Resting on the trampoline it sags: 1 cm (the two thicknesses) over it everywhere.
+    assert gaps[True].min() >= 2 * THICKNESS - 3e-4 and gaps[True].max() <= 2 * THICKNESS + 5e-4
+    assert gaps[False].max() < -1.0  # without it, the upper sheet fell through
+
+
+def edge_triangle_crossings(points, triangles) -> int:
+    """How many (edge, triangle) pairs of a mesh that share no point cross: the edge's segment
+    passes through the triangle (Moller-Trumbore), found through a BVH of the triangles."""
+    wp = init_warp()
+    edges = edges_and_hinges(triangles)[0].astype(np.int32)
+    mesh = wp.Mesh(points=wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(triangles.reshape(-1).astype(np.int32), dtype=wp.int32, device="cpu"))
+    count = wp.zeros(1, dtype=int, device="cpu")
+    wp.launch(_crossings_kernel(), dim=len(edges),
+              inputs=[mesh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
+                      wp.array(triangles.astype(np.int32), dtype=wp.vec3i, device="cpu"), mesh.points],
+              outputs=[count], device="cpu")
+    return int(count.numpy()[0])
+
+
+def _crossings_kernel():
+    import warp as wp
+
+    @wp.kernel
+    def crossings(mesh: wp.uint64, edges: wp.array(dtype=wp.vec2i), triangles: wp.array(dtype=wp.vec3i),
+                  points: wp.array(dtype=wp.vec3), count: wp.array(dtype=int)):
+        edge = edges[wp.tid()]
+        p = points[edge[0]]
+        q = points[edge[1]]
+        query = wp.mesh_query_aabb(mesh, wp.min(p, q), wp.max(p, q))
+        face = int(0)
+        while wp.mesh_query_aabb_next(query, face):
+            t = triangles[face]
+            if t[0] == edge[0] or t[1] == edge[0] or t[2] == edge[0] or t[0] == edge[1] or t[1] == edge[1] \
+                    or t[2] == edge[1]:
+                continue
+            a = points[t[0]]
+            e1 = points[t[1]] - a
+            e2 = points[t[2]] - a
+            d = q - p
+            h = wp.cross(d, e2)
+            det = wp.dot(e1, h)
+            if wp.abs(det) < 1.0e-20:
+                continue
+            s = p - a
+            u = wp.dot(s, h) / det
+            r = wp.cross(s, e1)
+            v = wp.dot(d, r) / det
+            along = wp.dot(e2, r) / det
+            if u >= 0.0 and v >= 0.0 and u + v <= 1.0 and along >= 0.0 and along <= 1.0:
+                wp.atomic_add(count, 0, 1)
+
+    return crossings
+
+
+def test_the_layers_sample_has_no_crossing_edge_and_has_them_without_self_collision(tmp_path):
+    # Two cloths dropped one after the other onto a ball: no frame of the output but one at
+    # the landing has an edge through a triangle (cloth against cloth, each against itself);
+    # the same drop without self-collision has hundreds by frame 13.
+    source = SAMPLES / "layers.usda"
+    out = tmp_path / "layers.usdc"
+    simulate(str(source), str(out), device="cpu")
+    scene = read_stage(str(source))
+    model = build_model(scene)
+    assert len(model.self_collision_triangles) == sum(len(c.triangles) for c in scene.cloths)
+    stage = Usd.Stage.Open(str(out))
+
+    def world_points(time):
+        parts = []
+        for cloth in scene.cloths:
+            mesh = UsdGeom.Mesh(stage.GetPrimAtPath(cloth.path))
+            matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+            parts.append(np.array(mesh.GetPointsAttr().Get(time), dtype=float) @ matrix[:3, :3] + matrix[3, :3])
+        return np.vstack(parts)
+
+    first, last = scene.stage.frames
+    crossings = [edge_triangle_crossings(world_points(time), model.self_collision_triangles)
+                 for time in range(first, last + 1)]
+    # The landing's hardest frame (9) has 6 edges through a triangle, untangled by the next.
+    assert max(crossings) <= 6 and sum(c > 0 for c in crossings) <= 1 and crossings[-30:] == [0] * 30
+    apart = dataclasses.replace(model, self_collision_triangles=np.zeros((0, 3), dtype=np.int32))
+    solver = Solver(apart, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
+    for _ in range(12):
+        solver.step_frame()
+    assert edge_triangle_crossings(solver.positions(), model.self_collision_triangles) > 500

@@ -1,0 +1,249 @@
+"""Cloth against cloth: each self-colliding point against the self-colliding triangles
+that are not its own (cloth:selfCollision), as point-triangle distance constraints.
+
+A point i and a triangle (a, b, c) keep at least the contact distance
+h = thickness_i + (thickness_a + thickness_b + thickness_c) / 3 apart, or their distance
+in the input shape where that is less (so that neighbours closer than h at rest are
+never pushed apart). The point stays on the side of the triangle it started the
+substep on. Corrections are Jacobi: accumulated for the points involved, then averaged
+(Macklin et al. 2014, "Unified Particle Physics", sec. 4.2), so the pass is
+order-free on any device. A BVH over the triangles, refitted at the pass's start,
+finds the candidates. Point-triangle only: two edges that cross between points are not
+seen, so a layer thinner than the contact distance can slip through a coarse one.
+"""
+
+import warp as wp
+
+
+@wp.func
+def closest_point_weights(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """Barycentric weights (w_a, w_b, w_c) of the point of triangle abc nearest p (Ericson,
+    Real-Time Collision Detection, 5.1.5: p's Voronoi region among the vertices, edges and
+    face): the nearest point is w_a a + w_b b + w_c c, each w in [0, 1], summing to 1."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = wp.dot(ab, ap)
+    d2 = wp.dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return wp.vec3(1.0, 0.0, 0.0)
+    bp = p - b
+    d3 = wp.dot(ab, bp)
+    d4 = wp.dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return wp.vec3(0.0, 1.0, 0.0)
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return wp.vec3(1.0 - v, v, 0.0)
+    cp = p - c
+    d5 = wp.dot(ab, cp)
+    d6 = wp.dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return wp.vec3(0.0, 0.0, 1.0)
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return wp.vec3(1.0 - w, 0.0, w)
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return wp.vec3(0.0, 1.0 - w, w)
+    denominator = va + vb + vc
+    if denominator <= 0.0:  # a degenerate (zero-area) triangle: its first corner
+        return wp.vec3(1.0, 0.0, 0.0)
+    v = vb / denominator
+    w = vc / denominator
+    return wp.vec3(1.0 - v - w, v, w)
+
+
+@wp.func
+def blend(weights: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """w_a a + w_b b + w_c c."""
+    return a * weights[0] + b * weights[1] + c * weights[2]
+
+
+@wp.func
+def unit_normal(a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """(b - a) x (c - a) / |...|, or 0 for a zero-area triangle."""
+    n = wp.cross(b - a, c - a)
+    length = wp.length(n)
+    if length > 0.0:
+        return n / length
+    return wp.vec3(0.0)
+
+
+@wp.func
+def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, closest: wp.vec3,
+                         closest_previous: wp.vec3, normal: wp.vec3, normal_previous: wp.vec3):
+    """(u, d): the unit direction u along which point x and the triangle's nearest point
+    ``closest`` (barycentric ``weights``; ``closest_previous`` the same weights at the
+    substep's start) separate, and their separation d = (x - closest) . u [m], negative
+    where the point has passed to the triangle's other side, so that the push takes it back.
+    Where x lies over the face (every weight > 0), u = s n, s = sign((x_prev -
+    closest_prev) . n_prev), the side of the face it started the substep on. Nearest an
+    edge or a corner, u is the pair's direction at the start, (x_prev - closest_prev) / |...|
+    (x - closest's own direction would carry a point that slipped through beside a
+    corner on to the wrong side)."""
+    offset = x - closest
+    over_face = weights[0] > 0.0 and weights[1] > 0.0 and weights[2] > 0.0
+    start = x_previous - closest_previous
+    direction = wp.vec3(0.0)
+    if over_face and wp.length_sq(normal) > 0.0:
+        side = wp.dot(start, normal_previous)
+        if side == 0.0:  # no start side: the side it is on now
+            side = wp.dot(offset, normal)
+        direction = normal
+        if side < 0.0:
+            direction = -normal
+    else:
+        length = wp.length(start)
+        if length > 0.0:
+            direction = start / length
+        else:
+            length = wp.length(offset)
+            if length == 0.0:
+                return normal, 0.0
+            direction = offset / length
+    return direction, wp.dot(offset, direction)
+
+
+@wp.func
+def friction_share(relative_move: wp.vec3, direction: wp.vec3, depth: float, mu: float):
+    """Position-based Coulomb friction on a contact's relative motion over the substep:
+    its part t tangent to ``direction`` is removed whole where |t| <= mu * depth (static),
+    else shortened by mu * depth (kinetic). Returns the change of relative motion."""
+    tangential = relative_move - direction * wp.dot(relative_move, direction)
+    length = wp.length(tangential)
+    limit = mu * depth
+    if length <= limit:
+        return -tangential
+    return -tangential * (limit / length)
+
+
+@wp.kernel
+def largest_move(
+    self_points: wp.array(dtype=int),
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    largest: wp.array(dtype=float),
+):
+    """largest[0] = max |x - x_prev| over the self-colliding points [m]: how far any triangle's
+    corner moved this substep, by which a query box grows to find the triangles it passed
+    (their BVH bounds them where they are now). ``apply_self_contacts`` sets it back to 0."""
+    i = self_points[wp.tid()]
+    wp.atomic_max(largest, 0, wp.length(particle_position[i] - particle_previous[i]))
+
+
+@wp.kernel
+def collide_self(
+    mesh: wp.uint64,
+    triangle_points: wp.array(dtype=wp.vec3i),
+    self_points: wp.array(dtype=int),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    particle_friction: wp.array(dtype=float),
+    particle_rest: wp.array(dtype=wp.vec3),
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    reach: float,
+    largest: wp.array(dtype=float),
+    friction_scale: float,
+    particle_delta: wp.array(dtype=wp.vec3),
+    particle_contacts: wp.array(dtype=float),
+):
+    """For self-colliding point ``self_points[tid]`` = i and each triangle (a, b, c) near it
+    (the BVH ``mesh`` over ``triangle_points``, its bounds from the positions now; the query
+    box the point's substep motion grown by ``reach``, the largest contact distance, and by
+    ``largest[0]``, the largest move of a corner, ``largest_move``) that is not its own:
+    the unilateral constraint C = d - L >= 0 (d: ``separation_direction``'s, u its
+    direction; L = min(h, d_rest), h the pair's contact distance, d_rest their distance in
+    ``particle_rest``, the input shape). With weights w of the nearest point and inverse
+    masses m, lambda = -C / (m_i + sum_k w_k^2 m_k); i moves by m_i lambda u and corner k by
+    -w_k m_k lambda u, then friction (mu = friction_scale (f_i + f_a) / 2) on their relative
+    tangential move, split the same way. Moves add up in ``particle_delta`` weighted by the
+    pair's depth L - d, and the depths in ``particle_contacts`` (``apply_self_contacts``
+    averages them)."""
+    i = self_points[wp.tid()]
+    x = particle_position[i]
+    x_previous = particle_previous[i]
+    m_i = particle_inv_mass[i]
+    travel = wp.length(x - x_previous) + largest[0]  # how far it and any corner moved towards each other, at most
+    grow = wp.vec3(reach + largest[0])
+    lower = wp.min(x, x_previous) - grow
+    upper = wp.max(x, x_previous) + grow
+    query = wp.mesh_query_aabb(mesh, lower, upper)
+    face = int(0)
+    while wp.mesh_query_aabb_next(query, face):
+        corners = triangle_points[face]
+        if corners[0] == i or corners[1] == i or corners[2] == i:
+            continue
+        a = particle_position[corners[0]]
+        b = particle_position[corners[1]]
+        c = particle_position[corners[2]]
+        weights = closest_point_weights(x, a, b, c)
+        closest = blend(weights, a, b, c)
+        contact_distance = particle_thickness[i] + (particle_thickness[corners[0]] + particle_thickness[corners[1]]
+                                                    + particle_thickness[corners[2]]) / 3.0
+        # Further than it and the triangle could have moved towards each other: neither in
+        # contact nor crossed over this substep (most candidates: the point's own neighbours).
+        if wp.length(x - closest) >= contact_distance + travel:
+            continue
+        a_previous = particle_previous[corners[0]]
+        b_previous = particle_previous[corners[1]]
+        c_previous = particle_previous[corners[2]]
+        direction, separation = separation_direction(
+            x, x_previous, weights, closest, blend(weights, a_previous, b_previous, c_previous),
+            unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous))
+        if separation >= contact_distance:
+            continue
+        rest = particle_rest[i]
+        rest_a = particle_rest[corners[0]]
+        rest_b = particle_rest[corners[1]]
+        rest_c = particle_rest[corners[2]]
+        rest_distance = wp.length(rest - blend(closest_point_weights(rest, rest_a, rest_b, rest_c), rest_a, rest_b,
+                                               rest_c))
+        limit = wp.min(contact_distance, rest_distance)
+        depth = limit - separation
+        if depth <= 0.0:
+            continue
+        m_a = particle_inv_mass[corners[0]]
+        m_b = particle_inv_mass[corners[1]]
+        m_c = particle_inv_mass[corners[2]]
+        w_sum = m_i + weights[0] * weights[0] * m_a + weights[1] * weights[1] * m_b + weights[2] * weights[2] * m_c
+        if w_sum == 0.0:
+            continue
+        move = direction * (depth / w_sum)  # lambda u, lambda = depth / w_sum
+        relative = (x - x_previous) - blend(weights, a - a_previous, b - b_previous, c - c_previous)
+        mu = friction_scale * 0.5 * (particle_friction[i] + particle_friction[corners[0]])
+        move += friction_share(relative + move * w_sum, direction, depth, mu) / w_sum
+        # Weighted by depth: a point's deepest contacts (one that crossed) outweigh its grazing ones.
+        wp.atomic_add(particle_delta, i, move * (m_i * depth))
+        wp.atomic_add(particle_contacts, i, depth)
+        for k in range(3):
+            corner = corners[k]
+            m_k = particle_inv_mass[corner]
+            if m_k > 0.0:
+                wp.atomic_add(particle_delta, corner, -move * (weights[k] * m_k * depth))
+                wp.atomic_add(particle_contacts, corner, depth)
+
+
+@wp.kernel
+def apply_self_contacts(
+    self_points: wp.array(dtype=int),
+    particle_delta: wp.array(dtype=wp.vec3),
+    particle_contacts: wp.array(dtype=float),
+    particle_position: wp.array(dtype=wp.vec3),
+    largest: wp.array(dtype=float),
+):
+    """x += delta / contacts for each self-colliding point with contacts (Jacobi averaging),
+    then both accumulators, and ``largest_move``'s, back to zero for the next pass."""
+    tid = wp.tid()
+    if tid == 0:
+        largest[0] = 0.0
+    i = self_points[tid]
+    contacts = particle_contacts[i]
+    if contacts > 0.0:
+        particle_position[i] = particle_position[i] + particle_delta[i] / contacts
+        particle_delta[i] = wp.vec3(0.0)
+        particle_contacts[i] = 0.0
