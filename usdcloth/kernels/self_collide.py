@@ -14,6 +14,8 @@ seen, so a layer thinner than the contact distance can slip through a coarse one
 
 import warp as wp
 
+from .collide import friction_correction
+
 
 @wp.func
 def closest_point_weights(p: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
@@ -106,19 +108,6 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
                 return normal, 0.0
             direction = offset / length
     return direction, wp.dot(offset, direction)
-
-
-@wp.func
-def friction_share(relative_move: wp.vec3, direction: wp.vec3, depth: float, mu: float):
-    """Position-based Coulomb friction on a contact's relative motion over the substep:
-    its part t tangent to ``direction`` is removed whole where |t| <= mu * depth (static),
-    else shortened by mu * depth (kinetic). Returns the change of relative motion."""
-    tangential = relative_move - direction * wp.dot(relative_move, direction)
-    length = wp.length(tangential)
-    limit = mu * depth
-    if length <= limit:
-        return -tangential
-    return -tangential * (limit / length)
 
 
 @wp.kernel
@@ -216,7 +205,7 @@ def collide_self(
         move = direction * (depth / w_sum)  # lambda u, lambda = depth / w_sum
         relative = (x - x_previous) - blend(weights, a - a_previous, b - b_previous, c - c_previous)
         mu = friction_scale * 0.5 * (particle_friction[i] + particle_friction[corners[0]])
-        move += friction_share(relative + move * w_sum, direction, depth, mu) / w_sum
+        move += friction_correction(relative + move * w_sum, direction, depth, mu) / w_sum
         # Weighted by depth: a point's deepest contacts (one that crossed) outweigh its grazing ones.
         wp.atomic_add(particle_delta, i, move * (m_i * depth))
         wp.atomic_add(particle_contacts, i, depth)
