@@ -9,12 +9,12 @@ import pytest
 from conftest import SAMPLES, add_grid_cloth, new_stage
 from pxr import Gf, Usd, UsdGeom
 
+from usdcloth.metrics import count_self_crossings
 from usdcloth.model import build_model, edges_and_hinges, particle_model
 from usdcloth.reader import read_stage, triangulate
 from usdcloth.shapes import quad_grid
 from usdcloth.simulate import simulate
 from usdcloth.solver import Solver
-from usdcloth.warp_runtime import init_warp
 
 THICKNESS = 0.005  # [m] each side: a contact distance of 1 cm
 
@@ -163,63 +163,46 @@ def test_a_sheet_dropped_onto_another_lands_on_it_at_the_contact_distance(tmp_pa
     assert gaps[False].max() < -1.0  # without it, the upper sheet fell through
 
 
-def edge_triangle_crossings(points, triangles) -> int:
-    """How many (edge, triangle) pairs of a mesh that share no point cross: the edge's segment
-    passes through the triangle (Moller-Trumbore), found through a BVH of the triangles."""
-    wp = init_warp()
-    edges = edges_and_hinges(triangles)[0].astype(np.int32)
-    mesh = wp.Mesh(points=wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu"),
-                   indices=wp.array(triangles.reshape(-1).astype(np.int32), dtype=wp.int32, device="cpu"))
-    count = wp.zeros(1, dtype=int, device="cpu")
-    wp.launch(_crossings_kernel(), dim=len(edges),
-              inputs=[mesh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
-                      wp.array(triangles.astype(np.int32), dtype=wp.vec3i, device="cpu"), mesh.points],
-              outputs=[count], device="cpu")
-    return int(count.numpy()[0])
+def crossings_by_brute_force(points, triangles) -> int:
+    """(edge, triangle) pairs sharing no point whose segment passes through the triangle, every
+    pair tried in float64 (Moller-Trumbore)."""
+    edges = edges_and_hinges(triangles)[0]
+    a, b, c = (points[triangles[:, k]] for k in range(3))
+    count = 0
+    for edge in edges:
+        p, q = points[edge[0]], points[edge[1]]
+        d, e1, e2 = q - p, b - a, c - a
+        h = np.cross(d, e2)
+        det = np.einsum("ij,ij->i", e1, h)
+        s = p - a
+        r = np.cross(s, e1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u, v, t = np.einsum("ij,ij->i", s, h) / det, (r @ d) / det, np.einsum("ij,ij->i", e2, r) / det
+            crossing = (np.abs(det) > 1e-20) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t >= 0) & (t <= 1)
+        count += int((crossing & ~np.isin(triangles, edge).any(axis=1)).sum())
+    return count
 
 
-def _crossings_kernel():
-    import warp as wp
-
-    @wp.kernel
-    def crossings(mesh: wp.uint64, edges: wp.array(dtype=wp.vec2i), triangles: wp.array(dtype=wp.vec3i),
-                  points: wp.array(dtype=wp.vec3), count: wp.array(dtype=int)):
-        edge = edges[wp.tid()]
-        p = points[edge[0]]
-        q = points[edge[1]]
-        query = wp.mesh_query_aabb(mesh, wp.min(p, q), wp.max(p, q))
-        face = int(0)
-        while wp.mesh_query_aabb_next(query, face):
-            t = triangles[face]
-            if t[0] == edge[0] or t[1] == edge[0] or t[2] == edge[0] or t[0] == edge[1] or t[1] == edge[1] \
-                    or t[2] == edge[1]:
-                continue
-            a = points[t[0]]
-            e1 = points[t[1]] - a
-            e2 = points[t[2]] - a
-            d = q - p
-            h = wp.cross(d, e2)
-            det = wp.dot(e1, h)
-            if wp.abs(det) < 1.0e-20:
-                continue
-            s = p - a
-            u = wp.dot(s, h) / det
-            r = wp.cross(s, e1)
-            v = wp.dot(d, r) / det
-            along = wp.dot(e2, r) / det
-            if u >= 0.0 and v >= 0.0 and u + v <= 1.0 and along >= 0.0 and along <= 1.0:
-                wp.atomic_add(count, 0, 1)
-
-    return crossings
+def test_the_crossings_metric_counts_what_a_brute_force_search_finds():
+    # A 12 x 12 sheet crumpled at random (corners moved up to 6 cm on a 9 cm grid): its edges
+    # through its triangles, by the BVH kernel the metrics use and by trying every pair.
+    points, counts, indices = quad_grid(12, 12, 1.0, 1.0)
+    triangles = triangulate(counts, indices)
+    rng = np.random.default_rng(3)
+    crumpled = points + rng.uniform(-0.06, 0.06, points.shape)
+    expected = crossings_by_brute_force(crumpled.astype(np.float32).astype(np.float64), triangles)
+    assert expected >= 10 and count_self_crossings(crumpled, triangles) == expected
+    assert count_self_crossings(points, triangles) == 0  # flat: none
 
 
 def test_the_layers_sample_has_no_crossing_edge_and_has_them_without_self_collision(tmp_path):
     # Two cloths dropped one after the other onto a ball: no frame of the output but one at
-    # the landing has an edge through a triangle (cloth against cloth, each against itself);
-    # the same drop without self-collision has hundreds by frame 13.
+    # the landing has an edge through a triangle (cloth against cloth, each against itself),
+    # as the run's own metrics say too; the same drop without self-collision has hundreds by
+    # frame 13.
     source = SAMPLES / "layers.usda"
     out = tmp_path / "layers.usdc"
-    simulate(str(source), str(out), device="cpu")
+    result = simulate(str(source), str(out), device="cpu")
     scene = read_stage(str(source))
     model = build_model(scene)
     assert len(model.self_collision_triangles) == sum(len(c.triangles) for c in scene.cloths)
@@ -234,12 +217,14 @@ def test_the_layers_sample_has_no_crossing_edge_and_has_them_without_self_collis
         return np.vstack(parts)
 
     first, last = scene.stage.frames
-    crossings = [edge_triangle_crossings(world_points(time), model.self_collision_triangles)
-                 for time in range(first, last + 1)]
+    crossings = [count_self_crossings(world_points(time), model.self_collision_triangles)
+                 for time in range(first + 1, last + 1)]
+    assert crossings == [m.self_crossings for m in result.metrics]
     # The landing's hardest frame (9) has 6 edges through a triangle, untangled by the next.
     assert max(crossings) <= 6 and sum(c > 0 for c in crossings) <= 1 and crossings[-30:] == [0] * 30
+    assert result.most_self_crossings == (max(crossings), first + 1 + int(np.argmax(crossings)))
     apart = dataclasses.replace(model, self_collision_triangles=np.zeros((0, 3), dtype=np.int32))
     solver = Solver(apart, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
     for _ in range(12):
         solver.step_frame()
-    assert edge_triangle_crossings(solver.positions(), model.self_collision_triangles) > 500
+    assert count_self_crossings(solver.positions(), model.self_collision_triangles) > 500

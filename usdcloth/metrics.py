@@ -3,7 +3,8 @@
 Each frame: edge strain (mean, max, 99th percentile; edges under 1 um long are
 left out, float32 cannot resolve their strain), bending-angle error
 (mean, max, against the rest dihedral angles), penetration (count of free
-points closer to a collider than the contact thickness, and the deepest),
+points closer to a collider than the contact thickness, and the deepest), where
+cloths have self-collision the edges that pass through one of their triangles,
 kinetic and potential energy, and the RMS XPBD constraint residual
 C + alpha~ lambda (NaN where the solver keeps no lambdas for its compliant
 constraints: one iteration without ``record_lambdas``). ``MetricsProbe.measure`` launches a handful of reduction
@@ -16,7 +17,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-SLOTS = 9
+from .model import edges_and_hinges
+
+SLOTS = 10
 MIN_MEASURABLE_LENGTH = 1e-6  # [m] shorter edges (duplicate points, needles) are left out of strain figures
 # Strain histogram: bin 0 for strain <= 1e-7 (and compression), then 24 bins per
 # decade up to 1e3 (kernels.metrics.STRAIN_BINS of them; percentiles good to about 10%).
@@ -44,6 +47,7 @@ class FrameMetrics:
     potential_energy: float  # [J], -m g . x summed over moving points
     residual_rms: float  # [m]; NaN where the solver kept no lambdas to measure it with
     substeps: int = 0  # the frame's substeps where a run records them (simulate; more where refined)
+    self_crossings: int = 0  # edges of the self-colliding cloths through one of their triangles (0 without)
 
     @property
     def total_energy(self) -> float:
@@ -107,6 +111,9 @@ class MetricsProbe:
         self.hinge_points = wp.array(model.hinge_points.astype(np.int32), dtype=wp.vec4i, device=device)
         self.hinge_rest = wp.array(model.hinge_rest_angle.astype(np.float32), dtype=float, device=device)
         self.mass = wp.array(model.particle_mass.astype(np.float32), dtype=float, device=device)
+        if solver.self_collision is not None:
+            self.self_edges = wp.array(edges_and_hinges(model.self_collision_triangles)[0].astype(np.int32),
+                                       dtype=wp.vec2i, device=device)
         self.capacity = int(capacity)
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
         self.histogram_table = wp.zeros((self.capacity, k.STRAIN_BINS), dtype=int, device=device)
@@ -194,6 +201,12 @@ class MetricsProbe:
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
                               colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
                               colliders.mesh_thickness, end_pose], outputs=[results], device=device)
+        touching = solver.self_collision
+        if touching is not None:
+            touching.mesh.refit()  # its bounds were the last pass's start; the next pass refits again anyway
+            wp.launch(k.self_crossings, dim=len(self.self_edges),
+                      inputs=[touching.mesh.id, self.self_edges, touching.triangle_points, s.particle_position],
+                      outputs=[results], device=device)
         wp.launch(k.store_measurement, dim=max(SLOTS, k.STRAIN_BINS), inputs=[self.row_index],
                   outputs=[results, histogram, self.results_table, self.histogram_table], device=device)
 
@@ -217,4 +230,25 @@ class MetricsProbe:
             values[:, 2].tolist(),
             np.rint(values[:, 4]).astype(np.int64).tolist(),
             values[:, 5].tolist(), values[:, 6].tolist(), values[:, 7].tolist(), residual)
-        return [FrameMetrics(*row, substeps=substeps) for row in columns]
+        crossings = np.rint(values[:, 9]).astype(np.int64).tolist()
+        return [FrameMetrics(*row, substeps=substeps, self_crossings=crossed)
+                for row, crossed in zip(columns, crossings)]
+
+
+def count_self_crossings(points: np.ndarray, triangles: np.ndarray) -> int:
+    """How many (edge, triangle) pairs of the mesh ``triangles`` over ``points`` [m] ((n, 3))
+    share no point and cross, on the CPU: ``kernels.metrics.self_crossings``, the figure a
+    MetricsProbe reports for self-colliding cloth, for any positions."""
+    from .kernels import metrics as k
+    from .warp_runtime import init_warp
+
+    wp = init_warp()
+    triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+    positions = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3, device="cpu")
+    mesh = wp.Mesh(points=positions, indices=wp.array(triangles.reshape(-1), dtype=wp.int32, device="cpu"))
+    edges = edges_and_hinges(triangles)[0].astype(np.int32)
+    results = wp.zeros(SLOTS, dtype=float, device="cpu")
+    wp.launch(k.self_crossings, dim=len(edges),
+              inputs=[mesh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
+                      wp.array(triangles, dtype=wp.vec3i, device="cpu"), positions], outputs=[results], device="cpu")
+    return int(round(float(results.numpy()[9])))

@@ -54,6 +54,15 @@ class SimulationResult:
                 max((m.penetration_max for m in self.metrics), default=0.0))
 
     @property
+    def most_self_crossings(self) -> tuple[int, int | None]:
+        """(most edges of the self-colliding cloths through one of their triangles in any frame,
+        the first such frame); (0, None) where none crossed or no cloth has self-collision."""
+        worst = max(self.metrics, key=lambda m: m.self_crossings, default=None)
+        if worst is None or worst.self_crossings == 0:
+            return 0, None
+        return worst.self_crossings, worst.frame
+
+    @property
     def ms_per_frame(self) -> float:
         return 1000.0 * self.seconds / max(self.frames, 1)
 
@@ -61,6 +70,9 @@ class SimulationResult:
         p99 = max((m.strain_p99 for m in self.metrics), default=0.0)
         count, depth = self.max_penetration
         inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
+        crossings, crossed_at = self.most_self_crossings
+        if crossings:
+            inside += f", {crossings} edge{'s' if crossings != 1 else ''} through the cloth at frame {crossed_at}"
         refined = f"; {self.refined}" if self.refined else ""
         clips = ""
         if self.writers > 1:

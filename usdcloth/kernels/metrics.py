@@ -31,6 +31,7 @@ PENETRATION_MAX = wp.constant(5)
 KINETIC = wp.constant(6)
 POTENTIAL = wp.constant(7)
 RESIDUAL_SQUARED = wp.constant(8)
+SELF_CROSSINGS = wp.constant(9)
 # Strain histogram bins (usdcloth.metrics gives their edges).
 STRAIN_BINS = wp.constant(1 + 24 * 10)
 # Threads a block of a reduction on the GPU.
@@ -315,3 +316,50 @@ def mesh_penetration(
             if open_query.result:
                 closest = wp.mesh_eval_position(mesh_id[c], open_query.face, open_query.u, open_query.v)
                 record_penetration(margin - wp.length(p - closest), results)
+
+
+@wp.func
+def segment_crosses_triangle(p: wp.vec3, q: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """Whether segment pq passes through triangle abc (Moller and Trumbore 1997: p + t (q - p)
+    = a + u (b - a) + v (c - a) with t, u, v >= 0, u + v <= 1, t <= 1; a segment in the
+    triangle's plane counts as not crossing)."""
+    d = q - p
+    e1 = b - a
+    e2 = c - a
+    h = wp.cross(d, e2)
+    det = wp.dot(e1, h)
+    if wp.abs(det) < 1.0e-20:
+        return False
+    s = p - a
+    u = wp.dot(s, h) / det
+    r = wp.cross(s, e1)
+    v = wp.dot(d, r) / det
+    t = wp.dot(e2, r) / det
+    return u >= 0.0 and v >= 0.0 and u + v <= 1.0 and t >= 0.0 and t <= 1.0
+
+
+@wp.kernel
+def self_crossings(
+    mesh: wp.uint64,
+    edge_points: wp.array(dtype=wp.vec2i),
+    triangle_points: wp.array(dtype=wp.vec3i),
+    particle_position: wp.array(dtype=wp.vec3),
+    results: wp.array(dtype=float),
+):
+    """Count the (edge, triangle) pairs of the self-colliding cloths that share no point and
+    cross (``segment_crosses_triangle``), the triangles found through their BVH ``mesh``
+    (refit to the positions first): one for each place an edge pierces the cloth."""
+    edge = edge_points[wp.tid()]
+    p = particle_position[edge[0]]
+    q = particle_position[edge[1]]
+    query = wp.mesh_query_aabb(mesh, wp.min(p, q), wp.max(p, q))
+    face = int(0)
+    while wp.mesh_query_aabb_next(query, face):
+        t = triangle_points[face]
+        shares = False
+        for k in range(3):
+            if t[k] == edge[0] or t[k] == edge[1]:
+                shares = True
+        if not shares and segment_crosses_triangle(p, q, particle_position[t[0]], particle_position[t[1]],
+                                                   particle_position[t[2]]):
+            wp.atomic_add(results, SELF_CROSSINGS, 1.0)
