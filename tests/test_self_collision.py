@@ -228,3 +228,20 @@ def test_the_layers_sample_has_no_crossing_edge_and_has_them_without_self_collis
     for _ in range(12):
         solver.step_frame()
     assert count_self_crossings(solver.positions(), model.self_collision_triangles) > 500
+
+
+def test_a_frame_graph_with_self_collision_steps_as_its_launches_do():
+    # The BVH's boxes and refit go into the captured frame (Warp's CPU graph records a
+    # wp.Bvh refit): 12 frames of the layers sample, cloths in contact, the same bit for bit.
+    scene = read_stage(str(SAMPLES / "layers.usda"))
+    model = build_model(scene)
+    positions = []
+    for use_graph in (True, False):
+        solver = Solver(model, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu",
+                        use_graph=use_graph, contact_strain_limit=scene.settings.contact_strain_limit)
+        for _ in range(12):
+            solver.step_frame()
+        assert (solver._graph is not None) == use_graph
+        positions.append(solver.positions())
+    assert np.array_equal(*positions)
+    assert np.abs(positions[0] - model.particle_position).max() > 0.2  # they fell onto the ball

@@ -203,9 +203,10 @@ class MetricsProbe:
                               colliders.mesh_thickness, end_pose], outputs=[results], device=device)
         touching = solver.self_collision
         if touching is not None:
-            touching.mesh.refit()  # its bounds were the last pass's start; the next pass refits again anyway
+            # The triangles' boxes where they are now (the next pass bounds them again anyway).
+            touching.bound_triangles(s.particle_position, s.particle_position, 0.0)
             wp.launch(k.self_crossings, dim=len(self.self_edges),
-                      inputs=[touching.mesh.id, self.self_edges, touching.triangle_points, s.particle_position],
+                      inputs=[touching.bvh.id, self.self_edges, touching.triangle_points, s.particle_position],
                       outputs=[results], device=device)
         wp.launch(k.store_measurement, dim=max(SLOTS, k.STRAIN_BINS), inputs=[self.row_index],
                   outputs=[results, histogram, self.results_table, self.histogram_table], device=device)
@@ -244,11 +245,13 @@ def count_self_crossings(points: np.ndarray, triangles: np.ndarray) -> int:
 
     wp = init_warp()
     triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
+    corners = np.asarray(points, dtype=np.float32)[triangles]
     positions = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3, device="cpu")
-    mesh = wp.Mesh(points=positions, indices=wp.array(triangles.reshape(-1), dtype=wp.int32, device="cpu"))
+    bvh = wp.Bvh(wp.array(corners.min(axis=1), dtype=wp.vec3, device="cpu"),
+                 wp.array(corners.max(axis=1), dtype=wp.vec3, device="cpu"))
     edges = edges_and_hinges(triangles)[0].astype(np.int32)
     results = wp.zeros(SLOTS, dtype=float, device="cpu")
     wp.launch(k.self_crossings, dim=len(edges),
-              inputs=[mesh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
+              inputs=[bvh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
                       wp.array(triangles, dtype=wp.vec3i, device="cpu"), positions], outputs=[results], device="cpu")
     return int(round(float(results.numpy()[9])))

@@ -15,7 +15,7 @@ from .colliders import DeviceColliders, PoseTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
 from .model import STRETCH, Model, is_unilateral
 from .scene import SolverMethod, contact_strain_limit_runs
-from .warp_runtime import graphs_record_refits, init_warp, resolve_device
+from .warp_runtime import init_warp, resolve_device
 
 
 @dataclass
@@ -165,10 +165,7 @@ class Solver:
         if self.has_self_collision:
             from .self_collision import DeviceSelfCollision
 
-            self.self_collision = DeviceSelfCollision(wp, model, self.state.particle_position, device,
-                                                      self.block_dim)
-            if not graphs_record_refits(self.device):  # its BVH refits every pass
-                self.use_graph = False
+            self.self_collision = DeviceSelfCollision(wp, model, device, self.block_dim)
         if self.colliders is not None and self.colliders.has_deforming and not self.device.is_cuda:
             # Warp's CPU graph does not record a mesh's BVH refit; a CUDA graph captures its
             # kernels (benchmarks/deforming_graph.py, H100: the eager launches' positions bit

@@ -44,18 +44,6 @@ def init_warp():
     return wp
 
 
-def graphs_record_refits(device) -> bool:
-    """Whether a graph captured on Warp ``device`` replays a ``wp.Mesh.refit`` made inside it:
-    a CUDA graph records the refit's kernels; Warp's CPU graph does from 1.20.1 on, and
-    1.19.0's replays without it (checked by a box query after a replayed move and refit;
-    1.20.0 not checked, so not counted on)."""
-    if device.is_cuda:
-        return True
-    wp = init_warp()
-    release = tuple(int(part) for part in wp.__version__.split(".")[:3] if part.isdigit())
-    return release >= (1, 20, 1)
-
-
 def resolve_device(name: str | None) -> str:
     """'cpu', 'cuda', 'cuda:N', or None for CUDA when present, else the CPU."""
     wp = init_warp()

@@ -340,21 +340,21 @@ def segment_crosses_triangle(p: wp.vec3, q: wp.vec3, a: wp.vec3, b: wp.vec3, c: 
 
 @wp.kernel
 def self_crossings(
-    mesh: wp.uint64,
+    bvh: wp.uint64,
     edge_points: wp.array(dtype=wp.vec2i),
     triangle_points: wp.array(dtype=wp.vec3i),
     particle_position: wp.array(dtype=wp.vec3),
     results: wp.array(dtype=float),
 ):
     """Count the (edge, triangle) pairs of the self-colliding cloths that share no point and
-    cross (``segment_crosses_triangle``), the triangles found through their BVH ``mesh``
-    (refit to the positions first): one for each place an edge pierces the cloth."""
+    cross (``segment_crosses_triangle``), the triangles found through ``bvh`` over their
+    boxes at these positions: one for each place an edge pierces the cloth."""
     edge = edge_points[wp.tid()]
     p = particle_position[edge[0]]
     q = particle_position[edge[1]]
-    query = wp.mesh_query_aabb(mesh, wp.min(p, q), wp.max(p, q))
+    query = wp.bvh_query_aabb(bvh, wp.min(p, q), wp.max(p, q))
     face = int(0)
-    while wp.mesh_query_aabb_next(query, face):
+    while wp.bvh_query_next(query, face):
         t = triangle_points[face]
         shares = False
         for k in range(3):

@@ -7,8 +7,9 @@ in the input shape where that is less (so that neighbours closer than h at rest 
 never pushed apart). The point stays on the side of the triangle it started the
 substep on. Corrections are Jacobi: accumulated for the points involved, then averaged
 (Macklin et al. 2014, "Unified Particle Physics", sec. 4.2), so the pass is
-order-free on any device. A BVH over the triangles, refitted at the pass's start,
-finds the candidates. Point-triangle only: two edges that cross between points are not
+order-free on any device. A BVH over the triangles' boxes, each swept over the
+substep and grown by the contact distance (``triangle_bounds``), refitted at the
+pass's start, finds the candidates. Point-triangle only: two edges that cross between points are not
 seen, so a layer thinner than the contact distance can slip through a coarse one.
 """
 
@@ -80,17 +81,18 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
                          closest_previous: wp.vec3, normal: wp.vec3, normal_previous: wp.vec3):
     """(u, d): the unit direction u along which point x and the triangle's nearest point
     ``closest`` (barycentric ``weights``; ``closest_previous`` the same weights at the
-    substep's start) separate, and their separation d = (x - closest) . u [m], negative
-    where the point has passed to the triangle's other side, so that the push takes it back.
+    substep's start) separate, and their separation d along it [m], negative where the
+    point has passed to the triangle's other side, so that the push takes it back.
     Where x lies over the face (every weight > 0), u = s n, s = sign((x_prev -
-    closest_prev) . n_prev), the side of the face it started the substep on. Nearest an
-    edge or a corner, u is the pair's direction at the start, (x_prev - closest_prev) / |...|
-    (x - closest's own direction would carry a point that slipped through beside a
-    corner on to the wrong side)."""
+    closest_prev) . n_prev), the side of the face it started the substep on, and
+    d = (x - closest) . u. Nearest an edge or a corner, d = |x - closest| along
+    u = (x - closest) / d while x - closest keeps to the side of the pair's start direction
+    u0 = (x_prev - closest_prev) / |...|; past it, u = u0 and d = (x - closest) . u0 < 0
+    (x - closest's own direction would carry a point that slipped through beside a corner
+    on to the wrong side, and u0 alone would push pairs whose direction merely turned)."""
     offset = x - closest
     over_face = weights[0] > 0.0 and weights[1] > 0.0 and weights[2] > 0.0
     start = x_previous - closest_previous
-    direction = wp.vec3(0.0)
     if over_face and wp.length_sq(normal) > 0.0:
         side = wp.dot(start, normal_previous)
         if side == 0.0:  # no start side: the side it is on now
@@ -98,35 +100,43 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
         direction = normal
         if side < 0.0:
             direction = -normal
-    else:
-        length = wp.length(start)
-        if length > 0.0:
-            direction = start / length
-        else:
-            length = wp.length(offset)
-            if length == 0.0:
-                return normal, 0.0
-            direction = offset / length
-    return direction, wp.dot(offset, direction)
+        return direction, wp.dot(offset, direction)
+    distance = wp.length(offset)
+    start_length = wp.length(start)
+    if start_length > 0.0 and wp.dot(offset, start) < 0.0:
+        return start / start_length, wp.dot(offset, start) / start_length
+    if distance == 0.0:
+        if start_length > 0.0:
+            return start / start_length, 0.0
+        return normal, 0.0
+    return offset / distance, distance
 
 
 @wp.kernel
-def largest_move(
-    self_points: wp.array(dtype=int),
+def triangle_bounds(
+    triangle_points: wp.array(dtype=wp.vec3i),
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
-    largest: wp.array(dtype=float),
+    grow: float,
+    lowers: wp.array(dtype=wp.vec3),
+    uppers: wp.array(dtype=wp.vec3),
 ):
-    """largest[0] = max |x - x_prev| over the self-colliding points [m]: how far any triangle's
-    corner moved this substep, by which a query box grows to find the triangles it passed
-    (their BVH bounds them where they are now). ``apply_self_contacts`` sets it back to 0."""
-    i = self_points[wp.tid()]
-    wp.atomic_max(largest, 0, wp.length(particle_position[i] - particle_previous[i]))
+    """Each triangle's box over its corners' substep, start ``particle_previous`` to now,
+    grown by ``grow`` [m] on every side: the BVH leaves a point's own swept box is queried
+    against (a triangle it may touch or have passed overlaps it)."""
+    t = triangle_points[wp.tid()]
+    lower = wp.min(particle_position[t[0]], particle_previous[t[0]])
+    upper = wp.max(particle_position[t[0]], particle_previous[t[0]])
+    for k in range(1, 3):
+        lower = wp.min(lower, wp.min(particle_position[t[k]], particle_previous[t[k]]))
+        upper = wp.max(upper, wp.max(particle_position[t[k]], particle_previous[t[k]]))
+    lowers[wp.tid()] = lower - wp.vec3(grow)
+    uppers[wp.tid()] = upper + wp.vec3(grow)
 
 
 @wp.kernel
 def collide_self(
-    mesh: wp.uint64,
+    bvh: wp.uint64,
     triangle_points: wp.array(dtype=wp.vec3i),
     self_points: wp.array(dtype=int),
     particle_inv_mass: wp.array(dtype=float),
@@ -135,16 +145,13 @@ def collide_self(
     particle_rest: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
-    reach: float,
-    largest: wp.array(dtype=float),
     friction_scale: float,
     particle_delta: wp.array(dtype=wp.vec3),
     particle_contacts: wp.array(dtype=float),
 ):
     """For self-colliding point ``self_points[tid]`` = i and each triangle (a, b, c) near it
-    (the BVH ``mesh`` over ``triangle_points``, its bounds from the positions now; the query
-    box the point's substep motion grown by ``reach``, the largest contact distance, and by
-    ``largest[0]``, the largest move of a corner, ``largest_move``) that is not its own:
+    (``bvh`` over ``triangle_points``' ``triangle_bounds``, queried with the point's own
+    swept box) that is not its own:
     the unilateral constraint C = d - L >= 0 (d: ``separation_direction``'s, u its
     direction; L = min(h, d_rest), h the pair's contact distance, d_rest their distance in
     ``particle_rest``, the input shape). With weights w of the nearest point and inverse
@@ -157,13 +164,10 @@ def collide_self(
     x = particle_position[i]
     x_previous = particle_previous[i]
     m_i = particle_inv_mass[i]
-    travel = wp.length(x - x_previous) + largest[0]  # how far it and any corner moved towards each other, at most
-    grow = wp.vec3(reach + largest[0])
-    lower = wp.min(x, x_previous) - grow
-    upper = wp.max(x, x_previous) + grow
-    query = wp.mesh_query_aabb(mesh, lower, upper)
+    moved = wp.length(x - x_previous)
+    query = wp.bvh_query_aabb(bvh, wp.min(x, x_previous), wp.max(x, x_previous))
     face = int(0)
-    while wp.mesh_query_aabb_next(query, face):
+    while wp.bvh_query_next(query, face):
         corners = triangle_points[face]
         if corners[0] == i or corners[1] == i or corners[2] == i:
             continue
@@ -174,13 +178,14 @@ def collide_self(
         closest = blend(weights, a, b, c)
         contact_distance = particle_thickness[i] + (particle_thickness[corners[0]] + particle_thickness[corners[1]]
                                                     + particle_thickness[corners[2]]) / 3.0
-        # Further than it and the triangle could have moved towards each other: neither in
-        # contact nor crossed over this substep (most candidates: the point's own neighbours).
-        if wp.length(x - closest) >= contact_distance + travel:
-            continue
         a_previous = particle_previous[corners[0]]
         b_previous = particle_previous[corners[1]]
         c_previous = particle_previous[corners[2]]
+        # Further than it and the triangle could have moved towards each other: neither in
+        # contact nor crossed over this substep (most candidates: the point's own neighbours).
+        travel = moved + wp.max(wp.length(a - a_previous), wp.max(wp.length(b - b_previous), wp.length(c - c_previous)))
+        if wp.length(x - closest) >= contact_distance + travel:
+            continue
         direction, separation = separation_direction(
             x, x_previous, weights, closest, blend(weights, a_previous, b_previous, c_previous),
             unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous))
@@ -223,14 +228,10 @@ def apply_self_contacts(
     particle_delta: wp.array(dtype=wp.vec3),
     particle_contacts: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
-    largest: wp.array(dtype=float),
 ):
     """x += delta / contacts for each self-colliding point with contacts (Jacobi averaging),
-    then both accumulators, and ``largest_move``'s, back to zero for the next pass."""
-    tid = wp.tid()
-    if tid == 0:
-        largest[0] = 0.0
-    i = self_points[tid]
+    then both accumulators back to zero for the next pass."""
+    i = self_points[wp.tid()]
     contacts = particle_contacts[i]
     if contacts > 0.0:
         particle_position[i] = particle_position[i] + particle_delta[i] / contacts
