@@ -245,3 +245,15 @@ def test_a_frame_graph_with_self_collision_steps_as_its_launches_do():
         positions.append(solver.positions())
     assert np.array_equal(*positions)
     assert np.abs(positions[0] - model.particle_position).max() > 0.2  # they fell onto the ball
+
+
+def test_a_contact_distance_of_many_edges_gets_a_warning_naming_the_prim(tmp_path):
+    # 10 mm between layers on a 41 x 41 grid 10 cm wide (2.5 mm edges): each point would test
+    # every triangle within 4 edges. The layers sample (2.7 cm edges) gets none.
+    stage = new_stage(tmp_path / "fine.usda", frames=(1, 2))
+    add_grid_cloth(stage, "/Fine", 41, 41, 0.1, selfCollision=True)
+    stage.GetRootLayer().Save()
+    assert read_stage(str(tmp_path / "fine.usda")).warnings == [
+        "/Fine: cloth:selfCollision keeps 10 mm between layers, 4.0x its edges (2.5 mm): each point tests every "
+        "triangle that near (slow); a cloth:thickness near half an edge keeps it cheap"]
+    assert read_stage(str(SAMPLES / "layers.usda")).warnings == []

@@ -396,7 +396,29 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     if attachment is not None:
         (cloth.attached_points, cloth.attachment_target, cloth.attachment_rotations,
          cloth.attachment_translations) = attachment
+    if cloth.self_collision:
+        _warn_of_a_thick_self_collision(cloth, warnings)
     return cloth
+
+
+# Self-collision's contact distance (twice the thickness, cloth against cloth) past this many of
+# a cloth's typical edges gets a warning: each point then tests every triangle within it, so
+# the cost grows with its square (an H200: 3x a frame at 0.6 edges, 13x at 2.6, 73x at 5).
+THICK_SELF_COLLISION_EDGES = 2.0
+
+
+def _warn_of_a_thick_self_collision(cloth: ClothMesh, warnings: list[str]) -> None:
+    """Warn where a self-colliding cloth's contact distance spans more than
+    THICK_SELF_COLLISION_EDGES of its typical edges (sqrt(2 A) of its median triangle area A,
+    a grid's edge)."""
+    a, b, c = (cloth.points[cloth.triangles[:, k]] for k in range(3))
+    areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    edge = float(np.sqrt(2.0 * np.median(areas))) if len(areas) else 0.0
+    contact = 2.0 * cloth.thickness
+    if edge > 0.0 and contact > THICK_SELF_COLLISION_EDGES * edge:
+        warnings.append(f"{cloth.path}: cloth:selfCollision keeps {1000 * contact:.3g} mm between layers, "
+                        f"{contact / edge:.1f}x its edges ({1000 * edge:.3g} mm): each point tests every triangle "
+                        f"that near (slow); a cloth:thickness near half an edge keeps it cheap")
 
 
 # A transform's rows (normalised) further than ORTHOGONAL_ROWS from orthogonal are replaced by
