@@ -231,7 +231,9 @@ class MetricsProbe:
             values[:, 2].tolist(),
             np.rint(values[:, 4]).astype(np.int64).tolist(),
             values[:, 5].tolist(), values[:, 6].tolist(), values[:, 7].tolist(), residual)
-        crossings = np.rint(values[:, 9]).astype(np.int64).tolist()
+        from .kernels import metrics as k
+
+        crossings = np.rint(values[:, k.SELF_CROSSINGS]).astype(np.int64).tolist()
         return [FrameMetrics(*row, substeps=substeps, self_crossings=crossed)
                 for row, crossed in zip(columns, crossings)]
 
@@ -254,4 +256,4 @@ def count_self_crossings(points: np.ndarray, triangles: np.ndarray) -> int:
     wp.launch(k.self_crossings, dim=len(edges),
               inputs=[bvh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
                       wp.array(triangles, dtype=wp.vec3i, device="cpu"), positions], outputs=[results], device="cpu")
-    return int(round(float(results.numpy()[9])))
+    return int(round(float(results.numpy()[k.SELF_CROSSINGS])))

@@ -49,9 +49,8 @@ class DeviceSelfCollision:
                        device=self.device, block_dim=self.block_dim)
         self.bvh.refit()
 
-    def collide(self, device_model, state, frictionless: bool = False):
-        """One self-collision pass over the substep's positions (``particle_previous``: its
-        start), friction included unless ``frictionless``."""
+    def collide(self, device_model, state):
+        """One self-collision pass over the substep's positions (``particle_previous``: its start)."""
         from .kernels import self_collide
 
         wp = self.wp
@@ -59,7 +58,7 @@ class DeviceSelfCollision:
         wp.launch(self_collide.collide_self, dim=self.point_count,
                   inputs=[self.bvh.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
                           device_model.particle_thickness, device_model.particle_friction, self.rest_position,
-                          state.particle_position, state.particle_previous, 0.0 if frictionless else 1.0],
+                          state.particle_position, state.particle_previous, 1.0],
                   outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)
         wp.launch(self_collide.apply_self_contacts, dim=self.point_count,
                   inputs=[self.self_points, self.delta, self.contacts], outputs=[state.particle_position],

@@ -6,11 +6,13 @@ h = thickness_i + (thickness_a + thickness_b + thickness_c) / 3 apart, or their 
 in the input shape where that is less (so that neighbours closer than h at rest are
 never pushed apart). The point stays on the side of the triangle it started the
 substep on. Corrections are Jacobi: accumulated for the points involved, then averaged
-(Macklin et al. 2014, "Unified Particle Physics", sec. 4.2), so the pass is
-order-free on any device. A BVH over the triangles' boxes, each swept over the
-substep and grown by the contact distance (``triangle_bounds``), refitted at the
-pass's start, finds the candidates. Point-triangle only: two edges that cross between points are not
-seen, so a layer thinner than the contact distance can slip through a coarse one.
+weighted by depth (after Macklin et al. 2014, "Unified Particle Physics", sec. 4.2), so
+the pass is order-free on any device. A BVH over the triangles' boxes, each swept over
+the substep and grown by the contact distance (``triangle_bounds``), refitted at the
+pass's start, finds the candidates. Point-triangle only: two edges that cross between
+points are not seen, so a layer thinner than the contact distance can slip through a
+coarse one (an edge-edge pass halved a fast drape's crossings for 4.7x the cost:
+BENCHMARKS.md).
 """
 
 import warp as wp
