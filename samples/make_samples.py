@@ -364,7 +364,8 @@ def make_layers():
     stage = new_stage("layers.usda", 1.0, "Y", (1, 48),
                       "Two cloths with cloth:selfCollision dropped one after the other onto a ball: the upper one "
                       "lands on the lower one, and the lower one's folds keep off each other.")
-    # 20 substeps leave a few edges crossing a triangle from the landing on (3-4 of ~4,700); 40 none.
+    # 20 substeps leave 3-4 of its 4,578 edges through the cloth from the landing on; 40 only the
+    # landing's hardest frame (6, for that frame).
     set_substeps(stage, 40)
     ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
     ball.CreateRadiusAttr(0.2)
