@@ -1,5 +1,5 @@
 #!/bin/bash
-# Not run (thirty-first session: after the twenty-first run, five calls found no machine). Second GPU script: every sample CPU against CUDA (the layers sample's
+# Not run (thirty-first session: after the twenty-first run, nine calls found no machine). Second GPU script: every sample CPU against CUDA (the layers sample's
 # self-collision included), and the sphere drape with self-collision at 40 substeps.
 export PYTHONPATH=/tmp/site:$PWD WARP_CACHE_PATH=/tmp/warpcache PYTHONUNBUFFERED=1
 R=$OUT/r; mkdir -p $R
