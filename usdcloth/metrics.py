@@ -243,17 +243,17 @@ def count_self_crossings(points: np.ndarray, triangles: np.ndarray) -> int:
     share no point and cross, on the CPU: ``kernels.metrics.self_crossings``, the figure a
     MetricsProbe reports for self-colliding cloth, for any positions."""
     from .kernels import metrics as k
+    from .self_collision import triangle_bvh
     from .warp_runtime import init_warp
 
     wp = init_warp()
     triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
-    corners = np.asarray(points, dtype=np.float32)[triangles]
     positions = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3, device="cpu")
-    bvh = wp.Bvh(wp.array(corners.min(axis=1), dtype=wp.vec3, device="cpu"),
-                 wp.array(corners.max(axis=1), dtype=wp.vec3, device="cpu"))
+    triangle_points = wp.array(triangles, dtype=wp.vec3i, device="cpu")
+    bvh, lowers, uppers = triangle_bvh(wp, triangle_points, positions, "cpu")  # the boxes live as long as it
     edges = edges_and_hinges(triangles)[0].astype(np.int32)
     results = wp.zeros(SLOTS, dtype=float, device="cpu")
     wp.launch(k.self_crossings, dim=len(edges),
-              inputs=[bvh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"),
-                      wp.array(triangles, dtype=wp.vec3i, device="cpu"), positions], outputs=[results], device="cpu")
+              inputs=[bvh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"), triangle_points, positions],
+              outputs=[results], device="cpu")
     return int(round(float(results.numpy()[k.SELF_CROSSINGS])))

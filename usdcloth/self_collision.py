@@ -8,6 +8,20 @@ from __future__ import annotations
 import numpy as np
 
 
+def triangle_bvh(wp, triangle_points, positions, device, block_dim: int = 256):
+    """(``wp.Bvh``, lowers, uppers) over each triangle's box at ``positions`` ((n,) vec3 on
+    ``device``; ``triangle_points`` (t,) vec3i there), through ``kernels.self_collide.triangle_bounds``
+    with no sweep and no growth; refill the boxes and refit it to move it."""
+    from .kernels import self_collide
+
+    count = len(triangle_points)
+    lowers = wp.empty(count, dtype=wp.vec3, device=device)
+    uppers = wp.empty(count, dtype=wp.vec3, device=device)
+    wp.launch(self_collide.triangle_bounds, dim=count, inputs=[triangle_points, positions, positions, 0.0],
+              outputs=[lowers, uppers], device=device, block_dim=block_dim)
+    return wp.Bvh(lowers, uppers), lowers, uppers
+
+
 class DeviceSelfCollision:
     """What the self-collision pass reads and writes; built once per run.
 
@@ -30,10 +44,8 @@ class DeviceSelfCollision:
         self.triangle_points = wp.array(triangles, dtype=wp.vec3i, device=device)
         self.self_points = wp.array(points.astype(np.int32), dtype=int, device=device)
         self.rest_position = wp.array(model.particle_position.astype(np.float32), dtype=wp.vec3, device=device)
-        corners = model.particle_position[triangles].astype(np.float32)  # (t, 3 corners, 3)
-        self.lowers = wp.array(corners.min(axis=1), dtype=wp.vec3, device=device)
-        self.uppers = wp.array(corners.max(axis=1), dtype=wp.vec3, device=device)
-        self.bvh = wp.Bvh(self.lowers, self.uppers)
+        self.bvh, self.lowers, self.uppers = triangle_bvh(wp, self.triangle_points, self.rest_position, device,
+                                                          block_dim)
         n = model.particle_count
         self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
         self.contacts = wp.zeros(n, dtype=float, device=device)
