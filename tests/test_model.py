@@ -8,7 +8,7 @@ import pytest
 from usdcloth.colouring import colour_constraints, colour_in_groups, colour_offsets
 from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, cross_rows, dihedral_angles, direction_classes,
-                            distinct_row_ids, edges_and_hinges, hinge_chords, is_unilateral, movable_points_only,
+                            distinct_row_ids, edge_wings, edges_and_hinges, hinge_chords, is_unilateral, movable_points_only,
                             nearest_pins, point_distances, tethers, vertex_masses)
 from usdcloth.reader import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
@@ -107,6 +107,21 @@ def test_attachments_sharing_only_a_pin_share_a_colour():
     per_colour = np.bincount(colour[to_pin])
     assert to_pin.sum() >= 36 and per_colour.max() >= 8
     assert len(np.unique(colour[to_pin | (model.constraint_kind == ANCHORED)])) <= 12
+
+
+def test_edge_wings_give_each_edge_the_points_opposite_it():
+    # Two triangles on the diagonal 0-2 of a square: the diagonal has both opposite points,
+    # each of the four sides one (and -1), in edges_and_hinges' order; on a 6 x 6 grid every
+    # interior edge's wings are its hinge's.
+    wings = edge_wings(np.array([[0, 1, 2], [0, 2, 3]]))
+    assert wings.tolist() == [[0, 1, 2, -1], [0, 2, 1, 3], [0, 3, 2, -1], [1, 2, 0, -1], [2, 3, 0, -1]]
+    triangles = grid_triangles(6, 6)
+    wings = edge_wings(triangles)
+    edges, hinges = edges_and_hinges(triangles)
+    assert (wings[:, :2] == edges).all()
+    interior = wings[wings[:, 3] >= 0]
+    assert (np.sort(interior[:, 2:], axis=1) == np.sort(hinges[:, 2:], axis=1)).all()
+    assert ((wings[:, 3] < 0).sum() == 4 * 5)  # the border's edges
 
 
 def test_colouring_is_balanced_and_near_the_degree_bound():

@@ -1,6 +1,7 @@
 """Cloth against cloth (cloth:selfCollision): points held at the contact distance from the
 triangles that are not their own, a crossed point taken back to its side with momentum kept,
-nothing changed where no cloth touches itself, and the layers sample free of crossings."""
+a tangle found and undone, nothing changed where no cloth touches itself, and the layers
+sample free of crossings."""
 
 import dataclasses
 
@@ -50,13 +51,14 @@ def test_points_dropped_onto_a_pinned_sheet_rest_at_the_contact_distance():
     assert heights["off"].max() < -1.0
 
 
-def one_pass(model, previous, positions):
-    """One self-collision pass from substep start ``previous`` to ``positions`` [m]; the result."""
+def one_pass(model, previous, positions, substep: int = 0):
+    """One self-collision pass from substep start ``previous`` to ``positions`` [m] as the
+    frame's substep ``substep`` (the first, 0, looks for tangles first); the result."""
     solver = Solver(model, frame_dt=1 / 24, substeps=1, device="cpu")
     state = solver.state
     state.particle_previous.assign(previous.astype(np.float32))
     state.particle_position.assign(positions.astype(np.float32))
-    solver.self_collision.collide(solver.device_model, state)
+    solver.self_collision.collide(solver.device_model, state, substep)
     return state.particle_position.numpy().astype(np.float64)
 
 
@@ -96,6 +98,90 @@ def test_neighbours_closer_than_the_contact_distance_keep_their_input_distance()
                            np.vstack([floor_triangles, [len(floor), len(floor) + 1, len(floor) + 2]]))
     after = one_pass(model, start, pressed)
     np.testing.assert_allclose(after[-3:, 1], 0.004, atol=1e-6)
+
+
+FLOOR_POINTS = 25  # pinned_floor's
+
+
+def poked_through_the_floor():
+    """The pinned floor (y = 0) and a free 3 x 3 patch of 5 cm cells 2 cm under it, whose
+    middle point (the apex, over x = 0.06, z = 0.16, inside one floor triangle and 2 cm or
+    more from its sides) has been poked up through it to 4 mm over it: (model, the poked
+    positions [m], the apex's index). The input shape has the patch flat."""
+    floor, floor_triangles = pinned_floor()
+    grid, counts, indices = quad_grid(3, 3, 0.1, 0.1)
+    patch = grid[:, [0, 2, 1]] + np.array([0.06, -0.02, 0.16]) - grid[4, [0, 2, 1]]
+    apex = FLOOR_POINTS + 4
+    model = with_triangles(particle_model(np.vstack([floor, patch]),
+                                          masses=np.r_[np.zeros(FLOOR_POINTS), np.full(len(patch), 0.01)],
+                                          thickness=THICKNESS),
+                           np.vstack([floor_triangles, FLOOR_POINTS + triangulate(counts, indices)]))
+    poked = model.particle_position.copy()
+    poked[apex, 1] = 0.004
+    return model, poked, apex
+
+
+def floor_triangle_under(model, x: float, z: float):
+    """The corners of the floor triangle that holds (x, 0, z)."""
+    points = model.particle_position
+    for corners in model.self_collision_triangles:
+        if corners.max() >= FLOOR_POINTS:
+            continue
+        a, b, c = points[corners][:, [0, 2]]
+        u, v = np.linalg.solve(np.column_stack([b - a, c - a]), np.array([x, z]) - a)
+        if u >= 0 and v >= 0 and u + v <= 1:
+            return set(corners.tolist())
+    raise AssertionError("no floor triangle there")
+
+
+def test_a_point_poked_through_a_sheet_gets_an_untangling_direction_back_through_it():
+    # Each of the apex's edges crosses the floor triangle over it: the contour-shortening
+    # directions send the apex and its neighbours back down (-y) and that triangle's corners
+    # up, and leave every other point alone.
+    model, poked, apex = poked_through_the_floor()
+    solver = Solver(model, frame_dt=1 / 24, substeps=1, device="cpu")
+    solver.state.particle_previous.assign(poked.astype(np.float32))
+    solver.self_collision.find_tangles(solver.state)
+    untangle = solver.self_collision.untangle.numpy().astype(np.float64)
+    assert count_self_crossings(poked, model.self_collision_triangles) >= 4  # the apex's edges
+    assert -untangle[apex, 1] / np.linalg.norm(untangle[apex]) > 0.99
+    moved = np.flatnonzero(np.linalg.norm(untangle, axis=1) > 0)
+    patch_moved, floor_moved = moved[moved >= FLOOR_POINTS], moved[moved < FLOOR_POINTS]
+    assert apex in patch_moved and (untangle[patch_moved, 1] < 0).all()
+    assert set(floor_moved.tolist()) == floor_triangle_under(model, 0.06, 0.16)
+    assert (untangle[floor_moved, 1] > 0).all()
+
+
+def test_a_point_poked_through_a_sheet_goes_back_through_it_in_the_first_substep():
+    # The frame's first pass takes the apex from 4 mm over the pinned floor to the contact
+    # distance under it, and no edge crosses the floor after it; a later substep's pass (no
+    # search for tangles) keeps the apex on the side it started on: the contact distance over.
+    model, poked, apex = poked_through_the_floor()
+    first = one_pass(model, poked, poked, substep=0)
+    assert first[apex, 1] == pytest.approx(-2 * THICKNESS, abs=1e-6)
+    assert count_self_crossings(first, model.self_collision_triangles) == 0
+    later = one_pass(model, poked, poked, substep=1)
+    assert later[apex, 1] == pytest.approx(2 * THICKNESS, abs=1e-6)
+    assert count_self_crossings(later, model.self_collision_triangles) > 0
+
+
+def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second():
+    # The bench's 64^2 sphere drape at 10 substeps lands too fast for point-against-triangle
+    # contacts: hundreds of edges end up through the cloth at the landing (frame 10). The
+    # frames' search for tangles takes them all back by frame 24; before it (1c4ac41) 240
+    # stayed crossed.
+    from usdcloth.bench import build_scene
+
+    scene = build_scene("sphere", 64, 0, 10, 1)
+    scene = dataclasses.replace(scene, cloths=[dataclasses.replace(c, self_collision=True) for c in scene.cloths])
+    model = build_model(scene)
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    crossings = {}
+    for frame in range(1, 25):
+        solver.step_frame()
+        if frame in (10, 24):
+            crossings[frame] = count_self_crossings(solver.positions(), model.self_collision_triangles)
+    assert crossings[10] > 100 and crossings[24] == 0
 
 
 def test_a_cloth_that_never_touches_itself_steps_the_same_with_self_collision_on():

@@ -232,11 +232,11 @@ def vertex_masses(points: np.ndarray, triangles: np.ndarray, density: float) -> 
     return np.bincount(np.asarray(triangles).reshape(-1), weights=share, minlength=len(points))
 
 
-def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique edges (e, 2) and, for every interior edge shared by exactly two
-    triangles, its hinge (i, j, k, l): the edge's points i, j and the points k, l
-    opposite it in its two triangles (h, 4). Found by sorting half-edges, in int32 where the
-    indices fit (half the bytes to sort and gather: 1.6 -> 0.9 s for the 1M-point grid)."""
+def _sorted_half_edges(triangles: np.ndarray):
+    """The triangles' half-edges sorted by edge: (lo, hi, opposite, run_start, run_length), an
+    edge's half-edges one run (lo < hi its points, opposite the third point of each half-edge's
+    triangle), in int32 where the indices fit (half the bytes to sort and gather: 1.6 -> 0.9 s
+    for the 1M-point grid)."""
     triangles = np.asarray(triangles)
     fits = triangles.size == 0 or int(triangles.max()) < np.iinfo(np.int32).max
     triangles = triangles.astype(np.int32 if fits else np.int64, copy=False)
@@ -248,14 +248,31 @@ def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lo, hi, opposite = lo[order], hi[order], opposite[order]
     new_edge = np.ones(lo.size, dtype=bool)
     new_edge[1:] = (lo[1:] != lo[:-1]) | (hi[1:] != hi[:-1])
-    edges = np.stack([lo[new_edge], hi[new_edge]], axis=1)
-    # An edge shared by exactly two triangles: its run of half-edges has length 2.
     run_start = np.flatnonzero(new_edge)
     run_length = np.diff(np.append(run_start, lo.size))
+    return lo, hi, opposite, run_start, run_length
+
+
+def edges_and_hinges(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique edges (e, 2) and, for every interior edge shared by exactly two
+    triangles, its hinge (i, j, k, l): the edge's points i, j and the points k, l
+    opposite it in its two triangles (h, 4). Found by sorting half-edges."""
+    lo, hi, opposite, run_start, run_length = _sorted_half_edges(triangles)
+    edges = np.stack([lo[run_start], hi[run_start]], axis=1)
+    # An edge shared by exactly two triangles: its run of half-edges has length 2.
     pairs = run_start[run_length == 2]
     pairs = pairs[opposite[pairs] != opposite[pairs + 1]]  # not two copies of one triangle
     hinges = np.stack([lo[pairs], hi[pairs], opposite[pairs], opposite[pairs + 1]], axis=1)
     return edges.astype(np.int32), hinges.astype(np.int32)
+
+
+def edge_wings(triangles: np.ndarray) -> np.ndarray:
+    """Every unique edge with the points opposite it in its first two triangles (e, 4):
+    (i, j, k, l), i < j, in ``edges_and_hinges``' edge order; l = -1 on an edge of one
+    triangle (the cloth's border)."""
+    lo, hi, opposite, run_start, run_length = _sorted_half_edges(triangles)
+    second = np.where(run_length >= 2, opposite[np.minimum(run_start + 1, lo.size - 1)], -1)
+    return np.stack([lo[run_start], hi[run_start], opposite[run_start], second], axis=1).astype(np.int32)
 
 
 def dihedral_angles(points: np.ndarray, hinges: np.ndarray) -> np.ndarray:

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .model import edge_wings
+
 
 def triangle_bvh(wp, triangle_points, positions, device, block_dim: int = 256):
     """(``wp.Bvh``, lowers, uppers) over each triangle's box at ``positions`` ((n,) vec3 on
@@ -30,8 +32,11 @@ class DeviceSelfCollision:
     filled and refit at each pass's start; a point queries it with its own swept box, so a
     point that hardly moves meets only the triangles near it. On a GPU the refit's launches
     go into the frame graph, and Warp's CPU graph records it too (1.19.0 and 1.20.1: a box
-    query after a replayed move and refit). Memory: 12 B a point for the input shape, 16 B
-    a point of accumulators, 24 B a triangle of boxes and the BVH (~2 nodes a triangle)."""
+    query after a replayed move and refit). A second ``wp.Bvh``, over the triangles' boxes at
+    the substep's start, serves the search for tangles once a frame (``find_tangles``).
+    Memory: 12 B a point for the input shape, 28 B a point of accumulators and untangling
+    directions, 16 B an edge for its points and wings, and for each BVH 24 B a triangle of
+    boxes and its nodes (~2 a triangle)."""
 
     def __init__(self, wp, model, device, block_dim: int):
         self.wp = wp
@@ -42,13 +47,18 @@ class DeviceSelfCollision:
         self.point_count = len(points)
         self.triangle_count = len(triangles)
         self.triangle_points = wp.array(triangles, dtype=wp.vec3i, device=device)
+        wings = edge_wings(triangles)
+        self.edge_wings = wp.array(wings, dtype=wp.vec4i, device=device)
         self.self_points = wp.array(points.astype(np.int32), dtype=int, device=device)
         self.rest_position = wp.array(model.particle_position.astype(np.float32), dtype=wp.vec3, device=device)
         self.bvh, self.lowers, self.uppers = triangle_bvh(wp, self.triangle_points, self.rest_position, device,
                                                           block_dim)
+        self.start_bvh, self.start_lowers, self.start_uppers = triangle_bvh(wp, self.triangle_points,
+                                                                            self.rest_position, device, block_dim)
         n = model.particle_count
         self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
         self.contacts = wp.zeros(n, dtype=float, device=device)
+        self.untangle = wp.zeros(n, dtype=wp.vec3, device=device)
         # A pair's contact distance is its point's thickness plus its triangle's mean, at most twice the thickest.
         self.reach = 2.0 * float(model.particle_thickness[points].max()) if len(points) else 0.0
 
@@ -61,17 +71,40 @@ class DeviceSelfCollision:
                        device=self.device, block_dim=self.block_dim)
         self.bvh.refit()
 
-    def collide(self, device_model, state):
-        """One self-collision pass over the substep's positions (``particle_previous``: its start)."""
+    def find_tangles(self, state):
+        """Each self-colliding point's untangling direction from the crossings at the substep's
+        start (``kernels.self_collide.untangling_directions``), through the BVH over the start
+        triangles' own boxes (half the candidates of the swept, grown ones: on the bench's 64^2
+        sphere drape 16 ms against 31 ms a call on the CPU)."""
+        from .kernels import self_collide
+
+        wp = self.wp
+        wp.launch(self_collide.triangle_bounds, dim=self.triangle_count,
+                  inputs=[self.triangle_points, state.particle_previous, state.particle_previous, 0.0],
+                  outputs=[self.start_lowers, self.start_uppers], device=self.device, block_dim=self.block_dim)
+        self.start_bvh.refit()
+        wp.launch(self_collide.untangling_directions, dim=len(self.edge_wings),
+                  inputs=[self.start_bvh.id, self.edge_wings, self.triangle_points, state.particle_previous],
+                  outputs=[self.untangle], device=self.device, block_dim=self.block_dim)
+
+    def collide(self, device_model, state, substep: int = 0):
+        """One self-collision pass over the substep's positions (``particle_previous``: its start).
+        On a frame's first substep (``substep`` 0) it looks for tangles first (``find_tangles``):
+        once a frame, since a crossing it misses waits at most a frame: on the bench's 64^2
+        sphere drape at 10 substeps (CPU) a search every substep made the frame 236 ms against
+        113 (94 without a search) and raised its max strain 103% -> 117% (BENCHMARKS.md,
+        "Self-collision: a search for tangles")."""
         from .kernels import self_collide
 
         wp = self.wp
         self.bound_triangles(state.particle_position, state.particle_previous, self.reach)
+        if substep == 0:
+            self.find_tangles(state)
         wp.launch(self_collide.collide_self, dim=self.point_count,
                   inputs=[self.bvh.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
                           device_model.particle_thickness, device_model.particle_friction, self.rest_position,
-                          state.particle_position, state.particle_previous, 1.0],
+                          state.particle_position, state.particle_previous, self.untangle, 1.0],
                   outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)
         wp.launch(self_collide.apply_self_contacts, dim=self.point_count,
-                  inputs=[self.self_points, self.delta, self.contacts], outputs=[state.particle_position],
+                  inputs=[self.self_points, self.delta, self.contacts], outputs=[state.particle_position, self.untangle],
                   device=self.device, block_dim=self.block_dim)

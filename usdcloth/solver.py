@@ -496,7 +496,7 @@ class Solver:
         s = self.state
         if self.has_self_collision:
             with self._stage("collisions"):
-                self.self_collision.collide(self.device_model, s)
+                self.self_collision.collide(self.device_model, s, substep)
         if self.has_colliders:
             with self._stage("collisions"):
                 self.colliders.collide(substep, self.device_model, s, first_frame=first_frame)

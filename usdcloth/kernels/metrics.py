@@ -21,6 +21,7 @@ import warp as wp
 from .block_reduce import add_block_max, add_block_sum
 from .collide import collider_signed_distance, pose_local
 from .constraints import anchored_signed_rest
+from .self_collide import segment_crosses_triangle, shares_a_point
 
 STRAIN_MAX = wp.constant(0)
 STRAIN_SUM = wp.constant(1)
@@ -318,26 +319,6 @@ def mesh_penetration(
                 record_penetration(margin - wp.length(p - closest), results)
 
 
-@wp.func
-def segment_crosses_triangle(p: wp.vec3, q: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
-    """Whether segment pq passes through triangle abc (Moller and Trumbore 1997: p + t (q - p)
-    = a + u (b - a) + v (c - a) with t, u, v >= 0, u + v <= 1, t <= 1; a segment in the
-    triangle's plane counts as not crossing)."""
-    d = q - p
-    e1 = b - a
-    e2 = c - a
-    h = wp.cross(d, e2)
-    det = wp.dot(e1, h)
-    if wp.abs(det) < 1.0e-20:
-        return False
-    s = p - a
-    u = wp.dot(s, h) / det
-    r = wp.cross(s, e1)
-    v = wp.dot(d, r) / det
-    t = wp.dot(e2, r) / det
-    return u >= 0.0 and v >= 0.0 and u + v <= 1.0 and t >= 0.0 and t <= 1.0
-
-
 @wp.kernel
 def self_crossings(
     bvh: wp.uint64,
@@ -356,10 +337,6 @@ def self_crossings(
     face = int(0)
     while wp.bvh_query_next(query, face):
         t = triangle_points[face]
-        shares = False
-        for k in range(3):
-            if t[k] == edge[0] or t[k] == edge[1]:
-                shares = True
-        if not shares and segment_crosses_triangle(p, q, particle_position[t[0]], particle_position[t[1]],
-                                                   particle_position[t[2]]):
+        if not shares_a_point(t, edge[0], edge[1]) and segment_crosses_triangle(
+                p, q, particle_position[t[0]], particle_position[t[1]], particle_position[t[2]]):
             wp.atomic_add(results, SELF_CROSSINGS, 1.0)

@@ -13,6 +13,12 @@ pass's start, finds the candidates. Point-triangle only: two edges that cross be
 points are not seen, so a layer thinner than the contact distance can slip through a
 coarse one (an edge-edge pass halved a fast drape's crossings for 4.7x the cost:
 BENCHMARKS.md).
+
+A point that ended a substep on the wrong side would be held there by the start-side rule,
+so the pass can also take the side from a search for tangles (``untangling_directions``:
+each edge through a triangle gives its points and the triangle's corners the directions
+that shorten the curve along which the two surfaces cross); against the other surface's
+triangles a tangled point then takes its side from that direction.
 """
 
 import warp as wp
@@ -79,8 +85,90 @@ def unit_normal(a: wp.vec3, b: wp.vec3, c: wp.vec3):
 
 
 @wp.func
+def segment_crosses_triangle(p: wp.vec3, q: wp.vec3, a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """Whether segment pq passes through triangle abc (Moller and Trumbore 1997: p + t (q - p)
+    = a + u (b - a) + v (c - a) with t, u, v >= 0, u + v <= 1, t <= 1; a segment in the
+    triangle's plane counts as not crossing)."""
+    d = q - p
+    e1 = b - a
+    e2 = c - a
+    h = wp.cross(d, e2)
+    det = wp.dot(e1, h)
+    if wp.abs(det) < 1.0e-20:
+        return False
+    s = p - a
+    u = wp.dot(s, h) / det
+    r = wp.cross(s, e1)
+    v = wp.dot(d, r) / det
+    t = wp.dot(e2, r) / det
+    return u >= 0.0 and v >= 0.0 and u + v <= 1.0 and t >= 0.0 and t <= 1.0
+
+
+@wp.func
+def shares_a_point(t: wp.vec3i, i: int, j: int):
+    """Whether triangle t has point i or point j among its corners."""
+    return t[0] == i or t[1] == i or t[2] == i or t[0] == j or t[1] == j or t[2] == j
+
+
+@wp.func
+def contour_direction(normal: wp.vec3, e0: wp.vec3, e1: wp.vec3, wing: wp.vec3):
+    """R: the unit direction, in the plane of triangle (e0, e1, wing), in which a surface of
+    unit ``normal`` cutting edge e0e1 leaves the edge into that triangle: along
+    normal x n_wing (n_wing the triangle's normal), signed to point from the edge towards
+    ``wing``; 0 where the two planes are parallel."""
+    along = wp.cross(normal, unit_normal(e0, e1, wing))
+    length = wp.length(along)
+    if length < 1.0e-6:
+        return wp.vec3(0.0)
+    edge = e1 - e0
+    into = (wing - e0) - edge * (wp.dot(wing - e0, edge) / wp.dot(edge, edge))
+    if wp.dot(along, into) < 0.0:
+        return -along / length
+    return along / length
+
+
+@wp.func
+def untangling_direction(e0: wp.vec3, e1: wp.vec3, wing0: wp.vec3, wing1: wp.vec3, has_wing1: bool,
+                         a: wp.vec3, b: wp.vec3, c: wp.vec3):
+    """The unit direction v in which edge e0e1 (with its triangles to ``wing0`` and, where
+    ``has_wing1``, ``wing1``) moves against triangle abc, which it crosses, to shorten the
+    curve along which the two surfaces intersect (intersection contour minimisation, after
+    Volino and Magnenat-Thalmann 2006). The curve crosses the edge at P and runs on into the
+    edge's triangles along ``contour_direction``s R_k; moving the edge's surface by d slides
+    P by d - e (N . d) / (e . N) (e = e1 - e0, N the unit normal of abc), which changes the
+    curve's length by -(sum_k R_k - N (e . sum_k R_k) / (e . N)) . d, so
+    v = (sum_k R_k - N (e . sum_k R_k) / (e . N)) / |...|; 0 where the edge lies in the
+    triangle's plane or the sum vanishes. A point poked through a sheet gets v pointing back
+    through it."""
+    normal = unit_normal(a, b, c)
+    edge = e1 - e0
+    along_normal = wp.dot(edge, normal)
+    if wp.abs(along_normal) < 1.0e-12:
+        return wp.vec3(0.0)
+    contour = contour_direction(normal, e0, e1, wing0)
+    if has_wing1:
+        contour += contour_direction(normal, e0, e1, wing1)
+    v = contour - normal * (wp.dot(edge, contour) / along_normal)
+    length = wp.length(v)
+    if length < 1.0e-6:
+        return wp.vec3(0.0)
+    return v / length
+
+
+@wp.func
+def tangled_against(untangle: wp.vec3, corners_untangle: wp.vec3):
+    """The point's untangling direction g where the triangle is on the other side of its
+    tangle (g . (g_a + g_b + g_c) < 0: a crossing moves an edge's points and a triangle's
+    corners apart), else 0: against its own surface's triangles the point keeps its start side."""
+    if wp.dot(untangle, corners_untangle) < 0.0:
+        return untangle
+    return wp.vec3(0.0)
+
+
+@wp.func
 def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, closest: wp.vec3,
-                         closest_previous: wp.vec3, normal: wp.vec3, normal_previous: wp.vec3):
+                         closest_previous: wp.vec3, normal: wp.vec3, normal_previous: wp.vec3,
+                         untangle: wp.vec3):
     """(u, d): the unit direction u along which point x and the triangle's nearest point
     ``closest`` (barycentric ``weights``; ``closest_previous`` the same weights at the
     substep's start) separate, and their separation d along it [m], negative where the
@@ -91,19 +179,31 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
     u = (x - closest) / d while x - closest keeps to the side of the pair's start direction
     u0 = (x_prev - closest_prev) / |...|; past it, u = u0 and d = (x - closest) . u0 < 0
     (x - closest's own direction would carry a point that slipped through beside a corner
-    on to the wrong side, and u0 alone would push pairs whose direction merely turned)."""
+    on to the wrong side, and u0 alone would push pairs whose direction merely turned).
+    A point that started the substep tangled (``untangle`` g != 0, the sum of
+    ``untangling_direction``s over the crossings it is part of) takes its side from g, not
+    from its start: s = sign(g . n) over the face; nearest an edge or a corner,
+    u = (x - closest) / |...| where that keeps to g's side, else no separation (d = inf:
+    the pair is left to the faces), so that the pass pulls it back through."""
     offset = x - closest
     over_face = weights[0] > 0.0 and weights[1] > 0.0 and weights[2] > 0.0
     start = x_previous - closest_previous
+    tangled = wp.length_sq(untangle) > 0.0
     if over_face and wp.length_sq(normal) > 0.0:
         side = wp.dot(start, normal_previous)
-        if side == 0.0:  # no start side: the side it is on now
+        if tangled:
+            side = wp.dot(untangle, normal)
+        if side == 0.0:  # no side to keep: the side it is on now
             side = wp.dot(offset, normal)
         direction = normal
         if side < 0.0:
             direction = -normal
         return direction, wp.dot(offset, direction)
     distance = wp.length(offset)
+    if tangled:
+        if distance == 0.0 or wp.dot(offset, untangle) < 0.0:
+            return normal, 1.0e30
+        return offset / distance, distance
     start_length = wp.length(start)
     if start_length > 0.0 and wp.dot(offset, start) < 0.0:
         return start / start_length, wp.dot(offset, start) / start_length
@@ -137,6 +237,45 @@ def triangle_bounds(
 
 
 @wp.kernel
+def untangling_directions(
+    bvh: wp.uint64,
+    edge_wings: wp.array(dtype=wp.vec4i),
+    triangle_points: wp.array(dtype=wp.vec3i),
+    particle_start: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=wp.vec3),
+):
+    """For self-colliding edge (i, j) with its wings (k, l; l = -1 on the border), at the
+    substep's start positions ``particle_start``: for each triangle (a, b, c) that shares no
+    point with it and that it crosses (``segment_crosses_triangle``; candidates through
+    ``bvh``, whose boxes hold the triangles' start), adds ``untangling_direction`` v to
+    ``particle_untangle`` at i and j and -v at a, b and c: which way each of them leaves the
+    tangle (``separation_direction`` reads it)."""
+    wing = edge_wings[wp.tid()]
+    p = particle_start[wing[0]]
+    q = particle_start[wing[1]]
+    query = wp.bvh_query_aabb(bvh, wp.min(p, q), wp.max(p, q))
+    face = int(0)
+    while wp.bvh_query_next(query, face):
+        t = triangle_points[face]
+        if shares_a_point(t, wing[0], wing[1]):
+            continue
+        a = particle_start[t[0]]
+        b = particle_start[t[1]]
+        c = particle_start[t[2]]
+        if not segment_crosses_triangle(p, q, a, b, c):
+            continue
+        has_wing1 = wing[3] >= 0
+        wing1 = p
+        if has_wing1:
+            wing1 = particle_start[wing[3]]
+        v = untangling_direction(p, q, particle_start[wing[2]], wing1, has_wing1, a, b, c)
+        wp.atomic_add(particle_untangle, wing[0], v)
+        wp.atomic_add(particle_untangle, wing[1], v)
+        for k in range(3):
+            wp.atomic_sub(particle_untangle, t[k], v)
+
+
+@wp.kernel
 def collide_self(
     bvh: wp.uint64,
     triangle_points: wp.array(dtype=wp.vec3i),
@@ -147,6 +286,7 @@ def collide_self(
     particle_rest: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=wp.vec3),
     friction_scale: float,
     particle_delta: wp.array(dtype=wp.vec3),
     particle_contacts: wp.array(dtype=float),
@@ -166,13 +306,21 @@ def collide_self(
     x = particle_position[i]
     x_previous = particle_previous[i]
     m_i = particle_inv_mass[i]
+    untangle = particle_untangle[i]
     moved = wp.length(x - x_previous)
+    # Tangled where its crossings' unit directions add up to half of one or more; where
+    # they mostly cancel (both sides of a tight fold) the start side is the better guess.
+    tangled = wp.length_sq(untangle) > 0.25
     query = wp.bvh_query_aabb(bvh, wp.min(x, x_previous), wp.max(x, x_previous))
     face = int(0)
     while wp.bvh_query_next(query, face):
         corners = triangle_points[face]
         if corners[0] == i or corners[1] == i or corners[2] == i:
             continue
+        pair_untangle = wp.vec3(0.0)
+        if tangled:
+            pair_untangle = tangled_against(untangle, particle_untangle[corners[0]] + particle_untangle[corners[1]]
+                                            + particle_untangle[corners[2]])
         a = particle_position[corners[0]]
         b = particle_position[corners[1]]
         c = particle_position[corners[2]]
@@ -190,7 +338,7 @@ def collide_self(
             continue
         direction, separation = separation_direction(
             x, x_previous, weights, closest, blend(weights, a_previous, b_previous, c_previous),
-            unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous))
+            unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous), pair_untangle)
         if separation >= contact_distance:
             continue
         rest = particle_rest[i]
@@ -230,12 +378,14 @@ def apply_self_contacts(
     particle_delta: wp.array(dtype=wp.vec3),
     particle_contacts: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=wp.vec3),
 ):
     """x += delta / contacts for each self-colliding point with contacts (Jacobi averaging),
-    then both accumulators back to zero for the next pass."""
+    then the accumulators and the untangling direction back to zero for the next pass."""
     i = self_points[wp.tid()]
     contacts = particle_contacts[i]
     if contacts > 0.0:
         particle_position[i] = particle_position[i] + particle_delta[i] / contacts
         particle_delta[i] = wp.vec3(0.0)
         particle_contacts[i] = 0.0
+    particle_untangle[i] = wp.vec3(0.0)
