@@ -180,9 +180,10 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
     u0 = (x_prev - closest_prev) / |...|; past it, u = u0 and d = (x - closest) . u0 < 0
     (x - closest's own direction would carry a point that slipped through beside a corner
     on to the wrong side, and u0 alone would push pairs whose direction merely turned).
-    A point that started the substep tangled (``untangle`` g != 0, the sum of
-    ``untangling_direction``s over the crossings it is part of) takes its side from g, not
-    from its start: s = sign(g . n) over the face; nearest an edge or a corner,
+    A point that started the substep tangled (``untangle`` g != 0: the sum of the
+    ``untangling_direction``s of the crossings it is part of, where the triangle is on the
+    other side of its tangle; ``collide_self`` passes 0 otherwise) takes its side from g,
+    not from its start: s = sign(g . n) over the face; nearest an edge or a corner,
     u = (x - closest) / |...| where that keeps to g's side, else no separation (d = inf:
     the pair is left to the faces), so that the pass pulls it back through."""
     offset = x - closest
@@ -301,7 +302,9 @@ def collide_self(
     -w_k m_k lambda u, then friction (mu = friction_scale (f_i + f_a) / 2) on their relative
     tangential move, split the same way. Moves add up in ``particle_delta`` weighted by the
     pair's depth L - d, and the depths in ``particle_contacts`` (``apply_self_contacts``
-    averages them)."""
+    averages them). A point whose ``particle_untangle`` g (``untangling_directions``) is
+    longer than 1/2 takes its side from g against the triangles whose corners' directions
+    oppose it (``tangled_against``, ``separation_direction``)."""
     i = self_points[wp.tid()]
     x = particle_position[i]
     x_previous = particle_previous[i]
