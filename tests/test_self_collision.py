@@ -309,6 +309,8 @@ def test_the_layers_sample_has_no_crossing_edge_and_has_them_without_self_collis
     # The landing's hardest frame (9) has 6 edges through a triangle, untangled by the next.
     assert max(crossings) <= 6 and sum(c > 0 for c in crossings) <= 1 and crossings[-30:] == [0] * 30
     assert result.most_self_crossings == (max(crossings), first + 1 + int(np.argmax(crossings)))
+    assert f"{max(crossings)} edges through the cloth at frame {result.most_self_crossings[1]} (none at the end)" \
+        in result.summary()
     apart = dataclasses.replace(model, self_collision_triangles=np.zeros((0, 3), dtype=np.int32))
     solver = Solver(apart, frame_dt=scene.frame_dt, substeps=scene.settings.substeps, device="cpu")
     for _ in range(12):

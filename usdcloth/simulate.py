@@ -72,7 +72,10 @@ class SimulationResult:
         inside = f", {count} points inside colliders (max {1000 * depth:.2f} mm)" if count else ""
         crossings, crossed_at = self.most_self_crossings
         if crossings:
-            inside += f", {crossings} edge{'s' if crossings != 1 else ''} through the cloth at frame {crossed_at}"
+            # Whether the last frame is clean too: an artist looks at the end of a shot first.
+            left = self.metrics[-1].self_crossings
+            inside += (f", {crossings} edge{'s' if crossings != 1 else ''} through the cloth at frame {crossed_at}"
+                       f" ({left if left else 'none'} at the end)")
         refined = f"; {self.refined}" if self.refined else ""
         clips = ""
         if self.writers > 1:
