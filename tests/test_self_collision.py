@@ -249,6 +249,33 @@ def test_a_sheet_dropped_onto_another_lands_on_it_at_the_contact_distance(tmp_pa
     assert gaps[False].max() < -1.0  # without it, the upper sheet fell through
 
 
+def test_the_command_line_turns_self_collision_on_or_off_for_every_cloth(tmp_path, run_cli):
+    # Two sheets authored without it: --self-collision lands the upper on the lower at the
+    # contact distance, as authoring it does; --no-self-collision turns the layers sample's off.
+    path = tmp_path / "sheets.usda"
+    two_sheets_stage(path, False)
+    out = tmp_path / "sheets.usdc"
+    code, summary, err = run_cli("simulate", path, "-o", out, "--device", "cpu", "--self-collision", "--no-progress")
+    assert code == 0, err
+    stage = Usd.Stage.Open(str(out))
+
+    def world_points(prim_path):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(prim_path))
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
+        return np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3]
+
+    scene = read_stage(str(path))
+    over = world_points("/Upper")
+    gaps = over[:, 1] - heights_under(over, world_points("/Lower"), scene.cloths[0].triangles)
+    assert gaps.min() >= 2 * THICKNESS - 3e-4 and gaps.max() <= 2 * THICKNESS + 5e-4
+    code, listing, _ = run_cli("inspect", path, "--self-collision")
+    assert code == 0 and listing.count("; self-collision") == 2
+    code, listing, _ = run_cli("inspect", SAMPLES / "layers.usda", "--no-self-collision")
+    assert code == 0 and "self-collision" not in listing
+    code, listing, _ = run_cli("inspect", SAMPLES / "layers.usda")
+    assert code == 0 and listing.count("; self-collision") == 2
+
+
 def crossings_by_brute_force(points, triangles) -> int:
     """(edge, triangle) pairs sharing no point whose segment passes through the triangle, every
     pair tried in float64 (Moller-Trumbore)."""

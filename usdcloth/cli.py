@@ -129,6 +129,9 @@ def build_parser() -> argparse.ArgumentParser:
         sub.add_argument("--max-strain", type=_strain, metavar="F",
                          help="run a frame again at 2x, 4x, then 8x the substeps while its max edge strain passes F "
                               "(0.05 for 5%%; 0 off; cloth:maxStrain)")
+        sub.add_argument("--self-collision", action=argparse.BooleanOptionalAction, default=None,
+                         help="keep every cloth off itself and off the others, or (--no-self-collision) none, "
+                              "whatever each cloth's cloth:selfCollision says (default: what it says)")
         sub.add_argument("--prims", type=_prim_paths, metavar="PATHS",
                          help="comma-separated prim paths: compose only these subtrees (a population mask)")
 
@@ -248,7 +251,7 @@ def _read_options(args):
     return ReadOptions(frames=args.frames, substeps=args.substeps, iterations=args.iterations,
                        method=args.solver, contact_strain_limit=args.contact_strain_limit,
                        max_strain=args.max_strain, coarse_prolongation=args.coarse_prolongation,
-                       prim_paths=args.prims)
+                       self_collision=args.self_collision, prim_paths=args.prims)
 
 
 class _Progress:

@@ -48,6 +48,7 @@ class ReadOptions:
     method: str | None = None
     contact_strain_limit: bool | None = None
     max_strain: float | None = None
+    self_collision: bool | None = None  # every cloth's cloth:selfCollision, over what each authors
     coarse_prolongation: bool | None = None
     prim_paths: tuple[str, ...] | None = None
     finest_substeps: int | None = None  # SolverSettings.finest_substeps: poses for finer runs than the stage's
@@ -341,9 +342,10 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
-                warnings: list[str], prototype=None) -> ClothMesh:
+                warnings: list[str], prototype=None, self_collision: bool | None = None) -> ClothMesh:
     """Read a cloth prim (``prototype``: the (root, PointInstancer) pair whose prototype it is,
-    ``_prototype_of``, if any: an error)."""
+    ``_prototype_of``, if any: an error; ``self_collision``: over its cloth:selfCollision
+    where not None)."""
     from pxr import UsdGeom
 
     if not reader.prim.IsA(UsdGeom.Mesh):
@@ -387,7 +389,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         damping=reader.number("cloth:damping", minimum=0.0),
         thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
         friction=reader.number("cloth:friction", minimum=0.0),
-        self_collision=bool(reader.value("cloth:selfCollision")),
+        self_collision=bool(reader.value("cloth:selfCollision")) if self_collision is None else self_collision,
         world_from_local=world_from_local,
         authored_normals=tuple((attribute.GetName(), str(attribute.GetTypeName()))
                                for attribute in map(reader.prim.GetAttribute, ("normals", "primvars:normals"))
@@ -855,7 +857,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     worlds = _WorldMatrices()
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start, worlds), meters_per_unit,
                                                       time_codes, pose_times, warnings,
-                                                      _prototype_of(prim, prototypes)))
+                                                      _prototype_of(prim, prototypes), options.self_collision))
                           for prim in cloth_prims) if c is not None]
     colliders = []
     for prim in collider_prims:
