@@ -165,14 +165,15 @@ def test_a_point_poked_through_a_sheet_goes_back_through_it_in_the_first_substep
     assert count_self_crossings(later, model.self_collision_triangles) > 0
 
 
-def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second():
-    # The bench's 64^2 sphere drape at 10 substeps lands too fast for point-against-triangle
-    # contacts: hundreds of edges end up through the cloth at the landing (frame 10). The
-    # frames' search for tangles takes them all back by frame 24; before it (1c4ac41) 240
-    # stayed crossed.
+@pytest.mark.parametrize("size, landing", [(32, 20), (64, 100)])
+def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second(size, landing):
+    # The bench's sphere drape at 10 substeps lands too fast for point-against-triangle
+    # contacts: tens (32^2) to hundreds (64^2) of edges end up through the cloth at the
+    # landing (frame 10). The searches for tangles take them all back by frame 24; before
+    # them (1c4ac41) 23 and 240 stayed crossed.
     from usdcloth.bench import build_scene
 
-    scene = build_scene("sphere", 64, 0, 10, 1)
+    scene = build_scene("sphere", size, 0, 10, 1)
     scene = dataclasses.replace(scene, cloths=[dataclasses.replace(c, self_collision=True) for c in scene.cloths])
     model = build_model(scene)
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
@@ -181,7 +182,7 @@ def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second():
         solver.step_frame()
         if frame in (10, 24):
             crossings[frame] = count_self_crossings(solver.positions(), model.self_collision_triangles)
-    assert crossings[10] > 100 and crossings[24] == 0
+    assert crossings[10] > landing and crossings[24] == 0
 
 
 def test_a_cloth_that_never_touches_itself_steps_the_same_with_self_collision_on():

@@ -33,10 +33,10 @@ class DeviceSelfCollision:
     point that hardly moves meets only the triangles near it. On a GPU the refit's launches
     go into the frame graph, and Warp's CPU graph records it too (1.19.0 and 1.20.1: a box
     query after a replayed move and refit). A second ``wp.Bvh``, over the triangles' boxes at
-    the substep's start, serves the search for tangles once a frame (``find_tangles``).
-    Memory: 12 B a point for the input shape, 28 B a point of accumulators and untangling
-    directions, 16 B an edge for its points and wings, and for each BVH 24 B a triangle of
-    boxes and its nodes (~2 a triangle)."""
+    the substep's start, serves a frame's first search for tangles (``find_tangles``).
+    Memory: 12 B a point for the input shape, 32 B a point of accumulators, untangling
+    directions and tangle marks, 16 B an edge for its points and wings, and for each BVH 24 B
+    a triangle of boxes and its nodes (~2 a triangle)."""
 
     def __init__(self, wp, model, device, block_dim: int):
         self.wp = wp
@@ -59,6 +59,7 @@ class DeviceSelfCollision:
         self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
         self.contacts = wp.zeros(n, dtype=float, device=device)
         self.untangle = wp.zeros(n, dtype=wp.vec3, device=device)
+        self.tangled = wp.zeros(n, dtype=int, device=device)  # 1: in a tangle this frame's searches found
         # A pair's contact distance is its point's thickness plus its triangle's mean, at most twice the thickest.
         self.reach = 2.0 * float(model.particle_thickness[points].max()) if len(points) else 0.0
 
@@ -71,35 +72,44 @@ class DeviceSelfCollision:
                        device=self.device, block_dim=self.block_dim)
         self.bvh.refit()
 
-    def find_tangles(self, state):
+    def find_tangles(self, state, substep: int = 0):
         """Each self-colliding point's untangling direction from the crossings at the substep's
-        start (``kernels.self_collide.untangling_directions``), through the BVH over the start
-        triangles' own boxes (half the candidates of the swept, grown ones: on the bench's 64^2
-        sphere drape 16 ms against 31 ms a call on the CPU)."""
+        start (``kernels.self_collide.untangling_directions``). On a frame's first substep
+        every edge is searched, through a BVH over the start triangles' own boxes (half the
+        candidates of the pass's swept, grown ones: on the bench's 64^2 sphere drape 16 ms
+        against 31 ms a call on the CPU); on the others, through the pass's BVH, only the
+        edges of points that a search of this frame found in a tangle (``tangled``), as
+        those come undone (one launch that all other edges leave at once)."""
         from .kernels import self_collide
 
         wp = self.wp
-        wp.launch(self_collide.triangle_bounds, dim=self.triangle_count,
-                  inputs=[self.triangle_points, state.particle_previous, state.particle_previous, 0.0],
-                  outputs=[self.start_lowers, self.start_uppers], device=self.device, block_dim=self.block_dim)
-        self.start_bvh.refit()
+        bvh = self.bvh  # the pass's, refit for this substep: its boxes hold the start triangles too
+        if substep == 0:
+            wp.launch(self_collide.reset_tangled, dim=len(self.tangled), inputs=[self.tangled], device=self.device,
+                      block_dim=self.block_dim)
+            wp.launch(self_collide.triangle_bounds, dim=self.triangle_count,
+                      inputs=[self.triangle_points, state.particle_previous, state.particle_previous, 0.0],
+                      outputs=[self.start_lowers, self.start_uppers], device=self.device, block_dim=self.block_dim)
+            self.start_bvh.refit()
+            bvh = self.start_bvh
         wp.launch(self_collide.untangling_directions, dim=len(self.edge_wings),
-                  inputs=[self.start_bvh.id, self.edge_wings, self.triangle_points, state.particle_previous],
-                  outputs=[self.untangle], device=self.device, block_dim=self.block_dim)
+                  inputs=[bvh.id, self.edge_wings, self.triangle_points, state.particle_previous,
+                          int(substep != 0)],
+                  outputs=[self.tangled, self.untangle], device=self.device, block_dim=self.block_dim)
 
     def collide(self, device_model, state, substep: int = 0):
-        """One self-collision pass over the substep's positions (``particle_previous``: its start).
-        On a frame's first substep (``substep`` 0) it looks for tangles first (``find_tangles``):
-        once a frame, since a crossing it misses waits at most a frame: on the bench's 64^2
-        sphere drape at 10 substeps (CPU) a search every substep made the frame 236 ms against
-        113 (94 without a search) and raised its max strain 103% -> 117% (BENCHMARKS.md,
+        """One self-collision pass over the substep's positions (``particle_previous``: its start),
+        after the search for tangles (``find_tangles``): every edge on a frame's first substep
+        (``substep`` 0), and on the others the tangles it found. Searched once a frame alone,
+        the bench's 32^2 sphere drape at 10 substeps (CPU) kept 13 of its 23 crossed edges and
+        the 64^2 one was clear of its 370 only from frame 19 (15 now); searching every edge every
+        substep cost 1.75x the frame (180 ms against 103 at 64^2; BENCHMARKS.md,
         "Self-collision: a search for tangles")."""
         from .kernels import self_collide
 
         wp = self.wp
         self.bound_triangles(state.particle_position, state.particle_previous, self.reach)
-        if substep == 0:
-            self.find_tangles(state)
+        self.find_tangles(state, substep)
         wp.launch(self_collide.collide_self, dim=self.point_count,
                   inputs=[self.bvh.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
                           device_model.particle_thickness, device_model.particle_friction, self.rest_position,

@@ -15,10 +15,11 @@ coarse one (an edge-edge pass halved a fast drape's crossings for 4.7x the cost:
 BENCHMARKS.md).
 
 A point that ended a substep on the wrong side would be held there by the start-side rule,
-so the pass can also take the side from a search for tangles (``untangling_directions``:
-each edge through a triangle gives its points and the triangle's corners the directions
-that shorten the curve along which the two surfaces cross); against the other surface's
-triangles a tangled point then takes its side from that direction.
+so the pass takes the side from a search for tangles where it found one
+(``untangling_directions``: each edge through a triangle gives its points and the
+triangle's corners the directions that shorten the curve along which the two surfaces
+cross); against the other surface's triangles a tangled point then takes its side from
+that direction.
 """
 
 import warp as wp
@@ -238,11 +239,19 @@ def triangle_bounds(
 
 
 @wp.kernel
+def reset_tangled(particle_tangled: wp.array(dtype=int)):
+    """particle_tangled = 0 everywhere: a frame's first search starts afresh."""
+    particle_tangled[wp.tid()] = 0
+
+
+@wp.kernel
 def untangling_directions(
     bvh: wp.uint64,
     edge_wings: wp.array(dtype=wp.vec4i),
     triangle_points: wp.array(dtype=wp.vec3i),
     particle_start: wp.array(dtype=wp.vec3),
+    only_tangled: int,
+    particle_tangled: wp.array(dtype=int),
     particle_untangle: wp.array(dtype=wp.vec3),
 ):
     """For self-colliding edge (i, j) with its wings (k, l; l = -1 on the border), at the
@@ -250,8 +259,12 @@ def untangling_directions(
     point with it and that it crosses (``segment_crosses_triangle``; candidates through
     ``bvh``, whose boxes hold the triangles' start), adds ``untangling_direction`` v to
     ``particle_untangle`` at i and j and -v at a, b and c: which way each of them leaves the
-    tangle (``separation_direction`` reads it)."""
+    tangle (``separation_direction`` reads it), and marks the five points in
+    ``particle_tangled``. With ``only_tangled`` only an edge with a marked point is searched
+    (the frame's later substeps: the tangles its first search found, as they come undone)."""
     wing = edge_wings[wp.tid()]
+    if only_tangled != 0 and particle_tangled[wing[0]] == 0 and particle_tangled[wing[1]] == 0:
+        return
     p = particle_start[wing[0]]
     q = particle_start[wing[1]]
     query = wp.bvh_query_aabb(bvh, wp.min(p, q), wp.max(p, q))
@@ -272,8 +285,11 @@ def untangling_directions(
         v = untangling_direction(p, q, particle_start[wing[2]], wing1, has_wing1, a, b, c)
         wp.atomic_add(particle_untangle, wing[0], v)
         wp.atomic_add(particle_untangle, wing[1], v)
+        particle_tangled[wing[0]] = 1
+        particle_tangled[wing[1]] = 1
         for k in range(3):
             wp.atomic_sub(particle_untangle, t[k], v)
+            particle_tangled[t[k]] = 1
 
 
 @wp.kernel
