@@ -263,6 +263,8 @@ def untangling_directions(
     ``particle_tangled``. With ``only_tangled`` only an edge with a marked point is searched
     (the frame's later substeps: the tangles its first search found, as they come undone)."""
     wing = edge_wings[wp.tid()]
+    # A mark set by another thread of this launch may or may not be seen here (on a GPU): such
+    # an edge is searched a substep later at worst.
     if only_tangled != 0 and particle_tangled[wing[0]] == 0 and particle_tangled[wing[1]] == 0:
         return
     p = particle_start[wing[0]]
