@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .model import edges_and_hinges
+from .model import edge_wings
 
 SLOTS = 10
 MIN_MEASURABLE_LENGTH = 1e-6  # [m] shorter edges (duplicate points, needles) are left out of strain figures
@@ -111,9 +111,6 @@ class MetricsProbe:
         self.hinge_points = wp.array(model.hinge_points.astype(np.int32), dtype=wp.vec4i, device=device)
         self.hinge_rest = wp.array(model.hinge_rest_angle.astype(np.float32), dtype=float, device=device)
         self.mass = wp.array(model.particle_mass.astype(np.float32), dtype=float, device=device)
-        if solver.self_collision is not None:
-            self.self_edges = wp.array(edges_and_hinges(model.self_collision_triangles)[0].astype(np.int32),
-                                       dtype=wp.vec2i, device=device)
         self.capacity = int(capacity)
         self.results_table = wp.zeros((self.capacity, SLOTS), dtype=float, device=device)
         self.histogram_table = wp.zeros((self.capacity, k.STRAIN_BINS), dtype=int, device=device)
@@ -204,9 +201,9 @@ class MetricsProbe:
         touching = solver.self_collision
         if touching is not None:
             # The triangles' boxes where they are now (the next pass bounds them again anyway).
-            touching.bound_triangles(s.particle_position, s.particle_position, 0.0)
-            wp.launch(k.self_crossings, dim=len(self.self_edges),
-                      inputs=[touching.bvh.id, self.self_edges, touching.triangle_points, s.particle_position],
+            touching.boxes.refit(s.particle_position, s.particle_position, 0.0)
+            wp.launch(k.self_crossings, dim=len(touching.edge_wings),
+                      inputs=[touching.boxes.id, touching.edge_wings, touching.triangle_points, s.particle_position],
                       outputs=[results], device=device)
         wp.launch(k.store_measurement, dim=max(SLOTS, k.STRAIN_BINS), inputs=[self.row_index],
                   outputs=[results, histogram, self.results_table, self.histogram_table], device=device)
@@ -243,17 +240,17 @@ def count_self_crossings(points: np.ndarray, triangles: np.ndarray) -> int:
     share no point and cross, on the CPU: ``kernels.metrics.self_crossings``, the figure a
     MetricsProbe reports for self-colliding cloth, for any positions."""
     from .kernels import metrics as k
-    from .self_collision import triangle_bvh
+    from .self_collision import TriangleBvh
     from .warp_runtime import init_warp
 
     wp = init_warp()
     triangles = np.ascontiguousarray(triangles, dtype=np.int32).reshape(-1, 3)
     positions = wp.array(np.ascontiguousarray(points, dtype=np.float32), dtype=wp.vec3, device="cpu")
     triangle_points = wp.array(triangles, dtype=wp.vec3i, device="cpu")
-    bvh, lowers, uppers = triangle_bvh(wp, triangle_points, positions, "cpu")  # the boxes live as long as it
-    edges = edges_and_hinges(triangles)[0].astype(np.int32)
+    boxes = TriangleBvh(wp, triangle_points, positions, "cpu")
+    wings = edge_wings(triangles)
     results = wp.zeros(SLOTS, dtype=float, device="cpu")
-    wp.launch(k.self_crossings, dim=len(edges),
-              inputs=[bvh.id, wp.array(edges, dtype=wp.vec2i, device="cpu"), triangle_points, positions],
+    wp.launch(k.self_crossings, dim=len(wings),
+              inputs=[boxes.id, wp.array(wings, dtype=wp.vec4i, device="cpu"), triangle_points, positions],
               outputs=[results], device="cpu")
     return int(round(float(results.numpy()[k.SELF_CROSSINGS])))

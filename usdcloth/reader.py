@@ -16,6 +16,7 @@ import numpy as np
 
 from . import register_schema
 from .errors import UsdClothError, tf_error_detail
+from .model import triangle_areas
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
 
 CLOTH_API = "ClothAPI"
@@ -413,8 +414,7 @@ def _warn_of_a_thick_self_collision(cloth: ClothMesh, warnings: list[str]) -> No
     """Warn where a self-colliding cloth's contact distance spans more than
     THICK_SELF_COLLISION_EDGES of its typical edges (sqrt(2 A) of its median triangle area A,
     a grid's edge)."""
-    a, b, c = (cloth.points[cloth.triangles[:, k]] for k in range(3))
-    areas = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    areas = triangle_areas(cloth.points, cloth.triangles)
     edge = float(np.sqrt(2.0 * np.median(areas))) if len(areas) else 0.0
     contact = 2.0 * cloth.thickness
     if edge > 0.0 and contact > THICK_SELF_COLLISION_EDGES * edge:

@@ -10,18 +10,37 @@ import numpy as np
 from .model import edge_wings
 
 
-def triangle_bvh(wp, triangle_points, positions, device, block_dim: int = 256):
-    """(``wp.Bvh``, lowers, uppers) over each triangle's box at ``positions`` ((n,) vec3 on
-    ``device``; ``triangle_points`` (t,) vec3i there), through ``kernels.self_collide.triangle_bounds``
-    with no sweep and no growth; refill the boxes and refit it to move it."""
-    from .kernels import self_collide
+class TriangleBvh:
+    """A ``wp.Bvh`` over each triangle's box (``triangle_points`` (t,) vec3i on ``device``),
+    with the boxes it is built on; ``refit`` fills them (``kernels.self_collide.triangle_bounds``)
+    and refits it. Built on the boxes at ``positions``, with no sweep and no growth."""
 
-    count = len(triangle_points)
-    lowers = wp.empty(count, dtype=wp.vec3, device=device)
-    uppers = wp.empty(count, dtype=wp.vec3, device=device)
-    wp.launch(self_collide.triangle_bounds, dim=count, inputs=[triangle_points, positions, positions, 0.0],
-              outputs=[lowers, uppers], device=device, block_dim=block_dim)
-    return wp.Bvh(lowers, uppers), lowers, uppers
+    def __init__(self, wp, triangle_points, positions, device, block_dim: int = 256):
+        self.wp = wp
+        self.triangle_points = triangle_points
+        self.device = device
+        self.block_dim = block_dim
+        self.lowers = wp.empty(len(triangle_points), dtype=wp.vec3, device=device)
+        self.uppers = wp.empty(len(triangle_points), dtype=wp.vec3, device=device)
+        self._fill(positions, positions, 0.0)
+        self.bvh = wp.Bvh(self.lowers, self.uppers)
+
+    @property
+    def id(self):
+        return self.bvh.id
+
+    def _fill(self, positions, previous, grow: float):
+        from .kernels import self_collide
+
+        self.wp.launch(self_collide.triangle_bounds, dim=len(self.triangle_points),
+                       inputs=[self.triangle_points, positions, previous, grow], outputs=[self.lowers, self.uppers],
+                       device=self.device, block_dim=self.block_dim)
+
+    def refit(self, positions, previous, grow: float):
+        """Each triangle's box over its corners from ``previous`` to ``positions``, grown by
+        ``grow`` [m], and the BVH refit to them."""
+        self._fill(positions, previous, grow)
+        self.bvh.refit()
 
 
 class DeviceSelfCollision:
@@ -51,10 +70,8 @@ class DeviceSelfCollision:
         self.edge_wings = wp.array(wings, dtype=wp.vec4i, device=device)
         self.self_points = wp.array(points.astype(np.int32), dtype=int, device=device)
         self.rest_position = wp.array(model.particle_position.astype(np.float32), dtype=wp.vec3, device=device)
-        self.bvh, self.lowers, self.uppers = triangle_bvh(wp, self.triangle_points, self.rest_position, device,
-                                                          block_dim)
-        self.start_bvh, self.start_lowers, self.start_uppers = triangle_bvh(wp, self.triangle_points,
-                                                                            self.rest_position, device, block_dim)
+        self.boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
+        self.start_boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
         n = model.particle_count
         self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
         self.contacts = wp.zeros(n, dtype=float, device=device)
@@ -62,15 +79,6 @@ class DeviceSelfCollision:
         self.tangled = wp.zeros(n, dtype=int, device=device)  # 1: in a tangle this frame's searches found
         # A pair's contact distance is its point's thickness plus its triangle's mean, at most twice the thickest.
         self.reach = 2.0 * float(model.particle_thickness[points].max()) if len(points) else 0.0
-
-    def bound_triangles(self, positions, previous, grow: float):
-        """The BVH over the triangles' boxes from ``previous`` to ``positions``, grown by ``grow`` [m]."""
-        from .kernels import self_collide
-
-        self.wp.launch(self_collide.triangle_bounds, dim=self.triangle_count,
-                       inputs=[self.triangle_points, positions, previous, grow], outputs=[self.lowers, self.uppers],
-                       device=self.device, block_dim=self.block_dim)
-        self.bvh.refit()
 
     def find_tangles(self, state, substep: int = 0):
         """Each self-colliding point's untangling direction from the crossings at the substep's
@@ -83,17 +91,14 @@ class DeviceSelfCollision:
         from .kernels import self_collide
 
         wp = self.wp
-        bvh = self.bvh  # the pass's, refit for this substep: its boxes hold the start triangles too
+        boxes = self.boxes  # the pass's, refit for this substep: its boxes hold the start triangles too
         if substep == 0:
             wp.launch(self_collide.reset_tangled, dim=len(self.tangled), inputs=[self.tangled], device=self.device,
                       block_dim=self.block_dim)
-            wp.launch(self_collide.triangle_bounds, dim=self.triangle_count,
-                      inputs=[self.triangle_points, state.particle_previous, state.particle_previous, 0.0],
-                      outputs=[self.start_lowers, self.start_uppers], device=self.device, block_dim=self.block_dim)
-            self.start_bvh.refit()
-            bvh = self.start_bvh
+            self.start_boxes.refit(state.particle_previous, state.particle_previous, 0.0)
+            boxes = self.start_boxes
         wp.launch(self_collide.untangling_directions, dim=len(self.edge_wings),
-                  inputs=[bvh.id, self.edge_wings, self.triangle_points, state.particle_previous,
+                  inputs=[boxes.id, self.edge_wings, self.triangle_points, state.particle_previous,
                           int(substep != 0)],
                   outputs=[self.tangled, self.untangle], device=self.device, block_dim=self.block_dim)
 
@@ -108,10 +113,10 @@ class DeviceSelfCollision:
         from .kernels import self_collide
 
         wp = self.wp
-        self.bound_triangles(state.particle_position, state.particle_previous, self.reach)
+        self.boxes.refit(state.particle_position, state.particle_previous, self.reach)
         self.find_tangles(state, substep)
         wp.launch(self_collide.collide_self, dim=self.point_count,
-                  inputs=[self.bvh.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
+                  inputs=[self.boxes.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
                           device_model.particle_thickness, device_model.particle_friction, self.rest_position,
                           state.particle_position, state.particle_previous, self.untangle, 1.0],
                   outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)

@@ -322,15 +322,16 @@ def mesh_penetration(
 @wp.kernel
 def self_crossings(
     bvh: wp.uint64,
-    edge_points: wp.array(dtype=wp.vec2i),
+    edge_wings: wp.array(dtype=wp.vec4i),
     triangle_points: wp.array(dtype=wp.vec3i),
     particle_position: wp.array(dtype=wp.vec3),
     results: wp.array(dtype=float),
 ):
     """Count the (edge, triangle) pairs of the self-colliding cloths that share no point and
-    cross (``segment_crosses_triangle``), the triangles found through ``bvh`` over their
-    boxes at these positions: one for each place an edge pierces the cloth."""
-    edge = edge_points[wp.tid()]
+    cross (``segment_crosses_triangle``), the edges (i, j) the first two of ``edge_wings``
+    (``model.edge_wings``), the triangles found through ``bvh`` over their boxes at these
+    positions: one for each place an edge pierces the cloth."""
+    edge = edge_wings[wp.tid()]
     p = particle_position[edge[0]]
     q = particle_position[edge[1]]
     query = wp.bvh_query_aabb(bvh, wp.min(p, q), wp.max(p, q))
