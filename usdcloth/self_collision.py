@@ -53,11 +53,15 @@ class DeviceSelfCollision:
     go into the frame graph, and Warp's CPU graph records it too (1.19.0 and 1.20.1: a box
     query after a replayed move and refit). A second ``wp.Bvh``, over the triangles' boxes at
     the substep's start, serves a frame's first search for tangles (``find_tangles``).
-    Memory: 12 B a point for the input shape, 32 B a point of accumulators, untangling
+    The accumulators and untangling directions are int64 fixed point
+    (``kernels.fixed_point``), so that a GPU gives the same positions each run.
+    Memory: 12 B a point for the input shape, 60 B a point of accumulators, untangling
     directions and tangle marks, 16 B an edge for its points and wings, and for each BVH 24 B
     a triangle of boxes and its nodes (~2 a triangle)."""
 
     def __init__(self, wp, model, device, block_dim: int):
+        from .kernels import fixed_point, self_collide
+
         self.wp = wp
         self.device = device
         self.block_dim = block_dim
@@ -73,12 +77,16 @@ class DeviceSelfCollision:
         self.boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
         self.start_boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
         n = model.particle_count
-        self.delta = wp.zeros(n, dtype=wp.vec3, device=device)
-        self.contacts = wp.zeros(n, dtype=float, device=device)
-        self.untangle = wp.zeros(n, dtype=wp.vec3, device=device)
-        self.tangled = wp.zeros(n, dtype=int, device=device)  # 1: in a tangle this frame's searches found
+        self.delta = wp.zeros(n, dtype=fixed_point.vec3l, device=device)
+        self.contacts = wp.zeros(n, dtype=wp.int64, device=device)
+        self.untangle = wp.zeros(n, dtype=fixed_point.vec3l, device=device)
+        # The substep of this frame whose search found the point in a tangle (self_collide.NOT_TANGLED: none).
+        self.tangled = wp.full(n, self_collide.NOT_TANGLED, dtype=int, device=device)
         # A pair's contact distance is its point's thickness plus its triangle's mean, at most twice the thickest.
         self.reach = 2.0 * float(model.particle_thickness[points].max()) if len(points) else 0.0
+        # A contact's depth is about the contact distance at most, its weighted move that squared.
+        self.contact_scale = fixed_point.scale_for(self.reach)
+        self.delta_scale = fixed_point.scale_for(self.reach ** 2)
 
     def find_tangles(self, state, substep: int = 0):
         """Each self-colliding point's untangling direction from the crossings at the substep's
@@ -86,8 +94,8 @@ class DeviceSelfCollision:
         every edge is searched, through a BVH over the start triangles' own boxes (half the
         candidates of the pass's swept, grown ones: on the bench's 64^2 sphere drape 16 ms
         against 31 ms a call on the CPU); on the others, through the pass's BVH, only the
-        edges of points that a search of this frame found in a tangle (``tangled``), as
-        those come undone (one launch that all other edges leave at once)."""
+        edges of points that an earlier substep's search of this frame found in a tangle
+        (``tangled``), as those come undone (one launch that all other edges leave at once)."""
         from .kernels import self_collide
 
         wp = self.wp
@@ -98,9 +106,15 @@ class DeviceSelfCollision:
             self.start_boxes.refit(state.particle_previous, state.particle_previous, 0.0)
             boxes = self.start_boxes
         wp.launch(self_collide.untangling_directions, dim=len(self.edge_wings),
-                  inputs=[boxes.id, self.edge_wings, self.triangle_points, state.particle_previous,
-                          int(substep != 0)],
+                  inputs=[boxes.id, self.edge_wings, self.triangle_points, state.particle_previous, substep],
                   outputs=[self.tangled, self.untangle], device=self.device, block_dim=self.block_dim)
+
+    def untangling_directions(self) -> np.ndarray:
+        """(points, 3) float64: each point's untangling direction as the last search left it
+        (a sum of unit vectors, one a crossing it is part of; 0 after a pass)."""
+        from .kernels import self_collide
+
+        return self.untangle.numpy().astype(np.float64) / self_collide.UNTANGLE_SCALE
 
     def collide(self, device_model, state, substep: int = 0):
         """One self-collision pass over the substep's positions (``particle_previous``: its start),
@@ -118,8 +132,10 @@ class DeviceSelfCollision:
         wp.launch(self_collide.collide_self, dim=self.point_count,
                   inputs=[self.boxes.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
                           device_model.particle_thickness, device_model.particle_friction, self.rest_position,
-                          state.particle_position, state.particle_previous, self.untangle, 1.0],
+                          state.particle_position, state.particle_previous, self.untangle, 1.0, self.delta_scale,
+                          self.contact_scale],
                   outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)
         wp.launch(self_collide.apply_self_contacts, dim=self.point_count,
-                  inputs=[self.self_points, self.delta, self.contacts], outputs=[state.particle_position, self.untangle],
+                  inputs=[self.self_points, self.delta, self.contacts, self.delta_scale, self.contact_scale],
+                  outputs=[state.particle_position, self.untangle],
                   device=self.device, block_dim=self.block_dim)

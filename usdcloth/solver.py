@@ -150,7 +150,11 @@ class Solver:
             constraint_lambda=wp.zeros(self.lambda_count, dtype=float, device=device),
         )
         if self.method == SolverMethod.JACOBI:
-            self.particle_delta = wp.zeros(n, dtype=wp.vec3, device=device)
+            from .kernels import fixed_point
+
+            self.particle_delta = wp.zeros(n, dtype=fixed_point.vec3l, device=device)
+            # A point's summed correction in steps of 2^-40 of the longest rest length or finer.
+            self.delta_scale = fixed_point.scale_for(float(model.constraint_rest_length.max(initial=0.0)))
             counts = np.bincount(model.constraint_points.reshape(-1), minlength=n).astype(np.float32)
             self.particle_constraint_count = array(np.maximum(counts, 1.0), float)
         self.colliders = DeviceColliders(wp, model, self.substeps, device, self.dt * self.substeps,
@@ -334,9 +338,10 @@ class Solver:
             self._launch(jacobi.accumulate_distance, self.model.constraint_count,
                          [m.constraint_points, m.constraint_rest_length, m.constraint_compliance,
                           m.particle_inv_mass, self.particle_constraint_count,
-                          s.particle_position, inv_dt2],
+                          s.particle_position, inv_dt2, self.delta_scale],
                          [s.constraint_lambda, self.particle_delta])
-            self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta], [s.particle_position])
+            self._launch(jacobi.apply_delta, self.model.particle_count, [self.particle_delta, self.delta_scale],
+                         [s.particle_position])
             return
         if self._copies_pass_start:
             self.wp.copy(self._pass_start_position, s.particle_position)

@@ -20,11 +20,23 @@ so the pass takes the side from a search for tangles where it found one
 triangle's corners the directions that shorten the curve along which the two surfaces
 cross); against the other surface's triangles a tangled point then takes its side from
 that direction.
+
+Every sum a pass adds from many threads (the corrections, their weights, the untangling
+directions) is kept in fixed point (``fixed_point``), and a search reads only the tangle
+marks of earlier substeps, so that on a GPU, whose threads run in no fixed order, the same
+stage gives the same positions each run.
 """
 
 import warp as wp
 
+from . import fixed_point
 from .collide import friction_correction
+from .fixed_point import from_fixed, to_fixed, vec3_from_fixed, vec3_to_fixed, vec3l
+
+# A point's untangling direction is a sum of unit vectors, in steps of 2^-40.
+UNTANGLE_SCALE = wp.constant(fixed_point.scale_for(1.0))
+# ``particle_tangled`` where no search of this frame found the point in a tangle.
+NOT_TANGLED = wp.constant(1 << 30)
 
 
 @wp.func
@@ -240,8 +252,8 @@ def triangle_bounds(
 
 @wp.kernel
 def reset_tangled(particle_tangled: wp.array(dtype=int)):
-    """particle_tangled = 0 everywhere: a frame's first search starts afresh."""
-    particle_tangled[wp.tid()] = 0
+    """particle_tangled = NOT_TANGLED everywhere: a frame's first search starts afresh."""
+    particle_tangled[wp.tid()] = NOT_TANGLED
 
 
 @wp.kernel
@@ -250,22 +262,24 @@ def untangling_directions(
     edge_wings: wp.array(dtype=wp.vec4i),
     triangle_points: wp.array(dtype=wp.vec3i),
     particle_start: wp.array(dtype=wp.vec3),
-    only_tangled: int,
+    substep: int,
     particle_tangled: wp.array(dtype=int),
-    particle_untangle: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=vec3l),
 ):
     """For self-colliding edge (i, j) with its wings (k, l; l = -1 on the border), at the
     substep's start positions ``particle_start``: for each triangle (a, b, c) that shares no
     point with it and that it crosses (``segment_crosses_triangle``; candidates through
     ``bvh``, whose boxes hold the triangles' start), adds ``untangling_direction`` v to
-    ``particle_untangle`` at i and j and -v at a, b and c: which way each of them leaves the
-    tangle (``separation_direction`` reads it), and marks the five points in
-    ``particle_tangled``. With ``only_tangled`` only an edge with a marked point is searched
-    (the frame's later substeps: the tangles its first search found, as they come undone)."""
+    ``particle_untangle`` at i and j and -v at a, b and c (fixed point, steps of
+    1 / UNTANGLE_SCALE): which way each of them leaves the tangle (``separation_direction``
+    reads it), and marks the five points in ``particle_tangled`` with the first substep of
+    the frame that found them. On the frame's ``substep`` 0 every edge is searched; on the
+    others only an edge with a point marked in an earlier substep (the tangles the frame's
+    searches found, as they come undone)."""
     wing = edge_wings[wp.tid()]
-    # A mark set by another thread of this launch may or may not be seen here (on a GPU): such
-    # an edge is searched a substep later at worst.
-    if only_tangled != 0 and particle_tangled[wing[0]] == 0 and particle_tangled[wing[1]] == 0:
+    # Marks made in this launch are not read (< substep): on a GPU another thread's may or may
+    # not be there yet, and the edges searched would differ from run to run.
+    if substep != 0 and particle_tangled[wing[0]] >= substep and particle_tangled[wing[1]] >= substep:
         return
     p = particle_start[wing[0]]
     q = particle_start[wing[1]]
@@ -284,14 +298,15 @@ def untangling_directions(
         wing1 = p
         if has_wing1:
             wing1 = particle_start[wing[3]]
-        v = untangling_direction(p, q, particle_start[wing[2]], wing1, has_wing1, a, b, c)
+        v = vec3_to_fixed(untangling_direction(p, q, particle_start[wing[2]], wing1, has_wing1, a, b, c),
+                          UNTANGLE_SCALE)
         wp.atomic_add(particle_untangle, wing[0], v)
         wp.atomic_add(particle_untangle, wing[1], v)
-        particle_tangled[wing[0]] = 1
-        particle_tangled[wing[1]] = 1
+        wp.atomic_min(particle_tangled, wing[0], substep)
+        wp.atomic_min(particle_tangled, wing[1], substep)
         for k in range(3):
             wp.atomic_sub(particle_untangle, t[k], v)
-            particle_tangled[t[k]] = 1
+            wp.atomic_min(particle_tangled, t[k], substep)
 
 
 @wp.kernel
@@ -305,10 +320,12 @@ def collide_self(
     particle_rest: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
-    particle_untangle: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=vec3l),
     friction_scale: float,
-    particle_delta: wp.array(dtype=wp.vec3),
-    particle_contacts: wp.array(dtype=float),
+    delta_scale: float,
+    contact_scale: float,
+    particle_delta: wp.array(dtype=vec3l),
+    particle_contacts: wp.array(dtype=wp.int64),
 ):
     """For self-colliding point ``self_points[tid]`` = i and each triangle (a, b, c) near it
     (``bvh`` over ``triangle_points``' ``triangle_bounds``, queried with the point's own
@@ -319,7 +336,8 @@ def collide_self(
     masses m, lambda = -C / (m_i + sum_k w_k^2 m_k); i moves by m_i lambda u and corner k by
     -w_k m_k lambda u, then friction (mu = friction_scale (f_i + f_a) / 2) on their relative
     tangential move, split the same way. Moves add up in ``particle_delta`` weighted by the
-    pair's depth L - d, and the depths in ``particle_contacts`` (``apply_self_contacts``
+    pair's depth L - d [m^2, in steps of 1 / ``delta_scale``], and the depths in
+    ``particle_contacts`` [m, steps of 1 / ``contact_scale``] (``apply_self_contacts``
     averages them). A point whose ``particle_untangle`` g (``untangling_directions``) is
     longer than 1/2 takes its side from g against the triangles whose corners' directions
     oppose it (``tangled_against``, ``separation_direction``)."""
@@ -327,7 +345,7 @@ def collide_self(
     x = particle_position[i]
     x_previous = particle_previous[i]
     m_i = particle_inv_mass[i]
-    untangle = particle_untangle[i]
+    untangle = vec3_from_fixed(particle_untangle[i], UNTANGLE_SCALE)
     moved = wp.length(x - x_previous)
     # Tangled where its crossings' unit directions add up to half of one or more; where
     # they mostly cancel (both sides of a tight fold) the start side is the better guess.
@@ -340,8 +358,8 @@ def collide_self(
             continue
         pair_untangle = wp.vec3(0.0)
         if tangled:
-            pair_untangle = tangled_against(untangle, particle_untangle[corners[0]] + particle_untangle[corners[1]]
-                                            + particle_untangle[corners[2]])
+            corners_untangle = particle_untangle[corners[0]] + particle_untangle[corners[1]] + particle_untangle[corners[2]]
+            pair_untangle = tangled_against(untangle, vec3_from_fixed(corners_untangle, UNTANGLE_SCALE))
         a = particle_position[corners[0]]
         b = particle_position[corners[1]]
         c = particle_position[corners[2]]
@@ -383,30 +401,37 @@ def collide_self(
         mu = friction_scale * 0.5 * (particle_friction[i] + particle_friction[corners[0]])
         move += friction_correction(relative + move * w_sum, direction, depth, mu) / w_sum
         # Weighted by depth: a point's deepest contacts (one that crossed) outweigh its grazing ones.
-        wp.atomic_add(particle_delta, i, move * (m_i * depth))
-        wp.atomic_add(particle_contacts, i, depth)
+        weight = to_fixed(depth, contact_scale)
+        wp.atomic_add(particle_delta, i, vec3_to_fixed(move * (m_i * depth), delta_scale))
+        wp.atomic_add(particle_contacts, i, weight)
         for k in range(3):
             corner = corners[k]
             m_k = particle_inv_mass[corner]
             if m_k > 0.0:
-                wp.atomic_add(particle_delta, corner, -move * (weights[k] * m_k * depth))
-                wp.atomic_add(particle_contacts, corner, depth)
+                wp.atomic_add(particle_delta, corner, vec3_to_fixed(-move * (weights[k] * m_k * depth), delta_scale))
+                wp.atomic_add(particle_contacts, corner, weight)
 
 
 @wp.kernel
 def apply_self_contacts(
     self_points: wp.array(dtype=int),
-    particle_delta: wp.array(dtype=wp.vec3),
-    particle_contacts: wp.array(dtype=float),
+    particle_delta: wp.array(dtype=vec3l),
+    particle_contacts: wp.array(dtype=wp.int64),
+    delta_scale: float,
+    contact_scale: float,
     particle_position: wp.array(dtype=wp.vec3),
-    particle_untangle: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=vec3l),
 ):
-    """x += delta / contacts for each self-colliding point with contacts (Jacobi averaging),
-    then the accumulators and the untangling direction back to zero for the next pass."""
+    """x += delta / contacts for each self-colliding point with contacts (Jacobi averaging; the
+    sums in fixed point, ``collide_self``'s scales), then the accumulators and the untangling
+    direction back to zero for the next pass."""
     i = self_points[wp.tid()]
     contacts = particle_contacts[i]
-    if contacts > 0.0:
-        particle_position[i] = particle_position[i] + particle_delta[i] / contacts
-        particle_delta[i] = wp.vec3(0.0)
-        particle_contacts[i] = 0.0
-    particle_untangle[i] = wp.vec3(0.0)
+    if contacts > wp.int64(0):
+        particle_position[i] = particle_position[i] + vec3_from_fixed(particle_delta[i], delta_scale) / from_fixed(
+            contacts, contact_scale)
+    # Cleared with or without contacts: a depth under one step of contact_scale adds 0 to contacts
+    # and may still add to delta.
+    particle_delta[i] = vec3l()
+    particle_contacts[i] = wp.int64(0)
+    particle_untangle[i] = vec3l()
