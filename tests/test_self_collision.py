@@ -171,7 +171,8 @@ def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second(size, lan
     # contacts: tens (32^2) to hundreds (64^2) of edges end up through the cloth at the
     # landing (frame 10). The searches for tangles take back all but a few by frame 24 (64^2:
     # all; 32^2: all but 3); before them (1c4ac41) 23 of 57 and 240 of 370 stayed crossed.
-    # A few may stay where rows a few edges apart cross each other both ways: which drapes
+    # A few may stay where a cell, on the border in the drapes looked at, and its neighbour
+    # two rings away pass through each other like interlocked rings: which drapes
     # keep them is a draw of round-off (of 22 drapes, 24^2 to 64^2 at 10 and 20 substeps, 4
     # kept 3-10 edges to frame 30; with the float sums before fixed point 1, and 3 from starts
     # 1e-6 m apart).
