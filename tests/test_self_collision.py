@@ -165,17 +165,77 @@ def test_a_point_poked_through_a_sheet_goes_back_through_it_in_the_first_substep
     assert count_self_crossings(later, model.self_collision_triangles) > 0
 
 
+def test_a_tangled_point_beside_a_triangle_takes_its_side_from_its_untangling_direction():
+    # Triangle in the plane y = 0 (normal -y), a point off its edge ab (z < 0, so nearest the
+    # edge, not over the face), 2 mm under the plane, its untangling direction g = +y. A
+    # tangled point on the wrong side of g is measured along the face normal on g's side:
+    # separation -2 mm along +y, so the pass pulls it up through the plane (a cell passed
+    # through its neighbour has its points beside the triangles, not over them; before, such a
+    # pair was left out). On g's side it keeps the edge's own direction, as an untangled point
+    # does; a zero-area triangle gives no separation.
+    import warp as wp
+
+    from usdcloth.kernels.self_collide import closest_point_weights, separation_direction, unit_normal
+
+    @wp.kernel
+    def separation(x: wp.array(dtype=wp.vec3), x_previous: wp.array(dtype=wp.vec3),
+                   corners: wp.array(dtype=wp.vec3), untangle: wp.array(dtype=wp.vec3),
+                   directions: wp.array(dtype=wp.vec3), distances: wp.array(dtype=float)):
+        i = wp.tid()
+        a = corners[3 * i]
+        b = corners[3 * i + 1]
+        c = corners[3 * i + 2]
+        weights = closest_point_weights(x[i], a, b, c)
+        closest = a * weights[0] + b * weights[1] + c * weights[2]
+        previous = x_previous[i]
+        start_weights = closest_point_weights(previous, a, b, c)
+        closest_previous = a * start_weights[0] + b * start_weights[1] + c * start_weights[2]
+        normal = unit_normal(a, b, c)
+        direction, distance = separation_direction(x[i], previous, weights, closest, closest_previous, normal,
+                                                   normal, untangle[i])
+        directions[i] = direction
+        distances[i] = distance
+
+    flat = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
+    degenerate = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]
+    under, over = [0.5, -0.002, -0.003], [0.5, 0.002, -0.003]
+    cases = [  # (point, its start, triangle, g)
+        (under, over, flat, [0.0, 1.0, 0.0]),  # tangled, the wrong side of g: along +y
+        (over, under, flat, [0.0, 1.0, 0.0]),  # tangled, on g's side: the edge's direction
+        (under, over, flat, [0.0, 0.0, 0.0]),  # not tangled: its start side, over the edge
+        (under, over, degenerate, [0.0, 1.0, 0.0]),  # zero-area triangle: no separation
+    ]
+    vec3s = lambda rows: wp.array(np.asarray(rows, dtype=np.float32).reshape(-1, 3), dtype=wp.vec3, device="cpu")
+    directions = wp.zeros(len(cases), dtype=wp.vec3, device="cpu")
+    distances = wp.zeros(len(cases), dtype=float, device="cpu")
+    wp.launch(separation, dim=len(cases), inputs=[vec3s([c[0] for c in cases]), vec3s([c[1] for c in cases]),
+                                                   vec3s([c[2] for c in cases]), vec3s([c[3] for c in cases])],
+              outputs=[directions, distances], device="cpu")
+    directions, distances = directions.numpy(), distances.numpy()
+    np.testing.assert_allclose(directions[0], [0.0, 1.0, 0.0], atol=1e-7)
+    assert distances[0] == pytest.approx(-0.002, abs=1e-8)
+    offset = np.array(over) - [0.5, 0.0, 0.0]
+    np.testing.assert_allclose(directions[1], offset / np.linalg.norm(offset), atol=1e-6)
+    assert distances[1] == pytest.approx(np.linalg.norm(offset), abs=1e-8)
+    # Untangled: its distance from the edge, which it went round (x - closest keeps to the
+    # side of the start direction), not a push through the plane.
+    below = np.array(under) - [0.5, 0.0, 0.0]
+    np.testing.assert_allclose(directions[2], below / np.linalg.norm(below), atol=1e-6)
+    assert distances[2] == pytest.approx(np.linalg.norm(below), abs=1e-8)
+    assert distances[3] == pytest.approx(1.0e30)
+
+
 @pytest.mark.parametrize("size, landing", [(32, 20), (64, 100)])
 def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second(size, landing):
     # The bench's sphere drape at 10 substeps lands too fast for point-against-triangle
     # contacts: tens (32^2) to hundreds (64^2) of edges end up through the cloth at the
-    # landing (frame 10). The searches for tangles take back all but a few by frame 24 (64^2:
-    # all; 32^2: all but 3); before them (1c4ac41) 23 of 57 and 240 of 370 stayed crossed.
-    # A few may stay where a cell, on the border in the drapes looked at, and its neighbour
-    # two rings away pass through each other like interlocked rings: which drapes
-    # keep them is a draw of round-off (of 22 drapes, 24^2 to 64^2 at 10 and 20 substeps, 4
-    # kept 3-10 edges to frame 30; with the float sums before fixed point 1, and 3 from starts
-    # 1e-6 m apart).
+    # landing (frame 10). The searches for tangles take them all back by frame 24 (none left
+    # from frames 13 and 14); before them (1c4ac41) 23 of 57 and 240 of 370 stayed crossed. A
+    # few may stay where a cell, on the border in the drapes looked at, and its neighbour two
+    # rings away pass through each other like interlocked rings: which drapes keep them is a
+    # draw of round-off (of 22 drapes, 24^2 to 64^2 at 10 and 20 substeps, 1 kept 4 edges to
+    # frame 30, and 1 from starts 1e-6 m apart; 4 when a tangled point beside a triangle was
+    # left out of the pass).
     from usdcloth.bench import build_scene
 
     scene = build_scene("sphere", size, 0, 10, 1)

@@ -197,8 +197,11 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
     ``untangling_direction``s of the crossings it is part of, where the triangle is on the
     other side of its tangle; ``collide_self`` passes 0 otherwise) takes its side from g,
     not from its start: s = sign(g . n) over the face; nearest an edge or a corner,
-    u = (x - closest) / |...| where that keeps to g's side, else no separation (d = inf:
-    the pair is left to the faces), so that the pass pulls it back through."""
+    u = (x - closest) / |...| where that keeps to g's side, else u = s n and
+    d = (x - closest) . u, as over the face, so that the pass pulls it back through (a
+    cell that passed through its neighbour has its points near the triangles' edges, not
+    over their faces; leaving those pairs out kept such tangles in place: BENCHMARKS.md,
+    twenty-fourth run); d = inf (no separation) for a zero-area triangle."""
     offset = x - closest
     over_face = weights[0] > 0.0 and weights[1] > 0.0 and weights[2] > 0.0
     start = x_previous - closest_previous
@@ -215,9 +218,14 @@ def separation_direction(x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, clos
         return direction, wp.dot(offset, direction)
     distance = wp.length(offset)
     if tangled:
-        if distance == 0.0 or wp.dot(offset, untangle) < 0.0:
+        if distance > 0.0 and wp.dot(offset, untangle) >= 0.0:
+            return offset / distance, distance
+        if wp.length_sq(normal) == 0.0:
             return normal, 1.0e30
-        return offset / distance, distance
+        direction = normal
+        if wp.dot(untangle, normal) < 0.0:
+            direction = -normal
+        return direction, wp.dot(offset, direction)
     start_length = wp.length(start)
     if start_length > 0.0 and wp.dot(offset, start) < 0.0:
         return start / start_length, wp.dot(offset, start) / start_length
