@@ -68,7 +68,6 @@ class DeviceSelfCollision:
         triangles = np.ascontiguousarray(model.self_collision_triangles, dtype=np.int32)
         points = np.unique(triangles)
         self.point_count = len(points)
-        self.triangle_count = len(triangles)
         self.triangle_points = wp.array(triangles, dtype=wp.vec3i, device=device)
         wings = edge_wings(triangles)
         self.edge_wings = wp.array(wings, dtype=wp.vec4i, device=device)
@@ -121,7 +120,7 @@ class DeviceSelfCollision:
         after the search for tangles (``find_tangles``): every edge on a frame's first substep
         (``substep`` 0), and on the others the tangles it found. Searched once a frame alone,
         the bench's 32^2 sphere drape at 10 substeps (CPU) kept 13 of its 23 crossed edges and
-        the 64^2 one was clear of its 370 only from frame 19 (15 now); searching every edge every
+        the 64^2 one was clear of its 370 only from frame 19 (14 now); searching every edge every
         substep cost 1.75x the frame (180 ms against 103 at 64^2; BENCHMARKS.md,
         "Self-collision: a search for tangles")."""
         from .kernels import self_collide

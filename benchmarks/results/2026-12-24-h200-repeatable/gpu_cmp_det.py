@@ -39,7 +39,6 @@ for label, name, options in cases:
     for k in range(2 if SMOKE else 3):
         out = os.path.join(folder, f"{label.replace(' ', '_')}_{k}.usdc")
         result = simulate(os.path.join(SAMPLES, name), out, options=options, device=DEVICE)
-        worst = max(result.metrics, key=lambda m: m.self_crossings, default=None)
         runs.append((cache_points(out), result.ms_per_frame, max(m.strain_max for m in result.metrics),
                      [m.self_crossings for m in result.metrics]))
     first = runs[0][0]
