@@ -117,6 +117,31 @@ def test_reductions_in_blocks_of_many_lanes_match_numpy():
     assert done.returncode == 0 and "checked" in done.stdout, done.stderr[-3000:]
 
 
+def test_block_sums_add_in_column_order_so_every_run_gives_the_same_figure():
+    # A GPU's blocks finish in any order; each writes its partial to its own column and the
+    # columns are added in order. In float32 1e8 + 1 = 1e8, so column order gives exactly
+    # ((((1e8 + 1) + 1) - 1e8) + 1) + 1 = 2, where the exact sum is 4.
+    import warp as wp
+
+    from usdcloth.kernels import block_reduce
+    from usdcloth.kernels import metrics as k
+    from usdcloth.metrics import SLOTS
+
+    partials = np.zeros((SLOTS, 6), np.float32)
+    partials[k.STRAIN_SUM] = [1e8, 1.0, 1.0, -1e8, 1.0, 1.0]
+    partials[k.KINETIC, :2] = [0.5, 0.25]  # the columns no block wrote hold 0
+    results = np.zeros(SLOTS, np.float32)
+    results[k.STRAIN_MAX] = 7.0
+    device_results = wp.array(results, dtype=float, device="cpu")
+    wp.launch(block_reduce.sum_block_partials, dim=2,
+              inputs=[wp.array(partials, dtype=float, device="cpu"),
+                      wp.array([k.STRAIN_SUM, k.KINETIC], dtype=int, device="cpu"), 1],
+              outputs=[device_results], device="cpu")
+    summed = device_results.numpy()
+    assert summed[k.STRAIN_SUM] == 2.0 and summed[k.KINETIC] == 0.75
+    assert summed[k.STRAIN_MAX] == 7.0 and summed[k.POTENTIAL] == 0.0  # slots not named keep their value
+
+
 def test_percentile_of_an_empty_or_unstretched_histogram_is_zero():
     assert percentiles_from_histograms(np.zeros((1, 10), dtype=int), 0.99).tolist() == [0.0]
     assert percentiles_from_histograms(np.array([[5, 0, 0]]), 0.99).tolist() == [0.0]

@@ -93,10 +93,12 @@ class MetricsProbe:
     cpu_lanes = 1
 
     def __init__(self, solver, capacity: int = 1):
+        from .kernels import block_reduce
         from .kernels import metrics as k
 
         wp = solver.wp
         wp.load_module(k, device=solver.device)
+        wp.load_module(block_reduce, device=solver.device)
         self.solver = solver
         self.wp = wp
         model, device = solver.model, solver.device
@@ -119,6 +121,12 @@ class MetricsProbe:
         self.results = wp.zeros(SLOTS, dtype=float, device=device)
         self.histogram = wp.zeros(k.STRAIN_BINS, dtype=int, device=device)
         self.lanes = k.REDUCTION_LANES if device.is_cuda else self.cpu_lanes
+        # Each sum's block partials, a row a slot (block_reduce.sum_block_partials adds them in order).
+        counts = [self.edge_count, self.hinge_count, model.particle_count, model.constraint_count]
+        blocks = max(reduction_shape(count, self.lanes)[0] // self.lanes for count in counts)
+        self.block_partials = wp.zeros((SLOTS, blocks), dtype=float, device=device)
+        self.sum_slots = wp.array([k.STRAIN_SUM, k.BEND_SUM, k.KINETIC, k.POTENTIAL, k.RESIDUAL_SQUARED], dtype=int,
+                                  device=device)
         self.row_index = wp.zeros(1, dtype=int, device=device)
         self.frames = [None] * self.capacity
         # The residual C + alpha~ lambda needs the lambdas of every compliant run.
@@ -160,11 +168,12 @@ class MetricsProbe:
     def _launch_measurement(self):
         """The measurement's launches, into ``results`` and ``histogram``, then into the
         tables' row ``row_index[0]``."""
+        from .kernels import block_reduce
         from .kernels import metrics as k
 
         wp, solver = self.wp, self.solver
         s, m, device = solver.state, solver.device_model, solver.device
-        results, histogram, lanes = self.results, self.histogram, self.lanes
+        results, histogram, lanes, partials = self.results, self.histogram, self.lanes, self.block_partials
 
         def reduce(kernel, count: int, inputs: list, outputs: list):
             threads, per_thread = reduction_shape(count, lanes)
@@ -174,19 +183,21 @@ class MetricsProbe:
         if self.edge_count:
             reduce(k.stretch_metrics, self.edge_count,
                    [self.edge_points, self.edge_rest, s.particle_position, _LOWEST_LOG10, _BINS_PER_DECADE],
-                   [results, histogram])
+                   [results, partials, histogram])
         if self.hinge_count:
             reduce(k.bending_metrics, self.hinge_count, [self.hinge_points, self.hinge_rest, s.particle_position],
-                   [results])
+                   [results, partials])
         n = solver.model.particle_count
         reduce(k.energy_metrics, n, [s.particle_position, s.particle_velocity, self.mass, m.particle_inv_mass,
-                                     solver.gravity, 0.5 * solver.dt], [results])
+                                     solver.gravity, 0.5 * solver.dt], [partials])
         # Without every compliant run's lambdas the residual is reported as NaN: launch nothing for it.
         if self.run_start is not None:
             reduce(k.residual_metrics, solver.model.constraint_count,
                    [self.run_start, self.run_length_start, self.run_lambda_start, self.run_alpha_tilde,
                     m.constraint_points, m.constraint_rest_length, m.particle_anchor_distance, s.constraint_lambda,
-                    s.particle_position], [results])
+                    s.particle_position], [partials])
+        wp.launch(block_reduce.sum_block_partials, dim=self.sum_slots.shape[0] * lanes,
+                  inputs=[partials, self.sum_slots, lanes], outputs=[results], device=device, block_dim=lanes)
         colliders, end_pose = solver.colliders, solver.substeps  # the frame's end pose
         if colliders is not None and colliders.analytic:
             wp.launch(k.analytic_penetration, dim=n,

@@ -5,8 +5,9 @@ A reduction runs in blocks of ``lanes`` threads (REDUCTION_LANES on the GPU; one
 the CPU, which runs a block's lanes as one thread). Lane l of block b takes elements
 (b per_thread + k) lanes + l, k < per_thread: a warp reads neighbouring elements
 together, and a CPU thread its per_thread neighbours. The block's lanes combine their
-partials (Warp tiles, ``block_reduce``) and add them with one atomic a block; the
-strain histogram gathers in shared memory and adds each non-empty bin with one
+partials (Warp tiles, ``block_reduce``): a max with one atomic a block, a sum into a
+table of block partials that ``block_reduce.sum_block_partials`` adds in a fixed order
+(so a GPU gives the same figures every run); the strain histogram gathers in shared memory and adds each non-empty bin with one
 atomic a block. One atomic an element on one address serialises millions of them a
 frame at 1M points; one thread taking 32 neighbours in turn with an atomic each left
 8,000 edges (64^2) to 250 threads, each waiting on 32 gathers in a row (H100: the
@@ -18,7 +19,7 @@ of log-spaced bins, from which percentiles are read to within a bin.
 
 import warp as wp
 
-from .block_reduce import add_block_max, add_block_sum
+from .block_reduce import add_block_max, store_block_sum
 from .collide import collider_signed_distance, pose_local
 from .constraints import anchored_signed_rest
 from .self_collide import segment_crosses_triangle, shares_a_point
@@ -89,9 +90,10 @@ def stretch_metrics(
     lanes: int,
     per_thread: int,
     results: wp.array(dtype=float),
+    partials: wp.array2d(dtype=float),
     histogram: wp.array(dtype=int),
 ):
-    """Strain (|x_i - x_j| - L) / L of each edge: max, sum and histogram (STRAIN_BINS,
+    """Strain (|x_i - x_j| - L) / L of each edge: max, sum (block partials) and histogram (STRAIN_BINS,
     gathered in shared memory, one atomic a non-empty bin a block)."""
     thread = wp.tid()
     largest = float(-1.0e30)
@@ -109,7 +111,7 @@ def stretch_metrics(
             b = strain_bin(strain, lowest_log10, bins_per_decade, STRAIN_BINS)
         wp.tile_scatter_add(bins, b, 1, e < edge_count)
     add_block_max(largest, thread, lanes, results, STRAIN_MAX)
-    add_block_sum(total, thread, lanes, results, STRAIN_SUM)
+    store_block_sum(total, thread, lanes, partials, STRAIN_SUM)
     for b in range(thread % lanes, STRAIN_BINS, lanes):
         count = bins[b]
         if count > 0:
@@ -134,8 +136,9 @@ def bending_metrics(
     lanes: int,
     per_thread: int,
     results: wp.array(dtype=float),
+    partials: wp.array2d(dtype=float),
 ):
-    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum [rad]."""
+    """|theta - theta_rest| of each hinge, wrapped to [0, pi]: max and sum (block partials) [rad]."""
     thread = wp.tid()
     largest = float(0.0)
     total = float(0.0)
@@ -151,7 +154,7 @@ def bending_metrics(
             largest = wp.max(largest, error)
             total += error
     add_block_max(largest, thread, lanes, results, BEND_MAX)
-    add_block_sum(total, thread, lanes, results, BEND_SUM)
+    store_block_sum(total, thread, lanes, partials, BEND_SUM)
 
 
 @wp.kernel
@@ -165,9 +168,9 @@ def energy_metrics(
     particle_count: int,
     lanes: int,
     per_thread: int,
-    results: wp.array(dtype=float),
+    partials: wp.array2d(dtype=float),
 ):
-    """Kinetic m |v|^2 / 2 (v at the substep's end: the half-step velocity + g dt / 2)
+    """Block partials of kinetic m |v|^2 / 2 (v at the substep's end: the half-step velocity + g dt / 2)
     and potential -m g . x energy of the moving points [J]."""
     thread = wp.tid()
     kinetic = float(0.0)
@@ -180,8 +183,8 @@ def energy_metrics(
                 v = particle_velocity[i] + gravity * half_dt
                 kinetic += 0.5 * m * wp.dot(v, v)
                 potential += -m * wp.dot(gravity, particle_position[i])
-    add_block_sum(kinetic, thread, lanes, results, KINETIC)
-    add_block_sum(potential, thread, lanes, results, POTENTIAL)
+    store_block_sum(kinetic, thread, lanes, partials, KINETIC)
+    store_block_sum(potential, thread, lanes, partials, POTENTIAL)
 
 
 @wp.func
@@ -214,11 +217,11 @@ def residual_metrics(
     constraint_count: int,
     lanes: int,
     per_thread: int,
-    results: wp.array(dtype=float),
+    partials: wp.array2d(dtype=float),
 ):
     """XPBD residual C + alpha~ lambda [m] of every constraint after the last substep,
     each with its run's compliance (alpha~ = compliance / dt^2), lengths and lambdas: sum
-    of squares (a slack unilateral constraint, negative length -L and C <= 0, has none).
+    of squares (block partials) (a slack unilateral constraint, negative length -L and C <= 0, has none).
     A run without lambdas (lambda start -1) has alpha~ lambda = 0; one of attachments to
     anchors (length start -1) has the limit L = d_i - d_j from the anchor distances d
     (``anchored_signed_rest``)."""
@@ -254,7 +257,7 @@ def residual_metrics(
                 if lambda_start >= 0:
                     r = C + alpha_tilde * constraint_lambda[lambda_start + k]
                 total += r * r
-    add_block_sum(total, thread, lanes, results, RESIDUAL_SQUARED)
+    store_block_sum(total, thread, lanes, partials, RESIDUAL_SQUARED)
 
 
 @wp.func
