@@ -165,6 +165,57 @@ def test_a_point_poked_through_a_sheet_goes_back_through_it_in_the_first_substep
     assert count_self_crossings(later, model.self_collision_triangles) > 0
 
 
+def test_a_point_poked_deeper_than_the_contact_distance_goes_back_through_in_the_first_substep():
+    # Poked 3 cm up through the pinned floor, three contact distances: no pair of the apex is
+    # within a contact's reach, but its edges pass through the floor and their crossings agree
+    # (|g|^2 over SEVERAL_CROSSINGS), so the pass reaches it and takes it to the contact
+    # distance under the floor, and no edge crosses the floor after it. Before, the apex stayed
+    # 3 cm over the floor with every crossing kept.
+    from usdcloth.kernels.self_collide import SEVERAL_CROSSINGS
+
+    model, poked, apex = poked_through_the_floor()
+    poked[apex, 1] = 0.03
+    solver = Solver(model, frame_dt=1 / 24, substeps=1, device="cpu")
+    solver.state.particle_previous.assign(poked.astype(np.float32))
+    solver.self_collision.find_tangles(solver.state)
+    untangle = solver.self_collision.untangling_directions()
+    assert untangle[apex] @ untangle[apex] > SEVERAL_CROSSINGS
+    first = one_pass(model, poked, poked, substep=0)
+    assert first[apex, 1] == pytest.approx(-2 * THICKNESS, abs=1e-6)
+    assert count_self_crossings(poked, model.self_collision_triangles) > 0
+    assert count_self_crossings(first, model.self_collision_triangles) == 0
+
+
+def test_an_edge_passes_through_a_triangle_only_where_one_of_the_points_edges_crosses_it():
+    # Point 0 over the triangle (0, 0, 0), (1, 0, 0), (0, 0, 1) in y = 0, with edges to points
+    # 1-4: to 1 under the face (crosses), to 2 under the plane past the hypotenuse (misses), to
+    # 3 over the plane (misses), to corner 5 of the triangle itself (not counted).
+    import warp as wp
+
+    from usdcloth.kernels.self_collide import an_edge_passes_through
+
+    @wp.kernel
+    def passes(first: int, end: int, positions: wp.array(dtype=wp.vec3), neighbours: wp.array(dtype=int),
+               result: wp.array(dtype=int)):
+        if an_edge_passes_through(0, wp.vec3i(5, 6, 7), positions[5], positions[6], positions[7], first, end,
+                                  neighbours, positions):
+            result[0] = 1
+
+    points = np.array([[0.2, 0.05, 0.2], [0.2, -0.05, 0.2], [1.5, -0.05, 1.5], [0.5, 0.1, 0.5], [0, 0, 0],
+                       [0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]], dtype=np.float32)
+    positions = wp.array(points, dtype=wp.vec3, device="cpu")
+    neighbours = wp.array([1, 2, 3, 5], dtype=int, device="cpu")
+
+    def through(first, end):
+        result = wp.zeros(1, dtype=int, device="cpu")
+        wp.launch(passes, dim=1, inputs=[first, end, positions, neighbours], outputs=[result], device="cpu")
+        return bool(result.numpy()[0])
+
+    assert through(0, 4) and through(0, 1)  # every edge; the one under the face alone
+    assert not through(1, 4)  # past the hypotenuse, over the plane, and to the triangle's own corner
+    assert not through(0, 0)  # no edges
+
+
 def test_a_tangled_point_beside_a_triangle_takes_its_side_from_its_untangling_direction():
     # Triangle in the plane y = 0 (normal -y), a point off its edge ab (z < 0, so nearest the
     # edge, not over the face), 2 mm under the plane, its untangling direction g = +y. A
@@ -225,17 +276,17 @@ def test_a_tangled_point_beside_a_triangle_takes_its_side_from_its_untangling_di
     assert distances[3] == pytest.approx(1.0e30)
 
 
-@pytest.mark.parametrize("size, landing", [(32, 20), (64, 100)])
+@pytest.mark.parametrize("size, landing", [(32, 10), (64, 100)])
 def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second(size, landing):
     # The bench's sphere drape at 10 substeps lands too fast for point-against-triangle
     # contacts: tens (32^2) to hundreds (64^2) of edges end up through the cloth at the
-    # landing (frame 10). The searches for tangles take them all back by frame 24 (none left
-    # from frames 13 and 14); before them (1c4ac41) 23 of 57 and 240 of 370 stayed crossed. A
-    # few may stay where a cell, on the border in the drapes looked at, and its neighbour two
-    # rings away pass through each other like interlocked rings: which drapes keep them is a
-    # draw of round-off (of 22 drapes, 24^2 to 64^2 at 10 and 20 substeps, 1 kept 4 edges to
-    # frame 30, and 1 from starts 1e-6 m apart; 4 when a tangled point beside a triangle was
-    # left out of the pass).
+    # landing (frames 9-10). The searches for tangles take them all back by frame 24 (none
+    # left from frame 12 in both); before them (1c4ac41) 23 of 57 and 240 of 370 stayed
+    # crossed. Which drapes keep a few longer is a draw of round-off: of 22 drapes, 24^2 to
+    # 64^2 at 10 and 20 substeps, none kept one to frame 30 in three sweeps (two from starts
+    # 1e-6 m apart) with the deep tangles' pass; 1, 1 and 3 did without it, where two
+    # neighbours' stars had passed through each other deeper than the contact distance; 4 when
+    # a tangled point beside a triangle was left out of the pass.
     from usdcloth.bench import build_scene
 
     scene = build_scene("sphere", size, 0, 10, 1)
@@ -252,12 +303,14 @@ def test_the_crossings_of_a_fast_landing_are_untangled_within_a_second(size, lan
 
 def test_the_self_collision_pass_is_the_same_whatever_order_its_threads_run_in():
     # A GPU runs a launch's threads in no fixed order. The 32^2 drape at its landing (frame 10,
-    # tens of edges through the cloth) goes through three substeps' searches and passes twice:
+    # tens of edges through the cloth, points in several crossings among them, which the deep
+    # tangles' pass takes) goes through three substeps' searches and passes twice:
     # with the edges and points in the model's order, then reversed. The sums are in fixed point
     # and a search reads only the marks of earlier substeps, so the positions and the marks
     # come out the same bit for bit (with float sums, or marks read as the launch makes them,
     # the order changes them).
     from usdcloth.bench import build_scene
+    from usdcloth.kernels.self_collide import SEVERAL_CROSSINGS
 
     scene = build_scene("sphere", 32, 0, 10, 1)
     scene = dataclasses.replace(scene, cloths=[dataclasses.replace(c, self_collision=True) for c in scene.cloths])
@@ -267,7 +320,11 @@ def test_the_self_collision_pass_is_the_same_whatever_order_its_threads_run_in()
         solver.step_frame()
     state, touching = solver.state, solver.self_collision
     landed = state.particle_position.numpy().copy(), state.particle_previous.numpy().copy()
-    assert count_self_crossings(landed[0], model.self_collision_triangles) > 20
+    assert count_self_crossings(landed[0], model.self_collision_triangles) > 10
+    touching.find_tangles(state)
+    untangle = touching.untangling_directions()
+    assert ((untangle ** 2).sum(axis=1) > SEVERAL_CROSSINGS).sum() > 5
+    touching.untangle.zero_()
     results = []
     for order in (slice(None), slice(None, None, -1)):
         touching.edge_wings.assign(touching.edge_wings.numpy()[order].copy())

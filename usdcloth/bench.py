@@ -57,7 +57,7 @@ _KERNEL_STAGES = {
     "prolong_level": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions", "push_out_started_inside": "collisions",
     "triangle_bounds": "collisions", "untangling_directions": "collisions", "reset_tangled": "collisions", "collide_self": "collisions",
-    "apply_self_contacts": "collisions",
+    "collide_deep_tangles": "collisions", "apply_self_contacts": "collisions",
     "update_velocities": "velocities",
 }
 

@@ -56,8 +56,9 @@ class DeviceSelfCollision:
     The accumulators and untangling directions are int64 fixed point
     (``kernels.fixed_point``), so that a GPU gives the same positions each run.
     Memory: 12 B a point for the input shape, 60 B a point of accumulators, untangling
-    directions and tangle marks, 16 B an edge for its points and wings, and for each BVH 24 B
-    a triangle of boxes and its nodes (~2 a triangle)."""
+    directions and tangle marks, 4 B a point and 8 B an edge for each point's edges, 16 B an
+    edge for its points and wings, and for each BVH 24 B a triangle of boxes and its nodes
+    (~2 a triangle)."""
 
     def __init__(self, wp, model, device, block_dim: int):
         from .kernels import fixed_point, self_collide
@@ -72,10 +73,19 @@ class DeviceSelfCollision:
         wings = edge_wings(triangles)
         self.edge_wings = wp.array(wings, dtype=wp.vec4i, device=device)
         self.self_points = wp.array(points.astype(np.int32), dtype=int, device=device)
+        # Each point's edges' other ends, point i's at neighbours[neighbour_start[i] .. neighbour_start[i + 1] - 1].
+        ends = np.concatenate([wings[:, [0, 1]], wings[:, [1, 0]]])
+        ends = ends[np.argsort(ends[:, 0], kind="stable")]
+        n = model.particle_count
+        self.neighbour_start = wp.array(np.searchsorted(ends[:, 0], np.arange(n + 1)).astype(np.int32), dtype=int,
+                                        device=device)
+        self.neighbours = wp.array(np.ascontiguousarray(ends[:, 1], dtype=np.int32), dtype=int, device=device)
+        # An edge that passes through a triangle has its ends within about its length of it.
+        lengths = np.linalg.norm(model.particle_position[wings[:, 0]] - model.particle_position[wings[:, 1]], axis=1)
+        self.tangle_reach = float(lengths.max()) if len(lengths) else 0.0
         self.rest_position = wp.array(model.particle_position.astype(np.float32), dtype=wp.vec3, device=device)
         self.boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
         self.start_boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
-        n = model.particle_count
         self.delta = wp.zeros(n, dtype=fixed_point.vec3l, device=device)
         self.contacts = wp.zeros(n, dtype=wp.int64, device=device)
         self.untangle = wp.zeros(n, dtype=fixed_point.vec3l, device=device)
@@ -128,11 +138,15 @@ class DeviceSelfCollision:
         wp = self.wp
         self.boxes.refit(state.particle_position, state.particle_previous, self.reach)
         self.find_tangles(state, substep)
+        pair_inputs = [device_model.particle_inv_mass, device_model.particle_thickness, device_model.particle_friction,
+                       self.rest_position, state.particle_position, state.particle_previous, self.untangle, 1.0,
+                       self.delta_scale, self.contact_scale]
         wp.launch(self_collide.collide_self, dim=self.point_count,
-                  inputs=[self.boxes.id, self.triangle_points, self.self_points, device_model.particle_inv_mass,
-                          device_model.particle_thickness, device_model.particle_friction, self.rest_position,
-                          state.particle_position, state.particle_previous, self.untangle, 1.0, self.delta_scale,
-                          self.contact_scale],
+                  inputs=[self.boxes.id, self.triangle_points, self.self_points] + pair_inputs,
+                  outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)
+        wp.launch(self_collide.collide_deep_tangles, dim=self.point_count,
+                  inputs=[self.boxes.id, self.triangle_points, self.self_points, self.neighbour_start, self.neighbours,
+                          self.tangle_reach, self.boxes.lowers, self.boxes.uppers] + pair_inputs,
                   outputs=[self.delta, self.contacts], device=self.device, block_dim=self.block_dim)
         wp.launch(self_collide.apply_self_contacts, dim=self.point_count,
                   inputs=[self.self_points, self.delta, self.contacts, self.delta_scale, self.contact_scale],

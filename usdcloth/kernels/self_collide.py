@@ -19,7 +19,10 @@ so the pass takes the side from a search for tangles where it found one
 (``untangling_directions``: each edge through a triangle gives its points and the
 triangle's corners the directions that shorten the curve along which the two surfaces
 cross); against the other surface's triangles a tangled point then takes its side from
-that direction.
+that direction. A point in several crossings may sit deeper through the other surface
+than the contact distance (two neighbours' stars through each other): it also meets, up to
+an edge's length further, the triangles that its own edges pass through
+(``collide_deep_tangles``).
 
 Every sum a pass adds from many threads (the corrections, their weights, the untangling
 directions) is kept in fixed point (``fixed_point``), and a search reads only the tangle
@@ -37,6 +40,10 @@ from .fixed_point import from_fixed, to_fixed, vec3_from_fixed, vec3_to_fixed, v
 UNTANGLE_SCALE = wp.constant(fixed_point.scale_for(1.0))
 # ``particle_tangled`` where no search of this frame found the point in a tangle.
 NOT_TANGLED = wp.constant(1 << 30)
+# |g|^2 over which a point's untangling direction sums more than one crossing that agree
+# (one crossing gives 1): a point whose star passed through the other surface's, which may
+# sit deeper through it than the contact distance (``collide_self``'s reach for it).
+SEVERAL_CROSSINGS = wp.constant(1.5)
 
 
 @wp.func
@@ -115,6 +122,31 @@ def segment_crosses_triangle(p: wp.vec3, q: wp.vec3, a: wp.vec3, b: wp.vec3, c: 
     v = wp.dot(d, r) / det
     t = wp.dot(e2, r) / det
     return u >= 0.0 and v >= 0.0 and u + v <= 1.0 and t >= 0.0 and t <= 1.0
+
+
+@wp.func
+def an_edge_passes_through(i: int, corners: wp.vec3i, a: wp.vec3, b: wp.vec3, c: wp.vec3, first: int, end: int,
+                           neighbours: wp.array(dtype=int), particle_position: wp.array(dtype=wp.vec3)):
+    """Whether one of point i's edges (i, j), j in neighbours[first .. end - 1] and not a corner
+    of the triangle, passes through triangle abc (``segment_crosses_triangle``, at
+    ``particle_position``)."""
+    x = particle_position[i]
+    for k in range(first, end):
+        j = neighbours[k]
+        if j != corners[0] and j != corners[1] and j != corners[2]:
+            if segment_crosses_triangle(x, particle_position[j], a, b, c):
+                return True
+    return False
+
+
+@wp.func
+def boxes_overlap(lower: wp.vec3, upper: wp.vec3, other_lower: wp.vec3, other_upper: wp.vec3):
+    """Whether boxes [lower, upper] and [other_lower, other_upper] meet (touching counts,
+    as in a BVH query)."""
+    for k in range(3):
+        if lower[k] > other_upper[k] or other_lower[k] > upper[k]:
+            return False
+    return True
 
 
 @wp.func
@@ -317,6 +349,88 @@ def untangling_directions(
             wp.atomic_min(particle_tangled, t[k], substep)
 
 
+@wp.func
+def triangle_at(corners: wp.vec3i, positions: wp.array(dtype=wp.vec3)):
+    """The positions of a triangle's three corners."""
+    return positions[corners[0]], positions[corners[1]], positions[corners[2]]
+
+
+@wp.func
+def pair_contact_distance(i: int, corners: wp.vec3i, particle_thickness: wp.array(dtype=float)):
+    """h = thickness_i + (thickness_a + thickness_b + thickness_c) / 3 [m]."""
+    return particle_thickness[i] + (particle_thickness[corners[0]] + particle_thickness[corners[1]]
+                                    + particle_thickness[corners[2]]) / 3.0
+
+
+@wp.func
+def largest_move(a: wp.vec3, b: wp.vec3, c: wp.vec3, a_previous: wp.vec3, b_previous: wp.vec3, c_previous: wp.vec3):
+    """max(|a - a_previous|, |b - b_previous|, |c - c_previous|): the farthest a corner moved [m]."""
+    return wp.max(wp.length(a - a_previous), wp.max(wp.length(b - b_previous), wp.length(c - c_previous)))
+
+
+@wp.func
+def add_self_contact(
+    i: int, corners: wp.vec3i, x: wp.vec3, x_previous: wp.vec3, weights: wp.vec3, closest: wp.vec3,
+    a: wp.vec3, b: wp.vec3, c: wp.vec3, a_previous: wp.vec3, b_previous: wp.vec3, c_previous: wp.vec3,
+    pair_untangle: wp.vec3, contact_distance: float,
+    particle_inv_mass: wp.array(dtype=float), particle_friction: wp.array(dtype=float),
+    particle_rest: wp.array(dtype=wp.vec3), friction_scale: float, delta_scale: float, contact_scale: float,
+    particle_delta: wp.array(dtype=vec3l), particle_contacts: wp.array(dtype=wp.int64),
+):
+    """Point i at x against triangle ``corners`` at a, b, c (``weights`` of its nearest point
+    ``closest``; ``*_previous`` at the substep's start): the unilateral constraint
+    C = d - L >= 0 (d: ``separation_direction``'s, u its direction, with ``pair_untangle``;
+    L = min(h, d_rest), h = ``contact_distance``, d_rest their distance in ``particle_rest``,
+    the input shape). With inverse masses m, lambda = -C / (m_i + sum_k w_k^2 m_k); i moves
+    by m_i lambda u and corner k by -w_k m_k lambda u, then friction (mu = friction_scale
+    (f_i + f_a) / 2) on their relative tangential move, split the same way. Moves add up in
+    ``particle_delta`` weighted by the pair's depth L - d [m^2, in steps of 1 /
+    ``delta_scale``], and the depths in ``particle_contacts`` [m, steps of 1 /
+    ``contact_scale``] (``apply_self_contacts`` averages them)."""
+    direction, separation = separation_direction(
+        x, x_previous, weights, closest, blend(weights, a_previous, b_previous, c_previous),
+        unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous), pair_untangle)
+    if separation >= contact_distance:
+        return
+    rest = particle_rest[i]
+    rest_a, rest_b, rest_c = triangle_at(corners, particle_rest)
+    rest_distance = wp.length(rest - blend(closest_point_weights(rest, rest_a, rest_b, rest_c), rest_a, rest_b,
+                                           rest_c))
+    limit = wp.min(contact_distance, rest_distance)
+    depth = limit - separation
+    if depth <= 0.0:
+        return
+    m_i = particle_inv_mass[i]
+    m_a = particle_inv_mass[corners[0]]
+    m_b = particle_inv_mass[corners[1]]
+    m_c = particle_inv_mass[corners[2]]
+    w_sum = m_i + weights[0] * weights[0] * m_a + weights[1] * weights[1] * m_b + weights[2] * weights[2] * m_c
+    if w_sum == 0.0:
+        return
+    move = direction * (depth / w_sum)  # lambda u, lambda = depth / w_sum
+    relative = (x - x_previous) - blend(weights, a - a_previous, b - b_previous, c - c_previous)
+    mu = friction_scale * 0.5 * (particle_friction[i] + particle_friction[corners[0]])
+    move += friction_correction(relative + move * w_sum, direction, depth, mu) / w_sum
+    # Weighted by depth: a point's deepest contacts (one that crossed) outweigh its grazing ones.
+    weight = to_fixed(depth, contact_scale)
+    wp.atomic_add(particle_delta, i, vec3_to_fixed(move * (m_i * depth), delta_scale))
+    wp.atomic_add(particle_contacts, i, weight)
+    for k in range(3):
+        corner = corners[k]
+        m_k = particle_inv_mass[corner]
+        if m_k > 0.0:
+            wp.atomic_add(particle_delta, corner, vec3_to_fixed(-move * (weights[k] * m_k * depth), delta_scale))
+            wp.atomic_add(particle_contacts, corner, weight)
+
+
+@wp.func
+def pair_untangling_direction(untangle: wp.vec3, corners: wp.vec3i, particle_untangle: wp.array(dtype=vec3l)):
+    """``tangled_against`` of the point's untangling direction and the sum of the triangle's
+    corners' (``particle_untangle``, fixed point)."""
+    corners_untangle = particle_untangle[corners[0]] + particle_untangle[corners[1]] + particle_untangle[corners[2]]
+    return tangled_against(untangle, vec3_from_fixed(corners_untangle, UNTANGLE_SCALE))
+
+
 @wp.kernel
 def collide_self(
     bvh: wp.uint64,
@@ -337,22 +451,14 @@ def collide_self(
 ):
     """For self-colliding point ``self_points[tid]`` = i and each triangle (a, b, c) near it
     (``bvh`` over ``triangle_points``' ``triangle_bounds``, queried with the point's own
-    swept box) that is not its own:
-    the unilateral constraint C = d - L >= 0 (d: ``separation_direction``'s, u its
-    direction; L = min(h, d_rest), h the pair's contact distance, d_rest their distance in
-    ``particle_rest``, the input shape). With weights w of the nearest point and inverse
-    masses m, lambda = -C / (m_i + sum_k w_k^2 m_k); i moves by m_i lambda u and corner k by
-    -w_k m_k lambda u, then friction (mu = friction_scale (f_i + f_a) / 2) on their relative
-    tangential move, split the same way. Moves add up in ``particle_delta`` weighted by the
-    pair's depth L - d [m^2, in steps of 1 / ``delta_scale``], and the depths in
-    ``particle_contacts`` [m, steps of 1 / ``contact_scale``] (``apply_self_contacts``
-    averages them). A point whose ``particle_untangle`` g (``untangling_directions``) is
-    longer than 1/2 takes its side from g against the triangles whose corners' directions
-    oppose it (``tangled_against``, ``separation_direction``)."""
+    swept box) that is not its own and within the contact distance plus how far the two
+    moved this substep: ``add_self_contact``. A point whose ``particle_untangle`` g
+    (``untangling_directions``) is longer than 1/2 takes its side from g against the
+    triangles whose corners' directions oppose it (``tangled_against``,
+    ``separation_direction``)."""
     i = self_points[wp.tid()]
     x = particle_position[i]
     x_previous = particle_previous[i]
-    m_i = particle_inv_mass[i]
     untangle = vec3_from_fixed(particle_untangle[i], UNTANGLE_SCALE)
     moved = wp.length(x - x_previous)
     # Tangled where its crossings' unit directions add up to half of one or more; where
@@ -366,58 +472,95 @@ def collide_self(
             continue
         pair_untangle = wp.vec3(0.0)
         if tangled:
-            corners_untangle = particle_untangle[corners[0]] + particle_untangle[corners[1]] + particle_untangle[corners[2]]
-            pair_untangle = tangled_against(untangle, vec3_from_fixed(corners_untangle, UNTANGLE_SCALE))
-        a = particle_position[corners[0]]
-        b = particle_position[corners[1]]
-        c = particle_position[corners[2]]
+            pair_untangle = pair_untangling_direction(untangle, corners, particle_untangle)
+        a, b, c = triangle_at(corners, particle_position)
         weights = closest_point_weights(x, a, b, c)
         closest = blend(weights, a, b, c)
-        contact_distance = particle_thickness[i] + (particle_thickness[corners[0]] + particle_thickness[corners[1]]
-                                                    + particle_thickness[corners[2]]) / 3.0
-        a_previous = particle_previous[corners[0]]
-        b_previous = particle_previous[corners[1]]
-        c_previous = particle_previous[corners[2]]
+        contact_distance = pair_contact_distance(i, corners, particle_thickness)
+        a_previous, b_previous, c_previous = triangle_at(corners, particle_previous)
         # Further than it and the triangle could have moved towards each other: neither in
         # contact nor crossed over this substep (most candidates: the point's own neighbours).
-        travel = moved + wp.max(wp.length(a - a_previous), wp.max(wp.length(b - b_previous), wp.length(c - c_previous)))
+        travel = moved + largest_move(a, b, c, a_previous, b_previous, c_previous)
         if wp.length(x - closest) >= contact_distance + travel:
             continue
-        direction, separation = separation_direction(
-            x, x_previous, weights, closest, blend(weights, a_previous, b_previous, c_previous),
-            unit_normal(a, b, c), unit_normal(a_previous, b_previous, c_previous), pair_untangle)
-        if separation >= contact_distance:
+        add_self_contact(i, corners, x, x_previous, weights, closest, a, b, c, a_previous, b_previous, c_previous,
+                         pair_untangle, contact_distance, particle_inv_mass, particle_friction, particle_rest,
+                         friction_scale, delta_scale, contact_scale, particle_delta, particle_contacts)
+
+
+@wp.kernel
+def collide_deep_tangles(
+    bvh: wp.uint64,
+    triangle_points: wp.array(dtype=wp.vec3i),
+    self_points: wp.array(dtype=int),
+    neighbour_start: wp.array(dtype=int),
+    neighbours: wp.array(dtype=int),
+    tangle_reach: float,
+    lowers: wp.array(dtype=wp.vec3),
+    uppers: wp.array(dtype=wp.vec3),
+    particle_inv_mass: wp.array(dtype=float),
+    particle_thickness: wp.array(dtype=float),
+    particle_friction: wp.array(dtype=float),
+    particle_rest: wp.array(dtype=wp.vec3),
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_untangle: wp.array(dtype=vec3l),
+    friction_scale: float,
+    delta_scale: float,
+    contact_scale: float,
+    particle_delta: wp.array(dtype=vec3l),
+    particle_contacts: wp.array(dtype=wp.int64),
+):
+    """The pairs ``collide_self`` does not reach, of a point in several crossings (|g|^2 >
+    SEVERAL_CROSSINGS), through its query grown by ``tangle_reach`` [m] (the longest edge:
+    an edge through a triangle has its ends within about its length of it): for
+    self-colliding point i = ``self_points[tid]``, ``add_self_contact`` into the same sums
+    with each triangle that ``collide_self``'s query missed (its box, ``lowers`` and
+    ``uppers``, apart from the point's swept box) and is within the contact distance plus
+    their move, and with each triangle of the other surface (``tangled_against``) beyond
+    that, by less than ``tangle_reach``, that one of i's edges passes through
+    (``an_edge_passes_through``; ``neighbour_start``, ``neighbours``: each point's
+    self-colliding edges' other ends). Where two neighbours' stars had passed through each
+    other, every pair of the tangle lay deeper than the contact distance and none came into
+    the pass (BENCHMARKS.md, twenty-eighth run); a push through a triangle that no edge of
+    the point crosses made new crossings, which ran away to thousands of edges. Every other
+    point leaves at once (the launch costs about what an empty one does)."""
+    i = self_points[wp.tid()]
+    untangle = vec3_from_fixed(particle_untangle[i], UNTANGLE_SCALE)
+    if wp.length_sq(untangle) <= SEVERAL_CROSSINGS:
+        return
+    x = particle_position[i]
+    x_previous = particle_previous[i]
+    moved = wp.length(x - x_previous)
+    swept_lower = wp.min(x, x_previous)
+    swept_upper = wp.max(x, x_previous)
+    reach = wp.vec3(tangle_reach)
+    query = wp.bvh_query_aabb(bvh, swept_lower - reach, swept_upper + reach)
+    face = int(0)
+    while wp.bvh_query_next(query, face):
+        corners = triangle_points[face]
+        if corners[0] == i or corners[1] == i or corners[2] == i:
             continue
-        rest = particle_rest[i]
-        rest_a = particle_rest[corners[0]]
-        rest_b = particle_rest[corners[1]]
-        rest_c = particle_rest[corners[2]]
-        rest_distance = wp.length(rest - blend(closest_point_weights(rest, rest_a, rest_b, rest_c), rest_a, rest_b,
-                                               rest_c))
-        limit = wp.min(contact_distance, rest_distance)
-        depth = limit - separation
-        if depth <= 0.0:
-            continue
-        m_a = particle_inv_mass[corners[0]]
-        m_b = particle_inv_mass[corners[1]]
-        m_c = particle_inv_mass[corners[2]]
-        w_sum = m_i + weights[0] * weights[0] * m_a + weights[1] * weights[1] * m_b + weights[2] * weights[2] * m_c
-        if w_sum == 0.0:
-            continue
-        move = direction * (depth / w_sum)  # lambda u, lambda = depth / w_sum
-        relative = (x - x_previous) - blend(weights, a - a_previous, b - b_previous, c - c_previous)
-        mu = friction_scale * 0.5 * (particle_friction[i] + particle_friction[corners[0]])
-        move += friction_correction(relative + move * w_sum, direction, depth, mu) / w_sum
-        # Weighted by depth: a point's deepest contacts (one that crossed) outweigh its grazing ones.
-        weight = to_fixed(depth, contact_scale)
-        wp.atomic_add(particle_delta, i, vec3_to_fixed(move * (m_i * depth), delta_scale))
-        wp.atomic_add(particle_contacts, i, weight)
-        for k in range(3):
-            corner = corners[k]
-            m_k = particle_inv_mass[corner]
-            if m_k > 0.0:
-                wp.atomic_add(particle_delta, corner, vec3_to_fixed(-move * (weights[k] * m_k * depth), delta_scale))
-                wp.atomic_add(particle_contacts, corner, weight)
+        pair_untangle = pair_untangling_direction(untangle, corners, particle_untangle)
+        a, b, c = triangle_at(corners, particle_position)
+        weights = closest_point_weights(x, a, b, c)
+        closest = blend(weights, a, b, c)
+        contact_distance = pair_contact_distance(i, corners, particle_thickness)
+        a_previous, b_previous, c_previous = triangle_at(corners, particle_previous)
+        contact_reach = contact_distance + (moved + largest_move(a, b, c, a_previous, b_previous, c_previous))
+        distance = wp.length(x - closest)
+        if distance < contact_reach:
+            if boxes_overlap(swept_lower, swept_upper, lowers[face], uppers[face]):
+                continue  # collide_self's
+        else:
+            if wp.length_sq(pair_untangle) == 0.0 or distance >= contact_reach + tangle_reach:
+                continue
+            if not an_edge_passes_through(i, corners, a, b, c, neighbour_start[i], neighbour_start[i + 1],
+                                          neighbours, particle_position):
+                continue
+        add_self_contact(i, corners, x, x_previous, weights, closest, a, b, c, a_previous, b_previous, c_previous,
+                         pair_untangle, contact_distance, particle_inv_mass, particle_friction, particle_rest,
+                         friction_scale, delta_scale, contact_scale, particle_delta, particle_contacts)
 
 
 @wp.kernel

@@ -1,7 +1,7 @@
 """Run-to-run repeatability of the per-frame metrics on one GPU: each case run three times in
 one process (each its own Solver and probe), the rows' figures compared field by field; and the
 measurement's own cost a frame (graph replay, synchronised), at 64^2, 256^2 and 1024^2."""
-import dataclasses, json, math, os, sys, tempfile, time
+import json, math, os, sys, tempfile, time
 import numpy as np
 import warp as wp
 from usdcloth.bench import build_scene
