@@ -128,7 +128,9 @@ class DeviceSelfCollision:
     def collide(self, device_model, state, substep: int = 0):
         """One self-collision pass over the substep's positions (``particle_previous``: its start),
         after the search for tangles (``find_tangles``): every edge on a frame's first substep
-        (``substep`` 0), and on the others the tangles it found. Searched once a frame alone,
+        (``substep`` 0), and on the others the tangles it found. The points in several
+        crossings then reach further (``kernels.self_collide.collide_deep_tangles``, up to
+        ``tangle_reach``, the longest edge [m]) before the moves are applied. Searched once a frame alone,
         the bench's 32^2 sphere drape at 10 substeps (CPU) kept 13 of its 23 crossed edges and
         the 64^2 one was clear of its 370 only from frame 19 (14 now); searching every edge every
         substep cost 1.75x the frame (180 ms against 103 at 64^2; BENCHMARKS.md,

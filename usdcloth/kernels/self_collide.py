@@ -524,7 +524,7 @@ def collide_deep_tangles(
     other, every pair of the tangle lay deeper than the contact distance and none came into
     the pass (BENCHMARKS.md, twenty-eighth run); a push through a triangle that no edge of
     the point crosses made new crossings, which ran away to thousands of edges. Every other
-    point leaves at once (the launch costs about what an empty one does)."""
+    point leaves at once."""
     i = self_points[wp.tid()]
     untangle = vec3_from_fixed(particle_untangle[i], UNTANGLE_SCALE)
     if wp.length_sq(untangle) <= SEVERAL_CROSSINGS:
