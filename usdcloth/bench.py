@@ -56,8 +56,8 @@ _KERNEL_STAGES = {
     "solve_small_runs_in_one_block": "constraints", "solve_runs_in_tiles": "constraints",
     "prolong_level": "constraints",
     "collide_analytic": "collisions", "collide_meshes": "collisions", "push_out_started_inside": "collisions",
-    "triangle_bounds": "collisions", "untangling_directions": "collisions", "reset_tangled": "collisions", "collide_self": "collisions",
-    "collide_deep_tangles": "collisions", "apply_self_contacts": "collisions",
+    "triangle_bounds": "collisions", "untangling_directions": "collisions", "reset_tangled": "collisions",
+    "collide_self": "collisions", "collide_deep_tangles": "collisions", "apply_self_contacts": "collisions",
     "update_velocities": "velocities",
 }
 

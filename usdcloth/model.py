@@ -286,6 +286,18 @@ def dihedral_angles(points: np.ndarray, hinges: np.ndarray) -> np.ndarray:
     return np.arctan2(np.einsum("ij,ij->i", cross_rows(n1, n2), e_unit), np.einsum("ij,ij->i", n1, n2))
 
 
+def edge_adjacency(edges: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each of ``count`` points' neighbours along ``edges`` ((e, 2)) in CSR form: (start,
+    target, order), the neighbours of v are target[start[v]:start[v + 1]], and order takes
+    per-end values (an edge's value listed for (i, j), then for (j, i): 2e of them) into the
+    same order as target."""
+    source = np.concatenate([edges[:, 0], edges[:, 1]])
+    order = np.argsort(source, kind="stable")
+    target = np.concatenate([edges[:, 1], edges[:, 0]])[order]
+    start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))])
+    return start, target, order
+
+
 def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, lengths: np.ndarray | None = None):
     """Multi-source Dijkstra over the mesh edges: for every point, the nearest pin
     along the mesh, the path length to it [m] and its parent on that shortest path
@@ -303,13 +315,8 @@ def nearest_pins(points: np.ndarray, edges: np.ndarray, pins: np.ndarray, length
         return anchor, distance, anchor.copy()
     if lengths is None:
         lengths = point_distances(points, edges[:, 0], edges[:, 1])
-    # Adjacency in CSR form: neighbours of v are target[start[v]:start[v + 1]].
-    source = np.concatenate([edges[:, 0], edges[:, 1]])
-    target = np.concatenate([edges[:, 1], edges[:, 0]])
-    weight = np.concatenate([lengths, lengths])
-    order = np.argsort(source, kind="stable")
-    target, weight = target[order], weight[order]
-    start = np.concatenate([[0], np.cumsum(np.bincount(source, minlength=count))])
+    start, target, order = edge_adjacency(edges, count)
+    weight = np.concatenate([lengths, lengths])[order]
     if len(target) >= SHORTEST_PATHS_COMPILED_FROM:
         return _nearest_pins_compiled(start, target, weight, pins, count)
     target, weight, start = target.tolist(), weight.tolist(), start.tolist()

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import edge_wings
+from .model import edge_adjacency, edge_wings, point_distances
 
 
 class TriangleBvh:
@@ -74,14 +74,12 @@ class DeviceSelfCollision:
         self.edge_wings = wp.array(wings, dtype=wp.vec4i, device=device)
         self.self_points = wp.array(points.astype(np.int32), dtype=int, device=device)
         # Each point's edges' other ends, point i's at neighbours[neighbour_start[i] .. neighbour_start[i + 1] - 1].
-        ends = np.concatenate([wings[:, [0, 1]], wings[:, [1, 0]]])
-        ends = ends[np.argsort(ends[:, 0], kind="stable")]
         n = model.particle_count
-        self.neighbour_start = wp.array(np.searchsorted(ends[:, 0], np.arange(n + 1)).astype(np.int32), dtype=int,
-                                        device=device)
-        self.neighbours = wp.array(np.ascontiguousarray(ends[:, 1], dtype=np.int32), dtype=int, device=device)
+        start, ends, _ = edge_adjacency(wings[:, :2], n)
+        self.neighbour_start = wp.array(start.astype(np.int32), dtype=int, device=device)
+        self.neighbours = wp.array(ends.astype(np.int32), dtype=int, device=device)
         # An edge that passes through a triangle has its ends within about its length of it.
-        lengths = np.linalg.norm(model.particle_position[wings[:, 0]] - model.particle_position[wings[:, 1]], axis=1)
+        lengths = point_distances(model.particle_position, wings[:, 0], wings[:, 1])
         self.tangle_reach = float(lengths.max()) if len(lengths) else 0.0
         self.rest_position = wp.array(model.particle_position.astype(np.float32), dtype=wp.vec3, device=device)
         self.boxes = TriangleBvh(wp, self.triangle_points, self.rest_position, device, block_dim)
@@ -130,11 +128,11 @@ class DeviceSelfCollision:
         after the search for tangles (``find_tangles``): every edge on a frame's first substep
         (``substep`` 0), and on the others the tangles it found. The points in several
         crossings then reach further (``kernels.self_collide.collide_deep_tangles``, up to
-        ``tangle_reach``, the longest edge [m]) before the moves are applied. Searched once a frame alone,
-        the bench's 32^2 sphere drape at 10 substeps (CPU) kept 13 of its 23 crossed edges and
-        the 64^2 one was clear of its 370 only from frame 19 (14 now); searching every edge every
-        substep cost 1.75x the frame (180 ms against 103 at 64^2; BENCHMARKS.md,
-        "Self-collision: a search for tangles")."""
+        ``tangle_reach``, the longest edge [m]) before the moves are applied. Searched once a
+        frame alone, the bench's 32^2 sphere drape at 10 substeps (CPU) kept 13 of its 23
+        crossed edges and the 64^2 one was clear of its 370 only from frame 19 (14 now);
+        searching every edge every substep cost 1.75x the frame (180 ms against 103 at 64^2;
+        BENCHMARKS.md, "Self-collision: a search for tangles")."""
         from .kernels import self_collide
 
         wp = self.wp

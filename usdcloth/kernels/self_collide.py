@@ -542,6 +542,11 @@ def collide_deep_tangles(
         if corners[0] == i or corners[1] == i or corners[2] == i:
             continue
         pair_untangle = pair_untangling_direction(untangle, corners, particle_untangle)
+        # collide_self's query meets this triangle: within its reach the pair is collide_self's,
+        # beyond it only a triangle of the other surface counts, so without g there is nothing here.
+        met = boxes_overlap(swept_lower, swept_upper, lowers[face], uppers[face])
+        if met and wp.length_sq(pair_untangle) == 0.0:
+            continue
         a, b, c = triangle_at(corners, particle_position)
         weights = closest_point_weights(x, a, b, c)
         closest = blend(weights, a, b, c)
@@ -550,8 +555,8 @@ def collide_deep_tangles(
         contact_reach = contact_distance + (moved + largest_move(a, b, c, a_previous, b_previous, c_previous))
         distance = wp.length(x - closest)
         if distance < contact_reach:
-            if boxes_overlap(swept_lower, swept_upper, lowers[face], uppers[face]):
-                continue  # collide_self's
+            if met:
+                continue
         else:
             if wp.length_sq(pair_untangle) == 0.0 or distance >= contact_reach + tangle_reach:
                 continue
