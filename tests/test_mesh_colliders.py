@@ -43,6 +43,22 @@ def test_point_falling_on_a_closed_box_mesh_rests_at_its_thickness_above_the_top
     np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.2], atol=2e-4)
 
 
+def test_points_resting_on_a_closed_mesh_a_hair_from_its_edge_stay_where_they_rest():
+    # Over the top face, 0.1-20 um inside its edge with the +x side: the two faces' distances
+    # tie to round-off and the query returns either. Pushed along the side face's normal (the
+    # point a hair behind its plane), 14 of these 64 went 2 cm sideways and slid off.
+    rng = np.random.default_rng(0)
+    count, thickness = 64, 0.02
+    starts = np.stack([0.5 - rng.uniform(1e-7, 2e-5, count), np.full(count, 0.5 + thickness),
+                       rng.uniform(-0.4, 0.4, count)], axis=1)
+    model = particle_model(list(starts), masses=[1.0] * count, velocities=[(0, 0, 0)] * count, gravity=G,
+                           thickness=thickness, colliders=[mesh_collider(*box_mesh())])
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    for _ in range(6):
+        solver.step_frame()
+        np.testing.assert_allclose(solver.positions(), starts, atol=1e-6)
+
+
 @pytest.mark.parametrize("start, expected", [
     ([0.1, 0.3, 0.0], [0.1, 0.5 + 0.02, 0.0]),   # nearest face: the top
     ([-0.45, 0.0, 0.1], [-0.5 - 0.02, 0.0, 0.1]),  # nearest face: -x

@@ -13,7 +13,7 @@ from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
-                    "wave": 0.01, "hanging_grid": 0.04, "props": 0.06, "stones": 0.085, "layers": 0.10}
+                    "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10}
 
 
 def mesh_signed_distance(collider, local, frame=0):

@@ -79,18 +79,27 @@ MESH_PASS_MAX_REGISTERS = 128
 
 
 @wp.func
-def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float, on_side: bool):
+def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float, on_side: bool,
+                      outside_closed_mesh: bool):
     """Unit vector from the surface towards the side the point belongs on (``side``
     times the face normal): the direction between the point and its closest point
-    (flipped when the point is on the wrong side) where that agrees with the face,
-    else the face normal times ``side`` (at edges and for points on the surface)."""
+    (flipped when the point is on the wrong side) where that agrees with the face or
+    ``outside_closed_mesh``, else the face normal times ``side`` (for points on the surface,
+    and at the edges of an open mesh).
+
+    ``outside_closed_mesh``: the point is outside a closed mesh by the mesh's own sign (the
+    angle-weighted normals of the closest feature), so p - closest is the way out wherever
+    it leans. At a convex edge the two faces' distances tie to round-off and the query may
+    return either; a point a hair behind the returned face's plane (over the other face)
+    would otherwise be pushed along that face's normal by the whole margin: sideways (the
+    props sample: 5 mm along a ramp's end face, 14% strain in one frame)."""
     d = p - closest
     if not on_side:
         d = -d
     length = wp.length(d)
     if length > 1.0e-9:
         n = d / length
-        if wp.dot(n, face_normal) * side > 0.0:
+        if wp.dot(n, face_normal) * side > 0.0 or outside_closed_mesh:
             return n
     return face_normal * side
 
@@ -232,7 +241,7 @@ def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
     if not over_face:
         return p, wp.vec3(0.0), 0.0, False
     face_normal = wp.mesh_eval_face_normal(mesh, face)
-    normal = outward_direction(p, closest, face_normal, side, wp.dot(p - closest, face_normal) * side >= 0.0)
+    normal = outward_direction(p, closest, face_normal, side, wp.dot(p - closest, face_normal) * side >= 0.0, False)
     depth = margin - wp.dot(p - closest, normal)
     if depth > 0.0:
         return p + normal * depth, normal, depth, True
@@ -291,7 +300,7 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
                 if side == 0.0:
                     side = 1.0
                 on_side = wp.dot(p - closest, face_normal) * side >= 0.0
-            normal = outward_direction(p, closest, face_normal, side, on_side)
+            normal = outward_direction(p, closest, face_normal, side, on_side, closed != 0 and on_side)
             separation = wp.dot(p - closest, normal)
             if separation < margin:
                 depth = margin - separation
@@ -318,7 +327,7 @@ def push_out_from_deep_inside(mesh: wp.uint64, p: wp.vec3, margin: float):
     deep = wp.mesh_query_point(mesh, p, NO_HIT)
     if deep.result and deep.sign < 0.0:
         closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
-        normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False)
+        normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False, False)
         depth = wp.length(closest - p) + margin
         return closest + normal * margin, normal * depth, normal, depth
     return p, wp.vec3(0.0), wp.vec3(0.0), 0.0
