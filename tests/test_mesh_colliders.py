@@ -43,10 +43,46 @@ def test_point_falling_on_a_closed_box_mesh_rests_at_its_thickness_above_the_top
     np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.2], atol=2e-4)
 
 
+def points_on_a_box_shell(count, half, distance, rng):
+    """``count`` points ``distance`` [m] (less up to 2 um) outside a cube of half extent ``half``,
+    over its faces, edges and corners, half of them within 30 um of a face's boundary."""
+    surface = rng.uniform(-half, half, (count, 3))
+    on_face = np.zeros((count, 3), bool)
+    for i, faces in enumerate(rng.integers(1, 4, count)):  # 1: a face, 2: an edge, 3: a corner
+        on_face[i, rng.choice(3, faces, replace=False)] = True
+    side = np.where(rng.uniform(size=(count, 3)) < 0.5, -1.0, 1.0)
+    near_boundary = ~on_face & (rng.uniform(size=(count, 3)) < 0.5)
+    surface = np.where(on_face, side * half, surface)
+    surface = np.where(near_boundary, np.sign(surface) * (half - rng.uniform(0, 3e-5, (count, 3))), surface)
+    outward = np.where(on_face, side, 0.0)
+    outward /= np.linalg.norm(outward, axis=1, keepdims=True)
+    return surface + outward * (distance - rng.uniform(0, 2e-6, (count, 1)))
+
+
+def test_points_resting_a_hair_inside_a_box_meshs_contact_distance_move_as_on_the_analytic_box():
+    # Over faces, edges and corners, many within 30 um of a face's boundary: at an edge or a
+    # corner the faces' distances tie to round-off and the query returns any of them. Pushed
+    # along the normal of a face the point lay a hair behind (over another face), 47 of these
+    # 1000 went the 2 cm contact distance sideways in a substep, up to 20 cm in the frame.
+    count, half, thickness = 1000, 0.5, 0.02
+    starts = points_on_a_box_shell(count, half, thickness, np.random.default_rng(0))
+
+    def one_frame(collider):
+        model = particle_model(list(starts), masses=[1.0] * count, velocities=[(0, 0, 0)] * count,
+                               gravity=(0, 0, 0), thickness=thickness, friction=0.0, colliders=[collider])
+        solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+        solver.step_frame()
+        return solver.positions().astype(float)
+
+    on_mesh = one_frame(mesh_collider(*box_mesh()))
+    on_box = one_frame(Collider("/Box", ColliderShape.BOX, np.eye(3), np.zeros(3), np.full(3, half), 0.0, 0.0))
+    assert np.linalg.norm(on_box - starts, axis=1).max() < 3e-5  # out to the contact distance, no further
+    np.testing.assert_allclose(on_mesh, on_box, atol=2e-6)
+
+
 def test_points_resting_on_a_closed_mesh_a_hair_from_its_edge_stay_where_they_rest():
-    # Over the top face, 0.1-20 um inside its edge with the +x side: the two faces' distances
-    # tie to round-off and the query returns either. Pushed along the side face's normal (the
-    # point a hair behind its plane), 14 of these 64 went 2 cm sideways and slid off.
+    # Over the top face, 0.1-20 um inside its edge with the +x side, under gravity: 14 of these
+    # 64 went 2 cm sideways and slid off when the side face's normal pushed them.
     rng = np.random.default_rng(0)
     count, thickness = 64, 0.02
     starts = np.stack([0.5 - rng.uniform(1e-7, 2e-5, count), np.full(count, 0.5 + thickness),
