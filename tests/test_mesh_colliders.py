@@ -146,6 +146,34 @@ def test_open_mesh_keeps_each_point_on_the_side_it_started_on():
     assert below[1] < -0.02 + 1e-4
 
 
+@pytest.mark.xfail(strict=True, reason="known gap (ACCURACY.md): an open mesh's side test is one face's plane")
+def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side():
+    # An open roof, a 90-degree ridge along z. Each point rests at the contact distance over one
+    # slope, within 30 um of the ridge, sliding slowly uphill along it. An open mesh keeps a
+    # point on the side of the returned face's plane that its start lay on; at the ridge the two
+    # faces' distances tie to round-off, and a start a hair behind the other face's plane is taken
+    # for that face's back: 50 of these 2000 are pushed through the roof and fall away.
+    roof = [(-0.5, 0, -0.5), (0, 0.5, -0.5), (0.5, 0, -0.5), (-0.5, 0, 0.5), (0, 0.5, 0.5), (0.5, 0, 0.5)]
+    rng = np.random.default_rng(0)
+    count, thickness, r = 2000, 0.02, np.sqrt(0.5)
+    slope = np.where(rng.uniform(size=count) < 0.5, -1.0, 1.0)  # -1: the -x slope, +1: the +x one
+    from_ridge = rng.uniform(0, 3e-5, count)
+    z = rng.uniform(-0.4, 0.4, count)
+    downhill = np.stack([slope * r, np.full(count, -r), np.zeros(count)], axis=1)
+    normal = np.stack([slope * r, np.full(count, r), np.zeros(count)], axis=1)
+    starts = (np.stack([np.zeros(count), np.full(count, 0.5), z], axis=1) + downhill * from_ridge[:, None]
+              + normal * (thickness - rng.uniform(0, 2e-6, (count, 1))))
+    velocities = -downhill * rng.uniform(0.005, 0.3, (count, 1))
+    model = particle_model(list(starts), masses=[1.0] * count, velocities=list(velocities), gravity=(0, 0, 0),
+                           thickness=thickness, friction=0.5,
+                           colliders=[mesh_collider(roof, [4, 4], [0, 3, 4, 1, 1, 4, 5, 2])])
+    assert not model.colliders[0].mesh_closed
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    solver.step_frame()
+    x = solver.positions().astype(float)
+    assert (x[:, 1] > 0.5 - np.abs(x[:, 0])).all()  # above the roof (and its planes beyond the eaves)
+
+
 def test_fast_point_never_tunnels_through_a_thin_closed_mesh():
     slab = mesh_collider(*box_mesh((1.0, 0.005, 1.0)))
     x, _ = settle([0.0, 0.5, 0.0], slab, frames=4, velocity=(0, -60.0, 0), thickness=0.0)
