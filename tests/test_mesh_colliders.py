@@ -6,7 +6,7 @@ from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, quad_grid
-from usdcloth.model import is_closed_mesh, particle_model
+from usdcloth.model import is_closed_mesh, orient_consistently, particle_model
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
@@ -28,6 +28,24 @@ def settle(start, collider, frames=24, velocity=(0, 0, 0), gravity=G, thickness=
     for _ in range(frames):
         solver.step_frame()
     return solver.positions()[0].astype(float), model
+
+
+def test_an_open_meshs_faces_are_oriented_consistently_and_a_consistent_one_is_left_as_it_is():
+    _, counts, indices = quad_grid(6, 5, 1.0, 1.0)
+    triangles = triangulate(counts, indices)
+    assert orient_consistently(triangles) is triangles
+    scrambled = triangles.copy()
+    reversed_ = np.random.default_rng(0).uniform(size=len(triangles)) < 0.5
+    scrambled[reversed_] = scrambled[reversed_][:, [0, 2, 1]]
+    oriented = orient_consistently(scrambled)
+    # Every shared edge runs one way in one triangle and the other way in the other: no
+    # directed edge twice; the first triangle keeps its winding, so all are as authored.
+    directed = np.stack([oriented.reshape(-1), np.roll(oriented, -1, axis=1).reshape(-1)], axis=1)
+    assert len(np.unique(directed, axis=0)) == len(directed)
+    np.testing.assert_array_equal(oriented, triangles if not reversed_[0] else triangles[:, [0, 2, 1]])
+    # Two separate pieces are each oriented on their own.
+    two = np.concatenate([scrambled, scrambled + triangles.max() + 1])
+    assert (orient_consistently(two)[:len(scrambled)] == oriented).all()
 
 
 def test_box_mesh_is_closed_and_a_grid_is_not():
@@ -146,13 +164,14 @@ def test_open_mesh_keeps_each_point_on_the_side_it_started_on():
     assert below[1] < -0.02 + 1e-4
 
 
-@pytest.mark.xfail(strict=True, reason="known gap (ACCURACY.md): an open mesh's side test is one face's plane")
-def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side():
-    # An open roof, a 90-degree ridge along z. Each point rests at the contact distance over one
-    # slope, within 30 um of the ridge, sliding slowly uphill along it. An open mesh keeps a
-    # point on the side of the returned face's plane that its start lay on; at the ridge the two
-    # faces' distances tie to round-off, and a start a hair behind the other face's plane is taken
-    # for that face's back: 50 of these 2000 are pushed through the roof and fall away.
+@pytest.mark.parametrize("second_slope", [[1, 4, 5, 2], [1, 2, 5, 4]], ids=["as one surface", "reversed"])
+def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side(second_slope):
+    # An open roof, a 90-degree ridge along z (its second slope authored either way round: the
+    # model orients an open mesh's faces consistently). Each point rests at the contact distance
+    # over one slope, within 30 um of the ridge, sliding slowly uphill along it. At the ridge the
+    # two faces' distances tie to round-off; when a point's side was that of the returned face's
+    # plane, a start a hair behind the other face's plane read as its back, and 50 of these 2000
+    # were pushed through the roof and fell away.
     roof = [(-0.5, 0, -0.5), (0, 0.5, -0.5), (0.5, 0, -0.5), (-0.5, 0, 0.5), (0, 0.5, 0.5), (0.5, 0, 0.5)]
     rng = np.random.default_rng(0)
     count, thickness, r = 2000, 0.02, np.sqrt(0.5)
@@ -166,7 +185,7 @@ def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side():
     velocities = -downhill * rng.uniform(0.005, 0.3, (count, 1))
     model = particle_model(list(starts), masses=[1.0] * count, velocities=list(velocities), gravity=(0, 0, 0),
                            thickness=thickness, friction=0.5,
-                           colliders=[mesh_collider(roof, [4, 4], [0, 3, 4, 1, 1, 4, 5, 2])])
+                           colliders=[mesh_collider(roof, [4, 4], [0, 3, 4, 1] + second_slope)])
     assert not model.colliders[0].mesh_closed
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
     solver.step_frame()

@@ -477,10 +477,57 @@ def is_closed_mesh(triangles: np.ndarray) -> bool:
     return bool(len(counts)) and bool((counts == 2).all())
 
 
+def orient_consistently(triangles: np.ndarray) -> np.ndarray:
+    """The triangles (T, 3) with some reversed so that every edge two of them share runs one
+    way in one and the other way in the other (a consistently oriented surface), each
+    connected piece keeping the winding of its lowest-numbered triangle. Edges of one or of
+    three or more triangles join nothing; on a non-orientable piece (a Moebius strip) the
+    last edge reached stays inconsistent."""
+    triangles = np.asarray(triangles)
+    count = len(triangles)
+    if count == 0:
+        return triangles
+    tails = triangles.reshape(-1)
+    heads = np.roll(triangles, -1, axis=1).reshape(-1)
+    owner = np.repeat(np.arange(count), 3)
+    key = np.minimum(tails, heads).astype(np.int64) * (int(triangles.max()) + 1) + np.maximum(tails, heads)
+    order = np.argsort(key, kind="stable")
+    key, owner, forward = key[order], owner[order], (tails < heads)[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    sizes = np.diff(np.r_[starts, len(key)])
+    pairs = starts[sizes == 2]
+    first, second = owner[pairs], owner[pairs + 1]
+    # Two triangles running their shared edge the same way disagree: one of them reverses.
+    disagree = forward[pairs] == forward[pairs + 1]
+    if not disagree.any():
+        return triangles  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
+    neighbour_start, neighbour, order = edge_adjacency(np.stack([first, second], axis=1), count)
+    disagree_by_neighbour = np.concatenate([disagree, disagree])[order]
+    flip = np.full(count, -1, dtype=np.int8)
+    for seed in range(count):
+        if flip[seed] >= 0:
+            continue
+        flip[seed] = 0
+        stack = [seed]
+        while stack:
+            t = stack.pop()
+            for k in range(neighbour_start[t], neighbour_start[t + 1]):
+                other = neighbour[k]
+                if flip[other] < 0:
+                    flip[other] = flip[t] ^ int(disagree_by_neighbour[k])
+                    stack.append(other)
+    return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles)
+
+
 def _with_mesh_facts(collider: Collider) -> Collider:
+    """A mesh collider with ``mesh_closed`` set and, for an open mesh, its triangles oriented
+    consistently (``orient_consistently``): an open mesh's side of a point is the surface's
+    at its closest feature (angle-weighted normals), which needs neighbouring faces to agree."""
     if collider.shape != ColliderShape.MESH:
         return collider
-    return replace(collider, mesh_closed=is_closed_mesh(collider.mesh_triangles))
+    closed = is_closed_mesh(collider.mesh_triangles)
+    triangles = collider.mesh_triangles if closed else orient_consistently(collider.mesh_triangles)
+    return replace(collider, mesh_closed=closed, mesh_triangles=triangles)
 
 
 def build_model(scene: Scene, *, sort_within_colours: bool = False,

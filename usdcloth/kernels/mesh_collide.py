@@ -6,15 +6,18 @@ start and end positions are taken into the mesh's start and end frames and
 the relative motion is what is tested. Per point and mesh:
 
 1. Swept test: a ray along the relative motion p_prev -> p, for a move longer
-   than ``margin`` or one that ends inside (or across the nearest face of an
-   open mesh). Hitting the front of a face (or either side of an open mesh)
+   than ``margin`` or one that ends inside (or, for an open mesh, on the other
+   side from its start). Hitting the front of a face (or either side of an open mesh)
    within the motion means the point crossed the surface: it is put back on
    the side it came from, onto the face's plane offset by ``margin``, keeping
    its tangential motion. Nothing tunnels, however fast the collider.
 2. Proximity: the closest point c within ``margin``; the point is pushed to
    distance ``margin`` along the outward direction (for a closed mesh, the
    side is the mesh's inside/outside sign; for an open mesh, the side the
-   point started on).
+   point started on). Both sides are the sign of the angle-weighted normals at
+   the closest feature (``wp.mesh_query_point_sign_normal``), a surface's own
+   side at an edge, where one face's plane is not; the model orients an open
+   mesh's faces consistently for it (``model.orient_consistently``).
 3. Inside a closed mesh: only a point that starts the run intersecting can be
    there (afterwards the swept test stops every crossing), so in the first
    frame a solver steps, before each pass, a point inside the mesh's bounds and
@@ -80,26 +83,26 @@ MESH_PASS_MAX_REGISTERS = 128
 
 @wp.func
 def outward_direction(p: wp.vec3, closest: wp.vec3, face_normal: wp.vec3, side: float, on_side: bool,
-                      outside_closed_mesh: bool):
+                      on_side_by_normals: bool):
     """Unit vector from the surface towards the side the point belongs on (``side``
     times the face normal): the direction between the point and its closest point
     (flipped when the point is on the wrong side) where that agrees with the face or
-    ``outside_closed_mesh``, else the face normal times ``side`` (for points on the surface,
-    and at the edges of an open mesh).
+    ``on_side_by_normals``, else the face normal times ``side`` (for points on the surface).
 
-    ``outside_closed_mesh``: the point is outside a closed mesh by the mesh's own sign (the
-    angle-weighted normals of the closest feature), so p - closest is the way out wherever
-    it leans. At a convex edge the two faces' distances tie to round-off and the query may
-    return either; a point a hair behind the returned face's plane (over the other face)
-    would otherwise be pushed along that face's normal by the whole margin: sideways (the
-    props sample: 5 mm along a ramp's end face, 14% strain in one frame)."""
+    ``on_side_by_normals``: the point is on its side of the mesh by the mesh's own sign (the
+    angle-weighted normals of the closest feature: outside a closed mesh, or an open one's
+    side its start lay on), so p - closest is the way out wherever it leans. At a convex edge
+    the two faces' distances tie to round-off and the query may return either; a point a
+    hair behind the returned face's plane (over the other face) would otherwise be pushed
+    along that face's normal by the whole margin: sideways (the props sample: 5 mm along a
+    ramp's end face, 14% strain in one frame)."""
     d = p - closest
     if not on_side:
         d = -d
     length = wp.length(d)
     if length > 1.0e-9:
         n = d / length
-        if wp.dot(n, face_normal) * side > 0.0 or outside_closed_mesh:
+        if wp.dot(n, face_normal) * side > 0.0 or on_side_by_normals:
             return n
     return face_normal * side
 
@@ -249,6 +252,25 @@ def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
 
 
 @wp.func
+def open_mesh_start_side(mesh: wp.uint64, p_previous: wp.vec3, closest: wp.vec3, face_normal: wp.vec3,
+                         reach: float):
+    """The side of an open mesh that a point's start position p_previous [m] lies on, +1 for
+    its faces' front (the model orients an open mesh's faces consistently): the sign of the
+    angle-weighted normals at the start's own closest feature within ``reach`` [m], else the
+    side of the plane of the end's closest face (``closest``, ``face_normal``). One face's
+    plane is not the surface's side at a convex edge: the two faces' distances tie to
+    round-off there, and a start a hair behind the other face's plane read as that face's
+    back let a point sliding over a ridge through (tests/test_mesh_colliders.py)."""
+    start = wp.mesh_query_point_sign_normal(mesh, p_previous, reach)
+    if start.result:
+        return start.sign
+    side = wp.sign(wp.dot(p_previous - closest, face_normal))
+    if side == 0.0:
+        return 1.0
+    return side
+
+
+@wp.func
 def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.vec3, margin: float):
     """In the mesh's frame: return (pushed p, push of the start position, normal, depth,
     ``contact_code`` of the face pushed off, -1 for none)."""
@@ -269,12 +291,14 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     if query.result:
         closest = wp.mesh_eval_position(mesh, query.face, query.u, query.v)
         face_normal = wp.mesh_eval_face_normal(mesh, query.face)
+    # The side the point belongs on: outside a closed mesh; an open surface has no inside, so
+    # the side it started on.
+    side = float(1.0)
+    if query.result and closed == 0:
+        side = open_mesh_start_side(mesh, p_previous, closest, face_normal, margin + travel + SWEEP_BACKOFF)
     sweep = travel > margin
     if travel > 0.0 and not sweep and query.result:
-        if closed != 0:
-            sweep = query.sign < 0.0
-        else:
-            sweep = wp.dot(p_previous - closest, face_normal) * wp.dot(p - closest, face_normal) <= 0.0
+        sweep = query.sign != side
     crossed = False
     if sweep:
         direction = motion / travel
@@ -291,16 +315,8 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
             code = contact_code(ray.face, side)
     if not crossed:
         if query.result:
-            # A closed mesh's points belong outside; an open surface has no inside,
-            # so a point belongs on the side it started on.
-            side = float(1.0)
-            on_side = query.sign > 0.0
-            if closed == 0:
-                side = wp.sign(wp.dot(p_previous - closest, face_normal))
-                if side == 0.0:
-                    side = 1.0
-                on_side = wp.dot(p - closest, face_normal) * side >= 0.0
-            normal = outward_direction(p, closest, face_normal, side, on_side, closed != 0 and on_side)
+            on_side = query.sign == side
+            normal = outward_direction(p, closest, face_normal, side, on_side, on_side)
             separation = wp.dot(p - closest, normal)
             if separation < margin:
                 depth = margin - separation
