@@ -252,22 +252,34 @@ def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
 
 
 @wp.func
-def open_mesh_start_side(mesh: wp.uint64, p_previous: wp.vec3, closest: wp.vec3, face_normal: wp.vec3,
-                         reach: float):
-    """The side of an open mesh that a point's start position p_previous [m] lies on, +1 for
-    its faces' front (the model orients an open mesh's faces consistently): the sign of the
-    angle-weighted normals at the start's own closest feature within ``reach`` [m], else the
-    side of the plane of the end's closest face (``closest``, ``face_normal``). One face's
-    plane is not the surface's side at a convex edge: the two faces' distances tie to
-    round-off there, and a start a hair behind the other face's plane read as that face's
-    back let a point sliding over a ridge through (tests/test_mesh_colliders.py)."""
-    start = wp.mesh_query_point_sign_normal(mesh, p_previous, reach)
-    if start.result:
-        return start.sign
-    side = wp.sign(wp.dot(p_previous - closest, face_normal))
+def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_previous: wp.vec3,
+                    closest: wp.vec3, face_normal: wp.vec3, reach: float):
+    """For a point near an open mesh, at p [m] at the end of its move from p_previous, p's
+    closest point ``closest`` on face ``face`` (normal ``face_normal``; ``end_sign`` the
+    query's angle-weighted sign at p): (the side its start lies on, +1 for the faces' front;
+    whether p is on that side; whether both come from the angle-weighted normals).
+
+    Where p and p_previous both lie over the face's inside, that face's plane is the surface's
+    side for both. Elsewhere (near the face's edges) the start's side is the sign of the
+    angle-weighted normals at its own closest feature, within ``reach`` [m], and p's is
+    ``end_sign`` (the model orients an open mesh's faces consistently, so that a front is
+    every face's). At a convex edge one face's plane is not the surface's side: the two faces'
+    distances tie to round-off there, and a start a hair behind the other face's plane read
+    as that face's back let a point sliding over a ridge through (tests/test_mesh_colliders.py)."""
+    a = wp.mesh_get_point(mesh, 3 * face)
+    b = wp.mesh_get_point(mesh, 3 * face + 1)
+    c = wp.mesh_get_point(mesh, 3 * face + 2)
+    end_nearest, end_over = closest_point_on_triangle(p, a, b, c)
+    start_nearest, start_over = closest_point_on_triangle(p_previous, a, b, c)
+    start_offset = wp.dot(p_previous - closest, face_normal)
+    if not (end_over and start_over):
+        start = wp.mesh_query_point_sign_normal(mesh, p_previous, reach)
+        if start.result:
+            return start.sign, end_sign == start.sign, True
+    side = wp.sign(start_offset)
     if side == 0.0:
-        return 1.0
-    return side
+        side = 1.0
+    return side, wp.dot(p - closest, face_normal) * side >= 0.0, False
 
 
 @wp.func
@@ -294,11 +306,16 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     # The side the point belongs on: outside a closed mesh; an open surface has no inside, so
     # the side it started on.
     side = float(1.0)
+    on_side = query.sign > 0.0
+    by_normals = closed != 0
     if query.result and closed == 0:
-        side = open_mesh_start_side(mesh, p_previous, closest, face_normal, margin + travel + SWEEP_BACKOFF)
+        side, on_side, by_normals = open_mesh_sides(mesh, query.face, query.sign, p, p_previous, closest,
+                                                    face_normal, margin + travel + SWEEP_BACKOFF)
     sweep = travel > margin
     if travel > 0.0 and not sweep and query.result:
-        sweep = query.sign != side
+        sweep = not on_side
+        if not by_normals:
+            sweep = wp.dot(p_previous - closest, face_normal) * wp.dot(p - closest, face_normal) <= 0.0
     crossed = False
     if sweep:
         direction = motion / travel
@@ -315,8 +332,7 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
             code = contact_code(ray.face, side)
     if not crossed:
         if query.result:
-            on_side = query.sign == side
-            normal = outward_direction(p, closest, face_normal, side, on_side, on_side)
+            normal = outward_direction(p, closest, face_normal, side, on_side, by_normals and on_side)
             separation = wp.dot(p - closest, normal)
             if separation < margin:
                 depth = margin - separation
