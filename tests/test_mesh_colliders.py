@@ -6,7 +6,7 @@ from conftest import add_grid_cloth, add_mesh, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, quad_grid
-from usdcloth.model import is_closed_mesh, orient_consistently, particle_model
+from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
@@ -55,9 +55,19 @@ def test_box_mesh_is_closed_and_a_grid_is_not():
     assert not is_closed_mesh(triangulate(counts, indices))
 
 
-def test_point_falling_on_a_closed_box_mesh_rests_at_its_thickness_above_the_top():
-    x, model = settle([0.1, 1.0, -0.2], mesh_collider(*box_mesh()))
+@pytest.mark.parametrize("faces", ["as authored", "inside out", "two reversed"])
+def test_point_falling_on_a_closed_box_mesh_rests_at_its_thickness_above_the_top(faces):
+    # Inside out (every face reversed, its normals pointing in), the box caught the point inside
+    # it, resting on its floor at y = -0.48, before the model turned a closed mesh's faces out.
+    points, counts, indices = box_mesh()
+    quads = np.asarray(indices).reshape(-1, 4)
+    if faces == "inside out":
+        quads = quads[:, ::-1]
+    elif faces == "two reversed":
+        quads[[2, 4]] = quads[[2, 4], ::-1]
+    x, model = settle([0.1, 1.0, -0.2], mesh_collider(points, counts, quads.reshape(-1)))
     assert model.colliders[0].mesh_closed
+    assert enclosed_volume(model.colliders[0].mesh_points, model.colliders[0].mesh_triangles) == pytest.approx(1.0)
     np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.2], atol=2e-4)
 
 

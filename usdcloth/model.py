@@ -519,14 +519,26 @@ def orient_consistently(triangles: np.ndarray) -> np.ndarray:
     return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles)
 
 
+def enclosed_volume(points: np.ndarray, triangles: np.ndarray) -> float:
+    """The signed volume [m^3] a closed surface encloses, sum over triangles of a . (b x c) / 6:
+    positive where its faces wind counter-clockwise seen from outside (their normals point out)."""
+    a, b, c = (np.asarray(points, dtype=np.float64)[triangles[:, k]] for k in range(3))
+    return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
+
+
 def _with_mesh_facts(collider: Collider) -> Collider:
-    """A mesh collider with ``mesh_closed`` set and, for an open mesh, its triangles oriented
-    consistently (``orient_consistently``): an open mesh's side of a point is the surface's
-    at its closest feature (angle-weighted normals), which needs neighbouring faces to agree."""
+    """A mesh collider with ``mesh_closed`` set and its triangles oriented consistently
+    (``orient_consistently``), a closed mesh's outwards (a positive ``enclosed_volume``, at its
+    first frame's points; one of several shells is turned with the rest): the side of a point is
+    the sign of the angle-weighted normals at its closest feature, which needs neighbouring faces
+    to agree and, for a closed mesh's inside, to point out. A closed mesh authored inside out
+    (every face reversed) caught a falling point inside it, on its floor."""
     if collider.shape != ColliderShape.MESH:
         return collider
     closed = is_closed_mesh(collider.mesh_triangles)
-    triangles = collider.mesh_triangles if closed else orient_consistently(collider.mesh_triangles)
+    triangles = orient_consistently(collider.mesh_triangles)
+    if closed and enclosed_volume(collider.mesh_points, triangles) < 0.0:
+        triangles = triangles[:, [0, 2, 1]]
     return replace(collider, mesh_closed=closed, mesh_triangles=triangles)
 
 
