@@ -468,13 +468,24 @@ def movable_points_only(constraint_points: np.ndarray, inv_mass: np.ndarray) -> 
     return points
 
 
+def _triangle_edges(triangles: np.ndarray):
+    """The triangles' (T > 0, 3) edges grouped by undirected edge: (owner, forward, starts, sizes),
+    the 3T triangle sides sorted by edge, each side's triangle and whether it runs from the lower
+    point to the higher, where each edge's run of sides starts and how many share it."""
+    tails = triangles.reshape(-1)
+    heads = np.roll(triangles, -1, axis=1).reshape(-1)
+    key = np.minimum(tails, heads).astype(np.int64) * (int(triangles.max()) + 1) + np.maximum(tails, heads)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    sizes = np.diff(np.r_[starts, len(key)])
+    return np.repeat(np.arange(len(triangles)), 3)[order], (tails < heads)[order], starts, sizes
+
+
 def is_closed_mesh(triangles: np.ndarray) -> bool:
     """True when every edge is shared by exactly two triangles (a watertight surface)."""
-    triangles = np.asarray(triangles, dtype=np.int64)
-    lo = np.minimum(triangles, np.roll(triangles, -1, axis=1)).reshape(-1)
-    hi = np.maximum(triangles, np.roll(triangles, -1, axis=1)).reshape(-1)
-    _, counts = np.unique(lo * (int(triangles.max()) + 1) + hi, return_counts=True)
-    return bool(len(counts)) and bool((counts == 2).all())
+    triangles = np.asarray(triangles)
+    return len(triangles) > 0 and bool((_triangle_edges(triangles)[3] == 2).all())
 
 
 def orient_consistently(triangles: np.ndarray) -> np.ndarray:
@@ -487,14 +498,7 @@ def orient_consistently(triangles: np.ndarray) -> np.ndarray:
     count = len(triangles)
     if count == 0:
         return triangles
-    tails = triangles.reshape(-1)
-    heads = np.roll(triangles, -1, axis=1).reshape(-1)
-    owner = np.repeat(np.arange(count), 3)
-    key = np.minimum(tails, heads).astype(np.int64) * (int(triangles.max()) + 1) + np.maximum(tails, heads)
-    order = np.argsort(key, kind="stable")
-    key, owner, forward = key[order], owner[order], (tails < heads)[order]
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    sizes = np.diff(np.r_[starts, len(key)])
+    owner, forward, starts, sizes = _triangle_edges(triangles)
     pairs = starts[sizes == 2]
     first, second = owner[pairs], owner[pairs + 1]
     # Two triangles running their shared edge the same way disagree: one of them reverses.

@@ -271,12 +271,11 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
     c = wp.mesh_get_point(mesh, 3 * face + 2)
     end_nearest, end_over = closest_point_on_triangle(p, a, b, c)
     start_nearest, start_over = closest_point_on_triangle(p_previous, a, b, c)
-    start_offset = wp.dot(p_previous - closest, face_normal)
     if not (end_over and start_over):
         start = wp.mesh_query_point_sign_normal(mesh, p_previous, reach)
         if start.result:
             return start.sign, end_sign == start.sign, True
-    side = wp.sign(start_offset)
+    side = wp.sign(wp.dot(p_previous - closest, face_normal))
     if side == 0.0:
         side = 1.0
     return side, wp.dot(p - closest, face_normal) * side >= 0.0, False
