@@ -10,7 +10,8 @@ DEVICE=${DEVICE:-cuda}; SIZES=${SIZES:-256,1024}; SAMPLES_LIST=${SAMPLES_LIST:-"
 PARTS=${PARTS:-"samples bench roofs device"}  # which of the four to run
 R=$PWD; S=$R/benchmarks/mesh_edges_ab; N=$OUT/caches; mkdir -p $N
 for seed in 1 2 3 4; do PYTHONPATH=/tmp/site python3 $S/nudge.py $R/samples/props.usda $R/samples/props_n$seed.usda 1e-6 $seed; done
-tree() { case $1 in old) echo $R/ab_old_pkg;; *) echo $R;; esac; }
+# OLD_PKG names the old tree (default ab_old_pkg); e.g. OLD_PKG=ab_prev_pkg for `git archive 0287d32`.
+tree() { case $1 in old) echo $R/${OLD_PKG:-ab_old_pkg};; *) echo $R;; esac; }
 # Each run from inside its tree: python -m puts the working folder's usdcloth first.
 for t in old new; do D=$(tree $t); [[ $PARTS == *samples* ]] || break
   for s in $SAMPLES_LIST; do
