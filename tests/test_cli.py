@@ -86,16 +86,18 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
     assert code == 0 and "collider /World/Rock: mesh at (0, 0.55, 0) m, 11760 triangles, closed; " in out
     code, out, _ = run_cli("inspect", SAMPLES / "wave.usda")
     assert code == 0 and "collider /World/Floor: mesh (deforming) at (0, 0, 0) m, 800 triangles, open; " in out
-    # A floor of two panels 1 cm apart, the second facing down: two fronts.
-    stage = new_stage(tmp_path / "in.usda", frames=(1, 4))
-    add_grid_cloth(stage, "/World/Cloth", 4, 4)
-    flat = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], dtype=float)
-    points = np.concatenate([flat, flat + [1.01, 0, 0]])
-    add_mesh(stage, "/World/Floor", points, [4, 4], [0, 3, 2, 1, 4, 5, 6, 7], cloth=False).GetPrim().ApplyAPI(
-        "ClothColliderAPI")
-    stage.GetRootLayer().Save()
-    code, out, _ = run_cli("inspect", tmp_path / "in.usda")
-    assert code == 0 and "4 triangles, open, 2 pieces, each with a front of its own; " in out
+    # A floor of two panels 1 cm apart, the second facing down: two fronts. 1 mm apart, inside the
+    # cloth's 5 mm contact distance, they are one surface (model.joined_across_gaps).
+    for gap, form in [(0.01, "open, 2 pieces, each with a front of its own; "), (0.001, "open; ")]:
+        stage = new_stage(tmp_path / f"in_{gap}.usda", frames=(1, 4))
+        add_grid_cloth(stage, "/World/Cloth", 4, 4)
+        flat = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]], dtype=float)
+        points = np.concatenate([flat, flat + [1.0 + gap, 0, 0]])
+        add_mesh(stage, "/World/Floor", points, [4, 4], [0, 3, 2, 1, 4, 5, 6, 7], cloth=False).GetPrim().ApplyAPI(
+            "ClothColliderAPI")
+        stage.GetRootLayer().Save()
+        code, out, _ = run_cli("inspect", tmp_path / f"in_{gap}.usda")
+        assert code == 0 and f"4 triangles, {form}" in out, gap
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

@@ -8,7 +8,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
 from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model, piece_labels
-from usdcloth.model import orient_shells_outwards, triangle_pieces, winding_number
+from usdcloth.model import boundary_sides, joined_across_gaps, oriented_across_seams, orient_shells_outwards
+from usdcloth.model import triangle_pieces, winding_number
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
@@ -74,6 +75,67 @@ def test_a_meshs_pieces_are_joined_by_edges_two_triangles_share_running_opposite
     scrambled[::3] = scrambled[::3][:, [0, 2, 1]]
     assert len(np.unique(triangle_pieces(scrambled))) > 1
     assert (triangle_pieces(orient_consistently(scrambled)) == 0).all()
+
+
+def panel(columns: int, rows: int, corner, along, across, facing_up: bool = True):
+    """A flat panel of columns x rows points from ``corner`` [m], ``along`` and ``across`` its
+    sides [m], as (points, triangles); facing ``along x across``, or the other way."""
+    grid, counts, indices = quad_grid(columns, rows, 1.0, 1.0)
+    u, v = grid[:, 0] + 0.5, 0.5 - grid[:, 1]  # 0..1 each way
+    points = np.asarray(corner, float) + u[:, None] * np.asarray(along, float) + v[:, None] * np.asarray(across, float)
+    triangles = triangulate(counts, indices)
+    corners = points[triangles]
+    up = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]) @ np.cross(along, across) > 0
+    triangles = np.where(up[:, None] == facing_up, triangles, triangles[:, [0, 2, 1]])
+    return points, triangles
+
+
+def panels(*parts):
+    """The panels (points, triangles) as one mesh."""
+    offsets = np.cumsum([0] + [len(p) for p, _ in parts])
+    return np.concatenate([p for p, _ in parts]), np.concatenate([t + o for (_, t), o in zip(parts, offsets)])
+
+
+def test_a_meshs_boundary_is_the_sides_no_other_triangle_shares():
+    _, triangles = panel(4, 3, (0, 0, 0), (1, 0, 0), (0, 0, -1))  # 3 x 2 quads: 10 boundary edges
+    sides = boundary_sides(triangles)
+    ends = np.sort(np.stack([triangles.reshape(-1)[sides], np.roll(triangles, -1, axis=1).reshape(-1)[sides]]), axis=0)
+    rim = {(0, 1), (1, 2), (2, 3), (8, 9), (9, 10), (10, 11), (0, 4), (4, 8), (3, 7), (7, 11)}  # points row by row
+    assert len(sides) == 10 and set(map(tuple, ends.T.tolist())) == rim
+
+
+@pytest.mark.parametrize("second_up", [True, False], ids=["as-the-first", "upside-down"])
+@pytest.mark.parametrize("rows", [5, 8], ids=["same-points", "other-points"])
+def test_two_panels_a_hair_apart_are_joined_and_turned_to_agree_within_the_gap(second_up, rows):
+    # Two 1 m floor panels facing +y, the second 1 mm beyond the first along x, its points along
+    # the seam the first's (5) or others (8: every edge beside a longer or shorter one).
+    first = panel(5, 5, (0, 0, 0), (1, 0, 0), (0, 0, -1))
+    second = panel(5, rows, (1.001, 0, 0), (1, 0, 0), (0, 0, -1), facing_up=second_up)
+    points, triangles = panels(first, second)
+    count = len(first[1])
+    for gap, joined in [(0.005, True), (0.0005, False)]:
+        oriented, pieces = oriented_across_seams(points, triangles, gap)
+        assert (pieces == 0).all() if joined else (pieces[:count] == 0).all() and (pieces[count:] == count).all()
+        corners = points[oriented]
+        up = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 1] > 0
+        assert up[:count].all() and (up[count:].all() if joined or second_up else not up[count:].any())
+
+
+def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
+    # A box's top and side as two panels 1 mm apart at their edge (a 90-degree corner: joined),
+    # the side authored facing in (turned out with the top); a second floor 3 mm below the first,
+    # its edges beside the first's but its face on the first's (stacked: not one surface).
+    top = panel(4, 4, (0, 1, 0), (1, 0, 0), (0, 0, -1))  # facing +y
+    side = panel(4, 4, (1.001, 0.999, 0), (0, -1, 0), (0, 0, -1), facing_up=False)  # facing -x
+    points, triangles = panels(top, side)
+    oriented, pieces = oriented_across_seams(points, triangles, 0.005)
+    assert (pieces == 0).all()
+    corners = points[oriented]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    assert (normals[:len(top[1]), 1] > 0).all() and (normals[len(top[1]):, 0] > 0).all()
+    below = panel(4, 4, (0, 0.997, 0), (1, 0, 0), (0, 0, -1))
+    turned, pieces = joined_across_gaps(*panels(top, below), triangle_pieces(panels(top, below)[1]), 0.005)
+    assert not turned.any() and len(np.unique(pieces)) == 2
 
 
 def test_box_mesh_is_closed_and_a_grid_is_not():
@@ -277,13 +339,14 @@ def corrugated_roof_height(x):
     return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
 
 
-def corrugated_roof_stage(path, panels: bool = False) -> str:
+def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0) -> str:
     """A stage (saved at ``path``, returned as a string) of an open 2 m roof of 16 x 16 quads,
     ``corrugated_roof_height``, with a 1 m 32 x 32 cloth 0.3 m above it, frames 1-12. With
-    ``panels`` each slope is a panel of its own points, meeting the next at coincident ones."""
+    ``panels`` each slope is a panel of its own points, meeting the next at coincident ones or,
+    each narrowed by ``gap`` [m] across, that far apart along x at every ridge and valley."""
     stage = new_stage(path, frames=(1, 12))
     if panels:  # 16 slopes of 2 x 17 points, 16 quads each
-        points, counts, indices = quad_grid(2, 17, 0.125, 2.0)
+        points, counts, indices = quad_grid(2, 17, 0.125 - gap, 2.0)
         points = np.concatenate([points + [-0.9375 + 0.125 * k, 0, 0] for k in range(16)])
         counts = np.tile(counts, 16)
         indices = np.concatenate([np.asarray(indices) + 34 * k for k in range(16)])
@@ -300,16 +363,22 @@ def corrugated_roof_stage(path, panels: bool = False) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("panels", [False, True], ids=["one-piece", "a-panel-a-slope"])
-def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels):
+@pytest.mark.parametrize("panels, gap", [(False, 0.0), (True, 0.0), (True, 0.0005), (True, 0.002)],
+                         ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart"])
+def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap):
     # An open 2 m roof of 16 x 16 quads, its ridges and valleys on the grid lines so that the
     # triangle wave is the mesh exactly; a 1 m, 32 x 32 cloth dropped onto it from 0.3 m, as a
     # user would (simulate, the scene's defaults). Where an open mesh took a point's side from
     # the returned face's plane, three points by the cloth's corner slid over the ridge at
     # x = 0.375 at frame 8 and went 2.6 cm through (5111c67, at any roof resolution tried and
     # from starts up to 1e-4 m apart).
-    # Each slope a panel of its own points: they meet at coincident points, taken as one.
-    simulate(corrugated_roof_stage(tmp_path / "in.usda", panels), str(tmp_path / "out.usdc"), device="cpu")
+    # Each slope a panel of its own points: they meet at coincident points, taken as one. Panels
+    # 0.5 or 2 mm apart at every ridge and valley (inside the 5 mm contact distance) are joined
+    # across the gap (model.joined_across_gaps); before, the points by the corner went 2.6 cm
+    # through there, as on the one-piece roof at 5111c67, and with the panels joined but the swept
+    # ray taking a face met from behind through the 2 mm gap as a crossing, one went 1.3 cm through.
+    stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap)
+    simulate(stage, str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     cloth = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))
     lowest = []
@@ -317,7 +386,9 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
         world = np.array(cloth.GetPointsAttr().Get(time), dtype=float) @ [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
         lowest.append((world[:, 1] + 0.3 - corrugated_roof_height(world[:, 0])).min())
     assert lowest[-1] < 0.02  # landed on it
-    assert min(lowest) > 0.005 - 1e-4  # the contact distance (the cloth's default thickness)
+    # The contact distance (the cloth's default thickness), from the panels' edges over a gap:
+    # a point 5 mm from both edges of a 2 mm gap at a ridge is 3.9 mm above its apex.
+    assert min(lowest) > 0.005 - gap - 1e-4
 
 
 def test_an_open_meshs_start_sides_from_contacts_give_the_points_the_second_query_gives(tmp_path):
@@ -350,8 +421,9 @@ def test_points_sliding_across_the_seam_of_two_floor_panels_stay_on_them(gap, fl
     # second one authored facing down or as the first; 20 points thrown along +x at 0.5-1.45 m/s,
     # resting at the contact distance, no friction, slide over the seam. Taken from the first
     # panel, a start's side said nothing of the upside-down one: every point that crossed onto it
-    # fell through (0287d32, to y = -2.09 m). Touching, the panels are oriented as one surface
-    # (their coincident points taken as one); apart, each piece keeps its own front.
+    # fell through (0287d32, to y = -2.09 m). Touching (their coincident points taken as one) or
+    # 1 mm apart (inside the 5 mm contact distance: model.joined_across_gaps), the panels are
+    # oriented as one surface.
     points, counts, indices = quad_grid(9, 9, 1.0, 1.0)
     panel = triangulate(counts, indices)[:, [0, 2, 1]]  # laid in XZ, facing +y
     flat = points[:, [0, 2, 1]].astype(float)
@@ -364,11 +436,10 @@ def test_points_sliding_across_the_seam_of_two_floor_panels_stay_on_them(gap, fl
     model = particle_model(starts, masses=[1.0] * 20, velocities=[[0.5 + 0.05 * k, 0, 0] for k in range(20)],
                            gravity=G, thickness=thickness, friction=0.0, colliders=[floor])
     built = model.colliders[0]
-    assert len(np.unique(built.mesh_pieces)) == (1 if gap == 0.0 else 2)
-    if gap == 0.0:  # turned to face up with the first
-        corners = built.mesh_points[built.mesh_triangles]
-        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-        assert (normals[:, 1] > 0).all()
+    assert len(np.unique(built.mesh_pieces)) == 1
+    corners = built.mesh_points[built.mesh_triangles]  # turned to face up with the first
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    assert (normals[:, 1] > 0).all()
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
     solver.colliders.start_sides_from_contacts = sides_from_contacts
     for frame in range(12):

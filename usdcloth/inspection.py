@@ -20,21 +20,25 @@ _DIMENSION_NAMES = {
 }
 
 
-def _mesh_form(points: np.ndarray, triangles: np.ndarray) -> str:
+def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float) -> str:
     """Closed or open, and in how many pieces: each piece of an open mesh has a front of its own
-    (``model.oriented_across_seams``), which the pass keeps points on from where they started."""
-    pieces = len(np.unique(oriented_across_seams(points, triangles)[1]))
+    (``model.oriented_across_seams``, pieces less than ``gap`` [m] apart joined), which the pass
+    keeps points on from where they started."""
+    pieces = len(np.unique(oriented_across_seams(points, triangles, gap)[1]))
     if is_closed_mesh(triangles):
         return "closed" + (f", {pieces} shells" if pieces > 1 else "")
     return "open" + (f", {pieces} pieces, each with a front of its own" if pieces > 1 else "")
 
 
-def _describe_collider(collider: Collider) -> str:
+def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
+    """One line on ``collider``; a mesh's pieces joined across gaps narrower than the contact
+    distance (``cloth_thickness`` [m], the thickest cloth's, plus the collider's), as the model does."""
     names = _DIMENSION_NAMES[collider.shape]
     dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
     centre = ", ".join(f"{v:.4g}" for v in collider.translation)
     if collider.shape == ColliderShape.MESH:
-        dims = f"{len(collider.mesh_triangles)} triangles, {_mesh_form(collider.mesh_points, collider.mesh_triangles)}"
+        form = _mesh_form(collider.mesh_points, collider.mesh_triangles, cloth_thickness + collider.thickness)
+        dims = f"{len(collider.mesh_triangles)} triangles, {form}"
     motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
     return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
@@ -67,7 +71,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
             + ("; self-collision" if cloth.self_collision else ""))
-    lines.extend(_describe_collider(c) for c in scene.colliders)
+    thickest = max((cloth.thickness for cloth in scene.cloths), default=0.0)
+    lines.extend(_describe_collider(c, thickest) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:
         try:

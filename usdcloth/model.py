@@ -472,6 +472,13 @@ def _triangle_edges(triangles: np.ndarray):
     """The triangles' (T > 0, 3) edges grouped by undirected edge: (owner, forward, starts, sizes),
     the 3T triangle sides sorted by edge, each side's triangle and whether it runs from the lower
     point to the higher, where each edge's run of sides starts and how many share it."""
+    sides, forward, starts, sizes = _sorted_sides(triangles)
+    return sides // 3, forward, starts, sizes
+
+
+def _sorted_sides(triangles: np.ndarray):
+    """``_triangle_edges`` with each sorted side as its index 3 t + k (corner k to corner k + 1 of
+    triangle t) instead of its triangle t."""
     tails = triangles.reshape(-1)
     heads = np.roll(triangles, -1, axis=1).reshape(-1)
     key = np.minimum(tails, heads).astype(np.int64) * (int(triangles.max()) + 1) + np.maximum(tails, heads)
@@ -479,7 +486,7 @@ def _triangle_edges(triangles: np.ndarray):
     key = key[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     sizes = np.diff(np.r_[starts, len(key)])
-    return np.repeat(np.arange(len(triangles)), 3)[order], (tails < heads)[order], starts, sizes
+    return order, (tails < heads)[order], starts, sizes
 
 
 def is_closed_mesh(triangles: np.ndarray) -> bool:
@@ -500,11 +507,19 @@ def orient_consistently(triangles: np.ndarray) -> np.ndarray:
         return triangles
     owner, forward, starts, sizes = _triangle_edges(triangles)
     pairs = starts[sizes == 2]
-    first, second = owner[pairs], owner[pairs + 1]
     # Two triangles running their shared edge the same way disagree: one of them reverses.
     disagree = forward[pairs] == forward[pairs + 1]
     if not disagree.any():
         return triangles  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
+    flip = _parities(count, owner[pairs], owner[pairs + 1], disagree)
+    return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles)
+
+
+def _parities(count: int, first: np.ndarray, second: np.ndarray, disagree: np.ndarray) -> np.ndarray:
+    """For ``count`` items joined in pairs (``first[k]``, ``second[k]``): each item's parity (count,)
+    int8, 0 or 1, differing across a pair where ``disagree[k]`` and equal where not, from a walk
+    out of each item not yet reached, which takes 0. A cycle of odd disagreement (a Moebius strip)
+    leaves the last pair the walk reaches unmet."""
     neighbour_start, neighbour, order = edge_adjacency(np.stack([first, second], axis=1), count)
     disagree_by_neighbour = np.concatenate([disagree, disagree])[order]
     flip = np.full(count, -1, dtype=np.int8)
@@ -520,7 +535,7 @@ def orient_consistently(triangles: np.ndarray) -> np.ndarray:
                 if flip[other] < 0:
                     flip[other] = flip[t] ^ int(disagree_by_neighbour[k])
                     stack.append(other)
-    return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles)
+    return flip
 
 
 def piece_labels(count: int, first: np.ndarray, second: np.ndarray) -> np.ndarray:
@@ -628,23 +643,101 @@ def welded_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return first[inverse.reshape(-1)][triangles]
 
 
-def oriented_across_seams(points: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def oriented_across_seams(points: np.ndarray, triangles: np.ndarray,
+                          gap: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """(triangles, pieces): ``orient_consistently`` and ``triangle_pieces`` over the mesh with
     coincident points taken as one (``welded_triangles``), the triangles themselves kept on
     their own points. Triangles whose corners coincide there keep their winding and a piece of
-    their own. A 1001 x 1001 grid (2M triangles): 3.2 s on the CPU machine."""
+    their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each other within
+    it are joined too, each turned to agree with the other (``joined_across_gaps``). A 1001 x
+    1001 grid (2M triangles): 3.2 s on the CPU machine."""
     welded = welded_triangles(points, triangles)
     whole = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
     kept = np.flatnonzero(whole)
     oriented = orient_consistently(welded[kept])
+    kept_pieces = triangle_pieces(oriented)
+    if gap > 0.0:
+        turned, kept_pieces = joined_across_gaps(points, oriented, kept_pieces, gap)
+        oriented = np.where(turned[:, None], oriented[:, [0, 2, 1]], oriented)
     flipped = np.zeros(len(triangles), dtype=bool)
     flipped[kept] = (oriented != welded[kept]).any(axis=1)
     pieces = np.arange(len(triangles), dtype=np.int32)
-    pieces[kept] = kept[triangle_pieces(oriented)]
+    pieces[kept] = kept[kept_pieces]
     return np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces
 
 
-def _with_mesh_facts(collider: Collider) -> Collider:
+def boundary_sides(triangles: np.ndarray) -> np.ndarray:
+    """The triangle sides (indices 3 t + k: corner k to corner k + 1 of triangle t) whose edge
+    no other side shares: the mesh's boundary."""
+    sides, _, starts, sizes = _sorted_sides(np.asarray(triangles))
+    return np.sort(sides[starts[sizes == 1]])
+
+
+def joined_across_gaps(points: np.ndarray, triangles: np.ndarray, pieces: np.ndarray,
+                       gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """(turned, pieces): of a consistently oriented mesh's triangles (T, 3) in ``pieces``
+    (``triangle_pieces``), which to reverse (T,) bool and the pieces (T,) int after joining each
+    two whose boundary edges run alongside each other within ``gap`` [m] (an edge of one beside
+    an edge of the other along half the shorter, their directions within 18 degrees, their faces
+    not folded onto each other: ``kernels/mesh_gaps.gap_partners``). A piece is turned where its
+    edges run the same way as the other's, by the majority of its edges beside that piece (a
+    tie joins nothing). Panels authored a hair apart (a roof built as a panel a slope, each a
+    millimetre short of the ridge) are then one surface to the pass, as panels meeting at
+    coincident points are (``oriented_across_seams``): the cloth cannot pass between them."""
+    triangles = np.asarray(triangles)
+    turned = np.zeros(len(triangles), dtype=bool)
+    piece_ids, compact = np.unique(pieces, return_inverse=True)
+    if len(piece_ids) < 2:
+        return turned, pieces
+    sides = boundary_sides(triangles)
+    owner, corner = sides // 3, sides % 3
+    points = np.asarray(points, dtype=np.float64)
+    tails = points[triangles[owner, corner]]
+    heads = points[triangles[owner, (corner + 1) % 3]]
+    others = points[triangles[owner, (corner + 2) % 3]]
+    along = heads - tails
+    along /= np.maximum(np.linalg.norm(along, axis=1), 1e-30)[:, None]
+    inwards = (others - tails) - np.einsum("ij,ij->i", others - tails, along)[:, None] * along
+    inwards /= np.maximum(np.linalg.norm(inwards, axis=1), 1e-30)[:, None]
+    side_piece = compact[owner]
+    partner, same_way = _gap_partners_compiled(tails, heads, inwards, side_piece, gap)
+    found = np.flatnonzero(partner >= 0)
+    if len(found) == 0:
+        return turned, pieces
+    first, second = side_piece[found], side_piece[partner[found]]
+    low, high = np.minimum(first, second), np.maximum(first, second)
+    pair, pair_index = np.unique(low.astype(np.int64) * len(piece_ids) + high, return_inverse=True)
+    votes = np.bincount(pair_index, weights=np.where(same_way[found] == 1, 1.0, -1.0), minlength=len(pair))
+    decided = votes != 0.0
+    low, high = pair[decided] // len(piece_ids), pair[decided] % len(piece_ids)
+    flip = _parities(len(piece_ids), low, high, votes[decided] > 0.0)
+    joined = piece_labels(len(piece_ids), low, high)
+    return flip[compact] == 1, piece_ids[joined[compact]].astype(pieces.dtype)
+
+
+def _gap_partners_compiled(tails: np.ndarray, heads: np.ndarray, inwards: np.ndarray, side_piece: np.ndarray,
+                           gap: float) -> tuple[np.ndarray, np.ndarray]:
+    """``kernels/mesh_gaps.gap_partners`` on the CPU: (partner, same_way) of each boundary edge."""
+    from .kernels import mesh_gaps
+    from .warp_runtime import init_warp
+
+    wp = init_warp()
+
+    def host(values, dtype):
+        return wp.array(np.ascontiguousarray(values, dtype=np.float32 if dtype == wp.vec3 else np.int32),
+                        dtype=dtype, device="cpu")
+
+    count = len(tails)
+    bvh = wp.Bvh(host(np.minimum(tails, heads), wp.vec3), host(np.maximum(tails, heads), wp.vec3))
+    partner, same_way = wp.zeros(count, dtype=int, device="cpu"), wp.zeros(count, dtype=int, device="cpu")
+    wp.launch(mesh_gaps.gap_partners, dim=count, device="cpu",
+              inputs=[host(tails, wp.vec3), host(heads, wp.vec3), host(inwards, wp.vec3), host(side_piece, int),
+                      bvh.id, float(gap)],
+              outputs=[partner, same_way])
+    return partner.numpy(), same_way.numpy()
+
+
+def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     """A mesh collider with ``mesh_closed`` set and its triangles oriented consistently
     (``orient_consistently``), a closed mesh's shells away from the solid they bound
     (``orient_shells_outwards``, at its first frame's points): the side of a point is
@@ -652,12 +745,16 @@ def _with_mesh_facts(collider: Collider) -> Collider:
     to agree and, for a closed mesh's inside, to point out. A closed mesh authored inside out
     (every face reversed) caught a falling point inside it, on its floor, as did one such box
     of two in one mesh while the mesh was turned as a whole. Faces meeting at coincident points
-    count as joined there (``oriented_across_seams``). ``mesh_pieces`` (``triangle_pieces``): an
-    open mesh's pass compares sides only within a piece (``mesh_collide.open_mesh_sides``)."""
+    count as joined there, as do pieces a gap narrower than the contact distance apart (the
+    cloth's largest ``cloth_thickness`` [m] plus the collider's: no point passes between them)
+    along their boundary edges (``oriented_across_seams``). ``mesh_pieces``
+    (``triangle_pieces``): an open mesh's pass compares sides only within a piece
+    (``mesh_collide.open_mesh_sides``)."""
     if collider.shape != ColliderShape.MESH:
         return collider
     closed = is_closed_mesh(collider.mesh_triangles)
-    triangles, pieces = oriented_across_seams(collider.mesh_points, collider.mesh_triangles)
+    triangles, pieces = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
+                                              gap=cloth_thickness + collider.thickness)
     if closed:
         triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles, pieces)
     return replace(collider, mesh_closed=closed, mesh_triangles=triangles, mesh_pieces=pieces)
@@ -828,6 +925,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]
     colour_level = level[order[offsets[:-1]]].astype(np.int64) if len(order) else np.zeros(0, dtype=np.int64)
+    thickest = max((cloth.thickness for cloth in scene.cloths), default=0.0)  # [m]
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
@@ -841,7 +939,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         constraint_compliance=compliance[order],
         constraint_kind=kind[order],
         colour_offsets=offsets,
-        colliders=[_with_mesh_facts(c) for c in scene.colliders],
+        colliders=[_with_mesh_facts(c, thickest) for c in scene.colliders],
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
@@ -966,7 +1064,7 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
         constraint_compliance=np.full(len(pairs), float(compliance)),
         constraint_kind=np.full(len(pairs), STRETCH, dtype=np.int8),
         colour_offsets=offsets,
-        colliders=[_with_mesh_facts(c) for c in colliders],
+        colliders=[_with_mesh_facts(c, float(thickness)) for c in colliders],
         gravity=np.asarray(gravity, dtype=np.float64),
         cloths=[ClothRange("/particles", 0, n)],
     )

@@ -17,7 +17,9 @@ the relative motion is what is tested. Per point and mesh:
    point started on). Both sides are the sign of the angle-weighted normals at
    the closest feature (``wp.mesh_query_point_sign_normal``), a surface's own
    side at an edge, where one face's plane is not; the model orients an open
-   mesh's faces consistently for it (``model.orient_consistently``).
+   mesh's faces consistently for it (``model.orient_consistently``), panels that
+   meet or lie within the contact distance of each other as one surface
+   (``model.oriented_across_seams``).
 3. Inside a closed mesh: only a point that starts the run intersecting can be
    there (afterwards the swept test stops every crossing), so in the first
    frame a solver steps, before each pass, a point inside the mesh's bounds and
@@ -157,6 +159,12 @@ def contact_code(face: int, side: float):
 
 
 @wp.func
+def side_of_code(code: int):
+    """The side (+1 the face's front, -1 its back) of a ``contact_code`` >= 0."""
+    return 1.0 - 2.0 * float(code % 2)
+
+
+@wp.func
 def clearance_of(state: int):
     """The clearance [m] a ``contact_state`` entry holds: for state <= -2, (-1 - state)
     micrometres; 0 for -1 (none known) and for a contact face (state >= 0)."""
@@ -241,7 +249,7 @@ def kept_face_contact(mesh: wp.uint64, code: int, p: wp.vec3, margin: float):
     if code < 0:
         return p, wp.vec3(0.0), 0.0, False
     face = code // 2
-    side = 1.0 - 2.0 * float(code - 2 * face)
+    side = side_of_code(code)
     # mesh_get_point takes a face-vertex index (it reads the mesh's index array itself).
     closest, over_face = closest_point_on_triangle(p, wp.mesh_get_point(mesh, 3 * face),
                                                    wp.mesh_get_point(mesh, 3 * face + 1),
@@ -290,7 +298,7 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
         piece = face_piece[face_start + face]
         if start_code >= 0:  # a code, so a face to look up
             if face_piece[face_start + start_code // 2] == piece:
-                known_side = 1.0 - 2.0 * float(start_code % 2)
+                known_side = side_of_code(start_code)
                 return known_side, end_sign == known_side, True
         start = wp.mesh_query_point_sign_normal(mesh, p_previous, reach)
         if start.result and face_piece[face_start + start.face] == piece:
@@ -343,6 +351,13 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     if sweep:
         direction = motion / travel
         ray = wp.mesh_query_ray(mesh, p_previous - direction * SWEEP_BACKOFF, direction, travel + SWEEP_BACKOFF)
+        # An open mesh's face met from behind, where a pass put the start in front of that
+        # piece: the ray went under the face's edge (through a gap between panels joined as one,
+        # model.joined_across_gaps), not through the surface; the push below keeps the side.
+        if ray.result and closed == 0 and start_code >= 0:
+            if face_piece[face_start + ray.face] == face_piece[face_start + start_code // 2]:
+                if wp.sign(ray.sign) != side_of_code(start_code):
+                    ray.result = False
         if ray.result and (ray.sign > 0.0 or closed == 0):
             side = wp.sign(ray.sign)
             normal = ray.normal * side
