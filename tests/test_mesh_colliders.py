@@ -114,7 +114,8 @@ def test_two_panels_a_hair_apart_are_joined_and_turned_to_agree_within_the_gap(s
     points, triangles = panels(first, second)
     count = len(first[1])
     for gap, joined in [(0.005, True), (0.0005, False)]:
-        oriented, pieces = oriented_across_seams(points, triangles, gap)
+        oriented, pieces, welded = oriented_across_seams(points, triangles, gap)
+        assert (welded[:count] == 0).all() and (welded[count:] == count).all()
         assert (pieces == 0).all() if joined else (pieces[:count] == 0).all() and (pieces[count:] == count).all()
         corners = points[oriented]
         up = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 1] > 0
@@ -128,7 +129,7 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     top = panel(4, 4, (0, 1, 0), (1, 0, 0), (0, 0, -1))  # facing +y
     side = panel(4, 4, (1.001, 0.999, 0), (0, -1, 0), (0, 0, -1), facing_up=False)  # facing -x
     points, triangles = panels(top, side)
-    oriented, pieces = oriented_across_seams(points, triangles, 0.005)
+    oriented, pieces, _ = oriented_across_seams(points, triangles, 0.005)
     assert (pieces == 0).all()
     corners = points[oriented]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -389,6 +390,33 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # The contact distance (the cloth's default thickness), from the panels' edges over a gap:
     # a point 5 mm from both edges of a 2 mm gap at a ridge is 3.9 mm above its apex.
     assert min(lowest) > 0.005 - gap - 1e-4
+
+
+def test_a_point_thrown_round_a_folds_free_edge_is_stopped_by_the_arm_beyond_it():
+    # An open sheet folded into a U (one piece, welded): arms 4 mm apart at y = 0 and y = 4 mm,
+    # free edges at x = 1. A point resting by the upper arm's free edge (2 mm contact distance)
+    # is thrown down and back round that edge: its move misses the upper arm and meets the lower
+    # one from inside the U. That is a crossing, though the pass put the start on the upper arm's
+    # outer side: the point stays inside the U. (Only across a gap between panels joined as one
+    # is a face met from behind no crossing: tests above.)
+    path = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)] + [(0.1 * k, 0.004) for k in range(11)]
+    points = np.array([[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)])
+    quads = [[11 * i + j, 11 * i + j + 1, 11 * (i + 1) + j + 1, 11 * (i + 1) + j] for i in range(22) for j in range(10)]
+    fold = mesh_collider(points, np.full(len(quads), 4), np.ravel(quads))
+    thickness = 0.002
+    model = particle_model([[1.001, 0.0055, 0.0]], masses=[1.0], gravity=(0, 0, 0), thickness=thickness,
+                           friction=0.0, colliders=[fold])
+    assert len(np.unique(model.colliders[0].mesh_pieces)) == 1
+    solver = Solver(model, frame_dt=1 / 240, substeps=1, device="cpu")
+    solver.step_frame()  # pushed off the upper arm's edge to the contact distance
+    start = solver.positions()[0].astype(float)
+    assert np.linalg.norm(start[:2] - [1.0, 0.004]) == pytest.approx(thickness, abs=1e-6)
+    sides = solver.colliders.contact_state.numpy().copy()
+    assert sides[0, 0] >= 0  # the contact the pass put it in: its face carried on, with the side
+    solver.load_state(start[None], np.array([[-0.004, -0.008, 0.0]]) * 240)  # 9 mm a substep
+    solver.colliders.contact_state.assign(sides)  # kept, as between two substeps
+    solver.step_frame()
+    assert 0.0 < solver.positions()[0, 1] < 0.004
 
 
 def test_an_open_meshs_start_sides_from_contacts_give_the_points_the_second_query_gives(tmp_path):

@@ -169,10 +169,13 @@ class DeviceColliders:
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
             self.mesh_closed = array(np.array([int(c.mesh_closed) for c in self.meshes], dtype=np.int32), int)
             # Every mesh's triangles' pieces in one array, mesh c's from mesh_face_start[c] on (the
-            # model's, which build_model and particle_model set with the triangles' orientation).
+            # model's, which build_model and particle_model set with the triangles' orientation),
+            # and their pieces before the gaps' joins.
             pieces = [c.mesh_pieces for c in self.meshes]
             self.mesh_face_start = array(np.cumsum([0] + [len(p) for p in pieces[:-1]]).astype(np.int32), int)
             self.mesh_face_piece = array(np.concatenate(pieces).astype(np.int32), int)
+            self.mesh_face_welded_piece = array(np.concatenate([c.mesh_welded_pieces for c in self.meshes])
+                                                .astype(np.int32), int)
             # Only a closed mesh has an inside for a point to start in (push_out_started_inside).
             self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)
             self.mesh_skippable = wp.zeros(len(self.meshes), dtype=int, device=device)
@@ -291,6 +294,7 @@ class DeviceColliders:
                           outputs=outputs, device=self.device, block_dim=self.block_dim)
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_face_start, self.mesh_face_piece,
+                                         self.mesh_face_welded_piece,
                                          int(self.start_sides_from_contacts), *pose_and_contact, self.mesh_deforming,
                                          self.mesh_surface_travel, self.mesh_skippable, int(first_frame), substep,
                                          self.frame_dt / self.substeps, friction_scale,

@@ -644,26 +644,29 @@ def welded_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 
 def oriented_across_seams(points: np.ndarray, triangles: np.ndarray,
-                          gap: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(triangles, pieces): ``orient_consistently`` and ``triangle_pieces`` over the mesh with
-    coincident points taken as one (``welded_triangles``), the triangles themselves kept on
-    their own points. Triangles whose corners coincide there keep their winding and a piece of
-    their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each other within
-    it are joined too, each turned to agree with the other (``joined_across_gaps``). A 1001 x
-    1001 grid (2M triangles): 3.2 s on the CPU machine."""
+                          gap: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(triangles, pieces, welded_pieces): ``orient_consistently`` and ``triangle_pieces`` over
+    the mesh with coincident points taken as one (``welded_triangles``), the triangles themselves
+    kept on their own points. Triangles whose corners coincide there keep their winding and a
+    piece of their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each
+    other within it are joined too, each turned to agree with the other (``joined_across_gaps``);
+    ``welded_pieces`` are the pieces before that. A 1001 x 1001 grid (2M triangles): 3.2 s on
+    the CPU machine."""
     welded = welded_triangles(points, triangles)
     whole = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
     kept = np.flatnonzero(whole)
     oriented = orient_consistently(welded[kept])
-    kept_pieces = triangle_pieces(oriented)
+    kept_welded_pieces = kept_pieces = triangle_pieces(oriented)
     if gap > 0.0:
-        turned, kept_pieces = joined_across_gaps(points, oriented, kept_pieces, gap)
+        turned, kept_pieces = joined_across_gaps(points, oriented, kept_welded_pieces, gap)
         oriented = np.where(turned[:, None], oriented[:, [0, 2, 1]], oriented)
     flipped = np.zeros(len(triangles), dtype=bool)
     flipped[kept] = (oriented != welded[kept]).any(axis=1)
     pieces = np.arange(len(triangles), dtype=np.int32)
+    welded_pieces = pieces.copy()
     pieces[kept] = kept[kept_pieces]
-    return np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces
+    welded_pieces[kept] = kept[kept_welded_pieces]
+    return np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces
 
 
 def boundary_sides(triangles: np.ndarray) -> np.ndarray:
@@ -749,15 +752,17 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     cloth's largest ``cloth_thickness`` [m] plus the collider's: no point passes between them)
     along their boundary edges (``oriented_across_seams``). ``mesh_pieces``
     (``triangle_pieces``): an open mesh's pass compares sides only within a piece
-    (``mesh_collide.open_mesh_sides``)."""
+    (``mesh_collide.open_mesh_sides``); ``mesh_welded_pieces``, the pieces before the gaps'
+    joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``)."""
     if collider.shape != ColliderShape.MESH:
         return collider
     closed = is_closed_mesh(collider.mesh_triangles)
-    triangles, pieces = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
-                                              gap=cloth_thickness + collider.thickness)
+    triangles, pieces, welded_pieces = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
+                                                             gap=cloth_thickness + collider.thickness)
     if closed:
         triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles, pieces)
-    return replace(collider, mesh_closed=closed, mesh_triangles=triangles, mesh_pieces=pieces)
+    return replace(collider, mesh_closed=closed, mesh_triangles=triangles, mesh_pieces=pieces,
+                   mesh_welded_pieces=welded_pieces)
 
 
 def build_model(scene: Scene, *, sort_within_colours: bool = False,

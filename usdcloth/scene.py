@@ -77,7 +77,8 @@ class Collider:
     plane (0, 0, 0), the half-space z <= 0; mesh (0, 0, 0).
     A mesh collider has ``mesh_points`` in its canonical frame (scale baked in)
     and ``mesh_triangles``; ``mesh_closed`` when every edge has two triangles;
-    ``mesh_pieces`` each triangle's consistently oriented piece (``build_model`` sets both).
+    ``mesh_pieces`` each triangle's consistently oriented piece, ``mesh_welded_pieces`` its piece
+    before pieces a gap apart are joined (``build_model`` sets all three).
     """
 
     path: str
@@ -91,6 +92,7 @@ class Collider:
     mesh_triangles: np.ndarray | None = None  # (T, 3) int32
     mesh_closed: bool = False
     mesh_pieces: np.ndarray | None = None  # (T,) int32
+    mesh_welded_pieces: np.ndarray | None = None  # (T,) int32
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
     # (frames + 1, V, 3); None when only the pose moves.
     mesh_point_frames: np.ndarray | None = None

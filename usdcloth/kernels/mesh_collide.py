@@ -311,11 +311,12 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
 
 @wp.func
 def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.vec3, margin: float,
-                       start_code: int, face_piece: wp.array(dtype=int), face_start: int):
+                       start_code: int, face_piece: wp.array(dtype=int), face_welded_piece: wp.array(dtype=int),
+                       face_start: int):
     """In the mesh's frame: return (pushed p, push of the start position, normal, depth,
     ``contact_code`` of the face pushed off, -1 for none). ``start_code``: the contact code a
     pass put p_previous on, or < 0 for none; ``face_piece``, ``face_start``: the mesh's
-    triangles' pieces (``open_mesh_sides``)."""
+    triangles' pieces (``open_mesh_sides``), ``face_welded_piece`` theirs before the gaps' joins."""
     code = int(-1)
     depth = float(0.0)
     normal = wp.vec3(0.0)
@@ -351,11 +352,14 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     if sweep:
         direction = motion / travel
         ray = wp.mesh_query_ray(mesh, p_previous - direction * SWEEP_BACKOFF, direction, travel + SWEEP_BACKOFF)
-        # An open mesh's face met from behind, where a pass put the start in front of that
-        # piece: the ray went under the face's edge (through a gap between panels joined as one,
-        # model.joined_across_gaps), not through the surface; the push below keeps the side.
+        # An open mesh's face of a panel joined across a gap to the start's (model.joined_across_gaps),
+        # met from behind where a pass put the start in front: the ray went under the near panel's
+        # edge, through the gap, not through the surface; the push below keeps the side. (Within
+        # one welded piece such a hit is a crossing: a point that went round a fold's free edge.)
         if ray.result and closed == 0 and start_code >= 0:
-            if face_piece[face_start + ray.face] == face_piece[face_start + start_code // 2]:
+            met = face_start + ray.face
+            start_face = face_start + start_code // 2
+            if face_piece[met] == face_piece[start_face] and face_welded_piece[met] != face_welded_piece[start_face]:
                 if wp.sign(ray.sign) != side_of_code(start_code):
                     ray.result = False
         if ray.result and (ray.sign > 0.0 or closed == 0):
@@ -493,6 +497,7 @@ def collide_meshes(
     mesh_closed: wp.array(dtype=int),
     mesh_face_start: wp.array(dtype=int),
     mesh_face_piece: wp.array(dtype=int),
+    mesh_face_welded_piece: wp.array(dtype=int),
     start_sides_from_contacts: int,
     mesh_rotation: wp.array2d(dtype=wp.mat33),
     mesh_translation: wp.array2d(dtype=wp.vec3),
@@ -542,7 +547,8 @@ def collide_meshes(
     (``carried_clearance``; -1 for a mesh not skipped), but an open mesh's contact, which
     becomes SIDE_ONLY + its code: the side the next substep's start lies on, for
     ``open_mesh_sides`` (with ``start_sides_from_contacts``; any face of the code's piece,
-    ``mesh_face_piece`` from ``mesh_face_start[c]`` on), no face to reuse.
+    ``mesh_face_piece`` from ``mesh_face_start[c]`` on; ``mesh_face_welded_piece``, the pieces
+    before the gaps' joins, for ``mesh_contact_local``), no face to reuse.
 
     ``first_frame`` 1 in the first frame a solver steps, after ``push_out_started_inside``:
     every point takes the whole pass (no carried faces, no skipping), a deforming mesh's
@@ -600,7 +606,8 @@ def collide_meshes(
             if nearest.result:
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
         p, previous_push, n, depth, code = mesh_contact_local(mesh_id[c], mesh_closed[c], p, p_previous, margin,
-                                                             start_code, mesh_face_piece, mesh_face_start[c])
+                                                             start_code, mesh_face_piece, mesh_face_welded_piece,
+                                                             mesh_face_start[c])
         if code >= 0:
             contact_state[tid, c] = code
         if wp.length_sq(previous_push) > 0.0:
