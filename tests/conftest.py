@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
@@ -67,6 +68,37 @@ def swinging_cloth_stage(path: Path):
     cloth.AddRotateYOp().Set(30.0)
     cloth.AddRotateXOp().Set(-90.0)
     return stage
+
+
+def corrugated_roof_height(x):
+    """The height [m] of a roof 0.25 m from ridge to ridge with 45-degree slopes, valleys at
+    y = -0.0625 (x = -1, -0.75, ... 1) and ridges at +0.0625 halfway between."""
+    phase = np.mod(x + 1.0, 0.25) / 0.25
+    return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
+
+
+def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0) -> str:
+    """A stage (saved at ``path``, returned as a string) of an open 2 m roof of 16 x 16 quads,
+    ``corrugated_roof_height``, with a 1 m 32 x 32 cloth 0.3 m above it, frames 1-12. With
+    ``panels`` each slope is a panel of its own points, meeting the next at coincident ones or,
+    each narrowed by ``gap`` [m] across, that far apart along x at every ridge and valley."""
+    stage = new_stage(path, frames=(1, 12))
+    if panels:  # 16 slopes of 2 x 17 points, 16 quads each
+        points, counts, indices = quad_grid(2, 17, 0.125 - gap, 2.0)
+        points = np.concatenate([points + [-0.9375 + 0.125 * k, 0, 0] for k in range(16)])
+        counts = np.tile(counts, 16)
+        indices = np.concatenate([np.asarray(indices) + 34 * k for k in range(16)])
+    else:
+        points, counts, indices = quad_grid(17, 17, 2.0, 2.0)
+    roof = points[:, [0, 2, 1]] * [1.0, 1.0, -1.0]  # the XZ plane, its normal up
+    roof[:, 1] = corrugated_roof_height(roof[:, 0])
+    add_mesh(stage, "/Roof", roof, counts, indices, cloth=False).GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetPrimAtPath("/Roof").GetAttribute("cloth:collider:friction").Set(0.4)
+    cloth = add_grid_cloth(stage, "/Cloth", 32, 32, size=1.0, density=0.15)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    return str(path)
 
 
 def cape_rig_stage(tmp_path: Path, *, target="/Rig/Shoulders", attached=range(90, 100), mirrored=False):
