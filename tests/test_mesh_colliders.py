@@ -9,7 +9,7 @@ from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
 from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model, piece_labels
 from usdcloth.model import boundary_sides, joined_across_gaps, oriented_across_seams, orient_shells_outwards
-from usdcloth.model import triangle_pieces, winding_number
+from usdcloth.model import triangle_pieces, welded_triangles, winding_number
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
@@ -114,7 +114,8 @@ def test_two_panels_a_hair_apart_are_joined_and_turned_to_agree_within_the_gap(s
     points, triangles = panels(first, second)
     count = len(first[1])
     for gap, joined in [(0.005, True), (0.0005, False)]:
-        oriented, pieces, welded = oriented_across_seams(points, triangles, gap)
+        oriented, pieces, welded, closed = oriented_across_seams(points, triangles, gap)
+        assert not closed
         assert (welded[:count] == 0).all() and (welded[count:] == count).all()
         assert (pieces == 0).all() if joined else (pieces[:count] == 0).all() and (pieces[count:] == count).all()
         corners = points[oriented]
@@ -129,7 +130,7 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     top = panel(4, 4, (0, 1, 0), (1, 0, 0), (0, 0, -1))  # facing +y
     side = panel(4, 4, (1.001, 0.999, 0), (0, -1, 0), (0, 0, -1), facing_up=False)  # facing -x
     points, triangles = panels(top, side)
-    oriented, pieces, _ = oriented_across_seams(points, triangles, 0.005)
+    oriented, pieces, _, _ = oriented_across_seams(points, triangles, 0.005)
     assert (pieces == 0).all()
     corners = points[oriented]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -144,6 +145,24 @@ def test_box_mesh_is_closed_and_a_grid_is_not():
     assert is_closed_mesh(triangulate(np.array(counts), indices))
     _, counts, indices = quad_grid(4, 4, 1.0, 1.0)
     assert not is_closed_mesh(triangulate(counts, indices))
+
+
+def box_faces_apart():
+    """``box_mesh()`` as a Collider with each face on points of its own (24, none shared)."""
+    points, counts, indices = box_mesh()
+    return mesh_collider(np.asarray(points, float)[np.ravel(indices)], np.full(6, 4), np.arange(24))
+
+
+def test_a_box_with_each_face_on_points_of_its_own_is_closed_and_pushes_out_a_point_started_inside():
+    # As exported with hard edges: 24 points, none shared. Read as open (its own edges each on one
+    # face), the box left a point that started inside it falling inside (y = 0.17 after 2 frames).
+    x, model = settle([0.1, 0.2, -0.1], box_faces_apart(), frames=2)
+    assert model.colliders[0].mesh_closed
+    np.testing.assert_allclose(x, [0.1, 0.5 + 0.02, -0.1], atol=1e-5)
+    # Two boxes in one mesh touching along an edge: taken as one there, that edge is on four faces,
+    # but each box's own edges are on two: closed, as before.
+    touching, triangles = cube_meshes((0.5, (0, 0, 0), False), (0.5, (1, 1, 0), False))  # 1 m cubes
+    assert not is_closed_mesh(welded_triangles(touching, triangles)) and oriented_across_seams(touching, triangles).closed
 
 
 def test_a_point_falling_on_the_inside_out_one_of_two_boxes_in_one_mesh_rests_on_its_top():
@@ -217,11 +236,13 @@ def points_on_a_box_shell(count, half, distance, rng):
     return surface + outward * (distance - rng.uniform(0, 2e-6, (count, 1)))
 
 
-def test_points_resting_a_hair_inside_a_box_meshs_contact_distance_move_as_on_the_analytic_box():
+@pytest.mark.parametrize("faces", ["sharing-points", "each-on-its-own"])
+def test_points_resting_a_hair_inside_a_box_meshs_contact_distance_move_as_on_the_analytic_box(faces):
     # Over faces, edges and corners, many within 30 um of a face's boundary: at an edge or a
     # corner the faces' distances tie to round-off and the query returns any of them. Pushed
     # along the normal of a face the point lay a hair behind (over another face), 47 of these
-    # 1000 went the 2 cm contact distance sideways in a substep, up to 20 cm in the frame.
+    # 1000 went the 2 cm contact distance sideways in a substep, up to 20 cm in the frame. The
+    # box with each face on points of its own is closed too, and moves them the same.
     count, half, thickness = 1000, 0.5, 0.02
     starts = points_on_a_box_shell(count, half, thickness, np.random.default_rng(0))
 
@@ -232,7 +253,7 @@ def test_points_resting_a_hair_inside_a_box_meshs_contact_distance_move_as_on_th
         solver.step_frame()
         return solver.positions().astype(float)
 
-    on_mesh = one_frame(mesh_collider(*box_mesh()))
+    on_mesh = one_frame(mesh_collider(*box_mesh()) if faces == "sharing-points" else box_faces_apart())
     on_box = one_frame(Collider("/Box", ColliderShape.BOX, np.eye(3), np.zeros(3), np.full(3, half), 0.0, 0.0))
     assert np.linalg.norm(on_box - starts, axis=1).max() < 3e-5  # out to the contact distance, no further
     np.testing.assert_allclose(on_mesh, on_box, atol=2e-6)

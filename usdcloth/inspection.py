@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UsdClothError
-from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, is_closed_mesh, oriented_across_seams
+from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, oriented_across_seams
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs
 from .launch_plan import describe_cuda_launches
@@ -24,8 +24,9 @@ def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float) -> str:
     """Closed or open, and in how many pieces: each piece of an open mesh has a front of its own
     (``model.oriented_across_seams``, pieces less than ``gap`` [m] apart joined), which the pass
     keeps points on from where they started."""
-    pieces = len(np.unique(oriented_across_seams(points, triangles, gap)[1]))
-    if is_closed_mesh(triangles):
+    seamed = oriented_across_seams(points, triangles, gap)
+    pieces = len(np.unique(seamed.pieces))
+    if seamed.closed:
         return "closed" + (f", {pieces} shells" if pieces > 1 else "")
     return "open" + (f", {pieces} pieces, each with a front of its own" if pieces > 1 else "")
 

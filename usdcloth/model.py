@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import heapq
+from typing import NamedTuple
 
 import numpy as np
 
@@ -643,15 +644,26 @@ def welded_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return first[inverse.reshape(-1)][triangles]
 
 
-def oriented_across_seams(points: np.ndarray, triangles: np.ndarray,
-                          gap: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(triangles, pieces, welded_pieces): ``orient_consistently`` and ``triangle_pieces`` over
-    the mesh with coincident points taken as one (``welded_triangles``), the triangles themselves
-    kept on their own points. Triangles whose corners coincide there keep their winding and a
-    piece of their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each
-    other within it are joined too, each turned to agree with the other (``joined_across_gaps``);
-    ``welded_pieces`` are the pieces before that. A 1001 x 1001 grid (2M triangles): 3.2 s on
-    the CPU machine."""
+class SeamedMesh(NamedTuple):
+    """A mesh's triangles oriented with coincident points taken as one (``oriented_across_seams``)."""
+
+    triangles: np.ndarray  # (T, 3) on the mesh's own points
+    pieces: np.ndarray  # (T,) int32: each triangle's piece, joined across gaps
+    welded_pieces: np.ndarray  # (T,) int32: its piece before the gaps' joins
+    closed: bool  # every edge on two faces, coincident points taken as one (``is_closed_mesh``)
+
+
+def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float = 0.0) -> SeamedMesh:
+    """``orient_consistently``, ``triangle_pieces`` and ``is_closed_mesh`` over the mesh with
+    coincident points taken as one (``welded_triangles``), the triangles themselves kept on
+    their own points. Triangles whose corners coincide there keep their winding and a piece of
+    their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each other within
+    it are joined too, each turned to agree with the other (``joined_across_gaps``). Closed too
+    is a mesh whose own edges are each on two faces though its coincident points, taken as one,
+    join more (two boxes touching at their corners). A box authored with each face on points of
+    its own (as exported with hard edges) is closed: before, read as open, it left a point that
+    started inside it falling inside. A 1001 x 1001 grid (2M triangles): 3.2 s on the CPU
+    machine."""
     welded = welded_triangles(points, triangles)
     whole = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
     kept = np.flatnonzero(whole)
@@ -666,7 +678,8 @@ def oriented_across_seams(points: np.ndarray, triangles: np.ndarray,
     welded_pieces = pieces.copy()
     pieces[kept] = kept[kept_pieces]
     welded_pieces[kept] = kept[kept_welded_pieces]
-    return np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces
+    closed = is_closed_mesh(triangles) or (len(kept) > 0 and is_closed_mesh(welded[kept]))
+    return SeamedMesh(np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces, closed)
 
 
 def boundary_sides(triangles: np.ndarray) -> np.ndarray:
@@ -756,9 +769,8 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``)."""
     if collider.shape != ColliderShape.MESH:
         return collider
-    closed = is_closed_mesh(collider.mesh_triangles)
-    triangles, pieces, welded_pieces = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
-                                                             gap=cloth_thickness + collider.thickness)
+    triangles, pieces, welded_pieces, closed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
+                                                                     gap=cloth_thickness + collider.thickness)
     if closed:
         triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles, pieces)
     return replace(collider, mesh_closed=closed, mesh_triangles=triangles, mesh_pieces=pieces,
