@@ -140,6 +140,19 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     assert not turned.any() and len(np.unique(pieces)) == 2
 
 
+def test_a_mesh_collider_of_more_triangles_than_a_contact_code_holds_is_refused_naming_it(monkeypatch):
+    import usdcloth.model as model_module
+    from usdcloth.errors import UsdClothError
+
+    assert 2 * model_module.MESH_COLLIDER_TRIANGLES_MOST == SIDE_ONLY  # every code 2 face + side below it
+    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 11)  # a box has 12
+    with pytest.raises(UsdClothError, match="12 triangles, more than the 11 a mesh collider can have") as error:
+        particle_model([[0.0, 2.0, 0.0]], masses=[1.0], colliders=[mesh_collider(*box_mesh())])
+    assert error.value.prim == "/Mesh" and error.value.attribute == "faceVertexCounts"
+    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 12)
+    assert particle_model([[0.0, 2.0, 0.0]], masses=[1.0], colliders=[mesh_collider(*box_mesh())]).colliders
+
+
 def test_box_mesh_is_closed_and_a_grid_is_not():
     points, counts, indices = box_mesh()
     assert is_closed_mesh(triangulate(np.array(counts), indices))

@@ -753,6 +753,10 @@ def _gap_partners_compiled(tails: np.ndarray, heads: np.ndarray, inwards: np.nda
     return partner.numpy(), same_way.numpy()
 
 
+# A mesh pass's contact_state keeps 2 face + side below mesh_collide.SIDE_ONLY = 2^30.
+MESH_COLLIDER_TRIANGLES_MOST = 1 << 29
+
+
 def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     """A mesh collider with ``mesh_closed`` set and its triangles oriented consistently
     (``orient_consistently``), a closed mesh's shells away from the solid they bound
@@ -769,6 +773,10 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``)."""
     if collider.shape != ColliderShape.MESH:
         return collider
+    if len(collider.mesh_triangles) > MESH_COLLIDER_TRIANGLES_MOST:
+        raise UsdClothError(f"{len(collider.mesh_triangles)} triangles, more than the {MESH_COLLIDER_TRIANGLES_MOST} "
+                            "a mesh collider can have: split it into several meshes", prim=collider.path,
+                            attribute="faceVertexCounts")
     triangles, pieces, welded_pieces, closed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
                                                                      gap=cloth_thickness + collider.thickness)
     if closed:
