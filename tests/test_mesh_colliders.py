@@ -8,7 +8,8 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 from usdcloth.shapes import box_mesh, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
 from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model, piece_labels
-from usdcloth.model import boundary_sides, joined_across_gaps, oriented_across_seams, orient_shells_outwards
+from usdcloth.model import boundary_sides, first_of_repeats, joined_across_gaps, oriented_across_seams
+from usdcloth.model import orient_shells_outwards
 from usdcloth.model import triangle_pieces, welded_triangles, winding_number
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
@@ -151,6 +152,33 @@ def test_a_mesh_collider_of_more_triangles_than_a_contact_code_holds_is_refused_
     assert error.value.prim == "/Mesh" and error.value.attribute == "faceVertexCounts"
     monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 12)
     assert particle_model([[0.0, 2.0, 0.0]], masses=[1.0], colliders=[mesh_collider(*box_mesh())]).colliders
+
+
+def test_first_of_repeats_gives_each_row_the_first_row_equal_to_it():
+    rows = np.array([[1, 2, 3], [3, 4, 5], [1, 2, 3], [0, 0, 0], [3, 4, 5], [1, 2, 3]])
+    assert first_of_repeats(rows).tolist() == [0, 1, 0, 3, 1, 0]
+    assert first_of_repeats(rows * 2 ** 40).tolist() == [0, 1, 0, 3, 1, 0]  # past one int64 key a row
+    assert first_of_repeats(np.zeros((0, 3), dtype=int)).tolist() == []
+
+
+@pytest.mark.parametrize("copy", ["same-way", "reversed"])
+def test_a_repeated_triangle_follows_the_one_it_repeats(copy):
+    # A grid and a box, each triangle followed by a copy (as authored, or reversed: a double-sided
+    # card): every edge on four faces. Each repeat takes its first's piece and faces its way, so
+    # the grid is one piece facing one way and the box a closed one (before: a piece a triangle,
+    # open).
+    _, counts, indices = quad_grid(5, 4, 1.0, 1.0)
+    grid = triangulate(counts, indices)
+    box_points, box_counts, box_indices = box_mesh()
+    box = triangulate(np.asarray(box_counts), np.asarray(box_indices))
+    for points, triangles, closed in [(quad_grid(5, 4, 1.0, 1.0)[0], grid, False), (box_points, box, True)]:
+        repeats = triangles[:, ::-1] if copy == "reversed" else triangles
+        doubled = np.stack([triangles, repeats], axis=1).reshape(-1, 3)
+        seamed = oriented_across_seams(np.asarray(points, float), doubled)
+        assert (seamed.pieces == 0).all() and seamed.closed == closed
+        corners = np.asarray(points, float)[seamed.triangles]
+        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        np.testing.assert_allclose(normals[1::2], normals[0::2], atol=1e-12)  # each repeat as its first
 
 
 def test_box_mesh_is_closed_and_a_grid_is_not():
@@ -367,9 +395,11 @@ def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side(second_slope):
     assert (x[:, 1] > 0.5 - np.abs(x[:, 0])).all()  # above the roof (and its planes beyond the eaves)
 
 
-@pytest.mark.parametrize("panels, gap", [(False, 0.0), (True, 0.0), (True, 0.0005), (True, 0.002)],
-                         ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart"])
-def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap):
+@pytest.mark.parametrize("panels, gap, doubled", [(False, 0.0, False), (True, 0.0, False), (True, 0.0005, False),
+                                                  (True, 0.002, False), (False, 0.0, True)],
+                         ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart",
+                              "each-triangle-doubled-reversed"])
+def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap, doubled):
     # An open 2 m roof of 16 x 16 quads, its ridges and valleys on the grid lines so that the
     # triangle wave is the mesh exactly; a 1 m, 32 x 32 cloth dropped onto it from 0.3 m, as a
     # user would (simulate, the scene's defaults). Where an open mesh took a point's side from
@@ -381,7 +411,9 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # across the gap (model.joined_across_gaps); before, the points by the corner went 2.6 cm
     # through there, as on the one-piece roof at 5111c67, and with the panels joined but the swept
     # ray taking a face met from behind through the 2 mm gap as a crossing, one went 1.3 cm through.
-    stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap)
+    # Each triangle followed by a reversed copy: every edge on four faces joined none, each face a
+    # piece of its own, and points went 2.3 cm through; a repeat now follows the face it repeats.
+    stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap, doubled)
     simulate(stage, str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     cloth = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))

@@ -503,17 +503,28 @@ def orient_consistently(triangles: np.ndarray) -> np.ndarray:
     three or more triangles join nothing; on a non-orientable piece (a Moebius strip) the
     last edge reached stays inconsistent."""
     triangles = np.asarray(triangles)
-    count = len(triangles)
-    if count == 0:
+    if len(triangles) == 0:
         return triangles
+    return _oriented_with_edges(triangles)[0]
+
+
+def _oriented_with_edges(triangles: np.ndarray):
+    """``orient_consistently`` of triangles (T > 0, 3) and what its grouping of their sides by edge
+    (``_triangle_edges``) tells of the result: (oriented, owner, pairs, same_way, sizes), ``pairs``
+    the sorted sides that begin each edge of two triangles, ``same_way`` whether those two run it
+    the same way after the orientation (only on a non-orientable piece), ``sizes`` how many sides
+    each edge has."""
+    count = len(triangles)
     owner, forward, starts, sizes = _triangle_edges(triangles)
     pairs = starts[sizes == 2]
     # Two triangles running their shared edge the same way disagree: one of them reverses.
-    disagree = forward[pairs] == forward[pairs + 1]
-    if not disagree.any():
-        return triangles  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
-    flip = _parities(count, owner[pairs], owner[pairs + 1], disagree)
-    return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles)
+    same_way = forward[pairs] == forward[pairs + 1]
+    if not same_way.any():
+        return triangles, owner, pairs, same_way, sizes  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
+    flip = _parities(count, owner[pairs], owner[pairs + 1], same_way)
+    # Reversing a triangle reverses its three sides.
+    same_way = same_way ^ (flip[owner[pairs]] != flip[owner[pairs + 1]])
+    return np.where(flip[:, None] == 1, triangles[:, [0, 2, 1]], triangles), owner, pairs, same_way, sizes
 
 
 def _parities(count: int, first: np.ndarray, second: np.ndarray, disagree: np.ndarray) -> np.ndarray:
@@ -564,8 +575,13 @@ def triangle_pieces(triangles: np.ndarray) -> np.ndarray:
         return np.zeros(0, dtype=np.int32)
     owner, forward, starts, sizes = _triangle_edges(triangles)
     pairs = starts[sizes == 2]
-    pairs = pairs[forward[pairs] != forward[pairs + 1]]
-    return piece_labels(len(triangles), owner[pairs], owner[pairs + 1]).astype(np.int32)
+    return _pieces_over(len(triangles), owner, pairs, forward[pairs] == forward[pairs + 1])
+
+
+def _pieces_over(count: int, owner: np.ndarray, pairs: np.ndarray, same_way: np.ndarray) -> np.ndarray:
+    """``triangle_pieces`` from a grouping of sides by edge (``_oriented_with_edges``)."""
+    joined = pairs[~same_way]
+    return piece_labels(count, owner[joined], owner[joined + 1]).astype(np.int32)
 
 
 def _signed_volumes(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
@@ -657,29 +673,71 @@ def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float 
     """``orient_consistently``, ``triangle_pieces`` and ``is_closed_mesh`` over the mesh with
     coincident points taken as one (``welded_triangles``), the triangles themselves kept on
     their own points. Triangles whose corners coincide there keep their winding and a piece of
-    their own. With ``gap`` [m] > 0, pieces whose boundary edges run alongside each other within
-    it are joined too, each turned to agree with the other (``joined_across_gaps``). Closed too
-    is a mesh whose own edges are each on two faces though its coincident points, taken as one,
-    join more (two boxes touching at their corners). A box authored with each face on points of
-    its own (as exported with hard edges) is closed: before, read as open, it left a point that
-    started inside it falling inside. A 1001 x 1001 grid (2M triangles): 3.2 s on the CPU
-    machine."""
+    their own; a triangle on the same three points as one before it (doubled geometry, a card
+    made double-sided by a reversed copy) takes that one's piece and is turned to agree with it.
+    With ``gap`` [m] > 0, pieces whose boundary edges run alongside each other within it are
+    joined too, each turned to agree with the other (``joined_across_gaps``). Closed too is a
+    mesh whose own edges are each on two faces though its coincident points, taken as one, join
+    more (two boxes touching along an edge). A box authored with each face on points of its own
+    (as exported with hard edges) is closed: before, read as open, it left a point that started
+    inside it falling inside. A 1001 x 1001 grid (2M triangles): 1.4-2.8 s on the CPU machine."""
     welded = welded_triangles(points, triangles)
     whole = (welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2]) & (welded[:, 0] != welded[:, 2])
     kept = np.flatnonzero(whole)
-    oriented = orient_consistently(welded[kept])
-    kept_welded_pieces = kept_pieces = triangle_pieces(oriented)
+    # Each kept triangle's first twin among the kept ones (itself, unless repeated), and where that
+    # lies among the faces: the kept triangles less the repeats.
+    twin = first_of_repeats(np.sort(welded[kept], axis=1))
+    faces = np.flatnonzero(twin == np.arange(len(kept)))
+    slot = np.searchsorted(faces, twin)
+    oriented = welded[kept][faces]
+    if len(faces) == 0:  # every triangle degenerate with its coincident points taken as one
+        welded_pieces_of_faces, closed = np.zeros(0, dtype=np.int32), is_closed_mesh(triangles)
+    else:  # one grouping of the sides by edge for the orientation, the pieces and closedness
+        oriented, owner, pairs, same_way, sizes = _oriented_with_edges(oriented)
+        welded_pieces_of_faces = _pieces_over(len(faces), owner, pairs, same_way)
+        # Welding only joins edges: where every triangle is a face, an edge of one face here is one
+        # as authored too, and the mesh as authored needs a look only if no edge here has one.
+        closed = bool((sizes == 2).all()) or (
+            (len(faces) < len(triangles) or not (sizes == 1).any()) and is_closed_mesh(triangles))
+    pieces_of_faces = welded_pieces_of_faces
     if gap > 0.0:
-        turned, kept_pieces = joined_across_gaps(points, oriented, kept_welded_pieces, gap)
+        turned, pieces_of_faces = joined_across_gaps(points, oriented, welded_pieces_of_faces, gap)
         oriented = np.where(turned[:, None], oriented[:, [0, 2, 1]], oriented)
     flipped = np.zeros(len(triangles), dtype=bool)
-    flipped[kept] = (oriented != welded[kept]).any(axis=1)
+    flipped[kept] = _runs_sorted_way(welded[kept]) != _runs_sorted_way(oriented[slot])
     pieces = np.arange(len(triangles), dtype=np.int32)
     welded_pieces = pieces.copy()
-    pieces[kept] = kept[kept_pieces]
-    welded_pieces[kept] = kept[kept_welded_pieces]
-    closed = is_closed_mesh(triangles) or (len(kept) > 0 and is_closed_mesh(welded[kept]))
+    pieces[kept] = kept[faces[pieces_of_faces[slot]]]
+    welded_pieces[kept] = kept[faces[welded_pieces_of_faces[slot]]]
     return SeamedMesh(np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces, closed)
+
+
+def first_of_repeats(rows: np.ndarray) -> np.ndarray:
+    """For each row of ``rows`` (N, k) int, the index of the first row equal to it (N,): its own
+    where no row before it is the same."""
+    if len(rows) == 0:
+        return np.zeros(0, dtype=np.int64)
+    base = int(rows.max()) + 1
+    if rows.min() >= 0 and base ** rows.shape[1] < 2 ** 63:  # one int64 key a row: 10x faster than lexsort
+        key = np.zeros(len(rows), dtype=np.int64)
+        for column in rows.T:
+            key = key * base + column
+        order = np.argsort(key, kind="stable")  # stable: equal rows keep their order, the first leading
+    else:
+        order = np.lexsort(rows.T[::-1])
+    ordered = rows[order]
+    starts = np.r_[True, (ordered[1:] != ordered[:-1]).any(axis=1)]
+    first = np.empty(len(rows), dtype=np.int64)
+    first[order] = order[np.flatnonzero(starts)][np.cumsum(starts) - 1]
+    return first
+
+
+def _runs_sorted_way(triangles: np.ndarray) -> np.ndarray:
+    """Whether each triangle (T, 3) of three distinct points runs its corners in the cyclic order
+    of their sorted indices (an even permutation of them) (T,) bool: two triangles on the same
+    points face the same way where this agrees."""
+    t0, t1, t2 = triangles.T
+    return ((t0 < t1).astype(np.int8) + (t1 < t2) + (t2 < t0)) == 2
 
 
 def boundary_sides(triangles: np.ndarray) -> np.ndarray:
