@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SAMPLES, add_grid_cloth, add_instance, add_mesh, new_stage
-from pxr import Gf, UsdGeom
+from pxr import Gf, Usd, UsdGeom
 
 
 def good_stage(tmp_path):
@@ -98,6 +98,17 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
         stage.GetRootLayer().Save()
         code, out, _ = run_cli("inspect", tmp_path / f"in_{gap}.usda")
         assert code == 0 and f"4 triangles, {form}" in out, gap
+    # The floor read as a solid, its edges taken as closed; the rock read as a shell.
+    stage.GetPrimAtPath("/World/Floor").GetAttribute("cloth:collider:meshVolume").Set("solid")
+    stage.GetRootLayer().Save()
+    code, out, _ = run_cli("inspect", tmp_path / "in_0.001.usda")
+    assert code == 0 and "4 triangles, open, a solid with its holes taken as closed (cloth:collider:meshVolume); " in out
+    rock = Usd.Stage.Open(str(SAMPLES / "rock.usda"))
+    rock.SetEditTarget(rock.GetSessionLayer())  # the sample itself is left as it is: a flattened copy
+    rock.GetPrimAtPath("/World/Rock").GetAttribute("cloth:collider:meshVolume").Set("shell")
+    rock.Export(str(tmp_path / "rock_shell.usda"))
+    code, out, _ = run_cli("inspect", tmp_path / "rock_shell.usda")
+    assert code == 0 and "11760 triangles, closed, a shell with no inside (cloth:collider:meshVolume); " in out
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

@@ -1,11 +1,13 @@
 """Triangle-mesh colliders: closest point, inside/outside, sidedness, and fast motion."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from conftest import add_grid_cloth, add_mesh, corrugated_roof_height, corrugated_roof_stage, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
-from usdcloth.shapes import box_mesh, quad_grid
+from usdcloth.shapes import box_mesh, lumpy_sphere, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
 from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model, piece_labels
 from usdcloth.model import boundary_sides, first_of_repeats, joined_across_gaps, oriented_across_seams
@@ -204,6 +206,49 @@ def test_a_box_with_each_face_on_points_of_its_own_is_closed_and_pushes_out_a_po
     # but each box's own edges are on two: closed, as before.
     touching, triangles = cube_meshes((0.5, (0, 0, 0), False), (0.5, (1, 1, 0), False))  # 1 m cubes
     assert not is_closed_mesh(welded_triangles(touching, triangles)) and oriented_across_seams(touching, triangles).closed
+
+
+def sphere_with_holes(volume: str, holes: bool = True):
+    """A 0.5 m sphere mesh collider (``lumpy_sphere``, no lumps), its bottom cap of 32 triangles
+    taken off (a hole 0.1 m across at y = -0.49) and two quads by the equator, or whole; read as
+    cloth:collider:meshVolume ``volume``."""
+    points, counts, indices = lumpy_sphere(32, 16, 0.5, 0.0)
+    triangles = triangulate(counts, indices)
+    if holes:
+        triangles = np.delete(triangles[:-32], [200, 201, 300, 301], axis=0)
+    return replace(mesh_collider(points, np.full(len(triangles), 3), triangles.ravel()), mesh_volume=volume)
+
+
+@pytest.mark.parametrize("start", [[0.05, 0.46, 0.0], [0.0, -0.3, 0.0], [0.02, -0.45, 0.0]],
+                         ids=["under-the-top", "above-the-hole", "in-the-hole's-mouth"])
+def test_a_sphere_with_holes_read_as_a_solid_pushes_out_a_point_that_started_inside_it(start):
+    # Open by its edges, the sphere keeps each point on the side it started on: inside. Read as a
+    # solid (cloth:collider:meshVolume), the first frame's inside test takes the winding number,
+    # which a ray through a hole does not fool: the point goes out through the nearest surface (by
+    # the hole, its rim) and on to the contact distance from every face there, its start with it,
+    # so it gains no velocity (pushed out past a face beside the rim but not its start, the one in
+    # the hole's mouth left at 0.71 m/s).
+    x, model = settle(start, sphere_with_holes("auto"), frames=3, gravity=(0, 0, 0), thickness=0.01)
+    assert not model.colliders[0].mesh_closed and np.linalg.norm(x) < 0.49
+    x, model = settle(start, sphere_with_holes("solid"), frames=1, gravity=(0, 0, 0), thickness=0.01)
+    sphere = model.colliders[0]
+    assert sphere.mesh_closed and sphere.mesh_holes
+    assert abs(winding_number(sphere.mesh_points, sphere.mesh_triangles, x)) < 0.5  # out
+    later, _ = settle(start, sphere_with_holes("solid"), frames=3, gravity=(0, 0, 0), thickness=0.01)
+    np.testing.assert_allclose(later, x, atol=1e-6)  # and at rest there
+    if start[1] > 0:  # under the top: straight out, the contact distance off the faceted surface
+        assert 0.5 < np.linalg.norm(x) < 0.5 + 0.01 + 1e-4
+        np.testing.assert_allclose(x / np.linalg.norm(x), np.asarray(start) / np.linalg.norm(start), atol=0.01)
+
+
+def test_a_closed_sphere_read_as_a_shell_keeps_a_point_inside_it_on_its_floor():
+    # Cloth in a closed container: as a solid (auto) the point inside is pushed out of the sphere
+    # in the first frame; as a shell it falls onto the inside of the floor and rests there.
+    x, model = settle([0.1, 0.0, 0.0], sphere_with_holes("auto", holes=False), frames=3)
+    assert model.colliders[0].mesh_closed and np.linalg.norm(x) > 0.5
+    x, model = settle([0.1, 0.0, 0.0], sphere_with_holes("shell", holes=False), frames=48)
+    assert not model.colliders[0].mesh_closed
+    assert 0.5 - 0.02 - 2e-3 < np.linalg.norm(x) < 0.5 - 0.02 + 1e-4 and x[1] < -0.4  # the thickness off it
 
 
 def test_a_point_falling_on_the_inside_out_one_of_two_boxes_in_one_mesh_rests_on_its_top():

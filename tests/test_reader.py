@@ -460,6 +460,25 @@ def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     assert len(collider.mesh_triangles) == 8
 
 
+def test_a_mesh_colliders_volume_is_read_and_an_unknown_one_named(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    points, counts, indices = quad_grid(3, 3, 1.0, 1.0)
+    ground = add_mesh(stage, "/Ground", points, counts, indices, cloth=False).GetPrim()
+    ground.ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    assert read_stage(tmp_path / "s.usda").colliders[0].mesh_volume == "auto"  # the fallback
+    for volume in ("solid", "shell"):
+        ground.GetAttribute("cloth:collider:meshVolume").Set(volume)
+        stage.GetRootLayer().Save()
+        assert read_stage(tmp_path / "s.usda").colliders[0].mesh_volume == volume
+    ground.GetAttribute("cloth:collider:meshVolume").Set("hollow")
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=r"must be one of auto, solid, shell, got 'hollow'") as error:
+        read_stage(tmp_path / "s.usda")
+    assert error.value.prim == "/Ground" and error.value.attribute == "cloth:collider:meshVolume"
+
+
 def test_animated_collider_poses_are_sampled_at_every_substep(tmp_path):
     stage = new_stage(tmp_path / "s.usda", frames=(1, 3))
     add_grid_cloth(stage)

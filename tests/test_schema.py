@@ -65,6 +65,8 @@ def test_scene_and_collider_fallbacks():
     ball.ApplyAPI("ClothColliderAPI")
     assert ball.GetAttribute("cloth:collider:thickness").Get() == 0.0
     assert ball.GetAttribute("cloth:collider:friction").Get() == pytest.approx(0.5)
+    volume = ball.GetAttribute("cloth:collider:meshVolume")
+    assert volume.Get() == "auto" and list(volume.GetMetadata("allowedTokens")) == ["auto", "solid", "shell"]
 
 
 def test_cloth_applies_only_to_meshes_and_colliders_only_to_gprims():

@@ -20,14 +20,18 @@ _DIMENSION_NAMES = {
 }
 
 
-def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float) -> str:
+def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float, volume: str = "auto") -> str:
     """Closed or open, and in how many pieces: each piece of an open mesh has a front of its own
     (``model.oriented_across_seams``, pieces less than ``gap`` [m] apart joined), which the pass
-    keeps points on from where they started."""
+    keeps points on from where they started; and what cloth:collider:meshVolume (``volume``)
+    makes of it where it is not ``auto``."""
     seamed = oriented_across_seams(points, triangles, gap)
     pieces = len(np.unique(seamed.pieces))
     if seamed.closed:
-        return "closed" + (f", {pieces} shells" if pieces > 1 else "")
+        form = "closed" + (f", {pieces} shells" if pieces > 1 else "")
+        return form + (", a shell with no inside (cloth:collider:meshVolume)" if volume == "shell" else "")
+    if volume == "solid":
+        return "open, a solid with its holes taken as closed (cloth:collider:meshVolume)"
     return "open" + (f", {pieces} pieces, each with a front of its own" if pieces > 1 else "")
 
 
@@ -38,7 +42,8 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
     centre = ", ".join(f"{v:.4g}" for v in collider.translation)
     if collider.shape == ColliderShape.MESH:
-        form = _mesh_form(collider.mesh_points, collider.mesh_triangles, cloth_thickness + collider.thickness)
+        form = _mesh_form(collider.mesh_points, collider.mesh_triangles, cloth_thickness + collider.thickness,
+                          collider.mesh_volume)
         dims = f"{len(collider.mesh_triangles)} triangles, {form}"
     motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
     return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"

@@ -828,7 +828,10 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     along their boundary edges (``oriented_across_seams``). ``mesh_pieces``
     (``triangle_pieces``): an open mesh's pass compares sides only within a piece
     (``mesh_collide.open_mesh_sides``); ``mesh_welded_pieces``, the pieces before the gaps'
-    joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``)."""
+    joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``).
+    The collider's ``mesh_volume`` (cloth:collider:meshVolume) makes a mesh with holes a solid
+    (``mesh_holes``: the first frame's inside test then takes the winding number) or a closed
+    one a shell."""
     if collider.shape != ColliderShape.MESH:
         return collider
     if len(collider.mesh_triangles) > MESH_COLLIDER_TRIANGLES_MOST:
@@ -837,9 +840,11 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
                             attribute="faceVertexCounts")
     triangles, pieces, welded_pieces, closed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
                                                                      gap=cloth_thickness + collider.thickness)
+    holes = collider.mesh_volume == "solid" and not closed
+    closed = {"solid": True, "shell": False}.get(collider.mesh_volume, closed)
     if closed:
         triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles, pieces)
-    return replace(collider, mesh_closed=closed, mesh_triangles=triangles, mesh_pieces=pieces,
+    return replace(collider, mesh_closed=closed, mesh_holes=holes, mesh_triangles=triangles, mesh_pieces=pieces,
                    mesh_welded_pieces=welded_pieces)
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from . import register_schema
 from .errors import UsdClothError, tf_error_detail
 from .model import triangle_areas
-from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
+from .scene import MESH_VOLUMES, ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
 
 CLOTH_API = "ClothAPI"
 COLLIDER_API = "ClothColliderAPI"
@@ -514,9 +514,15 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     if shape is None:
         warnings.append(f"{reader.path}: {type_name or 'typeless prim'} colliders are not supported; skipped")
         return None
+    mesh_volume = "auto"
     if reader.prim.HasAPI(COLLIDER_API):
         thickness = reader.number("cloth:collider:thickness", minimum=0.0)
         friction = reader.number("cloth:collider:friction", minimum=0.0)
+        if shape == ColliderShape.MESH:
+            mesh_volume = reader.value("cloth:collider:meshVolume") or "auto"
+            if mesh_volume not in MESH_VOLUMES:
+                raise reader.error(f"must be one of {', '.join(MESH_VOLUMES)}, got {mesh_volume!r}",
+                                   "cloth:collider:meshVolume")
     else:  # UsdPhysics CollisionAPI alone: the schema's fallbacks
         thickness, friction = 0.0, 0.5
     axis = "Z" if shape in (ColliderShape.BOX, ColliderShape.MESH) else (reader.value("axis") or "Z")
@@ -568,6 +574,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_points=mesh_points,
         mesh_triangles=mesh_triangles,
         mesh_point_frames=mesh_point_frames,
+        mesh_volume=mesh_volume,
     )
 
 

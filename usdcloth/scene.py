@@ -24,6 +24,11 @@ class ColliderShape(IntEnum):
     MESH = 5  # a triangle mesh, queried through a BVH (its own kernel)
 
 
+# cloth:collider:meshVolume's tokens: a closed mesh a solid and an open one a shell; a solid even
+# with holes; a shell even when closed.
+MESH_VOLUMES = ("auto", "solid", "shell")
+
+
 class SolverMethod:
     GAUSS_SEIDEL = "gaussSeidel"
     JACOBI = "jacobi"
@@ -78,7 +83,9 @@ class Collider:
     A mesh collider has ``mesh_points`` in its canonical frame (scale baked in)
     and ``mesh_triangles``; ``mesh_closed`` when every edge has two triangles;
     ``mesh_pieces`` each triangle's consistently oriented piece, ``mesh_welded_pieces`` its piece
-    before pieces a gap apart are joined (``build_model`` sets all three).
+    before pieces a gap apart are joined (``build_model`` sets all three); ``mesh_volume`` the
+    authored reading of its inside (``MESH_VOLUMES``), which ``mesh_closed`` and ``mesh_holes``
+    follow.
     """
 
     path: str
@@ -93,6 +100,8 @@ class Collider:
     mesh_closed: bool = False
     mesh_pieces: np.ndarray | None = None  # (T,) int32
     mesh_welded_pieces: np.ndarray | None = None  # (T,) int32
+    mesh_volume: str = "auto"  # cloth:collider:meshVolume: auto, solid or shell (MESH_VOLUMES)
+    mesh_holes: bool = False  # a solid by mesh_volume whose edges are not all on two faces
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
     # (frames + 1, V, 3); None when only the pose moves.
     mesh_point_frames: np.ndarray | None = None

@@ -393,17 +393,31 @@ def inside_box(p: wp.vec3, lower: wp.vec3, upper: wp.vec3):
 
 
 @wp.func
-def push_out_from_deep_inside(mesh: wp.uint64, p: wp.vec3, margin: float):
+def push_out_from_deep_inside(mesh: wp.uint64, closed: int, p: wp.vec3, margin: float):
     """In a closed mesh's frame, for a point p [m] with no surface within ``margin``: where the
-    closest point c of the whole mesh (sign by ray votes) has p inside, p goes to c + n margin,
-    n the outward direction at c. Returns (pushed p, push of the start position n (|c - p| +
-    margin), n, depth |c - p| + margin; depth 0: p is outside, and left where it is)."""
-    deep = wp.mesh_query_point(mesh, p, NO_HIT)
+    closest point c of the whole mesh (sign by ray votes; for ``closed`` 2, a solid with holes, by
+    the winding number, which a ray through a hole does not fool) has p inside, p goes to c + n
+    margin, n the outward direction at c, and on out to the margin from any face nearer than that
+    there (beside an edge, a hole's rim), so that the pass after has nothing to push and the start,
+    moved as far, gains no velocity. Returns (pushed p, the push m of p and its start position,
+    m / |m|, |m|; |m| 0: p is outside, and left where it is)."""
+    if closed == 2:
+        deep = wp.mesh_query_point_sign_winding_number(mesh, p, NO_HIT)
+    else:
+        deep = wp.mesh_query_point(mesh, p, NO_HIT)
     if deep.result and deep.sign < 0.0:
         closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
         normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False, False)
-        depth = wp.length(closest - p) + margin
-        return closest + normal * margin, normal * depth, normal, depth
+        pushed = closest + normal * margin
+        near = wp.mesh_query_point_no_sign(mesh, pushed, margin)
+        if near.result:
+            away = pushed - wp.mesh_eval_position(mesh, near.face, near.u, near.v)
+            distance = wp.length(away)
+            if distance > 1.0e-9:
+                pushed = pushed + away * ((margin - distance) / distance)
+        move = pushed - p
+        depth = wp.length(move)
+        return pushed, move, move / depth, depth
     return p, wp.vec3(0.0), wp.vec3(0.0), 0.0
 
 
@@ -449,7 +463,7 @@ def push_out_started_inside(
             continue
         if wp.mesh_query_point_no_sign(mesh_id[c], p, margin).result:
             continue
-        p, previous_push, n, depth = push_out_from_deep_inside(mesh_id[c], p, margin)
+        p, previous_push, n, depth = push_out_from_deep_inside(mesh_id[c], mesh_closed[c], p, margin)
         mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted
