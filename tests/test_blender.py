@@ -44,6 +44,7 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert data["input_prolongation"] is False  # and its coarse-levels switch
     assert data["input_strain_limit"] is False  # and its contact strain limit
     assert data["input_self_collision"] is True  # and its self-collision box
+    assert data["input_collider_volume"] == "solid"  # and the collider's volume
     assert data["modifiers_after_second_run"] == ["usdcloth"] and data["cache_files_after_second_run"] == 1
     for frame in ("1", "12", "24"):  # the timeline plays exactly the cached samples
         np.testing.assert_allclose(np.array(data["evaluated"][frame]), np.array(data["cached"][frame]), atol=1e-6)

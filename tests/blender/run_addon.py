@@ -36,6 +36,7 @@ scene.usdcloth.max_strain = 0.2  # the second run with a max-strain target
 scene.usdcloth.coarse_prolongation = False  # and its coarse levels not carried down
 scene.usdcloth.contact_strain_limit = False  # and no stretch-limit pass after the collisions
 plane.usdcloth.self_collision = True  # and the cloth kept off itself
+sphere.usdcloth.collider_volume = "solid"  # and the sphere read as a solid whatever its edges
 again = bpy.ops.usdcloth.simulate()  # re-simulating replaces the cache
 caches_after_second_run = [m.name for m in plane.modifiers], len(bpy.data.cache_files)
 modifier = plane.modifiers.get("usdcloth")
@@ -69,6 +70,8 @@ input_prolongation = input_settings.GetAttribute("cloth:coarseProlongation").Get
 input_strain_limit = input_settings.GetAttribute("cloth:contactStrainLimit").Get()
 input_cloth = next(prim for prim in input_stage.Traverse() if prim.HasAttribute("cloth:density"))
 input_self_collision = input_cloth.GetAttribute("cloth:selfCollision").Get()
+input_collider = next(prim for prim in input_stage.Traverse() if prim.HasAttribute("cloth:collider:friction"))
+input_collider_volume = input_collider.GetAttribute("cloth:collider:meshVolume").Get()
 cleared = bpy.ops.usdcloth.clear_cache()
 files_after_clear = sorted(os.listdir(cache_folder))
 with open(report_path, "w") as handle:
@@ -80,4 +83,5 @@ with open(report_path, "w") as handle:
                "modifiers_after_clear": [m.name for m in plane.modifiers],
                "files_before_clear": files_before_clear, "files_after_clear": files_after_clear,
                "input_max_strain": input_max_strain, "input_prolongation": input_prolongation,
-               "input_strain_limit": input_strain_limit, "input_self_collision": input_self_collision}, handle)
+               "input_strain_limit": input_strain_limit, "input_self_collision": input_self_collision,
+               "input_collider_volume": input_collider_volume}, handle)

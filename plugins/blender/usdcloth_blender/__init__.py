@@ -51,6 +51,13 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
     collider_thickness: FloatProperty(name="Thickness", default=0.0, min=0.0, unit="LENGTH",
                                       description="Extra distance kept from this collider")
     friction: FloatProperty(name="Friction", default=0.5, min=0.0)
+    collider_volume: EnumProperty(
+        name="Volume", default="auto", description="Whether the collider has an inside (cloth:collider:meshVolume)",
+        items=[("auto", "Auto", "Closed: a solid that cloth found inside leaves; open: a surface"),
+               ("solid", "Solid", "A solid even with holes (a body with open eyes or neck): cloth that starts "
+                                  "inside it goes out"),
+               ("shell", "Shell", "A surface with no inside even when closed (a room, a closed box with cloth in "
+                                  "it): the cloth stays on the side it started on")])
     self_collision: BoolProperty(name="Self collision", default=False,
                                  description="Keep the cloth off itself and off other cloths with it on (slower)")
     pin_group: StringProperty(name="Pin group", description="Vertex group of points that do not move")
@@ -140,6 +147,7 @@ class UsdClothExportHook(bpy.types.USDHook):
                 prim.AddAppliedSchema("ClothColliderAPI")
                 author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, settings.collider_thickness)
                 author("cloth:collider:friction", Sdf.ValueTypeNames.Float, settings.friction)
+                author("cloth:collider:meshVolume", Sdf.ValueTypeNames.Token, settings.collider_volume)
         settings_prim = stage.DefinePrim("/usdcloth_settings", "Scope")
         settings_prim.AddAppliedSchema("ClothSceneAPI")
         settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
@@ -355,6 +363,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         elif settings.role == "COLLIDER":
             layout.prop(settings, "collider_thickness")
             layout.prop(settings, "friction")
+            layout.prop(settings, "collider_volume")
         scene = context.scene.usdcloth
         box = layout.box()
         frames = box.row(align=True)
