@@ -549,6 +549,9 @@ def test_points_sliding_across_the_seam_of_two_floor_panels_stay_on_them(gap, fl
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     assert (normals[:, 1] > 0).all()
     solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    # The pieces before the gaps' joins go to the device only where a gap joined some.
+    welded, joined = solver.colliders.mesh_face_welded_piece, solver.colliders.mesh_face_piece
+    assert (welded is joined) == (gap == 0.0) and (welded.numpy() != joined.numpy()).any() == (gap > 0.0)
     solver.colliders.start_sides_from_contacts = sides_from_contacts
     for frame in range(12):
         solver.step_frame()

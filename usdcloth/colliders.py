@@ -172,12 +172,15 @@ class DeviceColliders:
                                               dtype=np.int32), int)
             # Every mesh's triangles' pieces in one array, mesh c's from mesh_face_start[c] on (the
             # model's, which build_model and particle_model set with the triangles' orientation),
-            # and their pieces before the gaps' joins.
+            # and their pieces before the gaps' joins: the same array where no gap joined any (4 B a
+            # collider triangle less: 0.38 B a point on the 1M-point drape over 100k triangles).
             pieces = [c.mesh_pieces for c in self.meshes]
             self.mesh_face_start = array(np.cumsum([0] + [len(p) for p in pieces[:-1]]).astype(np.int32), int)
             self.mesh_face_piece = array(np.concatenate(pieces).astype(np.int32), int)
-            self.mesh_face_welded_piece = array(np.concatenate([c.mesh_welded_pieces for c in self.meshes])
-                                                .astype(np.int32), int)
+            self.mesh_face_welded_piece = self.mesh_face_piece
+            if any(not np.array_equal(c.mesh_pieces, c.mesh_welded_pieces) for c in self.meshes):
+                self.mesh_face_welded_piece = array(np.concatenate([c.mesh_welded_pieces for c in self.meshes])
+                                                    .astype(np.int32), int)
             # Only a closed mesh has an inside for a point to start in (push_out_started_inside).
             self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)
             self.mesh_skippable = wp.zeros(len(self.meshes), dtype=int, device=device)
