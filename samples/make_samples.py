@@ -24,6 +24,8 @@ Each sample shows one feature and simulates in seconds on the CPU:
 - layers.usda: two cloths with cloth:selfCollision dropped one after the other onto a ball:
   the second lands on the first instead of passing through it, and the first's folds keep
   off each other.
+- crate.usda: a cloth dropped onto a ball inside a closed, lidded crate (a box mesh read as a
+  shell, cloth:collider:meshVolume): it settles inside, where a solid would push it out.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 import usdcloth  # noqa: F401  (registers the schema)
-from usdcloth.shapes import lumpy_sphere, quad_grid
+from usdcloth.shapes import box_mesh, lumpy_sphere, quad_grid
 from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics, Vt
 
 HERE = Path(__file__).resolve().parent
@@ -381,9 +383,34 @@ def make_layers():
     stage.GetRootLayer().Save()
 
 
+def make_crate():
+    # A lidded crate 1 m across and 0.6 m high: one closed box mesh, so by default a solid, which
+    # would push the cloth inside it out in the first frame; read as a shell it is walls, floor and
+    # lid, and the cloth stays on the side it starts on: inside.
+    stage = new_stage("crate.usda", 1.0, "Y", (1, 48),
+                      "A 0.8 m cloth dropped onto a ball inside a closed crate, a box mesh read as a shell.")
+    set_substeps(stage, 40)
+    points, counts, indices = box_mesh((0.5, 0.3, 0.5))
+    crate = UsdGeom.Mesh.Define(stage, "/World/Crate")
+    crate.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
+    crate.CreateFaceVertexCountsAttr(counts.tolist())
+    crate.CreateFaceVertexIndicesAttr(indices.tolist())
+    crate.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    crate.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    crate.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))
+    crate.GetPrim().ApplyAPI("ClothColliderAPI")
+    crate.GetPrim().GetAttribute("cloth:collider:meshVolume").Set("shell")
+    ball = UsdGeom.Sphere.Define(stage, "/World/Ball")
+    ball.CreateRadiusAttr(0.15)
+    ball.AddTranslateOp().Set(Gf.Vec3d(0.1, 0.15, 0.05))
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_dropped_cloth(stage, 32, 32, 0.8, 0.8, (0.0, 0.45, 0.0), density=0.15, friction=0.5)
+    stage.GetRootLayer().Save()
+
+
 if __name__ == "__main__":
     (HERE / "assets").mkdir(exist_ok=True)
     for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid,
-                 make_props, make_stones, make_layers):
+                 make_props, make_stones, make_layers, make_crate):
         make()
         print(f"wrote {make.__name__[5:]}.usda")

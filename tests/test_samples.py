@@ -8,12 +8,14 @@ import pytest
 from conftest import SAMPLES
 from pxr import Usd, UsdGeom
 
+from usdcloth.model import build_model
 from usdcloth.reader import read_stage
 from usdcloth.simulate import simulate
 
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
-                    "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10}
+                    "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
+                    "crate": 0.085}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -74,6 +76,8 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
     result = simulate(str(source), str(out), device="cpu")
     assert result.max_strain <= MAX_STRAIN_BOUND[name]
     scene = read_stage(str(source))
+    # As the model reads them: a closed mesh (not read as a shell) has an inside, signed below.
+    colliders = build_model(scene).colliders
     stage = Usd.Stage.Open(str(out))
     first, last = scene.stage.frames
     for cloth in scene.cloths:
@@ -92,7 +96,7 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
                 follow = start @ cloth.attachment_rotations[pose].T + cloth.attachment_translations[pose]
                 np.testing.assert_allclose(world[cloth.attached_points], follow, atol=1e-4)
             free = np.setdiff1d(np.arange(len(world)), np.union1d(cloth.pinned_points, cloth.attached_points))
-            for collider in scene.colliders:
+            for collider in colliders:
                 margin = cloth.thickness + collider.thickness
                 distance = collider_distance(collider, world[free], (time - first) * scene.settings.substeps,
                                              time - first)
@@ -110,3 +114,19 @@ def validation_errors(stage):
     found = UsdValidation.ValidationContext(validators).Validate(stage)
     return [f"{e.GetName()}: {e.GetMessage()}" for e in found
             if e.GetType() == UsdValidation.ValidationErrorType.Error]
+
+
+def test_the_crate_sample_keeps_its_cloth_inside_the_crate_on_its_floor(tmp_path):
+    # The crate is one closed box mesh read as a shell: the cloth dropped inside it stays inside
+    # (as a solid, the default for a closed mesh, it was pushed out through the lid in frame 2).
+    out = tmp_path / "crate.usdc"
+    simulate(str(SAMPLES / "crate.usda"), str(out), device="cpu")
+    stage = Usd.Stage.Open(str(out))  # held: its prims go with it
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    for time in (1, 24, 48):
+        local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+        world = local @ matrix[:3, :3] + matrix[3, :3]
+        inside = (np.abs(world[:, [0, 2]]) < 0.5 - 0.005 + 1e-4).all() and (world[:, 1] > 0.005 - 1e-4).all()
+        assert inside and world[:, 1].max() < 0.6 - 0.005, time
+    assert world[:, 1].min() < 0.006  # on the crate's floor
