@@ -77,12 +77,13 @@ def corrugated_roof_height(x):
     return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
 
 
-def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled: bool = False) -> str:
+def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled: str = "") -> str:
     """A stage (saved at ``path``, returned as a string) of an open 2 m roof of 16 x 16 quads,
     ``corrugated_roof_height``, with a 1 m 32 x 32 cloth 0.3 m above it, frames 1-12. With
     ``panels`` each slope is a panel of its own points, meeting the next at coincident ones or,
     each narrowed by ``gap`` [m] across, that far apart along x at every ridge and valley. With
-    ``doubled`` the roof is triangles, each followed by a reversed copy (made double-sided so)."""
+    ``doubled`` "triangles" the roof is triangles, each followed by a reversed copy (made
+    double-sided so); "quads", each quad followed by one."""
     stage = new_stage(path, frames=(1, 12))
     if panels:  # 16 slopes of 2 x 17 points, 16 quads each
         points, counts, indices = quad_grid(2, 17, 0.125 - gap, 2.0)
@@ -94,10 +95,11 @@ def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled:
     roof = points[:, [0, 2, 1]] * [1.0, 1.0, -1.0]  # the XZ plane, its normal up
     roof[:, 1] = corrugated_roof_height(roof[:, 0])
     if doubled:
-        quads = np.asarray(indices).reshape(-1, 4)
-        triangles = np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
-        indices = np.stack([triangles, triangles[:, ::-1]], axis=1).ravel()
-        counts = np.full(2 * len(triangles), 3)
+        faces = np.asarray(indices).reshape(-1, 4)
+        if doubled == "triangles":
+            faces = np.concatenate([faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]])
+        indices = np.stack([faces, faces[:, ::-1]], axis=1).ravel()
+        counts = np.full(2 * len(faces), faces.shape[1])
     add_mesh(stage, "/Roof", roof, counts, indices, cloth=False).GetPrim().ApplyAPI("ClothColliderAPI")
     stage.GetPrimAtPath("/Roof").GetAttribute("cloth:collider:friction").Set(0.4)
     cloth = add_grid_cloth(stage, "/Cloth", 32, 32, size=1.0, density=0.15)

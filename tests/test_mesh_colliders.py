@@ -205,7 +205,8 @@ def test_a_box_with_each_face_on_points_of_its_own_is_closed_and_pushes_out_a_po
     # Two boxes in one mesh touching along an edge: taken as one there, that edge is on four faces,
     # but each box's own edges are on two: closed, as before.
     touching, triangles = cube_meshes((0.5, (0, 0, 0), False), (0.5, (1, 1, 0), False))  # 1 m cubes
-    assert not is_closed_mesh(welded_triangles(touching, triangles)) and oriented_across_seams(touching, triangles).closed
+    assert not is_closed_mesh(welded_triangles(touching, triangles))
+    assert oriented_across_seams(touching, triangles).closed
 
 
 def sphere_with_holes(volume: str, holes: bool = True):
@@ -440,10 +441,10 @@ def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side(second_slope):
     assert (x[:, 1] > 0.5 - np.abs(x[:, 0])).all()  # above the roof (and its planes beyond the eaves)
 
 
-@pytest.mark.parametrize("panels, gap, doubled", [(False, 0.0, False), (True, 0.0, False), (True, 0.0005, False),
-                                                  (True, 0.002, False), (False, 0.0, True)],
+@pytest.mark.parametrize("panels, gap, doubled", [(False, 0.0, ""), (True, 0.0, ""), (True, 0.0005, ""),
+                                                  (True, 0.002, ""), (False, 0.0, "triangles"), (False, 0.0, "quads")],
                          ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart",
-                              "each-triangle-doubled-reversed"])
+                              "each-triangle-doubled-reversed", "each-quad-doubled-reversed"])
 def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap, doubled):
     # An open 2 m roof of 16 x 16 quads, its ridges and valleys on the grid lines so that the
     # triangle wave is the mesh exactly; a 1 m, 32 x 32 cloth dropped onto it from 0.3 m, as a
@@ -458,6 +459,8 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # ray taking a face met from behind through the 2 mm gap as a crossing, one went 1.3 cm through.
     # Each triangle followed by a reversed copy: every edge on four faces joined none, each face a
     # piece of its own, and points went 2.3 cm through; a repeat now follows the face it repeats.
+    # Each quad so (its fan the other diagonal, so no triangle repeated): 2.65 cm through; the
+    # reader now leaves a repeated face out.
     stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap, doubled)
     simulate(stage, str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))

@@ -12,6 +12,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom, UsdPhysics
 from usdcloth.errors import UsdClothError
 from usdcloth.shapes import quad_grid
 from usdcloth.reader import DEFAULT_CLOTH_THICKNESS_M, DEFAULT_FRAME_COUNT, ReadOptions, read_stage
+from usdcloth.reader import repeated_faces, triangulate
 from usdcloth.scene import ColliderShape
 
 
@@ -458,6 +459,28 @@ def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     world = collider.mesh_points @ collider.rotation.T + collider.translation
     np.testing.assert_allclose(world[:, 1], 0.5, atol=1e-12)  # the rotated grid lies flat at 50 cm
     assert len(collider.mesh_triangles) == 8
+
+
+def test_a_face_on_the_points_of_one_before_it_is_found_in_any_order_and_winding():
+    # A triangle; a quad; the quad reversed, two corners on points of their own at the same places; the triangle's
+    # corners in another order; another quad on three of the first quad's points.
+    points = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [1, 1, 0], [0, 1, 0], [2, 0, 0]], float)
+    counts = np.array([3, 4, 4, 3, 4])
+    indices = np.array([0, 1, 2, 0, 1, 2, 3, 5, 4, 1, 0, 2, 0, 1, 0, 1, 2, 6])
+    assert repeated_faces(points, counts, indices).tolist() == [False, False, True, True, False]
+
+
+def test_a_mesh_collider_doubled_by_a_reversed_copy_is_read_once(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    add_grid_cloth(stage)
+    points, counts, indices = quad_grid(3, 3, 1.0, 1.0)
+    reversed_copy = (np.asarray(indices).reshape(-1, 4)[:, ::-1] + len(points)).ravel()  # its own points
+    ground = add_mesh(stage, "/Ground", np.concatenate([points, points]), np.concatenate([counts, counts]),
+                      np.concatenate([indices, reversed_copy]), cloth=False).GetPrim()
+    ground.ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    collider, = read_stage(tmp_path / "s.usda").colliders
+    np.testing.assert_array_equal(collider.mesh_triangles, triangulate(counts, indices))  # the first, as authored
 
 
 def test_a_mesh_colliders_volume_is_read_and_an_unknown_one_named(tmp_path):

@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .coarse_levels import covers_its_convex_hull, free_long_range_pairs, prolongation_tables
+from .coincidence import first_at_each_position, first_of_repeats
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .scene import Collider, ColliderShape, Scene
@@ -519,8 +520,8 @@ def _oriented_with_edges(triangles: np.ndarray):
     pairs = starts[sizes == 2]
     # Two triangles running their shared edge the same way disagree: one of them reverses.
     same_way = forward[pairs] == forward[pairs + 1]
-    if not same_way.any():
-        return triangles, owner, pairs, same_way, sizes  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
+    if not same_way.any():  # as authored meshes mostly are (a walk over 1M triangles takes ~6 s)
+        return triangles, owner, pairs, same_way, sizes
     flip = _parities(count, owner[pairs], owner[pairs + 1], same_way)
     # Reversing a triangle reverses its three sides.
     same_way = same_way ^ (flip[owner[pairs]] != flip[owner[pairs + 1]])
@@ -655,9 +656,7 @@ def welded_triangles(points: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     two slopes) share those edges there."""
     if len(points) == 0:
         return triangles
-    _, first, inverse = np.unique(np.asarray(points, dtype=np.float64), axis=0, return_index=True,
-                                  return_inverse=True)
-    return first[inverse.reshape(-1)][triangles]
+    return first_at_each_position(points)[triangles]
 
 
 class SeamedMesh(NamedTuple):
@@ -710,26 +709,6 @@ def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float 
     pieces[kept] = kept[faces[pieces_of_faces[slot]]]
     welded_pieces[kept] = kept[faces[welded_pieces_of_faces[slot]]]
     return SeamedMesh(np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces, closed)
-
-
-def first_of_repeats(rows: np.ndarray) -> np.ndarray:
-    """For each row of ``rows`` (N, k) int, the index of the first row equal to it (N,): its own
-    where no row before it is the same."""
-    if len(rows) == 0:
-        return np.zeros(0, dtype=np.int64)
-    base = int(rows.max()) + 1
-    if rows.min() >= 0 and base ** rows.shape[1] < 2 ** 63:  # one int64 key a row: 10x faster than lexsort
-        key = np.zeros(len(rows), dtype=np.int64)
-        for column in rows.T:
-            key = key * base + column
-        order = np.argsort(key, kind="stable")  # stable: equal rows keep their order, the first leading
-    else:
-        order = np.lexsort(rows.T[::-1])
-    ordered = rows[order]
-    starts = np.r_[True, (ordered[1:] != ordered[:-1]).any(axis=1)]
-    first = np.empty(len(rows), dtype=np.int64)
-    first[order] = order[np.flatnonzero(starts)][np.cumsum(starts) - 1]
-    return first
 
 
 def _runs_sorted_way(triangles: np.ndarray) -> np.ndarray:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import register_schema
+from .coincidence import first_at_each_position, first_of_repeats
 from .errors import UsdClothError, tf_error_detail
 from .model import triangle_areas
 from .scene import MESH_VOLUMES, ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
@@ -134,8 +135,12 @@ class _PrimReader:
         return value
 
 
-def _read_mesh_geometry(reader: _PrimReader):
-    """Return (points, triangles) in stage units and local space, validated."""
+def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
+    """Return (points, triangles) in stage units and local space, validated. With
+    ``drop_repeated_faces`` (a collider), a face on the same points as one before it, coincident
+    points taken as one (doubled geometry, a face made double-sided by a reversed copy), is left
+    out: the surface is the same, and a reversed quad's fan takes the other diagonal, so its
+    triangles would repeat none of the first's (``repeated_faces``)."""
     from pxr import UsdGeom
 
     mesh = UsdGeom.Mesh(reader.prim)
@@ -164,10 +169,27 @@ def _read_mesh_geometry(reader: _PrimReader):
         k = out_of_range[0]
         raise reader.error(f"index {indices[k]} at position {k} is out of range for {len(points)} points",
                            "faceVertexIndices")
+    if drop_repeated_faces:
+        kept = ~repeated_faces(points, counts, indices)
+        indices = indices[np.repeat(kept, counts)]
+        counts = counts[kept]
     triangles = triangulate(counts, indices)
     if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
         triangles = triangles[:, [0, 2, 1]]
     return points, triangles
+
+
+def repeated_faces(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
+    """Which faces (counts.size,) bool lie on the same points as a face before them, in any order
+    or winding, points at one position taken as one."""
+    welded = first_at_each_position(points)[indices]
+    repeated = np.zeros(counts.size, dtype=bool)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    for size in np.unique(counts):  # faces of one size at a time, each its sorted corners
+        faces = np.flatnonzero(counts == size)
+        corners = np.sort(welded[starts[faces][:, None] + np.arange(size)], axis=1)
+        repeated[faces] = first_of_repeats(corners) != np.arange(len(faces))
+    return repeated
 
 
 def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray) -> np.ndarray:
@@ -551,7 +573,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         height = reader.number("height", minimum=0.0)
         dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
     elif shape == ColliderShape.MESH:
-        local_points, mesh_triangles = _read_mesh_geometry(reader)
+        local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
         # Canonical frame = local axes, scale and mirroring baked in; a reflection turns the
         # faces inside out, so they are wound the other way to keep their normals outward.
         mesh_points = local_points * scale * mirror
