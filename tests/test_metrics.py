@@ -225,6 +225,29 @@ def test_penetration_of_a_closed_mesh_near_its_surface_deep_inside_and_between_i
     assert metrics.penetration_max == pytest.approx(0.305, rel=1e-4)
 
 
+def test_penetration_of_a_sphere_with_holes_read_as_a_solid_counts_its_inside_by_the_winding_number():
+    # cloth:collider:meshVolume = "solid": the sphere's bottom cap is off (a hole 0.1 m across at
+    # y = -0.49), so the first frame's pass and the metric take its inside from the winding number
+    # (the ray votes agree on these four points: one ray of three through a hole is outvoted).
+    from usdcloth.reader import triangulate
+    from usdcloth.shapes import lumpy_sphere
+
+    points, counts, indices = lumpy_sphere(32, 16, 0.5, 0.0)
+    triangles = triangulate(counts, indices)[:-32]
+    sphere = Collider("/Body", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.5,
+                      mesh_points=points, mesh_triangles=triangles, mesh_volume="solid")
+    cases = [[0.0, 0.0, 0.0],  # the centre: about 0.5 m in
+             [0.0, -0.3, 0.0],  # above the hole, inside: about 0.19 m from the nearest face
+             [0.0, -0.6, 0.0],  # below the hole, outside
+             [0.0, 0.7, 0.0]]  # above the top, outside
+    model = particle_model(cases, masses=[1.0] * len(cases), thickness=0.005, colliders=[sphere])
+    assert model.colliders[0].mesh_holes
+    _, probe = probe_for(model)
+    metrics = probe.measure(0)
+    assert metrics.penetration_count == 2
+    assert metrics.penetration_max == pytest.approx(0.5 + 0.005, rel=0.02)  # the faceted sphere's inner radius
+
+
 def test_residual_of_a_satisfied_constraint_is_zero_and_of_a_stretched_one_its_violation():
     model = particle_model([[0, 0, 0], [1, 0, 0]], masses=[1, 1], constraints=[[0, 1]], rest_lengths=[1.0])
     _, probe = probe_for(model)

@@ -303,7 +303,8 @@ def mesh_penetration(
     row: int,
     results: wp.array(dtype=float),
 ):
-    """Points closer to a mesh than the contact thickness, or inside a closed mesh (ray-vote sign)."""
+    """Points closer to a mesh than the contact thickness, or inside a closed mesh (ray-vote sign;
+    for a solid with holes, ``mesh_closed`` 2, the winding number, as the mesh pass reads it)."""
     i = wp.tid()
     if particle_inv_mass[i] == 0.0:
         return
@@ -311,7 +312,10 @@ def mesh_penetration(
         p = pose_local(particle_position[i], mesh_rotation, mesh_translation, row, c)
         margin = particle_thickness[i] + mesh_thickness[c]
         if mesh_closed[c] != 0:
-            query = wp.mesh_query_point(mesh_id[c], p, 1.0e30)
+            if mesh_closed[c] == 2:
+                query = wp.mesh_query_point_sign_winding_number(mesh_id[c], p, 1.0e30)
+            else:
+                query = wp.mesh_query_point(mesh_id[c], p, 1.0e30)
             if query.result:
                 closest = wp.mesh_eval_position(mesh_id[c], query.face, query.u, query.v)
                 record_penetration(margin - query.sign * wp.length(p - closest), results)
