@@ -111,6 +111,20 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
     assert code == 0 and "11760 triangles, closed, a shell with no inside (cloth:collider:meshVolume); " in out
 
 
+def test_inspect_warns_of_cloth_that_starts_inside_a_closed_mesh_read_as_a_solid(tmp_path, run_cli):
+    # The crate sample's cloth lies inside its closed crate, which it reads as a shell; read as a
+    # solid (auto, a closed mesh's fallback), the first frame would push the whole cloth out.
+    code, out, _ = run_cli("inspect", SAMPLES / "crate.usda")
+    assert code == 0 and "start inside" not in out
+    crate = Usd.Stage.Open(str(SAMPLES / "crate.usda"))
+    crate.SetEditTarget(crate.GetSessionLayer())  # the sample itself is left as it is: a flattened copy
+    crate.GetPrimAtPath("/World/Crate").GetAttribute("cloth:collider:meshVolume").Set("auto")
+    crate.Export(str(tmp_path / "crate_solid.usda"))
+    code, out, _ = run_cli("inspect", tmp_path / "crate_solid.usda")
+    assert code == 0 and ('warning: 1024 cloth points start inside /World/Crate, a closed mesh read as a solid: '
+                          'the first frame pushes them out') in out
+
+
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):
     stage = new_stage(tmp_path / "bad.usda")
     add_grid_cloth(stage, "/A", density=0.0)

@@ -50,6 +50,28 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
 
 
+def _points_inside(collider: Collider, points: np.ndarray) -> int:
+    """How many of ``points`` (N, 3) [m, world, at the start] lie inside ``collider`` where the model
+    reads it as a closed mesh (``kernels/mesh_inside.py``); 0 for any other collider."""
+    if collider.shape != ColliderShape.MESH or not collider.mesh_closed or len(points) == 0:
+        return 0
+    from .kernels import mesh_inside
+    from .warp_runtime import init_warp
+
+    wp = init_warp()
+    local = (np.asarray(points, dtype=np.float64) - collider.translations[0]) @ collider.rotations[0]
+    mesh = wp.Mesh(points=wp.array(collider.mesh_points.astype(np.float32), dtype=wp.vec3, device="cpu"),
+                   indices=wp.array(collider.mesh_triangles.astype(np.int32).reshape(-1), dtype=wp.int32,
+                                    device="cpu"),
+                   support_winding_number=collider.mesh_holes)
+    inside = wp.zeros(len(local), dtype=int, device="cpu")
+    wp.launch(mesh_inside.inside_mesh, dim=len(local), device="cpu",
+              inputs=[mesh.id, int(collider.mesh_holes), wp.array(local.astype(np.float32), dtype=wp.vec3,
+                                                                     device="cpu")],
+              outputs=[inside])
+    return int(inside.numpy().sum())
+
+
 def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, bool]:
     """Return (report text, ok). ``ok`` is False when the stage has problems."""
     options = options or ReadOptions()
@@ -94,6 +116,13 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
+            for collider in model.colliders:
+                inside = _points_inside(collider, model.particle_position)
+                if inside:
+                    scene.warnings.append(
+                        f"{inside} cloth points start inside {collider.path}, a closed mesh read as a solid: the first "
+                        "frame pushes them out (for cloth inside a container, set cloth:collider:meshVolume = "
+                        '"shell")')
         except UsdClothError as exc:
             problems.append(str(exc))
     lines.extend(f"  warning: {w}" for w in scene.warnings)
