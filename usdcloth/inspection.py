@@ -32,7 +32,11 @@ def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float, volume: st
         return form + (", a shell with no inside (cloth:collider:meshVolume)" if volume == "shell" else "")
     if volume == "solid":
         return "open, a solid with its holes taken as closed (cloth:collider:meshVolume)"
-    return "open" + (f", {pieces} pieces, each with a front of its own" if pieces > 1 else "")
+    form = "open" + (f", {pieces} pieces, each with a front of its own" if pieces > 1 else "")
+    panels = len(np.unique(seamed.welded_pieces))
+    if panels > pieces:  # what the gaps' joins made of it, so that a TD sees why a seam holds
+        form += f" ({panels} panels joined across gaps under {1000 * gap:.3g} mm)"
+    return form
 
 
 def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
