@@ -417,7 +417,8 @@ def push_out_from_deep_inside(mesh: wp.uint64, closed: int, p: wp.vec3, margin: 
                 pushed = pushed + away * ((margin - distance) / distance)
         move = pushed - p
         depth = wp.length(move)
-        return pushed, move, move / depth, depth
+        if depth > 0.0:  # always, for a point at least the margin inside; no division by 0 else
+            return pushed, move, move / depth, depth
     return p, wp.vec3(0.0), wp.vec3(0.0), 0.0
 
 
