@@ -167,9 +167,7 @@ class DeviceColliders:
                                wp.empty(len(c.mesh_points), dtype=wp.vec3, device="cpu"))
                               for mesh, c in zip(self.mesh_objects, self.meshes) if c.deforming]
             self.mesh_id = array(np.array([m.id for m in self.mesh_objects], dtype=np.uint64), wp.uint64)
-            # 0 open, 1 closed, 2 a solid with holes (mesh_collide.push_out_from_deep_inside).
-            self.mesh_closed = array(np.array([2 if c.mesh_holes else int(c.mesh_closed) for c in self.meshes],
-                                              dtype=np.int32), int)
+            self.mesh_closed = array(np.array([c.mesh_inside_code for c in self.meshes], dtype=np.int32), int)
             # Every mesh's triangles' pieces in one array, mesh c's from mesh_face_start[c] on (the
             # model's, which build_model and particle_model set with the triangles' orientation),
             # and their pieces before the gaps' joins: the same array where no gap joined any (4 B a

@@ -70,8 +70,8 @@ def _points_inside(collider: Collider, points: np.ndarray) -> int:
                    support_winding_number=collider.mesh_holes)
     inside = wp.zeros(len(local), dtype=int, device="cpu")
     wp.launch(mesh_inside.inside_mesh, dim=len(local), device="cpu",
-              inputs=[mesh.id, int(collider.mesh_holes), wp.array(local.astype(np.float32), dtype=wp.vec3,
-                                                                     device="cpu")],
+              inputs=[mesh.id, collider.mesh_inside_code,
+                      wp.array(local.astype(np.float32), dtype=wp.vec3, device="cpu")],
               outputs=[inside])
     return int(inside.numpy().sum())
 

@@ -129,6 +129,12 @@ class Collider:
     def deforming(self) -> bool:
         return self.mesh_point_frames is not None
 
+    @property
+    def mesh_inside_code(self) -> int:
+        """What the mesh kernels read of its inside: 0 open, 1 closed, 2 a solid with holes
+        (``mesh_collide.query_closed_mesh``)."""
+        return 2 if self.mesh_holes else int(self.mesh_closed)
+
 
 @dataclass
 class StageInfo:

@@ -393,18 +393,24 @@ def inside_box(p: wp.vec3, lower: wp.vec3, upper: wp.vec3):
 
 
 @wp.func
+def query_closed_mesh(mesh: wp.uint64, closed: int, p: wp.vec3):
+    """The closest point of the whole closed mesh to p [m] (in its frame), with p's inside or
+    outside: the sign by ray votes, or for ``closed`` 2, a solid with holes, by the winding number,
+    which a ray through a hole does not fool (the mesh built with ``support_winding_number``)."""
+    if closed == 2:
+        return wp.mesh_query_point_sign_winding_number(mesh, p, NO_HIT)
+    return wp.mesh_query_point(mesh, p, NO_HIT)
+
+
+@wp.func
 def push_out_from_deep_inside(mesh: wp.uint64, closed: int, p: wp.vec3, margin: float):
     """In a closed mesh's frame, for a point p [m] with no surface within ``margin``: where the
-    closest point c of the whole mesh (sign by ray votes; for ``closed`` 2, a solid with holes, by
-    the winding number, which a ray through a hole does not fool) has p inside, p goes to c + n
+    closest point c of the whole mesh (``query_closed_mesh``) has p inside, p goes to c + n
     margin, n the outward direction at c, and on out to the margin from any face nearer than that
     there (beside an edge, a hole's rim), so that the pass after has nothing to push and the start,
     moved as far, gains no velocity. Returns (pushed p, the push m of p and its start position,
     m / |m|, |m|; |m| 0: p is outside, and left where it is)."""
-    if closed == 2:
-        deep = wp.mesh_query_point_sign_winding_number(mesh, p, NO_HIT)
-    else:
-        deep = wp.mesh_query_point(mesh, p, NO_HIT)
+    deep = query_closed_mesh(mesh, closed, p)
     if deep.result and deep.sign < 0.0:
         closest = wp.mesh_eval_position(mesh, deep.face, deep.u, deep.v)
         normal = outward_direction(p, closest, wp.mesh_eval_face_normal(mesh, deep.face), 1.0, False, False)

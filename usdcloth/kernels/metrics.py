@@ -22,6 +22,7 @@ import warp as wp
 from .block_reduce import add_block_max, store_block_sum
 from .collide import collider_signed_distance, pose_local
 from .constraints import anchored_signed_rest
+from .mesh_collide import query_closed_mesh
 from .self_collide import segment_crosses_triangle, shares_a_point
 
 STRAIN_MAX = wp.constant(0)
@@ -303,8 +304,8 @@ def mesh_penetration(
     row: int,
     results: wp.array(dtype=float),
 ):
-    """Points closer to a mesh than the contact thickness, or inside a closed mesh (ray-vote sign;
-    for a solid with holes, ``mesh_closed`` 2, the winding number, as the mesh pass reads it)."""
+    """Points closer to a mesh than the contact thickness, or inside a closed mesh, as the first
+    frame's pass reads it (``mesh_collide.query_closed_mesh``)."""
     i = wp.tid()
     if particle_inv_mass[i] == 0.0:
         return
@@ -312,10 +313,7 @@ def mesh_penetration(
         p = pose_local(particle_position[i], mesh_rotation, mesh_translation, row, c)
         margin = particle_thickness[i] + mesh_thickness[c]
         if mesh_closed[c] != 0:
-            if mesh_closed[c] == 2:
-                query = wp.mesh_query_point_sign_winding_number(mesh_id[c], p, 1.0e30)
-            else:
-                query = wp.mesh_query_point(mesh_id[c], p, 1.0e30)
+            query = query_closed_mesh(mesh_id[c], mesh_closed[c], p)
             if query.result:
                 closest = wp.mesh_eval_position(mesh_id[c], query.face, query.u, query.v)
                 record_penetration(margin - query.sign * wp.length(p - closest), results)
