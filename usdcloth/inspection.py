@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UsdClothError
-from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, oriented_across_seams
+from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, mesh_join_gap, oriented_across_seams
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs
 from .launch_plan import describe_cuda_launches
@@ -40,13 +40,13 @@ def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float, volume: st
 
 
 def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
-    """One line on ``collider``; a mesh's pieces joined across gaps narrower than the contact
-    distance (``cloth_thickness`` [m], the thickest cloth's, plus the collider's), as the model does."""
+    """One line on ``collider``; a mesh's pieces joined across gaps as the model joins them
+    (``model.mesh_join_gap`` of ``cloth_thickness`` [m], the thickest cloth's)."""
     names = _DIMENSION_NAMES[collider.shape]
     dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
     centre = ", ".join(f"{v:.4g}" for v in collider.translation)
     if collider.shape == ColliderShape.MESH:
-        form = _mesh_form(collider.mesh_points, collider.mesh_triangles, cloth_thickness + collider.thickness,
+        form = _mesh_form(collider.mesh_points, collider.mesh_triangles, mesh_join_gap(collider, cloth_thickness),
                           collider.mesh_volume)
         dims = f"{len(collider.mesh_triangles)} triangles, {form}"
     motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
@@ -103,8 +103,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
             + ("; self-collision" if cloth.self_collision else ""))
-    thickest = max((cloth.thickness for cloth in scene.cloths), default=0.0)
-    lines.extend(_describe_collider(c, thickest) for c in scene.colliders)
+    lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:
         try:

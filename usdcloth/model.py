@@ -790,6 +790,13 @@ def _gap_partners_compiled(tails: np.ndarray, heads: np.ndarray, inwards: np.nda
     return partner.numpy(), same_way.numpy()
 
 
+def mesh_join_gap(collider: Collider, cloth_thickness: float) -> float:
+    """The gap [m] across which a mesh collider's pieces are joined (``joined_across_gaps``): the
+    contact distance, ``cloth_thickness`` (the thickest cloth's) plus the collider's own, which no
+    cloth point passes between."""
+    return cloth_thickness + collider.thickness
+
+
 # A mesh pass's contact_state keeps 2 face + side below mesh_collide.SIDE_ONLY = 2^30.
 MESH_COLLIDER_TRIANGLES_MOST = 1 << 29
 
@@ -802,9 +809,9 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
     to agree and, for a closed mesh's inside, to point out. A closed mesh authored inside out
     (every face reversed) caught a falling point inside it, on its floor, as did one such box
     of two in one mesh while the mesh was turned as a whole. Faces meeting at coincident points
-    count as joined there, as do pieces a gap narrower than the contact distance apart (the
-    cloth's largest ``cloth_thickness`` [m] plus the collider's: no point passes between them)
-    along their boundary edges (``oriented_across_seams``). ``mesh_pieces``
+    count as joined there, as do pieces a gap narrower than the contact distance apart along
+    their boundary edges (``mesh_join_gap`` of ``cloth_thickness`` [m], the thickest cloth's;
+    ``oriented_across_seams``). ``mesh_pieces``
     (``triangle_pieces``): an open mesh's pass compares sides only within a piece
     (``mesh_collide.open_mesh_sides``); ``mesh_welded_pieces``, the pieces before the gaps'
     joins, tell it where a piece was joined across a gap (``mesh_collide.mesh_contact_local``).
@@ -818,7 +825,7 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
                             "a mesh collider can have: split it into several meshes", prim=collider.path,
                             attribute="faceVertexCounts")
     triangles, pieces, welded_pieces, closed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
-                                                                     gap=cloth_thickness + collider.thickness)
+                                                                     gap=mesh_join_gap(collider, cloth_thickness))
     holes = collider.mesh_volume == "solid" and not closed
     closed = {"solid": True, "shell": False}.get(collider.mesh_volume, closed)
     if closed:
@@ -992,7 +999,6 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]
     colour_level = level[order[offsets[:-1]]].astype(np.int64) if len(order) else np.zeros(0, dtype=np.int64)
-    thickest = max((cloth.thickness for cloth in scene.cloths), default=0.0)  # [m]
     return Model(
         particle_position=np.concatenate(positions),
         particle_velocity=np.concatenate(velocities),
@@ -1006,7 +1012,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         constraint_compliance=compliance[order],
         constraint_kind=kind[order],
         colour_offsets=offsets,
-        colliders=[_with_mesh_facts(c, thickest) for c in scene.colliders],
+        colliders=[_with_mesh_facts(c, scene.thickest_cloth) for c in scene.colliders],
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),

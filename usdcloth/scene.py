@@ -187,3 +187,8 @@ class Scene:
     def frame_dt(self) -> float:
         """Seconds per frame (one time code)."""
         return 1.0 / self.stage.time_codes_per_second
+
+    @property
+    def thickest_cloth(self) -> float:
+        """The largest of the cloths' thicknesses [m] (0 with none)."""
+        return max((cloth.thickness for cloth in self.cloths), default=0.0)
