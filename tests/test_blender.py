@@ -8,6 +8,7 @@ Blender configuration is touched.
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -60,6 +61,12 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # The second run's files replaced the first's; Clear Cache removed them too.
     assert data["files_before_clear"] == ["Scene_0002_cloth.usdc", "Scene_0002_input.usdc"]
     assert data["files_after_clear"] == []
+    # The run's warnings reach Blender's reports (printed when headless), only where there are any:
+    # the third run's sphere, moved onto the plane, has cloth start inside it.
+    before, third = result.stdout.split("usdcloth test: the third run")
+    assert data["third"] == ["FINISHED"] and "usdcloth: warning:" not in before
+    assert re.search(r"^Warning: usdcloth: warning: \d+ cloth points start inside /root/Sphere/Sphere, a closed mesh "
+                     "read as a solid", third, re.MULTILINE), third[-2000:]
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

@@ -112,18 +112,28 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
     assert code == 0 and "11760 triangles, closed, a shell with no inside (cloth:collider:meshVolume); " in out
 
 
-def test_inspect_warns_of_cloth_that_starts_inside_a_closed_mesh_read_as_a_solid(tmp_path, run_cli):
+def test_inspect_and_simulate_warn_of_cloth_that_starts_inside_a_closed_mesh_read_as_a_solid(tmp_path, run_cli):
     # The crate sample's cloth lies inside its closed crate, which it reads as a shell; read as a
     # solid (auto, a closed mesh's fallback), the first frame would push the whole cloth out.
+    # inspect says so from the start positions (on the CPU); simulate after the first frame,
+    # from what that frame pushed out, before the frames after it.
     code, out, _ = run_cli("inspect", SAMPLES / "crate.usda")
     assert code == 0 and "start inside" not in out
+    code, _, err = run_cli("simulate", SAMPLES / "crate.usda", "-o", tmp_path / "shell.usdc", "--device", "cpu",
+                           "--frames", "1:2", "--no-progress")
+    assert code == 0 and "start inside" not in err
     crate = Usd.Stage.Open(str(SAMPLES / "crate.usda"))
     crate.SetEditTarget(crate.GetSessionLayer())  # the sample itself is left as it is: a flattened copy
     crate.GetPrimAtPath("/World/Crate").GetAttribute("cloth:collider:meshVolume").Set("auto")
     crate.Export(str(tmp_path / "crate_solid.usda"))
+    warning = ("warning: 1024 cloth points start inside /World/Crate, a closed mesh read as a solid: the first "
+               'frame pushes them out (for cloth inside a container, set cloth:collider:meshVolume = "shell")')
     code, out, _ = run_cli("inspect", tmp_path / "crate_solid.usda")
-    assert code == 0 and ('warning: 1024 cloth points start inside /World/Crate, a closed mesh read as a solid: '
-                          'the first frame pushes them out') in out
+    assert code == 0 and warning in out
+    for extra in ([], ["--max-strain", "0.5"]):  # frame by frame, or pipelined
+        code, _, err = run_cli("simulate", tmp_path / "crate_solid.usda", "-o", tmp_path / "solid.usdc",
+                               "--device", "cpu", "--frames", "1:3", "--no-progress", *extra)
+        assert code == 0 and err.count(warning) == 1, err
 
 
 def test_inspect_reports_every_problem_without_simulating(tmp_path, run_cli):

@@ -372,6 +372,34 @@ def test_point_starting_inside_a_closed_mesh_leaves_through_the_nearest_face_wit
     np.testing.assert_allclose(x, expected, atol=1e-5)  # and it stays there: no velocity was added
 
 
+@pytest.mark.parametrize("strain_limit", [False, True], ids=["one-pass", "with-the-frictionless-pass"])
+def test_the_points_a_closed_mesh_pushes_out_in_the_first_frame_are_counted_once_each(strain_limit):
+    # Three points inside the box (one deep, two a hair under its top, beyond the contact
+    # distance) and two outside it, one resting within the contact distance of its top. Only
+    # the first pass of the first frame counts (the frictionless pass after the strain limit
+    # and the substeps after it push again where they must): three, and still three frames on.
+    starts = [[0.0, 0.0, 0.0], [0.2, 0.45, 0.1], [-0.3, 0.45, -0.2], [0.0, 0.51, 0.0], [2.0, 0.0, 0.0]]
+    model = particle_model(starts, masses=[1.0] * 5, gravity=G, thickness=0.02,
+                           colliders=[mesh_collider(*box_mesh())])
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu", contact_strain_limit=strain_limit)
+    assert solver.started_inside() == []  # nothing stepped yet
+    for _ in range(3):
+        solver.step_frame()
+        assert solver.started_inside() == [("/Mesh", 3)]
+    # A point outside every closed mesh, or an open mesh (no inside): nothing to say.
+    outside = particle_model([[2.0, 0.0, 0.0]], masses=[1.0], gravity=G, thickness=0.02,
+                             colliders=[mesh_collider(*box_mesh())])
+    solver = Solver(outside, frame_dt=1 / 24, substeps=10, device="cpu")
+    solver.step_frame()
+    assert solver.started_inside() == []
+    points, counts, indices = quad_grid(5, 5, 2.0, 2.0)
+    sheet = particle_model([[0.2, -0.5, 0.1]], masses=[1.0], gravity=G, thickness=0.02,
+                           colliders=[mesh_collider(points[:, [0, 2, 1]], counts, indices)])
+    solver = Solver(sheet, frame_dt=1 / 24, substeps=10, device="cpu")
+    solver.step_frame()
+    assert solver.started_inside() == []
+
+
 def test_the_first_frame_stepped_looks_for_points_inside_whatever_its_index_and_no_later_frame_does(monkeypatch):
     # Only a point that starts the run inside can be there, so the inside check is a kernel
     # of its own, launched in the first frame a solver steps (here the run's sixth), one

@@ -179,8 +179,10 @@ class DeviceColliders:
             if any(not np.array_equal(c.mesh_pieces, c.mesh_welded_pieces) for c in self.meshes):
                 self.mesh_face_welded_piece = array(np.concatenate([c.mesh_welded_pieces for c in self.meshes])
                                                     .astype(np.int32), int)
-            # Only a closed mesh has an inside for a point to start in (push_out_started_inside).
+            # Only a closed mesh has an inside for a point to start in (push_out_started_inside),
+            # and how many points its first pass pushed out of each mesh (``started_inside``).
             self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)
+            self.mesh_started_inside = wp.zeros(len(self.meshes), dtype=int, device=device)
             self.mesh_skippable = wp.zeros(len(self.meshes), dtype=int, device=device)
             # Bounds over the whole run: where a point can be inside the mesh at all.
             every_pose = [c.mesh_point_frames.reshape(-1, 3) if c.deforming else c.mesh_points for c in self.meshes]
@@ -217,6 +219,16 @@ class DeviceColliders:
         substeps between two that query every point it moves less than half the contact
         distance on carried faces."""
         return 0.5 / max(self.substeps - 1, 1)
+
+    def started_inside(self) -> list[tuple[str, int]]:
+        """(path, count) for each closed mesh the first frame stepped pushed cloth points out of,
+        counted at its first pass (``push_out_started_inside``): the points that started inside
+        it, read as a solid. Empty before that frame and where none did; reads the device
+        counts (a synchronisation)."""
+        if not self.meshes or not self.has_closed_mesh:
+            return []
+        counts = self.mesh_started_inside.numpy()
+        return [(c.path, int(k)) for c, k in zip(self.meshes, counts) if k > 0]
 
     def forget_clearances(self):
         """Drop what the mesh passes know of each point (contact faces and clearances, which
@@ -293,8 +305,10 @@ class DeviceColliders:
             if first_frame and self.has_closed_mesh:
                 wp.launch(mesh_collide.push_out_started_inside, dim=n,
                           inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
-                                             *pose_and_contact, substep, friction_scale],
-                          outputs=outputs, device=self.device, block_dim=self.block_dim)
+                                             *pose_and_contact, substep, friction_scale,
+                                             int(substep == 0 and not frictionless)],
+                          outputs=outputs + [self.mesh_started_inside], device=self.device,
+                          block_dim=self.block_dim)
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_face_start, self.mesh_face_piece,
                                          self.mesh_face_welded_piece,

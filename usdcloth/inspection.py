@@ -7,7 +7,7 @@ import numpy as np
 from .errors import UsdClothError
 from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, mesh_join_gap, oriented_across_seams
 from .reader import ReadOptions, read_stage
-from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs
+from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs, started_inside_warning
 from .launch_plan import describe_cuda_launches
 
 _DIMENSION_NAMES = {
@@ -122,10 +122,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             for collider in model.colliders:
                 inside = _points_inside(collider, model.particle_position)
                 if inside:
-                    scene.warnings.append(
-                        f"{inside} cloth points start inside {collider.path}, a closed mesh read as a solid: the first "
-                        "frame pushes them out (for cloth inside a container, set cloth:collider:meshVolume = "
-                        '"shell")')
+                    scene.warnings.append(started_inside_warning(inside, collider.path))
         except UsdClothError as exc:
             problems.append(str(exc))
     lines.extend(f"  warning: {w}" for w in scene.warnings)

@@ -41,6 +41,15 @@ def contact_strain_limit_runs(asked: bool, method: str, has_colliders: bool) -> 
     return bool(asked) and has_colliders and method != SolverMethod.JACOBI
 
 
+def started_inside_warning(count: int, collider_path: str) -> str:
+    """The warning for ``count`` cloth points that start inside the closed mesh at
+    ``collider_path``, read as a solid (``inspect`` before a run, ``simulate`` after its first
+    frame): that frame pushes them out, which a cloth meant to lie inside a container (a crate,
+    a bag) wants read as a shell instead."""
+    return (f"{count} cloth points start inside {collider_path}, a closed mesh read as a solid: the first "
+            'frame pushes them out (for cloth inside a container, set cloth:collider:meshVolume = "shell")')
+
+
 @dataclass
 class ClothMesh:
     """One cloth prim, triangulated and baked to world space at the start frame."""

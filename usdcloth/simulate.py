@@ -14,7 +14,7 @@ from .metrics import FrameMetrics, MetricsProbe
 from .model import build_model
 from .reader import ReadOptions, read_stage
 from .refine import FrameRefiner
-from .scene import Scene
+from .scene import Scene, started_inside_warning
 from .solver import Solver
 from .clip_writer import cache_writer, clips_folder_for, remove_earlier_clips
 from .writer import check_output_path, move_into_place, write_beside
@@ -117,8 +117,10 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
              warn=None, metrics_path: str | None = None, writers: int = 1) -> SimulationResult:
     """Simulate the cloth of ``input_path`` over its frame range into ``output_path``.
 
-    ``warn(message)`` is called for each reader warning before stepping starts
-    and, after it, if the cloth tore (``tearing_warning``); ``progress(0, total)`` once the
+    ``warn(message)`` is called for each reader warning before stepping starts, after the
+    first frame for cloth points that started inside a closed mesh read as a solid (which that
+    frame pushed out: ``scene.started_inside_warning``), and at the end if the cloth tore
+    (``tearing_warning``); ``progress(0, total)`` once the
     stage is read (building the model and set-up follow: seconds for a large cloth), then
     ``progress(done, total)`` after each frame. With ``metrics_path``, the
     per-frame metrics are written there as JSON too. With a max-strain target
@@ -176,18 +178,33 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             if progress is not None:
                 progress(index, total)
 
+        def warn_of_starts_inside():
+            # After the first frame, whose first pass pushed them out: cloth a TD put inside
+            # a container read as a solid, which inspect would have named.
+            for path, count in solver.started_inside():
+                message = started_inside_warning(count, path)
+                scene.warnings.append(message)
+                if warn is not None:
+                    warn(message)
+
         if refiner is not None:
             # Each frame's strain decides whether it runs again, so frames are not pipelined.
             metrics = []
             for index in range(1, total + 1):
                 frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
                 metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
+                if index == 1:
+                    warn_of_starts_inside()
                 writer.write_frame(index, refiner.positions(), solver.velocities() if write_velocities else None)
                 written(index)
         else:
             # Metrics stay on the device until the end; velocities copy back with the points.
-            writer.write_frames(solver, total, after_step=lambda index: probe.record(index - 1, first + index),
-                                progress=written)
+            def after_step(index: int):
+                probe.record(index - 1, first + index)
+                if index == 1:  # one wait for the device, where a closed mesh is, in the whole run
+                    warn_of_starts_inside()
+
+            writer.write_frames(solver, total, after_step=after_step, progress=written)
             metrics = probe.collect(substeps=settings.substeps)
         tearing = tearing_warning(metrics, scene)
         if tearing is not None:

@@ -717,6 +717,12 @@ class Solver:
         if self.colliders is not None:
             self.colliders.forget_clearances()
 
+    def started_inside(self) -> list[tuple[str, int]]:
+        """(collider path, count) for each closed mesh, read as a solid, that the first frame
+        stepped pushed cloth points out of: the points that started inside it
+        (``DeviceColliders.started_inside``; waits for the device)."""
+        return self.colliders.started_inside() if self.colliders is not None else []
+
     def positions(self) -> np.ndarray:
         """Current positions [m], (n, 3) float32 host copy (waits for the device)."""
         return self.finish_readback(self.begin_readback())

@@ -1,6 +1,7 @@
 """Runs inside Blender's Python (the bpy package): installs the usdcloth extension zip,
 marks a plane as cloth (pinned edge) and a sphere as a collider, runs Simulate Cloth
-against the usdcloth executable, and reports what the evaluated meshes and the cache hold.
+against the usdcloth executable, and reports what the evaluated meshes and the cache hold;
+then runs once more with the sphere moved onto the plane, whose warning Blender prints.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -74,13 +75,20 @@ input_collider = next(prim for prim in input_stage.Traverse() if prim.HasAttribu
 input_collider_volume = input_collider.GetAttribute("cloth:collider:meshVolume").Get()
 cleared = bpy.ops.usdcloth.clear_cache()
 files_after_clear = sorted(os.listdir(cache_folder))
+modifiers_after_clear = [m.name for m in plane.modifiers]
+# A third run, its warnings reported: the sphere moved onto the plane, so that cloth starts inside it.
+print("usdcloth test: the third run", flush=True)
+sphere_centre = list(sphere.location)  # where the first two runs had it
+sphere.location = (0.0, 0.0, 1.0)
+scene.frame_end = 3
+third = bpy.ops.usdcloth.simulate()
 with open(report_path, "w") as handle:
-    json.dump({"result": sorted(result), "again": sorted(again), "modifiers_after_second_run":
+    json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,
-               "evaluated": frames, "world": world, "cached": cached, "sphere_centre": list(sphere.location),
+               "evaluated": frames, "world": world, "cached": cached, "sphere_centre": sphere_centre,
                "sphere_radius": 0.25, "cleared": sorted(cleared),
-               "modifiers_after_clear": [m.name for m in plane.modifiers],
+               "modifiers_after_clear": modifiers_after_clear,
                "files_before_clear": files_before_clear, "files_after_clear": files_after_clear,
                "input_max_strain": input_max_strain, "input_prolongation": input_prolongation,
                "input_strain_limit": input_strain_limit, "input_self_collision": input_self_collision,

@@ -443,16 +443,20 @@ def push_out_started_inside(
     mesh_friction: wp.array(dtype=float),
     substep: int,
     friction_scale: float,
+    count_pushed: int,
     particle_position: wp.array(dtype=wp.vec3),
     particle_previous: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
+    mesh_pushed_count: wp.array(dtype=int),
 ):
     """The first frame's check for points that start inside a closed mesh, before each of its
     mesh passes: a movable point inside a closed mesh's bounds (over the whole run) with no
     surface within its margin, and inside the mesh, is pushed out to the margin
     (``push_out_from_deep_inside``), its start and predicted positions with it (no velocity
     added), friction mu = friction_scale (particle + mesh) / 2 on its motion relative to the
-    mesh. A point within the margin of the surface is left to the pass (``mesh_contact_local``)."""
+    mesh. A point within the margin of the surface is left to the pass (``mesh_contact_local``).
+    With ``count_pushed`` 1 (the frame's first pass), each point pushed out of mesh c adds one
+    to ``mesh_pushed_count[c]``: the points that started inside it, for a warning."""
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
         return
@@ -471,6 +475,8 @@ def push_out_started_inside(
         if wp.mesh_query_point_no_sign(mesh_id[c], p, margin).result:
             continue
         p, previous_push, n, depth = push_out_from_deep_inside(mesh_id[c], mesh_closed[c], p, margin)
+        if count_pushed != 0 and depth > 0.0:
+            wp.atomic_add(mesh_pushed_count, c, 1)
         mu = friction_scale * 0.5 * (particle_friction[tid] + mesh_friction[c])
         x, x_previous, x_predicted = respond_in_collider_frame(
             p, p_previous, previous_push, n, depth, mu, rotation, translation, x, x_previous, x_predicted

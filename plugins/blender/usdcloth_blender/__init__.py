@@ -223,6 +223,10 @@ def export_scene(scene, path: str):
             modifier.show_viewport, modifier.show_render = viewport, render
 
 
+# How ``usdcloth simulate`` starts a warning line on stderr.
+WARNING_PREFIX = "usdcloth: warning: "
+
+
 def command(context, source: str, output: str) -> list:
     executable = context.preferences.addons[__package__].preferences.executable
     arguments = [bpy.path.abspath(executable), "simulate", source, "-o", output, "--progress-lines"]
@@ -286,6 +290,11 @@ class USDCLOTH_OT_simulate(bpy.types.Operator):
         attach_cache(context.scene, self.output)
         remove_files(self.previous)  # the replaced cache
         self.report({"INFO"}, self._process.stdout.read().strip() or "usdcloth: done")
+        # What the run warned of (cloth that started inside a solid, cloth that tore), after the
+        # summary, so that the status bar shows the last of them.
+        for line in errors:
+            if line.startswith(WARNING_PREFIX):
+                self.report({"WARNING"}, line)
         return {"FINISHED"}
 
     def execute(self, context):
