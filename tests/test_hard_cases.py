@@ -110,6 +110,23 @@ def test_cloth_starting_through_a_sphere_leaves_it_in_one_frame_without_explodin
     assert max(m.kinetic_energy for m in history) < 0.2 * 9.81 * 1.0  # J: no more than a 1 m fall's worth
 
 
+def test_cloth_pinned_through_a_closed_mesh_is_told_what_tore_it(tmp_path):
+    # A 16 x 16 cloth of 1 m, pinned along its top row, through a closed 0.4 m box mesh: the
+    # first frame pushes its 6 x 6 points inside the box (x and y = k / 15 - 0.5 within 0.2 of
+    # the centre) out through the box's sides, and the pinned cloth tears. The run says both:
+    # what started inside, and that the start, not the substeps, is what to mend first.
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 3))
+    add_grid_cloth(stage, "/Cloth", 16, 16, size=1.0, pinnedPoints=list(range(240, 256)))
+    box = add_mesh(stage, "/Box", *box_mesh((0.2, 0.2, 0.2)), cloth=False)
+    box.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    result = simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
+    inside, tearing = result.warnings
+    assert inside.startswith("36 cloth points start inside /Box, a closed mesh read as a solid")
+    assert "the solver is losing the cloth: it started inside /Box (above): move it out, or read the mesh as a " \
+           "shell, before you raise cloth:substeps (now 10)" in tearing
+
+
 def test_zero_area_needle_triangles_and_duplicate_points_stay_finite():
     points = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1],
                        [0.5, 0, 0], [0.5, 0, 0],          # a duplicated point

@@ -99,17 +99,22 @@ def strain_peak(metrics: list[FrameMetrics]) -> FrameMetrics | None:
     return max(metrics, key=lambda m: m.strain_max, default=None)
 
 
-def tearing_warning(metrics: list[FrameMetrics], scene: Scene) -> str | None:
+def tearing_warning(metrics: list[FrameMetrics], scene: Scene, started_inside: tuple[str, ...] = ()) -> str | None:
     """A warning when some frame stretched an edge by more than TEARING_STRAIN, naming
-    the first such frame, the cloth prims and the substeps to raise; else None."""
+    the first such frame, the cloth prims and what to change: the substeps, or first, where
+    cloth started inside the closed meshes ``started_inside`` (their paths), its start; else None."""
     worst = next((m for m in metrics if m.strain_max > TEARING_STRAIN), None)
     if worst is None:
         return None
     peak = strain_peak(metrics)
     prims = ", ".join(cloth.path for cloth in scene.cloths)
+    remedy = f"raise cloth:substeps (now {scene.settings.substeps})"
+    if started_inside:  # pushed out through the mesh in the first frame: no substeps mend that start
+        remedy = (f"it started inside {', '.join(started_inside)} (above): move it out, or read the mesh as a "
+                  f"shell, before you {remedy}")
     return (f"{scene.stage.path}: {prims}: edges stretched by {100 * worst.strain_max:.0f}% at frame "
             f"{worst.frame} (most {100 * peak.strain_max:.0f}% at frame {peak.frame}); the solver is "
-            f"losing the cloth: raise cloth:substeps (now {scene.settings.substeps})")
+            f"losing the cloth: {remedy}")
 
 
 def simulate(input_path: str, output_path: str, *, options: ReadOptions | None = None,
@@ -178,10 +183,13 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
             if progress is not None:
                 progress(index, total)
 
+        started_inside = []  # the closed meshes cloth started inside, with how many points
+
         def warn_of_starts_inside():
             # After the first frame, whose first pass pushed them out: cloth a TD put inside
             # a container read as a solid, which inspect would have named.
-            for path, count in solver.started_inside():
+            started_inside.extend(solver.started_inside())
+            for path, count in started_inside:
                 message = started_inside_warning(count, path)
                 scene.warnings.append(message)
                 if warn is not None:
@@ -206,7 +214,7 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
 
             writer.write_frames(solver, total, after_step=after_step, progress=written)
             metrics = probe.collect(substeps=settings.substeps)
-        tearing = tearing_warning(metrics, scene)
+        tearing = tearing_warning(metrics, scene, tuple(path for path, _ in started_inside))
         if tearing is not None:
             scene.warnings.append(tearing)
             if warn is not None:
