@@ -87,7 +87,7 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
     code, out, _ = run_cli("inspect", SAMPLES / "wave.usda")
     assert code == 0 and "collider /World/Floor: mesh (deforming) at (0, 0, 0) m, 800 triangles, open; " in out
     # A floor of two panels 1 cm apart, the second facing down: two fronts. 1 mm apart, inside the
-    # cloth's 5 mm contact distance, they are one surface (model.joined_across_gaps).
+    # cloth's 5 mm contact distance, they are one surface (mesh_topology.joined_across_gaps).
     for gap, form in [(0.01, "open, 2 pieces, each with a front of its own; "),
                       (0.001, "open (2 panels joined across gaps under 5 mm); ")]:
         stage = new_stage(tmp_path / f"in_{gap}.usda", frames=(1, 4))

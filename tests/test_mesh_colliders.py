@@ -9,10 +9,12 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, lumpy_sphere, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
-from usdcloth.model import enclosed_volume, is_closed_mesh, orient_consistently, particle_model, piece_labels
-from usdcloth.model import boundary_sides, first_of_repeats, joined_across_gaps, oriented_across_seams
-from usdcloth.model import orient_shells_outwards
-from usdcloth.model import triangle_pieces, welded_triangles, winding_number
+from usdcloth.coincidence import first_of_repeats
+from usdcloth.mesh_topology import enclosed_volume, is_closed_mesh, orient_consistently, piece_labels
+from usdcloth.mesh_topology import boundary_sides, joined_across_gaps, oriented_across_seams
+from usdcloth.mesh_topology import orient_shells_outwards
+from usdcloth.mesh_topology import triangle_pieces, welded_triangles, winding_number
+from usdcloth.model import particle_model
 from usdcloth.reader import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
@@ -482,7 +484,7 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # from starts up to 1e-4 m apart).
     # Each slope a panel of its own points: they meet at coincident points, taken as one. Panels
     # 0.5 or 2 mm apart at every ridge and valley (inside the 5 mm contact distance) are joined
-    # across the gap (model.joined_across_gaps); before, the points by the corner went 2.6 cm
+    # across the gap (mesh_topology.joined_across_gaps); before, the points by the corner went 2.6 cm
     # through there, as on the one-piece roof at 5111c67, and with the panels joined but the swept
     # ray taking a face met from behind through the 2 mm gap as a crossing, one went 1.3 cm through.
     # Each triangle followed by a reversed copy: every edge on four faces joined none, each face a
@@ -561,7 +563,7 @@ def test_points_sliding_across_the_seam_of_two_floor_panels_stay_on_them(gap, fl
     # resting at the contact distance, no friction, slide over the seam. Taken from the first
     # panel, a start's side said nothing of the upside-down one: every point that crossed onto it
     # fell through (0287d32, to y = -2.09 m). Touching (their coincident points taken as one) or
-    # 1 mm apart (inside the 5 mm contact distance: model.joined_across_gaps), the panels are
+    # 1 mm apart (inside the 5 mm contact distance: mesh_topology.joined_across_gaps), the panels are
     # oriented as one surface.
     points, counts, indices = quad_grid(9, 9, 1.0, 1.0)
     panel = triangulate(counts, indices)[:, [0, 2, 1]]  # laid in XZ, facing +y

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import UsdClothError
-from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, mesh_join_gap, oriented_across_seams
+from .mesh_topology import oriented_across_seams
+from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, mesh_join_gap
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs, started_inside_warning
 from .launch_plan import describe_cuda_launches
@@ -22,7 +23,7 @@ _DIMENSION_NAMES = {
 
 def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float, volume: str = "auto") -> str:
     """Closed or open, and in how many pieces: each piece of an open mesh has a front of its own
-    (``model.oriented_across_seams``, pieces less than ``gap`` [m] apart joined), which the pass
+    (``mesh_topology.oriented_across_seams``, pieces less than ``gap`` [m] apart joined), which the pass
     keeps points on from where they started; and what cloth:collider:meshVolume (``volume``)
     makes of it where it is not ``auto``."""
     seamed = oriented_across_seams(points, triangles, gap)

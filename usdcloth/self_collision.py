@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import edge_adjacency, edge_wings, point_distances
+from .mesh_topology import edge_adjacency
+from .model import edge_wings, point_distances
 
 
 class TriangleBvh:

@@ -17,9 +17,9 @@ the relative motion is what is tested. Per point and mesh:
    point started on). Both sides are the sign of the angle-weighted normals at
    the closest feature (``wp.mesh_query_point_sign_normal``), a surface's own
    side at an edge, where one face's plane is not; the model orients an open
-   mesh's faces consistently for it (``model.orient_consistently``), panels that
+   mesh's faces consistently for it (``mesh_topology.orient_consistently``), panels that
    meet or lie within the contact distance of each other as one surface
-   (``model.oriented_across_seams``).
+   (``mesh_topology.oriented_across_seams``).
 3. Inside a closed mesh: only a point that starts the run intersecting can be
    there (afterwards the swept test stops every crossing), so in the first
    frame a solver steps, before each pass, a point inside the mesh's bounds and
@@ -281,7 +281,7 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
     substep's pass before, or the substep before's last one: the start has not moved since),
     or else, with none, the sign of the angle-weighted normals at the start's own closest
     feature, within ``reach`` [m], from a second query; either only where its face lies in the
-    face's piece (``face_piece[face_start + f]``, ``model.oriented_across_seams``), whose front is
+    face's piece (``face_piece[face_start + f]``, ``mesh_topology.oriented_across_seams``), whose front is
     the same. Else, or with neither, the face's plane is the side, as over its inside. A 64 x 64
     cloth landed on benchmarks/mesh_edges_ab's open roof: 2908 second queries a frame without
     the codes, 172 with them, the same points bit for bit. At a convex edge one face's plane is
@@ -352,7 +352,7 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     if sweep:
         direction = motion / travel
         ray = wp.mesh_query_ray(mesh, p_previous - direction * SWEEP_BACKOFF, direction, travel + SWEEP_BACKOFF)
-        # An open mesh's face of a panel joined across a gap to the start's (model.joined_across_gaps),
+        # An open mesh's face of a panel joined across a gap to the start's (mesh_topology.joined_across_gaps),
         # met from behind where a pass put the start in front: the ray went under the near panel's
         # edge, through the gap, not through the surface; the push below keeps the side. (Within
         # one welded piece such a hit is a crossing: a point that went round a fold's free edge.)

@@ -1,5 +1,5 @@
 """Which boundary edges of a mesh collider's pieces run alongside another piece's, across a gap
-narrower than the contact distance (``usdcloth.model.joined_across_gaps``): panels authored
+narrower than the contact distance (``usdcloth.mesh_topology.joined_across_gaps``): panels authored
 apart, a hair from meeting, are one surface to the cloth, which cannot pass between them. A
 sequential search through a BVH of the boundary edges' bounds, on the CPU, at model build."""
 
