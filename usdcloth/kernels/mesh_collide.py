@@ -292,8 +292,9 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
     a = wp.mesh_get_point(mesh, 3 * face)
     b = wp.mesh_get_point(mesh, 3 * face + 1)
     c = wp.mesh_get_point(mesh, 3 * face + 2)
-    end_nearest, end_over = closest_point_on_triangle(p, a, b, c)
-    start_nearest, start_over = closest_point_on_triangle(p_previous, a, b, c)
+    # Only whether each lies over the face's inside (the closest points themselves are unused).
+    _end_closest, end_over = closest_point_on_triangle(p, a, b, c)
+    _start_closest, start_over = closest_point_on_triangle(p_previous, a, b, c)
     if not (end_over and start_over):
         piece = face_piece[face_start + face]
         if start_code >= 0:  # a code, so a face to look up
