@@ -119,13 +119,21 @@ def test_two_panels_a_hair_apart_are_joined_and_turned_to_agree_within_the_gap(s
     points, triangles = panels(first, second)
     count = len(first[1])
     for gap, joined in [(0.005, True), (0.0005, False)]:
-        oriented, pieces, welded, closed = oriented_across_seams(points, triangles, gap)
+        oriented, pieces, welded, closed, gap_sides = oriented_across_seams(points, triangles, gap)
         assert not closed
         assert (welded[:count] == 0).all() and (welded[count:] == count).all()
         assert (pieces == 0).all() if joined else (pieces[:count] == 0).all() and (pieces[count:] == count).all()
         corners = points[oriented]
         up = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])[:, 1] > 0
         assert up[:count].all() and (up[count:].all() if joined or second_up else not up[count:].any())
+        # The sides along the seam, the first's at x = 1 and the second's at x = 1.001, and only
+        # those, run along the gap (of the turned triangles, as turned): none where nothing joined.
+        seam_x = np.where(np.arange(len(triangles)) < count, 1.0, 1.001)[:, None]
+        on_seam = [np.isclose(corners[:, k, 0], seam_x[:, 0]) & np.isclose(corners[:, (k + 1) % 3, 0], seam_x[:, 0])
+                   for k in range(3)]
+        expected = sum(on_seam[k].astype(np.int32) << k for k in range(3))
+        assert np.array_equal(gap_sides, expected if joined else np.zeros(len(triangles)))
+        assert (expected > 0).sum() == 4 + (rows - 1)  # a triangle a quad along each side of the seam
 
 
 def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
@@ -135,13 +143,13 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     top = panel(4, 4, (0, 1, 0), (1, 0, 0), (0, 0, -1))  # facing +y
     side = panel(4, 4, (1.001, 0.999, 0), (0, -1, 0), (0, 0, -1), facing_up=False)  # facing -x
     points, triangles = panels(top, side)
-    oriented, pieces, _, _ = oriented_across_seams(points, triangles, 0.005)
+    oriented, pieces, _, _, _ = oriented_across_seams(points, triangles, 0.005)
     assert (pieces == 0).all()
     corners = points[oriented]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     assert (normals[:len(top[1]), 1] > 0).all() and (normals[len(top[1]):, 0] > 0).all()
     below = panel(4, 4, (0, 0.997, 0), (1, 0, 0), (0, 0, -1))
-    turned, pieces = joined_across_gaps(*panels(top, below), triangle_pieces(panels(top, below)[1]), 0.005)
+    turned, pieces, _ = joined_across_gaps(*panels(top, below), triangle_pieces(panels(top, below)[1]), 0.005)
     assert not turned.any() and len(np.unique(pieces)) == 2
 
 
@@ -505,21 +513,40 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     assert min(lowest) > 0.005 - gap - 1e-4
 
 
-def test_a_point_thrown_round_a_folds_free_edge_is_stopped_by_the_arm_beyond_it():
-    # An open sheet folded into a U (one piece, welded): arms 4 mm apart at y = 0 and y = 4 mm,
-    # free edges at x = 1. A point resting by the upper arm's free edge (2 mm contact distance)
-    # is thrown down and back round that edge: its move misses the upper arm and meets the lower
-    # one from inside the U. That is a crossing, though the pass put the start on the upper arm's
-    # outer side: the point stays inside the U. (Only across a gap between panels joined as one
-    # is a face met from behind no crossing: tests above.)
-    path = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)] + [(0.1 * k, 0.004) for k in range(11)]
-    points = np.array([[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)])
-    quads = [[11 * i + j, 11 * i + j + 1, 11 * (i + 1) + j + 1, 11 * (i + 1) + j] for i in range(22) for j in range(10)]
-    fold = mesh_collider(points, np.full(len(quads), 4), np.ravel(quads))
+def folded_sheet(bend_gap: float = 0.0):
+    """An open sheet folded into a U: arms at y = 0 and y = 4 mm from x = 1 (their free edges)
+    to x = 0, the bend up x = 0, 1 m wide in z; one welded piece, or (``bend_gap`` [m] > 0) two
+    panels, the lower arm with the bend up to y = 2 mm and the upper arm from ``bend_gap`` above
+    it."""
+    lower = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)]
+    upper = [(0.0, 0.002 + bend_gap)] + [(0.1 * k, 0.004) for k in range(1, 11)]
+    paths = [lower, upper] if bend_gap > 0.0 else [lower + upper[1:]]
+    points, quads = [], []
+    for path in paths:
+        first = len(points)
+        points += [[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)]
+        quads += [[first + 11 * i + j, first + 11 * i + j + 1, first + 11 * (i + 1) + j + 1, first + 11 * (i + 1) + j]
+                  for i in range(len(path) - 1) for j in range(10)]
+    return mesh_collider(np.array(points), np.full(len(quads), 4), np.ravel(quads))
+
+
+@pytest.mark.parametrize("bend_gap", [0.0, 0.001], ids=["one-piece", "two-panels-joined-at-the-bend"])
+def test_a_point_thrown_round_a_folds_free_edge_is_stopped_by_the_arm_beyond_it(bend_gap):
+    # A point resting by the upper arm's free edge (2 mm contact distance) is thrown down and
+    # back round that edge: its move misses the upper arm and meets the lower one from inside the
+    # U. That is a crossing, though the pass put the start on the upper arm's outer side: the
+    # point stays inside the U. Built as two panels joined across a 1 mm gap at the bend, the
+    # lower arm is met from behind in another welded piece, as a ray through a gap meets the far
+    # panel, but 1 m from the gap: a crossing too (before, the point went through, y = -2.3 mm,
+    # and fell on; only by a gap is such a hit no crossing: the gapped roofs and floors above).
+    fold = folded_sheet(bend_gap)
     thickness = 0.002
     model = particle_model([[1.001, 0.0055, 0.0]], masses=[1.0], gravity=(0, 0, 0), thickness=thickness,
                            friction=0.0, colliders=[fold])
-    assert len(np.unique(model.colliders[0].mesh_pieces)) == 1
+    built = model.colliders[0]
+    assert len(np.unique(built.mesh_pieces)) == 1
+    assert len(np.unique(built.mesh_welded_pieces)) == (2 if bend_gap else 1)
+    assert (built.mesh_gap_sides != 0).sum() == (20 if bend_gap else 0)  # a triangle a quad each side of the gap
     solver = Solver(model, frame_dt=1 / 240, substeps=1, device="cpu")
     solver.step_frame()  # pushed off the upper arm's edge to the contact distance
     start = solver.positions()[0].astype(float)
@@ -528,8 +555,9 @@ def test_a_point_thrown_round_a_folds_free_edge_is_stopped_by_the_arm_beyond_it(
     assert sides[0, 0] >= 0  # the contact the pass put it in: its face carried on, with the side
     solver.load_state(start[None], np.array([[-0.004, -0.008, 0.0]]) * 240)  # 9 mm a substep
     solver.colliders.contact_state.assign(sides)  # kept, as between two substeps
-    solver.step_frame()
-    assert 0.0 < solver.positions()[0, 1] < 0.004
+    for _ in range(3):
+        solver.step_frame()
+        assert 0.0 < solver.positions()[0, 1] < 0.004
 
 
 def test_an_open_meshs_start_sides_from_contacts_give_the_points_the_second_query_gives(tmp_path):

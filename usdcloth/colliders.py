@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import cross_rows
+from .model import cross_rows, mesh_join_gap
 
 # How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
 # closest-point queries are most of a draped cloth's collision time; against Warp's choice on
@@ -175,10 +175,19 @@ class DeviceColliders:
             pieces = [c.mesh_pieces for c in self.meshes]
             self.mesh_face_start = array(np.cumsum([0] + [len(p) for p in pieces[:-1]]).astype(np.int32), int)
             self.mesh_face_piece = array(np.concatenate(pieces).astype(np.int32), int)
-            self.mesh_face_welded_piece = self.mesh_face_piece
+            # Which sides of those triangles run along such a gap (``mesh_collide.through_a_gap``), read
+            # only where two welded pieces differ: the pieces' array stands in where no gap joined any.
+            self.mesh_face_welded_piece = self.mesh_face_gap_sides = self.mesh_face_piece
             if any(not np.array_equal(c.mesh_pieces, c.mesh_welded_pieces) for c in self.meshes):
                 self.mesh_face_welded_piece = array(np.concatenate([c.mesh_welded_pieces for c in self.meshes])
                                                     .astype(np.int32), int)
+                self.mesh_face_gap_sides = array(np.concatenate(
+                    [c.mesh_gap_sides if c.mesh_gap_sides is not None else np.zeros(len(c.mesh_pieces))
+                     for c in self.meshes]).astype(np.int32), int)
+            # The widest gap a mesh's pieces were joined across [m] (``model.mesh_join_gap``).
+            thickest = float(np.max(model.particle_thickness, initial=0.0))
+            self.mesh_join_gap = array(np.array([mesh_join_gap(c, thickest) for c in self.meshes], dtype=np.float32),
+                                       float)
             # Only a closed mesh has an inside for a point to start in (push_out_started_inside),
             # and how many points its first pass pushed out of each mesh (``started_inside``).
             self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)
@@ -311,7 +320,7 @@ class DeviceColliders:
                           block_dim=self.block_dim)
             wp.launch(mesh_collide.collide_meshes, dim=n,
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_face_start, self.mesh_face_piece,
-                                         self.mesh_face_welded_piece,
+                                         self.mesh_face_welded_piece, self.mesh_face_gap_sides, self.mesh_join_gap,
                                          int(self.start_sides_from_contacts), *pose_and_contact, self.mesh_deforming,
                                          self.mesh_surface_travel, self.mesh_skippable, int(first_frame), substep,
                                          self.frame_dt / self.substeps, friction_scale,

@@ -225,6 +225,9 @@ class SeamedMesh(NamedTuple):
     pieces: np.ndarray  # (T,) int32: each triangle's piece, joined across gaps
     welded_pieces: np.ndarray  # (T,) int32: its piece before the gaps' joins
     closed: bool  # every edge on two faces, coincident points taken as one (``is_closed_mesh``)
+    # (T,) int32: bit k set where the triangle's side from corner k to corner k + 1 (of ``triangles``)
+    # runs along a gap its piece was joined across (``joined_across_gaps``); 0 for every side else.
+    gap_sides: np.ndarray
 
 
 def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float = 0.0) -> SeamedMesh:
@@ -258,8 +261,9 @@ def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float 
         closed = bool((sizes == 2).all()) or (
             (len(faces) < len(triangles) or not (sizes == 1).any()) and is_closed_mesh(triangles))
     pieces_of_faces = welded_pieces_of_faces
+    gap_edges = np.zeros((0, 2), dtype=np.int64)
     if gap > 0.0:
-        turned, pieces_of_faces = joined_across_gaps(points, oriented, welded_pieces_of_faces, gap)
+        turned, pieces_of_faces, gap_edges = joined_across_gaps(points, oriented, welded_pieces_of_faces, gap)
         oriented = np.where(turned[:, None], oriented[:, [0, 2, 1]], oriented)
     flipped = np.zeros(len(triangles), dtype=bool)
     flipped[kept] = _runs_sorted_way(welded[kept]) != _runs_sorted_way(oriented[slot])
@@ -267,7 +271,25 @@ def oriented_across_seams(points: np.ndarray, triangles: np.ndarray, gap: float 
     welded_pieces = pieces.copy()
     pieces[kept] = kept[faces[pieces_of_faces[slot]]]
     welded_pieces[kept] = kept[faces[welded_pieces_of_faces[slot]]]
-    return SeamedMesh(np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces, closed)
+    # The gaps' sides by their welded points, so that they hold whichever way a triangle was turned.
+    gap_sides = _sides_along(np.where(flipped[:, None], welded[:, [0, 2, 1]], welded), gap_edges)
+    return SeamedMesh(np.where(flipped[:, None], triangles[:, [0, 2, 1]], triangles), pieces, welded_pieces, closed,
+                      gap_sides)
+
+
+def _sides_along(triangles: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """For triangles (T, 3): bit k of each (T,) int32 set where its side from corner k to corner
+    k + 1 is one of ``edges`` (E, 2), each edge either way round."""
+    bits = np.zeros(len(triangles), dtype=np.int32)
+    if len(edges) == 0 or len(triangles) == 0:
+        return bits
+    span = int(max(triangles.max(), edges.max())) + 1
+    keys = np.minimum(edges[:, 0], edges[:, 1]).astype(np.int64) * span + np.maximum(edges[:, 0], edges[:, 1])
+    for k in range(3):
+        tails, heads = triangles[:, k].astype(np.int64), triangles[:, (k + 1) % 3].astype(np.int64)
+        along = np.isin(np.minimum(tails, heads) * span + np.maximum(tails, heads), keys)
+        bits[along] |= 1 << k
+    return bits
 
 
 def _runs_sorted_way(triangles: np.ndarray) -> np.ndarray:
@@ -286,21 +308,24 @@ def boundary_sides(triangles: np.ndarray) -> np.ndarray:
 
 
 def joined_across_gaps(points: np.ndarray, triangles: np.ndarray, pieces: np.ndarray,
-                       gap: float) -> tuple[np.ndarray, np.ndarray]:
-    """(turned, pieces): of a consistently oriented mesh's triangles (T, 3) in ``pieces``
-    (``triangle_pieces``), which to reverse (T,) bool and the pieces (T,) int after joining each
-    two whose boundary edges run alongside each other within ``gap`` [m] (an edge of one beside
-    an edge of the other along half the shorter, their directions within 18 degrees, their faces
-    not folded onto each other: ``kernels/mesh_gaps.gap_partners``). A piece is turned where its
-    edges run the same way as the other's, by the majority of its edges beside that piece (a
-    tie joins nothing). Panels authored a hair apart (a roof built as a panel a slope, each a
-    millimetre short of the ridge) are then one surface to the pass, as panels meeting at
-    coincident points are (``oriented_across_seams``): the cloth cannot pass between them."""
+                       gap: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(turned, pieces, gap_edges): of a consistently oriented mesh's triangles (T, 3) in
+    ``pieces`` (``triangle_pieces``), which to reverse (T,) bool, the pieces (T,) int after
+    joining each two whose boundary edges run alongside each other within ``gap`` [m] (an edge
+    of one beside an edge of the other along half the shorter, their directions within 18
+    degrees, their faces not folded onto each other: ``kernels/mesh_gaps.gap_partners``), and
+    the boundary edges along which two pieces were joined (E, 2), as pairs of points. A piece is
+    turned where its edges run the same way as the other's, by the majority of its edges beside
+    that piece (a tie joins nothing). Panels authored a hair apart (a roof built as a panel a
+    slope, each a millimetre short of the ridge) are then one surface to the pass, as panels
+    meeting at coincident points are (``oriented_across_seams``): the cloth cannot pass between
+    them; the pass knows a way through the gap by those edges (``mesh_collide.through_a_gap``)."""
     triangles = np.asarray(triangles)
     turned = np.zeros(len(triangles), dtype=bool)
+    no_edges = np.zeros((0, 2), dtype=np.int64)
     piece_ids, compact = np.unique(pieces, return_inverse=True)
     if len(piece_ids) < 2:
-        return turned, pieces
+        return turned, pieces, no_edges
     sides = boundary_sides(triangles)
     owner, corner = sides // 3, sides % 3
     points = np.asarray(points, dtype=np.float64)
@@ -315,7 +340,7 @@ def joined_across_gaps(points: np.ndarray, triangles: np.ndarray, pieces: np.nda
     partner, same_way = _gap_partners_compiled(tails, heads, inwards, side_piece, gap)
     found = np.flatnonzero(partner >= 0)
     if len(found) == 0:
-        return turned, pieces
+        return turned, pieces, no_edges
     first, second = side_piece[found], side_piece[partner[found]]
     low, high = np.minimum(first, second), np.maximum(first, second)
     pair, pair_index = np.unique(low.astype(np.int64) * len(piece_ids) + high, return_inverse=True)
@@ -324,7 +349,12 @@ def joined_across_gaps(points: np.ndarray, triangles: np.ndarray, pieces: np.nda
     low, high = pair[decided] // len(piece_ids), pair[decided] % len(piece_ids)
     flip = _parities(len(piece_ids), low, high, votes[decided] > 0.0)
     joined = piece_labels(len(piece_ids), low, high)
-    return flip[compact] == 1, piece_ids[joined[compact]].astype(pieces.dtype)
+    # Both sides of every gap a join was decided across.
+    along = found[decided[pair_index]]
+    along = np.unique(np.concatenate([along, partner[along]]))
+    gap_edges = np.stack([triangles[owner[along], corner[along]], triangles[owner[along], (corner[along] + 1) % 3]],
+                         axis=1).astype(np.int64)
+    return flip[compact] == 1, piece_ids[joined[compact]].astype(pieces.dtype), gap_edges
 
 
 def _gap_partners_compiled(tails: np.ndarray, heads: np.ndarray, inwards: np.ndarray, side_piece: np.ndarray,

@@ -491,14 +491,19 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
         raise UsdClothError(f"{len(collider.mesh_triangles)} triangles, more than the {MESH_COLLIDER_TRIANGLES_MOST} "
                             "a mesh collider can have: split it into several meshes", prim=collider.path,
                             attribute="faceVertexCounts")
-    triangles, pieces, welded_pieces, closed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
-                                                                     gap=mesh_join_gap(collider, cloth_thickness))
-    holes = collider.mesh_volume == "solid" and not closed
-    closed = {"solid": True, "shell": False}.get(collider.mesh_volume, closed)
+    seamed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
+                                   gap=mesh_join_gap(collider, cloth_thickness))
+    holes = collider.mesh_volume == "solid" and not seamed.closed
+    closed = {"solid": True, "shell": False}.get(collider.mesh_volume, seamed.closed)
+    triangles, gap_sides = seamed.triangles, seamed.gap_sides
     if closed:
-        triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles, pieces)
-    return replace(collider, mesh_closed=closed, mesh_holes=holes, mesh_triangles=triangles, mesh_pieces=pieces,
-                   mesh_welded_pieces=welded_pieces)
+        triangles = orient_shells_outwards(np.asarray(collider.mesh_points, dtype=np.float64), triangles,
+                                           seamed.pieces)
+        # A turned triangle (a, c, b) has the old side c -> a first and a -> b last: bits 0 and 2 swap.
+        swap = (triangles != seamed.triangles).any(axis=1)
+        gap_sides = np.where(swap, (gap_sides & 2) | ((gap_sides & 1) << 2) | ((gap_sides >> 2) & 1), gap_sides)
+    return replace(collider, mesh_closed=closed, mesh_holes=holes, mesh_triangles=triangles, mesh_pieces=seamed.pieces,
+                   mesh_welded_pieces=seamed.welded_pieces, mesh_gap_sides=gap_sides.astype(np.int32))
 
 
 def build_model(scene: Scene, *, sort_within_colours: bool = False,

@@ -109,6 +109,9 @@ class Collider:
     mesh_closed: bool = False
     mesh_pieces: np.ndarray | None = None  # (T,) int32
     mesh_welded_pieces: np.ndarray | None = None  # (T,) int32
+    # (T,) int32: bit k where a triangle's side from corner k to k + 1 runs along a gap its piece
+    # was joined across (``mesh_topology.SeamedMesh.gap_sides``; ``build_model`` sets it).
+    mesh_gap_sides: np.ndarray | None = None
     mesh_volume: str = "auto"  # cloth:collider:meshVolume: auto, solid or shell (MESH_VOLUMES)
     mesh_holes: bool = False  # a solid by mesh_volume whose edges are not all on two faces
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,

@@ -311,13 +311,43 @@ def open_mesh_sides(mesh: wp.uint64, face: int, end_sign: float, p: wp.vec3, p_p
 
 
 @wp.func
+def distance_to_segment(q: wp.vec3, a: wp.vec3, b: wp.vec3):
+    """|q - c| [m], c the point of the segment a..b nearest q: c = a + t (b - a),
+    t = clamp((q - a) . (b - a) / |b - a|^2, 0, 1) (a for a segment of no length)."""
+    ab = b - a
+    t = float(0.0)
+    length_sq = wp.dot(ab, ab)
+    if length_sq > 0.0:
+        t = wp.clamp(wp.dot(q - a, ab) / length_sq, 0.0, 1.0)
+    return wp.length(q - (a + ab * t))
+
+
+@wp.func
+def through_a_gap(mesh: wp.uint64, face: int, gap_sides: int, q: wp.vec3, reach: float):
+    """Whether q [m, the mesh's frame] lies within ``reach`` [m] of a side of ``face`` that runs
+    along a gap its panel was joined across (bit k of ``gap_sides``: the side from corner k to
+    corner k + 1, ``mesh_topology.SeamedMesh.gap_sides``): where a swept ray that passed between
+    two such panels meets the far one."""
+    near = bool(False)
+    for k in range(3):
+        if (gap_sides >> k) & 1 != 0:
+            a = wp.mesh_get_point(mesh, 3 * face + k)
+            b = wp.mesh_get_point(mesh, 3 * face + (k + 1) % 3)
+            if distance_to_segment(q, a, b) <= reach:
+                near = True
+    return near
+
+
+@wp.func
 def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.vec3, margin: float,
                        start_code: int, face_piece: wp.array(dtype=int), face_welded_piece: wp.array(dtype=int),
-                       face_start: int):
+                       face_gap_sides: wp.array(dtype=int), face_start: int, join_gap: float):
     """In the mesh's frame: return (pushed p, push of the start position, normal, depth,
     ``contact_code`` of the face pushed off, -1 for none). ``start_code``: the contact code a
     pass put p_previous on, or < 0 for none; ``face_piece``, ``face_start``: the mesh's
-    triangles' pieces (``open_mesh_sides``), ``face_welded_piece`` theirs before the gaps' joins."""
+    triangles' pieces (``open_mesh_sides``), ``face_welded_piece`` theirs before the gaps' joins,
+    ``face_gap_sides`` which of their sides run along such a gap (``through_a_gap``), at most
+    ``join_gap`` [m] wide."""
     code = int(-1)
     depth = float(0.0)
     normal = wp.vec3(0.0)
@@ -353,16 +383,21 @@ def mesh_contact_local(mesh: wp.uint64, closed: int, p: wp.vec3, p_previous: wp.
     if sweep:
         direction = motion / travel
         ray = wp.mesh_query_ray(mesh, p_previous - direction * SWEEP_BACKOFF, direction, travel + SWEEP_BACKOFF)
-        # An open mesh's face of a panel joined across a gap to the start's (mesh_topology.joined_across_gaps),
-        # met from behind where a pass put the start in front: the ray went under the near panel's
-        # edge, through the gap, not through the surface; the push below keeps the side. (Within
-        # one welded piece such a hit is a crossing: a point that went round a fold's free edge.)
+        # An open mesh's face of a panel joined across a gap to the start's
+        # (mesh_topology.joined_across_gaps), met from behind where a pass put the start in front,
+        # by the gap: the ray went under the near panel's edge, through the gap, not through the
+        # surface; the push below keeps the side. Elsewhere such a hit is a crossing: a point that
+        # went round a fold's free edge, the fold one welded piece or two panels joined at its
+        # bend. The ray passed within the gap's width of the met panel's side along the gap, and
+        # meets the panel at most its own length further on.
         if ray.result and closed == 0 and start_code >= 0:
             met = face_start + ray.face
             start_face = face_start + start_code // 2
             if face_piece[met] == face_piece[start_face] and face_welded_piece[met] != face_welded_piece[start_face]:
                 if wp.sign(ray.sign) != side_of_code(start_code):
-                    ray.result = False
+                    met_at = p_previous + direction * (ray.t - SWEEP_BACKOFF)
+                    if through_a_gap(mesh, ray.face, face_gap_sides[met], met_at, join_gap + travel + SWEEP_BACKOFF):
+                        ray.result = False
         if ray.result and (ray.sign > 0.0 or closed == 0):
             side = wp.sign(ray.sign)
             normal = ray.normal * side
@@ -526,6 +561,8 @@ def collide_meshes(
     mesh_face_start: wp.array(dtype=int),
     mesh_face_piece: wp.array(dtype=int),
     mesh_face_welded_piece: wp.array(dtype=int),
+    mesh_face_gap_sides: wp.array(dtype=int),
+    mesh_join_gap: wp.array(dtype=float),
     start_sides_from_contacts: int,
     mesh_rotation: wp.array2d(dtype=wp.mat33),
     mesh_translation: wp.array2d(dtype=wp.vec3),
@@ -576,7 +613,8 @@ def collide_meshes(
     becomes SIDE_ONLY + its code: the side the next substep's start lies on, for
     ``open_mesh_sides`` (with ``start_sides_from_contacts``; any face of the code's piece,
     ``mesh_face_piece`` from ``mesh_face_start[c]`` on; ``mesh_face_welded_piece``, the pieces
-    before the gaps' joins, for ``mesh_contact_local``), no face to reuse.
+    before the gaps' joins, ``mesh_face_gap_sides`` and ``mesh_join_gap`` [m], for
+    ``mesh_contact_local``), no face to reuse.
 
     ``first_frame`` 1 in the first frame a solver steps, after ``push_out_started_inside``:
     every point takes the whole pass (no carried faces, no skipping), a deforming mesh's
@@ -635,7 +673,8 @@ def collide_meshes(
                 p_previous = p_previous + wp.mesh_eval_velocity(mesh_id[c], nearest.face, nearest.u, nearest.v) * dt
         p, previous_push, n, depth, code = mesh_contact_local(mesh_id[c], mesh_closed[c], p, p_previous, margin,
                                                              start_code, mesh_face_piece, mesh_face_welded_piece,
-                                                             mesh_face_start[c])
+                                                             mesh_face_gap_sides, mesh_face_start[c],
+                                                             mesh_join_gap[c])
         if code >= 0:
             contact_state[tid, c] = code
         if wp.length_sq(previous_push) > 0.0:
