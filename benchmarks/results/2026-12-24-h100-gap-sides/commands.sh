@@ -1,8 +1,8 @@
-# Thirty-fourth GPU run (thirty-ninth session): this session's tree (the first frame's count of
+# Thirty-fourth GPU run (one H100, thirty-ninth session): this session's tree (the first frame's count of
 # points started inside a closed mesh, the gap sides of the from-behind rule) against dce92ce
 # (ab_base_pkg = `git archive dce92ce usdcloth plugins`, carried). After the four wheel parts'
 # calls, in the last (carry small_03, ab_base_pkg), the wheels installed (../shared/device/README.md),
-# from the repository root: bash benchmarks/results/2026-12-24-gap-sides/commands.sh
+# from the repository root: bash benchmarks/results/2026-12-24-h100-gap-sides/commands.sh
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache} PYTHONUNBUFFERED=1
 R=$PWD; S=$R/benchmarks/mesh_edges_ab; N=$OUT/caches; DEVICE=${DEVICE:-cuda}  # DEVICE=cpu SIZES=32 ROOF_SIZES=16: a smoke run
 nvidia-smi --query-gpu=name,driver_version --format=csv > $OUT/gpu.txt
