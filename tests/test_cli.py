@@ -112,6 +112,20 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
     assert code == 0 and "11760 triangles, closed, a shell with no inside (cloth:collider:meshVolume); " in out
 
 
+def test_inspect_says_which_mesh_prims_meet_as_one_surface(tmp_path, run_cli):
+    # The corrugated roof built as a prim a slope: each line says "open" of its own panel, and
+    # the model merges the 16 into one surface (model.joined_mesh_colliders); a roof of one prim
+    # has no such line.
+    from conftest import corrugated_roof_stage
+
+    code, out, _ = run_cli("inspect", corrugated_roof_stage(tmp_path / "prims.usda", panels=True, prims=True))
+    panels = ", ".join(f"/Roof/Panel{k}" for k in range(16))
+    assert code == 0 and f"  one surface, meshes that meet along seams or gaps: {panels}\n" in out
+    assert "collider /Roof/Panel3: mesh at (0, 0, 0) m, 32 triangles, open; " in out
+    code, out, _ = run_cli("inspect", corrugated_roof_stage(tmp_path / "one.usda", panels=True))
+    assert code == 0 and "one surface" not in out
+
+
 def test_inspect_and_simulate_warn_of_cloth_that_starts_inside_a_closed_mesh_read_as_a_solid(tmp_path, run_cli):
     # The crate sample's cloth lies inside its closed crate, which it reads as a shell; read as a
     # solid (auto, a closed mesh's fallback), the first frame would push the whole cloth out.

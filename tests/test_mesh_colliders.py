@@ -153,6 +153,58 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     assert not turned.any() and len(np.unique(pieces)) == 2
 
 
+def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_stay_apart():
+    # Floor panels 1 m square, each a collider of its own. The second one's points are local, and
+    # its pose puts it beside the first: touching it (coincident points in world space), 1 mm
+    # away (inside the 5 mm contact distance) or 1 cm away. Meeting, the two are one collider (the
+    # first's place and path) of both meshes in world space, one piece; 1 cm apart, or with
+    # another friction, or moving otherwise, they stay two.
+    from usdcloth.model import joined_mesh_colliders
+
+    def floor(path, corner, friction=0.0, poses=1, shift=(0.0, 0.0, 0.0)):
+        points, triangles = panel(5, 5, (0, 0, 0), (1, 0, 0), (0, 0, -1))
+        moves = np.asarray(corner, float) + np.outer(np.arange(poses), shift)
+        return Collider(path, ColliderShape.MESH, np.repeat(np.eye(3)[None], poses, axis=0), moves, np.zeros(3),
+                        0.0, friction, mesh_points=points, mesh_triangles=triangles)
+
+    ball = Collider("/Ball", ColliderShape.SPHERE, np.eye(3), np.zeros(3), np.array([0.1, 0, 0]), 0.0, 0.5)
+    for gap, joined in [(0.0, True), (0.001, True), (0.01, False)]:
+        colliders = [floor("/A", (0, 0, 0)), ball, floor("/B", (1.0 + gap, 0, 0))]
+        result = joined_mesh_colliders(colliders, 0.005)
+        assert [c.path for c in result] == (["/A", "/Ball"] if joined else ["/A", "/Ball", "/B"])
+        if joined:
+            merged = result[0]
+            assert merged.merged_paths == ("/A", "/B") and len(merged.mesh_triangles) == 64
+            np.testing.assert_allclose(merged.mesh_points[25:].min(axis=0), [1.0 + gap, 0, -1.0])
+            model = particle_model([[0.5, 0.1, -0.5]], masses=[1.0], thickness=0.005, colliders=colliders)
+            assert len(model.mesh_colliders) == 1 and len(np.unique(model.mesh_colliders[0].mesh_pieces)) == 1
+    for second in [floor("/B", (1, 0, 0), friction=0.5), floor("/B", (1, 0, 0), poses=3, shift=(0, 0.1, 0))]:
+        assert len(joined_mesh_colliders([floor("/A", (0, 0, 0)), second], 0.005)) == 2
+    # Moving together, under the same poses, the second's points beside the first's: one, in their
+    # own frame.
+    first = floor("/A", (0, 0, 0), poses=3, shift=(0, 0.1, 0))
+    beside = replace(floor("/B", (0, 0, 0), poses=3, shift=(0, 0.1, 0)), mesh_points=first.mesh_points + [1, 0, 0])
+    moving = joined_mesh_colliders([first, beside], 0.005)
+    assert len(moving) == 1 and moving[0].merged_paths == ("/A", "/B") and len(moving[0].rotations) == 3
+    np.testing.assert_allclose(moving[0].mesh_points[25:], first.mesh_points + [1, 0, 0])
+
+
+def test_a_box_of_six_face_prims_is_one_closed_mesh_that_pushes_out_a_point_started_inside():
+    # Each face of box_mesh() a collider of its own (4 points each): merged where they meet, the
+    # six are one closed box, which has an inside (each face alone is an open quad: a point
+    # inside the box stayed inside).
+    points, counts, indices = box_mesh()
+    faces = [replace(mesh_collider(np.asarray(points, float)[quad], [4], [0, 1, 2, 3]), path=f"/Box/Face{k}")
+             for k, quad in enumerate(np.reshape(indices, (6, 4)))]
+    model = particle_model([[0.1, 0.3, 0.0]], masses=[1.0], gravity=(0, 0, 0), thickness=0.02, colliders=faces)
+    box, = model.mesh_colliders
+    assert box.mesh_closed and box.merged_paths == tuple(f"/Box/Face{k}" for k in range(6))
+    solver = Solver(model, frame_dt=1 / 24, substeps=10, device="cpu")
+    solver.step_frame()
+    np.testing.assert_allclose(solver.positions()[0], [0.1, 0.5 + 0.02, 0.0], atol=1e-5)
+    assert solver.started_inside() == [("/Box/Face0 (and the 5 meshes it meets)", 1)]
+
+
 def test_a_mesh_collider_of_more_triangles_than_a_contact_code_holds_is_refused_naming_it(monkeypatch):
     import usdcloth.model as model_module
     from usdcloth.errors import UsdClothError
@@ -479,11 +531,13 @@ def test_points_sliding_over_an_open_meshs_ridge_stay_on_its_side(second_slope):
     assert (x[:, 1] > 0.5 - np.abs(x[:, 0])).all()  # above the roof (and its planes beyond the eaves)
 
 
-@pytest.mark.parametrize("panels, gap, doubled", [(False, 0.0, ""), (True, 0.0, ""), (True, 0.0005, ""),
-                                                  (True, 0.002, ""), (False, 0.0, "triangles"), (False, 0.0, "quads")],
-                         ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart",
-                              "each-triangle-doubled-reversed", "each-quad-doubled-reversed"])
-def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap, doubled):
+@pytest.mark.parametrize("panels, gap, doubled, prims", [
+    (False, 0.0, "", False), (True, 0.0, "", False), (True, 0.0005, "", False), (True, 0.002, "", False),
+    (False, 0.0, "triangles", False), (False, 0.0, "quads", False), (True, 0.0, "", True), (True, 0.0005, "", True)],
+    ids=["one-piece", "a-panel-a-slope", "panels-0.5mm-apart", "panels-2mm-apart", "each-triangle-doubled-reversed",
+         "each-quad-doubled-reversed", "a-prim-a-slope", "prims-0.5mm-apart"])
+def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_them(tmp_path, panels, gap, doubled,
+                                                                                   prims):
     # An open 2 m roof of 16 x 16 quads, its ridges and valleys on the grid lines so that the
     # triangle wave is the mesh exactly; a 1 m, 32 x 32 cloth dropped onto it from 0.3 m, as a
     # user would (simulate, the scene's defaults). Where an open mesh took a point's side from
@@ -499,7 +553,10 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # piece of its own, and points went 2.3 cm through; a repeat now follows the face it repeats.
     # Each quad so (its fan the other diagonal, so no triangle repeated): 2.65 cm through; the
     # reader now leaves a repeated face out.
-    stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap, doubled)
+    # Each panel a prim and a collider of its own, meeting at the ridges or 0.5 mm apart: each
+    # panel's edge read the points sliding over a ridge as behind it (1.92 cm and 1.21 cm
+    # through); the model now merges meshes that meet into one (model.joined_mesh_colliders).
+    stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap, doubled, prims)
     simulate(stage, str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     cloth = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))

@@ -230,14 +230,15 @@ class DeviceColliders:
         return 0.5 / max(self.substeps - 1, 1)
 
     def started_inside(self) -> list[tuple[str, int]]:
-        """(path, count) for each closed mesh the first frame stepped pushed cloth points out of,
+        """(label, count) for each closed mesh the first frame stepped pushed cloth points out of
+        (``Collider.label``: its path, and how many meshes it merged),
         counted at its first pass (``push_out_started_inside``): the points that started inside
         it, read as a solid. Empty before that frame and where none did; reads the device
         counts (a synchronisation)."""
         if not self.meshes or not self.has_closed_mesh:
             return []
         counts = self.mesh_started_inside.numpy()
-        return [(c.path, int(k)) for c, k in zip(self.meshes, counts) if k > 0]
+        return [(c.label, int(k)) for c, k in zip(self.meshes, counts) if k > 0]
 
     def forget_clearances(self):
         """Drop what the mesh passes know of each point (contact faces and clearances, which

@@ -121,9 +121,12 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
             for collider in model.colliders:
+                if collider.merged_paths:  # prims whose meshes meet: one surface to the cloth
+                    lines.append(f"  one surface, meshes that meet along seams or gaps: "
+                                 f"{', '.join(collider.merged_paths)}")
                 inside = _points_inside(collider, model.particle_position)
                 if inside:
-                    scene.warnings.append(started_inside_warning(inside, collider.path))
+                    scene.warnings.append(started_inside_warning(inside, collider.label))
         except UsdClothError as exc:
             problems.append(str(exc))
     lines.extend(f"  warning: {w}" for w in scene.warnings)

@@ -17,7 +17,7 @@ import numpy as np
 from .coarse_levels import covers_its_convex_hull, free_long_range_pairs, prolongation_tables
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
-from .mesh_topology import edge_adjacency, orient_shells_outwards, oriented_across_seams
+from .mesh_topology import edge_adjacency, orient_shells_outwards, oriented_across_seams, piece_labels
 from .scene import Collider, ColliderShape, Scene
 
 STRETCH = 0
@@ -463,6 +463,91 @@ def mesh_join_gap(collider: Collider, cloth_thickness: float) -> float:
     return cloth_thickness + collider.thickness
 
 
+def joined_mesh_colliders(colliders: list[Collider], cloth_thickness: float) -> list[Collider]:
+    """``colliders`` with the rigid open mesh colliders that meet each other merged, so that the
+    seams and gaps between prims join as within one mesh (``oriented_across_seams``): a roof
+    built as a prim a panel kept the cloth on one panel's side at a time, and at each ridge the
+    next panel's edge read the sliding points as behind it (16 prims meeting at their ridges:
+    1.9 cm through; as one mesh: 5 mm above). Meshes merge where they share a piece, joined
+    across an edge two of them share or a gap narrower than ``mesh_join_gap``
+    (``cloth_thickness`` [m], the thickest cloth's); only open ones (``mesh_closed`` False, as
+    ``build_model`` reads it: a closed mesh has no edge to share) of one thickness, friction and
+    cloth:collider:meshVolume that move together: static ones (then in world space, under an
+    identity pose) or animated ones under the same poses; and only where their bounds, grown by
+    that gap, overlap another's. Deforming meshes and meshes that meet nothing stay as they are.
+    A merged collider takes its first mesh's place and path and names them all
+    (``merged_paths``); it has its mesh facts still to find (``_with_mesh_facts``)."""
+    groups: dict[tuple, list[int]] = {}
+    for index, collider in enumerate(colliders):
+        if collider.shape != ColliderShape.MESH or collider.deforming or collider.mesh_closed:
+            continue
+        motion = ("static",) if not collider.animated else (
+            "animated", collider.rotations.tobytes(), collider.translations.tobytes())
+        key = (collider.thickness, collider.friction, collider.mesh_volume) + motion
+        groups.setdefault(key, []).append(index)
+    merged: dict[int, Collider | None] = {}  # index -> its merged collider, or None: merged into another
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        static = not colliders[members[0]].animated
+        gap = mesh_join_gap(colliders[members[0]], cloth_thickness)
+        # Static meshes in world space (world = R local + t), animated ones in their shared frame.
+        points = [c.mesh_points @ c.rotation.T + c.translation if static else c.mesh_points
+                  for c in (colliders[k] for k in members)]
+        lower = np.array([p.min(axis=0) for p in points]) - gap
+        upper = np.array([p.max(axis=0) for p in points]) + gap
+        first, second = np.nonzero(np.triu((lower[:, None] <= upper[None]).all(axis=2)
+                                           & (lower[None] <= upper[:, None]).all(axis=2), k=1))
+        near = piece_labels(len(members), first, second)
+        for root in np.unique(near):
+            nearby = np.flatnonzero(near == root)
+            if len(nearby) > 1:
+                merged.update(_merged_where_they_meet([colliders[members[k]] for k in nearby],
+                                                      [points[k] for k in nearby], static, gap,
+                                                      [members[k] for k in nearby]))
+    return [merged.get(index, collider) for index, collider in enumerate(colliders)
+            if merged.get(index, collider) is not None]
+
+
+def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], static: bool, gap: float,
+                            indices: list[int]) -> dict[int, Collider | None]:
+    """For ``joined_mesh_colliders``: of ``meshes`` (at ``indices`` among the colliders, their
+    ``points`` in one frame), each set that shares pieces (``oriented_across_seams`` over them
+    all, pieces joined across ``gap`` [m]) as one collider at its first mesh's index, None at
+    the others'."""
+    starts = np.cumsum([0] + [len(p) for p in points])
+    triangles = np.concatenate([m.mesh_triangles + start for m, start in zip(meshes, starts)])
+    owner = np.repeat(np.arange(len(meshes)), [len(m.mesh_triangles) for m in meshes])
+    pieces = oriented_across_seams(np.concatenate(points), triangles, gap=gap).pieces
+    component = piece_labels(len(meshes), owner, owner[pieces])
+    merged: dict[int, Collider | None] = {}
+    for root in np.unique(component):
+        parts = np.flatnonzero(component == root)
+        if len(parts) < 2:
+            continue
+        first = meshes[parts[0]]
+        pose = (np.eye(3), np.zeros(3)) if static else (first.rotations, first.translations)
+        part_starts = np.cumsum([0] + [len(points[k]) for k in parts])
+        merged[indices[parts[0]]] = replace(
+            first, rotations=pose[0], translations=pose[1], mesh_points=np.concatenate([points[k] for k in parts]),
+            mesh_triangles=np.concatenate([meshes[k].mesh_triangles + start
+                                           for k, start in zip(parts, part_starts)]).astype(np.int32),
+            mesh_closed=False, mesh_pieces=None, mesh_welded_pieces=None, mesh_gap_sides=None,
+            merged_paths=tuple(meshes[k].path for k in parts))
+        for k in parts[1:]:
+            merged[indices[k]] = None
+    return merged
+
+
+def prepared_colliders(colliders: list[Collider], cloth_thickness: float) -> list[Collider]:
+    """The colliders as the solver takes them: each mesh with its facts (``_with_mesh_facts``),
+    then the open meshes that meet merged into one (``joined_mesh_colliders``), whose facts are
+    then found anew. A scene without two such meshes pays nothing for the merge."""
+    prepared = [_with_mesh_facts(c, cloth_thickness) for c in colliders]
+    return [_with_mesh_facts(c, cloth_thickness) if c.merged_paths else c
+            for c in joined_mesh_colliders(prepared, cloth_thickness)]
+
+
 # A mesh pass's contact_state keeps 2 face + side below mesh_collide.SIDE_ONLY = 2^30.
 MESH_COLLIDER_TRIANGLES_MOST = 1 << 29
 
@@ -536,7 +621,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     surface_points, surface_meshes = [], []
     hinge_points, hinge_rest_angles = [], []
     self_collision_triangles = []
-    deforming_meshes = {c.path: k for k, c in enumerate(c for c in scene.colliders if c.shape == ColliderShape.MESH)
+    colliders = prepared_colliders(scene.colliders, scene.thickest_cloth)
+    deforming_meshes = {c.path: k for k, c in enumerate(c for c in colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
     ranges = []
     by_direction_paths = []
@@ -684,7 +770,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         constraint_compliance=compliance[order],
         constraint_kind=kind[order],
         colour_offsets=offsets,
-        colliders=[_with_mesh_facts(c, scene.thickest_cloth) for c in scene.colliders],
+        colliders=colliders,
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
@@ -809,7 +895,7 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
         constraint_compliance=np.full(len(pairs), float(compliance)),
         constraint_kind=np.full(len(pairs), STRETCH, dtype=np.int8),
         colour_offsets=offsets,
-        colliders=[_with_mesh_facts(c, float(thickness)) for c in colliders],
+        colliders=prepared_colliders(list(colliders), float(thickness)),
         gravity=np.asarray(gravity, dtype=np.float64),
         cloths=[ClothRange("/particles", 0, n)],
     )

@@ -117,6 +117,10 @@ class Collider:
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
     # (frames + 1, V, 3); None when only the pose moves.
     mesh_point_frames: np.ndarray | None = None
+    # The mesh prims this collider joins, its own path first: meshes that meet along seams or
+    # gaps, merged into one surface when the model is built (``model.joined_mesh_colliders``);
+    # empty for a collider of one prim.
+    merged_paths: tuple = ()
 
     def __post_init__(self):
         # A single pose may be given as (3, 3) and (3,).
@@ -136,6 +140,13 @@ class Collider:
     @property
     def animated(self) -> bool:
         return len(self.rotations) > 1
+
+    @property
+    def label(self) -> str:
+        """Its prim path for messages, and, where it merges the meshes of several prims
+        (``merged_paths``), how many others it holds."""
+        others = len(self.merged_paths) - 1
+        return f"{self.path} (and the {others} mesh{'es' if others > 1 else ''} it meets)" if others > 0 else self.path
 
     @property
     def deforming(self) -> bool:
