@@ -26,6 +26,10 @@ Each sample shows one feature and simulates in seconds on the CPU:
   off each other.
 - crate.usda: a cloth dropped onto a ball inside a closed, lidded crate (a box mesh read as a
   shell, cloth:collider:meshVolume): it settles inside, where a solid would push it out.
+- roof.usda: a cloth dropped across a corrugated roof of 16 panel prims, each a hair short of
+  its ridge and valley: the model merges mesh colliders that meet into one surface.
+
+``python samples/make_samples.py NAME ...`` writes only the samples named.
 """
 
 from __future__ import annotations
@@ -408,9 +412,50 @@ def make_crate():
     stage.GetRootLayer().Save()
 
 
+def corrugated_height(x: float) -> float:
+    """The roof's height [m] at x [m]: valleys at y = -0.0625 (x = -1, -0.75, ... 1), ridges at
+    +0.0625 halfway between."""
+    return 0.0625 * (1.0 - 2.0 * abs(2.0 * (np.mod(x + 1.0, 0.25) / 0.25) - 1.0))
+
+
+def make_roof():
+    # A corrugated roof 2 m square, ridges 0.25 m apart and 45-degree slopes, built as a TD's set
+    # often is: a prim a panel (16 strips of 16 quads), each 0.5 mm short of the ridge and valley it
+    # runs to. The model merges panels that meet along seams or gaps inside the contact distance
+    # into one surface (model.joined_mesh_colliders), so the cloth cannot slip between them.
+    stage = new_stage("roof.usda", 1.0, "Y", (1, 48),
+                      "A 1 m cloth dropped across a corrugated roof of 16 panel prims, 0.5 mm apart at each ridge "
+                      "and valley: one surface to the cloth.")
+    set_substeps(stage, 40)  # the landing across the ridges: 12.8% max strain at 20 substeps, 2.6% at 40
+    gap, pitch = 0.0005, 0.125  # a slope's run along x [m]
+    UsdGeom.Xform.Define(stage, "/World/Roof")
+    for k in range(16):
+        # 2 x 17 points: across the slope (x, shortened by the gap) and along the roof (z).
+        x = -1.0 + pitch * k + np.array([0.5 * gap, pitch - 0.5 * gap])
+        z = np.linspace(-1.0, 1.0, 17)
+        points = np.array([[u, corrugated_height(u), w] for w in z for u in x])
+        quads = [[2 * r, 2 * r + 2, 2 * r + 3, 2 * r + 1] for r in range(16)]  # facing up
+        panel = UsdGeom.Mesh.Define(stage, f"/World/Roof/Panel{k}")
+        panel.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
+        panel.CreateFaceVertexCountsAttr([4] * 16)
+        panel.CreateFaceVertexIndicesAttr(np.ravel(quads).tolist())
+        panel.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+        panel.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+        panel.GetPrim().ApplyAPI("ClothColliderAPI")
+        panel.GetPrim().GetAttribute("cloth:collider:friction").Set(0.4)
+    add_dropped_cloth(stage, 32, 32, 1.0, 1.0, (0.0, 0.3, 0.0), density=0.15)
+    stage.GetRootLayer().Save()
+
+
+MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
+          make_stones, make_layers, make_crate, make_roof)
+
 if __name__ == "__main__":
+    import sys
+
     (HERE / "assets").mkdir(exist_ok=True)
-    for make in (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid,
-                 make_props, make_stones, make_layers, make_crate):
-        make()
-        print(f"wrote {make.__name__[5:]}.usda")
+    chosen = sys.argv[1:]  # names to write (roof, crate, ...); every sample without any
+    for make in MAKERS:
+        if not chosen or make.__name__[5:] in chosen:
+            make()
+            print(f"wrote {make.__name__[5:]}.usda")

@@ -5,7 +5,7 @@ frame ends checked."""
 
 import numpy as np
 import pytest
-from conftest import SAMPLES
+from conftest import SAMPLES, corrugated_roof_height
 from pxr import Usd, UsdGeom
 
 from usdcloth.model import build_model
@@ -15,7 +15,7 @@ from usdcloth.simulate import simulate
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
-                    "crate": 0.085}
+                    "crate": 0.085, "roof": 0.035}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -130,3 +130,23 @@ def test_the_crate_sample_keeps_its_cloth_inside_the_crate_on_its_floor(tmp_path
         inside = (np.abs(world[:, [0, 2]]) < 0.5 - 0.005 + 1e-4).all() and (world[:, 1] > 0.005 - 1e-4).all()
         assert inside and world[:, 1].max() < 0.6 - 0.005, time
     assert world[:, 1].min() < 0.006  # on the crate's floor
+
+
+def test_the_roof_sample_keeps_its_cloth_above_its_16_panel_prims(tmp_path):
+    # The roof is 16 panel prims, each 0.5 mm short of the ridge and valley it runs to: merged into
+    # one surface, no point goes between two panels. Over the roof, every point stays above it by
+    # the contact distance (5 mm), less the gap where it rests over one (model.joined_mesh_colliders;
+    # as 16 separate colliders the cloth went 2.42 cm through where they meet, 16.5% max strain).
+    assert len(build_model(read_stage(str(SAMPLES / "roof.usda"))).mesh_colliders) == 1
+    out = tmp_path / "roof.usdc"
+    simulate(str(SAMPLES / "roof.usda"), str(out), device="cpu")
+    stage = Usd.Stage.Open(str(out))  # held: its prims go with it
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    lowest = []
+    for time in range(1, 49):
+        local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+        world = local @ matrix[:3, :3] + matrix[3, :3]
+        over = (np.abs(world[:, 0]) < 1.0) & (np.abs(world[:, 2]) < 1.0)
+        lowest.append((world[over, 1] - corrugated_roof_height(world[over, 0])).min())
+    assert min(lowest) > 0.005 - 0.0005 - 1e-4 and lowest[-1] < 0.02  # above it, and landed on it
