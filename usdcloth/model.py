@@ -463,6 +463,11 @@ def mesh_join_gap(collider: Collider, cloth_thickness: float) -> float:
     return cloth_thickness + collider.thickness
 
 
+# Up to this many open meshes of a kind, only those whose bounds overlap another's take the seam
+# pass together (an n^2 test, 4M pairs at most); past it, all do (its cost is linear in triangles).
+JOIN_BOUNDS_MOST = 2000
+
+
 def joined_mesh_colliders(colliders: list[Collider], cloth_thickness: float) -> list[Collider]:
     """``colliders`` with the rigid open mesh colliders that meet each other merged, so that the
     seams and gaps between prims join as within one mesh (``oriented_across_seams``): a roof
@@ -494,11 +499,13 @@ def joined_mesh_colliders(colliders: list[Collider], cloth_thickness: float) -> 
         # Static meshes in world space (world = R local + t), animated ones in their shared frame.
         points = [c.mesh_points @ c.rotation.T + c.translation if static else c.mesh_points
                   for c in (colliders[k] for k in members)]
-        lower = np.array([p.min(axis=0) for p in points]) - gap
-        upper = np.array([p.max(axis=0) for p in points]) + gap
-        first, second = np.nonzero(np.triu((lower[:, None] <= upper[None]).all(axis=2)
-                                           & (lower[None] <= upper[:, None]).all(axis=2), k=1))
-        near = piece_labels(len(members), first, second)
+        near = np.zeros(len(members), dtype=np.int64)  # past JOIN_BOUNDS_MOST meshes, all in one seam pass
+        if len(members) <= JOIN_BOUNDS_MOST:
+            lower = np.array([p.min(axis=0) for p in points]) - gap
+            upper = np.array([p.max(axis=0) for p in points]) + gap
+            first, second = np.nonzero(np.triu((lower[:, None] <= upper[None]).all(axis=2)
+                                               & (lower[None] <= upper[:, None]).all(axis=2), k=1))
+            near = piece_labels(len(members), first, second)
         for root in np.unique(near):
             nearby = np.flatnonzero(near == root)
             if len(nearby) > 1:
