@@ -1,6 +1,6 @@
 """How far above a roof built a panel a slope, each panel ``gap`` short at every ridge and valley,
-a dropped cloth stays: gapped_roof.py [--device D] GAP_MM [GAP_MM ...] (the CPU by default;
-ACCURACY.md's table of gaps).
+a dropped cloth stays: gapped_roof.py [--device D] [--prims] GAP_MM [GAP_MM ...] (the CPU by
+default; ACCURACY.md's table of gaps). With --prims each panel is a mesh prim of its own.
 
 The stage is tests/conftest.py's ``corrugated_roof_stage`` (the roof tests') (an open 2 m roof of 16
 panels, 45-degree slopes 0.25 m from ridge to ridge, a 32 x 32 cloth dropped from 0.3 m, 12
@@ -24,9 +24,9 @@ from usdcloth.simulate import simulate  # noqa: E402
 LOCAL_TO_WORLD = np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]])  # the cloth's rotateX -90, as the test reads it
 
 
-def lowest_over_frames(gap: float, folder: Path, device: str = "cpu"):
+def lowest_over_frames(gap: float, folder: Path, device: str = "cpu", prims: bool = False):
     """(lowest height [m] above the roof, its frame, its x [m]) of the cloth over the run."""
-    stage = corrugated_roof_stage(folder / f"roof_{gap}.usda", panels=True, gap=gap)
+    stage = corrugated_roof_stage(folder / f"roof_{gap}.usda", panels=True, gap=gap, prims=prims)
     out = str(folder / f"roof_{gap}.usdc")
     simulate(stage, out, device=device)
     result = Usd.Stage.Open(out)  # held: its prims go invalid with it
@@ -44,8 +44,10 @@ if __name__ == "__main__":
     device = "cpu"
     if arguments[:1] == ["--device"]:
         device, arguments = arguments[1], arguments[2:]
-    print(f"usdcloth from {usdcloth.__file__}, on {device}")
+    prims = arguments[:1] == ["--prims"]
+    arguments = arguments[1:] if prims else arguments
+    print(f"usdcloth from {usdcloth.__file__}, on {device}{', a prim a panel' if prims else ''}")
     with tempfile.TemporaryDirectory() as folder:
         for gap_mm in map(float, arguments or ["0", "0.5", "2", "4"]):
-            low, frame, x = lowest_over_frames(gap_mm / 1000, Path(folder), device)
+            low, frame, x = lowest_over_frames(gap_mm / 1000, Path(folder), device, prims)
             print(f"gap {gap_mm:g} mm: lowest {1000 * low:+.2f} mm above the roof (frame {frame}, x = {x:.4f} m)")
