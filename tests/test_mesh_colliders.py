@@ -181,12 +181,27 @@ def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_st
     for second in [floor("/B", (1, 0, 0), friction=0.5), floor("/B", (1, 0, 0), poses=3, shift=(0, 0.1, 0))]:
         assert len(joined_mesh_colliders([floor("/A", (0, 0, 0)), second], 0.005)) == 2
     # Moving together, under the same poses, the second's points beside the first's: one, in their
-    # own frame.
+    # own frame. So too where the second's own frame sits 1 m along x and turned 90 degrees about
+    # y in the first's, both carried by one motion (a rising, turning parent): its points go into
+    # the first's frame.
     first = floor("/A", (0, 0, 0), poses=3, shift=(0, 0.1, 0))
     beside = replace(floor("/B", (0, 0, 0), poses=3, shift=(0, 0.1, 0)), mesh_points=first.mesh_points + [1, 0, 0])
     moving = joined_mesh_colliders([first, beside], 0.005)
     assert len(moving) == 1 and moving[0].merged_paths == ("/A", "/B") and len(moving[0].rotations) == 3
     np.testing.assert_allclose(moving[0].mesh_points[25:], first.mesh_points + [1, 0, 0])
+    turn = np.array([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # local x -> -z, local z -> x
+    spin = [np.array([[np.cos(a), 0, np.sin(a)], [0, 1, 0], [-np.sin(a), 0, np.cos(a)]]) for a in (0.0, 0.3, 0.6)]
+    rise = np.array([[0, 0, 0], [0, 0.1, 0], [0, 0.2, 0]])
+    parent = replace(first, rotations=np.array(spin), translations=rise)
+    offset = replace(beside, mesh_points=first.mesh_points @ turn,  # in its own frame: turned back
+                     rotations=np.array([r @ turn for r in spin]),
+                     translations=rise + np.array([r @ [1.0, 0, 0] for r in spin]))
+    together = joined_mesh_colliders([parent, offset], 0.005)
+    assert len(together) == 1 and together[0].merged_paths == ("/A", "/B")
+    np.testing.assert_allclose(together[0].mesh_points[25:], first.mesh_points + [1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(together[0].rotations, parent.rotations)
+    apart = replace(offset, translations=offset.translations + [[0, 0, 0], [0, 0.01, 0], [0, 0.02, 0]])
+    assert len(joined_mesh_colliders([parent, apart], 0.005)) == 2  # the second rises faster: not one body
 
 
 def test_a_box_of_six_face_prims_is_one_closed_mesh_that_pushes_out_a_point_started_inside():

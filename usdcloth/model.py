@@ -477,51 +477,79 @@ def joined_mesh_colliders(colliders: list[Collider], cloth_thickness: float) -> 
     across an edge two of them share or a gap narrower than ``mesh_join_gap``
     (``cloth_thickness`` [m], the thickest cloth's); only open ones (``mesh_closed`` False, as
     ``build_model`` reads it: a closed mesh has no edge to share) of one thickness, friction and
-    cloth:collider:meshVolume that move together: static ones (then in world space, under an
-    identity pose) or animated ones under the same poses; and only where their bounds, grown by
-    that gap, overlap another's. Deforming meshes and meshes that meet nothing stay as they are.
+    cloth:collider:meshVolume that move together (``_moving_together``: static ones, then in world
+    space under an identity pose, or animated ones as one body, in the first one's frame); and
+    only where their bounds, grown by that gap, overlap another's. Deforming meshes and meshes that meet nothing stay as they are.
     A merged collider takes its first mesh's place and path and names them all
     (``merged_paths``); it has its mesh facts still to find (``_with_mesh_facts``)."""
     groups: dict[tuple, list[int]] = {}
     for index, collider in enumerate(colliders):
         if collider.shape != ColliderShape.MESH or collider.deforming or collider.mesh_closed:
             continue
-        motion = ("static",) if not collider.animated else (
-            "animated", collider.rotations.tobytes(), collider.translations.tobytes())
-        key = (collider.thickness, collider.friction, collider.mesh_volume) + motion
-        groups.setdefault(key, []).append(index)
+        groups.setdefault((collider.thickness, collider.friction, collider.mesh_volume, len(collider.rotations)),
+                          []).append(index)
     merged: dict[int, Collider | None] = {}  # index -> its merged collider, or None: merged into another
     for members in groups.values():
         if len(members) < 2:
             continue
-        static = not colliders[members[0]].animated
         gap = mesh_join_gap(colliders[members[0]], cloth_thickness)
-        # Static meshes in world space (world = R local + t), animated ones in their shared frame.
-        points = [c.mesh_points @ c.rotation.T + c.translation if static else c.mesh_points
-                  for c in (colliders[k] for k in members)]
-        near = np.zeros(len(members), dtype=np.int64)  # past JOIN_BOUNDS_MOST meshes, all in one seam pass
-        if len(members) <= JOIN_BOUNDS_MOST:
-            lower = np.array([p.min(axis=0) for p in points]) - gap
-            upper = np.array([p.max(axis=0) for p in points]) + gap
-            first, second = np.nonzero(np.triu((lower[:, None] <= upper[None]).all(axis=2)
-                                               & (lower[None] <= upper[:, None]).all(axis=2), k=1))
-            near = piece_labels(len(members), first, second)
-        for root in np.unique(near):
-            nearby = np.flatnonzero(near == root)
-            if len(nearby) > 1:
-                merged.update(_merged_where_they_meet([colliders[members[k]] for k in nearby],
-                                                      [points[k] for k in nearby], static, gap,
-                                                      [members[k] for k in nearby]))
+        for frame, together, points in _moving_together([colliders[k] for k in members]):
+            together = [members[k] for k in together]
+            if len(together) < 2:
+                continue
+            near = np.zeros(len(together), dtype=np.int64)  # past JOIN_BOUNDS_MOST meshes, all in one seam pass
+            if len(together) <= JOIN_BOUNDS_MOST:
+                lower = np.array([p.min(axis=0) for p in points]) - gap
+                upper = np.array([p.max(axis=0) for p in points]) + gap
+                first, second = np.nonzero(np.triu((lower[:, None] <= upper[None]).all(axis=2)
+                                                   & (lower[None] <= upper[:, None]).all(axis=2), k=1))
+                near = piece_labels(len(together), first, second)
+            for root in np.unique(near):
+                nearby = np.flatnonzero(near == root)
+                if len(nearby) > 1:
+                    merged.update(_merged_where_they_meet([colliders[together[k]] for k in nearby],
+                                                          [points[k] for k in nearby], frame, gap,
+                                                          [together[k] for k in nearby]))
     return [merged.get(index, collider) for index, collider in enumerate(colliders)
             if merged.get(index, collider) is not None]
 
 
-def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], static: bool, gap: float,
+# Two animated meshes move together where the pose of one in the other's frame stays within this
+# of its first [m, and radians]: the transforms' round-off, not a motion.
+RIGID_TOGETHER_TOLERANCE = 1e-9
+
+
+def _moving_together(meshes: list[Collider]):
+    """For ``joined_mesh_colliders``: ``meshes`` (as many poses each) in sets that move as one
+    body, each as (frame, members, points): the set's poses (rotations, translations), the
+    members' indices in ``meshes`` and their points [m] in that frame. Static meshes are one set
+    in world space under an identity pose; animated ones join the first set whose first mesh's
+    frame holds them at one pose over the run (world = R_k local + t_k: the relative pose
+    R_a,k^T R_b,k, R_a,k^T (t_b,k - t_a,k) the same at every k), in that mesh's frame."""
+    if not meshes[0].animated:
+        return [((np.eye(3), np.zeros(3)), list(range(len(meshes))),
+                 [m.mesh_points @ m.rotation.T + m.translation for m in meshes])]
+    sets: list[tuple[Collider, list[int], list[np.ndarray]]] = []
+    for index, mesh in enumerate(meshes):
+        for base, members, points in sets:
+            rotation = np.einsum("kji,kjl->kil", base.rotations, mesh.rotations)  # R_a^T R_b, a pose
+            offset = np.einsum("kji,kj->ki", base.rotations, mesh.translations - base.translations)
+            if (np.abs(rotation - rotation[0]).max() <= RIGID_TOGETHER_TOLERANCE
+                    and np.abs(offset - offset[0]).max() <= RIGID_TOGETHER_TOLERANCE):
+                members.append(index)
+                points.append(mesh.mesh_points @ rotation[0].T + offset[0])
+                break
+        else:
+            sets.append((mesh, [index], [mesh.mesh_points]))
+    return [((base.rotations, base.translations), members, points) for base, members, points in sets]
+
+
+def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], frame: tuple, gap: float,
                             indices: list[int]) -> dict[int, Collider | None]:
     """For ``joined_mesh_colliders``: of ``meshes`` (at ``indices`` among the colliders, their
-    ``points`` in one frame), each set that shares pieces (``oriented_across_seams`` over them
-    all, pieces joined across ``gap`` [m]) as one collider at its first mesh's index, None at
-    the others'."""
+    ``points`` in one ``frame``: its rotations and translations), each set that shares pieces
+    (``oriented_across_seams`` over them all, pieces joined across ``gap`` [m]) as one collider
+    at its first mesh's index, in that frame, None at the others'."""
     starts = np.cumsum([0] + [len(p) for p in points])
     triangles = np.concatenate([m.mesh_triangles + start for m, start in zip(meshes, starts)])
     owner = np.repeat(np.arange(len(meshes)), [len(m.mesh_triangles) for m in meshes])
@@ -532,11 +560,10 @@ def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], st
         parts = np.flatnonzero(component == root)
         if len(parts) < 2:
             continue
-        first = meshes[parts[0]]
-        pose = (np.eye(3), np.zeros(3)) if static else (first.rotations, first.translations)
         part_starts = np.cumsum([0] + [len(points[k]) for k in parts])
         merged[indices[parts[0]]] = replace(
-            first, rotations=pose[0], translations=pose[1], mesh_points=np.concatenate([points[k] for k in parts]),
+            meshes[parts[0]], rotations=frame[0], translations=frame[1],
+            mesh_points=np.concatenate([points[k] for k in parts]),
             mesh_triangles=np.concatenate([meshes[k].mesh_triangles + start
                                            for k, start in zip(parts, part_starts)]).astype(np.int32),
             mesh_closed=False, mesh_pieces=None, mesh_welded_pieces=None, mesh_gap_sides=None,
