@@ -392,6 +392,44 @@ def test_a_substep_in_one_block_moves_every_point_as_a_launch_a_colour_does(samp
         assert np.array_equal(per_colour, one_block)
 
 
+@pytest.mark.parametrize("sample", ["cape", "tablecloth", "wave"])
+def test_a_velocity_update_fused_with_the_next_prediction_moves_every_point_as_the_two_launches_do(sample,
+                                                                                                   monkeypatch):
+    # Within a frame each substep's velocity update also predicts the next substep (one launch,
+    # integrate.update_velocities_then_predict), the frame's first substep predicting and its last
+    # updating velocities on their own: attachments that follow a collider (cape), contact and a
+    # refined frame's solver (tablecloth), a deforming mesh's substep graphs (wave). The same
+    # positions and velocities bit for bit, with substeps - 1 launches fewer a frame.
+    import warp as wp
+    from conftest import SAMPLES
+
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+
+    scene = read_stage(str(SAMPLES / f"{sample}.usda"))
+    model = build_model(scene)
+    n = scene.settings.substeps
+    results = []
+    for fused in (False, True):
+        solver = Solver(model, frame_dt=scene.frame_dt, substeps=n, device="cpu", use_graph=False)
+        solver.fuse_velocities_and_prediction = fused
+        launched = []
+        launch = wp.launch
+        monkeypatch.setattr(wp, "launch", lambda kernel, *args, **kwargs: (launched.append(kernel.key),
+                                                                          launch(kernel, *args, **kwargs)))
+        frames = 20
+        for _ in range(frames):
+            solver.step_frame()
+        monkeypatch.setattr(wp, "launch", launch)
+        counts = [launched.count(k) for k in ("predict_positions", "update_velocities",
+                                              "update_velocities_then_predict")]
+        assert counts == ([frames, frames, frames * (n - 1)] if fused else [frames * n, frames * n, 0])
+        results.append((solver.positions(), solver.velocities()))
+    assert np.abs(results[0][0] - model.particle_position).max() > 0.01  # [m] it moved
+    for separate, fused in zip(*results):
+        assert np.array_equal(separate, fused)
+
+
 def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end():
     # A barrier ends each non-empty colour (the next one may move the same points) and
     # never sits between two runs of one colour, which share no moving point.

@@ -114,6 +114,9 @@ class Solver:
         self.use_substep_graphs = False
         self._substep_graphs = None
         self.block_dim = int(block_dim)  # threads per block of every step launch (CUDA)
+        # A substep's velocity update and the next one's prediction in one launch (``_fuses_next_prediction``;
+        # off: two, as before the thirty-ninth session; the same positions either way). Set before the first step.
+        self.fuse_velocities_and_prediction = True
         self.stage_clock = None  # set by the benchmark: times each stage of a substep
         self._allocate()
 
@@ -423,14 +426,17 @@ class Solver:
     def _launch(self, kernel, dim: int, inputs, outputs):
         self.wp.launch(kernel, dim=dim, inputs=inputs, outputs=outputs, device=self.device, block_dim=self.block_dim)
 
-    def _predict(self, substep: int):
-        """Prediction, then the attached points moved onto their targets' poses."""
+    def _predict(self, substep: int, predicted: bool = False):
+        """Prediction (but where the substep before ``predicted`` it, in its velocity update's
+        launch: ``_fuses_next_prediction``), then the attached points moved onto their targets'
+        poses."""
         from .kernels import attachments, integrate
 
         m, s = self.device_model, self.state
-        self._launch(integrate.predict_positions, self.model.particle_count,
-                     [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
-                     [s.particle_position, s.particle_previous, s.particle_predicted])
+        if not predicted:
+            self._launch(integrate.predict_positions, self.model.particle_count,
+                         [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
+                         [s.particle_position, s.particle_previous, s.particle_predicted])
         if self.has_attachments:
             self._launch(attachments.follow_targets, len(self.model.attachment_point),
                          [self.attachment_point, self.attachment_local, self.attachment_target,
@@ -487,11 +493,19 @@ class Solver:
                 self._collide_and_update_velocities(substep, first_frame)
             return
         with self._stage("prediction"):
-            self._predict(substep)
+            self._predict(substep, predicted=self._fuses_next_prediction(substep - 1))
         if self.model.constraint_count:
             with self._stage("constraints"):
                 self._project()
         self._collide_and_update_velocities(substep, first_frame)
+
+    def _fuses_next_prediction(self, substep: int) -> bool:
+        """Whether substep ``substep``'s velocity update also predicts the next substep (one
+        launch, ``integrate.update_velocities_then_predict``): within a frame (its last substep
+        ends with the velocities alone, for the frame's readback), off one block (which predicts
+        inside its own launch) and where ``fuse_velocities_and_prediction`` is on."""
+        return (self.fuse_velocities_and_prediction and not self.one_block
+                and 0 <= substep < self.substeps - 1)
 
     def _collide_and_update_velocities(self, substep: int, first_frame: bool = False):
         """The collisions (cloth against cloth first, where a cloth asks for it; then the
@@ -517,8 +531,14 @@ class Solver:
             with self._stage("collisions"):
                 self.colliders.collide(substep, m, s, frictionless=True, first_frame=first_frame)
         with self._stage("velocities"):
-            self._launch(integrate.update_velocities, self.model.particle_count,
-                         [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
+            if self._fuses_next_prediction(substep):
+                m = self.device_model
+                self._launch(integrate.update_velocities_then_predict, self.model.particle_count,
+                             [m.particle_inv_mass, m.particle_damping, self.gravity, self.dt, 1.0 / self.dt],
+                             [s.particle_position, s.particle_previous, s.particle_predicted, s.particle_velocity])
+            else:
+                self._launch(integrate.update_velocities, self.model.particle_count,
+                             [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
 
     def _simulate_frame(self, first_frame: bool = False):
         for substep in range(self.substeps):

@@ -81,3 +81,25 @@ def update_velocities(
 ):
     """``update_point_velocity`` for every point."""
     update_point_velocity(wp.tid(), particle_position, particle_predicted, inv_dt, particle_velocity)
+
+
+@wp.kernel
+def update_velocities_then_predict(
+    particle_inv_mass: wp.array(dtype=float),
+    particle_damping: wp.array(dtype=float),
+    gravity: wp.vec3,
+    dt: float,
+    inv_dt: float,
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_previous: wp.array(dtype=wp.vec3),
+    particle_predicted: wp.array(dtype=wp.vec3),
+    particle_velocity: wp.array(dtype=wp.vec3),
+):
+    """A substep's end and the next one's start in one pass over the points:
+    ``update_point_velocity``, then ``predict_point``, the same arithmetic as the two kernels
+    one after the other (the same positions bit for bit) with one read of x and v fewer and
+    one launch fewer a substep."""
+    tid = wp.tid()
+    update_point_velocity(tid, particle_position, particle_predicted, inv_dt, particle_velocity)
+    predict_point(tid, particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
+                  particle_previous, particle_predicted)
