@@ -1,8 +1,8 @@
-# Thirty-sixth GPU run (thirty-ninth session): each substep's velocity update fused with the next
+# Thirty-sixth GPU run (one H100, thirty-ninth session): each substep's velocity update fused with the next
 # one's prediction (integrate.update_velocities_then_predict) against dce92ce (ab_base_pkg, carried;
 # on the hanging grid, which has no collider, this session's other changes do nothing). After the four
 # wheel parts' calls, the wheels installed (../shared/device/README.md), from the repository root:
-# bash benchmarks/results/2026-12-25-fused-predict/commands.sh
+# bash benchmarks/results/2026-12-25-h100-fused-predict/commands.sh
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache} PYTHONUNBUFFERED=1
 R=$PWD; S=$R/benchmarks/mesh_edges_ab; N=$OUT/caches; mkdir -p $N; DEVICE=${DEVICE:-cuda}; SIZES=${SIZES:-64,256,1024}
 nvidia-smi --query-gpu=name,driver_version --format=csv > $OUT/gpu.txt
