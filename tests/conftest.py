@@ -77,7 +77,8 @@ def corrugated_roof_height(x):
     return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
 
 
-def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled: str = "", prims: bool = False) -> str:
+def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled: str = "",
+                          prims: bool = False) -> str:
     """A stage (saved at ``path``, returned as a string) of an open 2 m roof of 16 x 16 quads,
     ``corrugated_roof_height``, with a 1 m 32 x 32 cloth 0.3 m above it, frames 1-12. With
     ``panels`` each slope is a panel of its own points, meeting the next at coincident ones or,
@@ -106,7 +107,8 @@ def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled:
         parts = [(f"/Roof/Panel{k}", roof[34 * k:34 * (k + 1)], counts[:16], np.asarray(indices[:64]))
                  for k in range(16)]
     for name, part_points, part_counts, part_indices in parts:
-        add_mesh(stage, name, part_points, part_counts, part_indices, cloth=False).GetPrim().ApplyAPI("ClothColliderAPI")
+        panel = add_mesh(stage, name, part_points, part_counts, part_indices, cloth=False)
+        panel.GetPrim().ApplyAPI("ClothColliderAPI")
         stage.GetPrimAtPath(name).GetAttribute("cloth:collider:friction").Set(0.4)
     cloth = add_grid_cloth(stage, "/Cloth", 32, 32, size=1.0, density=0.15)
     cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))

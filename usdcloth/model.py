@@ -479,7 +479,8 @@ def joined_mesh_colliders(colliders: list[Collider], cloth_thickness: float) -> 
     ``build_model`` reads it: a closed mesh has no edge to share) of one thickness, friction and
     cloth:collider:meshVolume that move together (``_moving_together``: static ones, then in world
     space under an identity pose, or animated ones as one body, in the first one's frame); and
-    only where their bounds, grown by that gap, overlap another's. Deforming meshes and meshes that meet nothing stay as they are.
+    only where their bounds, grown by that gap, overlap another's. Deforming meshes and meshes
+    that meet nothing stay as they are.
     A merged collider takes its first mesh's place and path and names them all
     (``merged_paths``); it has its mesh facts still to find (``_with_mesh_facts``)."""
     groups: dict[tuple, list[int]] = {}
