@@ -153,7 +153,7 @@ def test_panels_across_a_gap_join_at_a_corner_not_stacked_face_to_face():
     assert not turned.any() and len(np.unique(pieces)) == 2
 
 
-def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_stay_apart():
+def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_stay_apart(monkeypatch):
     # Floor panels 1 m square, each a collider of its own. The second one's points are local, and
     # its pose puts it beside the first: touching it (coincident points in world space), 1 mm
     # away (inside the 5 mm contact distance) or 1 cm away. Meeting, the two are one collider (the
@@ -202,6 +202,11 @@ def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_st
     np.testing.assert_allclose(together[0].rotations, parent.rotations)
     apart = replace(offset, translations=offset.translations + [[0, 0, 0], [0, 0.01, 0], [0, 0.02, 0]])
     assert len(joined_mesh_colliders([parent, apart], 0.005)) == 2  # the second rises faster: not one body
+    # Together more triangles than a mesh collider can have (here, with the limit lowered to 40): apart.
+    import usdcloth.model as model_module
+
+    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 40)
+    assert len(joined_mesh_colliders([floor("/A", (0, 0, 0)), floor("/B", (1, 0, 0))], 0.005)) == 2
 
 
 def test_a_box_of_six_face_prims_is_one_closed_mesh_that_pushes_out_a_point_started_inside():

@@ -559,7 +559,8 @@ def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], fr
     merged: dict[int, Collider | None] = {}
     for root in np.unique(component):
         parts = np.flatnonzero(component == root)
-        if len(parts) < 2:
+        # Past a contact code's triangles (MESH_COLLIDER_TRIANGLES_MOST) they stay apart, each one it can hold.
+        if len(parts) < 2 or sum(len(meshes[k].mesh_triangles) for k in parts) > MESH_COLLIDER_TRIANGLES_MOST:
             continue
         part_starts = np.cumsum([0] + [len(points[k]) for k in parts])
         merged[indices[parts[0]]] = replace(
