@@ -414,7 +414,8 @@ def make_crate():
 
 def corrugated_height(x: float) -> float:
     """The roof's height [m] at x [m]: valleys at y = -0.0625 (x = -1, -0.75, ... 1), ridges at
-    +0.0625 halfway between."""
+    +0.0625 halfway between (tests/conftest.py's ``corrugated_roof_height``, which the roof's test
+    reads it by; the samples do not import the tests)."""
     return 0.0625 * (1.0 - 2.0 * abs(2.0 * (np.mod(x + 1.0, 0.25) / 0.25) - 1.0))
 
 

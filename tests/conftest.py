@@ -11,6 +11,8 @@ import pytest
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
 from pxr import Gf, Sdf, Usd, UsdGeom
 
+from usdcloth.reader import triangulate
+from usdcloth.scene import Collider, ColliderShape
 from usdcloth.shapes import quad_grid
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -72,7 +74,9 @@ def swinging_cloth_stage(path: Path):
 
 def corrugated_roof_height(x):
     """The height [m] of a roof 0.25 m from ridge to ridge with 45-degree slopes, valleys at
-    y = -0.0625 (x = -1, -0.75, ... 1) and ridges at +0.0625 halfway between."""
+    y = -0.0625 (x = -1, -0.75, ... 1) and ridges at +0.0625 halfway between (samples/roof.usda's
+    too: samples/make_samples.py's ``corrugated_height``, which does not import the tests).
+    Here, not in the package, so that an A/B script builds the same roof for every tree."""
     phase = np.mod(x + 1.0, 0.25) / 0.25
     return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * phase - 1.0))
 
@@ -115,6 +119,25 @@ def corrugated_roof_stage(path, panels: bool = False, gap: float = 0.0, doubled:
     cloth.AddRotateXOp().Set(-90.0)
     stage.GetRootLayer().Save()
     return str(path)
+
+
+def folded_sheet(bend_gap: float = 0.0) -> Collider:
+    """An open mesh collider (/Fold, no thickness or friction) folded into a U: arms at y = 0 and
+    y = 4 mm from x = 1 (their free edges) to x = 0, the bend up x = 0, 1 m wide in z; one welded
+    piece, or (``bend_gap`` [m] > 0) two panels, the lower arm with the bend up to y = 2 mm and the
+    upper arm from ``bend_gap`` above it."""
+    lower = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)]
+    upper = [(0.0, 0.002 + bend_gap)] + [(0.1 * k, 0.004) for k in range(1, 11)]
+    paths = [lower, upper] if bend_gap > 0.0 else [lower + upper[1:]]
+    points, quads = [], []
+    for path in paths:
+        first = len(points)
+        points += [[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)]
+        quads += [[first + 11 * i + j, first + 11 * i + j + 1, first + 11 * (i + 1) + j + 1, first + 11 * (i + 1) + j]
+                  for i in range(len(path) - 1) for j in range(10)]
+    return Collider("/Fold", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.0,
+                    mesh_points=np.array(points, dtype=float),
+                    mesh_triangles=triangulate(np.full(len(quads), 4), np.ravel(quads)))
 
 
 def cape_rig_stage(tmp_path: Path, *, target="/Rig/Shoulders", attached=range(90, 100), mirrored=False):

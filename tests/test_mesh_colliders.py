@@ -4,7 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, add_mesh, corrugated_roof_height, corrugated_roof_stage, new_stage
+from conftest import add_grid_cloth, add_mesh, corrugated_roof_height, corrugated_roof_stage, folded_sheet, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, lumpy_sphere, quad_grid
@@ -588,23 +588,6 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # The contact distance (the cloth's default thickness), from the panels' edges over a gap:
     # a point 5 mm from both edges of a 2 mm gap at a ridge is 3.9 mm above its apex.
     assert min(lowest) > 0.005 - gap - 1e-4
-
-
-def folded_sheet(bend_gap: float = 0.0):
-    """An open sheet folded into a U: arms at y = 0 and y = 4 mm from x = 1 (their free edges)
-    to x = 0, the bend up x = 0, 1 m wide in z; one welded piece, or (``bend_gap`` [m] > 0) two
-    panels, the lower arm with the bend up to y = 2 mm and the upper arm from ``bend_gap`` above
-    it."""
-    lower = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)]
-    upper = [(0.0, 0.002 + bend_gap)] + [(0.1 * k, 0.004) for k in range(1, 11)]
-    paths = [lower, upper] if bend_gap > 0.0 else [lower + upper[1:]]
-    points, quads = [], []
-    for path in paths:
-        first = len(points)
-        points += [[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)]
-        quads += [[first + 11 * i + j, first + 11 * i + j + 1, first + 11 * (i + 1) + j + 1, first + 11 * (i + 1) + j]
-                  for i in range(len(path) - 1) for j in range(10)]
-    return mesh_collider(np.array(points), np.full(len(quads), 4), np.ravel(quads))
 
 
 @pytest.mark.parametrize("bend_gap", [0.0, 0.001], ids=["one-piece", "two-panels-joined-at-the-bend"])

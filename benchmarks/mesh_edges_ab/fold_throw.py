@@ -1,33 +1,22 @@
 """A point thrown round the free edge of a U-shaped open mesh: fold_throw.py [--device D].
 
-The fold of tests/test_mesh_colliders.py's ``folded_sheet`` (arms 4 mm apart, 2 mm contact
-distance), built as one welded piece or as two panels joined across a 1 mm gap at the bend. The
+The fold of tests/conftest.py's ``folded_sheet``, as tests/test_mesh_colliders.py throws it (arms
+4 mm apart, 2 mm contact distance), built as one welded piece or as two panels joined across a 1 mm
+gap at the bend. The
 point rests by the upper arm's free edge, is thrown 9 mm a substep down and back round it, and
 should stay inside the U (0 < y < 4 mm). Prints y [mm] after each of 3 frames for both folds,
 and which usdcloth it imported: run it with PYTHONPATH naming the tree measured."""
 import sys
+from pathlib import Path
 
 import numpy as np
 
-import usdcloth
-from usdcloth.model import particle_model
-from usdcloth.reader import triangulate
-from usdcloth.scene import Collider, ColliderShape
-from usdcloth.solver import Solver
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from conftest import folded_sheet  # noqa: E402
 
-
-def folded_sheet(bend_gap: float) -> Collider:
-    lower = [(1 - 0.1 * k, 0.0) for k in range(11)] + [(0.0, 0.002)]
-    upper = [(0.0, 0.002 + bend_gap)] + [(0.1 * k, 0.004) for k in range(1, 11)]
-    points, quads = [], []
-    for path in ([lower, upper] if bend_gap > 0.0 else [lower + upper[1:]]):
-        first = len(points)
-        points += [[x, y, z] for x, y in path for z in np.linspace(-0.5, 0.5, 11)]
-        quads += [[first + 11 * i + j, first + 11 * i + j + 1, first + 11 * (i + 1) + j + 1, first + 11 * (i + 1) + j]
-                  for i in range(len(path) - 1) for j in range(10)]
-    return Collider("/Fold", ColliderShape.MESH, np.eye(3), np.zeros(3), np.zeros(3), 0.0, 0.0,
-                    mesh_points=np.array(points, float),
-                    mesh_triangles=triangulate(np.full(len(quads), 4), np.ravel(quads)))
+import usdcloth  # noqa: E402
+from usdcloth.model import particle_model  # noqa: E402
+from usdcloth.solver import Solver  # noqa: E402
 
 
 def throw(bend_gap: float, device: str) -> list[float]:

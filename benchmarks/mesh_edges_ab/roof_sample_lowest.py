@@ -2,15 +2,13 @@
 CACHE (a cache of samples/roof.usda). Prints the lowest height [mm] of any cloth point over the
 roof above its ideal surface, over every frame, and at the last frame: negative is through it."""
 import sys
+from pathlib import Path
 
 import numpy as np
 from pxr import Usd, UsdGeom
 
-
-def corrugated_height(x):
-    """samples/make_samples.py's ``corrugated_height``, for arrays."""
-    return 0.0625 * (1.0 - 2.0 * np.abs(2.0 * (np.mod(x + 1.0, 0.25) / 0.25) - 1.0))
-
+sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tests"))
+from conftest import corrugated_roof_height  # noqa: E402
 
 stage = Usd.Stage.Open(sys.argv[1])  # held: its prims go invalid with it
 mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
@@ -20,6 +18,6 @@ for time in mesh.GetPointsAttr().GetTimeSamples():
     matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
     world = local @ matrix[:3, :3] + matrix[3, :3]
     over = (np.abs(world[:, 0]) < 1.0) & (np.abs(world[:, 2]) < 1.0)
-    lowest.append((world[over, 1] - corrugated_height(world[over, 0])).min())
+    lowest.append((world[over, 1] - corrugated_roof_height(world[over, 0])).min())
 print(f"lowest {1000 * min(lowest):+.2f} mm above the roof (frame {int(np.argmin(lowest)) + 1}), "
       f"{1000 * lowest[-1]:+.2f} mm at the last frame")
