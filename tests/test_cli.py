@@ -198,6 +198,14 @@ def mesh_with_bad_index(stage):
     add_mesh(stage, "/Cloth", [(0, 0, 0), (1, 0, 0), (0, 1, 0)], [3], [0, 1, 7])
 
 
+def mesh_with_a_hole_that_names_no_face(stage):
+    add_grid_cloth(stage, "/Cloth", 3, 3).CreateHoleIndicesAttr([1, 4])
+
+
+def mesh_with_every_face_a_hole(stage):
+    add_grid_cloth(stage, "/Cloth", 3, 2).CreateHoleIndicesAttr([1, 0])
+
+
 def mesh_with_zero_density(stage):
     add_grid_cloth(stage, "/Cloth", density=0.0)
 
@@ -264,6 +272,10 @@ def test_a_cloth_inside_an_instance_gets_one_line_and_no_output(tmp_path, run_cl
     (mesh_without_faces, "in.usda: </Cloth>.faceVertexCounts: mesh has no faces"),
     (mesh_with_nan, "in.usda: </Cloth>.points: point 2 is NaN or infinite"),
     (mesh_with_bad_index, "in.usda: </Cloth>.faceVertexIndices: index 7 at position 2 is out of range for 3 points"),
+    (mesh_with_a_hole_that_names_no_face,
+     "in.usda: </Cloth>.holeIndices: hole 4 at position 1 names no face of the 4 faces"),
+    (mesh_with_every_face_a_hole,
+     "in.usda: </Cloth>.holeIndices: every one of the 2 faces is a hole, so the mesh has no surface"),
     (mesh_with_zero_density, "in.usda: </Cloth>.cloth:density: must be > 0, got 0"),
     (mesh_with_inf_velocity, "in.usda: </Cloth>.velocities: velocities are NaN or infinite"),
     (no_cloth, "in.usda: no prim has ClothAPI"),

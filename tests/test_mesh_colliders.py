@@ -1348,3 +1348,30 @@ def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(t
     message = str(error.value)
     assert "flip.usda" in message and "/Box" in message and "xformOpOrder" in message
     assert "starts mirroring" in message
+
+
+@pytest.mark.parametrize("hole", [True, False], ids=["over-a-hole", "over-a-face"])
+def test_a_cloth_dropped_over_a_mesh_colliders_hole_falls_through_it(tmp_path, hole):
+    # A 3 m floor of 3 x 3 quads, its middle quad (1 m square) named in holeIndices; a 0.5 m cloth
+    # dropped from 0.2 m above that quad's middle. Over the hole it falls on through (1 s of free
+    # fall: 4.9 m); without the hole it rests on the floor at the cloth's thickness.
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 24))
+    cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.2, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    points, counts, indices = quad_grid(4, 4, 3.0, 3.0)
+    floor = add_mesh(stage, "/Floor", points, counts, indices, cloth=False)
+    floor.AddRotateXOp().Set(-90.0)
+    floor.GetPrim().ApplyAPI("ClothColliderAPI")
+    if hole:
+        floor.CreateHoleIndicesAttr([4])
+    stage.GetRootLayer().Save()
+    simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
+    out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    mesh = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))
+    matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
+    heights = (np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
+    if hole:
+        assert heights.max() < -3.0
+    else:
+        np.testing.assert_allclose(heights, 0.005, atol=1e-3)

@@ -461,6 +461,22 @@ def test_mesh_colliders_bake_their_scale_and_keep_their_pose(tmp_path):
     assert len(collider.mesh_triangles) == 8
 
 
+def test_the_faces_a_mesh_names_as_holes_are_neither_cloth_nor_collider_surface(tmp_path):
+    stage = new_stage(tmp_path / "s.usda")
+    points, counts, indices = quad_grid(4, 4, 1.0, 1.0)  # 16 points, 3 x 3 quads
+    add_mesh(stage, "/Cloth", points, counts, indices).CreateHoleIndicesAttr([4, 0])
+    ground = add_mesh(stage, "/Ground", points, counts, indices, cloth=False)
+    ground.CreateHoleIndicesAttr([4])
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    quads = np.asarray(indices).reshape(-1, 4)
+    kept = lambda *holes: np.delete(quads, holes, axis=0).ravel()  # noqa: E731
+    np.testing.assert_array_equal(scene.cloths[0].triangles, triangulate(np.full(7, 4), kept(0, 4)))
+    np.testing.assert_array_equal(scene.colliders[0].mesh_triangles, triangulate(np.full(8, 4), kept(4)))
+    assert len(scene.cloths[0].points) == 16  # the points stay: the cache writes every one
+
+
 def test_a_face_on_the_points_of_one_before_it_is_found_in_any_order_and_winding():
     # A triangle; a quad; the quad reversed, two corners on points of their own at the same places; the triangle's
     # corners in another order; another quad on three of the first quad's points.

@@ -169,6 +169,7 @@ def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
         k = out_of_range[0]
         raise reader.error(f"index {indices[k]} at position {k} is out of range for {len(points)} points",
                            "faceVertexIndices")
+    counts, indices = _without_holes(reader, counts, indices)
     if drop_repeated_faces:
         kept = ~repeated_faces(points, counts, indices)
         indices = indices[np.repeat(kept, counts)]
@@ -177,6 +178,29 @@ def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
     if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
         triangles = triangles[:, [0, 2, 1]]
     return points, triangles
+
+
+def _without_holes(reader: _PrimReader, counts: np.ndarray, indices: np.ndarray):
+    """(counts, indices) without the faces that the mesh's ``holeIndices`` name: a hole is
+    not drawn, so a cloth has no cloth there and a collider no surface. An index that names
+    no face, or holes for every face, is an error naming the attribute."""
+    from pxr import UsdGeom
+
+    holes = UsdGeom.Mesh(reader.prim).GetHoleIndicesAttr().Get(reader.time)
+    if holes is None or len(holes) == 0:
+        return counts, indices
+    holes = np.asarray(holes, dtype=np.int64)
+    out_of_range = np.flatnonzero((holes < 0) | (holes >= counts.size))
+    if out_of_range.size:
+        k = out_of_range[0]
+        raise reader.error(f"hole {holes[k]} at position {k} names no face of the {counts.size} faces",
+                           "holeIndices")
+    kept = np.ones(counts.size, dtype=bool)
+    kept[holes] = False
+    if not kept.any():
+        raise reader.error(f"every one of the {counts.size} faces is a hole, so the mesh has no surface",
+                           "holeIndices")
+    return counts[kept], indices[np.repeat(kept, counts)]
 
 
 def repeated_faces(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) -> np.ndarray:
