@@ -1350,28 +1350,50 @@ def test_a_collider_whose_mirroring_comes_during_the_run_is_an_error_naming_it(t
     assert "starts mirroring" in message
 
 
-@pytest.mark.parametrize("hole", [True, False], ids=["over-a-hole", "over-a-face"])
-def test_a_cloth_dropped_over_a_mesh_colliders_hole_falls_through_it(tmp_path, hole):
-    # A 3 m floor of 3 x 3 quads, its middle quad (1 m square) named in holeIndices; a 0.5 m cloth
-    # dropped from 0.2 m above that quad's middle. Over the hole it falls on through (1 s of free
-    # fall: 4.9 m); without the hole it rests on the floor at the cloth's thickness.
+def heights_after_a_drop_onto(tmp_path, points, counts, indices, holes=(), over=(0.0, 0.0)):
+    """World heights [m] at 1 s of a 0.5 m cloth of 6 x 6 points, dropped from 0.2 m above the
+    floor point ``over`` (x, -z) of a mesh floor collider, its faces (``points``, ``counts``,
+    ``indices``) in its x-y plane, turned to lie flat at y = 0, ``holes`` its holeIndices."""
     stage = new_stage(tmp_path / "in.usda", frames=(1, 24))
     cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.2, 0.0))
+    cloth.AddTranslateOp().Set(Gf.Vec3d(over[0], 0.2, -over[1]))
     cloth.AddRotateXOp().Set(-90.0)
-    points, counts, indices = quad_grid(4, 4, 3.0, 3.0)
     floor = add_mesh(stage, "/Floor", points, counts, indices, cloth=False)
     floor.AddRotateXOp().Set(-90.0)
     floor.GetPrim().ApplyAPI("ClothColliderAPI")
-    if hole:
-        floor.CreateHoleIndicesAttr([4])
+    if len(holes):
+        floor.CreateHoleIndicesAttr(list(holes))
     stage.GetRootLayer().Save()
     simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     mesh = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))
     matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
-    heights = (np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
+    return (np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
+
+
+@pytest.mark.parametrize("hole", [True, False], ids=["over-a-hole", "over-a-face"])
+def test_a_cloth_dropped_over_a_mesh_colliders_hole_falls_through_it(tmp_path, hole):
+    # A 3 m floor of 3 x 3 quads, its middle quad (1 m square) named in holeIndices, the cloth
+    # dropped over that quad's middle. Over the hole it falls on through (1 s of free fall:
+    # 4.9 m); without the hole it rests on the floor at the cloth's thickness.
+    heights = heights_after_a_drop_onto(tmp_path, *quad_grid(4, 4, 3.0, 3.0), holes=[4] if hole else [])
     if hole:
+        assert heights.max() < -3.0
+    else:
+        np.testing.assert_allclose(heights, 0.005, atol=1e-3)
+
+
+# An L-shaped floor as one face: a 3 m square without its quadrant x > 0, y > 0. It starts at
+# (1.5, 0), a corner that does not see the whole face, so a fan from it covers the triangle
+# (1.5, 0), (0, 0), (0, 1.5) of the missing quadrant, and the face is ear-clipped instead.
+L_FLOOR = np.array([[1.5, 0, 0], [0, 0, 0], [0, 1.5, 0], [-1.5, 1.5, 0], [-1.5, -1.5, 0], [1.5, -1.5, 0]])
+
+
+@pytest.mark.parametrize("over, falls", [((0.5, 0.5), True), ((-0.75, 0.75), False), ((0.75, -0.75), False)],
+                         ids=["the-missing-quadrant", "one-arm", "the-other-arm"])
+def test_a_cloth_dropped_over_an_l_shaped_mesh_face_lands_only_on_the_face(tmp_path, over, falls):
+    heights = heights_after_a_drop_onto(tmp_path, L_FLOOR, [6], range(6), over=over)
+    if falls:
         assert heights.max() < -3.0
     else:
         np.testing.assert_allclose(heights, 0.005, atol=1e-3)
