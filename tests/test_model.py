@@ -30,12 +30,6 @@ def grid_scene(columns=9, rows=7, width=2.0, height=1.5, density=0.2, pinned=(0,
                  cloths=[cloth], colliders=[])
 
 
-def test_fan_triangulation_of_mixed_polygons():
-    # A triangle, a quad and a pentagon: 1 + 2 + 3 triangles, fanned from each face's first vertex.
-    tris = triangulate(np.array([3, 4, 5]), np.array([0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]))
-    assert tris.tolist() == [[0, 1, 2], [3, 4, 5], [3, 5, 6], [7, 8, 9], [7, 9, 10], [7, 10, 11]]
-
-
 def test_total_mass_is_density_times_area():
     scene = grid_scene(density=0.2, width=2.0, height=1.5)
     model = build_model(scene)

@@ -37,7 +37,7 @@ from .errors import UsdClothError
 from .kernels.one_block import SHARED_POINTS
 from .metrics import MetricsProbe
 from .model import build_model, morton_order, reorder_particles
-from .reader import triangulate
+from .polygons import triangulate
 from .scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from .shapes import lumpy_sphere, quad_grid
 from .solver import Solver

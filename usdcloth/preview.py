@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import UsdClothError
-from .reader import ReadOptions, read_stage, triangulate
+from .polygons import triangulate
+from .reader import ReadOptions, read_stage
 from .scene import ColliderShape
 from .shapes import box_mesh, lumpy_sphere, quad_grid
 
