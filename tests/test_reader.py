@@ -104,6 +104,19 @@ def test_a_scene_switch_that_is_not_a_bool_is_one_clear_error(tmp_path, name):
         read_stage(tmp_path / "s.usda")
 
 
+@pytest.mark.parametrize("authored", [(5, 5), (10, 5)], ids=["one-frame", "end-before-start"])
+def test_a_time_range_with_no_frame_to_step_to_simulates_the_default_count_with_a_warning(tmp_path, authored):
+    stage = new_stage(tmp_path / "s.usda", frames=authored)
+    add_grid_cloth(stage)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.stage.frames == (authored[0], authored[0] + DEFAULT_FRAME_COUNT - 1)
+    assert scene.warnings == [f"the stage's time range {authored[0]}:{authored[1]} has no frame to step to; "
+                              f"simulating {authored[0]}:{authored[0] + DEFAULT_FRAME_COUNT - 1} "
+                              f"({DEFAULT_FRAME_COUNT} frames; --frames chooses others)"]
+    assert read_stage(tmp_path / "s.usda", ReadOptions(frames=(5, 8))).warnings == []  # chosen: nothing to say
+
+
 def test_a_stage_without_a_time_range_simulates_the_default_frame_count(tmp_path):
     stage = new_stage(tmp_path / "s.usda", frames=None)
     add_grid_cloth(stage)
@@ -539,7 +552,7 @@ def test_a_cloth_marked_as_a_collider_too_is_cloth_with_a_warning(tmp_path):
     scene = read_stage(tmp_path / "s.usda")
     assert [c.path for c in scene.cloths] == ["/Cloth"] and scene.colliders == []
     assert scene.warnings == ["/Cloth: has ClothAPI and ClothColliderAPI; simulated as cloth, not a collider "
-                              "(cloth does not collide with cloth yet)"]
+                              "(to keep other cloth off it, turn on cloth:selfCollision on both)"]
 
 
 def test_an_attachment_to_a_cloth_warns_that_only_its_transform_is_followed(tmp_path):

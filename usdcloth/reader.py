@@ -594,7 +594,11 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     )
 
 
-def _resolve_frames(stage, file: str, options: ReadOptions) -> tuple[int, int]:
+def _resolve_frames(stage, file: str, options: ReadOptions, warnings: list[str]) -> tuple[int, int]:
+    """The run's first and last frames: ``--frames``, else the stage's authored range, else
+    DEFAULT_FRAME_COUNT frames from the start (from 1 where none is authored). An authored
+    range of one frame (a layout's) or one whose end comes before its start gets the default
+    count too, with a warning, since a run needs frames to step."""
     if options.frames is not None:
         first, last = options.frames
     elif stage.HasAuthoredTimeCodeRange() and stage.GetEndTimeCode() > stage.GetStartTimeCode():
@@ -602,6 +606,10 @@ def _resolve_frames(stage, file: str, options: ReadOptions) -> tuple[int, int]:
     else:
         first = stage.GetStartTimeCode() if stage.HasAuthoredTimeCodeRange() else 1
         last = first + DEFAULT_FRAME_COUNT - 1
+        if stage.HasAuthoredTimeCodeRange():
+            authored = f"{stage.GetStartTimeCode():g}:{stage.GetEndTimeCode():g}"
+            warnings.append(f"the stage's time range {authored} has no frame to step to; simulating "
+                            f"{first:g}:{last:g} ({DEFAULT_FRAME_COUNT} frames; --frames chooses others)")
     if int(first) != first or int(last) != last:
         raise UsdClothError(f"frame range {first}:{last} must be whole time codes", file=file)
     if last <= first:
@@ -829,7 +837,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     up_axis = str(UsdGeom.GetStageUpAxis(stage))
     if not (meters_per_unit > 0 and math.isfinite(meters_per_unit)):
         raise UsdClothError(f"metersPerUnit must be > 0, got {meters_per_unit}", file=path)
-    frames = _resolve_frames(stage, path, options)
+    frame_warnings: list[str] = []
+    frames = _resolve_frames(stage, path, options, frame_warnings)
     time_codes_per_second = stage.GetTimeCodesPerSecond()
     if not time_codes_per_second > 0:
         raise UsdClothError(f"timeCodesPerSecond must be > 0, got {time_codes_per_second}", file=path)
@@ -858,7 +867,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             collider_prims.append(prim)
 
     warnings: list[str] = [f"{prim_path}: has {CLOTH_API} and {COLLIDER_API}; simulated as cloth, not a collider "
-                           "(cloth does not collide with cloth yet)" for prim_path in both_apis]
+                           "(to keep other cloth off it, turn on cloth:selfCollision on both)" for prim_path in both_apis]
+    warnings += frame_warnings
     problems: list[str] = []
 
     def attempt(read):
