@@ -6,7 +6,9 @@ from conftest import add_grid_cloth, cape_rig_stage, new_stage
 from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
+from usdcloth.model import build_model
 from usdcloth.reader import read_stage
+from usdcloth.reference import ReferenceSolver
 from usdcloth.simulate import simulate
 
 
@@ -78,3 +80,95 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
         s = (time - 1) / 6
         expected = start * [1 + 0.5 * s, 1, 1] + [0, 0.2 * s, 0]
         np.testing.assert_allclose(world(out, "/Cloth", time)[20:25], expected, atol=1e-4)
+
+
+def pinned_cloth_stage(tmp_path, *, moving_parent=False, deforming=False, frames=(1, 24)):
+    """A 0.5 m cloth of 6 x 6 points hanging in the x-y plane, its top row pinned, under /Car.
+    ``moving_parent``: /Car drives along +x at 2.4 m/s (0.1 m a frame) and turns about y by
+    3 degrees a frame; ``deforming``: the cloth's own points, authored at the first and last
+    frames only, rise 0.5 m over the run (USD interpolates the frames between)."""
+    from pxr import Vt
+
+    stage = new_stage(tmp_path / "in.usda", frames=frames)
+    car = UsdGeom.Xform.Define(stage, "/Car")
+    if moving_parent:
+        translate, rotate = car.AddTranslateOp(), car.AddRotateYOp()
+        for frame in range(frames[0], frames[1] + 1):
+            translate.Set(Gf.Vec3d(0.1 * (frame - frames[0]), 0.0, 0.0), frame)
+            rotate.Set(3.0 * (frame - frames[0]), frame)
+    cloth = add_grid_cloth(stage, "/Car/Flag", 6, 6, size=0.5, pinnedPoints=Vt.IntArray(list(range(30, 36))))
+    if deforming:
+        points = np.array(cloth.GetPointsAttr().Get(), dtype=float)
+        for frame in frames:
+            risen = points + [0.0, 0.5 * (frame - frames[0]) / (frames[1] - frames[0]), 0.0]
+            cloth.GetPointsAttr().Set(Vt.Vec3fArray.FromNumpy(risen.astype(np.float32)), frame)
+    stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+@pytest.mark.parametrize("moving_parent, deforming", [(True, False), (False, True), (True, True)],
+                         ids=["parent-moves", "points-animate", "both"])
+def test_pinned_points_follow_the_animation_of_their_prim_and_its_points(tmp_path, moving_parent, deforming):
+    # Pins are where the animation puts them, as in a DCC (a flag on a moving car, a skinned
+    # garment's waistband): at every frame, the authored points (interpolated between the two
+    # authored frames) through the prim's world transform, to float32 round-off.
+    source = pinned_cloth_stage(tmp_path, moving_parent=moving_parent, deforming=deforming)
+    scene = read_stage(source)
+    assert scene.cloths[0].pinned_positions.shape == (23 * 10 + 1, 6, 3)  # every substep boundary
+    assert not ReferenceSolver.mirrors(build_model(scene))  # the float64 mirror's pins stay still
+    simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
+    out, authored = Usd.Stage.Open(str(tmp_path / "out.usdc")), Usd.Stage.Open(str(source))
+    start = np.array(UsdGeom.Mesh(authored.GetPrimAtPath("/Car/Flag")).GetPointsAttr().Get(1), dtype=float)
+    for time in range(1, 25):
+        rise = 0.5 * (time - 1) / 23 if deforming else 0.0
+        angle = np.radians(3.0 * (time - 1)) if moving_parent else 0.0
+        turn = np.array([[np.cos(angle), 0, -np.sin(angle)], [0, 1, 0], [np.sin(angle), 0, np.cos(angle)]])
+        expected = (start[30:36] + [0, rise, 0]) @ turn + [0.1 * (time - 1) if moving_parent else 0.0, 0, 0]
+        np.testing.assert_allclose(world(out, "/Car/Flag", time)[30:36], expected, atol=2e-6)
+    hem = world(out, "/Car/Flag", 24)[:6]
+    pins = world(out, "/Car/Flag", 24)[30:36]
+    assert np.abs(hem.mean(axis=0)[[0, 2]] - pins.mean(axis=0)[[0, 2]]).max() < 0.25  # the rest carried along
+    assert 0.4 < pins[:, 1].mean() - hem[:, 1].mean() < 0.55  # hanging below the pins, as long as the cloth
+
+
+def test_pins_of_a_prim_that_nothing_animates_stay_and_an_animation_that_misses_them_is_no_animation(tmp_path):
+    from pxr import Vt
+
+    assert read_stage(pinned_cloth_stage(tmp_path)).cloths[0].pinned_positions is None
+    stage = Usd.Stage.Open(str(tmp_path / "in.usda"))
+    points = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).GetPointsAttr().Get(), dtype=float)
+    for frame in (1, 24):  # only the free hem moves
+        moved = points.copy()
+        moved[:6, 2] += 0.01 * frame
+        UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).GetPointsAttr().Set(
+            Vt.Vec3fArray.FromNumpy(moved.astype(np.float32)), frame)
+    stage.GetRootLayer().Save()
+    assert read_stage(tmp_path / "in.usda").cloths[0].pinned_positions is None
+
+
+def test_a_cloth_whose_point_count_changes_is_an_error_naming_the_time(tmp_path):
+    from pxr import Vt
+
+    source = pinned_cloth_stage(tmp_path, deforming=True)
+    stage = Usd.Stage.Open(str(source))
+    points = UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).GetPointsAttr()
+    points.Set(Vt.Vec3fArray(list(points.Get(24))[:20]), 24)
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=r"the point count changes at time 24 \(36 -> 20\)") as error:
+        read_stage(source)
+    assert error.value.attribute == "points"
+
+
+def test_pinned_points_follow_their_animation_when_hard_frames_run_again_at_more_substeps(tmp_path):
+    # A max-strain target so low that every frame climbs to 8x: the finer solvers take the
+    # pins' positions subsampled from the finest substeps' (refine.model_at).
+    from usdcloth.reader import ReadOptions
+
+    source = pinned_cloth_stage(tmp_path, moving_parent=True, frames=(1, 6))
+    scene = read_stage(source, ReadOptions(max_strain=1e-9))
+    assert scene.cloths[0].pinned_positions.shape == (5 * 80 + 1, 6, 3)
+    simulate(str(source), str(tmp_path / "out.usdc"), options=ReadOptions(max_strain=1e-9), device="cpu")
+    out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    for time in range(1, 7):
+        np.testing.assert_allclose(world(out, "/Car/Flag", time)[30:36],
+                                   scene.cloths[0].pinned_positions[(time - 1) * 80], atol=2e-6)

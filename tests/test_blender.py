@@ -67,6 +67,10 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert data["third"] == ["FINISHED"] and "usdcloth: warning:" not in before
     assert re.search(r"^Warning: usdcloth: warning: \d+ cloth points start inside /root/Sphere/Sphere, a closed mesh "
                      "read as a solid", third, re.MULTILINE), third[-2000:]
+    # The fourth run's plane moves 0.3 m along x over frames 1 to 3: its pin group goes with it.
+    assert data["fourth"] == ["FINISHED"]
+    moved_start, moved_end = np.array(data["moved_world"]["1"]), np.array(data["moved_world"]["3"])
+    np.testing.assert_allclose(moved_end[pinned], moved_start[pinned] + [0.3, 0.0, 0.0], atol=1e-5)
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

@@ -50,6 +50,7 @@ PLOT_SUFFIXES = (".png", ".svg", ".pdf")  # formats every matplotlib backend wri
 _KERNEL_STAGES = {
     "interpolate_mesh_points": "collider update", "bvh": "collider update", "refit": "collider update",
     "predict_positions": "prediction", "follow_targets": "prediction", "follow_surfaces": "prediction",
+    "follow_animation": "prediction",
     "solve_colour": "constraints", "solve_compliant_colour": "constraints", "solve_anchored_colour": "constraints",
     "accumulate_distance": "constraints", "apply_delta": "constraints", "memset": "constraints",
     "solve_substep_in_one_block": "constraints",  # the prediction and velocities too, where it does them

@@ -60,6 +60,29 @@ class PoseTable:
         self.wp.copy(self.translation, self._host_translation)
 
 
+class PositionTable:
+    """(substeps + 1, items) positions [m] on the device, one frame's rows at a time, of items
+    with a position at every substep boundary of the run (``positions``, (K, items, 3))."""
+
+    def __init__(self, wp, positions: np.ndarray, substeps: int, device):
+        if (len(positions) - 1) % substeps:
+            raise ValueError(f"{len(positions)} positions were sampled for another substep count than {substeps}; "
+                             "read the stage with the solver's substeps")
+        self.wp = wp
+        self.all_positions = np.asarray(positions, dtype=np.float32)
+        self.substeps = substeps
+        # Pageable staging, as PoseTable's: the copy has read it when it returns.
+        self._host = wp.empty((substeps + 1, positions.shape[1]), dtype=wp.vec3, device="cpu")
+        self.positions = wp.zeros((substeps + 1, positions.shape[1]), dtype=wp.vec3, device=device)
+        self.upload(0)
+
+    def upload(self, frame_index: int):
+        """Fill the table with the positions of frame ``frame_index`` (0 = the first step)."""
+        rows = np.minimum(np.arange(self.substeps + 1) + frame_index * self.substeps, len(self.all_positions) - 1)
+        self._host.numpy()[:] = self.all_positions[rows]
+        self.wp.copy(self.positions, self._host)
+
+
 def has_slivers(points: np.ndarray, triangles: np.ndarray) -> bool:
     """Whether a mesh has faces that Warp's closest-point queries pass over as slivers
     (|cross(e0, e1)| / (|e0|^2 + |e1|^2 + |e2|^2) < 1e-6, taken here with 10x to spare

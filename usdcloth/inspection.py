@@ -96,9 +96,10 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"); gravity ({gravity}) m/s^2",
     ]
     for cloth in scene.cloths:
+        pins_follow = " (following the prim's animation)" if cloth.pinned_positions is not None else ""
         lines.append(
             f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles, "
-            f"{len(cloth.pinned_points)} pinned; density {cloth.density:g} kg/m^2, "
+            f"{len(cloth.pinned_points)} pinned{pins_follow}; density {cloth.density:g} kg/m^2, "
             f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
             f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target

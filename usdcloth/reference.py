@@ -27,10 +27,10 @@ class ReferenceSolver:
 
     @staticmethod
     def mirrors(model: Model) -> bool:
-        """Whether the model has only what this mirror steps: cloth and pins (no colliders,
-        attachments or self-collision)."""
+        """Whether the model has only what this mirror steps: cloth and pins that stay (no
+        colliders, attachments, pins that follow an animation, or self-collision)."""
         return not (model.colliders or len(model.attachment_point) or len(model.surface_attachment_point)
-                    or len(model.self_collision_triangles))
+                    or len(model.animated_pin_point) or len(model.self_collision_triangles))
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int, iterations: int = 1):
         if not self.mirrors(model):

@@ -72,6 +72,9 @@ class ClothMesh:
     attachment_target: str | None = None
     attachment_rotations: np.ndarray = field(default_factory=lambda: np.eye(3)[None])
     attachment_translations: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    # Where the prim's transform or points animate, its pinned points' authored world positions
+    # [m] at every substep boundary (K, p, 3): they follow the animation, as a DCC's pins do.
+    pinned_positions: np.ndarray | None = None
     # World-from-local matrix (row-vector convention, stage units) at each output frame.
     world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
     # (name, value type) of the prim's authored normals ("normals", "primvars:normals"): the rest

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .colliders import DeviceColliders, PoseTable
+from .colliders import DeviceColliders, PoseTable, PositionTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
 from .model import STRETCH, Model, is_unilateral
 from .scene import SolverMethod, contact_strain_limit_runs
@@ -107,6 +107,9 @@ class Solver:
         self.contact_strain_limit = contact_strain_limit_runs(contact_strain_limit, method, self.has_colliders)
         self.has_attachments = len(model.attachment_point) > 0
         self.has_surface_attachments = len(model.surface_attachment_point) > 0
+        self.has_animated_pins = len(model.animated_pin_point) > 0
+        # Kinematic points moved onto their place between the prediction and the constraints.
+        self._follows = self.has_attachments or self.has_surface_attachments or self.has_animated_pins
         self._graph = None
         self._prepared = False  # prepare() has loaded the kernel modules
         self.use_graph = use_graph
@@ -186,6 +189,9 @@ class Solver:
             self.attachment_poses = PoseTable(wp, model.attachment_targets, self.substeps, device)
         if self.has_surface_attachments:
             self._bind_surface_attachments(array)
+        if self.has_animated_pins:
+            self.animated_pin_point = array(model.animated_pin_point, int)
+            self.animated_pins = PositionTable(wp, model.animated_pin_positions, self.substeps, device)
         if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
         if self.tiles is not None:
@@ -448,6 +454,9 @@ class Solver:
                          [self.surface_point, self.surface_slot, c.mesh_id, self.binding_face, self.binding_uv,
                           self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
                          [s.particle_position])
+        if self.has_animated_pins:
+            self._launch(attachments.follow_animation, len(self.model.animated_pin_point),
+                         [self.animated_pin_point, self.animated_pins.positions, substep + 1], [s.particle_position])
 
     def _project(self):
         """``iterations`` passes of the distance constraints."""
@@ -483,12 +492,11 @@ class Solver:
         of the first frame stepped (``DeviceColliders.first_frame_pending``)."""
         if self.one_block:
             # Attachments move their points between the prediction and the constraints.
-            follows = self.has_attachments or self.has_surface_attachments
-            if follows:
+            if self._follows:
                 with self._stage("prediction"):
                     self._predict(substep)
             with self._stage("constraints"):
-                self._solve_substep_in_one_block(predict=not follows, update_velocities=not self.has_contacts)
+                self._solve_substep_in_one_block(predict=not self._follows, update_velocities=not self.has_contacts)
             if self.has_contacts:
                 self._collide_and_update_velocities(substep, first_frame)
             return
@@ -548,9 +556,8 @@ class Solver:
         """The Warp modules this scene needs (only the features it uses)."""
         from .kernels import attachments, constraints, integrate, jacobi, one_block
 
-        follows = self.has_attachments or self.has_surface_attachments
         # One block predicts and updates velocities itself, unless attachments or contacts come between.
-        modules = [integrate] if not self.one_block or follows or self.has_contacts else []
+        modules = [integrate] if not self.one_block or self._follows or self.has_contacts else []
         if self.one_block or self.small_run_groups or self.tiles is not None:
             modules.append(one_block)
         if not self.one_block and self.model.constraint_count:
@@ -561,7 +568,7 @@ class Solver:
             from .kernels import prolongation
 
             modules.append(prolongation)
-        if follows:
+        if self._follows:
             modules.append(attachments)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())
@@ -610,6 +617,8 @@ class Solver:
             self.colliders.upload_frame(self._frame_index)
         if self.has_attachments:
             self.attachment_poses.refresh(self._frame_index)
+        if self.has_animated_pins:
+            self.animated_pins.upload(self._frame_index)
         self._frame_index += 1
         if self.awaits_capture:
             self.prepare()

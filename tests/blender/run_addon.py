@@ -1,7 +1,8 @@
 """Runs inside Blender's Python (the bpy package): installs the usdcloth extension zip,
 marks a plane as cloth (pinned edge) and a sphere as a collider, runs Simulate Cloth
 against the usdcloth executable, and reports what the evaluated meshes and the cache hold;
-then runs once more with the sphere moved onto the plane, whose warning Blender prints.
+then runs once more with the sphere moved onto the plane, whose warning Blender prints, and
+once with the plane's location keyframed, whose pinned edge follows it.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -82,8 +83,22 @@ sphere_centre = list(sphere.location)  # where the first two runs had it
 sphere.location = (0.0, 0.0, 1.0)
 scene.frame_end = 3
 third = bpy.ops.usdcloth.simulate()
+# A fourth run with the plane's location keyframed 0.3 m along x from frame 1 to 3 (the sphere
+# back where it was): its pin group follows the object's animation.
+sphere.location = sphere_centre
+plane.location = (0.0, 0.0, 1.0)
+plane.keyframe_insert("location", frame=1)
+plane.location = (0.3, 0.0, 1.0)
+plane.keyframe_insert("location", frame=3)
+fourth = bpy.ops.usdcloth.simulate()
+moved_world = {}
+for frame in (1, 3):
+    scene.frame_set(frame)
+    evaluated = plane.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    moved_world[frame] = [tuple(plane.matrix_world @ v.co) for v in evaluated.data.vertices]
 with open(report_path, "w") as handle:
-    json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "modifiers_after_second_run":
+    json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
+               "moved_world": moved_world, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,
                "evaluated": frames, "world": world, "cached": cached, "sphere_centre": sphere_centre,

@@ -1,4 +1,5 @@
-"""Attached points: kinematic points that follow a target prim's rigid motion."""
+"""Attached points: kinematic points that follow a target prim's rigid motion, a deforming
+mesh's surface, or (pinned points) their own authored animation."""
 
 import warp as wp
 
@@ -20,6 +21,18 @@ def follow_targets(
     a = wp.tid()
     t = attachment_target[a]
     particle_position[attachment_point[a]] = target_rotation[row, t] * attachment_local[a] + target_translation[row, t]
+
+
+@wp.kernel
+def follow_animation(
+    point: wp.array(dtype=int),
+    positions: wp.array2d(dtype=wp.vec3),
+    row: int,
+    particle_position: wp.array(dtype=wp.vec3),
+):
+    """x = the pinned point's authored world position at table row ``row`` (the substep's end)."""
+    j = wp.tid()
+    particle_position[point[j]] = positions[row, j]
 
 
 @wp.kernel
