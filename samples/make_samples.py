@@ -448,8 +448,36 @@ def make_roof():
     stage.GetRootLayer().Save()
 
 
+def make_banner():
+    # A banner pinned along its top edge under a parade float's Xform, which drives 4 m and turns
+    # 60 degrees over 3 s, easing in and out: the pins follow their prim's animated transform (as a
+    # DCC's pins do), and the rest of the banner swings back as the float sets off and out as it turns.
+    stage = new_stage("banner.usda", 1.0, "Y", (1, 84),
+                      "A 1.5 x 0.75 m banner pinned along its top edge to a parade float that drives 4 m and turns "
+                      "60 degrees: pinned points follow their prim's animation.")
+    columns, rows = 30, 15
+    float_xform = UsdGeom.Xform.Define(stage, "/World/Float")
+    drive, turn = float_xform.AddTranslateOp(), float_xform.AddRotateYOp()
+    for frame in range(1, 85):
+        t = min((frame - 1) / 72.0, 1.0)  # 3 s of motion, then 0.5 s standing
+        eased = t * t * (3.0 - 2.0 * t)  # smoothstep: no jolt at either end
+        drive.Set(Gf.Vec3d(4.0 * eased, 0.0, 0.0), frame)
+        turn.Set(60.0 * eased, frame)
+    deck = UsdGeom.Cube.Define(stage, "/World/Float/Deck")  # 2 x 0.5 x 2 m, its top 0.5 m up
+    deck.CreateSizeAttr(1.0)
+    deck.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.25, 0.0))
+    deck.AddScaleOp().Set(Gf.Vec3f(2.0, 0.5, 2.0))
+    deck.GetPrim().ApplyAPI("ClothColliderAPI")
+    banner = add_cloth(stage, "/World/Float/Banner", columns, rows, 1.5, 0.75,
+                       pinned=range((rows - 1) * columns, rows * columns), density=0.2)
+    banner.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.5, 0.0))  # its top edge 1.875 m up, its hem 0.625 m over the deck
+    banner.AddRotateYOp().Set(90.0)  # across the way the float drives, so that it swings back as it sets off
+    set_substeps(stage, 20)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
-          make_stones, make_layers, make_crate, make_roof)
+          make_stones, make_layers, make_crate, make_roof, make_banner)
 
 if __name__ == "__main__":
     import sys

@@ -1,5 +1,6 @@
 """Every shipped sample simulates on the CPU and stays within its documented bounds
-(samples/README.md): max edge stretch over the run, pins in place, attached points
+(samples/README.md): max edge stretch over the run, pins in place (or where their
+prim's animation puts them), attached points
 on their targets, no point inside a collider beyond the contact thickness at the
 frame ends checked."""
 
@@ -15,7 +16,7 @@ from usdcloth.simulate import simulate
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
-                    "crate": 0.085, "roof": 0.035}
+                    "crate": 0.085, "roof": 0.035, "banner": 0.006}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -88,7 +89,9 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
             local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
             matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
             world = (local @ matrix[:3, :3] + matrix[3, :3]) * scene.stage.meters_per_unit
-            np.testing.assert_allclose(world[cloth.pinned_points], cloth.points[cloth.pinned_points], atol=1e-5)
+            pose = (time - first) * scene.settings.pose_substeps
+            pins = cloth.points[cloth.pinned_points] if cloth.pinned_positions is None else cloth.pinned_positions[pose]
+            np.testing.assert_allclose(world[cloth.pinned_points], pins, atol=1e-5)  # still, or where animated
             if cloth.attachment_target:
                 pose = min((time - first) * scene.settings.substeps, len(cloth.attachment_rotations) - 1)
                 start = (cloth.points[cloth.attached_points] - cloth.attachment_translations[0]) \
