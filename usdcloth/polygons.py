@@ -99,7 +99,8 @@ def ear_clipped(corners: np.ndarray) -> np.ndarray:
         flat = flat[:, ::-1]  # seen so that the winding runs counter-clockwise
 
     def turn(a, b, c):  # > 0 where a -> b -> c turns counter-clockwise
-        return (flat[b, 0] - flat[a, 0]) * (flat[c, 1] - flat[a, 1]) - (flat[b, 1] - flat[a, 1]) * (flat[c, 0] - flat[a, 0])
+        return ((flat[b, 0] - flat[a, 0]) * (flat[c, 1] - flat[a, 1])
+                - (flat[b, 1] - flat[a, 1]) * (flat[c, 0] - flat[a, 0]))
 
     after = [(k + 1) % count for k in range(count)]  # the polygon left, as a ring
     before = [(k - 1) % count for k in range(count)]

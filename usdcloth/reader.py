@@ -915,7 +915,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             collider_prims.append(prim)
 
     warnings: list[str] = [f"{prim_path}: has {CLOTH_API} and {COLLIDER_API}; simulated as cloth, not a collider "
-                           "(to keep other cloth off it, turn on cloth:selfCollision on both)" for prim_path in both_apis]
+                           "(to keep other cloth off it, turn on cloth:selfCollision on both)"
+                           for prim_path in both_apis]
     warnings += frame_warnings
     problems: list[str] = []
 

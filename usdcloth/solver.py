@@ -713,7 +713,7 @@ class Solver:
 
     def set_frame(self, index: int):
         """The next ``step_frame`` runs frame ``index`` of the run (0-based): the collider
-        and attachment poses it reads."""
+        and attachment poses and the animated pins' positions it reads."""
         if self.colliders is not None and int(index) != self._frame_index:
             self.colliders.forget_clearances()  # they hold for the frame that follows only
         self._frame_index = int(index)
