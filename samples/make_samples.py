@@ -423,7 +423,7 @@ def make_roof():
     # A corrugated roof 2 m square, ridges 0.25 m apart and 45-degree slopes, built as a TD's set
     # often is: a prim a panel (16 strips of 16 quads), each 0.5 mm short of the ridge and valley it
     # runs to. The model merges panels that meet along seams or gaps inside the contact distance
-    # into one surface (model.joined_mesh_colliders), so the cloth cannot slip between them.
+    # into one surface (mesh_colliders.joined_mesh_colliders), so the cloth cannot slip between them.
     stage = new_stage("roof.usda", 1.0, "Y", (1, 48),
                       "A 1 m cloth dropped across a corrugated roof of 16 panel prims, 0.5 mm apart at each ridge "
                       "and valley: one surface to the cloth.")

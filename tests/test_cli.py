@@ -114,7 +114,7 @@ def test_inspect_says_whether_a_mesh_collider_is_closed_or_open_and_in_how_many_
 
 def test_inspect_says_which_mesh_prims_meet_as_one_surface(tmp_path, run_cli):
     # The corrugated roof built as a prim a slope: each line says "open" of its own panel, and
-    # the model merges the 16 into one surface (model.joined_mesh_colliders); a roof of one prim
+    # the model merges the 16 into one surface (mesh_colliders.joined_mesh_colliders); a roof of one prim
     # has no such line.
     from conftest import corrugated_roof_stage
 

@@ -159,7 +159,7 @@ def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_st
     # away (inside the 5 mm contact distance) or 1 cm away. Meeting, the two are one collider (the
     # first's place and path) of both meshes in world space, one piece; 1 cm apart, or with
     # another friction, or moving otherwise, they stay two.
-    from usdcloth.model import joined_mesh_colliders
+    from usdcloth.mesh_colliders import joined_mesh_colliders
 
     def floor(path, corner, friction=0.0, poses=1, shift=(0.0, 0.0, 0.0)):
         points, triangles = panel(5, 5, (0, 0, 0), (1, 0, 0), (0, 0, -1))
@@ -203,9 +203,9 @@ def test_rigid_mesh_colliders_that_meet_merge_into_one_surface_and_the_others_st
     apart = replace(offset, translations=offset.translations + [[0, 0, 0], [0, 0.01, 0], [0, 0.02, 0]])
     assert len(joined_mesh_colliders([parent, apart], 0.005)) == 2  # the second rises faster: not one body
     # Together more triangles than a mesh collider can have (here, with the limit lowered to 40): apart.
-    import usdcloth.model as model_module
+    import usdcloth.mesh_colliders as mesh_colliders_module
 
-    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 40)
+    monkeypatch.setattr(mesh_colliders_module, "MESH_COLLIDER_TRIANGLES_MOST", 40)
     assert len(joined_mesh_colliders([floor("/A", (0, 0, 0)), floor("/B", (1, 0, 0))], 0.005)) == 2
 
 
@@ -226,15 +226,15 @@ def test_a_box_of_six_face_prims_is_one_closed_mesh_that_pushes_out_a_point_star
 
 
 def test_a_mesh_collider_of_more_triangles_than_a_contact_code_holds_is_refused_naming_it(monkeypatch):
-    import usdcloth.model as model_module
+    import usdcloth.mesh_colliders as mesh_colliders_module
     from usdcloth.errors import UsdClothError
 
-    assert 2 * model_module.MESH_COLLIDER_TRIANGLES_MOST == SIDE_ONLY  # every code 2 face + side below it
-    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 11)  # a box has 12
+    assert 2 * mesh_colliders_module.MESH_COLLIDER_TRIANGLES_MOST == SIDE_ONLY  # every code 2 face + side below it
+    monkeypatch.setattr(mesh_colliders_module, "MESH_COLLIDER_TRIANGLES_MOST", 11)  # a box has 12
     with pytest.raises(UsdClothError, match="12 triangles, more than the 11 a mesh collider can have") as error:
         particle_model([[0.0, 2.0, 0.0]], masses=[1.0], colliders=[mesh_collider(*box_mesh())])
     assert error.value.prim == "/Mesh" and error.value.attribute == "faceVertexCounts"
-    monkeypatch.setattr(model_module, "MESH_COLLIDER_TRIANGLES_MOST", 12)
+    monkeypatch.setattr(mesh_colliders_module, "MESH_COLLIDER_TRIANGLES_MOST", 12)
     assert particle_model([[0.0, 2.0, 0.0]], masses=[1.0], colliders=[mesh_collider(*box_mesh())]).colliders
 
 
@@ -575,7 +575,7 @@ def test_a_cloth_dropped_across_an_open_meshs_ridges_keeps_every_point_above_the
     # reader now leaves a repeated face out.
     # Each panel a prim and a collider of its own, meeting at the ridges or 0.5 mm apart: each
     # panel's edge read the points sliding over a ridge as behind it (1.92 cm and 1.21 cm
-    # through); the model now merges meshes that meet into one (model.joined_mesh_colliders).
+    # through); the model now merges meshes that meet into one (mesh_colliders.joined_mesh_colliders).
     stage = corrugated_roof_stage(tmp_path / "in.usda", panels, gap, doubled, prims)
     simulate(stage, str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))

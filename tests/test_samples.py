@@ -138,7 +138,7 @@ def test_the_crate_sample_keeps_its_cloth_inside_the_crate_on_its_floor(tmp_path
 def test_the_roof_sample_keeps_its_cloth_above_its_16_panel_prims(tmp_path):
     # The roof is 16 panel prims, each 0.5 mm short of the ridge and valley it runs to: merged into
     # one surface, no point goes between two panels. Over the roof, every point stays above it by
-    # the contact distance (5 mm), less the gap where it rests over one (model.joined_mesh_colliders;
+    # the contact distance (5 mm), less the gap where it rests over one (mesh_colliders.joined_mesh_colliders;
     # as 16 separate colliders the cloth went 2.42 cm through where they meet, 16.5% max strain).
     assert len(build_model(read_stage(str(SAMPLES / "roof.usda"))).mesh_colliders) == 1
     out = tmp_path / "roof.usdc"

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .model import cross_rows, mesh_join_gap
+from .mesh_colliders import mesh_join_gap
+from .model import cross_rows
 
 # How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
 # closest-point queries are most of a draped cloth's collision time; against Warp's choice on
@@ -207,7 +208,7 @@ class DeviceColliders:
                 self.mesh_face_gap_sides = array(np.concatenate(
                     [c.mesh_gap_sides if c.mesh_gap_sides is not None else np.zeros(len(c.mesh_pieces))
                      for c in self.meshes]).astype(np.int32), int)
-            # The widest gap a mesh's pieces were joined across [m] (``model.mesh_join_gap``).
+            # The widest gap a mesh's pieces were joined across [m] (``mesh_colliders.mesh_join_gap``).
             thickest = float(np.max(model.particle_thickness, initial=0.0))
             self.mesh_join_gap = array(np.array([mesh_join_gap(c, thickest) for c in self.meshes], dtype=np.float32),
                                        float)

@@ -6,7 +6,8 @@ import numpy as np
 
 from .errors import UsdClothError
 from .mesh_topology import oriented_across_seams
-from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model, mesh_join_gap
+from .mesh_colliders import mesh_join_gap
+from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs, started_inside_warning
 from .launch_plan import describe_cuda_launches
@@ -42,7 +43,7 @@ def _mesh_form(points: np.ndarray, triangles: np.ndarray, gap: float, volume: st
 
 def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     """One line on ``collider``; a mesh's pieces joined across gaps as the model joins them
-    (``model.mesh_join_gap`` of ``cloth_thickness`` [m], the thickest cloth's)."""
+    (``mesh_colliders.mesh_join_gap`` of ``cloth_thickness`` [m], the thickest cloth's)."""
     names = _DIMENSION_NAMES[collider.shape]
     dims = ", ".join(f"{name} {value:.4g} m" for name, value in zip(names, collider.dimensions))
     centre = ", ".join(f"{v:.4g}" for v in collider.translation)

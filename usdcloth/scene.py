@@ -121,7 +121,7 @@ class Collider:
     # (frames + 1, V, 3); None when only the pose moves.
     mesh_point_frames: np.ndarray | None = None
     # The mesh prims this collider joins, its own path first: meshes that meet along seams or
-    # gaps, merged into one surface when the model is built (``model.joined_mesh_colliders``);
+    # gaps, merged into one surface when the model is built (``mesh_colliders.joined_mesh_colliders``);
     # empty for a collider of one prim.
     merged_paths: tuple = ()
 

@@ -78,7 +78,7 @@ CARRIED_REACH_SHARE = wp.constant(0.25)
 # A ``contact_state`` entry of SIDE_ONLY + ``contact_code``: the side of an open mesh's face that the
 # substep before's last pass put a point on, without the face for reuse (the point moved too far
 # to carry it); the next substep's start lies on that side (``open_mesh_sides``). Codes of faces
-# below 2^29 stay under it (model.MESH_COLLIDER_TRIANGLES_MOST refuses larger meshes).
+# below 2^29 stay under it (mesh_colliders.MESH_COLLIDER_TRIANGLES_MOST refuses larger meshes).
 SIDE_ONLY = wp.constant(1 << 30)
 # Registers a thread of the mesh pass may use on CUDA: 128 lets 4 blocks of 128 threads share an
 # SM (16 warps; the 167 the compiler picks leave room for 3), its stack 432 -> 576 B a thread
