@@ -9,7 +9,7 @@ from pxr import Gf, Sdf, Usd, UsdGeom
 
 from usdcloth.shapes import box_mesh, lumpy_sphere, quad_grid
 from usdcloth.kernels.mesh_collide import SIDE_ONLY
-from usdcloth.coincidence import first_of_repeats
+from usdcloth.coincidence import first_at_each_position, first_of_repeats
 from usdcloth.mesh_topology import enclosed_volume, is_closed_mesh, orient_consistently, piece_labels
 from usdcloth.mesh_topology import boundary_sides, joined_across_gaps, oriented_across_seams
 from usdcloth.mesh_topology import orient_shells_outwards
@@ -243,6 +243,12 @@ def test_first_of_repeats_gives_each_row_the_first_row_equal_to_it():
     assert first_of_repeats(rows).tolist() == [0, 1, 0, 3, 1, 0]
     assert first_of_repeats(rows * 2 ** 40).tolist() == [0, 1, 0, 3, 1, 0]  # past one int64 key a row
     assert first_of_repeats(np.zeros((0, 3), dtype=int)).tolist() == []
+
+
+def test_first_at_each_position_groups_points_by_value_zero_and_minus_zero_as_one():
+    points = np.array([[0.0, 1, 2], [-0.0, 1, 2], [1, 2, 3], [0, 1, 2.001], [1, 2, 3], [0, -0.0, 0], [0, 0, 0]])
+    assert first_at_each_position(points).tolist() == [0, 0, 2, 3, 2, 5, 5]
+    assert first_at_each_position(points.astype(np.float32)).tolist() == [0, 0, 2, 3, 2, 5, 5]
 
 
 @pytest.mark.parametrize("copy", ["same-way", "reversed"])

@@ -545,6 +545,27 @@ def test_unsupported_collider_types_are_skipped_with_a_warning(tmp_path):
     assert scene.colliders == [] and any("/Group" in w for w in scene.warnings)
 
 
+@pytest.mark.parametrize("welded", [False, True])
+def test_a_cloth_whose_panels_meet_on_points_of_their_own_is_read_with_a_warning(tmp_path, welded):
+    # Two 1 m quads side by side; unwelded, the second has its own points on the first's right edge
+    # (an export that splits points at a seam): they share no edge, so the cloth comes apart there.
+    stage = new_stage(tmp_path / "s.usda")
+    points = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0), (2, 1, 0)]
+    second = [1, 4, 5, 2]
+    if not welded:
+        points += [(1, 0, 0), (1, 1, 0)]
+        second = [6, 4, 5, 7]
+    add_mesh(stage, "/Cloth", points, [4, 4], [0, 1, 2, 3] + second)
+    stage.GetRootLayer().Save()
+    warnings = read_stage(tmp_path / "s.usda").warnings
+    if welded:
+        assert warnings == []
+    else:
+        assert warnings == ["/Cloth: 2 of its points lie exactly on others of its points (point 6 on point 1), whose "
+                            "faces do not connect to theirs: the cloth is in pieces there and comes apart; weld them "
+                            "in the DCC where they are one seam"]
+
+
 def test_a_cloth_marked_as_a_collider_too_is_cloth_with_a_warning(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage).GetPrim().ApplyAPI("ClothColliderAPI")

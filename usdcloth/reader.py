@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import register_schema
+from .coincidence import first_at_each_position
 from .errors import UsdClothError, tf_error_detail
 from .model import triangle_areas
 from .polygons import repeated_faces, triangulate
@@ -465,7 +466,23 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
          cloth.attachment_translations) = attachment
     if cloth.self_collision:
         _warn_of_a_thick_self_collision(cloth, warnings)
+    _warn_of_unwelded_points(reader.path, local_points, triangles, warnings)
     return cloth
+
+
+def _warn_of_unwelded_points(path: str, points: np.ndarray, triangles: np.ndarray, warnings: list[str]) -> None:
+    """Warn where a cloth's faces use two points at exactly one position: they share no edge, so
+    the cloth is in pieces there and its panels come apart (a seam left unwelded, as an export
+    that splits points at UV seams or a set of panels combined into one mesh leaves it)."""
+    used = np.zeros(len(points), dtype=bool)
+    used[triangles.ravel()] = True
+    first = first_at_each_position(points)
+    unwelded = np.flatnonzero(used & used[first] & (first != np.arange(len(points))))
+    if unwelded.size:
+        k = unwelded[0]
+        warnings.append(f"{path}: {unwelded.size} of its points lie exactly on others of its points (point {k} on "
+                        f"point {first[k]}), whose faces do not connect to theirs: the cloth is in pieces there and "
+                        "comes apart; weld them in the DCC where they are one seam")
 
 
 # Self-collision's contact distance (twice the thickness, cloth against cloth) past this many of
