@@ -46,7 +46,7 @@ def check(name: str, source: Path, device: str, folder: Path) -> str:
     for time in range(first, last + 1):
         on_device = world_points(runs[device][0], cloth.path, time, scene.stage.meters_per_unit)
         on_cpu = world_points(runs["cpu"][0], cloth.path, time, scene.stage.meters_per_unit)
-        authored = cloth.pinned_positions[(time - first) * scene.settings.pose_substeps]
+        authored = cloth.pin_animation.positions([(time - first) * scene.settings.pose_substeps])[0]
         pin_error = max(pin_error, float(np.abs(on_device[cloth.pinned_points] - authored).max()))
         cloth_apart = max(cloth_apart, float(np.abs(on_device - on_cpu).max()))
     return (f"| {name} | {device} | {pin_error:.2e} | {100 * runs[device][1]:.2f}% | {100 * runs['cpu'][1]:.2f}% | "

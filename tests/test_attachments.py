@@ -114,7 +114,9 @@ def test_pinned_points_follow_the_animation_of_their_prim_and_its_points(tmp_pat
     # authored frames) through the prim's world transform, to float32 round-off.
     source = pinned_cloth_stage(tmp_path, moving_parent=moving_parent, deforming=deforming)
     scene = read_stage(source)
-    assert scene.cloths[0].pinned_positions.shape == (23 * 10 + 1, 6, 3)  # every substep boundary
+    animation = scene.cloths[0].pin_animation
+    assert animation.world_from_local.shape == (23 * 10 + 1, 4, 4)  # every substep boundary
+    assert animation.local_frames.shape == (24, 6, 3)  # every frame
     assert not ReferenceSolver.mirrors(build_model(scene))  # the float64 mirror's pins stay still
     simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
     out, authored = Usd.Stage.Open(str(tmp_path / "out.usdc")), Usd.Stage.Open(str(source))
@@ -134,7 +136,7 @@ def test_pinned_points_follow_the_animation_of_their_prim_and_its_points(tmp_pat
 def test_pins_of_a_prim_that_nothing_animates_stay_and_an_animation_that_misses_them_is_no_animation(tmp_path):
     from pxr import Vt
 
-    assert read_stage(pinned_cloth_stage(tmp_path)).cloths[0].pinned_positions is None
+    assert read_stage(pinned_cloth_stage(tmp_path)).cloths[0].pin_animation is None
     stage = Usd.Stage.Open(str(tmp_path / "in.usda"))
     points = np.array(UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).GetPointsAttr().Get(), dtype=float)
     for frame in (1, 24):  # only the free hem moves
@@ -143,7 +145,7 @@ def test_pins_of_a_prim_that_nothing_animates_stay_and_an_animation_that_misses_
         UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).GetPointsAttr().Set(
             Vt.Vec3fArray.FromNumpy(moved.astype(np.float32)), frame)
     stage.GetRootLayer().Save()
-    assert read_stage(tmp_path / "in.usda").cloths[0].pinned_positions is None
+    assert read_stage(tmp_path / "in.usda").cloths[0].pin_animation is None
 
 
 def test_a_cloth_whose_point_count_changes_is_an_error_naming_the_time(tmp_path):
@@ -166,9 +168,31 @@ def test_pinned_points_follow_their_animation_when_hard_frames_run_again_at_more
 
     source = pinned_cloth_stage(tmp_path, moving_parent=True, frames=(1, 6))
     scene = read_stage(source, ReadOptions(max_strain=1e-9))
-    assert scene.cloths[0].pinned_positions.shape == (5 * 80 + 1, 6, 3)
+    assert scene.cloths[0].pin_animation.substeps == 80
     simulate(str(source), str(tmp_path / "out.usdc"), options=ReadOptions(max_strain=1e-9), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     for time in range(1, 7):
         np.testing.assert_allclose(world(out, "/Car/Flag", time)[30:36],
-                                   scene.cloths[0].pinned_positions[(time - 1) * 80], atol=2e-6)
+                                   scene.cloths[0].pin_animation.positions([(time - 1) * 80])[0], atol=2e-6)
+
+
+def test_a_pin_animation_subsampled_keeps_its_positions_at_the_coarser_boundaries():
+    # Two frames of three pins, a frame of 4 substeps of a turn about z and a slide along x: the
+    # positions are the frames' points interpolated and carried by each boundary's matrix; at
+    # every other boundary, the animation at 2 substeps gives the same.
+    from usdcloth.scene import PinAnimation
+
+    local = np.array([[[1.0, 0, 0], [0, 1, 0], [0, 0, 1]], [[1.0, 0, 2], [0, 1, 2], [0, 0, 3]]])
+    matrices = np.tile(np.eye(4), (5, 1, 1))
+    for k in range(5):
+        angle = 0.1 * k
+        matrices[k, :2, :2] = [[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]]  # row vectors
+        matrices[k, 3, 0] = 0.5 * k
+    animation = PinAnimation(local, matrices, meters_per_unit=0.01)
+    assert animation.substeps == 4
+    halfway = animation.positions([2])[0]
+    expected = (0.5 * (local[0] + local[1])) @ matrices[2, :3, :3] + matrices[2, 3, :3]
+    np.testing.assert_allclose(halfway, expected * 0.01, rtol=1e-12)
+    coarse = animation.subsampled(2)
+    assert coarse.substeps == 2
+    np.testing.assert_array_equal(coarse.positions(range(3)), animation.positions([0, 2, 4]))

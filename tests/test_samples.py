@@ -90,7 +90,8 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
             matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
             world = (local @ matrix[:3, :3] + matrix[3, :3]) * scene.stage.meters_per_unit
             pose = (time - first) * scene.settings.pose_substeps
-            pins = cloth.points[cloth.pinned_points] if cloth.pinned_positions is None else cloth.pinned_positions[pose]
+            pins = (cloth.points[cloth.pinned_points] if cloth.pin_animation is None
+                    else cloth.pin_animation.positions([pose])[0])
             np.testing.assert_allclose(world[cloth.pinned_points], pins, atol=1e-5)  # still, or where animated
             if cloth.attachment_target:
                 pose = min((time - first) * scene.settings.substeps, len(cloth.attachment_rotations) - 1)

@@ -61,26 +61,29 @@ class PoseTable:
         self.wp.copy(self.translation, self._host_translation)
 
 
-class PositionTable:
-    """(substeps + 1, items) positions [m] on the device, one frame's rows at a time, of items
-    with a position at every substep boundary of the run (``positions``, (K, items, 3))."""
+class PinTable:
+    """(substeps + 1, pins) positions [m] on the device of the pins that follow an animation,
+    one frame's rows at a time, each ``pin_animations`` entry's pins in turn
+    (``PinAnimation.positions``, worked out on the host for that frame's rows only)."""
 
-    def __init__(self, wp, positions: np.ndarray, substeps: int, device):
-        if (len(positions) - 1) % substeps:
-            raise ValueError(f"{len(positions)} positions were sampled for another substep count than {substeps}; "
-                             "read the stage with the solver's substeps")
+    def __init__(self, wp, pin_animations: list, substeps: int, device):
+        for animation in pin_animations:
+            if animation.substeps != substeps:
+                raise ValueError(f"the pins' poses were sampled at {animation.substeps} substeps a frame, not "
+                                 f"{substeps}; read the stage with the solver's substeps")
         self.wp = wp
-        self.all_positions = np.asarray(positions, dtype=np.float32)
+        self.animations = pin_animations
         self.substeps = substeps
+        count = sum(a.local_frames.shape[1] for a in pin_animations)
         # Pageable staging, as PoseTable's: the copy has read it when it returns.
-        self._host = wp.empty((substeps + 1, positions.shape[1]), dtype=wp.vec3, device="cpu")
-        self.positions = wp.zeros((substeps + 1, positions.shape[1]), dtype=wp.vec3, device=device)
+        self._host = wp.empty((substeps + 1, count), dtype=wp.vec3, device="cpu")
+        self.positions = wp.zeros((substeps + 1, count), dtype=wp.vec3, device=device)
         self.upload(0)
 
     def upload(self, frame_index: int):
         """Fill the table with the positions of frame ``frame_index`` (0 = the first step)."""
-        rows = np.minimum(np.arange(self.substeps + 1) + frame_index * self.substeps, len(self.all_positions) - 1)
-        self._host.numpy()[:] = self.all_positions[rows]
+        rows = np.arange(self.substeps + 1) + frame_index * self.substeps
+        self._host.numpy()[:] = np.concatenate([a.positions(rows) for a in self.animations], axis=1)
         self.wp.copy(self.positions, self._host)
 
 

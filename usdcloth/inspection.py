@@ -97,7 +97,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"); gravity ({gravity}) m/s^2",
     ]
     for cloth in scene.cloths:
-        pins_follow = " (following the prim's animation)" if cloth.pinned_positions is not None else ""
+        pins_follow = " (following the prim's animation)" if cloth.pin_animation is not None else ""
         lines.append(
             f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles, "
             f"{len(cloth.pinned_points)} pinned{pins_follow}; density {cloth.density:g} kg/m^2, "

@@ -19,7 +19,7 @@ from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .mesh_colliders import prepared_colliders
 from .mesh_topology import edge_adjacency
-from .scene import Collider, ColliderShape, Scene
+from .scene import Collider, ColliderShape, PinAnimation, Scene
 
 STRETCH = 0
 BEND = 1
@@ -141,11 +141,11 @@ class Model:
     # the closest face and barycentrics at the start.
     surface_attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     surface_attachment_mesh: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
-    # Pinned points (inverse mass 0) whose authored place animates follow it: point
-    # animated_pin_point[j] is at animated_pin_positions[k, j] [m] at pose k (every substep
-    # boundary, as the poses of moving colliders; None: no pin animates).
+    # Pinned points (inverse mass 0) whose authored place animates follow it: animated_pin_point
+    # holds each pin_animations entry's points in turn (its PinAnimation.positions, at every
+    # substep boundary, as the poses of moving colliders).
     animated_pin_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
-    animated_pin_positions: np.ndarray | None = None
+    pin_animations: list[PinAnimation] = field(default_factory=list)
     # For the bending metric: every interior edge's hinge (i, j, k, l) and its rest dihedral angle [rad].
     hinge_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 4), dtype=np.int32))
     hinge_rest_angle: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -174,7 +174,7 @@ class Model:
         """Whether a collider or attachment target has a pose a substep boundary (sampled
         for ``pose_substeps``), not one for the run."""
         return (any(len(item.rotations) > 1 for item in list(self.colliders) + list(self.attachment_targets))
-                or self.animated_pin_positions is not None)
+                or bool(self.pin_animations))
 
     @property
     def particle_count(self) -> int:
@@ -493,7 +493,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     surface_points, surface_meshes = [], []
     hinge_points, hinge_rest_angles = [], []
     self_collision_triangles = []
-    animated_pins, animated_pin_positions = [], []
+    animated_pins, pin_animations = [], []
     colliders = prepared_colliders(scene.colliders, scene.thickest_cloth)
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
@@ -513,9 +513,9 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         mass = np.maximum(mass, 0.01 * mass.mean())
         inv_mass = 1.0 / mass
         inv_mass[cloth.pinned_points] = 0.0
-        if cloth.pinned_positions is not None:
+        if cloth.pin_animation is not None:
             animated_pins.append(cloth.pinned_points + offset)
-            animated_pin_positions.append(cloth.pinned_positions)
+            pin_animations.append(cloth.pin_animation)
         inv_mass[cloth.attached_points] = 0.0  # kinematic: they follow their target
         if len(cloth.attached_points) and cloth.attachment_target in deforming_meshes:
             surface_points.append(cloth.attached_points + offset)
@@ -656,7 +656,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         surface_attachment_point=np.concatenate(surface_points or [np.zeros(0)]).astype(np.int32),
         surface_attachment_mesh=np.concatenate(surface_meshes or [np.zeros(0)]).astype(np.int32),
         animated_pin_point=np.concatenate(animated_pins or [np.zeros(0)]).astype(np.int32),
-        animated_pin_positions=np.concatenate(animated_pin_positions, axis=1) if animated_pin_positions else None,
+        pin_animations=pin_animations,
         hinge_points=np.concatenate(hinge_points).astype(np.int32).reshape(-1, 4),
         hinge_rest_angle=np.concatenate(hinge_rest_angles),
         particle_anchor_distance=np.concatenate(anchor_distances),

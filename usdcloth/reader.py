@@ -19,7 +19,8 @@ from .coincidence import first_at_each_position
 from .errors import UsdClothError, tf_error_detail
 from .model import triangle_areas
 from .polygons import repeated_faces, triangulate
-from .scene import MESH_VOLUMES, ClothMesh, Collider, ColliderShape, Scene, SolverMethod, SolverSettings, StageInfo
+from .scene import (MESH_VOLUMES, ClothMesh, Collider, ColliderShape, PinAnimation, Scene, SolverMethod,
+                    SolverSettings, StageInfo)
 
 CLOTH_API = "ClothAPI"
 COLLIDER_API = "ClothColliderAPI"
@@ -359,14 +360,13 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     return attached, str(target.GetPath()), rotations, translations
 
 
-def _animated_pin_positions(reader: _PrimReader, pinned: np.ndarray, local_points: np.ndarray, time_codes,
-                            pose_times, meters_per_unit: float) -> np.ndarray | None:
-    """World positions [m] (K, p, 3) of a cloth's pinned points at each of the K ``pose_times``
-    where their authored place moves over the run (the prim's or an ancestor's transform, or
-    its points, animate): pins follow the animation, as a DCC's pins follow a skinned or moved
-    mesh. None where nothing moves them. The points are read at each frame of ``time_codes``
-    and interpolated linearly between frames, as USD interpolates samples authored at frames;
-    the transform is read at every pose time. The point count must stay the same."""
+def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.ndarray, time_codes, pose_times,
+                   meters_per_unit: float) -> PinAnimation | None:
+    """Where a cloth's pinned points are over the run (``PinAnimation``), where their authored
+    place moves (the prim's or an ancestor's transform, or its points, animate): pins follow
+    the animation, as a DCC's pins follow a moved or skinned mesh. None where nothing moves
+    them beyond float32 round-off. The points are read at each frame of ``time_codes``, the
+    transform at every one of ``pose_times``; the point count must stay the same."""
     from pxr import UsdGeom
 
     if pinned.size == 0:
@@ -375,6 +375,7 @@ def _animated_pin_positions(reader: _PrimReader, pinned: np.ndarray, local_point
     points_animate = attribute.GetNumTimeSamples() > 1
     if not points_animate and not _transform_might_vary(reader.prim):
         return None
+    frames = [local_points[pinned]] * len(time_codes)
     if points_animate:
         frames = []
         for time in time_codes:
@@ -383,26 +384,19 @@ def _animated_pin_positions(reader: _PrimReader, pinned: np.ndarray, local_point
             if len(points) != len(local_points):
                 raise reader.error(f"the point count changes at time {time:g} ({len(local_points)} -> {len(points)}); "
                                    "a cloth needs a fixed topology", "points")
-            pinned_points = points[pinned]
-            if not np.isfinite(pinned_points).all():
+            if not np.isfinite(points[pinned]).all():
                 raise reader.error(f"a pinned point is NaN or infinite at time {time:g}", "points")
-            frames.append(pinned_points)
-        per_frame = np.stack(frames)
-        substeps = (len(pose_times) - 1) // (len(time_codes) - 1)
-        pose = np.arange(len(pose_times))
-        frame = np.minimum(pose // substeps, len(time_codes) - 2)
-        along = ((pose - frame * substeps) / substeps)[:, None, None]
-        local = per_frame[frame] + along * (per_frame[frame + 1] - per_frame[frame])  # exact where they agree
-    else:
-        local = np.broadcast_to(local_points[pinned], (len(pose_times), pinned.size, 3))
+            frames.append(points[pinned])
     matrices = reader.worlds(reader.prim, pose_times)
     _require_finite_transforms(matrices, pose_times, reader)
-    world = (np.einsum("kpi,kij->kpj", local, matrices[:, :3, :3]) + matrices[:, None, 3, :3]) * meters_per_unit
-    # Animated attributes that do not move the pins beyond float32 round-off (USD interpolates
-    # float32 points in float32) are no animation.
-    if np.abs(world - world[0]).max() <= 4 * float(np.spacing(np.float32(np.abs(world).max()))):
+    local_frames = np.stack(frames)
+
+    def moves(values: np.ndarray) -> bool:  # beyond 4 float32 steps (USD interpolates float32 points in float32)
+        return np.abs(values - values[0]).max() > 4 * float(np.spacing(np.float32(np.abs(values).max())))
+
+    if not moves(local_frames) and not moves(matrices):
         return None
-    return world
+    return PinAnimation(local_frames, matrices, meters_per_unit)
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
@@ -439,7 +433,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         velocities = local_velocities @ start_matrix[:3, :3] * meters_per_unit
 
     pinned = _point_indices(reader, "cloth:pinnedPoints", len(points))
-    pinned_positions = _animated_pin_positions(reader, pinned, local_points, time_codes, pose_times, meters_per_unit)
+    pin_animation = _pin_animation(reader, pinned, local_points, time_codes, pose_times, meters_per_unit)
     attachment = _read_attachment(reader, len(points), pose_times, meters_per_unit, warnings)
     thickness = reader.number("cloth:thickness")
     cloth = ClothMesh(
@@ -448,7 +442,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         velocities=velocities,
         triangles=triangles,
         pinned_points=pinned,
-        pinned_positions=pinned_positions,
+        pin_animation=pin_animation,
         density=reader.number("cloth:density", minimum=0.0, exclusive=True),
         stretch_compliance=reader.number("cloth:stretchCompliance", minimum=0.0),
         bend_compliance=reader.number("cloth:bendCompliance", minimum=0.0),

@@ -51,10 +51,9 @@ def model_at(model: Model, substeps: int) -> Model:
             return item
         return dataclasses.replace(item, rotations=item.rotations[::stride], translations=item.translations[::stride])
 
-    animated_pins = model.animated_pin_positions
     return dataclasses.replace(model, colliders=[subsampled(c) for c in model.colliders],
                                attachment_targets=[subsampled(t) for t in model.attachment_targets],
-                               animated_pin_positions=None if animated_pins is None else animated_pins[::stride],
+                               pin_animations=[a.subsampled(stride) for a in model.pin_animations],
                                pose_substeps=substeps)
 
 

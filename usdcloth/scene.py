@@ -51,6 +51,39 @@ def started_inside_warning(count: int, collider_path: str) -> str:
 
 
 @dataclass
+class PinAnimation:
+    """Where a cloth's pinned points are at every substep boundary of the run, kept small: the
+    points at each frame in the prim's space (``local_frames`` (F, p, 3), stage units; linear
+    between frames, as USD interpolates samples at frames) and the prim's world-from-local
+    matrix at every boundary (``world_from_local`` (K, 4, 4), row-vector convention, K - 1 a
+    whole number of substeps a frame times F - 1)."""
+
+    local_frames: np.ndarray
+    world_from_local: np.ndarray
+    meters_per_unit: float
+
+    @property
+    def substeps(self) -> int:
+        """Substep boundaries a frame that ``world_from_local`` holds."""
+        return (len(self.world_from_local) - 1) // (len(self.local_frames) - 1)
+
+    def positions(self, poses) -> np.ndarray:
+        """World positions [m] (len(poses), p, 3) of the pinned points at boundaries ``poses``
+        (indices into ``world_from_local``; past the last, the last)."""
+        poses = np.minimum(np.asarray(poses, dtype=np.int64), len(self.world_from_local) - 1)
+        frame = np.minimum(poses // self.substeps, len(self.local_frames) - 2)
+        along = ((poses - frame * self.substeps) / self.substeps)[:, None, None]
+        first, then = self.local_frames[frame], self.local_frames[frame + 1]
+        local = first + along * (then - first)  # exact where the two frames agree
+        matrices = self.world_from_local[poses]
+        return (np.einsum("kpi,kij->kpj", local, matrices[:, :3, :3]) + matrices[:, None, 3, :3]) * self.meters_per_unit
+
+    def subsampled(self, stride: int) -> PinAnimation:
+        """The same animation at every ``stride``-th substep boundary (fewer substeps a frame)."""
+        return PinAnimation(self.local_frames, self.world_from_local[::stride], self.meters_per_unit)
+
+
+@dataclass
 class ClothMesh:
     """One cloth prim, triangulated and baked to world space at the start frame."""
 
@@ -72,9 +105,9 @@ class ClothMesh:
     attachment_target: str | None = None
     attachment_rotations: np.ndarray = field(default_factory=lambda: np.eye(3)[None])
     attachment_translations: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
-    # Where the prim's transform or points animate, its pinned points' authored world positions
-    # [m] at every substep boundary (K, p, 3): they follow the animation, as a DCC's pins do.
-    pinned_positions: np.ndarray | None = None
+    # Where the prim's transform or points animate, where its pinned points are over the run:
+    # they follow the animation, as a DCC's pins do (None: they stay where they start).
+    pin_animation: PinAnimation | None = None
     # World-from-local matrix (row-vector convention, stage units) at each output frame.
     world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
     # (name, value type) of the prim's authored normals ("normals", "primvars:normals"): the rest

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .colliders import DeviceColliders, PoseTable, PositionTable
+from .colliders import DeviceColliders, PinTable, PoseTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
 from .model import STRETCH, Model, is_unilateral
 from .scene import SolverMethod, contact_strain_limit_runs
@@ -191,7 +191,7 @@ class Solver:
             self._bind_surface_attachments(array)
         if self.has_animated_pins:
             self.animated_pin_point = array(model.animated_pin_point, int)
-            self.animated_pins = PositionTable(wp, model.animated_pin_positions, self.substeps, device)
+            self.animated_pins = PinTable(wp, model.pin_animations, self.substeps, device)
         if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
         if self.tiles is not None:
