@@ -52,16 +52,17 @@ def test_attached_point_indices_are_checked(tmp_path):
         read_stage(cape_rig_stage(tmp_path, attached=[5, 100]))
 
 
-def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
-    """A cloth lying on a box mesh whose points stretch 1.5x along x and rise 0.2 m:
-    the attached row, bound to the top face by barycentrics, stretches and rises with it."""
+def deforming_body_stage(tmp_path, *, collider: bool = True):
+    """A cloth lying on a box mesh /Body whose points stretch 1.5x along x and rise 0.2 m over
+    frames 1 to 7, its row 20-24 attached to the box (a collider, or not)."""
     from conftest import add_mesh
     from usdcloth.shapes import box_mesh
 
     stage = new_stage(tmp_path / "in.usda", frames=(1, 7))
     points, counts, indices = box_mesh((0.5, 0.1, 0.5))
     body = add_mesh(stage, "/Body", points, counts, indices, cloth=False)
-    body.GetPrim().ApplyAPI("ClothColliderAPI")
+    if collider:
+        body.GetPrim().ApplyAPI("ClothColliderAPI")
     for time in range(1, 8):
         s = (time - 1) / 6
         moved = points * [1 + 0.5 * s, 1, 1] + [0, 0.2 * s, 0]
@@ -73,6 +74,12 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
     prim.GetAttribute("cloth:attachedPoints").Set(list(range(20, 25)))
     prim.GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path("/Body")])
     stage.GetRootLayer().Save()
+    return tmp_path / "in.usda"
+
+
+def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
+    """The attached row, bound to the box's top face by barycentrics, stretches and rises with it."""
+    assert read_stage(deforming_body_stage(tmp_path)).warnings == []
     simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     start = world(out, "/Cloth", 1)[20:25]
@@ -80,6 +87,14 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
         s = (time - 1) / 6
         expected = start * [1 + 0.5 * s, 1, 1] + [0, 0.2 * s, 0]
         np.testing.assert_allclose(world(out, "/Cloth", time)[20:25], expected, atol=1e-4)
+
+
+def test_points_attached_to_a_deforming_mesh_that_is_no_collider_follow_its_transform_with_a_warning(tmp_path):
+    scene = read_stage(deforming_body_stage(tmp_path, collider=False))
+    assert scene.warnings == ["/Cloth: cloth:attachmentTarget </Body> is a mesh whose points animate but not a "
+                              "collider, so the attached points follow its transform only, not its surface; apply "
+                              "ClothColliderAPI to it to follow its surface"]
+    assert len(scene.cloths[0].attachment_rotations) == 1  # the box's transform does not move
 
 
 def pinned_cloth_stage(tmp_path, *, moving_parent=False, deforming=False, frames=(1, 24)):

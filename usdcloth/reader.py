@@ -354,6 +354,13 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
         whose = "its own" if target == reader.prim else f"the cloth <{target.GetPath()}>'s"
         warnings.append(f"{reader.path}: cloth:attachmentTarget is a cloth; the attached points follow {whose} "
                         "transform, not its simulated points")
+    applied = target.GetAppliedSchemas()
+    if (target.IsA(UsdGeom.Mesh) and COLLIDER_API not in applied and PHYSICS_COLLISION_API not in applied
+            and UsdGeom.Mesh(target).GetPointsAttr().GetNumTimeSamples() > 1):
+        # Only a collider's surface is on the device to follow (kernels.attachments.follow_surfaces).
+        warnings.append(f"{reader.path}: cloth:attachmentTarget <{target.GetPath()}> is a mesh whose points animate "
+                        f"but not a collider, so the attached points follow its transform only, not its surface; "
+                        f"apply {COLLIDER_API} to it to follow its surface")
     target_reader = _PrimReader(reader.file, target, reader.time, reader.worlds)
     rotations, translations, _, _ = _rigid_poses(reader.worlds(target, pose_times), pose_times, meters_per_unit,
                                                  target_reader, warnings)
