@@ -59,6 +59,43 @@ def add_grid_cloth(stage, path: str = "/Cloth", columns: int = 6, rows: int = 6,
     return add_mesh(stage, path, points, counts, indices, **attributes)
 
 
+def add_skinned_mesh(stage, root: str, points, counts, indices, *, joint_translations, joint_rotations,
+                     root_translate=(0.0, 0.0, 0.0)):
+    """A UsdSkel character at ``root`` (a SkelRoot moved by ``root_translate``): a Skeleton of two
+    joints, "hip" at the origin and "hip/arm" 1 up it, a SkelAnimation setting the arm's
+    translation and rotation at each time of ``joint_translations`` / ``joint_rotations``
+    ({time: (x, y, z)}, {time: degrees about +z}), and a Mesh of ``points`` etc. bound rigidly
+    (constant weights) to the arm, its geomBindTransform the identity: its points are the bind
+    pose, and UsdSkel carries them with the arm. Returns the mesh."""
+    from pxr import UsdSkel, Vt
+
+    skel_root = UsdSkel.Root.Define(stage, root)
+    UsdGeom.Xformable(skel_root).AddTranslateOp().Set(Gf.Vec3d(*map(float, root_translate)))
+    skeleton = UsdSkel.Skeleton.Define(stage, f"{root}/Skeleton")
+    skeleton.CreateJointsAttr(["hip", "hip/arm"])
+    arm_rest = Gf.Matrix4d().SetTranslate(Gf.Vec3d(0.0, 1.0, 0.0))
+    skeleton.CreateBindTransformsAttr([Gf.Matrix4d(1.0), arm_rest])  # joints in skeleton space
+    skeleton.CreateRestTransformsAttr([Gf.Matrix4d(1.0), arm_rest])  # each in its parent's space
+    animation = UsdSkel.Animation.Define(stage, f"{root}/Skeleton/Animation")
+    animation.CreateJointsAttr(["hip", "hip/arm"])
+    animation.CreateScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1), Gf.Vec3h(1, 1, 1)]))
+    translations = animation.CreateTranslationsAttr()
+    for time, offset in joint_translations.items():
+        translations.Set(Vt.Vec3fArray([Gf.Vec3f(0, 0, 0), Gf.Vec3f(*map(float, offset))]), time)
+    rotations = animation.CreateRotationsAttr()
+    for time, degrees in joint_rotations.items():
+        quat = Gf.Quatf(Gf.Rotation(Gf.Vec3d(0, 0, 1), float(degrees)).GetQuat())
+        rotations.Set(Vt.QuatfArray([Gf.Quatf(1, 0, 0, 0), quat]), time)
+    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
+    mesh = add_mesh(stage, f"{root}/Body", points, counts, indices, cloth=False)
+    binding = UsdSkel.BindingAPI.Apply(mesh.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    binding.CreateJointIndicesPrimvar(constant=True, elementSize=1).Set([1])
+    binding.CreateJointWeightsPrimvar(constant=True, elementSize=1).Set([1.0])
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+    return mesh
+
+
 def swinging_cloth_stage(path: Path):
     """A stage in cm, frames 5..15, with a 5 x 5 cloth 40 cm wide under a group moved up 1 m,
     turned 30 degrees about y and lying horizontal, pinned at two corners of one edge: it

@@ -91,9 +91,9 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
 
 def test_points_attached_to_a_deforming_mesh_that_is_no_collider_follow_its_transform_with_a_warning(tmp_path):
     scene = read_stage(deforming_body_stage(tmp_path, collider=False))
-    assert scene.warnings == ["/Cloth: cloth:attachmentTarget </Body> is a mesh whose points animate but not a "
-                              "collider, so the attached points follow its transform only, not its surface; apply "
-                              "ClothColliderAPI to it to follow its surface"]
+    assert scene.warnings == ["/Cloth: cloth:attachmentTarget </Body> is a mesh whose points animate (or that "
+                              "UsdSkel skins) but not a collider, so the attached points follow its transform only, "
+                              "not its surface; apply ClothColliderAPI to it to follow its surface"]
     assert len(scene.cloths[0].attachment_rotations) == 1  # the box's transform does not move
 
 

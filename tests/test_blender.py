@@ -71,6 +71,9 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert data["fourth"] == ["FINISHED"]
     moved_start, moved_end = np.array(data["moved_world"]["1"]), np.array(data["moved_world"]["3"])
     np.testing.assert_allclose(moved_end[pinned], moved_start[pinned] + [0.3, 0.0, 0.0], atol=1e-5)
+    # Its sphere's shape key reaches the stage as time-sampled points (a deforming collider), not
+    # as a UsdSkel blend shape, which the reader would not apply.
+    assert data["sphere_point_samples"] == 3 and data["sphere_skel_bound"] is False
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

@@ -21,6 +21,7 @@ from .model import triangle_areas
 from .polygons import repeated_faces, triangulate
 from .scene import (MESH_VOLUMES, ClothMesh, Collider, ColliderShape, PinAnimation, Scene, SolverMethod,
                     SolverSettings, StageInfo)
+from .skinning import skinned_mesh
 
 CLOTH_API = "ClothAPI"
 COLLIDER_API = "ClothColliderAPI"
@@ -356,11 +357,11 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
                         "transform, not its simulated points")
     applied = target.GetAppliedSchemas()
     if (target.IsA(UsdGeom.Mesh) and COLLIDER_API not in applied and PHYSICS_COLLISION_API not in applied
-            and UsdGeom.Mesh(target).GetPointsAttr().GetNumTimeSamples() > 1):
+            and (UsdGeom.Mesh(target).GetPointsAttr().GetNumTimeSamples() > 1 or skinned_mesh(target))):
         # Only a collider's surface is on the device to follow (kernels.attachments.follow_surfaces).
         warnings.append(f"{reader.path}: cloth:attachmentTarget <{target.GetPath()}> is a mesh whose points animate "
-                        f"but not a collider, so the attached points follow its transform only, not its surface; "
-                        f"apply {COLLIDER_API} to it to follow its surface")
+                        f"(or that UsdSkel skins) but not a collider, so the attached points follow its transform "
+                        f"only, not its surface; apply {COLLIDER_API} to it to follow its surface")
     target_reader = _PrimReader(reader.file, target, reader.time, reader.worlds)
     rotations, translations, _, _ = _rigid_poses(reader.worlds(target, pose_times), pose_times, meters_per_unit,
                                                  target_reader, warnings)
@@ -426,6 +427,11 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         raise reader.error(f"is inside the instance <{instance.GetPath()}>, whose prims no layer can override, so "
                            f"its simulated points could not be written; make <{instance.GetPath()}> not "
                            "instanceable (instanceable = false) to simulate this cloth")
+    skin = skinned_mesh(reader.prim)
+    if skin is not None:
+        raise reader.error(f"is skinned by UsdSkel (bound to <{skin.skeleton_prim.GetPath()}>), so the cache's points "
+                           "would be skinned again when it plays; simulate a copy without the skel binding, or bake "
+                           "its skinning into points", "skel:skeleton")
     local_points, triangles = _read_mesh_geometry(reader)
     world_from_local = reader.worlds(reader.prim, time_codes)
     _require_finite_transforms(world_from_local, time_codes, reader)
@@ -553,14 +559,39 @@ def _frame_scales(frame_matrices: np.ndarray, meters_per_unit: float, mirror: np
     return np.linalg.norm(frame_matrices[:, :3, :3], axis=2) * (meters_per_unit * mirror)
 
 
-def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales: np.ndarray):
+def _skinned_frames(reader: _PrimReader, rest_points: np.ndarray, frame_times: np.ndarray,
+                    frame_matrices: np.ndarray, warnings: list[str]) -> np.ndarray | None:
+    """A mesh collider's points (F, n, 3) at every frame, in its own space [stage units], where
+    UsdSkel skins it (``skinning.skinned_mesh``: a character's body, its ``points`` the bind
+    pose); None where it does not. Its blend shapes are not applied (a warning says so)."""
+    skin = skinned_mesh(reader.prim)
+    if skin is None:
+        return None
+    if skin.has_blend_shapes:
+        warnings.append(f"{reader.path}: its UsdSkel blend shapes are not applied, only its joints' skinning")
+    try:
+        frames = skin.local_points(rest_points, frame_times, frame_matrices)
+    except ValueError as exc:
+        raise reader.error(str(exc).split(": ", 1)[-1], "skel:skeleton") from None
+    if not np.isfinite(frames).all():
+        raise reader.error("its skinned points are NaN or infinite (its Skeleton's or SkelAnimation's transforms)",
+                           "skel:skeleton")
+    return frames
+
+
+def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales: np.ndarray,
+                      skinned: np.ndarray | None = None):
     """A mesh collider's points at every frame ([m], canonical frame: each frame's points times
     that frame's ``frame_scales``, ``_frame_scales``), or None when neither its points nor its
-    scale is animated. The topology must not change."""
+    scale is animated. ``skinned``: its points at every frame where UsdSkel skins it
+    (``_skinned_frames``), which then deform it where they move. The topology must not change."""
     from pxr import UsdGeom
 
     attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
     scale_animates = np.abs(frame_scales - frame_scales[0]).max() > 1e-6 * np.abs(frame_scales[0]).max()
+    if skinned is not None:
+        moves = np.abs(skinned - skinned[0]).max() > 1e-6 * max(np.abs(skinned[0]).max(), 1e-30)
+        return skinned * frame_scales[:, None, :] if moves or scale_animates else None
     if attribute.GetNumTimeSamples() < 2 and not scale_animates:
         return None
     frames = []
@@ -634,14 +665,18 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
     elif shape == ColliderShape.MESH:
         local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
+        frame_matrices = _at_frames(pose_matrices, pose_times, frame_times)
+        skinned = None if instance else _skinned_frames(reader, local_points, frame_times, frame_matrices, warnings)
+        if skinned is not None:
+            local_points = skinned[0]  # the start frame's pose, not the bind pose
         # Canonical frame = local axes, scale and mirroring baked in; a reflection turns the
         # faces inside out, so they are wound the other way to keep their normals outward.
         mesh_points = local_points * scale * mirror
         if mirror[0] < 0:
             mesh_triangles = mesh_triangles[:, [0, 2, 1]]
-        # An animated scale makes a deforming mesh, as animated points do.
-        frame_scales = _frame_scales(_at_frames(pose_matrices, pose_times, frame_times), meters_per_unit, mirror)
-        mesh_point_frames = _deforming_points(reader, frame_times, frame_scales)
+        # An animated scale makes a deforming mesh, as animated or skinned points do.
+        frame_scales = _frame_scales(frame_matrices, meters_per_unit, mirror)
+        mesh_point_frames = _deforming_points(reader, frame_times, frame_scales, skinned)
         dimensions = (0.0, 0.0, 0.0)
     else:
         dimensions = (0.0, 0.0, 0.0)

@@ -2,7 +2,8 @@
 marks a plane as cloth (pinned edge) and a sphere as a collider, runs Simulate Cloth
 against the usdcloth executable, and reports what the evaluated meshes and the cache hold;
 then runs once more with the sphere moved onto the plane, whose warning Blender prints, and
-once with the plane's location keyframed, whose pinned edge follows it.
+once with the plane's location keyframed, whose pinned edge follows it, and the sphere
+deformed by an animated shape key, which the export bakes into its points.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -90,7 +91,21 @@ plane.location = (0.0, 0.0, 1.0)
 plane.keyframe_insert("location", frame=1)
 plane.location = (0.3, 0.0, 1.0)
 plane.keyframe_insert("location", frame=3)
+# and the sphere deformed by an animated shape key, which the export bakes into its points
+sphere.shape_key_add(name="Basis")
+raised = sphere.shape_key_add(name="Raised")
+for vertex in raised.data:
+    vertex.co.z += 0.1
+raised.value = 0.0
+raised.keyframe_insert("value", frame=1)
+raised.value = 1.0
+raised.keyframe_insert("value", frame=3)
 fourth = bpy.ops.usdcloth.simulate()
+fourth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
+fourth_stage = Usd.Stage.Open(os.path.join(cache_folder, fourth_input))
+exported_sphere = next(prim for prim in fourth_stage.Traverse() if prim.HasAttribute("cloth:collider:friction"))
+sphere_point_samples = len(UsdGeom.Mesh(exported_sphere).GetPointsAttr().GetTimeSamples())
+sphere_skel_bound = "SkelBindingAPI" in exported_sphere.GetAppliedSchemas()
 moved_world = {}
 for frame in (1, 3):
     scene.frame_set(frame)
@@ -98,7 +113,8 @@ for frame in (1, 3):
     moved_world[frame] = [tuple(plane.matrix_world @ v.co) for v in evaluated.data.vertices]
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
-               "moved_world": moved_world, "modifiers_after_second_run":
+               "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
+               "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,
                "evaluated": frames, "world": world, "cached": cached, "sphere_centre": sphere_centre,
