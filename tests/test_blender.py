@@ -74,6 +74,11 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # Its sphere's shape key reaches the stage as time-sampled points (a deforming collider), not
     # as a UsdSkel blend shape, which the reader would not apply.
     assert data["sphere_point_samples"] == 3 and data["sphere_skel_bound"] is False
+    # The fifth run's Subdivision Surface applies to the simulated mesh: the plane's own 16 x 16
+    # points are exported and simulated, the cache sits before the modifier, which subdivides it
+    # (one level: 31 x 31 points).
+    assert data["fifth"] == ["FINISHED"] and data["fifth_stack"] == ["usdcloth", "Subdivision"]
+    assert data["exported_cloth_points"] == data["cage_points"] == 256 and data["subdivided_points"] == 31 * 31
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

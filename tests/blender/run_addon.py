@@ -3,7 +3,8 @@ marks a plane as cloth (pinned edge) and a sphere as a collider, runs Simulate C
 against the usdcloth executable, and reports what the evaluated meshes and the cache hold;
 then runs once more with the sphere moved onto the plane, whose warning Blender prints, and
 once with the plane's location keyframed, whose pinned edge follows it, and the sphere
-deformed by an animated shape key, which the export bakes into its points.
+deformed by an animated shape key, which the export bakes into its points; and once with a
+Subdivision Surface on the plane, which applies to the simulated mesh.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -111,9 +112,23 @@ for frame in (1, 3):
     scene.frame_set(frame)
     evaluated = plane.evaluated_get(bpy.context.evaluated_depsgraph_get())
     moved_world[frame] = [tuple(plane.matrix_world @ v.co) for v in evaluated.data.vertices]
+# A fifth run with a Subdivision Surface modifier on the plane: the plane's own 16 x 16 points are
+# simulated, and the modifier subdivides the cached mesh, after the cache in the stack.
+subdivision = plane.modifiers.new("Subdivision", "SUBSURF")
+subdivision.levels = subdivision.render_levels = 1
+fifth = bpy.ops.usdcloth.simulate()
+fifth_stack = [m.name for m in plane.modifiers]
+fifth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
+fifth_stage = Usd.Stage.Open(os.path.join(cache_folder, fifth_input))
+exported_cloth = next(prim for prim in fifth_stage.Traverse() if prim.HasAttribute("cloth:density"))
+exported_cloth_points = len(UsdGeom.Mesh(exported_cloth).GetPointsAttr().Get())
+scene.frame_set(3)
+subdivided_points = len(plane.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
+               "fifth": sorted(fifth), "fifth_stack": fifth_stack, "exported_cloth_points": exported_cloth_points,
+               "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,

@@ -191,6 +191,25 @@ def clear_cache(obj):
             bpy.data.batch_remove(ids=[cache])  # CacheFile collections have no remove()
 
 
+# Modifiers that keep a mesh's points and faces (they move the points, or edit data on them). On a
+# cloth object, what comes before the first other one (a Subdivision Surface, a Mirror, ...) is what
+# is simulated, as above Blender's own Cloth modifier; that one and those after it apply to the
+# simulated mesh, so the cache goes in before it.
+KEEPS_TOPOLOGY = {"ARMATURE", "CAST", "COLLISION", "CORRECTIVE_SMOOTH", "CURVE", "DATA_TRANSFER", "DISPLACE",
+                  "HOOK", "LAPLACIANDEFORM", "LAPLACIANSMOOTH", "LATTICE", "MESH_CACHE", "MESH_DEFORM",
+                  "NORMAL_EDIT", "SHRINKWRAP", "SIMPLE_DEFORM", "SMOOTH", "SURFACE_DEFORM", "UV_PROJECT",
+                  "UV_WARP", "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY", "WARP", "WAVE",
+                  "WEIGHTED_NORMAL"}
+
+
+def after_the_simulation(obj) -> list:
+    """A cloth object's modifiers from its first one that changes the mesh's points or faces on
+    (KEEPS_TOPOLOGY), usdcloth's own cache aside: they apply to the simulated mesh."""
+    stack = [m for m in obj.modifiers if m.name != MODIFIER_NAME]
+    first = next((k for k, m in enumerate(stack) if m.type not in KEEPS_TOPOLOGY), len(stack))
+    return stack[first:]
+
+
 def attach_cache(scene, output: str):
     """A Mesh Sequence Cache modifier on each cloth object, reading its prim from ``output``
     (an earlier cache is removed first: re-simulating replaces it)."""
@@ -201,16 +220,21 @@ def attach_cache(scene, output: str):
     cache = next(iter(set(bpy.data.cache_files) - before))
     cache.is_sequence = False
     for obj in cloth_objects(scene):
+        after = after_the_simulation(obj)
         modifier = obj.modifiers.new(MODIFIER_NAME, "MESH_SEQUENCE_CACHE")
         modifier.cache_file = cache
         modifier.object_path = EXPORTED_PATHS[obj.name]
+        if after:  # before the first modifier that applies to the simulated mesh
+            obj.modifiers.move(len(obj.modifiers) - 1, list(obj.modifiers).index(after[0]))
 
 
 def export_scene(scene, path: str):
-    """Export the scene as it is without the usdcloth caches (the cloth's rest shape)."""
+    """Export the scene as it is without the usdcloth caches (the cloth's rest shape), each
+    cloth object without the modifiers that apply to the simulated mesh (``after_the_simulation``)."""
     UsdClothExportHook.active = True
     EXPORTED_PATHS.clear()
     caches = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
+    caches += [m for o in cloth_objects(scene) for m in after_the_simulation(o)]
     shown = [(m.show_viewport, m.show_render) for m in caches]
     try:
         for modifier in caches:
