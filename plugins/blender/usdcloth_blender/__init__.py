@@ -60,7 +60,8 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                                   "it): the cloth stays on the side it started on")])
     self_collision: BoolProperty(name="Self collision", default=False,
                                  description="Keep the cloth off itself and off other cloths with it on (slower)")
-    pin_group: StringProperty(name="Pin group", description="Vertex group of points that do not move")
+    pin_group: StringProperty(name="Pin group", description="Vertex group (weights over 0.5) of points held where "
+                              "the object and its animation put them")
 
 
 class UsdClothSceneSettings(bpy.types.PropertyGroup):
