@@ -33,6 +33,7 @@ def test_a_skinned_collider_reads_the_points_usdskel_draws_at_every_frame(tmp_pa
     stage.GetRootLayer().Save()
     collider, = read_stage(tmp_path / "in.usda").colliders
     assert collider.deforming and collider.mesh_point_frames.shape == (10, 4, 3)
+    assert collider.skinned_by == "/Character/Skeleton"
     for frame in range(10):
         world = collider.mesh_point_frames[frame] @ collider.rotations[0].T + collider.translations[0]
         np.testing.assert_allclose(world, about_the_arm(PLANK[0], 10.0 * frame) + [5, 0, 0], atol=1e-6)
@@ -58,6 +59,18 @@ def test_a_cloth_dropped_on_a_skinned_platform_rides_up_with_it(tmp_path):
     matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
     heights = (np.array(mesh.GetPointsAttr().Get(24), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
     np.testing.assert_allclose(heights, 1.3 + 0.005, atol=2e-3)
+
+
+def test_inspect_says_which_skeleton_skins_a_collider(tmp_path, run_cli):
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 10))
+    add_grid_cloth(stage, "/Cloth").AddTranslateOp().Set(Gf.Vec3d(0.0, 3.0, 0.0))
+    body = add_skinned_mesh(stage, "/Character", *PLANK, joint_translations={1: (0, 1, 0)},
+                            joint_rotations={1: 0.0, 10: 90.0})
+    body.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    code, out, err = run_cli("inspect", tmp_path / "in.usda")
+    assert code == 0, err
+    assert "collider /Character/Body: mesh (deforming, skinned by UsdSkel's /Character/Skeleton) at" in out
 
 
 def test_a_cloth_that_usdskel_skins_is_an_error_naming_its_skeleton(tmp_path):

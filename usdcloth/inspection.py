@@ -52,6 +52,8 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
                           collider.mesh_volume)
         dims = f"{len(collider.mesh_triangles)} triangles, {form}"
     motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
+    if collider.skinned_by:
+        motion = f" ({motion[2:-1] + ', ' if motion else ''}skinned by UsdSkel's {collider.skinned_by})"
     return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
 

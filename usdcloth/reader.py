@@ -560,13 +560,14 @@ def _frame_scales(frame_matrices: np.ndarray, meters_per_unit: float, mirror: np
 
 
 def _skinned_frames(reader: _PrimReader, rest_points: np.ndarray, frame_times: np.ndarray,
-                    frame_matrices: np.ndarray, warnings: list[str]) -> np.ndarray | None:
-    """A mesh collider's points (F, n, 3) at every frame, in its own space [stage units], where
-    UsdSkel skins it (``skinning.skinned_mesh``: a character's body, its ``points`` the bind
-    pose); None where it does not. Its blend shapes are not applied (a warning says so)."""
+                    frame_matrices: np.ndarray, warnings: list[str]):
+    """(a mesh collider's points (F, n, 3) at every frame, in its own space [stage units], the
+    path of the Skeleton that skins it) where UsdSkel skins it (``skinning.skinned_mesh``: a
+    character's body, its ``points`` the bind pose); (None, None) where it does not. Its blend
+    shapes are not applied (a warning says so)."""
     skin = skinned_mesh(reader.prim)
     if skin is None:
-        return None
+        return None, None
     if skin.has_blend_shapes:
         warnings.append(f"{reader.path}: its UsdSkel blend shapes are not applied, only its joints' skinning")
     try:
@@ -576,7 +577,7 @@ def _skinned_frames(reader: _PrimReader, rest_points: np.ndarray, frame_times: n
     if not np.isfinite(frames).all():
         raise reader.error("its skinned points are NaN or infinite (its Skeleton's or SkelAnimation's transforms)",
                            "skel:skeleton")
-    return frames
+    return frames, str(skin.skeleton_prim.GetPath())
 
 
 def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales: np.ndarray,
@@ -652,7 +653,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
             warnings.append(f"{reader.path}: non-uniform scale across the axis; the radius uses the larger one")
         return max(scale[0], scale[1])
 
-    mesh_points = mesh_triangles = mesh_point_frames = None
+    mesh_points = mesh_triangles = mesh_point_frames = skinned_by = None
     if shape == ColliderShape.SPHERE:
         if np.ptp(scale) > uniform * scale.max():
             warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
@@ -666,7 +667,8 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     elif shape == ColliderShape.MESH:
         local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
         frame_matrices = _at_frames(pose_matrices, pose_times, frame_times)
-        skinned = None if instance else _skinned_frames(reader, local_points, frame_times, frame_matrices, warnings)
+        skinned, skinned_by = (None, None) if instance else _skinned_frames(reader, local_points, frame_times,
+                                                                             frame_matrices, warnings)
         if skinned is not None:
             local_points = skinned[0]  # the start frame's pose, not the bind pose
         # Canonical frame = local axes, scale and mirroring baked in; a reflection turns the
@@ -692,6 +694,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_triangles=mesh_triangles,
         mesh_point_frames=mesh_point_frames,
         mesh_volume=mesh_volume,
+        skinned_by=skinned_by,
     )
 
 

@@ -157,6 +157,8 @@ class Collider:
     # gaps, merged into one surface when the model is built (``mesh_colliders.joined_mesh_colliders``);
     # empty for a collider of one prim.
     merged_paths: tuple = ()
+    # The Skeleton whose UsdSkel skinning gives a mesh its points (``skinning.skinned_mesh``), if any.
+    skinned_by: str | None = None
 
     def __post_init__(self):
         # A single pose may be given as (3, 3) and (3,).
