@@ -67,3 +67,21 @@ def test_a_face_on_the_points_of_one_before_it_is_found_in_any_order_and_winding
     counts = np.array([3, 4, 4, 3, 4])
     indices = np.array([0, 1, 2, 0, 1, 2, 3, 5, 4, 1, 0, 2, 0, 1, 0, 1, 2, 6])
     assert repeated_faces(points, counts, indices).tolist() == [False, False, True, True, False]
+
+
+# A dart: a quad whose corner 3 is reflex; area 0.35 by the shoelace formula.
+DART = np.array([[0, 0, 0], [1, 0.5, 0], [0, 1, 0], [0.3, 0.5, 0]], float)
+
+
+@pytest.mark.parametrize("axes", [[0, 1, 2], [0, 2, 1], [2, 0, 1]], ids=["xy", "xz", "yz"])
+@pytest.mark.parametrize("winding", [1, -1], ids=["as-authored", "reversed"])
+@pytest.mark.parametrize("start", range(4))
+def test_a_concave_quad_is_cut_along_the_diagonal_from_its_reflex_corner(axes, winding, start):
+    corners = np.roll(DART, start, axis=0)[::winding][:, axes]
+    reflex = int(np.flatnonzero((corners == DART[3][axes]).all(axis=1))[0])
+    triangles = triangulate(np.array([4]), np.arange(4), corners)
+    assert all(reflex in triangle for triangle in triangles.tolist())  # both triangles share that diagonal
+    corner_of = corners[triangles]
+    normals = np.cross(corner_of[:, 1] - corner_of[:, 0], corner_of[:, 2] - corner_of[:, 0])
+    assert (normals @ np.cross(corners, np.roll(corners, -1, axis=0)).sum(axis=0) > 0).all()  # wound as authored
+    np.testing.assert_allclose(0.5 * np.linalg.norm(normals, axis=1).sum(), 0.35, rtol=1e-12)

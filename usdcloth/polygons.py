@@ -27,9 +27,11 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
     """Triangulate polygons: face (v0, v1, ..., vk) -> (v0, vi, vi+1) for i = 1..k-1 (a fan).
 
     With ``points`` (n, 3), a face that is not convex (a corner turning against the face's
-    normal) is ear-clipped instead (``ear_clipped``), since a fan from a corner that does not
-    see the whole face covers what lies outside it (an L-shaped top's notch). Returns a (T, 3)
-    int32 array, T = sum(count - 2), each face's triangles in its place and winding.
+    normal) is cut otherwise, since a fan from a corner that does not see the whole face covers
+    what lies outside it (an L-shaped top's notch): a quad along the diagonal from its reflex
+    corner (all such quads at once: 20k in 0.08 s on this machine), a larger face by ear
+    clipping (``ear_clipped``, about 50 us a face). Returns a (T, 3) int32 array,
+    T = sum(count - 2), each face's triangles in its place and winding.
     """
     counts = np.asarray(face_vertex_counts, dtype=np.int64)
     indices = np.asarray(face_vertex_indices, dtype=np.int64)
@@ -41,10 +43,27 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
     base = face_start[face_of_tri]
     tris = np.stack([indices[base], indices[base + corner + 1], indices[base + corner + 2]], axis=1)
     if points is not None:
-        for face in np.flatnonzero(concave_faces(points, counts, indices)):
+        concave = concave_faces(points, counts, indices)
+        quads = np.flatnonzero(concave & (counts == 4))
+        if quads.size:  # the common case at numpy speed: the diagonal from the reflex corner
+            corners = indices[face_start[quads][:, None] + np.arange(4)]
+            reflex = _reflex_corner(np.asarray(points, dtype=np.float64)[corners])
+            turned = corners[np.arange(quads.size)[:, None], (reflex[:, None] + np.arange(4)) % 4]
+            tris[first_tri[quads]] = turned[:, [0, 1, 2]]
+            tris[first_tri[quads] + 1] = turned[:, [0, 2, 3]]
+        for face in np.flatnonzero(concave & (counts > 4)):
             corners = indices[face_start[face]:face_start[face] + counts[face]]
             tris[first_tri[face]:first_tri[face] + tris_per_face[face]] = corners[ear_clipped(points[corners])]
     return tris.astype(np.int32)
+
+
+def _reflex_corner(corners: np.ndarray) -> np.ndarray:
+    """For quads (Q, 4, 3) with a reflex corner, which corner turns most against the quad's
+    normal (Q,): a simple quad has one, and both triangles of the diagonal from it lie inside."""
+    incoming = corners - np.roll(corners, 1, axis=1)
+    outgoing = np.roll(incoming, -1, axis=1)
+    turn = (_cross(incoming, outgoing) * newell_normals(corners)[:, None, :]).sum(axis=-1)
+    return np.argmin(turn, axis=1)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
