@@ -476,8 +476,56 @@ def make_banner():
     stage.GetRootLayer().Save()
 
 
+def make_arm():
+    # A character's forearm as a UsdSkel-skinned mesh, as a DCC exports one: a box bound rigidly to
+    # the forearm joint of a two-joint Skeleton, its points the bind pose, a SkelAnimation lifting
+    # the forearm 20 degrees about the elbow from frame 24 to 60, under the friction angle of a towel
+    # on skin (atan 0.9, 42 degrees). The reader takes the points UsdSkel draws at each frame, so
+    # the towel over it rides up with it.
+    from pxr import UsdSkel
+
+    stage = new_stage("arm.usda", 1.0, "Y", (1, 72),
+                      "A towel dropped over a UsdSkel-skinned forearm that lifts 20 degrees about the elbow.")
+    set_substeps(stage, 20)
+    UsdSkel.Root.Define(stage, "/World/Character")
+    skeleton = UsdSkel.Skeleton.Define(stage, "/World/Character/Skeleton")
+    skeleton.CreateJointsAttr(["shoulder", "shoulder/elbow"])
+    elbow = Gf.Matrix4d().SetTranslate(Gf.Vec3d(-0.5, 1.0, 0.0))
+    skeleton.CreateBindTransformsAttr([Gf.Matrix4d(1.0), elbow])  # skeleton space
+    skeleton.CreateRestTransformsAttr([Gf.Matrix4d(1.0), elbow])  # each joint in its parent's space
+    animation = UsdSkel.Animation.Define(stage, "/World/Character/Skeleton/Animation")
+    animation.CreateJointsAttr(["shoulder", "shoulder/elbow"])
+    animation.CreateTranslationsAttr().Set(Vt.Vec3fArray([Gf.Vec3f(0, 0, 0), Gf.Vec3f(-0.5, 1.0, 0.0)]))
+    animation.CreateScalesAttr().Set(Vt.Vec3hArray([Gf.Vec3h(1, 1, 1), Gf.Vec3h(1, 1, 1)]))
+    rotations = animation.CreateRotationsAttr()
+    for frame in range(24, 61, 4):
+        t = (frame - 24) / 36.0
+        lift = Gf.Quatf(Gf.Rotation(Gf.Vec3d(0, 0, 1), 20.0 * t * t * (3.0 - 2.0 * t)).GetQuat())
+        rotations.Set(Vt.QuatfArray([Gf.Quatf(1, 0, 0, 0), lift]), frame)
+    UsdSkel.BindingAPI.Apply(skeleton.GetPrim()).CreateAnimationSourceRel().SetTargets([animation.GetPath()])
+    # The forearm: 1 m from the elbow along +x, 0.12 m thick, in its bind pose.
+    points, counts, indices = box_mesh((0.5, 0.06, 0.06))
+    points = points + [0.0, 1.0, 0.0]
+    forearm = UsdGeom.Mesh.Define(stage, "/World/Character/Forearm")
+    forearm.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
+    forearm.CreateFaceVertexCountsAttr(counts.tolist())
+    forearm.CreateFaceVertexIndicesAttr(indices.tolist())
+    forearm.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    forearm.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    binding = UsdSkel.BindingAPI.Apply(forearm.GetPrim())
+    binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
+    binding.CreateJointIndicesPrimvar(constant=True, elementSize=1).Set([1])
+    binding.CreateJointWeightsPrimvar(constant=True, elementSize=1).Set([1.0])
+    binding.CreateGeomBindTransformAttr(Gf.Matrix4d(1.0))
+    forearm.GetPrim().ApplyAPI("ClothColliderAPI")
+    forearm.GetPrim().GetAttribute("cloth:collider:friction").Set(0.9)
+    add_dropped_cloth(stage, 24, 24, 0.5, 0.5, (0.1, 1.15, 0.0), density=0.15, friction=0.9)
+    add_ground(stage)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
-          make_stones, make_layers, make_crate, make_roof, make_banner)
+          make_stones, make_layers, make_crate, make_roof, make_banner, make_arm)
 
 if __name__ == "__main__":
     import sys

@@ -16,7 +16,7 @@ from usdcloth.simulate import simulate
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
-                    "crate": 0.085, "roof": 0.035, "banner": 0.006}
+                    "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -154,3 +154,22 @@ def test_the_roof_sample_keeps_its_cloth_above_its_16_panel_prims(tmp_path):
         over = (np.abs(world[:, 0]) < 1.0) & (np.abs(world[:, 2]) < 1.0)
         lowest.append((world[over, 1] - corrugated_roof_height(world[over, 0])).min())
     assert min(lowest) > 0.005 - 0.0005 - 1e-4 and lowest[-1] < 0.02  # above it, and landed on it
+
+
+def test_the_arm_samples_towel_rides_up_with_the_skinned_forearm(tmp_path):
+    # The forearm is a UsdSkel-skinned box, its authored points the bind pose; its SkelAnimation lifts
+    # it 20 degrees about the elbow over frames 24 to 60. Read as the points UsdSkel draws, it carries
+    # the towel up: about 0.6 m sin 20 = 0.21 m at the towel's middle (0.6 m from the elbow), less
+    # the 6 cm it slides towards the elbow. Read as its bind pose, the towel would stay at its 0.99 m.
+    out = tmp_path / "arm.usdc"
+    simulate(str(SAMPLES / "arm.usda"), str(out), device="cpu")
+    stage = Usd.Stage.Open(str(out))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+
+    def heights(time):
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+        return (np.array(mesh.GetPointsAttr().Get(time), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
+
+    before, after = heights(24), heights(72)
+    assert after.mean() - before.mean() > 0.15  # carried up
+    assert after.min() > 0.9  # still over the arm, nothing fallen to the ground
