@@ -85,12 +85,15 @@ def test_a_cloth_that_usdskel_skins_is_an_error_naming_its_skeleton(tmp_path):
     assert error.value.prim == "/Character/Body" and error.value.attribute == "skel:skeleton"
 
 
-def test_skinned_points_land_where_usdskels_own_bake_puts_them(tmp_path):
+@pytest.mark.parametrize("blend_shapes", [False, True], ids=["joints", "joints-and-blend-shapes"])
+def test_skinned_points_land_where_usdskels_own_bake_puts_them(tmp_path, blend_shapes):
     # The mesh with a transform of its own, a geomBindTransform that is not the identity, the
     # Skeleton turned within the SkelRoot, the arm moving and turning: each frame's points, carried
     # to world by the mesh's transform, are where UsdSkel.BakeSkinning (on the session layer of a
-    # copy, never saved) puts them, to float32 round-off.
-    from pxr import UsdSkel
+    # copy, never saved) puts them, to float32 round-off. With blend shapes: one moving two points
+    # 0.5 m along z, with an in-between at weight 0.5 that moves them 0.1 m, its weight animated
+    # 0 -> 1 (so the in-between counts on the way), and a second shape the animation does not name.
+    from pxr import UsdSkel, Vt
 
     from usdcloth.skinning import skinned_mesh
 
@@ -104,6 +107,22 @@ def test_skinned_points_land_where_usdskels_own_bake_puts_them(tmp_path):
     UsdSkel.BindingAPI(body.GetPrim()).GetGeomBindTransformAttr().Set(
         Gf.Matrix4d().SetTranslate(Gf.Vec3d(0.3, -0.2, 0.1)))
     UsdGeom.Xformable(stage.GetPrimAtPath("/Character/Skeleton")).AddRotateZOp().Set(15.0)
+    if blend_shapes:
+        raise_shape = UsdSkel.BlendShape.Define(stage, "/Character/Body/Raise")
+        raise_shape.CreateOffsetsAttr([Gf.Vec3f(0, 0, 0.5), Gf.Vec3f(0, 0, 0.5)])
+        raise_shape.CreatePointIndicesAttr([1, 2])
+        raise_shape.CreateInbetween("half").SetWeight(0.5)
+        raise_shape.GetInbetween("half").SetOffsets(Vt.Vec3fArray([Gf.Vec3f(0, 0, 0.1), Gf.Vec3f(0, 0, 0.1)]))
+        other = UsdSkel.BlendShape.Define(stage, "/Character/Body/Other")
+        other.CreateOffsetsAttr([Gf.Vec3f(1, 0, 0)] * 4)
+        binding = UsdSkel.BindingAPI(body.GetPrim())
+        binding.CreateBlendShapesAttr(["raise", "other"])
+        binding.CreateBlendShapeTargetsRel().SetTargets([raise_shape.GetPath(), other.GetPath()])
+        animation = UsdSkel.Animation(stage.GetPrimAtPath("/Character/Skeleton/Animation"))
+        animation.CreateBlendShapesAttr(["raise"])
+        weights = animation.CreateBlendShapeWeightsAttr()
+        weights.Set(Vt.FloatArray([0.0]), 1)
+        weights.Set(Vt.FloatArray([1.0]), 10)
     stage.GetRootLayer().Save()
 
     times = np.arange(1.0, 11.0)
@@ -124,3 +143,5 @@ def test_skinned_points_land_where_usdskels_own_bake_puts_them(tmp_path):
                      world_matrices(baked_mesh))
     assert np.abs(baked[-1] - baked[0]).max() > 0.5  # it moved
     np.testing.assert_allclose(ours, baked, atol=1e-6)
+    # The joints move the points in x and y only; the raise shape adds its full 0.5 m along z by frame 10.
+    np.testing.assert_allclose(ours[-1, [1, 2], 2] - ours[0, [1, 2], 2], 0.5 if blend_shapes else 0.0, atol=1e-6)

@@ -560,16 +560,14 @@ def _frame_scales(frame_matrices: np.ndarray, meters_per_unit: float, mirror: np
 
 
 def _skinned_frames(reader: _PrimReader, rest_points: np.ndarray, frame_times: np.ndarray,
-                    frame_matrices: np.ndarray, warnings: list[str]):
-    """(a mesh collider's points (F, n, 3) at every frame, in its own space [stage units], the
-    path of the Skeleton that skins it) where UsdSkel skins it (``skinning.skinned_mesh``: a
-    character's body, its ``points`` the bind pose); (None, None) where it does not. Its blend
-    shapes are not applied (a warning says so)."""
+                    frame_matrices: np.ndarray):
+    """(a mesh collider's points (F, n, 3) at every frame, in its own space [stage units], its
+    blend shapes applied, the path of the Skeleton that skins it) where UsdSkel skins it
+    (``skinning.skinned_mesh``: a character's body, its ``points`` the bind pose); (None, None)
+    where it does not."""
     skin = skinned_mesh(reader.prim)
     if skin is None:
         return None, None
-    if skin.has_blend_shapes:
-        warnings.append(f"{reader.path}: its UsdSkel blend shapes are not applied, only its joints' skinning")
     try:
         frames = skin.local_points(rest_points, frame_times, frame_matrices)
     except ValueError as exc:
@@ -668,7 +666,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
         frame_matrices = _at_frames(pose_matrices, pose_times, frame_times)
         skinned, skinned_by = (None, None) if instance else _skinned_frames(reader, local_points, frame_times,
-                                                                             frame_matrices, warnings)
+                                                                             frame_matrices)
         if skinned is not None:
             local_points = skinned[0]  # the start frame's pose, not the bind pose
         # Canonical frame = local axes, scale and mirroring baked in; a reflection turns the
