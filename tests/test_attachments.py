@@ -131,7 +131,9 @@ def test_pinned_points_follow_the_animation_of_their_prim_and_its_points(tmp_pat
     scene = read_stage(source)
     animation = scene.cloths[0].pin_animation
     assert animation.world_from_local.shape == (23 * 10 + 1, 4, 4)  # every substep boundary
-    assert animation.local_frames.shape == (24, 6, 3)  # every frame
+    # Every frame's points where they animate, one frame where only the transform moves them; float32, as authored.
+    assert animation.local_frames.shape == ((24 if deforming else 1), 6, 3)
+    assert animation.local_frames.dtype == np.float32
     assert not ReferenceSolver.mirrors(build_model(scene))  # the float64 mirror's pins stay still
     simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
     out, authored = Usd.Stage.Open(str(tmp_path / "out.usdc")), Usd.Stage.Open(str(source))
@@ -203,7 +205,7 @@ def test_a_pin_animation_subsampled_keeps_its_positions_at_the_coarser_boundarie
         angle = 0.1 * k
         matrices[k, :2, :2] = [[np.cos(angle), np.sin(angle)], [-np.sin(angle), np.cos(angle)]]  # row vectors
         matrices[k, 3, 0] = 0.5 * k
-    animation = PinAnimation(local, matrices, meters_per_unit=0.01)
+    animation = PinAnimation(local, matrices, meters_per_unit=0.01, substeps=4)
     assert animation.substeps == 4
     halfway = animation.positions([2])[0]
     expected = (0.5 * (local[0] + local[1])) @ matrices[2, :3, :3] + matrices[2, 3, :3]

@@ -383,7 +383,7 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
     points_animate = attribute.GetNumTimeSamples() > 1
     if not points_animate and not _transform_might_vary(reader.prim):
         return None
-    frames = [local_points[pinned]] * len(time_codes)
+    frames = [local_points[pinned]]  # one frame where only the transform moves them
     if points_animate:
         frames = []
         for time in time_codes:
@@ -404,7 +404,12 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
 
     if not moves(local_frames) and not moves(matrices):
         return None
-    return PinAnimation(local_frames, matrices, meters_per_unit)
+    if not moves(local_frames):
+        local_frames = local_frames[:1]
+    as_float32 = local_frames.astype(np.float32)
+    if np.array_equal(as_float32, local_frames):  # authored point3f: half the memory, the same values
+        local_frames = as_float32
+    return PinAnimation(local_frames, matrices, meters_per_unit, (len(pose_times) - 1) // (len(time_codes) - 1))
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,

@@ -53,34 +53,36 @@ def started_inside_warning(count: int, collider_path: str) -> str:
 @dataclass
 class PinAnimation:
     """Where a cloth's pinned points are at every substep boundary of the run, kept small: the
-    points at each frame in the prim's space (``local_frames`` (F, p, 3), stage units; linear
-    between frames, as USD interpolates samples at frames) and the prim's world-from-local
-    matrix at every boundary (``world_from_local`` (K, 4, 4), row-vector convention, K - 1 a
-    whole number of substeps a frame times F - 1)."""
+    points in the prim's space at each frame (``local_frames`` (F, p, 3), stage units, linear
+    between frames, as USD interpolates samples at frames; one frame, F = 1, where only the
+    transform moves them; float32 where that holds them exactly, as authored point3f values
+    are) and the prim's world-from-local matrix at every boundary (``world_from_local``
+    (K, 4, 4), row-vector convention, ``substeps`` boundaries a frame)."""
 
     local_frames: np.ndarray
     world_from_local: np.ndarray
     meters_per_unit: float
-
-    @property
-    def substeps(self) -> int:
-        """Substep boundaries a frame that ``world_from_local`` holds."""
-        return (len(self.world_from_local) - 1) // (len(self.local_frames) - 1)
+    substeps: int
 
     def positions(self, poses) -> np.ndarray:
         """World positions [m] (len(poses), p, 3) of the pinned points at boundaries ``poses``
         (indices into ``world_from_local``; past the last, the last)."""
         poses = np.minimum(np.asarray(poses, dtype=np.int64), len(self.world_from_local) - 1)
-        frame = np.minimum(poses // self.substeps, len(self.local_frames) - 2)
-        along = ((poses - frame * self.substeps) / self.substeps)[:, None, None]
-        first, then = self.local_frames[frame], self.local_frames[frame + 1]
-        local = first + along * (then - first)  # exact where the two frames agree
+        if len(self.local_frames) == 1:
+            local = np.broadcast_to(self.local_frames[0].astype(np.float64), (len(poses),) + self.local_frames.shape[1:])
+        else:
+            frame = np.minimum(poses // self.substeps, len(self.local_frames) - 2)
+            along = ((poses - frame * self.substeps) / self.substeps)[:, None, None]
+            first = self.local_frames[frame].astype(np.float64)
+            then = self.local_frames[frame + 1].astype(np.float64)
+            local = first + along * (then - first)  # exact where the two frames agree
         matrices = self.world_from_local[poses]
         return (np.einsum("kpi,kij->kpj", local, matrices[:, :3, :3]) + matrices[:, None, 3, :3]) * self.meters_per_unit
 
     def subsampled(self, stride: int) -> PinAnimation:
         """The same animation at every ``stride``-th substep boundary (fewer substeps a frame)."""
-        return PinAnimation(self.local_frames, self.world_from_local[::stride], self.meters_per_unit)
+        return PinAnimation(self.local_frames, self.world_from_local[::stride], self.meters_per_unit,
+                            self.substeps // stride)
 
 
 @dataclass
