@@ -21,7 +21,7 @@ class SkinnedMesh:
     def local_points(self, rest_points, times, world_from_local: np.ndarray) -> np.ndarray:
         """The skinned points (len(times), n, 3) at each of ``times``, in the mesh's own space
         [stage units], from its ``rest_points`` (its authored points): its blend shapes at their
-        animated weights added (``_with_blend_shapes``), skinned into the skeleton's space,
+        animated weights added (``_BlendShapes``), skinned into the skeleton's space,
         carried to world by the skeleton's transform, and back into the mesh's space by the
         inverse of its ``world_from_local`` (K, 4, 4, row-vector convention) at those times, as
         UsdSkel's BakeSkinning writes them."""
