@@ -566,6 +566,19 @@ def test_a_cloth_whose_panels_meet_on_points_of_their_own_is_read_with_a_warning
                             "in the DCC where they are one seam"]
 
 
+@pytest.mark.parametrize("pinned", [False, True])
+def test_points_on_no_face_are_read_with_a_warning_unless_pinned(tmp_path, pinned):
+    # A quad and two points on no face (a modelling leftover): unpinned, they would fall forever.
+    stage = new_stage(tmp_path / "s.usda")
+    points = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (5, 5, 5), (6, 6, 6)]
+    add_mesh(stage, "/Cloth", points, [4], [0, 1, 2, 3], **({"pinnedPoints": [4, 5]} if pinned else {}))
+    stage.GetRootLayer().Save()
+    warnings = read_stage(tmp_path / "s.usda").warnings
+    expected = ["/Cloth: 2 of its points are on no face (point 4 first), so they fall as free points of the "
+                "cloth's mean mass; delete them in the DCC, or pin them"]
+    assert warnings == ([] if pinned else expected)
+
+
 def test_a_cloth_marked_as_a_collider_too_is_cloth_with_a_warning(tmp_path):
     stage = new_stage(tmp_path / "s.usda")
     add_grid_cloth(stage).GetPrim().ApplyAPI("ClothColliderAPI")

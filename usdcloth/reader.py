@@ -478,16 +478,23 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
          cloth.attachment_translations) = attachment
     if cloth.self_collision:
         _warn_of_a_thick_self_collision(cloth, warnings)
-    _warn_of_unwelded_points(reader.path, local_points, triangles, warnings)
+    _warn_of_loose_points(reader.path, local_points, triangles, pinned, warnings)
     return cloth
 
 
-def _warn_of_unwelded_points(path: str, points: np.ndarray, triangles: np.ndarray, warnings: list[str]) -> None:
-    """Warn where a cloth's faces use two points at exactly one position: they share no edge, so
-    the cloth is in pieces there and its panels come apart (a seam left unwelded, as an export
-    that splits points at UV seams or a set of panels combined into one mesh leaves it)."""
+def _warn_of_loose_points(path: str, points: np.ndarray, triangles: np.ndarray, pinned: np.ndarray,
+                          warnings: list[str]) -> None:
+    """Warn where a cloth's points are on no face (hole faces left out) and not pinned: they
+    fall as free points, taking the extent with them (leftovers of modelling). And where its
+    faces use two points at exactly one position: they share no edge, so the cloth is in pieces
+    there and its panels come apart (a seam left unwelded, as an export that splits points at UV
+    seams or a set of panels combined into one mesh leaves it)."""
     used = np.zeros(len(points), dtype=bool)
     used[triangles.ravel()] = True
+    loose = np.flatnonzero(~used & ~np.isin(np.arange(len(points)), pinned))
+    if loose.size:
+        warnings.append(f"{path}: {loose.size} of its points are on no face (point {loose[0]} first), so they fall as "
+                        "free points of the cloth's mean mass; delete them in the DCC, or pin them")
     first = first_at_each_position(points)
     unwelded = np.flatnonzero(used & used[first] & (first != np.arange(len(points))))
     if unwelded.size:
