@@ -4,7 +4,8 @@ against the usdcloth executable, and reports what the evaluated meshes and the c
 then runs once more with the sphere moved onto the plane, whose warning Blender prints, and
 once with the plane's location keyframed, whose pinned edge follows it, and the sphere
 deformed by an animated shape key, which the export bakes into its points; and once with a
-Subdivision Surface on the plane, which applies to the simulated mesh.
+Subdivision Surface on the plane, which applies to the simulated mesh, and one on the sphere,
+which collides as drawn.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -116,12 +117,19 @@ for frame in (1, 3):
 # simulated, and the modifier subdivides the cached mesh, after the cache in the stack.
 subdivision = plane.modifiers.new("Subdivision", "SUBSURF")
 subdivision.levels = subdivision.render_levels = 1
+# and one on the sphere, a collider, which collides as Blender draws it: subdivided
+sphere_points = len(sphere.data.vertices)
+sphere_subdivision = sphere.modifiers.new("Subdivision", "SUBSURF")
+sphere_subdivision.levels = sphere_subdivision.render_levels = 1
 fifth = bpy.ops.usdcloth.simulate()
 fifth_stack = [m.name for m in plane.modifiers]
 fifth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
 fifth_stage = Usd.Stage.Open(os.path.join(cache_folder, fifth_input))
 exported_cloth = next(prim for prim in fifth_stage.Traverse() if prim.HasAttribute("cloth:density"))
 exported_cloth_points = len(UsdGeom.Mesh(exported_cloth).GetPointsAttr().Get())
+exported_collider = UsdGeom.Mesh(next(p for p in fifth_stage.Traverse() if p.HasAttribute("cloth:collider:friction")))
+exported_sphere_points = len(exported_collider.GetPointsAttr().Get(1))
+exported_sphere_scheme = str(exported_collider.GetSubdivisionSchemeAttr().Get())
 scene.frame_set(3)
 subdivided_points = len(plane.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
 with open(report_path, "w") as handle:
@@ -129,6 +137,8 @@ with open(report_path, "w") as handle:
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
                "fifth": sorted(fifth), "fifth_stack": fifth_stack, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
+               "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
+               "exported_sphere_scheme": exported_sphere_scheme,
                "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,

@@ -240,10 +240,12 @@ def export_scene(scene, path: str):
     try:
         for modifier in caches:
             modifier.show_viewport = modifier.show_render = False
-        # Armatures and shape keys baked into each frame's points (not UsdSkel skeletons and blend
-        # shapes): the mesh as Blender draws it, modifiers and all, is what collides and what pins follow.
+        # Armatures, shape keys and a last Subdivision Surface baked into each frame's points (not
+        # UsdSkel skeletons and blend shapes, nor a cage marked catmullClark, which would collide as
+        # its cage): the mesh as Blender draws it, modifiers and all, is what collides and what pins follow.
         bpy.ops.wm.usd_export(filepath=path, export_animation=True, export_custom_properties=True,
-                              selected_objects_only=False, export_armatures=False, export_shapekeys=False)
+                              selected_objects_only=False, export_armatures=False, export_shapekeys=False,
+                              export_subdivision="TESSELLATE")
     finally:
         UsdClothExportHook.active = False
         for modifier, (viewport, render) in zip(caches, shown):
