@@ -81,6 +81,7 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert data["exported_cloth_points"] == data["cage_points"] == 256 and data["subdivided_points"] == 31 * 31
     # Its sphere's Subdivision Surface is baked into the collider's points (not its cage marked catmullClark).
     assert data["exported_sphere_points"] > 3 * data["sphere_points"] and data["exported_sphere_scheme"] == "none"
+    assert data["exported_materials"] == 0  # its material left out of the export
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

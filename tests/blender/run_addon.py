@@ -121,6 +121,8 @@ subdivision.levels = subdivision.render_levels = 1
 sphere_points = len(sphere.data.vertices)
 sphere_subdivision = sphere.modifiers.new("Subdivision", "SUBSURF")
 sphere_subdivision.levels = sphere_subdivision.render_levels = 1
+# and a material on the sphere, which the export leaves out (the simulation does not read it)
+sphere.data.materials.append(bpy.data.materials.new("Painted"))
 fifth = bpy.ops.usdcloth.simulate()
 fifth_stack = [m.name for m in plane.modifiers]
 fifth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
@@ -130,6 +132,7 @@ exported_cloth_points = len(UsdGeom.Mesh(exported_cloth).GetPointsAttr().Get())
 exported_collider = UsdGeom.Mesh(next(p for p in fifth_stage.Traverse() if p.HasAttribute("cloth:collider:friction")))
 exported_sphere_points = len(exported_collider.GetPointsAttr().Get(1))
 exported_sphere_scheme = str(exported_collider.GetSubdivisionSchemeAttr().Get())
+exported_materials = sum(1 for prim in fifth_stage.Traverse() if prim.GetTypeName() == "Material")
 scene.frame_set(3)
 subdivided_points = len(plane.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
 with open(report_path, "w") as handle:
@@ -138,7 +141,7 @@ with open(report_path, "w") as handle:
                "fifth": sorted(fifth), "fifth_stack": fifth_stack, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
-               "exported_sphere_scheme": exported_sphere_scheme,
+               "exported_sphere_scheme": exported_sphere_scheme, "exported_materials": exported_materials,
                "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,

@@ -243,9 +243,13 @@ def export_scene(scene, path: str):
         # Armatures, shape keys and a last Subdivision Surface baked into each frame's points (not
         # UsdSkel skeletons and blend shapes, nor a cage marked catmullClark, which would collide as
         # its cage): the mesh as Blender draws it, modifiers and all, is what collides and what pins follow.
+        # Nothing the simulation does not read: no materials (whose textures each run would copy
+        # beside the cache), lights, cameras, volumes, curves or point clouds.
         bpy.ops.wm.usd_export(filepath=path, export_animation=True, export_custom_properties=True,
                               selected_objects_only=False, export_armatures=False, export_shapekeys=False,
-                              export_subdivision="TESSELLATE")
+                              export_subdivision="TESSELLATE", export_materials=False, export_lights=False,
+                              export_cameras=False, export_volumes=False, export_curves=False,
+                              export_points=False)
     finally:
         UsdClothExportHook.active = False
         for modifier, (viewport, render) in zip(caches, shown):
