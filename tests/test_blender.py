@@ -82,6 +82,8 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # Its sphere's Subdivision Surface is baked into the collider's points (not its cage marked catmullClark).
     assert data["exported_sphere_points"] > 3 * data["sphere_points"] and data["exported_sphere_scheme"] == "none"
     assert data["exported_materials"] == 0  # its material left out of the export
+    # Hidden from renders, as a proxy collider is, the sphere is exported (and hidden again after).
+    assert data["colliders_exported"] == 1 and data["sphere_still_hidden"] is True
 
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):

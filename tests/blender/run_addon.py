@@ -121,15 +121,19 @@ subdivision.levels = subdivision.render_levels = 1
 sphere_points = len(sphere.data.vertices)
 sphere_subdivision = sphere.modifiers.new("Subdivision", "SUBSURF")
 sphere_subdivision.levels = sphere_subdivision.render_levels = 1
-# and a material on the sphere, which the export leaves out (the simulation does not read it)
+# and a material on the sphere, which the export leaves out (the simulation does not read it); and
+# the sphere hidden from renders, as a proxy collider is, which is exported all the same
 sphere.data.materials.append(bpy.data.materials.new("Painted"))
+sphere.hide_render = True
 fifth = bpy.ops.usdcloth.simulate()
+sphere_still_hidden = sphere.hide_render
 fifth_stack = [m.name for m in plane.modifiers]
 fifth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
 fifth_stage = Usd.Stage.Open(os.path.join(cache_folder, fifth_input))
 exported_cloth = next(prim for prim in fifth_stage.Traverse() if prim.HasAttribute("cloth:density"))
 exported_cloth_points = len(UsdGeom.Mesh(exported_cloth).GetPointsAttr().Get())
-exported_collider = UsdGeom.Mesh(next(p for p in fifth_stage.Traverse() if p.HasAttribute("cloth:collider:friction")))
+colliders_exported = [p for p in fifth_stage.Traverse() if p.HasAttribute("cloth:collider:friction")]
+exported_collider = UsdGeom.Mesh(colliders_exported[0])
 exported_sphere_points = len(exported_collider.GetPointsAttr().Get(1))
 exported_sphere_scheme = str(exported_collider.GetSubdivisionSchemeAttr().Get())
 exported_materials = sum(1 for prim in fifth_stage.Traverse() if prim.GetTypeName() == "Material")
@@ -142,6 +146,7 @@ with open(report_path, "w") as handle:
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
                "exported_sphere_scheme": exported_sphere_scheme, "exported_materials": exported_materials,
+               "colliders_exported": len(colliders_exported), "sphere_still_hidden": sphere_still_hidden,
                "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":
                caches_after_second_run[0], "cache_files_after_second_run": caches_after_second_run[1],
                "object_path": object_path, "output": output, "pinned": edge,

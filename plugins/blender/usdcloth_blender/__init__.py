@@ -237,7 +237,12 @@ def export_scene(scene, path: str):
     caches = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
     caches += [m for o in cloth_objects(scene) for m in after_the_simulation(o)]
     shown = [(m.show_viewport, m.show_render) for m in caches]
+    # Marked objects hidden from renders (a proxy collider, most often) are exported all the same:
+    # the export takes what renders, and would leave them out.
+    unhidden = [o for o in scene.objects if o.usdcloth.role != "NONE" and o.hide_render]
     try:
+        for obj in unhidden:
+            obj.hide_render = False
         for modifier in caches:
             modifier.show_viewport = modifier.show_render = False
         # Armatures, shape keys and a last Subdivision Surface baked into each frame's points (not
@@ -254,6 +259,8 @@ def export_scene(scene, path: str):
         UsdClothExportHook.active = False
         for modifier, (viewport, render) in zip(caches, shown):
             modifier.show_viewport, modifier.show_render = viewport, render
+        for obj in unhidden:
+            obj.hide_render = True
 
 
 # How ``usdcloth simulate`` starts a warning line on stderr.
