@@ -74,11 +74,13 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # Its sphere's shape key reaches the stage as time-sampled points (a deforming collider), not
     # as a UsdSkel blend shape, which the reader would not apply.
     assert data["sphere_point_samples"] == 3 and data["sphere_skel_bound"] is False
-    # The fifth run's Subdivision Surface applies to the simulated mesh: the plane's own 16 x 16
-    # points are exported and simulated, the cache sits before the modifier, which subdivides it
-    # (one level: 31 x 31 points).
-    assert data["fifth"] == ["FINISHED"] and data["fifth_stack"] == ["usdcloth", "Subdivision"]
-    assert data["exported_cloth_points"] == data["cage_points"] == 256 and data["subdivided_points"] == 31 * 31
+    # The fifth run's Mirror makes the mesh that is simulated: the plane and its copy beyond its
+    # right edge, 31 x 16 points (the 16 on the mirror line merged), the pinned edge's 16 + 15 of
+    # them pinned; its Subdivision Surface, last, applies to the simulated mesh: the cache sits
+    # before it, and it subdivides the 30 x 15 quads to 61 x 31 points.
+    assert data["fifth"] == ["FINISHED"] and data["fifth_stack"] == ["Mirror", "usdcloth", "Subdivision"]
+    assert data["cage_points"] == 256 and data["exported_cloth_points"] == 31 * 16 and data["exported_pins"] == 31
+    assert data["subdivided_points"] == 61 * 31
     # Its sphere's Subdivision Surface is baked into the collider's points (not its cage marked catmullClark).
     assert data["exported_sphere_points"] > 3 * data["sphere_points"] and data["exported_sphere_scheme"] == "none"
     assert data["exported_materials"] == 0  # its material left out of the export

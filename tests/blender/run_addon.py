@@ -4,8 +4,8 @@ against the usdcloth executable, and reports what the evaluated meshes and the c
 then runs once more with the sphere moved onto the plane, whose warning Blender prints, and
 once with the plane's location keyframed, whose pinned edge follows it, and the sphere
 deformed by an animated shape key, which the export bakes into its points; and once with a
-Subdivision Surface on the plane, which applies to the simulated mesh, and one on the sphere,
-which collides as drawn.
+Mirror and a Subdivision Surface on the plane (the mirrored plane simulated, then subdivided),
+and a Subdivision Surface on the sphere, which collides as drawn.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -113,8 +113,16 @@ for frame in (1, 3):
     scene.frame_set(frame)
     evaluated = plane.evaluated_get(bpy.context.evaluated_depsgraph_get())
     moved_world[frame] = [tuple(plane.matrix_world @ v.co) for v in evaluated.data.vertices]
-# A fifth run with a Subdivision Surface modifier on the plane: the plane's own 16 x 16 points are
-# simulated, and the modifier subdivides the cached mesh, after the cache in the stack.
+# A fifth run with a Mirror and then a Subdivision Surface on the plane: the mirror makes the mesh
+# that is simulated (the plane and its copy across x = 0.5 m, 2 x 16 x 16 points less the 16 merged
+# on the mirror line); the Subdivision Surface, last, subdivides the cached mesh, after the cache.
+mirror_line = bpy.data.objects.new("MirrorLine", None)  # an empty on the plane's right edge, moving with it
+scene.collection.objects.link(mirror_line)
+mirror_line.parent = plane
+mirror_line.location = (0.5, 0.0, 0.0)  # in the plane's frame
+mirror = plane.modifiers.new("Mirror", "MIRROR")
+mirror.use_mirror_merge = True
+mirror.mirror_object = mirror_line
 subdivision = plane.modifiers.new("Subdivision", "SUBSURF")
 subdivision.levels = subdivision.render_levels = 1
 # and one on the sphere, a collider, which collides as Blender draws it: subdivided
@@ -132,6 +140,7 @@ fifth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_
 fifth_stage = Usd.Stage.Open(os.path.join(cache_folder, fifth_input))
 exported_cloth = next(prim for prim in fifth_stage.Traverse() if prim.HasAttribute("cloth:density"))
 exported_cloth_points = len(UsdGeom.Mesh(exported_cloth).GetPointsAttr().Get())
+exported_pins = len(exported_cloth.GetAttribute("cloth:pinnedPoints").Get())
 colliders_exported = [p for p in fifth_stage.Traverse() if p.HasAttribute("cloth:collider:friction")]
 exported_collider = UsdGeom.Mesh(colliders_exported[0])
 exported_sphere_points = len(exported_collider.GetPointsAttr().Get(1))
@@ -145,6 +154,7 @@ with open(report_path, "w") as handle:
                "fifth": sorted(fifth), "fifth_stack": fifth_stack, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
+               "exported_pins": exported_pins,
                "exported_sphere_scheme": exported_sphere_scheme, "exported_materials": exported_materials,
                "colliders_exported": len(colliders_exported), "sphere_still_hidden": sphere_still_hidden,
                "sphere_skel_bound": sphere_skel_bound, "modifiers_after_second_run":

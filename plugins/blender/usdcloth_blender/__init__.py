@@ -141,7 +141,10 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:selfCollision", Sdf.ValueTypeNames.Bool, settings.self_collision)
                 group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
                 if group is not None:
-                    pinned = [v.index for v in obj.data.vertices
+                    # The points as exported: the mesh the modifiers before the simulation make (a
+                    # Mirror's copies carry the group), evaluated as the export evaluates it.
+                    mesh = obj.evaluated_get(export_context.get_depsgraph()).data
+                    pinned = [v.index for v in mesh.vertices
                               if any(g.group == group.index and g.weight > 0.5 for g in v.groups)]
                     author("cloth:pinnedPoints", Sdf.ValueTypeNames.IntArray, pinned)
             else:
@@ -192,22 +195,20 @@ def clear_cache(obj):
             bpy.data.batch_remove(ids=[cache])  # CacheFile collections have no remove()
 
 
-# Modifiers that keep a mesh's points and faces (they move the points, or edit data on them). On a
-# cloth object, what comes before the first other one (a Subdivision Surface, a Mirror, ...) is what
-# is simulated, as above Blender's own Cloth modifier; that one and those after it apply to the
-# simulated mesh, so the cache goes in before it.
-KEEPS_TOPOLOGY = {"ARMATURE", "CAST", "COLLISION", "CORRECTIVE_SMOOTH", "CURVE", "DATA_TRANSFER", "DISPLACE",
-                  "HOOK", "LAPLACIANDEFORM", "LAPLACIANSMOOTH", "LATTICE", "MESH_CACHE", "MESH_DEFORM",
-                  "NORMAL_EDIT", "SHRINKWRAP", "SIMPLE_DEFORM", "SMOOTH", "SURFACE_DEFORM", "UV_PROJECT",
-                  "UV_WARP", "VERTEX_WEIGHT_EDIT", "VERTEX_WEIGHT_MIX", "VERTEX_WEIGHT_PROXIMITY", "WARP", "WAVE",
-                  "WEIGHTED_NORMAL"}
+# Modifiers that finish a simulated mesh, as they sit below Blender's own Cloth modifier: a cloth
+# object's trailing run of them applies to the simulated mesh (the cache goes in before it); what
+# comes before (an Armature, a Mirror, Geometry Nodes) makes the mesh that is simulated.
+FINISHING = {"CORRECTIVE_SMOOTH", "EDGE_SPLIT", "LAPLACIANSMOOTH", "MULTIRES", "NORMAL_EDIT", "SMOOTH", "SOLIDIFY",
+             "SUBSURF", "WEIGHTED_NORMAL"}
 
 
 def after_the_simulation(obj) -> list:
-    """A cloth object's modifiers from its first one that changes the mesh's points or faces on
-    (KEEPS_TOPOLOGY), usdcloth's own cache aside: they apply to the simulated mesh."""
+    """A cloth object's trailing modifiers of the FINISHING kinds, usdcloth's own cache aside:
+    they apply to the simulated mesh."""
     stack = [m for m in obj.modifiers if m.name != MODIFIER_NAME]
-    first = next((k for k, m in enumerate(stack) if m.type not in KEEPS_TOPOLOGY), len(stack))
+    first = len(stack)
+    while first > 0 and stack[first - 1].type in FINISHING:
+        first -= 1
     return stack[first:]
 
 
