@@ -17,25 +17,10 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO / "tests"))
 
-from conftest import add_grid_cloth, add_skinned_mesh, new_stage  # noqa: E402  (registers the schema)
-from pxr import Gf, Usd, UsdGeom  # noqa: E402
+from conftest import skinned_platform_stage  # noqa: E402  (registers the schema)
+from pxr import Usd, UsdGeom  # noqa: E402
 
-from usdcloth.shapes import quad_grid  # noqa: E402
 from usdcloth.simulate import simulate  # noqa: E402
-
-
-def platform_stage(path: Path) -> Path:
-    stage = new_stage(path, frames=(1, 24))
-    points, counts, indices = quad_grid(3, 3, 2.0, 2.0)
-    platform = add_skinned_mesh(stage, "/Character", np.asarray(points) @ [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
-                                + [0, 1, 0], counts, indices, joint_translations={1: (0, 1, 0), 24: (0, 1.3, 0)},
-                                joint_rotations={1: 0.0})
-    platform.GetPrim().ApplyAPI("ClothColliderAPI")
-    cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.05, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    stage.GetRootLayer().Save()
-    return path
 
 
 def last_frame(path: Path) -> np.ndarray:
@@ -50,7 +35,7 @@ def main():
     parser.add_argument("--device", default="cuda")
     args = parser.parse_args()
     folder = Path(tempfile.mkdtemp())
-    source = platform_stage(folder / "in.usda")
+    source = skinned_platform_stage(folder / "in.usda")
     ends = {}
     for where in ("cpu", args.device):
         simulate(str(source), str(folder / f"{where}.usdc"), device=where)

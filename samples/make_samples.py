@@ -59,6 +59,18 @@ def new_stage(name: str, meters_per_unit: float, up_axis: str, frames: tuple[int
     return stage
 
 
+def define_mesh(stage, path: str, points, counts, indices):
+    """A polygon Mesh at ``path``: its points, faces, no subdivision and its extent."""
+    points = np.asarray(points, dtype=float)
+    mesh = UsdGeom.Mesh.Define(stage, path)
+    mesh.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
+    mesh.CreateFaceVertexCountsAttr([int(c) for c in counts])
+    mesh.CreateFaceVertexIndicesAttr([int(i) for i in indices])
+    mesh.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
+    mesh.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    return mesh
+
+
 def add_cloth(stage, path: str, columns: int, rows: int, width: float, height: float, pinned, **attributes):
     points, counts, indices = quad_grid(columns, rows, width, height)
     mesh = UsdGeom.Mesh.Define(stage, path)
@@ -216,12 +228,7 @@ def make_rock():
     UsdGeom.SetStageUpAxis(asset, "Y")
     UsdGeom.SetStageMetersPerUnit(asset, 1.0)
     points, counts, indices = lumpy_sphere(120, 50, 0.5, bumpiness=0.12)
-    rock = UsdGeom.Mesh.Define(asset, "/Rock")
-    rock.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(points.astype(np.float32)))
-    rock.CreateFaceVertexCountsAttr(counts.tolist())
-    rock.CreateFaceVertexIndicesAttr(indices.tolist())
-    rock.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    rock.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    rock = define_mesh(asset, "/Rock", points, counts, indices)
     asset.SetDefaultPrim(rock.GetPrim())
     asset.GetRootLayer().Save()
 
@@ -395,12 +402,7 @@ def make_crate():
                       "A 0.8 m cloth dropped onto a ball inside a closed crate, a box mesh read as a shell.")
     set_substeps(stage, 40)
     points, counts, indices = box_mesh((0.5, 0.3, 0.5))
-    crate = UsdGeom.Mesh.Define(stage, "/World/Crate")
-    crate.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
-    crate.CreateFaceVertexCountsAttr(counts.tolist())
-    crate.CreateFaceVertexIndicesAttr(indices.tolist())
-    crate.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    crate.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    crate = define_mesh(stage, "/World/Crate", points, counts, indices)
     crate.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))
     crate.GetPrim().ApplyAPI("ClothColliderAPI")
     crate.GetPrim().GetAttribute("cloth:collider:meshVolume").Set("shell")
@@ -436,12 +438,7 @@ def make_roof():
         z = np.linspace(-1.0, 1.0, 17)
         points = np.array([[u, corrugated_height(u), w] for w in z for u in x])
         quads = [[2 * r, 2 * r + 2, 2 * r + 3, 2 * r + 1] for r in range(16)]  # facing up
-        panel = UsdGeom.Mesh.Define(stage, f"/World/Roof/Panel{k}")
-        panel.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
-        panel.CreateFaceVertexCountsAttr([4] * 16)
-        panel.CreateFaceVertexIndicesAttr(np.ravel(quads).tolist())
-        panel.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-        panel.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+        panel = define_mesh(stage, f"/World/Roof/Panel{k}", points, [4] * 16, np.ravel(quads))
         panel.GetPrim().ApplyAPI("ClothColliderAPI")
         panel.GetPrim().GetAttribute("cloth:collider:friction").Set(0.4)
     add_dropped_cloth(stage, 32, 32, 1.0, 1.0, (0.0, 0.3, 0.0), density=0.15)
@@ -506,12 +503,7 @@ def make_arm():
     # The forearm: 1 m from the elbow along +x, 0.12 m thick, in its bind pose.
     points, counts, indices = box_mesh((0.5, 0.06, 0.06))
     points = points + [0.0, 1.0, 0.0]
-    forearm = UsdGeom.Mesh.Define(stage, "/World/Character/Forearm")
-    forearm.CreatePointsAttr([Gf.Vec3f(*p) for p in points])
-    forearm.CreateFaceVertexCountsAttr(counts.tolist())
-    forearm.CreateFaceVertexIndicesAttr(indices.tolist())
-    forearm.CreateSubdivisionSchemeAttr(UsdGeom.Tokens.none)
-    forearm.CreateExtentAttr([Gf.Vec3f(*points.min(axis=0)), Gf.Vec3f(*points.max(axis=0))])
+    forearm = define_mesh(stage, "/World/Character/Forearm", points, counts, indices)
     binding = UsdSkel.BindingAPI.Apply(forearm.GetPrim())
     binding.CreateSkeletonRel().SetTargets([skeleton.GetPath()])
     binding.CreateJointIndicesPrimvar(constant=True, elementSize=1).Set([1])

@@ -96,6 +96,22 @@ def add_skinned_mesh(stage, root: str, points, counts, indices, *, joint_transla
     return mesh
 
 
+def skinned_platform_stage(path: Path) -> Path:
+    """A 2 m platform skinned to the arm joint (``add_skinned_mesh``), which rises 0.3 m from 1 m
+    over frames 1 to 24, and a 0.5 m cloth of 6 x 6 points lying 5 cm above it."""
+    stage = new_stage(path, frames=(1, 24))
+    points, counts, indices = quad_grid(3, 3, 2.0, 2.0)
+    platform = add_skinned_mesh(stage, "/Character", np.asarray(points) @ [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+                                + [0, 1, 0], counts, indices, joint_translations={1: (0, 1, 0), 24: (0, 1.3, 0)},
+                                joint_rotations={1: 0.0})
+    platform.GetPrim().ApplyAPI("ClothColliderAPI")
+    cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.05, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    return path
+
+
 def swinging_cloth_stage(path: Path):
     """A stage in cm, frames 5..15, with a 5 x 5 cloth 40 cm wide under a group moved up 1 m,
     turned 30 degrees about y and lying horizontal, pinned at two corners of one edge: it

@@ -2,12 +2,11 @@
 
 import numpy as np
 import pytest
-from conftest import add_grid_cloth, add_skinned_mesh, new_stage
+from conftest import add_grid_cloth, add_skinned_mesh, new_stage, skinned_platform_stage
 from pxr import Gf, Usd, UsdGeom
 
 from usdcloth.errors import UsdClothError
 from usdcloth.reader import read_stage
-from usdcloth.shapes import quad_grid
 from usdcloth.simulate import simulate
 
 # A plank 1 m along +x from the arm joint at (0, 1, 0), 0.1 m tall: its bind pose.
@@ -43,17 +42,7 @@ def test_a_skinned_collider_reads_the_points_usdskel_draws_at_every_frame(tmp_pa
 def test_a_cloth_dropped_on_a_skinned_platform_rides_up_with_it(tmp_path):
     # A 2 m platform skinned to the arm, which rises 0.3 m over the run; the cloth dropped 5 cm
     # onto it lands and rides up, at its thickness above the platform, as the platform UsdSkel draws.
-    stage = new_stage(tmp_path / "in.usda", frames=(1, 24))
-    points, counts, indices = quad_grid(3, 3, 2.0, 2.0)
-    platform = add_skinned_mesh(stage, "/Character", np.asarray(points) @ [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
-                                + [0, 1, 0], counts, indices, joint_translations={1: (0, 1, 0), 24: (0, 1.3, 0)},
-                                joint_rotations={1: 0.0})
-    platform.GetPrim().ApplyAPI("ClothColliderAPI")
-    cloth = add_grid_cloth(stage, "/Cloth", 6, 6, size=0.5)
-    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.05, 0.0))
-    cloth.AddRotateXOp().Set(-90.0)
-    stage.GetRootLayer().Save()
-    simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
+    simulate(str(skinned_platform_stage(tmp_path / "in.usda")), str(tmp_path / "out.usdc"), device="cpu")
     out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
     mesh = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))
     matrix = np.array(mesh.ComputeLocalToWorldTransform(24)).reshape(4, 4)
