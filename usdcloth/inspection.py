@@ -51,9 +51,10 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
         form = _mesh_form(collider.mesh_points, collider.mesh_triangles, mesh_join_gap(collider, cloth_thickness),
                           collider.mesh_volume)
         dims = f"{len(collider.mesh_triangles)} triangles, {form}"
-    motion = " (deforming)" if collider.deforming else " (animated)" if collider.animated else ""
+    how = ["deforming"] if collider.deforming else ["animated"] if collider.animated else []
     if collider.skinned_by:
-        motion = f" ({motion[2:-1] + ', ' if motion else ''}skinned by UsdSkel's {collider.skinned_by})"
+        how.append(f"skinned by UsdSkel's {collider.skinned_by}")
+    motion = f" ({', '.join(how)})" if how else ""
     return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
 

@@ -583,7 +583,7 @@ def _skinned_frames(reader: _PrimReader, rest_points: np.ndarray, frame_times: n
     try:
         frames = skin.local_points(rest_points, frame_times, frame_matrices)
     except ValueError as exc:
-        raise reader.error(str(exc).split(": ", 1)[-1], "skel:skeleton") from None
+        raise reader.error(str(exc), "skel:skeleton") from None
     if not np.isfinite(frames).all():
         raise reader.error("its skinned points are NaN or infinite (its Skeleton's or SkelAnimation's transforms)",
                            "skel:skeleton")

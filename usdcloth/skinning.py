@@ -37,7 +37,7 @@ class SkinnedMesh:
                 shapes.add_to(points, code)
             transforms = self.skeleton.ComputeSkinningTransforms(code)
             if not self.skinning.ComputeSkinnedPoints(transforms, points, code):
-                raise ValueError(f"{self.prim.GetPath()}: UsdSkel could not skin its points at time {time:g}")
+                raise ValueError(f"UsdSkel could not skin its points at time {time:g}")
             skeleton_world = np.array(skeleton_xform.ComputeLocalToWorldTransform(code), dtype=np.float64)
             to_local = skeleton_world @ np.linalg.inv(mesh_world)  # row vectors: skeleton -> world -> mesh
             skinned = np.asarray(points, dtype=np.float64)
