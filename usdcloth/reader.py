@@ -386,12 +386,7 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
     frames = [local_points[pinned]]  # one frame where only the transform moves them
     if points_animate:
         frames = []
-        for time in time_codes:
-            points = attribute.Get(float(time))
-            points = np.asarray(points if points is not None else [], dtype=np.float64).reshape(-1, 3)
-            if len(points) != len(local_points):
-                raise reader.error(f"the point count changes at time {time:g} ({len(local_points)} -> {len(points)}); "
-                                   "a cloth needs a fixed topology", "points")
+        for time, points in _points_each_frame(reader, time_codes, "a cloth"):
             if not np.isfinite(points[pinned]).all():
                 raise reader.error(f"a pinned point is NaN or infinite at time {time:g}", "points")
             frames.append(points[pinned])
@@ -491,7 +486,9 @@ def _warn_of_loose_points(path: str, points: np.ndarray, triangles: np.ndarray, 
     seams or a set of panels combined into one mesh leaves it)."""
     used = np.zeros(len(points), dtype=bool)
     used[triangles.ravel()] = True
-    loose = np.flatnonzero(~used & ~np.isin(np.arange(len(points)), pinned))
+    unheld = ~used
+    unheld[pinned] = False
+    loose = np.flatnonzero(unheld)
     if loose.size:
         warnings.append(f"{path}: {loose.size} of its points are on no face (point {loose[0]} first), so they fall as "
                         "free points of the cloth's mean mass; delete them in the DCC, or pin them")
@@ -606,16 +603,30 @@ def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales
     if attribute.GetNumTimeSamples() < 2 and not scale_animates:
         return None
     frames = []
-    for time, scale in zip(frame_times, frame_scales):
-        points = attribute.Get(time)
-        points = np.asarray(points if points is not None else [], dtype=np.float64).reshape(-1, 3)
-        if len(frames) and len(points) != len(frames[0]):
-            raise reader.error(f"the point count changes at time {time:g} ({len(frames[0])} -> {len(points)}); "
-                               "a deforming collider needs a fixed topology", "points")
+    for (time, points), scale in zip(_points_each_frame(reader, frame_times, "a deforming collider"), frame_scales):
         if not np.isfinite(points).all():
             raise reader.error(f"NaN or infinite points at time {time:g}", "points")
         frames.append(points * scale)
     return np.stack(frames)
+
+
+def _points_each_frame(reader: _PrimReader, frame_times, what: str):
+    """(time, the mesh's points (n, 3) float64, stage units, its own space) at each of
+    ``frame_times``, as USD interpolates them; a point count other than the first frame's is
+    an error naming the time (``what``, "a deforming collider" or "a cloth", needs a fixed
+    topology)."""
+    from pxr import UsdGeom
+
+    attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
+    count = None
+    for time in frame_times:
+        points = attribute.Get(float(time))
+        points = np.asarray(points if points is not None else [], dtype=np.float64).reshape(-1, 3)
+        if count is not None and len(points) != count:
+            raise reader.error(f"the point count changes at time {time:g} ({count} -> {len(points)}); "
+                               f"{what} needs a fixed topology", "points")
+        count = len(points)
+        yield time, points
 
 
 def _at_frames(pose_values: np.ndarray, pose_times: np.ndarray, frame_times: np.ndarray) -> np.ndarray:
