@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .mesh_colliders import mesh_join_gap
 from .model import cross_rows
 
 # How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
@@ -211,10 +210,8 @@ class DeviceColliders:
                 self.mesh_face_gap_sides = array(np.concatenate(
                     [c.mesh_gap_sides if c.mesh_gap_sides is not None else np.zeros(len(c.mesh_pieces))
                      for c in self.meshes]).astype(np.int32), int)
-            # The widest gap a mesh's pieces were joined across [m] (``mesh_colliders.mesh_join_gap``).
-            thickest = float(np.max(model.particle_thickness, initial=0.0))
-            self.mesh_join_gap = array(np.array([mesh_join_gap(c, thickest) for c in self.meshes], dtype=np.float32),
-                                       float)
+            # The widest gap each mesh's pieces were joined across [m], as the model joined them.
+            self.mesh_join_gap = array(np.array([c.mesh_join_gap for c in self.meshes], dtype=np.float32), float)
             # Only a closed mesh has an inside for a point to start in (push_out_started_inside),
             # and how many points its first pass pushed out of each mesh (``started_inside``).
             self.has_closed_mesh = any(c.mesh_closed for c in self.meshes)

@@ -171,8 +171,8 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
         raise UsdClothError(f"{len(collider.mesh_triangles)} triangles, more than the {MESH_COLLIDER_TRIANGLES_MOST} "
                             "a mesh collider can have: split it into several meshes", prim=collider.path,
                             attribute="faceVertexCounts")
-    seamed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles,
-                                   gap=mesh_join_gap(collider, cloth_thickness))
+    gap = mesh_join_gap(collider, cloth_thickness)
+    seamed = oriented_across_seams(collider.mesh_points, collider.mesh_triangles, gap=gap)
     holes = collider.mesh_volume == "solid" and not seamed.closed
     closed = {"solid": True, "shell": False}.get(collider.mesh_volume, seamed.closed)
     triangles, gap_sides = seamed.triangles, seamed.gap_sides
@@ -183,4 +183,5 @@ def _with_mesh_facts(collider: Collider, cloth_thickness: float) -> Collider:
         swap = (triangles != seamed.triangles).any(axis=1)
         gap_sides = np.where(swap, (gap_sides & 2) | ((gap_sides & 1) << 2) | ((gap_sides >> 2) & 1), gap_sides)
     return replace(collider, mesh_closed=closed, mesh_holes=holes, mesh_triangles=triangles, mesh_pieces=seamed.pieces,
-                   mesh_welded_pieces=seamed.welded_pieces, mesh_gap_sides=gap_sides.astype(np.int32))
+                   mesh_welded_pieces=seamed.welded_pieces, mesh_gap_sides=gap_sides.astype(np.int32),
+                   mesh_join_gap=gap)

@@ -150,6 +150,8 @@ class Collider:
     # (T,) int32: bit k where a triangle's side from corner k to k + 1 runs along a gap its piece
     # was joined across (``mesh_topology.SeamedMesh.gap_sides``; ``build_model`` sets it).
     mesh_gap_sides: np.ndarray | None = None
+    # The gap [m] its pieces were joined across (``mesh_colliders.mesh_join_gap``; ``build_model`` sets it).
+    mesh_join_gap: float | None = None
     mesh_volume: str = "auto"  # cloth:collider:meshVolume: auto, solid or shell (MESH_VOLUMES)
     mesh_holes: bool = False  # a solid by mesh_volume whose edges are not all on two faces
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
