@@ -60,10 +60,19 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
 def _reflex_corner(corners: np.ndarray) -> np.ndarray:
     """For quads (Q, 4, 3) with a reflex corner, which corner turns most against the quad's
     normal (Q,): a simple quad has one, and both triangles of the diagonal from it lie inside."""
+    return np.argmin(_corner_turns(corners)[0], axis=1)
+
+
+def _corner_turns(corners: np.ndarray):
+    """For polygons of k corners each (F, k, 3): how each corner turns along the polygon's Newell
+    normal, (incoming x outgoing) . normal (F, k), negative at a reflex corner; and the squared
+    lengths it is made of, |incoming|^2 |outgoing|^2 |normal|^2 (F, k), to judge round-off by."""
     incoming = corners - np.roll(corners, 1, axis=1)
     outgoing = np.roll(incoming, -1, axis=1)
-    turn = (_cross(incoming, outgoing) * newell_normals(corners)[:, None, :]).sum(axis=-1)
-    return np.argmin(turn, axis=1)
+    normals = newell_normals(corners)[:, None, :]
+    turn = (_cross(incoming, outgoing) * normals).sum(axis=-1)
+    scale = (incoming * incoming).sum(-1) * (outgoing * outgoing).sum(-1) * (normals * normals).sum(-1)
+    return turn, scale
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -94,13 +103,8 @@ def concave_faces(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) -
         same_size = np.flatnonzero(counts == size)
         # In chunks that keep the temporaries in cache (1M quads: 2.4 -> 0.57 s on this machine).
         for faces in np.array_split(same_size, -(-same_size.size // _FACES_A_CHUNK)):
-            corners = points[indices[starts[faces][:, None] + np.arange(size)]]
-            incoming = corners - np.roll(corners, 1, axis=1)
-            outgoing = np.roll(incoming, -1, axis=1)
-            normals = newell_normals(corners)[:, None, :]
-            turn = (_cross(incoming, outgoing) * normals).sum(axis=-1)
+            turn, scale = _corner_turns(points[indices[starts[faces][:, None] + np.arange(size)]])
             # Reflex beyond round-off: turn < -1e-9 |incoming| |outgoing| |normal|, compared squared.
-            scale = (incoming * incoming).sum(-1) * (outgoing * outgoing).sum(-1) * (normals * normals).sum(-1)
             concave[faces] = ((turn < 0) & (turn * turn > 1e-18 * scale)).any(axis=1)
     return concave
 
