@@ -235,21 +235,22 @@ def export_scene(scene, path: str):
     cloth object without the modifiers that apply to the simulated mesh (``after_the_simulation``)."""
     UsdClothExportHook.active = True
     EXPORTED_PATHS.clear()
-    caches = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
-    caches += [m for o in cloth_objects(scene) for m in after_the_simulation(o)]
-    shown = [(m.show_viewport, m.show_render) for m in caches]
+    # Left out of the export: the caches of earlier runs, and what applies to the simulated mesh.
+    hidden = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
+    hidden += [m for o in cloth_objects(scene) for m in after_the_simulation(o)]
+    shown = [(m.show_viewport, m.show_render) for m in hidden]
     # Marked objects hidden from renders (a proxy collider, most often) are exported all the same:
     # the export takes what renders, and would leave them out.
     unhidden = [o for o in scene.objects if o.usdcloth.role != "NONE" and o.hide_render]
     try:
         for obj in unhidden:
             obj.hide_render = False
-        for modifier in caches:
+        for modifier in hidden:
             modifier.show_viewport = modifier.show_render = False
-        # Armatures, shape keys and a last Subdivision Surface baked into each frame's points (not
-        # UsdSkel skeletons and blend shapes, nor a cage marked catmullClark, which would collide as
-        # its cage): the mesh as Blender draws it, modifiers and all, is what collides and what pins follow.
-        # Nothing the simulation does not read: no materials (whose textures each run would copy
+        # Armatures, shape keys and a collider's last Subdivision Surface baked into each frame's
+        # points (not UsdSkel skeletons and blend shapes, nor a cage marked catmullClark, which would
+        # collide as its cage): the mesh as Blender draws it is what collides and what pins follow.
+        # And nothing the simulation does not read: no materials (whose textures each run would copy
         # beside the cache), lights, cameras, volumes, curves or point clouds.
         bpy.ops.wm.usd_export(filepath=path, export_animation=True, export_custom_properties=True,
                               selected_objects_only=False, export_armatures=False, export_shapekeys=False,
@@ -258,7 +259,7 @@ def export_scene(scene, path: str):
                               export_points=False)
     finally:
         UsdClothExportHook.active = False
-        for modifier, (viewport, render) in zip(caches, shown):
+        for modifier, (viewport, render) in zip(hidden, shown):
             modifier.show_viewport, modifier.show_render = viewport, render
         for obj in unhidden:
             obj.hide_render = True
