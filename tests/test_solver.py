@@ -432,28 +432,18 @@ def test_a_velocity_update_fused_with_the_next_prediction_moves_every_point_as_t
 
 def test_the_one_block_run_table_waits_once_a_colour_and_only_where_colours_end():
     # A barrier ends each non-empty colour (the next one may move the same points) and
-    # never sits between two runs of one colour, which share no moving point; with several
-    # blocks a substep, only the first block's between two colours it solves alone.
+    # never sits between two runs of one colour, which share no moving point.
     from usdcloth.bench import build_scene
     from usdcloth.model import build_model
 
-    model = build_model(build_scene("hanging", 64, 0, 10, 1))  # colours of 64 to 2,048 constraints
+    model = build_model(build_scene("hanging", 16, 0, 10, 1))
     solver = Solver(model, frame_dt=1 / 24, device="cpu", one_block=True)
     table = solver.run_table
     starts, counts, ends_colour = table.start.numpy(), table.count.numpy(), table.ends_colour.numpy()
     colours = np.flatnonzero(np.diff(model.colour_offsets) > 0)
-    assert (ends_colour > 0).sum() == len(colours)
+    assert ends_colour.sum() == len(colours)
     ends = starts + counts
-    assert set(ends[ends_colour > 0]) == set(model.colour_offsets[colours + 1])
-    # Only the first block waits (2) between two colours it solves alone (at most a block's
-    # threads' constraints each), and every block at the pass's end.
-    alone = table.first_block_alone.numpy()
-    sizes = np.diff(model.colour_offsets)[np.searchsorted(model.colour_offsets, starts, side="right") - 1]
-    assert np.array_equal(alone, (sizes <= 1024).astype(np.int32)) and 0 < alone.sum() < len(alone)
-    waits_alone = np.flatnonzero(ends_colour == 2)
-    assert len(waits_alone) > 0 and ends_colour[-1] == 1
-    assert alone[waits_alone].all() and alone[waits_alone + 1].all()
-    assert np.array_equal(ends_colour == 1, (ends_colour > 0) & ~((alone == 1) & np.append(alone[1:] == 1, False)))
+    assert set(ends[ends_colour == 1]) == set(model.colour_offsets[colours + 1])
 
 
 def test_one_block_is_chosen_for_small_colours_of_a_cloth_that_fits_on_cuda_only():

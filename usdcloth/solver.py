@@ -65,17 +65,14 @@ class Solver:
     the same sweep in another order, so not the same positions); off unless asked.
     ``prolong_coarse_levels`` (Gauss-Seidel) carries each coarse level of free cloth down to
     the finer points after its colours (``model.Prolongation``); off, only the levels'
-    representatives move (the measurements before it). ``substep_blocks`` (CUDA, with one
-    block a substep): that many blocks of one launch instead, a power of two, waiting for
-    each other where a colour ends (``one_block.all_threads_barrier``), the points in
-    global memory; the same positions as one block.
+    representatives move (the measurements before it).
     """
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int = 10, iterations: int = 1,
                  method: str = SolverMethod.GAUSS_SEIDEL, device: str | None = None, use_graph: bool = True,
                  block_dim: int = DEFAULT_BLOCK_DIM, record_lambdas: bool = False, one_block: bool | None = None,
                  contact_strain_limit: bool = False, fuse_small_runs: bool | None = None,
-                 tile_mesh_runs: bool | None = False, prolong_coarse_levels: bool = True, substep_blocks: int = 1):
+                 tile_mesh_runs: bool | None = False, prolong_coarse_levels: bool = True):
         wp = init_warp()
         self.wp = wp
         self.model = model
@@ -91,12 +88,6 @@ class Solver:
         plan = launch_plan(model, self.constraint_runs, method, self.device.is_cuda, one_block, fuse_small_runs,
                            tile_mesh_runs, prolong_coarse_levels)
         self.one_block, self.small_run_groups, self.tiles = plan.one_block, plan.groups, plan.tiles
-        self.substep_blocks = int(substep_blocks)
-        if self.substep_blocks < 1 or self.substep_blocks & (self.substep_blocks - 1):
-            raise ValueError(f"substep_blocks must be a power of two, not {substep_blocks}")
-        if self.substep_blocks > 1 and self.device.is_cuda and self.substep_blocks > self.device.sm_count:
-            raise ValueError(f"substep_blocks {substep_blocks} is more than the {self.device.sm_count} blocks "
-                             f"{self.device} runs at once: they would wait for each other for ever")
         # Level l of model.prolongation goes before run prolong_before[l].
         self.prolong_before = plan.prolong_before
         self._plan = plan
@@ -240,24 +231,10 @@ class Solver:
         table.length_start = array([run.length_start for run in runs], int)
         table.lambda_start = array([run.lambda_start for run in runs], int)
         table.alpha_tilde = array([run.compliance / (self.dt * self.dt) for run in runs], float)
-        offsets = self.model.colour_offsets
-        colour_size = np.diff(offsets)[np.searchsorted(offsets, [run.start for run in self.constraint_runs],
-                                                       side="right") - 1]
-        alone = colour_size <= one_block.THREADS
-        ends_colour = np.isin(ends, offsets).astype(np.int32)
-        # 2: the next run's colour is the first block's alone too (the last run's next is the pass's end).
-        ends_colour[:-1][(ends_colour[:-1] == 1) & alone[:-1] & alone[1:]] = 2
-        table.ends_colour = array(ends_colour, int)
-        table.first_block_alone = array(alone.astype(np.int32), int)
+        table.ends_colour = array(np.isin(ends, self.model.colour_offsets).astype(np.int32), int)
         self.run_table = table
         # CUDA: one full block; the CPU runs a block as one thread, which then does everything in order.
         self.one_block_threads = one_block.THREADS if self.device.is_cuda else 1
-        # Several blocks a substep: a count their barriers share and the points they share.
-        blocks = self.substep_blocks if self.device.is_cuda and self.one_block else 1
-        self.substep_threads = blocks * self.one_block_threads
-        self._barrier_count = self.wp.zeros(1 if blocks > 1 else 0, dtype=self.wp.uint32, device=self.device)
-        self._launch_points = self.wp.zeros(5 * one_block.SHARED_POINTS if blocks > 1 else 0, dtype=float,
-                                            device=self.device)
 
     def _allocate_tiles(self, array):
         """The ``TilePlan``'s arrays on the device (``solve_runs_in_tiles``)."""
@@ -495,14 +472,11 @@ class Solver:
         from .kernels import one_block
 
         m, s = self.device_model, self.state
-        several = self.substep_threads > self.one_block_threads
-        self.wp.launch(one_block.solve_substep_in_one_block, dim=self.substep_threads,
-                       inputs=[self.substep_threads, int(predict), int(update_velocities), self.iterations,
+        self.wp.launch(one_block.solve_substep_in_one_block, dim=self.one_block_threads,
+                       inputs=[self.one_block_threads, int(predict), int(update_velocities), self.iterations,
                                self.gravity, self.dt, 1.0 / self.dt, self.run_table, m.constraint_points,
                                m.constraint_rest_length, m.particle_anchor_distance, m.particle_inv_mass,
-                               m.particle_damping, self.prolongation_table, self._no_block_points,
-                               self.wp.uint64(self._launch_points.ptr if several else 0),
-                               self.wp.uint64(self._barrier_count.ptr if several else 0)],
+                               m.particle_damping, self.prolongation_table, self._no_block_points],
                        outputs=[s.constraint_lambda, s.particle_velocity, s.particle_position, s.particle_previous,
                                 s.particle_predicted, self._pass_start_position],
                        device=self.device, block_dim=self.one_block_threads)

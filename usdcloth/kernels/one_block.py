@@ -30,7 +30,7 @@ from .integrate import predict_point, update_point_velocity
 from .prolongation import ProlongationTable
 from ..tiles import TILE_POINTS
 
-THREADS = wp.constant(1024)  # one block's threads on CUDA: the most a block may have
+THREADS = 1024  # one block's threads on CUDA: the most a block may have
 # Points the block's shared memory holds, 20 B each: 8192 x 20 B = 160 KiB of the H100's
 # 227 KiB a block (dynamic shared memory, which Warp sets up for the tile below; the CPU
 # has 256 KiB for it).
@@ -51,10 +51,7 @@ class RunTable:
     group's arrays hold them so; the same as its first constraint unless tiles cut runs
     down), where its stored lengths start (-1: an attachment to an anchor, whose limits
     come from anchor distances) and its lambdas (-1: none), alpha~ = compliance / dt^2
-    [1/kg], where a colour ends with it (where the block waits: 1; 2 where this colour
-    and the next are ``first_block_alone``, so that only the first block need wait), and
-    1 where its colour holds at most THREADS constraints (which the first block of
-    several then solves alone: ``solve_runs``)."""
+    [1/kg], and 1 where a colour ends with it (where the block waits)."""
 
     start: wp.array(dtype=int)
     count: wp.array(dtype=int)
@@ -63,7 +60,6 @@ class RunTable:
     lambda_start: wp.array(dtype=int)
     alpha_tilde: wp.array(dtype=float)
     ends_colour: wp.array(dtype=int)
-    first_block_alone: wp.array(dtype=int)
 
 
 @wp.func_native("""
@@ -170,37 +166,6 @@ def block_barrier():
     ...
 
 
-@wp.func_native("""
-#if defined(__CUDA_ARCH__)
-__syncthreads();
-if (counter != 0) {
-    if (threadIdx.x == 0) {
-        unsigned int* count = (unsigned int*)(counter);
-        // The count only grows; every block passes every barrier, so this one ends where
-        // the count next reaches a multiple of the blocks (a power of two: exact at wrap-around).
-        // Arriving releases the block's writes (ordered before it by __syncthreads); seeing
-        // the others' arrivals acquires theirs.
-        unsigned int arrived;
-        asm volatile("atom.add.release.gpu.global.u32 %0, [%1], 1;" : "=r"(arrived) : "l"(count) : "memory");
-        arrived += 1u;
-        const unsigned int target = ((arrived + gridDim.x - 1u) / gridDim.x) * gridDim.x;
-        unsigned int seen;
-        do {
-            asm volatile("ld.acquire.gpu.global.u32 %0, [%1];" : "=r"(seen) : "l"(count) : "memory");
-        } while ((int)(seen - target) < 0);
-    }
-    __syncthreads();
-}
-#endif
-""")
-def all_threads_barrier(counter: wp.uint64):
-    """``block_barrier``, and with ``counter`` (the address of a uint32 that only barriers
-    touch, 0: none) every block of the launch waits here too, as CUDA's cooperative grid
-    sync does: each block adds one and waits for the others. Launch at most as many
-    blocks as the device holds at once, a power of two of them, or it never returns."""
-    ...
-
-
 @wp.func
 def xyz(point: wp.vec4):
     """The position of a (x, y, z, w) point."""
@@ -240,29 +205,22 @@ def solve_runs(
     constraint_rest_length: wp.array(dtype=float),
     cache: int,
     cache_count: int,
-    barrier: wp.uint64,
     constraint_lambda: wp.array(dtype=float),
 ):
     """Runs [run_begin, run_end) of ``runs`` on the block's ``points``, with a barrier after
-    each run that ends a colour (``all_threads_barrier(barrier)``). Constraint k's points, as places in ``points``, are
+    each run that ends a colour. Constraint k's points, as places in ``points``, are
     block_constraint_points[k - constraint_base], and its stored length
     constraint_rest_length[length_start + its place in the run]; or, with ``cache`` >= 0,
     both from the block's constraint cache ``cache`` floats into ``points``: cache_count
     pairs of ints, then their lengths (as ``solve_small_runs_in_one_block`` fills it), a
-    run's constraint t at place packed_start + t - constraint_base. With several blocks
-    (``barrier``), a run whose colour is ``first_block_alone`` goes to the first block's
-    threads alone: a barrier of the block instead of every block's between two such colours
-    (a drape's coarse levels: dozens of colours of a few constraints)."""
+    run's constraint t at place packed_start + t - constraint_base."""
     for run in range(run_begin, run_end):
         start = runs.start[run]
         count = runs.count[run]
         length_start = runs.length_start[run]
         lambda_start = runs.lambda_start[run]
         alpha_tilde = runs.alpha_tilde[run]
-        stride = thread_count
-        if barrier != wp.uint64(0) and runs.first_block_alone[run] != 0:
-            stride = THREADS  # lanes past the first block's start past the count
-        for t in range(lane, count, stride):
+        for t in range(lane, count, thread_count):
             k = int(0)
             ij = wp.vec2i()
             if cache >= 0:
@@ -280,9 +238,7 @@ def solve_runs(
             else:
                 signed_rest = constraint_rest_length[length_start + t]
             solve_pair_in_block(points, ij, signed_rest, alpha_tilde, lambda_start, t, constraint_lambda)
-        if runs.ends_colour[run] == 1:
-            all_threads_barrier(barrier)
-        elif runs.ends_colour[run] == 2:
+        if runs.ends_colour[run] != 0:
             block_barrier()
 
 
@@ -341,7 +297,6 @@ def solve_runs_carrying_levels_down(
     start_offset: int,
     block_point: wp.array(dtype=int),
     pass_start_position: wp.array(dtype=wp.vec3),
-    barrier: wp.uint64,
     constraint_lambda: wp.array(dtype=float),
 ):
     """``solve_runs`` over [run_begin, run_end), each level of ``prolongation`` (its points
@@ -352,16 +307,16 @@ def solve_runs_carrying_levels_down(
     for level in range(prolongation.before_run.shape[0]):
         end = prolongation.before_run[level]
         solve_runs(lane, thread_count, points, begin, end, runs, block_constraint_points, constraint_base,
-                   constraint_rest_length, cache, cache_count, barrier, constraint_lambda)
-        all_threads_barrier(barrier)
+                   constraint_rest_length, cache, cache_count, constraint_lambda)
+        block_barrier()
         for t in range(prolongation.level_start[level] + lane, prolongation.level_start[level + 1], thread_count):
             store_position(points, prolongation.point[t],
                            prolonged_point_in_block(points, prolongation, t, start_offset, block_point,
                                                     pass_start_position))
-        all_threads_barrier(barrier)
+        block_barrier()
         begin = end
     solve_runs(lane, thread_count, points, begin, run_end, runs, block_constraint_points, constraint_base,
-               constraint_rest_length, cache, cache_count, barrier, constraint_lambda)
+               constraint_rest_length, cache, cache_count, constraint_lambda)
 
 
 @wp.kernel(launch_bounds=(THREADS, 1))  # at most 64 registers a thread, so that 1024 fit on one SM
@@ -381,8 +336,6 @@ def solve_substep_in_one_block(
     particle_damping: wp.array(dtype=float),
     prolongation: ProlongationTable,
     no_block_points: wp.array(dtype=int),
-    launch_points: wp.uint64,
-    barrier: wp.uint64,
     constraint_lambda: wp.array(dtype=float),
     particle_velocity: wp.array(dtype=wp.vec3),
     particle_position: wp.array(dtype=wp.vec3),
@@ -398,15 +351,10 @@ def solve_substep_in_one_block(
     (``solve_runs_carrying_levels_down``; each pass's start kept in ``pass_start_position``,
     empty without levels), the positions back and ``update_velocities`` (1:
     ``update_point_velocity``; 0: left to the collision launches that follow). Launch
-    ``thread_count`` threads as one block; or, with ``barrier`` (``all_threads_barrier``),
-    as several blocks of THREADS, which then hold the points in global memory at
-    ``launch_points`` (5 * SHARED_POINTS floats, laid out as the block's) instead of each
-    block's own shared memory."""
+    ``thread_count`` threads as one block."""
     lane = wp.tid()
     point_count = particle_position.shape[0]
     points = block_points(wp.tile_empty(shape=SHARED_FLOATS, dtype=float, storage="shared"))
-    if barrier != wp.uint64(0):
-        points = launch_points
     has_anchor_distances = particle_anchor_distance.shape[0] > 0
     for i in range(lane, point_count, thread_count):
         if predict != 0:
@@ -417,7 +365,7 @@ def solve_substep_in_one_block(
             store_anchor_distance(points, i, particle_anchor_distance[i])
     for k in range(lane, constraint_lambda.shape[0], thread_count):
         constraint_lambda[k] = 0.0
-    all_threads_barrier(barrier)
+    block_barrier()
     # Where each pass began: after the points in shared memory where it fits (below the
     # anchor distances), else in global memory, whose reads cost a trip to L2 a corner.
     start_offset = int(-1)
@@ -430,10 +378,10 @@ def solve_substep_in_one_block(
                     store_pass_start(points, start_offset, i, xyz(load_point(points, i)))
                 else:
                     pass_start_position[i] = xyz(load_point(points, i))
-            all_threads_barrier(barrier)
+            block_barrier()
         solve_runs_carrying_levels_down(lane, thread_count, points, 0, runs.start.shape[0], runs, constraint_points,
                                         0, constraint_rest_length, -1, 0, prolongation, start_offset, no_block_points,
-                                        pass_start_position, barrier, constraint_lambda)
+                                        pass_start_position, constraint_lambda)
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
@@ -490,7 +438,7 @@ def solve_small_runs_in_one_block(
     block_barrier()
     solve_runs_carrying_levels_down(lane, thread_count, points, run_begin, run_end, runs, block_constraint_points,
                                     constraint_base, block_rest_length, cache, cache_count, prolongation, start_offset,
-                                    block_point, pass_start_position, wp.uint64(0), constraint_lambda)
+                                    block_point, pass_start_position, constraint_lambda)
     block_barrier()  # the last run may end inside a colour, whose rest a later launch solves
     for s in range(lane, point_count, thread_count):
         particle_position[block_point[s]] = xyz(load_point(points, s))
