@@ -150,6 +150,78 @@ def test_pinned_points_follow_the_animation_of_their_prim_and_its_points(tmp_pat
     assert 0.4 < pins[:, 1].mean() - hem[:, 1].mean() < 0.55  # hanging below the pins, as long as the cloth
 
 
+@pytest.mark.parametrize("moving_parent, deforming", [(True, False), (False, True), (True, True)],
+                         ids=["parent-moves", "points-animate", "both"])
+def test_a_cloth_starts_with_the_velocity_its_animation_has_at_the_start(tmp_path, moving_parent, deforming):
+    # The car drives along +x at 0.1 m a frame (2.4 m/s) and turns about +y at 3 degrees a frame
+    # (omega 72 deg/s); the cloth's points rise 0.5 m over 23 frames. At the start the rotation
+    # is the identity, so every point p moves at (2.4, 0, 0) + omega y x p + (0, 0.5 * 24 / 23, 0)
+    # m/s. The reader's difference over the first substep (1/240 s) is off that derivative by
+    # about omega^2 h |p| / 2 = 1.6e-3 m/s at the cloth's 0.5 m.
+    scene = read_stage(pinned_cloth_stage(tmp_path, moving_parent=moving_parent, deforming=deforming))
+    cloth = scene.cloths[0]
+    assert cloth.velocities_source == "animation"
+    omega = np.radians(3.0 * 24) if moving_parent else 0.0
+    p = cloth.points
+    expected = np.zeros_like(p)
+    expected[:, 0] += 2.4 if moving_parent else 0.0
+    expected += omega * np.stack([p[:, 2], np.zeros(len(p)), -p[:, 0]], axis=1)  # omega y x p
+    expected[:, 1] += 0.5 * 24 / 23 if deforming else 0.0
+    np.testing.assert_allclose(cloth.velocities, expected, atol=3e-3)
+    assert np.abs(cloth.velocities - expected).max() > 0 or not moving_parent  # a difference, not the derivative
+
+
+def test_a_cloth_starts_at_rest_where_nothing_animates_it_or_its_velocities_say_so(tmp_path):
+    # A still stage; a transform time-sampled to the same place at every frame; and the moving
+    # car with the cloth's velocities authored as zero, which win over its animation.
+    from pxr import Vt
+
+    assert read_stage(pinned_cloth_stage(tmp_path)).cloths[0].velocities_source == "none"
+    stage = Usd.Stage.Open(str(tmp_path / "in.usda"))
+    still = UsdGeom.Xform(stage.GetPrimAtPath("/Car")).AddTranslateOp()
+    for frame in (1, 12, 24):
+        still.Set(Gf.Vec3d(0.3, 0.0, 0.0), frame)
+    stage.GetRootLayer().Save()
+    cloth = read_stage(tmp_path / "in.usda").cloths[0]
+    assert cloth.velocities_source == "none" and not cloth.velocities.any()
+    (tmp_path / "moving").mkdir()
+    moving = pinned_cloth_stage(tmp_path / "moving", moving_parent=True)
+    stage = Usd.Stage.Open(str(moving))
+    UsdGeom.Mesh(stage.GetPrimAtPath("/Car/Flag")).CreateVelocitiesAttr(Vt.Vec3fArray(36))
+    stage.GetRootLayer().Save()
+    cloth = read_stage(moving).cloths[0]
+    assert cloth.velocities_source == "authored" and not cloth.velocities.any()
+
+
+@pytest.mark.parametrize("meters_per_unit", [1.0, 0.01])
+def test_a_pinned_cloth_on_a_prim_moving_at_5_m_per_s_from_the_start_is_not_yanked(tmp_path, meters_per_unit):
+    # A 0.75 x 0.75 m cloth pinned along its top edge under a prim that drives at 5 m/s from the
+    # first frame, undamped (damping acts on world velocity, as air drag, which would swing it
+    # back). Started at rest (its velocities authored as zero, as before the reader took them
+    # from the animation), the pins yank it to 5 m/s in one substep and it stretches by tens of
+    # percent; starting with the animation's velocity, it rides along as unstretched as the same
+    # cloth hanging from a prim that stands still.
+    from pxr import Vt
+
+    unit = 1.0 / meters_per_unit  # stage units a metre
+    strains = {}
+    for case in ("still", "at rest", "moving with it"):
+        path = tmp_path / f"{case.replace(' ', '_')}.usda"
+        stage = new_stage(path, meters_per_unit=meters_per_unit, frames=(1, 12))
+        drive = UsdGeom.Xform.Define(stage, "/Float").AddTranslateOp()
+        for frame in range(1, 13):
+            drive.Set(Gf.Vec3d(0.0 if case == "still" else 5.0 * unit * (frame - 1) / 24, 0.0, 0.0), frame)
+        cloth = add_grid_cloth(stage, "/Float/Banner", 16, 16, size=0.75 * unit,
+                               pinnedPoints=Vt.IntArray(list(range(240, 256))), damping=0.0)
+        if case == "at rest":
+            cloth.CreateVelocitiesAttr(Vt.Vec3fArray(256))
+        stage.GetRootLayer().Save()
+        speeds = np.linalg.norm(read_stage(path).cloths[0].velocities, axis=1)
+        np.testing.assert_allclose(speeds, 5.0 if case == "moving with it" else 0.0, rtol=1e-6)
+        strains[case] = simulate(str(path), str(tmp_path / f"{path.stem}.usdc"), device="cpu").max_strain
+    assert strains["still"] < 1e-4 and strains["moving with it"] < 1e-4 and strains["at rest"] > 0.1, strains
+
+
 def test_pins_of_a_prim_that_nothing_animates_stay_and_an_animation_that_misses_them_is_no_animation(tmp_path):
     from pxr import Vt
 

@@ -81,6 +81,15 @@ def _points_inside(collider: Collider, points: np.ndarray) -> int:
     return int(inside.numpy().sum())
 
 
+def _start_motion(cloth) -> str:
+    """How fast a cloth starts, and why, for its line ('' at rest)."""
+    speed = float(np.linalg.norm(cloth.velocities, axis=1).max()) if len(cloth.velocities) else 0.0
+    if speed == 0.0:
+        return ""
+    why = "its velocities" if cloth.velocities_source == "authored" else "moving with its animation"
+    return f"; starts at up to {speed:.3g} m/s ({why})"
+
+
 def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, bool]:
     """Return (report text, ok). ``ok`` is False when the stage has problems."""
     options = options or ReadOptions()
@@ -108,7 +117,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
-            + ("; self-collision" if cloth.self_collision else ""))
+            + ("; self-collision" if cloth.self_collision else "")
+            + _start_motion(cloth))
     lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:

@@ -368,6 +368,13 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     return attached, str(target.GetPath()), rotations, translations
 
 
+def _beyond_round_off(change: np.ndarray, magnitude: float) -> bool:
+    """Whether ``change`` (stage units) passes 4 float32 steps at ``magnitude``: USD
+    interpolates point3f values in float32, so an animation that stands still may move its
+    points by a few steps."""
+    return bool(change.size and np.abs(change).max() > 4 * float(np.spacing(np.float32(magnitude))))
+
+
 def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.ndarray, time_codes, pose_times,
                    meters_per_unit: float) -> PinAnimation | None:
     """Where a cloth's pinned points are over the run (``PinAnimation``), where their authored
@@ -394,8 +401,8 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
     _require_finite_transforms(matrices, pose_times, reader)
     local_frames = np.stack(frames)
 
-    def moves(values: np.ndarray) -> bool:  # beyond 4 float32 steps (USD interpolates float32 points in float32)
-        return np.abs(values - values[0]).max() > 4 * float(np.spacing(np.float32(np.abs(values).max())))
+    def moves(values: np.ndarray) -> bool:
+        return _beyond_round_off(values - values[0], np.abs(values).max())
 
     if not moves(local_frames) and not moves(matrices):
         return None
@@ -407,7 +414,43 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
     return PinAnimation(local_frames, matrices, meters_per_unit, (len(pose_times) - 1) // (len(time_codes) - 1))
 
 
-def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times,
+def _start_velocities(reader: _PrimReader, local_points: np.ndarray, start_matrix: np.ndarray, pose_times,
+                      meters_per_unit: float, time_codes_per_second: float) -> tuple[np.ndarray, str]:
+    """A cloth's world velocities [m/s] at the start and where they come from: its authored
+    ``velocities`` ("authored"); else, where its transform (or an ancestor's) or its points
+    animate, the motion that animation gives each point at the start ("animation"): its place
+    at the first substep boundary after the start (``pose_times[1]``, USD interpolating the
+    transform and the points) less its place at the start, over that time. So a cloth that
+    rides a moving prim (a banner pinned under a driving float, a garment on a running
+    character) starts moving with it, not at rest for its pins to yank; authored velocities
+    of zero start it at rest. Else zero ("none")."""
+    from pxr import UsdGeom
+
+    authored = UsdGeom.Mesh(reader.prim).GetVelocitiesAttr().Get(reader.time)
+    if authored is not None and len(authored) == len(local_points):
+        local_velocities = np.asarray(authored, dtype=np.float64).reshape(-1, 3)
+        if not np.isfinite(local_velocities).all():
+            raise reader.error("velocities are NaN or infinite", "velocities")
+        return local_velocities @ start_matrix[:3, :3] * meters_per_unit, "authored"
+    still = np.zeros_like(local_points)
+    points_animate = UsdGeom.Mesh(reader.prim).GetPointsAttr().GetNumTimeSamples() > 1
+    if len(pose_times) < 2 or not (points_animate or _transform_might_vary(reader.prim)):
+        return still, "none"
+    then = float(pose_times[1])
+    later_local = local_points
+    if points_animate:
+        (_, _), (_, later_local) = _points_each_frame(reader, [reader.time, then], "a cloth")
+    later_matrix = reader.worlds(reader.prim, np.array([then]))[0]
+    _require_finite_transforms(later_matrix[None], [then], reader)
+    start, later = _transform_points(local_points, start_matrix), _transform_points(later_local, later_matrix)
+    moved = later - start
+    if not _beyond_round_off(moved, max(np.abs(start).max(), np.abs(later).max())):
+        return still, "none"  # an animation that stands still, not a velocity
+    seconds = (then - float(pose_times[0])) / time_codes_per_second
+    return moved * meters_per_unit / seconds, "animation"
+
+
+def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times, time_codes_per_second: float,
                 warnings: list[str], prototype=None, self_collision: bool | None = None) -> ClothMesh:
     """Read a cloth prim (``prototype``: the (root, PointInstancer) pair whose prototype it is,
     ``_prototype_of``, if any: an error; ``self_collision``: over its cloth:selfCollision
@@ -437,13 +480,8 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     _require_finite_transforms(world_from_local, time_codes, reader)
     start_matrix = world_from_local[0]
     points = _transform_points(local_points, start_matrix) * meters_per_unit
-    velocities = np.zeros_like(points)
-    authored_velocities = UsdGeom.Mesh(reader.prim).GetVelocitiesAttr().Get(reader.time)
-    if authored_velocities is not None and len(authored_velocities) == len(points):
-        local_velocities = np.asarray(authored_velocities, dtype=np.float64).reshape(-1, 3)
-        if not np.isfinite(local_velocities).all():
-            raise reader.error("velocities are NaN or infinite", "velocities")
-        velocities = local_velocities @ start_matrix[:3, :3] * meters_per_unit
+    velocities, velocities_source = _start_velocities(reader, local_points, start_matrix, pose_times,
+                                                      meters_per_unit, time_codes_per_second)
 
     pinned = _point_indices(reader, "cloth:pinnedPoints", len(points))
     pin_animation = _pin_animation(reader, pinned, local_points, time_codes, pose_times, meters_per_unit)
@@ -453,6 +491,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         path=reader.path,
         points=points,
         velocities=velocities,
+        velocities_source=velocities_source,
         triangles=triangles,
         pinned_points=pinned,
         pin_animation=pin_animation,
@@ -1015,7 +1054,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     pose_times = frames[0] + np.arange((frames[1] - frames[0]) * pose_substeps + 1) / pose_substeps
     worlds = _WorldMatrices()
     cloths = [c for c in (attempt(lambda: _read_cloth(_PrimReader(path, prim, start, worlds), meters_per_unit,
-                                                      time_codes, pose_times, warnings,
+                                                      time_codes, pose_times, time_codes_per_second, warnings,
                                                       _prototype_of(prim, prototypes), options.self_collision))
                           for prim in cloth_prims) if c is not None]
     colliders = []

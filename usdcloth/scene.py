@@ -101,6 +101,9 @@ class ClothMesh:
     thickness: float  # [m]
     friction: float  # [-]
     self_collision: bool = False
+    # Where ``velocities`` come from: "authored" (the prim's velocities), "animation" (the motion
+    # its animated transform or points give it at the start) or "none" (zero).
+    velocities_source: str = "none"
     # Points that follow attachment_target rigidly, with the target's pose
     # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
     attached_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
