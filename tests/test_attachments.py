@@ -37,6 +37,37 @@ def test_attached_points_follow_their_animated_target_within_a_tenth_of_a_millim
     assert np.linalg.norm(free - world(out, "/Cape", 1)[:90], axis=1).min() > 5.0  # the rest was carried along
 
 
+def test_a_cloth_attached_to_a_moving_target_starts_riding_with_it(tmp_path):
+    # The rig turns about the world's y axis at 9 degrees a frame (omega 216 deg/s) and hops at
+    # 6 cm a frame (1.44 m/s) from the first frame: every cape point starts at
+    # omega y x p + (0, 1.44, 0) m/s, to the difference over a hundredth of a frame (about
+    # omega^2 h |p| / 2 = 4e-3 m/s at the cape's 1.4 m from the axis). Started so, the first
+    # frame stretches it 0.21%, against 3.03% from rest, where its attached row jerks it along.
+    source = cape_rig_stage(tmp_path)
+    cloth = read_stage(source).cloths[0]
+    assert cloth.velocities_source == "attachment"
+    p, omega = cloth.points, np.radians(9.0 * 24)
+    expected = omega * np.stack([p[:, 2], np.zeros(len(p)), -p[:, 0]], axis=1) + [0.0, 1.44, 0.0]
+    np.testing.assert_allclose(cloth.velocities, expected, atol=6e-3)
+    first = simulate(str(source), str(tmp_path / "out.usdc"), device="cpu").metrics[0].strain_max
+    stage = Usd.Stage.Open(str(source))
+    UsdGeom.Mesh(stage.GetPrimAtPath("/Cape")).CreateVelocitiesAttr([Gf.Vec3f(0.0)] * 100)
+    stage.GetRootLayer().Save()
+    assert read_stage(source).cloths[0].velocities_source == "authored"
+    from_rest = simulate(str(source), str(tmp_path / "rest.usdc"), device="cpu").metrics[0].strain_max
+    assert first < 0.005 < 0.02 < from_rest, (first, from_rest)
+
+
+def test_a_cloth_that_a_pin_holds_still_does_not_ride_with_its_attachment_target(tmp_path):
+    # A still pin holds part of the cloth where it is, so its attachment's motion is no motion
+    # of the whole cloth: it starts at rest.
+    stage = Usd.Stage.Open(str(cape_rig_stage(tmp_path)))
+    stage.GetPrimAtPath("/Cape").GetAttribute("cloth:pinnedPoints").Set([0])
+    stage.GetRootLayer().Save()
+    cloth = read_stage(tmp_path / "in.usda").cloths[0]
+    assert cloth.velocities_source == "none" and not cloth.velocities.any()
+
+
 def test_attached_points_without_a_target_are_an_error(tmp_path):
     with pytest.raises(UsdClothError, match=r"</Cape>\.cloth:attachmentTarget: .*exactly one target"):
         read_stage(cape_rig_stage(tmp_path, target=None))
@@ -156,8 +187,8 @@ def test_a_cloth_starts_with_the_velocity_its_animation_has_at_the_start(tmp_pat
     # The car drives along +x at 0.1 m a frame (2.4 m/s) and turns about +y at 3 degrees a frame
     # (omega 72 deg/s); the cloth's points rise 0.5 m over 23 frames. At the start the rotation
     # is the identity, so every point p moves at (2.4, 0, 0) + omega y x p + (0, 0.5 * 24 / 23, 0)
-    # m/s. The reader's difference over the first substep (1/240 s) is off that derivative by
-    # about omega^2 h |p| / 2 = 1.6e-3 m/s at the cloth's 0.5 m.
+    # m/s. The reader's difference over a hundredth of a frame (1/2400 s) is off that
+    # derivative by about omega^2 h |p| / 2 = 1.6e-4 m/s at the cloth's 0.5 m.
     scene = read_stage(pinned_cloth_stage(tmp_path, moving_parent=moving_parent, deforming=deforming))
     cloth = scene.cloths[0]
     assert cloth.velocities_source == "animation"
@@ -167,8 +198,12 @@ def test_a_cloth_starts_with_the_velocity_its_animation_has_at_the_start(tmp_pat
     expected[:, 0] += 2.4 if moving_parent else 0.0
     expected += omega * np.stack([p[:, 2], np.zeros(len(p)), -p[:, 0]], axis=1)  # omega y x p
     expected[:, 1] += 0.5 * 24 / 23 if deforming else 0.0
-    np.testing.assert_allclose(cloth.velocities, expected, atol=3e-3)
-    assert np.abs(cloth.velocities - expected).max() > 0 or not moving_parent  # a difference, not the derivative
+    np.testing.assert_allclose(cloth.velocities, expected, atol=4e-4)
+    # The same at any substeps: a finer run (refinement, a report's reference) starts the same.
+    from usdcloth.reader import ReadOptions
+
+    finer = read_stage(tmp_path / "in.usda", ReadOptions(substeps=40)).cloths[0]
+    assert np.array_equal(finer.velocities, cloth.velocities)
 
 
 def test_a_cloth_starts_at_rest_where_nothing_animates_it_or_its_velocities_say_so(tmp_path):

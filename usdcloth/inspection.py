@@ -86,7 +86,8 @@ def _start_motion(cloth) -> str:
     speed = float(np.linalg.norm(cloth.velocities, axis=1).max()) if len(cloth.velocities) else 0.0
     if speed == 0.0:
         return ""
-    why = "its velocities" if cloth.velocities_source == "authored" else "moving with its animation"
+    why = {"authored": "its velocities", "animation": "moving with its animation",
+           "attachment": f"riding with {cloth.attachment_target}"}[cloth.velocities_source]
     return f"; starts at up to {speed:.3g} m/s ({why})"
 
 

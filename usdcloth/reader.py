@@ -414,16 +414,24 @@ def _pin_animation(reader: _PrimReader, pinned: np.ndarray, local_points: np.nda
     return PinAnimation(local_frames, matrices, meters_per_unit, (len(pose_times) - 1) // (len(time_codes) - 1))
 
 
-def _start_velocities(reader: _PrimReader, local_points: np.ndarray, start_matrix: np.ndarray, pose_times,
+# How far past the start a cloth's starting velocity is read from its animation [frames]: a
+# forward difference, the same at any substeps (a finer run, or a report's reference, starts
+# the same); over a hundredth of a frame a turn of 216 deg/s is off its derivative by
+# omega^2 h r / 2 = 4 mm/s at 1.4 m, and USD's float32 interpolation of points by 1e-3 of
+# a motion of 0.05 m/s at 1 m.
+START_VELOCITY_FRAMES = 0.01
+
+
+def _start_velocities(reader: _PrimReader, local_points: np.ndarray, start_matrix: np.ndarray,
                       meters_per_unit: float, time_codes_per_second: float) -> tuple[np.ndarray, str]:
     """A cloth's world velocities [m/s] at the start and where they come from: its authored
     ``velocities`` ("authored"); else, where its transform (or an ancestor's) or its points
     animate, the motion that animation gives each point at the start ("animation"): its place
-    at the first substep boundary after the start (``pose_times[1]``, USD interpolating the
-    transform and the points) less its place at the start, over that time. So a cloth that
-    rides a moving prim (a banner pinned under a driving float, a garment on a running
-    character) starts moving with it, not at rest for its pins to yank; authored velocities
-    of zero start it at rest. Else zero ("none")."""
+    START_VELOCITY_FRAMES after the start (USD interpolating the transform and the points)
+    less its place at the start, over that time. So a cloth that rides a moving prim (a banner
+    pinned under a driving float, a garment on a running character) starts moving with it,
+    not at rest for its pins to yank; authored velocities of zero start it at rest. Else zero
+    ("none")."""
     from pxr import UsdGeom
 
     authored = UsdGeom.Mesh(reader.prim).GetVelocitiesAttr().Get(reader.time)
@@ -434,9 +442,9 @@ def _start_velocities(reader: _PrimReader, local_points: np.ndarray, start_matri
         return local_velocities @ start_matrix[:3, :3] * meters_per_unit, "authored"
     still = np.zeros_like(local_points)
     points_animate = UsdGeom.Mesh(reader.prim).GetPointsAttr().GetNumTimeSamples() > 1
-    if len(pose_times) < 2 or not (points_animate or _transform_might_vary(reader.prim)):
+    if not (points_animate or _transform_might_vary(reader.prim)):
         return still, "none"
-    then = float(pose_times[1])
+    then = float(reader.time) + START_VELOCITY_FRAMES
     later_local = local_points
     if points_animate:
         (_, _), (_, later_local) = _points_each_frame(reader, [reader.time, then], "a cloth")
@@ -446,8 +454,30 @@ def _start_velocities(reader: _PrimReader, local_points: np.ndarray, start_matri
     moved = later - start
     if not _beyond_round_off(moved, max(np.abs(start).max(), np.abs(later).max())):
         return still, "none"  # an animation that stands still, not a velocity
-    seconds = (then - float(pose_times[0])) / time_codes_per_second
-    return moved * meters_per_unit / seconds, "animation"
+    return moved * meters_per_unit * time_codes_per_second / START_VELOCITY_FRAMES, "animation"
+
+
+def _riding_velocities(reader: _PrimReader, points: np.ndarray, target_path: str, meters_per_unit: float,
+                       time_codes_per_second: float) -> tuple[np.ndarray, str]:
+    """World velocities [m/s] of a cloth's ``points`` [m] (n, 3) riding rigidly with its
+    attachment target (the rotation and translation of its canonical frame, as the attached
+    points follow it): each point's place START_VELOCITY_FRAMES after the start less its
+    place now, over that time, and "attachment"; zero and "none" where the target stands
+    still then. So a cape attached to a character already turning at the start rides along
+    instead of being yanked from rest by its attached points."""
+    target = reader.prim.GetStage().GetPrimAtPath(target_path)
+    times = np.array([float(reader.time), float(reader.time) + START_VELOCITY_FRAMES])
+    target_reader = _PrimReader(reader.file, target, reader.time, reader.worlds)
+    rotations, translations, _, _ = _rigid_poses(reader.worlds(target, times), times, meters_per_unit, target_reader,
+                                                 [])  # its warnings are the attachment's, given once already
+    still = np.zeros_like(points)
+    if len(rotations) < 2:
+        return still, "none"
+    local = (points - translations[0]) @ rotations[0]  # R0^T (p - t0), row by row
+    moved = local @ rotations[1].T + translations[1] - points
+    if not _beyond_round_off(moved, np.abs(points).max()):
+        return still, "none"
+    return moved * time_codes_per_second / START_VELOCITY_FRAMES, "attachment"
 
 
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times, time_codes_per_second: float,
@@ -480,12 +510,15 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
     _require_finite_transforms(world_from_local, time_codes, reader)
     start_matrix = world_from_local[0]
     points = _transform_points(local_points, start_matrix) * meters_per_unit
-    velocities, velocities_source = _start_velocities(reader, local_points, start_matrix, pose_times,
-                                                      meters_per_unit, time_codes_per_second)
+    velocities, velocities_source = _start_velocities(reader, local_points, start_matrix, meters_per_unit,
+                                                      time_codes_per_second)
 
     pinned = _point_indices(reader, "cloth:pinnedPoints", len(points))
     pin_animation = _pin_animation(reader, pinned, local_points, time_codes, pose_times, meters_per_unit)
     attachment = _read_attachment(reader, len(points), pose_times, meters_per_unit, warnings)
+    if velocities_source == "none" and attachment is not None and pinned.size == 0:
+        velocities, velocities_source = _riding_velocities(reader, points, attachment[1], meters_per_unit,
+                                                           time_codes_per_second)
     thickness = reader.number("cloth:thickness")
     cloth = ClothMesh(
         path=reader.path,

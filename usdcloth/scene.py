@@ -102,7 +102,8 @@ class ClothMesh:
     friction: float  # [-]
     self_collision: bool = False
     # Where ``velocities`` come from: "authored" (the prim's velocities), "animation" (the motion
-    # its animated transform or points give it at the start) or "none" (zero).
+    # its animated transform or points give it at the start), "attachment" (riding rigidly with
+    # its attachment target's motion at the start, where no pin holds it still) or "none" (zero).
     velocities_source: str = "none"
     # Points that follow attachment_target rigidly, with the target's pose
     # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
