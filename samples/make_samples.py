@@ -516,8 +516,41 @@ def make_arm():
     stage.GetRootLayer().Save()
 
 
+def define_two_radii(stage, schema, path: str, bottom: float, top: float, height: float, position):
+    """A Y-up ``schema`` (UsdGeom.Cylinder_1 or Capsule_1) prim of radii ``bottom`` and ``top`` at ``position``."""
+    prim = schema.Define(stage, path)
+    prim.CreateAxisAttr("Y")
+    prim.CreateRadiusBottomAttr(bottom)
+    prim.CreateRadiusTopAttr(top)
+    prim.CreateHeightAttr(height)
+    prim.AddTranslateOp().Set(Gf.Vec3d(*position))
+    return prim
+
+
+def make_cones():
+    # A cloth dropped over a traffic cone and a lampshade (Cylinder_1 prims of two radii) and a
+    # tapered post (a Capsule_1 of two radii) on the ground: the gprims of two radii that USD
+    # 24.03 brought in, each an analytic collider of its own shape (a frustum or a tapered
+    # capsule), not a mesh. The traffic cone has a flat top 6 cm across, as a real one does: a
+    # Cone's point would go through the cloth between its points (README, ClothColliderAPI).
+    stage = new_stage("cones.usda", 1.0, "Y", (1, 60),
+                      "A 1.2 m cloth dropped over a traffic cone and a lampshade (Cylinder_1) and a tapered post "
+                      "(Capsule_1) on a ground Plane: colliders of two radii.")
+    cone = define_two_radii(stage, UsdGeom.Cylinder_1, "/World/TrafficCone", 0.18, 0.03, 0.6, (-0.25, 0.3, 0.0))
+    post = define_two_radii(stage, UsdGeom.Capsule_1, "/World/Post", 0.1, 0.05, 0.35, (0.3, 0.275, -0.2))
+    shade = define_two_radii(stage, UsdGeom.Cylinder_1, "/World/Lampshade", 0.16, 0.09, 0.2, (0.25, 0.1, 0.3))
+    for prim in (cone, post, shade):
+        prim.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_dropped_cloth(stage, 40, 40, 1.2, 1.2, (0.0, 0.75, 0.0), density=0.15, friction=0.6)
+    add_ground(stage)
+    set_substeps(stage, 40)
+    # Its landing on the narrow tops stretches it most: those frames run again.
+    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:maxStrain").Set(0.1)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
-          make_stones, make_layers, make_crate, make_roof, make_banner, make_arm)
+          make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones)
 
 if __name__ == "__main__":
     import sys

@@ -240,3 +240,49 @@ def run_cli(capsys):
 @pytest.fixture(scope="session")
 def python_executable():
     return sys.executable
+
+
+def revolved_profile(shape: ColliderShape, bottom: float, top: float, half: float, samples: int = 4000):
+    """A frustum's or tapered capsule's (rho, z) profile from pole to pole, densely sampled
+    (``samples`` points a piece), worked out apart from the kernels: the frustum's four corners
+    joined by straight lines; the tapered capsule's two spheres' outlines (centres at z = -half
+    and z = half), each kept where it lies outside the other's and beyond their tangent line,
+    which the hull follows in between."""
+    if shape == ColliderShape.FRUSTUM:
+        corners = np.array([[0.0, -half], [bottom, -half], [top, half], [0.0, half]])
+        t = np.linspace(0.0, 1.0, samples)[:, None]
+        return np.vstack([a + t * (b - a) for a, b in zip(corners[:-1], corners[1:])])
+    theta = np.linspace(-np.pi / 2, np.pi / 2, 3 * samples)  # the arcs are the longer pieces
+    low = np.stack([bottom * np.cos(theta), -half + bottom * np.sin(theta)], 1)
+    high = np.stack([top * np.cos(theta), half + top * np.sin(theta)], 1)
+    # The hull of the two circles: each outline point is on the hull iff no point of the
+    # other circle lies beyond its tangent there (support function test).
+    normal_low = np.stack([np.cos(theta), np.sin(theta)], 1)
+    keep_low = (normal_low @ [0.0, half] + top) <= (normal_low @ [0.0, -half] + bottom) + 1e-12
+    keep_high = (normal_low @ [0.0, -half] + bottom) <= (normal_low @ [0.0, half] + top) + 1e-12
+    kept_low, kept_high = low[keep_low], high[keep_high]
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    bridge = kept_low[-1] + t * (kept_high[0] - kept_low[-1]) if len(kept_low) and len(kept_high) else low[:0]
+    return np.vstack([kept_low, bridge, kept_high])
+
+
+def revolved_signed_distance(shape: ColliderShape, dims, local: np.ndarray) -> np.ndarray:
+    """Signed distance [m] of canonical-frame points ``local`` (N, 3) to a frustum or tapered
+    capsule of ``dims`` (bottom radius, top radius, half height), from ``revolved_profile``:
+    the nearest sampled outline point in each point's meridian half-plane, negative inside
+    (the profile is convex: inside its outline's every edge)."""
+    profile = revolved_profile(shape, *dims)
+    q = np.stack([np.hypot(local[:, 0], local[:, 1]), local[:, 2]], 1)
+    closed = np.vstack([profile, profile[::-1][1:-1] * [-1.0, 1.0]])  # mirrored across the axis
+    edges = np.roll(closed, -1, axis=0) - closed
+    keep = np.linalg.norm(edges, axis=1) > 0
+    closed, edges = closed[keep], edges[keep]
+    out = np.empty(len(q))
+    for start in range(0, len(q), 256):
+        chunk = q[start:start + 256]
+        nearest = np.sqrt(((chunk[:, None, :] - profile[None]) ** 2).sum(-1)).min(axis=1)
+        cross = edges[None, :, 0] * (chunk[:, None, 1] - closed[None, :, 1]) \
+            - edges[None, :, 1] * (chunk[:, None, 0] - closed[None, :, 0])
+        inside = (cross >= -1e-12).all(axis=1) | (cross <= 1e-12).all(axis=1)  # collinear samples: ~0 either way
+        out[start:start + 256] = np.where(inside, -nearest, nearest)
+    return out

@@ -392,11 +392,11 @@ def test_a_folder_that_takes_no_files_is_said_before_any_work(tmp_path, run_cli,
 def test_warnings_name_the_prim_and_do_not_stop_the_run(tmp_path, run_cli):
     stage = new_stage(tmp_path / "in.usda", frames=(1, 3))
     add_grid_cloth(stage, "/World/Cloth", 3, 3)
-    UsdGeom.Cone.Define(stage, "/World/Cone").GetPrim().ApplyAPI("ClothColliderAPI")
+    UsdGeom.BasisCurves.Define(stage, "/World/Hair").GetPrim().ApplyAPI("ClothColliderAPI")
     stage.GetRootLayer().Save()
     code, out, err = run_cli("simulate", tmp_path / "in.usda", "-o", tmp_path / "out.usda", "--device", "cpu")
     assert code == 0 and out.startswith("simulated 2 frames")
-    assert err.strip() == "usdcloth: warning: /World/Cone: Cone colliders are not supported; skipped"
+    assert err.strip() == "usdcloth: warning: /World/Hair: BasisCurves colliders are not supported; skipped"
 
 
 @pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGHUP"])

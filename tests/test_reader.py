@@ -155,6 +155,64 @@ def test_capsule_axis_becomes_the_canonical_z(tmp_path):
     np.testing.assert_allclose(collider.dimensions[:2], [0.1, 1.0])
 
 
+def two_radii_stage(tmp_path, define, **attributes):
+    """A stage with a cloth and one collider made by ``define(stage, path)``, its attributes set."""
+    stage = new_stage(tmp_path / "s.usda", meters_per_unit=0.01)
+    add_grid_cloth(stage)
+    prim = define(stage, "/Shape").GetPrim()
+    for name, value in attributes.items():
+        if name == "scale":
+            UsdGeom.Xformable(prim).AddScaleOp().Set(Gf.Vec3f(*value))
+        else:
+            prim.GetAttribute(name).Set(value)
+    prim.ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    return tmp_path / "s.usda"
+
+
+@pytest.mark.parametrize("define, attributes, shape, dimensions", [
+    # A Cone: its base (radius) at -height / 2, its apex at +height / 2; a frustum with top radius 0.
+    (UsdGeom.Cone.Define, {"radius": 30.0, "height": 80.0}, "FRUSTUM", [0.3, 0.0, 0.4]),
+    (UsdGeom.Cylinder_1.Define, {"radiusBottom": 20.0, "radiusTop": 10.0, "height": 50.0}, "FRUSTUM",
+     [0.2, 0.1, 0.25]),
+    (UsdGeom.Capsule_1.Define, {"radiusBottom": 8.0, "radiusTop": 4.0, "height": 30.0}, "TAPERED_CAPSULE",
+     [0.08, 0.04, 0.15]),
+    # Two equal radii: the Cylinder and Capsule they are, read as those prims are.
+    (UsdGeom.Cylinder_1.Define, {"radiusBottom": 20.0, "radiusTop": 20.0, "height": 50.0}, "CYLINDER",
+     [0.2, 0.25, 0.0]),
+    (UsdGeom.Capsule_1.Define, {"radiusBottom": 8.0, "radiusTop": 8.0, "height": 30.0}, "CAPSULE",
+     [0.08, 0.15, 0.0]),
+    # Scaled 2x along its axis (Z) and 3x across it: the radii take the scale across, the height along.
+    (UsdGeom.Capsule_1.Define, {"radiusBottom": 8.0, "radiusTop": 4.0, "height": 30.0, "scale": (3.0, 3.0, 2.0)},
+     "TAPERED_CAPSULE", [0.24, 0.12, 0.3]),
+])
+def test_a_cone_and_two_radii_cylinders_and_capsules_are_read_as_their_shapes(tmp_path, define, attributes, shape,
+                                                                                dimensions):
+    collider = read_stage(two_radii_stage(tmp_path, define, **attributes)).colliders[0]
+    assert collider.shape.name == shape
+    np.testing.assert_allclose(collider.dimensions, dimensions, rtol=1e-12)
+    np.testing.assert_allclose(collider.rotation, np.eye(3), atol=1e-12)  # axis Z: canonical Z
+    if shape == "CAPSULE":
+        plain = read_stage(two_radii_stage(tmp_path, UsdGeom.Capsule.Define, radius=8.0, height=30.0)).colliders[0]
+        assert plain.shape == collider.shape and np.array_equal(plain.dimensions, collider.dimensions)
+
+
+def test_a_mirrored_cone_points_its_apex_where_the_mirror_puts_it(tmp_path):
+    # A Cone along X mirrored along X (scale -1, 1, 1): its apex, at +height / 2 along its axis,
+    # lands on world -X, where the frustum's top (canonical +Z) must be too.
+    collider = read_stage(two_radii_stage(tmp_path, UsdGeom.Cone.Define, radius=30.0, height=80.0, axis="X",
+                                          scale=(-1.0, 1.0, 1.0))).colliders[0]
+    assert np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    apex = collider.rotation @ [0.0, 0.0, collider.dimensions[2]] + collider.translation
+    np.testing.assert_allclose(apex, [-0.4, 0.0, 0.0], atol=1e-12)
+
+
+def test_capsule_1_with_no_radius_is_an_error(tmp_path):
+    with pytest.raises(UsdClothError, match=r"</Shape>\.radiusBottom: radiusBottom and radiusTop are both 0"):
+        read_stage(two_radii_stage(tmp_path, UsdGeom.Capsule_1.Define, radiusBottom=0.0, radiusTop=0.0),
+                   ReadOptions(strict=True))
+
+
 def test_mirrored_analytic_colliders_keep_their_shape_under_a_proper_rotation(tmp_path):
     # A negative scale is a reflection, which a box, sphere, capsule or cylinder centred on its
     # origin does not see: the collider keeps its size and axis line, its rotation proper.

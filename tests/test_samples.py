@@ -16,7 +16,7 @@ from usdcloth.simulate import simulate
 # Documented in samples/README.md; measured at the sample's own settings.
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
-                    "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085}
+                    "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085, "cones": 0.12}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -67,7 +67,27 @@ def collider_distance(collider, points, pose=0, frame=0):
     if collider.shape.name == "CAPSULE":
         z = np.clip(local[:, 2], -collider.dimensions[1], collider.dimensions[1])
         return np.linalg.norm(local - np.stack([0 * z, 0 * z, z], axis=1), axis=1) - collider.dimensions[0]
-    raise AssertionError(collider.shape)
+    return analytic_signed_distance(collider, local)
+
+
+def analytic_signed_distance(collider, local):
+    """The collision kernels' own signed distance of canonical-frame points (a cylinder, frustum or
+    tapered capsule; tests/test_solver.py checks the latter two against their sampled outlines)."""
+    import warp as wp
+
+    from usdcloth.kernels import collide
+
+    @wp.kernel
+    def distance(shape: int, dims: wp.vec3, p: wp.array(dtype=wp.vec3), d: wp.array(dtype=float)):
+        tid = wp.tid()
+        value, _normal = collide.collider_signed_distance(shape, p[tid], dims)
+        d[tid] = value
+
+    out = wp.zeros(len(local), dtype=float, device="cpu")
+    wp.launch(distance, dim=len(local), inputs=[int(collider.shape), wp.vec3(*collider.dimensions),
+                                                wp.array(local.astype(np.float32), dtype=wp.vec3, device="cpu")],
+              outputs=[out], device="cpu")
+    return out.numpy().astype(float)
 
 
 @pytest.mark.parametrize("name", sorted(MAX_STRAIN_BOUND))

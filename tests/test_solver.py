@@ -98,11 +98,17 @@ def sphere(radius=0.5, centre=(0, 0, 0), thickness=0.0, friction=0.0):
               np.array([0.1, 0.5, 0]), 0.0, 0.0), [0.2, 0.3, 0.0], lambda x: np.hypot(x[1], x[2]) - 0.1),
     (Collider("/Post", ColliderShape.CYLINDER, np.eye(3), np.zeros(3), np.array([0.3, 1.0, 0]), 0.0, 0.0),
      [0.0, 0.0, 1.2], lambda x: x[2] - 1.0),
+    # A frustum's top disc (r_b 0.4, r_t 0.2, half height 0.5), and a tapered capsule's top sphere (r_t 0.1 at z 0.5).
+    (Collider("/Frustum", ColliderShape.FRUSTUM, np.eye(3), np.zeros(3), np.array([0.4, 0.2, 0.5]), 0.0, 0.0),
+     [0.05, 0.0, 0.7], lambda x: x[2] - 0.5),
+    (Collider("/Limb", ColliderShape.TAPERED_CAPSULE, np.eye(3), np.zeros(3), np.array([0.3, 0.1, 0.5]), 0.0, 0.0),
+     [0.0, 0.0, 0.8], lambda x: np.linalg.norm(x - [0.0, 0.0, 0.5]) - 0.1),
 ])
 def test_falling_point_rests_on_each_shape_at_its_thickness(collider, start, surface_distance):
     cloth_thickness = 0.02
-    model = particle_model([start], masses=[1.0], gravity=(0, -9.81, 0) if collider.path != "/Post" else
-                           (0, 0, -9.81), thickness=cloth_thickness, colliders=[collider])
+    along_z = collider.path in ("/Post", "/Frustum", "/Limb")
+    model = particle_model([start], masses=[1.0], gravity=(0, 0, -9.81) if along_z else (0, -9.81, 0),
+                           thickness=cloth_thickness, colliders=[collider])
     solver = run(model, 24)
     x = solver.positions()[0].astype(float)
     assert surface_distance(x) == pytest.approx(cloth_thickness + collider.thickness, abs=2e-4)
@@ -136,7 +142,7 @@ def test_friction_stops_a_slide_at_the_coulomb_distance():
 
 
 @pytest.mark.parametrize("shape, dims", [(1, (0.3, 0.0, 0.0)), (2, (0.2, 0.5, 0.05)), (3, (0.1, 0.4, 0.0)),
-                                          (4, (0.25, 0.1, 0.0))])
+                                          (4, (0.25, 0.1, 0.0)), (6, (0.3, 0.1, 0.2)), (7, (0.1, 0.3, 0.25))])
 def test_a_point_clear_of_a_colliders_bounding_sphere_is_one_it_would_not_push(shape, dims):
     # collide_analytic skips a collider's distances where clear_of_collider holds: sound only if
     # contact_push_local would leave such a point alone. 200k random starts and moves around each
@@ -159,7 +165,8 @@ def test_a_point_clear_of_a_colliders_bounding_sphere_is_one_it_would_not_push(s
 
     rng = np.random.default_rng(3)
     count = 200_000
-    radius = {1: 0.3, 2: float(np.linalg.norm(dims)), 3: 0.5, 4: float(np.hypot(0.25, 0.1))}[shape]
+    radius = {1: 0.3, 2: float(np.linalg.norm(dims)), 3: 0.5, 4: float(np.hypot(0.25, 0.1)),
+              6: float(np.hypot(0.3, 0.2)), 7: 0.25 + 0.3}[shape]
     margin = 0.01
     direction = rng.normal(size=(count, 3))
     direction /= np.linalg.norm(direction, axis=1)[:, None]
@@ -174,6 +181,51 @@ def test_a_point_clear_of_a_colliders_bounding_sphere_is_one_it_would_not_push(s
     assert 0.2 * count < clear.sum() < 0.8 * count  # both sides of the bound are exercised
     assert (moved[clear] == 0.0).all()
     assert (moved[~clear] > 0.0).any()  # and the test can see a push
+
+
+@pytest.mark.parametrize("shape, dims", [
+    (ColliderShape.FRUSTUM, (0.4, 0.1, 0.5)),  # narrowing upwards
+    (ColliderShape.FRUSTUM, (0.1, 0.4, 0.3)),  # widening
+    (ColliderShape.FRUSTUM, (0.5, 0.0, 0.6)),  # a Cone
+    (ColliderShape.TAPERED_CAPSULE, (0.4, 0.15, 0.5)),
+    (ColliderShape.TAPERED_CAPSULE, (0.1, 0.3, 0.2)),
+    (ColliderShape.TAPERED_CAPSULE, (0.6, 0.1, 0.2)),  # the bottom sphere holds the top one
+], ids=["frustum-narrowing", "frustum-widening", "cone", "tapered-capsule", "tapered-capsule-widening",
+        "one-sphere-holds-the-other"])
+def test_the_two_radii_shapes_distances_and_normals_match_their_profile(shape, dims):
+    # collide.collider_signed_distance of 3000 points in and around the shape against the nearest
+    # point of its densely sampled outline (conftest.revolved_signed_distance, worked out apart
+    # from the kernels), to the sampling's 2e-4 m; and the normal is a unit vector that carries
+    # each point to the surface: p - d n lies on it.
+    import warp as wp
+    from conftest import revolved_signed_distance
+
+    from usdcloth.kernels import collide
+    from usdcloth.warp_runtime import init_warp
+
+    init_warp()
+
+    @wp.kernel
+    def distances(shape: int, dims: wp.vec3, p: wp.array(dtype=wp.vec3), d: wp.array(dtype=float),
+                  n: wp.array(dtype=wp.vec3)):
+        tid = wp.tid()
+        distance, normal = collide.collider_signed_distance(shape, p[tid], dims)
+        d[tid] = distance
+        n[tid] = normal
+
+    rng = np.random.default_rng(7)
+    across, along = max(dims[0], dims[1]) + 0.15, dims[2] + max(dims[0], dims[1]) + 0.15  # the box about it
+    points = rng.uniform(-1.0, 1.0, size=(3000, 3)) * [across, across, along]
+    d, n = wp.zeros(len(points), dtype=float, device="cpu"), wp.zeros(len(points), dtype=wp.vec3, device="cpu")
+    wp.launch(distances, dim=len(points), inputs=[int(shape), wp.vec3(*dims),
+                                                  wp.array(points.astype(np.float32), dtype=wp.vec3, device="cpu")],
+              outputs=[d, n], device="cpu")
+    d, n = d.numpy().astype(float), n.numpy().astype(float)
+    expected = revolved_signed_distance(shape, dims, points)
+    assert (expected < 0).sum() > 100 and (expected > 0).sum() > 100  # inside and out
+    np.testing.assert_allclose(d, expected, atol=2e-4)
+    np.testing.assert_allclose(np.linalg.norm(n, axis=1), 1.0, atol=1e-5)
+    np.testing.assert_allclose(revolved_signed_distance(shape, dims, points - d[:, None] * n), 0.0, atol=2e-4)
 
 
 def test_a_scene_without_colliders_compiles_no_collision_kernels():

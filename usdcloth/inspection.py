@@ -19,6 +19,8 @@ _DIMENSION_NAMES = {
     ColliderShape.CAPSULE: ("radius", "half spine"),
     ColliderShape.CYLINDER: ("radius", "half height"),
     ColliderShape.MESH: (),
+    ColliderShape.FRUSTUM: ("bottom radius", "top radius", "half height"),
+    ColliderShape.TAPERED_CAPSULE: ("bottom radius", "top radius", "half spine"),
 }
 
 
@@ -55,7 +57,7 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     if collider.skinned_by:
         how.append(f"skinned by UsdSkel's {collider.skinned_by}")
     motion = f" ({', '.join(how)})" if how else ""
-    return (f"  collider {collider.path}: {collider.shape.name.lower()}{motion} at ({centre}) m"
+    return (f"  collider {collider.path}: {collider.shape.name.lower().replace('_', ' ')}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
 
 

@@ -82,6 +82,33 @@ def _tube(radius: float, half_height: float, caps: str, segments: int = 32):
     return points, triangles.astype(np.int32)
 
 
+def _revolved(profile: np.ndarray, segments: int = 32):
+    """The surface swept by a (rho, z) ``profile`` (M, 2) from the bottom pole to the top one
+    (rho 0 at both ends) about canonical Z, as triangles."""
+    angle = np.linspace(0, 2 * np.pi, segments, endpoint=False)
+    rings = len(profile)
+    points = np.stack([np.outer(profile[:, 0], np.cos(angle)), np.outer(profile[:, 0], np.sin(angle)),
+                       np.repeat(profile[:, 1:], segments, axis=1)], axis=2).reshape(-1, 3)
+    ring = np.arange(rings - 1)[:, None] * segments
+    k = np.arange(segments)[None, :]
+    nxt = (k + 1) % segments
+    a, b, c, d = ring + k, ring + nxt, ring + segments + nxt, ring + segments + k
+    triangles = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return points, triangles.astype(np.int32)
+
+
+def _two_radii_profile(shape, bottom: float, top: float, half: float, steps: int = 12) -> np.ndarray:
+    """The (rho, z) profile of a frustum or tapered capsule (``ColliderShape``), pole to pole."""
+    if shape == ColliderShape.FRUSTUM:
+        return np.array([[0.0, -half], [bottom, -half], [top, half], [0.0, half]])
+    s = 2.0 * half
+    tilt = np.arcsin(np.clip((bottom - top) / s, -1.0, 1.0)) if s > 0 else np.pi / 2 * np.sign(bottom - top)
+    low = np.linspace(-np.pi / 2, tilt, steps)  # the bottom sphere up to where the tangent cone leaves it
+    high = np.linspace(tilt, np.pi / 2, steps)
+    return np.vstack([np.stack([bottom * np.cos(low), -half + bottom * np.sin(low)], 1),
+                      np.stack([top * np.cos(high), half + top * np.sin(high)], 1)])
+
+
 def collider_triangles(collider, pose: int, floor_size: float):
     """World-space (points, triangles) of a collider at pose index ``pose``."""
     dims = collider.dimensions
@@ -97,6 +124,8 @@ def collider_triangles(collider, pose: int, floor_size: float):
         triangles = triangulate(counts, indices)
     elif collider.shape in (ColliderShape.CAPSULE, ColliderShape.CYLINDER):
         points, triangles = _tube(dims[0], dims[1], "sphere" if collider.shape == ColliderShape.CAPSULE else "flat")
+    elif collider.shape in (ColliderShape.FRUSTUM, ColliderShape.TAPERED_CAPSULE):
+        points, triangles = _revolved(_two_radii_profile(collider.shape, *dims))
     else:  # an infinite plane: a floor patch
         points, counts, indices = quad_grid(2, 2, floor_size, floor_size)
         triangles = triangulate(counts, indices)

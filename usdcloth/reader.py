@@ -38,6 +38,10 @@ _COLLIDER_TYPES = {
     "Capsule": ColliderShape.CAPSULE,
     "Cylinder": ColliderShape.CYLINDER,
     "Mesh": ColliderShape.MESH,
+    "Cone": ColliderShape.FRUSTUM,
+    # Two radii (USD 24.03 on); equal ones read as the Capsule and Cylinder they are.
+    "Capsule_1": ColliderShape.TAPERED_CAPSULE,
+    "Cylinder_1": ColliderShape.FRUSTUM,
 }
 # Row order that turns the shape's own axis into the canonical frame's Z, keeping it right-handed.
 _AXIS_ROWS = {"X": (1, 2, 0), "Y": (2, 0, 1), "Z": (0, 1, 2)}
@@ -757,6 +761,8 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         radius = reader.number("radius", minimum=0.0, exclusive=True)
         height = reader.number("height", minimum=0.0)
         dimensions = (radius * radial_scale(), 0.5 * height * scale[2], 0.0)
+    elif shape in (ColliderShape.FRUSTUM, ColliderShape.TAPERED_CAPSULE):
+        shape, dimensions = _two_radii_shape(reader, type_name, radial_scale(), scale[2])
     elif shape == ColliderShape.MESH:
         local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
         frame_matrices = _at_frames(pose_matrices, pose_times, frame_times)
@@ -789,6 +795,27 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_volume=mesh_volume,
         skinned_by=skinned_by,
     )
+
+
+def _two_radii_shape(reader: _PrimReader, type_name: str, radial_scale: float, axial_scale: float):
+    """(shape, dimensions [m]) of a Cone, Cylinder_1 or Capsule_1: a frustum or tapered capsule
+    (bottom radius, top radius, half height or spine), the bottom at -height / 2 along its axis;
+    the Cylinder or Capsule it is where its two radii are equal (radius, half height, 0); a Cone
+    is a frustum whose top radius is 0. Scales [m per unit] across and along the axis (a
+    tapered capsule's ends stay spheres under an uneven one, as a Capsule's do)."""
+    height = reader.number("height", minimum=0.0)
+    if type_name == "Cone":
+        bottom, top = reader.number("radius", minimum=0.0, exclusive=True), 0.0
+    else:
+        bottom, top = reader.number("radiusBottom", minimum=0.0), reader.number("radiusTop", minimum=0.0)
+        if max(bottom, top) <= 0.0:
+            raise reader.error("radiusBottom and radiusTop are both 0; one must be > 0", "radiusBottom")
+        if bottom == top:
+            round_ends = type_name == "Capsule_1"
+            return (ColliderShape.CAPSULE if round_ends else ColliderShape.CYLINDER,
+                    (bottom * radial_scale, 0.5 * height * axial_scale, 0.0))
+    shape = ColliderShape.TAPERED_CAPSULE if type_name == "Capsule_1" else ColliderShape.FRUSTUM
+    return shape, (bottom * radial_scale, top * radial_scale, 0.5 * height * axial_scale)
 
 
 def _resolve_frames(stage, file: str, options: ReadOptions, warnings: list[str]) -> tuple[int, int]:

@@ -22,6 +22,8 @@ class ColliderShape(IntEnum):
     CAPSULE = 3
     CYLINDER = 4
     MESH = 5  # a triangle mesh, queried through a BVH (its own kernel)
+    FRUSTUM = 6  # a capped cone: USD's Cone, or a Cylinder_1 of two radii
+    TAPERED_CAPSULE = 7  # two spheres' convex hull: USD's Capsule_1 of two radii
 
 
 # cloth:collider:meshVolume's tokens: a closed mesh a solid and an open one a shell; a solid even
@@ -130,6 +132,8 @@ class Collider:
     (k = frame_offset * substeps + substep), or a single pose for a static collider.
     ``dimensions`` by shape: sphere (radius, 0, 0); box (half extents);
     capsule (radius, half spine length, 0); cylinder (radius, half height, 0);
+    frustum (bottom radius, top radius, half height); tapered capsule (bottom sphere's
+    radius, top sphere's radius, half spine length), bottom at canonical -Z;
     plane (0, 0, 0), the half-space z <= 0; mesh (0, 0, 0).
     A mesh collider has ``mesh_points`` in its canonical frame (scale baked in)
     and ``mesh_triangles``; ``mesh_closed`` when every edge has two triangles;

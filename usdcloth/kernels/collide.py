@@ -1,5 +1,5 @@
 """Cloth points against rigid analytic colliders (plane, sphere, box, capsule,
-cylinder), with thickness and Coulomb friction.
+cylinder, frustum, tapered capsule), with thickness and Coulomb friction.
 
 Each collider is given in its canonical frame (shape axis on local +Z):
 world = R local + t, with a pose for every substep boundary, so colliders may
@@ -17,6 +17,8 @@ SHAPE_SPHERE = wp.constant(1)
 SHAPE_BOX = wp.constant(2)
 SHAPE_CAPSULE = wp.constant(3)
 SHAPE_CYLINDER = wp.constant(4)
+SHAPE_FRUSTUM = wp.constant(6)  # 5 is a mesh, which the mesh kernels take
+SHAPE_TAPERED_CAPSULE = wp.constant(7)
 
 
 @wp.func
@@ -89,6 +91,90 @@ def sdf_cylinder(p: wp.vec3, radius: float, half_height: float):
 
 
 @wp.func
+def in_meridian_plane(p: wp.vec3, n_rho: float, n_z: float):
+    """The vector (n_rho, n_z) of p's meridian half-plane (rho along ``radial_normal``, z along Z) in 3D."""
+    return radial_normal(p) * n_rho + wp.vec3(0.0, 0.0, n_z)
+
+
+@wp.func
+def closest_on_segment_2d(q: wp.vec2, a: wp.vec2, b: wp.vec2):
+    """The point of segment ab nearest q: a + t (b - a), t = clamp((q - a) . (b - a) / |b - a|^2, 0, 1)."""
+    e = b - a
+    length_sq = wp.dot(e, e)
+    t = float(0.0)
+    if length_sq > 0.0:
+        t = wp.clamp(wp.dot(q - a, e) / length_sq, 0.0, 1.0)
+    return a + e * t
+
+
+@wp.func
+def sdf_frustum(p: wp.vec3, bottom_radius: float, top_radius: float, half_height: float):
+    """Capped cone about Z (USD's Cone, top radius 0; a Cylinder_1 of two radii): z in [-h, h],
+    radius r_b at z = -h and r_t at z = h. In p's meridian half-plane q = (rho, z) the profile is
+    the convex quadrilateral (0, -h), (r_b, -h), (r_t, h), (0, h). Outside it, d = |q - c| for c
+    the nearest point of its bottom, side and top, n = (q - c) / d; inside, d is the largest of
+    the three signed distances to their lines (all <= 0): the bottom's -h - z, the top's z - h,
+    the side's (q - (r_b, -h)) . n_s with n_s = (2h, r_b - r_t) / |(2h, r_b - r_t)|, and n that
+    line's outward normal."""
+    q = wp.vec2(wp.sqrt(p[0] * p[0] + p[1] * p[1]), p[2])
+    h = half_height
+    a = wp.vec2(bottom_radius, -h)
+    b = wp.vec2(top_radius, h)
+    side = wp.vec2(2.0 * h, bottom_radius - top_radius)
+    side_length = wp.length(side)
+    n_side = wp.vec2(1.0, 0.0)
+    if side_length > 0.0:
+        n_side = side / side_length
+    d_side = wp.dot(q - a, n_side)
+    d_bottom = -h - q[1]
+    d_top = q[1] - h
+    if d_side <= 0.0 and d_bottom <= 0.0 and d_top <= 0.0:  # inside (or on) the profile
+        d = d_side
+        n2 = n_side
+        if d_bottom > d:
+            d = d_bottom
+            n2 = wp.vec2(0.0, -1.0)
+        if d_top > d:
+            d = d_top
+            n2 = wp.vec2(0.0, 1.0)
+        return d, in_meridian_plane(p, n2[0], n2[1])
+    c = closest_on_segment_2d(q, a, b)
+    bottom = wp.vec2(wp.clamp(q[0], 0.0, bottom_radius), -h)
+    if wp.length_sq(q - bottom) < wp.length_sq(q - c):
+        c = bottom
+    top = wp.vec2(wp.clamp(q[0], 0.0, top_radius), h)
+    if wp.length_sq(q - top) < wp.length_sq(q - c):
+        c = top
+    d = wp.length(q - c)
+    n2 = (q - c) / d
+    return d, in_meridian_plane(p, n2[0], n2[1])
+
+
+@wp.func
+def sdf_tapered_capsule(p: wp.vec3, bottom_radius: float, top_radius: float, half_height: float):
+    """Convex hull of a sphere of radius r_b at z = -h and one of r_t at z = h about Z (USD's
+    Capsule_1 of two radii). With the spine s = 2h, b = (r_b - r_t) / s, a = sqrt(1 - b^2) and
+    q = (rho, z + h) in p's meridian half-plane, k = q . (-b, a): k < 0, the bottom sphere,
+    d = |q| - r_b, n = q / |q|; k > a s, the top sphere, d = |q - (0, s)| - r_t; else the
+    tangent cone between them, d = q . (a, b) - r_b, n = (a, b). Where one sphere holds the
+    other (|r_b - r_t| >= s), the larger sphere."""
+    s = 2.0 * half_height
+    if wp.abs(bottom_radius - top_radius) >= s:
+        if bottom_radius >= top_radius:
+            return sdf_sphere(p + wp.vec3(0.0, 0.0, half_height), bottom_radius)
+        return sdf_sphere(p - wp.vec3(0.0, 0.0, half_height), top_radius)
+    b = (bottom_radius - top_radius) / s
+    a = wp.sqrt(1.0 - b * b)
+    q = wp.vec2(wp.sqrt(p[0] * p[0] + p[1] * p[1]), p[2] + half_height)
+    k = wp.dot(q, wp.vec2(-b, a))
+    if k < 0.0:
+        return sdf_sphere(p + wp.vec3(0.0, 0.0, half_height), bottom_radius)
+    if k > a * s:
+        return sdf_sphere(p - wp.vec3(0.0, 0.0, half_height), top_radius)
+    return wp.dot(q, wp.vec2(a, b)) - bottom_radius, in_meridian_plane(p, a, b)
+
+
+@wp.func
 def collider_signed_distance(shape: int, p: wp.vec3, dims: wp.vec3):
     """Signed distance and outward normal of point p (canonical frame) to a shape."""
     if shape == SHAPE_SPHERE:
@@ -99,6 +185,10 @@ def collider_signed_distance(shape: int, p: wp.vec3, dims: wp.vec3):
         return sdf_capsule(p, dims[0], dims[1])
     if shape == SHAPE_CYLINDER:
         return sdf_cylinder(p, dims[0], dims[1])
+    if shape == SHAPE_FRUSTUM:
+        return sdf_frustum(p, dims[0], dims[1], dims[2])
+    if shape == SHAPE_TAPERED_CAPSULE:
+        return sdf_tapered_capsule(p, dims[0], dims[1], dims[2])
     return p[2], wp.vec3(0.0, 0.0, 1.0)
 
 
@@ -106,7 +196,8 @@ def collider_signed_distance(shape: int, p: wp.vec3, dims: wp.vec3):
 def bounding_radius(shape: int, dims: wp.vec3):
     """Radius [m] of a sphere about the canonical origin that holds the shape: r for a sphere,
     |h| for a box of half extents h, r + h for a capsule, sqrt(r^2 + h^2) for a cylinder
-    (half height h); -1 for a plane, which no sphere holds."""
+    (half height h), sqrt(max(r_b, r_t)^2 + h^2) for a frustum, h + max(r_b, r_t) for a
+    tapered capsule; -1 for a plane, which no sphere holds."""
     if shape == SHAPE_SPHERE:
         return dims[0]
     if shape == SHAPE_BOX:
@@ -115,6 +206,11 @@ def bounding_radius(shape: int, dims: wp.vec3):
         return dims[0] + dims[1]
     if shape == SHAPE_CYLINDER:
         return wp.sqrt(dims[0] * dims[0] + dims[1] * dims[1])
+    if shape == SHAPE_FRUSTUM:
+        r = wp.max(dims[0], dims[1])
+        return wp.sqrt(r * r + dims[2] * dims[2])
+    if shape == SHAPE_TAPERED_CAPSULE:
+        return dims[2] + wp.max(dims[0], dims[1])
     return -1.0
 
 
