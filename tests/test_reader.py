@@ -783,3 +783,43 @@ def test_canonical_frames_split_every_pose_into_rotation_scale_and_mirror_at_onc
 def _off_orthogonal(matrices):
     rows = matrices[:, :3, :3] / np.linalg.norm(matrices[:, :3, :3], axis=2)[:, :, None]
     return np.abs(rows @ rows.transpose(0, 2, 1) - np.eye(3)).max(axis=(1, 2))
+
+
+def test_attributes_read_at_the_start_only_warn_where_their_animation_changes_them(tmp_path):
+    # Pins released at frame 10, a ball that grows, a mesh whose topology changes and substeps
+    # keyed up: each is taken at the start frame (a warning names it); an attribute sampled at
+    # every frame with one value (as exports do) is not warned of.
+    from pxr import Vt
+
+    stage = new_stage(tmp_path / "s.usda")
+    cloth = add_grid_cloth(stage, "/Cloth", pinnedPoints=Vt.IntArray([30, 35]))
+    pins = cloth.GetPrim().GetAttribute("cloth:pinnedPoints")
+    pins.Set(Vt.IntArray([30, 35]), 1)
+    pins.Set(Vt.IntArray([]), 10)
+    for frame in (1, 12, 24):  # one value at every sample
+        cloth.GetPrim().GetAttribute("cloth:density").Set(0.2, frame)
+        cloth.GetFaceVertexCountsAttr().Set(cloth.GetFaceVertexCountsAttr().Get(), frame)
+    ball = UsdGeom.Sphere.Define(stage, "/Ball")
+    ball.CreateRadiusAttr().Set(0.1, 1)
+    ball.GetRadiusAttr().Set(0.3, 24)
+    ball.GetPrim().ApplyAPI("ClothColliderAPI")
+    body = add_mesh(stage, "/Body", *quad_grid(3, 3, 1.0, 1.0), cloth=False)
+    body.GetPrim().ApplyAPI("ClothColliderAPI")
+    indices = np.array(body.GetFaceVertexIndicesAttr().Get())
+    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray(indices.tolist()), 1)
+    body.GetFaceVertexIndicesAttr().Set(Vt.IntArray(np.roll(indices, 1).tolist()), 24)
+    settings = UsdGeom.Scope.Define(stage, "/Settings").GetPrim()
+    settings.ApplyAPI("ClothSceneAPI")
+    settings.GetAttribute("cloth:substeps").Set(10, 1)
+    settings.GetAttribute("cloth:substeps").Set(40, 12)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    animated = [w for w in scene.warnings if "animated; only" in w]
+    assert sorted(animated) == [
+        "/Ball: radius is animated; only its value at the start frame (1) is used",
+        "/Body: faceVertexIndices is animated; only its value at the start frame (1) is used",
+        "/Cloth: cloth:pinnedPoints is animated; only its value at the start frame (1) is used",
+        "/Settings: cloth:substeps is animated; only its value at the start frame (1) is used",
+    ]
+    assert list(scene.cloths[0].pinned_points) == [30, 35] and scene.colliders[0].dimensions[0] == pytest.approx(0.1)
+    assert scene.settings.substeps == 10

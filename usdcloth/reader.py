@@ -372,6 +372,39 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
     return attached, str(target.GetPath()), rotations, translations
 
 
+# What the reader takes at the start frame only, besides the cloth: namespace: a shape's size and
+# a mesh's topology. (Points, transforms and velocities are read where they animate.)
+_START_FRAME_ATTRIBUTES = ("radius", "radiusTop", "radiusBottom", "height", "size", "axis", "faceVertexCounts",
+                           "faceVertexIndices", "holeIndices", "orientation")
+
+
+def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> None:
+    """Warn, naming them, of the prim's attributes that the reader takes at the start frame
+    only (the cloth: namespace's and _START_FRAME_ATTRIBUTES) but whose time samples differ
+    from that value: an animated cloth:pinnedPoints releasing pins, a growing sphere's radius,
+    a mesh whose topology changes. (An export that samples every attribute at every frame with
+    one value is not warned of.)"""
+    changing = []
+    for attribute in reader.prim.GetAttributes():
+        name = attribute.GetName()
+        if not (name.startswith("cloth:") or name in _START_FRAME_ATTRIBUTES) or attribute.GetNumTimeSamples() < 2:
+            continue
+        start = attribute.Get(reader.time)
+        samples = attribute.GetTimeSamples()
+        as_array = hasattr(start, "__len__") and not isinstance(start, str)
+        for time in samples:
+            value = attribute.Get(time)
+            same = (np.array_equal(np.asarray(value), np.asarray(start)) if as_array else value == start)
+            if not same:
+                changing.append(name)
+                break
+    if changing:
+        names = ", ".join(changing)
+        verb, value = ("is", "its value") if len(changing) == 1 else ("are", "their values")
+        warnings.append(f"{reader.path}: {names} {verb} animated; only {value} at the start frame "
+                        f"({float(reader.time):g}) {'is' if len(changing) == 1 else 'are'} used")
+
+
 def _beyond_round_off(change: np.ndarray, magnitude: float) -> bool:
     """Whether ``change`` (stage units) passes 4 float32 steps at ``magnitude``: USD
     interpolates point3f values in float32, so an animation that stands still may move its
@@ -509,6 +542,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         raise reader.error(f"is skinned by UsdSkel (bound to <{skin.skeleton_prim.GetPath()}>), so the cache's points "
                            "would be skinned again when it plays; simulate a copy without the skel binding, or bake "
                            "its skinning into points", "skel:skeleton")
+    _warn_of_animated_attributes(reader, warnings)
     local_points, triangles = _read_mesh_geometry(reader)
     world_from_local = reader.worlds(reader.prim, time_codes)
     _require_finite_transforms(world_from_local, time_codes, reader)
@@ -725,6 +759,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     if shape is None:
         warnings.append(f"{reader.path}: {type_name or 'typeless prim'} colliders are not supported; skipped")
         return None
+    _warn_of_animated_attributes(reader, warnings)
     mesh_volume = "auto"
     if reader.prim.HasAPI(COLLIDER_API):
         thickness = reader.number("cloth:collider:thickness", minimum=0.0)
@@ -867,7 +902,8 @@ def _resolve_gravity(physics_scene_prim, file: str, meters_per_unit: float, up_a
     return unit * magnitude_si + 0.0  # + 0.0: no negative zeros in reports
 
 
-def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravity) -> SolverSettings:
+def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravity,
+                      warnings: list[str]) -> SolverSettings:
     settings = SolverSettings(gravity=gravity)
     if len(scene_prims) > 1:
         raise UsdClothError(f"{SCENE_API} is applied to {len(scene_prims)} prims "
@@ -875,6 +911,7 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
                             file=file)
     if scene_prims:
         reader = _PrimReader(file, scene_prims[0], stage.GetStartTimeCode())
+        _warn_of_animated_attributes(reader, warnings)
         settings.substeps = int(reader.number("cloth:substeps", minimum=1))
         settings.iterations = int(reader.number("cloth:iterations", minimum=1))
         method = reader.value("cloth:solver")
@@ -1106,7 +1143,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
             return None
 
     gravity = _resolve_gravity(physics_scenes[0] if physics_scenes else None, path, meters_per_unit, up_axis)
-    settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity)) or SolverSettings(
+    settings = attempt(lambda: _resolve_settings(stage, path, options, scene_prims, gravity, warnings)) or SolverSettings(
         gravity=gravity)
     # Collider and attachment poses at every substep boundary of the run: of the finest
     # substeps a frame may run at (refine.py subsamples them for the others).
