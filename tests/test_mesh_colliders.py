@@ -1272,6 +1272,7 @@ def test_a_mirrored_deforming_mesh_collider_is_where_usd_puts_it_at_every_frame(
     stage.GetRootLayer().Save()
     collider, = read_stage(str(tmp_path / "wave.usda")).colliders
     assert collider.deforming and np.linalg.det(collider.rotation) == pytest.approx(1.0)
+    assert collider.mesh_point_frames.dtype == np.float32  # as the device takes them: half of float64's memory
     to_world = floor.ComputeLocalToWorldTransform(Usd.TimeCode.Default())
     for k, time in enumerate((1, 2, 3)):
         expected = [to_world.Transform(Gf.Vec3d(*map(float, p))) for p in floor.GetPointsAttr().Get(time)]

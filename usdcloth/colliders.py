@@ -126,9 +126,12 @@ def surface_travel_per_substep(collider, substeps: int) -> float:
     """How far any point of a deforming mesh moves in one substep at most, over the whole
     run [m, in the mesh's own frame]: its largest move between two frame samples, split
     evenly over the frame's substeps as the solver interpolates them; 0 for a rigid mesh."""
-    if not collider.deforming or len(collider.mesh_point_frames) < 2:  # deforming: frames are there
+    frames = collider.mesh_point_frames
+    if not collider.deforming or len(frames) < 2:  # deforming: frames are there
         return 0.0
-    return float(np.linalg.norm(np.diff(collider.mesh_point_frames, axis=0), axis=2).max()) / substeps
+    # A frame pair at a time, in float64: no copy of every frame at once.
+    return max(float(np.linalg.norm(frames[k + 1].astype(np.float64) - frames[k], axis=1).max())
+               for k in range(len(frames) - 1)) / substeps
 
 
 class DeviceColliders:

@@ -702,22 +702,27 @@ def _deforming_points(reader: _PrimReader, frame_times: np.ndarray, frame_scales
     """A mesh collider's points at every frame ([m], canonical frame: each frame's points times
     that frame's ``frame_scales``, ``_frame_scales``), or None when neither its points nor its
     scale is animated. ``skinned``: its points at every frame where UsdSkel skins it
-    (``_skinned_frames``), which then deform it where they move. The topology must not change."""
+    (``_skinned_frames``), which then deform it where they move. The topology must not change.
+    Kept in float32, as the device takes them (half the host memory of float64: a 200k-point
+    character over 240 frames 576 MB instead of 1.15 GB), each frame rounded once from float64."""
     from pxr import UsdGeom
 
     attribute = UsdGeom.Mesh(reader.prim).GetPointsAttr()
     scale_animates = np.abs(frame_scales - frame_scales[0]).max() > 1e-6 * np.abs(frame_scales[0]).max()
     if skinned is not None:
         moves = np.abs(skinned - skinned[0]).max() > 1e-6 * max(np.abs(skinned[0]).max(), 1e-30)
-        return skinned * frame_scales[:, None, :] if moves or scale_animates else None
+        return (skinned * frame_scales[:, None, :]).astype(np.float32) if moves or scale_animates else None
     if attribute.GetNumTimeSamples() < 2 and not scale_animates:
         return None
-    frames = []
-    for (time, points), scale in zip(_points_each_frame(reader, frame_times, "a deforming collider"), frame_scales):
+    frames = None
+    for k, ((time, points), scale) in enumerate(zip(_points_each_frame(reader, frame_times, "a deforming collider"),
+                                                    frame_scales)):
         if not np.isfinite(points).all():
             raise reader.error(f"NaN or infinite points at time {time:g}", "points")
-        frames.append(points * scale)
-    return np.stack(frames)
+        if frames is None:
+            frames = np.empty((len(frame_times),) + points.shape, dtype=np.float32)
+        frames[k] = points * scale
+    return frames
 
 
 def _points_each_frame(reader: _PrimReader, frame_times, what: str):

@@ -163,7 +163,7 @@ class Collider:
     mesh_volume: str = "auto"  # cloth:collider:meshVolume: auto, solid or shell (MESH_VOLUMES)
     mesh_holes: bool = False  # a solid by mesh_volume whose edges are not all on two faces
     # A deforming mesh: its points (canonical frame, [m]) at every frame of the run,
-    # (frames + 1, V, 3); None when only the pose moves.
+    # (frames + 1, V, 3) float32, as the device takes them; None when only the pose moves.
     mesh_point_frames: np.ndarray | None = None
     # The mesh prims this collider joins, its own path first: meshes that meet along seams or
     # gaps, merged into one surface when the model is built (``mesh_colliders.joined_mesh_colliders``);
