@@ -1404,3 +1404,70 @@ def test_a_cloth_dropped_over_an_l_shaped_mesh_face_lands_only_on_the_face(tmp_p
         assert heights.max() < -3.0
     else:
         np.testing.assert_allclose(heights, 0.005, atol=1e-3)
+
+
+def tet_cube_stage(path, *, authored_surface: bool = False):
+    """A stage with a 1 m cube as a TetMesh collider (six right-handed tetrahedra about its diagonal,
+    its top at y = 0.5) and one cloth point 0.2 m above its top's centre; its
+    ``surfaceFaceVertexIndices`` authored (as USD computes them) where asked."""
+    from pxr import Vt
+
+    stage = new_stage(path, frames=(1, 24))
+    corners = np.array([[x, y, z] for z in (0, 1) for y in (0, 1) for x in (0, 1)], dtype=float) - 0.5
+    tets = np.array([[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]])
+    for tet in tets:  # right-handed: positive volume
+        a, b, c, d = corners[tet]
+        if np.dot(np.cross(b - a, c - a), d - a) < 0:
+            tet[[1, 2]] = tet[[2, 1]]
+    body = UsdGeom.TetMesh.Define(stage, "/Body")
+    body.CreatePointsAttr(Vt.Vec3fArray.FromNumpy(corners.astype(np.float32)))
+    body.CreateTetVertexIndicesAttr(Vt.Vec4iArray.FromNumpy(tets.astype(np.int32)))
+    if authored_surface:
+        body.CreateSurfaceFaceVertexIndicesAttr(UsdGeom.TetMesh.ComputeSurfaceFaces(body, Usd.TimeCode.Default()))
+    body.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_grid_cloth(stage, columns=2, rows=2, size=0.01)
+    stage.GetPrimAtPath("/Cloth").GetAttribute("cloth:thickness").Set(0.01)
+    UsdGeom.Xformable(stage.GetPrimAtPath("/Cloth")).AddTranslateOp().Set(Gf.Vec3d(0.0, 0.7, 0.0))
+    UsdGeom.Xformable(stage.GetPrimAtPath("/Cloth")).AddRotateXOp().Set(-90.0)
+    stage.GetRootLayer().Save()
+    return path
+
+
+@pytest.mark.parametrize("authored_surface", [False, True], ids=["surface-computed", "surface-authored"])
+def test_a_tet_mesh_collider_is_its_closed_surface_and_cloth_rests_on_it(tmp_path, authored_surface):
+    # A soft body's TetMesh: its 12 surface triangles (of the 6 tetrahedra's 24 faces) make a
+    # closed mesh, a solid, wound outward; a small cloth dropped on it rests on its top at the
+    # contact distance (its thickness, 1 cm).
+    from usdcloth.model import build_model
+    from usdcloth.reader import read_stage
+    from usdcloth.simulate import simulate
+
+    source = tet_cube_stage(tmp_path / "tets.usda", authored_surface=authored_surface)
+    scene = read_stage(str(source))
+    collider, = scene.colliders
+    assert collider.shape == ColliderShape.MESH and len(collider.mesh_triangles) == 12
+    model_collider, = build_model(scene).colliders
+    assert model_collider.mesh_closed
+    corners = collider.mesh_points[collider.mesh_triangles]
+    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    assert (np.einsum("ij,ij->i", normals, corners.mean(axis=1)) > 0).all()  # every face outward
+    simulate(str(source), str(tmp_path / "out.usdc"), device="cpu")
+    out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    heights = np.array(UsdGeom.Mesh(out.GetPrimAtPath("/Cloth")).GetPointsAttr().Get(24))
+    matrix = np.array(UsdGeom.Mesh(out.GetPrimAtPath("/Cloth")).ComputeLocalToWorldTransform(24)).reshape(4, 4)
+    world = heights @ matrix[:3, :3] + matrix[3, :3]
+    np.testing.assert_allclose(world[:, 1], 0.5 + 0.01, atol=2e-4)
+
+
+def test_a_tet_mesh_index_out_of_range_is_an_error_naming_its_attribute(tmp_path):
+    from pxr import Vt
+
+    from usdcloth.errors import UsdClothError
+    from usdcloth.reader import ReadOptions, read_stage
+
+    source = tet_cube_stage(tmp_path / "tets.usda")
+    stage = Usd.Stage.Open(str(source))
+    UsdGeom.TetMesh(stage.GetPrimAtPath("/Body")).GetTetVertexIndicesAttr().Set(Vt.Vec4iArray([Gf.Vec4i(0, 1, 2, 9)]))
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=r"</Body>\.tetVertexIndices: index 9 at position 3 is out of range for 8"):
+        read_stage(str(source), ReadOptions(strict=True))

@@ -42,6 +42,7 @@ _COLLIDER_TYPES = {
     # Two radii (USD 24.03 on); equal ones read as the Capsule and Cylinder they are.
     "Capsule_1": ColliderShape.TAPERED_CAPSULE,
     "Cylinder_1": ColliderShape.FRUSTUM,
+    "TetMesh": ColliderShape.MESH,  # its surface triangles (a soft body's, a simulation's cache)
 }
 # Row order that turns the shape's own axis into the canonical frame's Z, keeping it right-handed.
 _AXIS_ROWS = {"X": (1, 2, 0), "Y": (2, 0, 1), "Z": (0, 1, 2)}
@@ -143,7 +144,8 @@ class _PrimReader:
 
 
 def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
-    """Return (points, triangles) in stage units and local space, validated. With
+    """Return (points, triangles) in stage units and local space, validated: a Mesh's faces,
+    or a TetMesh's surface (``_tet_surface``). With
     ``drop_repeated_faces`` (a collider), a face on the same points as one before it, coincident
     points taken as one (doubled geometry, a face made double-sided by a reversed copy), is left
     out: the surface is the same, and a reversed quad's fan takes the other diagonal, so its
@@ -158,6 +160,51 @@ def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
     bad = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if bad.size:
         raise reader.error(f"point {bad[0]} is NaN or infinite ({bad.size} such points)", "points")
+    if reader.prim.IsA(UsdGeom.TetMesh):
+        counts, indices = _tet_surface(reader, len(points))
+    else:
+        counts, indices = _polygon_faces(reader, mesh, len(points))
+    if drop_repeated_faces:
+        kept = ~repeated_faces(points, counts, indices)
+        indices = indices[np.repeat(kept, counts)]
+        counts = counts[kept]
+    triangles = triangulate(counts, indices, points)
+    if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
+        triangles = triangles[:, [0, 2, 1]]
+    return points, triangles
+
+
+def _tet_surface(reader: _PrimReader, point_count: int):
+    """(counts, indices) of a TetMesh's surface triangles: its ``surfaceFaceVertexIndices``, or,
+    where none are authored, the faces USD finds on one tetrahedron only
+    (``UsdGeom.TetMesh.ComputeSurfaceFaces``, wound outward for a right-handed mesh); an index
+    out of range is an error naming the attribute it came from."""
+    from pxr import UsdGeom
+
+    tet_mesh = UsdGeom.TetMesh(reader.prim)
+    faces, attribute = tet_mesh.GetSurfaceFaceVertexIndicesAttr().Get(reader.time), "surfaceFaceVertexIndices"
+    if faces is None or len(faces) == 0:
+        tets = tet_mesh.GetTetVertexIndicesAttr().Get(reader.time)
+        if tets is None or len(tets) == 0:
+            raise reader.error("tet mesh has no tetrahedra", "tetVertexIndices")
+        attribute = "tetVertexIndices"
+        _require_indices_in_range(reader, np.asarray(tets, dtype=np.int64).reshape(-1), point_count, attribute)
+        faces = UsdGeom.TetMesh.ComputeSurfaceFaces(tet_mesh, reader.time)
+    indices = np.asarray(faces, dtype=np.int64).reshape(-1)
+    _require_indices_in_range(reader, indices, point_count, attribute)
+    return np.full(len(indices) // 3, 3, dtype=np.int64), indices
+
+
+def _require_indices_in_range(reader: _PrimReader, indices: np.ndarray, point_count: int, attribute: str):
+    """Raise, naming ``attribute``, where an index of ``indices`` names no point."""
+    out_of_range = np.flatnonzero((indices < 0) | (indices >= point_count))
+    if out_of_range.size:
+        k = out_of_range[0]
+        raise reader.error(f"index {indices[k]} at position {k} is out of range for {point_count} points", attribute)
+
+
+def _polygon_faces(reader: _PrimReader, mesh, point_count: int):
+    """(counts, indices) of a Mesh's faces, validated, without its holes (``_without_holes``)."""
     counts = mesh.GetFaceVertexCountsAttr().Get(reader.time)
     indices = mesh.GetFaceVertexIndicesAttr().Get(reader.time)
     counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
@@ -171,20 +218,8 @@ def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
     if counts.sum() != indices.size:
         raise reader.error(f"faceVertexCounts add up to {counts.sum()} but there are {indices.size} indices",
                            "faceVertexIndices")
-    out_of_range = np.flatnonzero((indices < 0) | (indices >= len(points)))
-    if out_of_range.size:
-        k = out_of_range[0]
-        raise reader.error(f"index {indices[k]} at position {k} is out of range for {len(points)} points",
-                           "faceVertexIndices")
-    counts, indices = _without_holes(reader, counts, indices)
-    if drop_repeated_faces:
-        kept = ~repeated_faces(points, counts, indices)
-        indices = indices[np.repeat(kept, counts)]
-        counts = counts[kept]
-    triangles = triangulate(counts, indices, points)
-    if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
-        triangles = triangles[:, [0, 2, 1]]
-    return points, triangles
+    _require_indices_in_range(reader, indices, point_count, "faceVertexIndices")
+    return _without_holes(reader, counts, indices)
 
 
 def _without_holes(reader: _PrimReader, counts: np.ndarray, indices: np.ndarray):
@@ -375,7 +410,8 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 # What the reader takes at the start frame only, besides the cloth: namespace: a shape's size and
 # a mesh's topology. (Points, transforms and velocities are read where they animate.)
 _START_FRAME_ATTRIBUTES = ("radius", "radiusTop", "radiusBottom", "height", "size", "axis", "faceVertexCounts",
-                           "faceVertexIndices", "holeIndices", "orientation")
+                           "faceVertexIndices", "holeIndices", "orientation", "tetVertexIndices",
+                           "surfaceFaceVertexIndices")
 
 
 def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> None:
