@@ -395,7 +395,7 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
         warnings.append(f"{reader.path}: cloth:attachmentTarget is a cloth; the attached points follow {whose} "
                         "transform, not its simulated points")
     applied = target.GetAppliedSchemas()
-    if (target.IsA(UsdGeom.Mesh) and COLLIDER_API not in applied and PHYSICS_COLLISION_API not in applied
+    if (target.IsA(UsdGeom.PointBased) and COLLIDER_API not in applied and PHYSICS_COLLISION_API not in applied
             and (UsdGeom.Mesh(target).GetPointsAttr().GetNumTimeSamples() > 1 or skinned_mesh(target))):
         # Only a collider's surface is on the device to follow (kernels.attachments.follow_surfaces).
         warnings.append(f"{reader.path}: cloth:attachmentTarget <{target.GetPath()}> is a mesh whose points animate "
