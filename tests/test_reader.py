@@ -546,6 +546,14 @@ def test_the_faces_a_mesh_names_as_holes_are_neither_cloth_nor_collider_surface(
     np.testing.assert_array_equal(scene.cloths[0].triangles, triangulate(np.full(7, 4), kept(0, 4)))
     np.testing.assert_array_equal(scene.colliders[0].mesh_triangles, triangulate(np.full(8, 4), kept(4)))
     assert len(scene.cloths[0].points) == 16  # the points stay: the cache writes every one
+    # inspect says what became of the faces.
+    assert scene.cloths[0].face_notes == ("2 hole faces left out",)
+    assert scene.colliders[0].face_notes == ("1 hole face left out",)
+    from usdcloth.inspection import inspect_report
+
+    report, ok = inspect_report(str(tmp_path / "s.usda"))
+    assert ok and "16 points, 14 triangles (2 hole faces left out)," in report
+    assert "16 triangles (1 hole face left out), open" in report
 
 
 def test_a_mesh_collider_doubled_by_a_reversed_copy_is_read_once(tmp_path):
@@ -559,6 +567,19 @@ def test_a_mesh_collider_doubled_by_a_reversed_copy_is_read_once(tmp_path):
     stage.GetRootLayer().Save()
     collider, = read_stage(tmp_path / "s.usda").colliders
     np.testing.assert_array_equal(collider.mesh_triangles, triangulate(counts, indices))  # the first, as authored
+    assert collider.face_notes == ("4 repeated faces left out",)
+
+
+def test_a_concave_face_is_noted_as_cut(tmp_path):
+    # An L-shaped hexagon (2 m square less a quadrant): ear-clipped, not fanned, and noted.
+    from conftest import add_mesh as add
+
+    stage = new_stage(tmp_path / "s.usda")
+    l_face = [[2, 1, 0], [1, 1, 0], [1, 2, 0], [0, 2, 0], [0, 0, 0], [2, 0, 0]]
+    add(stage, "/Cloth", np.array(l_face, float), [6], list(range(6)))
+    stage.GetRootLayer().Save()
+    cloth, = read_stage(tmp_path / "s.usda").cloths
+    assert cloth.face_notes == ("1 concave face triangulated inside its outline",) and len(cloth.triangles) == 4
 
 
 def test_a_mesh_colliders_volume_is_read_and_an_unknown_one_named(tmp_path):

@@ -52,7 +52,7 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     if collider.shape == ColliderShape.MESH:
         form = _mesh_form(collider.mesh_points, collider.mesh_triangles, mesh_join_gap(collider, cloth_thickness),
                           collider.mesh_volume)
-        dims = f"{len(collider.mesh_triangles)} triangles, {form}"
+        dims = f"{len(collider.mesh_triangles)} triangles{''.join(f' ({note})' for note in collider.face_notes)}, {form}"
     how = ["deforming"] if collider.deforming else ["animated"] if collider.animated else []
     if collider.skinned_by:
         how.append(f"skinned by UsdSkel's {collider.skinned_by}")
@@ -114,7 +114,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
     for cloth in scene.cloths:
         pins_follow = " (following the prim's animation)" if cloth.pin_animation is not None else ""
         lines.append(
-            f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles, "
+            f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles"
+            f"{''.join(f' ({note})' for note in cloth.face_notes)}, "
             f"{len(cloth.pinned_points)} pinned{pins_follow}; density {cloth.density:g} kg/m^2, "
             f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
             f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"

@@ -23,7 +23,7 @@ def repeated_faces(points: np.ndarray, counts: np.ndarray, indices: np.ndarray) 
 
 
 def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
-                points: np.ndarray | None = None) -> np.ndarray:
+                points: np.ndarray | None = None, cut: list | None = None) -> np.ndarray:
     """Triangulate polygons: face (v0, v1, ..., vk) -> (v0, vi, vi+1) for i = 1..k-1 (a fan).
 
     With ``points`` (n, 3), a face that is not convex (a corner turning against the face's
@@ -31,7 +31,8 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
     what lies outside it (an L-shaped top's notch): a quad along the diagonal from its reflex
     corner (all such quads at once: 20k in 0.08 s on this machine), a larger face by ear
     clipping (``ear_clipped``, about 50 us a face). Returns a (T, 3) int32 array,
-    T = sum(count - 2), each face's triangles in its place and winding.
+    T = sum(count - 2), each face's triangles in its place and winding. ``cut``, a list: gets
+    the number of concave faces cut so appended.
     """
     counts = np.asarray(face_vertex_counts, dtype=np.int64)
     indices = np.asarray(face_vertex_indices, dtype=np.int64)
@@ -54,6 +55,8 @@ def triangulate(face_vertex_counts: np.ndarray, face_vertex_indices: np.ndarray,
         for face in np.flatnonzero(concave & (counts > 4)):
             corners = indices[face_start[face]:face_start[face] + counts[face]]
             tris[first_tri[face]:first_tri[face] + tris_per_face[face]] = corners[ear_clipped(points[corners])]
+        if cut is not None:
+            cut.append(int(concave.sum()))
     return tris.astype(np.int32)
 
 

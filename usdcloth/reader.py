@@ -143,15 +143,18 @@ class _PrimReader:
         return value
 
 
-def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
+def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False, notes: list | None = None):
     """Return (points, triangles) in stage units and local space, validated: a Mesh's faces,
     or a TetMesh's surface (``_tet_surface``). With
     ``drop_repeated_faces`` (a collider), a face on the same points as one before it, coincident
     points taken as one (doubled geometry, a face made double-sided by a reversed copy), is left
     out: the surface is the same, and a reversed quad's fan takes the other diagonal, so its
-    triangles would repeat none of the first's (``repeated_faces``)."""
+    triangles would repeat none of the first's (``repeated_faces``). ``notes``, a list: gets what
+    was done to the faces on the way, for ``inspect`` (holes left out, repeats dropped, concave
+    faces cut)."""
     from pxr import UsdGeom
 
+    notes = [] if notes is None else notes
     mesh = UsdGeom.Mesh(reader.prim)
     points = mesh.GetPointsAttr().Get(reader.time)
     if points is None or len(points) == 0:
@@ -163,12 +166,18 @@ def _read_mesh_geometry(reader: _PrimReader, drop_repeated_faces: bool = False):
     if reader.prim.IsA(UsdGeom.TetMesh):
         counts, indices = _tet_surface(reader, len(points))
     else:
-        counts, indices = _polygon_faces(reader, mesh, len(points))
+        counts, indices = _polygon_faces(reader, mesh, len(points), notes)
     if drop_repeated_faces:
         kept = ~repeated_faces(points, counts, indices)
         indices = indices[np.repeat(kept, counts)]
         counts = counts[kept]
-    triangles = triangulate(counts, indices, points)
+        if not kept.all():
+            notes.append(_count(int((~kept).sum()), "repeated face") + " left out")
+    cut = []
+    triangles = triangulate(counts, indices, points, cut)
+    if cut and cut[0]:
+        notes.append(_count(cut[0], "concave face") + f" triangulated inside {'its' if cut[0] == 1 else 'their'} "
+                     f"outline{'' if cut[0] == 1 else 's'}")
     if mesh.GetOrientationAttr().Get(reader.time) == UsdGeom.Tokens.leftHanded:
         triangles = triangles[:, [0, 2, 1]]
     return points, triangles
@@ -203,8 +212,14 @@ def _require_indices_in_range(reader: _PrimReader, indices: np.ndarray, point_co
         raise reader.error(f"index {indices[k]} at position {k} is out of range for {point_count} points", attribute)
 
 
-def _polygon_faces(reader: _PrimReader, mesh, point_count: int):
-    """(counts, indices) of a Mesh's faces, validated, without its holes (``_without_holes``)."""
+def _count(n: int, noun: str) -> str:
+    """'1 hole face', '3 hole faces'."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
+def _polygon_faces(reader: _PrimReader, mesh, point_count: int, notes: list):
+    """(counts, indices) of a Mesh's faces, validated, without its holes (``_without_holes``,
+    noted in ``notes``)."""
     counts = mesh.GetFaceVertexCountsAttr().Get(reader.time)
     indices = mesh.GetFaceVertexIndicesAttr().Get(reader.time)
     counts = np.asarray(counts if counts is not None else [], dtype=np.int64)
@@ -219,7 +234,10 @@ def _polygon_faces(reader: _PrimReader, mesh, point_count: int):
         raise reader.error(f"faceVertexCounts add up to {counts.sum()} but there are {indices.size} indices",
                            "faceVertexIndices")
     _require_indices_in_range(reader, indices, point_count, "faceVertexIndices")
-    return _without_holes(reader, counts, indices)
+    kept_counts, kept_indices = _without_holes(reader, counts, indices)
+    if kept_counts.size < counts.size:
+        notes.append(_count(counts.size - kept_counts.size, "hole face") + " left out")
+    return kept_counts, kept_indices
 
 
 def _without_holes(reader: _PrimReader, counts: np.ndarray, indices: np.ndarray):
@@ -579,7 +597,8 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
                            "would be skinned again when it plays; simulate a copy without the skel binding, or bake "
                            "its skinning into points", "skel:skeleton")
     _warn_of_animated_attributes(reader, warnings)
-    local_points, triangles = _read_mesh_geometry(reader)
+    face_notes = []
+    local_points, triangles = _read_mesh_geometry(reader, notes=face_notes)
     world_from_local = reader.worlds(reader.prim, time_codes)
     _require_finite_transforms(world_from_local, time_codes, reader)
     start_matrix = world_from_local[0]
@@ -599,6 +618,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         points=points,
         velocities=velocities,
         velocities_source=velocities_source,
+        face_notes=tuple(face_notes),
         triangles=triangles,
         pinned_points=pinned,
         pin_animation=pin_animation,
@@ -827,6 +847,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         return max(scale[0], scale[1])
 
     mesh_points = mesh_triangles = mesh_point_frames = skinned_by = None
+    face_notes = []
     if shape == ColliderShape.SPHERE:
         if np.ptp(scale) > uniform * scale.max():
             warnings.append(f"{reader.path}: non-uniform scale on a Sphere; the radius uses the largest")
@@ -840,7 +861,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
     elif shape in (ColliderShape.FRUSTUM, ColliderShape.TAPERED_CAPSULE):
         shape, dimensions = _two_radii_shape(reader, type_name, radial_scale(), scale[2])
     elif shape == ColliderShape.MESH:
-        local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True)
+        local_points, mesh_triangles = _read_mesh_geometry(reader, drop_repeated_faces=True, notes=face_notes)
         frame_matrices = _at_frames(pose_matrices, pose_times, frame_times)
         skinned, skinned_by = (None, None) if instance else _skinned_frames(reader, local_points, frame_times,
                                                                              frame_matrices)
@@ -870,6 +891,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_point_frames=mesh_point_frames,
         mesh_volume=mesh_volume,
         skinned_by=skinned_by,
+        face_notes=tuple(face_notes),
     )
 
 

@@ -107,6 +107,8 @@ class ClothMesh:
     # its animated transform or points give it at the start), "attachment" (riding rigidly with
     # its attachment target's motion at the start, where no pin holds it still) or "none" (zero).
     velocities_source: str = "none"
+    # What the reader did to its faces, for ``inspect`` ("2 hole faces left out", "1 concave face cut ...").
+    face_notes: tuple = ()
     # Points that follow attachment_target rigidly, with the target's pose
     # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
     attached_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
@@ -171,6 +173,8 @@ class Collider:
     merged_paths: tuple = ()
     # The Skeleton whose UsdSkel skinning gives a mesh its points (``skinning.skinned_mesh``), if any.
     skinned_by: str | None = None
+    # What the reader did to a mesh's faces, for ``inspect`` (holes and repeats left out, concave faces cut).
+    face_notes: tuple = ()
 
     def __post_init__(self):
         # A single pose may be given as (3, 3) and (3,).
