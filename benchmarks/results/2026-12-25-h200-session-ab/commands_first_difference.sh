@@ -1,4 +1,4 @@
-# Forty-first GPU run (one GPU, forty-first session): where the fortieth run's GPU-only differences
+# Forty-first GPU run (one H200, forty-first session): where the fortieth run's GPU-only differences
 # start, and whether they go with floating-point contraction in the collision module: cape,
 # tablecloth and stones, old (ab_session_pkg, 5d2223d) and new, as built and with the collision
 # module's fuse_fp off in both. bash benchmarks/results/2026-12-25-h200-session-ab/commands_first_difference.sh
