@@ -120,6 +120,57 @@ def test_points_attached_to_a_deforming_mesh_follow_its_surface(tmp_path):
         np.testing.assert_allclose(world(out, "/Cloth", time)[20:25], expected, atol=1e-4)
 
 
+def test_a_cloth_attached_to_a_deforming_mesh_starts_with_its_surfaces_motion(tmp_path):
+    # The box stretches 1.5x along x about its centre and rises 0.2 m over 6 frames: the row's
+    # nearest vertices (the top face's) move up 0.2 / 6 m a frame and apart symmetrically, so the
+    # best rigid fit is the rise alone, 0.8 m/s, for every cloth point.
+    cloth = read_stage(deforming_body_stage(tmp_path)).cloths[0]
+    assert cloth.velocities_source == "attachment"
+    np.testing.assert_allclose(cloth.velocities, np.tile([0.0, 0.8, 0.0], (25, 1)), atol=1e-6)
+
+
+def test_a_cloth_attached_to_a_turning_deforming_mesh_rides_its_rigid_motion(tmp_path):
+    # A box mesh whose authored points turn 6 degrees a frame about the vertical through (0.3, 0, 0)
+    # and slide 5 cm a frame along z (a skinned or simulated body's, baked): the rigid fit of the
+    # first frame's motion is that motion, so each cloth point starts at (R (p - c) + c + dz - p) /
+    # frame_dt, the first frame's chord, exactly as the solver moves the surface; the cloth's
+    # first frame then stretches it far less than from rest.
+    from conftest import add_mesh
+
+    from usdcloth.shapes import box_mesh
+
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 4))
+    points, counts, indices = box_mesh((0.5, 0.1, 0.5))
+    body = add_mesh(stage, "/Body", points, counts, indices, cloth=False)
+    body.GetPrim().ApplyAPI("ClothColliderAPI")
+    centre = np.array([0.3, 0.0, 0.0])
+
+    def turned(frame):
+        angle = np.radians(6.0 * (frame - 1))
+        turn = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]])
+        return (points - centre) @ turn.T + centre + [0.0, 0.0, 0.05 * (frame - 1)], turn
+
+    for frame in range(1, 5):
+        body.GetPointsAttr().Set([Gf.Vec3f(*p) for p in turned(frame)[0]], frame)
+    cloth = add_grid_cloth(stage, "/Cloth", 5, 5, size=0.8)
+    cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.1, 0.0))
+    cloth.AddRotateXOp().Set(-90.0)
+    cloth.GetPrim().GetAttribute("cloth:attachedPoints").Set(list(range(20, 25)))
+    cloth.GetPrim().GetRelationship("cloth:attachmentTarget").SetTargets([Sdf.Path("/Body")])
+    stage.GetRootLayer().Save()
+    cloth = read_stage(tmp_path / "in.usda").cloths[0]
+    _, turn = turned(2)
+    expected = ((cloth.points - centre) @ turn.T + centre + [0.0, 0.0, 0.05] - cloth.points) * 24
+    assert cloth.velocities_source == "attachment"
+    np.testing.assert_allclose(cloth.velocities, expected, atol=1e-4)  # float32 frames: 1e-7 m over 1/24 s
+    # Riding, the first frame stretches it 0.05%; from rest (velocities authored as zero), 0.75%.
+    riding = simulate(str(tmp_path / "in.usda"), str(tmp_path / "riding.usdc"), device="cpu").metrics[0].strain_max
+    UsdGeom.Mesh(stage.GetPrimAtPath("/Cloth")).CreateVelocitiesAttr([Gf.Vec3f(0.0)] * 25)
+    stage.GetRootLayer().Save()
+    from_rest = simulate(str(tmp_path / "in.usda"), str(tmp_path / "rest.usdc"), device="cpu").metrics[0].strain_max
+    assert riding < 0.002 < 0.005 < from_rest, (riding, from_rest)
+
+
 def test_points_attached_to_a_deforming_mesh_that_is_no_collider_follow_its_transform_with_a_warning(tmp_path):
     scene = read_stage(deforming_body_stage(tmp_path, collider=False))
     assert scene.warnings == ["/Cloth: cloth:attachmentTarget </Body> is a mesh whose points animate (or that "

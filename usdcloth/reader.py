@@ -571,6 +571,54 @@ def _riding_velocities(reader: _PrimReader, points: np.ndarray, target_path: str
     return moved * time_codes_per_second / START_VELOCITY_FRAMES, "attachment"
 
 
+# Attached points whose nearest surface vertices fit a deforming target's start motion (evenly
+# spaced among them): enough for a rigid fit, few enough to search every vertex for each.
+RIDING_FIT_POINTS = 64
+RIDING_FIT_NEIGHBOURS = 4  # the surface vertices nearest each of them that the fit takes
+
+
+def _ride_a_deforming_target(cloth: ClothMesh, colliders: list[Collider], pose_substeps: int, frame_dt: float):
+    """Where ``cloth`` is attached to a deforming mesh collider (a UsdSkel-skinned character, a
+    soft body) and nothing else sets its start (no velocities, no animation of its own, no pin):
+    its ``velocities`` [m/s] riding with the rigid motion that best fits the first frame's motion
+    of the RIDING_FIT_NEIGHBOURS surface vertices nearest each of its attached points (Kabsch; a
+    translation alone where those vertices lie on a line), as the solver moves the surface, linearly over the frame
+    (``frame_dt`` [s]); "attachment" (in place of the target transform's alone). A cape attached
+    to a skinned character already walking at the start rides along instead of being yanked
+    from rest."""
+    # "attachment" from the target's transform alone (``_riding_velocities``) gives way to the surface's motion.
+    if cloth.velocities_source not in ("none", "attachment") or len(cloth.pinned_points) \
+            or not len(cloth.attached_points):
+        return
+    target = next((c for c in colliders if c.path == cloth.attachment_target and c.deforming), None)
+    if target is None or len(target.mesh_point_frames) < 2:
+        return
+
+    def world(frame: int) -> np.ndarray:
+        pose = min(frame * pose_substeps, len(target.rotations) - 1)
+        return target.mesh_point_frames[frame].astype(np.float64) @ target.rotations[pose].T + target.translations[pose]
+
+    start, then = world(0), world(1)
+    attached = cloth.points[cloth.attached_points]
+    attached = attached[np.linspace(0, len(attached) - 1, min(len(attached), RIDING_FIT_POINTS)).astype(int)]
+    # Each attached point's few nearest vertices: a surface patch, not a line, even on a coarse mesh.
+    near = min(RIDING_FIT_NEIGHBOURS, len(start))
+    nearest = np.unique(np.concatenate([np.argpartition(((start - p) ** 2).sum(axis=1), near - 1)[:near]
+                                        for p in attached]))
+    before, after = start[nearest], then[nearest]
+    centre_before, centre_after = before.mean(axis=0), after.mean(axis=0)
+    u, singular, vt = np.linalg.svd((before - centre_before).T @ (after - centre_after))
+    rotation = np.eye(3)
+    if len(nearest) >= 3 and singular[1] > 1e-9 * singular[0]:  # not on a line: a rotation is fixed too
+        flip = np.sign(np.linalg.det(vt.T @ u.T))
+        rotation = vt.T @ np.diag([1.0, 1.0, flip]) @ u.T
+    moved = (cloth.points - centre_before) @ rotation.T + centre_after - cloth.points
+    if _beyond_round_off(moved, np.abs(cloth.points).max()):
+        cloth.velocities, cloth.velocities_source = moved / frame_dt, "attachment"
+    else:
+        cloth.velocities, cloth.velocities_source = np.zeros_like(cloth.points), "none"
+
+
 def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_times, time_codes_per_second: float,
                 warnings: list[str], prototype=None, self_collision: bool | None = None) -> ClothMesh:
     """Read a cloth prim (``prototype``: the (root, PointInstancer) pair whose prototype it is,
@@ -1233,6 +1281,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
         colliders += [attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings, time_codes,
                                                      instance)) for instance in instances]
     colliders = [c for c in colliders if c is not None]
+    for cloth in cloths:
+        _ride_a_deforming_target(cloth, colliders, pose_substeps, 1.0 / time_codes_per_second)
 
     warnings[:] = dict.fromkeys(warnings)  # a prototype's instances repeat its warnings word for word
     if not cloths and not problems:
