@@ -844,3 +844,29 @@ def test_attributes_read_at_the_start_only_warn_where_their_animation_changes_th
     ]
     assert list(scene.cloths[0].pinned_points) == [30, 35] and scene.colliders[0].dimensions[0] == pytest.approx(0.1)
     assert scene.settings.substeps == 10
+
+
+def test_collision_filtering_that_usdcloth_does_not_follow_is_warned_of(tmp_path):
+    # A cloth whose FilteredPairsAPI names a collider, and a collision group holding the cloth that
+    # filters another group: each one warning (every cloth collides with every collider); a
+    # group that filters nothing, or holds no cloth, none.
+    stage = new_stage(tmp_path / "s.usda")
+    cloth = add_grid_cloth(stage, "/Cloth").GetPrim()
+    ball = UsdGeom.Sphere.Define(stage, "/Ball").GetPrim()
+    ball.ApplyAPI("ClothColliderAPI")
+    UsdPhysics.FilteredPairsAPI.Apply(cloth).CreateFilteredPairsRel().SetTargets([ball.GetPath()])
+    cloths = UsdPhysics.CollisionGroup.Define(stage, "/Groups/Cloths")
+    cloths.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets([cloth.GetPath()])
+    props = UsdPhysics.CollisionGroup.Define(stage, "/Groups/Props")
+    props.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets([ball.GetPath()])
+    cloths.CreateFilteredGroupsRel().SetTargets([props.GetPath()])
+    props.CreateFilteredGroupsRel().SetTargets([cloths.GetPath()])  # holds no cloth: no warning of its own
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "s.usda")
+    assert scene.warnings == [
+        "/Cloth: physics:filteredPairs is not followed; every cloth collides with every collider (mark only "
+        "the colliders a cloth should meet)",
+        "/Groups/Cloths: a collision group holding /Cloth filters other groups (physics:filteredGroups), which "
+        "usdcloth does not follow; every cloth collides with every collider",
+    ]
+    assert len(scene.colliders) == 1  # the ball still collides

@@ -1155,6 +1155,31 @@ def _prototype_of(prim, prototypes: list):
     return next((pair for pair in prototypes if prim.GetPath().HasPrefix(pair[0])), None)
 
 
+def _filtering_warnings(cloth_prims, collider_prims, collision_groups) -> list[str]:
+    """One warning for each cloth or collider prim with UsdPhysics' FilteredPairsAPI, and for each
+    CollisionGroup that holds a cloth and filters other groups: usdcloth does not filter
+    collisions, so every cloth collides with every collider whatever those say (a stage made for
+    a rigid-body solver may say so for its own bodies)."""
+    from pxr import UsdPhysics
+
+    warnings = [f"{prim.GetPath()}: physics:filteredPairs is not followed; every cloth collides with every "
+                "collider (mark only the colliders a cloth should meet)"
+                for prim in list(cloth_prims) + list(collider_prims)
+                if "PhysicsFilteredPairsAPI" in prim.GetAppliedSchemas()
+                and prim.GetRelationship("physics:filteredPairs").GetTargets()]
+    for group_prim in collision_groups:
+        group = UsdPhysics.CollisionGroup(group_prim)
+        if not group.GetFilteredGroupsRel().GetTargets():
+            continue
+        members = group.GetCollidersCollectionAPI().ComputeMembershipQuery()
+        held = [str(prim.GetPath()) for prim in cloth_prims if members.IsPathIncluded(prim.GetPath())]
+        if held:
+            warnings.append(f"{group_prim.GetPath()}: a collision group holding {', '.join(held[:3])} filters "
+                            "other groups (physics:filteredGroups), which usdcloth does not follow; every cloth "
+                            "collides with every collider")
+    return warnings
+
+
 def _prims_the_reader_needs(stage):
     """Every prim with a schema the reader reads (cloth, colliders, settings, physics scenes,
     point instancers), in traversal order, inside instances too: a set's props are often
@@ -1166,7 +1191,7 @@ def _prims_the_reader_needs(stage):
     wanted = {SCENE_API, CLOTH_API, COLLIDER_API, PHYSICS_COLLISION_API}
 
     def needed(prim):
-        return (prim.IsA(UsdPhysics.Scene) or prim.IsA(UsdGeom.PointInstancer)
+        return (prim.IsA(UsdPhysics.Scene) or prim.IsA(UsdGeom.PointInstancer) or prim.IsA(UsdPhysics.CollisionGroup)
                 or not wanted.isdisjoint(prim.GetAppliedSchemas()))
 
     found_in = {}  # prototype path -> the needed prims' paths relative to it, nested instances included
@@ -1218,9 +1243,12 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
     start = float(frames[0])
 
     cloth_prims, collider_prims, scene_prims, physics_scenes, prototypes, both_apis = [], [], [], [], [], []
+    collision_groups = []
     for prim in _prims_the_reader_needs(stage):
         if prim.IsA(UsdPhysics.Scene):
             physics_scenes.append(prim)
+        if prim.IsA(UsdPhysics.CollisionGroup):
+            collision_groups.append(prim)
         if prim.IsA(UsdGeom.PointInstancer):
             prototypes += [(target, prim.GetPath())
                            for target in UsdGeom.PointInstancer(prim).GetPrototypesRel().GetForwardedTargets()]
@@ -1242,6 +1270,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                            "(to keep other cloth off it, turn on cloth:selfCollision on both)"
                            for prim_path in both_apis]
     warnings += frame_warnings
+    warnings += _filtering_warnings(cloth_prims, collider_prims, collision_groups)
     problems: list[str] = []
 
     def attempt(read):
