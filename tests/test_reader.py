@@ -846,10 +846,10 @@ def test_attributes_read_at_the_start_only_warn_where_their_animation_changes_th
     assert scene.settings.substeps == 10
 
 
-def test_collision_filtering_that_usdcloth_does_not_follow_is_warned_of(tmp_path):
-    # A cloth whose FilteredPairsAPI names a collider, and a collision group holding the cloth that
-    # filters another group: each one warning (every cloth collides with every collider); a
-    # group that filters nothing, or holds no cloth, none.
+def test_filtered_pairs_are_read_and_collision_groups_that_filter_a_cloth_warned_of(tmp_path):
+    # A cloth whose FilteredPairsAPI names a collider: read (tests/test_filtering.py runs them);
+    # a collision group holding the cloth that filters another group: one warning, since groups
+    # are not followed; a group that holds no cloth, none.
     stage = new_stage(tmp_path / "s.usda")
     cloth = add_grid_cloth(stage, "/Cloth").GetPrim()
     ball = UsdGeom.Sphere.Define(stage, "/Ball").GetPrim()
@@ -864,9 +864,8 @@ def test_collision_filtering_that_usdcloth_does_not_follow_is_warned_of(tmp_path
     stage.GetRootLayer().Save()
     scene = read_stage(tmp_path / "s.usda")
     assert scene.warnings == [
-        "/Cloth: physics:filteredPairs is not followed; every cloth collides with every collider (mark only "
-        "the colliders a cloth should meet)",
         "/Groups/Cloths: a collision group holding /Cloth filters other groups (physics:filteredGroups), which "
-        "usdcloth does not follow; every cloth collides with every collider",
+        "usdcloth does not follow; give the cloth physics:filteredPairs (FilteredPairsAPI) naming the colliders "
+        "it should not meet",
     ]
-    assert len(scene.colliders) == 1  # the ball still collides
+    assert scene.cloths[0].filtered_paths == ("/Ball",) and scene.colliders[0].filtered_paths == ()

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .model import cross_rows
+from .scene import ColliderShape
 
 # How each mesh collider's BVH is built (wp.Mesh's bvh_constructor and bvh_leaf_size). The
 # closest-point queries are most of a draped cloth's collision time; against Warp's choice on
@@ -173,6 +174,22 @@ class DeviceColliders:
         def floats(colliders, name):
             return array(np.array([getattr(c, name) for c in colliders], dtype=np.float32), float)
 
+        # Filtered pairs (model.collision_ignored): each point's cloth, and per cloth which
+        # analytic colliders and which meshes it ignores; empty where none is filtered.
+        ignored = model.collision_ignored
+        self.particle_cloth = wp.zeros(0, dtype=int, device=device)
+        self.analytic_ignored = wp.zeros((0, 0), dtype=int, device=device)
+        self.mesh_ignored = wp.zeros((0, 0), dtype=int, device=device)
+        if ignored is not None:
+            cloth_of = np.zeros(model.particle_count, dtype=np.int32)
+            for k, cloth in enumerate(model.cloths):
+                cloth_of[cloth.start:cloth.start + cloth.count] = k
+            self.particle_cloth = array(cloth_of, int)
+            is_mesh = np.array([c.shape == ColliderShape.MESH for c in model.colliders])
+            if self.analytic:
+                self.analytic_ignored = array(ignored[:, ~is_mesh].astype(np.int32), int)
+            if self.meshes:
+                self.mesh_ignored = array(ignored[:, is_mesh].astype(np.int32), int)
         if self.analytic:
             self.shape = array(np.array([int(c.shape) for c in self.analytic], dtype=np.int32), int)
             self.dimensions = array(np.array([c.dimensions for c in self.analytic], dtype=np.float32), wp.vec3)
@@ -331,7 +348,8 @@ class DeviceColliders:
 
             wp.launch(collide.collide_analytic, dim=n,
                       inputs=particle + [self.shape, self.poses.rotation, self.poses.translation, self.dimensions,
-                                         self.thickness, self.friction, substep, friction_scale],
+                                         self.thickness, self.friction, self.particle_cloth, self.analytic_ignored,
+                                         substep, friction_scale],
                       outputs=outputs + [self.contact_state], device=self.device, block_dim=self.block_dim)
         if self.meshes:
             from .kernels import mesh_collide
@@ -342,7 +360,8 @@ class DeviceColliders:
             if first_frame and self.has_closed_mesh:
                 wp.launch(mesh_collide.push_out_started_inside, dim=n,
                           inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_lower, self.mesh_upper,
-                                             *pose_and_contact, substep, friction_scale,
+                                             *pose_and_contact, self.particle_cloth, self.mesh_ignored, substep,
+                                             friction_scale,
                                              int(substep == 0 and not frictionless)],
                           outputs=outputs + [self.mesh_started_inside], device=self.device,
                           block_dim=self.block_dim)
@@ -350,7 +369,8 @@ class DeviceColliders:
                       inputs=particle + [self.mesh_id, self.mesh_closed, self.mesh_face_start, self.mesh_face_piece,
                                          self.mesh_face_welded_piece, self.mesh_face_gap_sides, self.mesh_join_gap,
                                          int(self.start_sides_from_contacts), *pose_and_contact, self.mesh_deforming,
-                                         self.mesh_surface_travel, self.mesh_skippable, int(first_frame), substep,
+                                         self.mesh_surface_travel, self.mesh_skippable, self.particle_cloth,
+                                         self.mesh_ignored, int(first_frame), substep,
                                          self.frame_dt / self.substeps, friction_scale,
                                          int(frictionless and self.reuse_contact_faces),
                                          int(not frictionless and self.carry_contact_faces

@@ -57,8 +57,11 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     if collider.skinned_by:
         how.append(f"skinned by UsdSkel's {collider.skinned_by}")
     motion = f" ({', '.join(how)})" if how else ""
+    filtered = (f"; no collision with {', '.join(collider.filtered_paths)} (physics:filteredPairs)"
+                if collider.filtered_paths else "")
     return (f"  collider {collider.path}: {collider.shape.name.lower().replace('_', ' ')}{motion} at ({centre}) m"
-            f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}")
+            f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}"
+            f"{filtered}")
 
 
 def _points_inside(collider: Collider, points: np.ndarray) -> int:
@@ -122,7 +125,9 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
             + ("; self-collision" if cloth.self_collision else "")
-            + _start_motion(cloth))
+            + _start_motion(cloth)
+            + (f"; no collision with {', '.join(cloth.filtered_paths)} (physics:filteredPairs)"
+               if cloth.filtered_paths else ""))
     lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:
@@ -139,11 +144,15 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
-            for collider in model.colliders:
+            for j, collider in enumerate(model.colliders):
                 if collider.merged_paths:  # prims whose meshes meet: one surface to the cloth
                     lines.append(f"  one surface, meshes that meet along seams or gaps: "
                                  f"{', '.join(collider.merged_paths)}")
-                inside = _points_inside(collider, model.particle_position)
+                meeting = np.ones(model.particle_count, dtype=bool)  # the points of cloths that collide with it
+                if model.collision_ignored is not None:
+                    for cloth, ignores in zip(model.cloths, model.collision_ignored[:, j]):
+                        meeting[cloth.start:cloth.start + cloth.count] = not ignores
+                inside = _points_inside(collider, model.particle_position[meeting])
                 if inside:
                     scene.warnings.append(started_inside_warning(inside, collider.label))
         except UsdClothError as exc:

@@ -128,7 +128,9 @@ def _merged_where_they_meet(meshes: list[Collider], points: list[np.ndarray], fr
             mesh_triangles=np.concatenate([meshes[k].mesh_triangles + start
                                            for k, start in zip(parts, part_starts)]).astype(np.int32),
             mesh_closed=False, mesh_pieces=None, mesh_welded_pieces=None, mesh_gap_sides=None,
-            merged_paths=tuple(meshes[k].path for k in parts))
+            merged_paths=tuple(meshes[k].path for k in parts),
+            # One surface: it filters a cloth only where every part of it does.
+            filtered_paths=tuple(sorted(set.intersection(*(set(meshes[k].filtered_paths) for k in parts)))))
         for k in parts[1:]:
             merged[indices[k]] = None
     return merged

@@ -203,12 +203,14 @@ class MetricsProbe:
             wp.launch(k.analytic_penetration, dim=n,
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.shape,
                               colliders.poses.rotation, colliders.poses.translation, colliders.dimensions,
-                              colliders.thickness, end_pose], outputs=[results], device=device)
+                              colliders.thickness, colliders.particle_cloth, colliders.analytic_ignored, end_pose],
+                      outputs=[results], device=device)
         if colliders is not None and colliders.meshes:
             wp.launch(k.mesh_penetration, dim=n,
                       inputs=[s.particle_position, m.particle_inv_mass, m.particle_thickness, colliders.mesh_id,
                               colliders.mesh_closed, colliders.mesh_poses.rotation, colliders.mesh_poses.translation,
-                              colliders.mesh_thickness, end_pose], outputs=[results], device=device)
+                              colliders.mesh_thickness, colliders.particle_cloth, colliders.mesh_ignored, end_pose],
+                      outputs=[results], device=device)
         touching = solver.self_collision
         if touching is not None:
             # The triangles' boxes where they are now (the next pass bounds them again anyway).

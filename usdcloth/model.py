@@ -130,6 +130,9 @@ class Model:
     colliders: list[Collider]  # analytic and mesh, static or with a pose per substep boundary
     gravity: np.ndarray  # (3,) [m/s^2]
     cloths: list[ClothRange]
+    # (cloths, colliders) bool: True where the pair does not collide (UsdPhysics filtered pairs,
+    # ``filtered_pairs``); None where every cloth collides with every collider.
+    collision_ignored: np.ndarray | None = None
     # Attached points (inverse mass 0) follow attachment_targets[attachment_target[k]]:
     # x = R l + t with l = attachment_local[k], their offset in the target's start frame.
     attachment_point: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
@@ -649,6 +652,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         colliders=colliders,
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
+        collision_ignored=filtered_pairs(scene.cloths, colliders),
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
         attachment_local=np.concatenate(attached_local or [np.zeros((0, 3))]),
         attachment_target=np.concatenate(attached_target or [np.zeros(0)]).astype(np.int32),
@@ -777,6 +781,30 @@ def particle_model(positions, *, masses, constraints=(), rest_lengths=None, comp
         gravity=np.asarray(gravity, dtype=np.float64),
         cloths=[ClothRange("/particles", 0, n)],
     )
+
+
+def _at_or_under(path: str, ancestor: str) -> bool:
+    """Whether prim path ``path`` is ``ancestor`` or lies under it."""
+    return path == ancestor or path.startswith(ancestor.rstrip("/") + "/")
+
+
+def filtered_pairs(cloths, colliders) -> np.ndarray | None:
+    """(cloths, colliders) bool: True where a cloth and a collider do not collide, as UsdPhysics'
+    FilteredPairsAPI says: the cloth's physics:filteredPairs names the collider or a prim above it
+    (each prim of a merged mesh's surface, its ``merged_paths``), or the collider's names the
+    cloth or a prim above it (each prim of a merged surface's: its ``filtered_paths`` are those
+    its prims share). None where no pair is filtered (no work for a feature no prim asks
+    for)."""
+    if not any(c.filtered_paths for c in cloths) and not any(c.filtered_paths for c in colliders):
+        return None
+    ignored = np.zeros((len(cloths), len(colliders)), dtype=bool)
+    for i, cloth in enumerate(cloths):
+        for j, collider in enumerate(colliders):
+            paths = collider.merged_paths or (collider.path,)
+            ignored[i, j] = ((bool(cloth.filtered_paths) and all(any(_at_or_under(p, target) for target in
+                                                                     cloth.filtered_paths) for p in paths))
+                             or any(_at_or_under(cloth.path, target) for target in collider.filtered_paths))
+    return ignored if ignored.any() else None
 
 
 def morton_order(points: np.ndarray, cloths: list[ClothRange]) -> np.ndarray:

@@ -667,6 +667,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         velocities=velocities,
         velocities_source=velocities_source,
         face_notes=tuple(face_notes),
+        filtered_paths=_filtered_paths(reader.prim),
         triangles=triangles,
         pinned_points=pinned,
         pin_animation=pin_animation,
@@ -940,6 +941,7 @@ def _read_collider(reader: _PrimReader, meters_per_unit: float, pose_times: np.n
         mesh_volume=mesh_volume,
         skinned_by=skinned_by,
         face_notes=tuple(face_notes),
+        filtered_paths=_filtered_paths(reader.prim),
     )
 
 
@@ -1155,18 +1157,22 @@ def _prototype_of(prim, prototypes: list):
     return next((pair for pair in prototypes if prim.GetPath().HasPrefix(pair[0])), None)
 
 
-def _filtering_warnings(cloth_prims, collider_prims, collision_groups) -> list[str]:
-    """One warning for each cloth or collider prim with UsdPhysics' FilteredPairsAPI, and for each
-    CollisionGroup that holds a cloth and filters other groups: usdcloth does not filter
-    collisions, so every cloth collides with every collider whatever those say (a stage made for
-    a rigid-body solver may say so for its own bodies)."""
+def _filtered_paths(prim) -> tuple:
+    """The prims a cloth's or collider's UsdPhysics FilteredPairsAPI names (physics:filteredPairs),
+    as paths: the pairs that do not collide."""
+    if "PhysicsFilteredPairsAPI" not in prim.GetAppliedSchemas():
+        return ()
+    relationship = prim.GetRelationship("physics:filteredPairs")
+    return tuple(str(path) for path in relationship.GetForwardedTargets()) if relationship else ()
+
+
+def _filtering_warnings(collision_groups, cloth_prims) -> list[str]:
+    """One warning for each CollisionGroup that holds a cloth and filters other groups: usdcloth
+    follows filtered pairs (FilteredPairsAPI), not collision groups, so such a cloth collides with
+    the other groups' colliders whatever the group says."""
     from pxr import UsdPhysics
 
-    warnings = [f"{prim.GetPath()}: physics:filteredPairs is not followed; every cloth collides with every "
-                "collider (mark only the colliders a cloth should meet)"
-                for prim in list(cloth_prims) + list(collider_prims)
-                if "PhysicsFilteredPairsAPI" in prim.GetAppliedSchemas()
-                and prim.GetRelationship("physics:filteredPairs").GetTargets()]
+    warnings = []
     for group_prim in collision_groups:
         group = UsdPhysics.CollisionGroup(group_prim)
         if not group.GetFilteredGroupsRel().GetTargets():
@@ -1175,8 +1181,8 @@ def _filtering_warnings(cloth_prims, collider_prims, collision_groups) -> list[s
         held = [str(prim.GetPath()) for prim in cloth_prims if members.IsPathIncluded(prim.GetPath())]
         if held:
             warnings.append(f"{group_prim.GetPath()}: a collision group holding {', '.join(held[:3])} filters "
-                            "other groups (physics:filteredGroups), which usdcloth does not follow; every cloth "
-                            "collides with every collider")
+                            "other groups (physics:filteredGroups), which usdcloth does not follow; give the cloth "
+                            "physics:filteredPairs (FilteredPairsAPI) naming the colliders it should not meet")
     return warnings
 
 
@@ -1270,7 +1276,7 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                            "(to keep other cloth off it, turn on cloth:selfCollision on both)"
                            for prim_path in both_apis]
     warnings += frame_warnings
-    warnings += _filtering_warnings(cloth_prims, collider_prims, collision_groups)
+    warnings += _filtering_warnings(collision_groups, cloth_prims)
     problems: list[str] = []
 
     def attempt(read):

@@ -109,6 +109,9 @@ class ClothMesh:
     velocities_source: str = "none"
     # What the reader did to its faces, for ``inspect`` ("2 hole faces left out", "1 concave face cut ...").
     face_notes: tuple = ()
+    # The prims its UsdPhysics FilteredPairsAPI names (physics:filteredPairs): it collides with no
+    # collider at or under one of these paths.
+    filtered_paths: tuple = ()
     # Points that follow attachment_target rigidly, with the target's pose
     # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
     attached_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
@@ -175,6 +178,8 @@ class Collider:
     skinned_by: str | None = None
     # What the reader did to a mesh's faces, for ``inspect`` (holes and repeats left out, concave faces cut).
     face_notes: tuple = ()
+    # The prims its UsdPhysics FilteredPairsAPI names: no cloth at or under one of these paths collides with it.
+    filtered_paths: tuple = ()
 
     def __post_init__(self):
         # A single pose may be given as (3, 3) and (3,).

@@ -282,6 +282,15 @@ def respond_in_collider_frame(
 
 
 @wp.func
+def pair_ignored(particle_cloth: wp.array(dtype=int), ignored: wp.array2d(dtype=int), tid: int, c: int):
+    """Whether point tid's cloth does not collide with collider c (filtered pairs: ``ignored``
+    (cloths, colliders) 1 where so; empty where no pair is filtered)."""
+    if ignored.shape[0] == 0:
+        return False
+    return ignored[particle_cloth[tid], c] != 0
+
+
+@wp.func
 def contact_push_local(p: wp.vec3, p_previous: wp.vec3, shape: int, dims: wp.vec3, margin: float):
     """In the collider's canonical frame: return (pushed p, push of the start
     position, outward normal, depth); depth <= 0 means no contact.
@@ -335,6 +344,8 @@ def collide_analytic(
     collider_dimensions: wp.array(dtype=wp.vec3),
     collider_thickness: wp.array(dtype=float),
     collider_friction: wp.array(dtype=float),
+    particle_cloth: wp.array(dtype=int),
+    ignored: wp.array2d(dtype=int),
     substep: int,
     friction_scale: float,
     particle_position: wp.array(dtype=wp.vec3),
@@ -351,7 +362,7 @@ def collide_analytic(
     push of a point that started inside moves its start and predicted positions too, and
     drops the point's clearances from the mesh colliders (``mesh_contact_state``: rows
     (points, meshes), or none; ``mesh_collide.clearance_of``), which bound the distance
-    from its start position (-1: none known).
+    from its start position (-1: none known). A pair that ``pair_ignored`` names is skipped.
     """
     tid = wp.tid()
     if particle_inv_mass[tid] == 0.0:
@@ -360,6 +371,8 @@ def collide_analytic(
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
     for c in range(collider_shape.shape[0]):
+        if pair_ignored(particle_cloth, ignored, tid, c):
+            continue
         rotation, translation, p, p_previous = into_collider_frame(
             x, x_previous, collider_rotation, collider_translation, substep, c
         )

@@ -59,7 +59,7 @@ motion relative to the mesh, as for analytic colliders.
 
 import warp as wp
 
-from .collide import drop_clearances, into_collider_frame, pose_local, respond_in_collider_frame
+from .collide import drop_clearances, into_collider_frame, pair_ignored, pose_local, respond_in_collider_frame
 
 NO_HIT = wp.constant(1.0e30)
 # The swept ray starts this far [m] behind the start position, so that a point
@@ -477,6 +477,8 @@ def push_out_started_inside(
     mesh_translation: wp.array2d(dtype=wp.vec3),
     mesh_thickness: wp.array(dtype=float),
     mesh_friction: wp.array(dtype=float),
+    particle_cloth: wp.array(dtype=int),
+    ignored: wp.array2d(dtype=int),
     substep: int,
     friction_scale: float,
     count_pushed: int,
@@ -500,7 +502,7 @@ def push_out_started_inside(
     x_previous = particle_previous[tid]
     x_predicted = particle_predicted[tid]
     for c in range(mesh_id.shape[0]):
-        if mesh_closed[c] == 0:
+        if mesh_closed[c] == 0 or pair_ignored(particle_cloth, ignored, tid, c):
             continue
         rotation, translation, p, p_previous = into_collider_frame(
             x, x_previous, mesh_rotation, mesh_translation, substep, c
@@ -571,6 +573,8 @@ def collide_meshes(
     mesh_deforming: wp.array(dtype=int),
     mesh_surface_travel: wp.array(dtype=float),
     mesh_skippable: wp.array(dtype=int),
+    particle_cloth: wp.array(dtype=int),
+    ignored: wp.array2d(dtype=int),
     first_frame: int,
     substep: int,
     dt: float,
@@ -628,6 +632,8 @@ def collide_meshes(
     x_start = x_previous
     start_moved = bool(False)  # a push of the start position: the clearances' bound no longer holds
     for c in range(mesh_id.shape[0]):
+        if pair_ignored(particle_cloth, ignored, tid, c):
+            continue  # a filtered pair: no contact, its state stays -1
         rotation, translation, p, p_previous = into_collider_frame(
             x, x_previous, mesh_rotation, mesh_translation, substep, c
         )
@@ -687,6 +693,8 @@ def collide_meshes(
     particle_predicted[tid] = x_predicted
     if last_pass != 0:
         for c in range(mesh_id.shape[0]):
+            if pair_ignored(particle_cloth, ignored, tid, c):
+                continue
             clearance = int(-1)
             state = contact_state[tid, c]
             margin = particle_thickness[tid] + mesh_thickness[c]

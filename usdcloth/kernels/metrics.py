@@ -20,7 +20,7 @@ of log-spaced bins, from which percentiles are read to within a bin.
 import warp as wp
 
 from .block_reduce import add_block_max, store_block_sum
-from .collide import collider_signed_distance, pose_local
+from .collide import collider_signed_distance, pair_ignored, pose_local
 from .constraints import anchored_signed_rest
 from .mesh_collide import query_closed_mesh
 from .self_collide import segment_crosses_triangle, shares_a_point
@@ -278,14 +278,19 @@ def analytic_penetration(
     collider_translation: wp.array2d(dtype=wp.vec3),
     collider_dimensions: wp.array(dtype=wp.vec3),
     collider_thickness: wp.array(dtype=float),
+    particle_cloth: wp.array(dtype=int),
+    ignored: wp.array2d(dtype=int),
     row: int,
     results: wp.array(dtype=float),
 ):
-    """Points closer to an analytic collider than cloth + collider thickness, at pose ``row``."""
+    """Points closer to an analytic collider than cloth + collider thickness, at pose ``row``;
+    not a filtered pair's (``collide.pair_ignored``)."""
     i = wp.tid()
     if particle_inv_mass[i] == 0.0:
         return
     for c in range(collider_shape.shape[0]):
+        if pair_ignored(particle_cloth, ignored, i, c):
+            continue
         p = pose_local(particle_position[i], collider_rotation, collider_translation, row, c)
         d, n = collider_signed_distance(collider_shape[c], p, collider_dimensions[c])
         record_penetration(particle_thickness[i] + collider_thickness[c] - d, results)
@@ -301,15 +306,19 @@ def mesh_penetration(
     mesh_rotation: wp.array2d(dtype=wp.mat33),
     mesh_translation: wp.array2d(dtype=wp.vec3),
     mesh_thickness: wp.array(dtype=float),
+    particle_cloth: wp.array(dtype=int),
+    ignored: wp.array2d(dtype=int),
     row: int,
     results: wp.array(dtype=float),
 ):
     """Points closer to a mesh than the contact thickness, or inside a closed mesh, as the first
-    frame's pass reads it (``mesh_collide.query_closed_mesh``)."""
+    frame's pass reads it (``mesh_collide.query_closed_mesh``); not a filtered pair's."""
     i = wp.tid()
     if particle_inv_mass[i] == 0.0:
         return
     for c in range(mesh_id.shape[0]):
+        if pair_ignored(particle_cloth, ignored, i, c):
+            continue
         p = pose_local(particle_position[i], mesh_rotation, mesh_translation, row, c)
         margin = particle_thickness[i] + mesh_thickness[c]
         if mesh_closed[c] != 0:
