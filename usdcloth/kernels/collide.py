@@ -146,7 +146,9 @@ def sdf_frustum(p: wp.vec3, bottom_radius: float, top_radius: float, half_height
     if wp.length_sq(q - top) < wp.length_sq(q - c):
         c = top
     d = wp.length(q - c)
-    n2 = (q - c) / d
+    n2 = n_side  # on the outline itself (rounding put it just outside): the side's normal
+    if d > 0.0:
+        n2 = (q - c) / d
     return d, in_meridian_plane(p, n2[0], n2[1])
 
 
