@@ -139,15 +139,17 @@ def sdf_frustum(p: wp.vec3, bottom_radius: float, top_radius: float, half_height
             n2 = wp.vec2(0.0, 1.0)
         return d, in_meridian_plane(p, n2[0], n2[1])
     c = closest_on_segment_2d(q, a, b)
+    n2 = n_side  # the nearest piece's outward normal, for a point on the outline itself
     bottom = wp.vec2(wp.clamp(q[0], 0.0, bottom_radius), -h)
     if wp.length_sq(q - bottom) < wp.length_sq(q - c):
         c = bottom
+        n2 = wp.vec2(0.0, -1.0)
     top = wp.vec2(wp.clamp(q[0], 0.0, top_radius), h)
     if wp.length_sq(q - top) < wp.length_sq(q - c):
         c = top
+        n2 = wp.vec2(0.0, 1.0)
     d = wp.length(q - c)
-    n2 = n_side  # on the outline itself (rounding put it just outside): the side's normal
-    if d > 0.0:
+    if d > 0.0:  # (rounding may put a point on the outline just outside it: d 0, the piece's normal)
         n2 = (q - c) / d
     return d, in_meridian_plane(p, n2[0], n2[1])
 
