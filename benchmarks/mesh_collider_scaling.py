@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from usdcloth.model import particle_model
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.shapes import lumpy_sphere, quad_grid
 from usdcloth.solver import Solver

@@ -11,7 +11,7 @@ import pytest
 import usdcloth  # noqa: F401  (registers the schema before any stage opens)
 from pxr import Gf, Sdf, Usd, UsdGeom
 
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.shapes import quad_grid
 

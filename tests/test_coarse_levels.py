@@ -13,7 +13,7 @@ from usdcloth.coarse_levels import (chords_on_surface, covers_its_convex_hull, f
                                     prolongation_tables, representatives)
 from usdcloth.metrics import MetricsProbe
 from usdcloth.model import ANCHORED, LONG_RANGE, build_model
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.reference import ReferenceSolver
 from usdcloth.shapes import quad_grid
 from usdcloth.solver import Solver

@@ -11,7 +11,7 @@ from usdcloth.model import build_model
 from usdcloth.reader import read_stage
 from usdcloth.scene import ClothMesh, Collider, ColliderShape, Scene, SolverSettings, StageInfo
 from usdcloth.shapes import box_mesh, quad_grid
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.simulate import simulate
 from usdcloth.solver import Solver
 

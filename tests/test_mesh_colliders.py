@@ -15,7 +15,7 @@ from usdcloth.mesh_topology import boundary_sides, joined_across_gaps, oriented_
 from usdcloth.mesh_topology import orient_shells_outwards
 from usdcloth.mesh_topology import triangle_pieces, welded_triangles, winding_number
 from usdcloth.model import particle_model
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.scene import Collider, ColliderShape
 from usdcloth.simulate import simulate
 from usdcloth.solver import Solver

@@ -205,7 +205,7 @@ def test_penetration_of_a_closed_mesh_near_its_surface_deep_inside_and_between_i
     # Two 1 m boxes 3 m apart as one closed mesh: the gap between them is inside the mesh's
     # bounds but outside the mesh, so only the bounded query near the surface and the
     # inside test for points within the bounds may count a point. Contact distance 5 mm.
-    from usdcloth.reader import triangulate
+    from usdcloth.polygons import triangulate
     from usdcloth.shapes import box_mesh
 
     points, counts, indices = box_mesh()
@@ -229,7 +229,7 @@ def test_penetration_of_a_sphere_with_holes_read_as_a_solid_counts_its_inside_by
     # cloth:collider:meshVolume = "solid": the sphere's bottom cap is off (a hole 0.1 m across at
     # y = -0.49), so the first frame's pass and the metric take its inside from the winding number
     # (the ray votes agree on these four points: one ray of three through a hole is outvoted).
-    from usdcloth.reader import triangulate
+    from usdcloth.polygons import triangulate
     from usdcloth.shapes import lumpy_sphere
 
     points, counts, indices = lumpy_sphere(32, 16, 0.5, 0.0)

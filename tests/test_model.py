@@ -10,7 +10,7 @@ from usdcloth.shapes import quad_grid
 from usdcloth.model import (ANCHORED, BEND, STRETCH, TETHER, build_model, cross_rows, dihedral_angles, direction_classes,
                             distinct_row_ids, edge_wings, edges_and_hinges, hinge_chords, is_unilateral, movable_points_only,
                             nearest_pins, point_distances, tethers, vertex_masses)
-from usdcloth.reader import triangulate
+from usdcloth.polygons import triangulate
 from usdcloth.scene import ClothMesh, Scene, SolverSettings, StageInfo
 
 

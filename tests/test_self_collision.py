@@ -12,7 +12,8 @@ from pxr import Gf, Usd, UsdGeom
 
 from usdcloth.metrics import count_self_crossings
 from usdcloth.model import build_model, edges_and_hinges, particle_model
-from usdcloth.reader import read_stage, triangulate
+from usdcloth.polygons import triangulate
+from usdcloth.reader import read_stage
 from usdcloth.shapes import quad_grid
 from usdcloth.simulate import simulate
 from usdcloth.solver import Solver
