@@ -549,8 +549,36 @@ def make_cones():
     stage.GetRootLayer().Save()
 
 
+def make_proxy():
+    # A stage made for a rigid-body solver, as a physics export leaves it: a statue's detailed
+    # render mesh and its collision proxy (a Sphere) both carry PhysicsCollisionAPI, so both are
+    # colliders. The cloth's physics:filteredPairs names the render mesh, so it meets only the
+    # proxy: no mesh pass for the 11,760 triangles it would otherwise test every substep.
+    from pxr import UsdPhysics
+
+    stage = new_stage("proxy.usda", 1.0, "Y", (1, 48),
+                      "A cloth dropped over a statue whose render mesh and proxy Sphere both carry "
+                      "PhysicsCollisionAPI; the cloth's physics:filteredPairs names the render mesh, so it meets "
+                      "the proxy alone.")
+    set_substeps(stage, 20)
+    points, counts, indices = lumpy_sphere(120, 50, 0.3, bumpiness=0.05)  # within the proxy's 0.32 m
+    statue = define_mesh(stage, "/World/Statue/Render", points, counts, indices)
+    proxy = UsdGeom.Sphere.Define(stage, "/World/Statue/Proxy")
+    proxy.CreateRadiusAttr(0.32)
+    proxy.CreatePurposeAttr(UsdGeom.Tokens.guide)  # drawn only where guides are shown
+    for prim in (statue.GetPrim(), proxy.GetPrim()):
+        UsdGeom.Xformable(prim).AddTranslateOp().Set(Gf.Vec3d(0.0, 0.35, 0.0))
+        UsdPhysics.CollisionAPI.Apply(prim)
+    cloth = add_dropped_cloth(stage, 32, 32, 1.0, 1.0, (0.05, 0.9, 0.0), density=0.15, friction=0.6)
+    UsdPhysics.FilteredPairsAPI.Apply(cloth.GetPrim()).CreateFilteredPairsRel().SetTargets(
+        [statue.GetPrim().GetPath()])
+    add_ground(stage)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
-          make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones)
+          make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones,
+          make_proxy)
 
 if __name__ == "__main__":
     import sys

@@ -107,3 +107,24 @@ def test_inspect_names_the_filtered_pairs(tmp_path):
     assert "collider /Ball: sphere at (0, 0, 0) m, radius 0.3 m; thickness 0 m, friction 0.5; no collision with /A " \
            "(physics:filteredPairs)" in report
     assert "no collision with /Group (physics:filteredPairs)" in report
+
+
+def test_a_collider_that_every_cloth_filters_is_left_out_of_the_model(tmp_path):
+    # Both cloths filter the ball: no pass tests it at all (the proxy sample's render mesh), and
+    # inspect says so; a cloth attached to it keeps it (its surface or pose is followed).
+    from usdcloth.inspection import inspect_report
+
+    source = two_cloths_stage(tmp_path / "s.usda", filter_on="cloth")
+    stage = Usd.Stage.Open(str(source))
+    UsdPhysics.FilteredPairsAPI(stage.GetPrimAtPath("/Group/B")).GetFilteredPairsRel().SetTargets(["/Ball"])
+    stage.GetRootLayer().Save()
+    model = build_model(read_stage(str(source)))
+    assert [c.path for c in model.colliders] == ["/Floor"] and model.collision_ignored is None
+    report, ok = inspect_report(str(source))
+    assert ok and "left out, no cloth collides with them (physics:filteredPairs): /Ball" in report
+    b = stage.GetPrimAtPath("/Group/B")
+    b.GetAttribute("cloth:attachedPoints").Set([0])
+    b.GetRelationship("cloth:attachmentTarget").SetTargets(["/Ball"])
+    stage.GetRootLayer().Save()
+    model = build_model(read_stage(str(source)))
+    assert sorted(c.path for c in model.colliders) == ["/Ball", "/Floor"] and model.collision_ignored.any()

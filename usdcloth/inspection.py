@@ -144,6 +144,10 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
+            kept = {path for c in model.colliders for path in (c.merged_paths or (c.path,))}
+            unmet = [c.path for c in scene.colliders if c.path not in kept]
+            if unmet:  # every cloth's filtered pairs keep it from them: no collision pass for them
+                lines.append(f"  left out, no cloth collides with them (physics:filteredPairs): {', '.join(unmet)}")
             for j, collider in enumerate(model.colliders):
                 if collider.merged_paths:  # prims whose meshes meet: one surface to the cloth
                     lines.append(f"  one surface, meshes that meet along seams or gaps: "

@@ -498,6 +498,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     self_collision_triangles = []
     animated_pins, pin_animations = [], []
     colliders = prepared_colliders(scene.colliders, scene.thickest_cloth)
+    colliders, collision_ignored = _without_colliders_no_cloth_meets(scene.cloths, colliders)
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in colliders if c.shape == ColliderShape.MESH)
                         if c.deforming}
     ranges = []
@@ -652,7 +653,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         colliders=colliders,
         gravity=np.asarray(scene.settings.gravity, dtype=np.float64),
         cloths=ranges,
-        collision_ignored=filtered_pairs(scene.cloths, colliders),
+        collision_ignored=collision_ignored,
         attachment_point=np.concatenate(attached_points or [np.zeros(0)]).astype(np.int32),
         attachment_local=np.concatenate(attached_local or [np.zeros((0, 3))]),
         attachment_target=np.concatenate(attached_target or [np.zeros(0)]).astype(np.int32),
@@ -805,6 +806,19 @@ def filtered_pairs(cloths, colliders) -> np.ndarray | None:
                                                                      cloth.filtered_paths) for p in paths))
                              or any(_at_or_under(cloth.path, target) for target in collider.filtered_paths))
     return ignored if ignored.any() else None
+
+
+def _without_colliders_no_cloth_meets(cloths, colliders):
+    """(colliders, their ``filtered_pairs`` table) without the colliders that every cloth's
+    filtered pairs keep it from (a render mesh beside its proxy): no pass for them at all. A
+    collider that some cloth is attached to stays (its surface is followed)."""
+    ignored = filtered_pairs(cloths, colliders)
+    if ignored is None:
+        return colliders, None
+    targets = {cloth.attachment_target for cloth in cloths}
+    kept = ~ignored.all(axis=0) | np.array([c.path in targets for c in colliders])
+    ignored = ignored[:, kept]
+    return [c for c, keep in zip(colliders, kept) if keep], ignored if ignored.any() else None
 
 
 def morton_order(points: np.ndarray, cloths: list[ClothRange]) -> np.ndarray:
