@@ -86,7 +86,10 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     assert data["exported_materials"] == 0  # its material left out of the export
     # Hidden from renders, as a proxy collider is, the sphere is exported (and hidden again after).
     assert data["colliders_exported"] == 1 and data["sphere_still_hidden"] is True
-
+    # The sixth run's plane collides only with its Collide With collection, left empty: the sphere
+    # is its filtered pair in the export (no run before it had one).
+    assert data["fifth_filtered"] is False and data["sixth"] == ["FINISHED"]
+    assert data["sixth_applied"] and data["sixth_filtered"] == [data["sixth_collider"]]
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):
     # ``simulate --writers``' value clips, in blocks of 3 frames over 2 writers: Blender's own

@@ -5,7 +5,8 @@ then runs once more with the sphere moved onto the plane, whose warning Blender 
 once with the plane's location keyframed, whose pinned edge follows it, and the sphere
 deformed by an animated shape key, which the export bakes into its points; and once with a
 Mirror and a Subdivision Surface on the plane (the mirrored plane simulated, then subdivided),
-and a Subdivision Surface on the sphere, which collides as drawn.
+and a Subdivision Surface on the sphere, which collides as drawn; and once with the plane's
+Collide With collection empty, so that the sphere becomes its filtered pair.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -148,10 +149,23 @@ exported_sphere_scheme = str(exported_collider.GetSubdivisionSchemeAttr().Get())
 exported_materials = sum(1 for prim in fifth_stage.Traverse() if prim.GetTypeName() == "Material")
 scene.frame_set(3)
 subdivided_points = len(plane.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
+fifth_filtered = exported_cloth.HasRelationship("physics:filteredPairs")
+# A sixth run with the plane's Collide With collection empty (as the Cloth modifier's collision
+# collection): the sphere, a collider outside it, becomes the cloth's filtered pair in the export.
+plane.usdcloth.collide_with = bpy.data.collections.new("Nothing")
+sixth = bpy.ops.usdcloth.simulate()
+sixth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
+sixth_stage = Usd.Stage.Open(os.path.join(cache_folder, sixth_input))
+sixth_cloth = next(prim for prim in sixth_stage.Traverse() if prim.HasAttribute("cloth:density"))
+sixth_collider = next(prim for prim in sixth_stage.Traverse() if prim.HasAttribute("cloth:collider:friction"))
+sixth_filtered = [str(path) for path in sixth_cloth.GetRelationship("physics:filteredPairs").GetTargets()]
+sixth_applied = "PhysicsFilteredPairsAPI" in sixth_cloth.GetAppliedSchemas()
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
-               "fifth": sorted(fifth), "fifth_stack": fifth_stack, "exported_cloth_points": exported_cloth_points,
+               "fifth": sorted(fifth), "fifth_stack": fifth_stack, "fifth_filtered": fifth_filtered,
+               "sixth": sorted(sixth), "sixth_filtered": sixth_filtered, "sixth_applied": sixth_applied,
+               "sixth_collider": str(sixth_collider.GetPath()), "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
                "exported_pins": exported_pins,

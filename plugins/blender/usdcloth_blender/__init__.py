@@ -62,6 +62,10 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                                  description="Keep the cloth off itself and off other cloths with it on (slower)")
     pin_group: StringProperty(name="Pin group", description="Vertex group (weights over 0.5) of points held where "
                               "the object and its animation put them")
+    collide_with: PointerProperty(
+        name="Collide with", type=bpy.types.Collection,
+        description="Only the colliders in this collection (as the Cloth modifier's collision collection); "
+                    "empty: every collider (exported as physics:filteredPairs naming the others)")
 
 
 class UsdClothSceneSettings(bpy.types.PropertyGroup):
@@ -152,6 +156,18 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, settings.collider_thickness)
                 author("cloth:collider:friction", Sdf.ValueTypeNames.Float, settings.friction)
                 author("cloth:collider:meshVolume", Sdf.ValueTypeNames.Token, settings.collider_volume)
+        # A cloth's collision collection: the exported colliders outside it become its filtered pairs.
+        colliders = [obj for obj in scene.objects if obj.usdcloth.role == "COLLIDER" and obj.name in EXPORTED_PATHS]
+        for obj in scene.objects:
+            collection = obj.usdcloth.collide_with if obj.usdcloth.role == "CLOTH" else None
+            if collection is None or obj.name not in EXPORTED_PATHS:
+                continue
+            inside = set(o.name for o in collection.all_objects)
+            ignored = [Sdf.Path(EXPORTED_PATHS[c.name]) for c in colliders if c.name not in inside]
+            if ignored:
+                prim = stage.GetPrimAtPath(EXPORTED_PATHS[obj.name])
+                prim.AddAppliedSchema("PhysicsFilteredPairsAPI")
+                prim.CreateRelationship("physics:filteredPairs", False).SetTargets(ignored)
         settings_prim = stage.DefinePrim("/usdcloth_settings", "Scope")
         settings_prim.AddAppliedSchema("ClothSceneAPI")
         settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
@@ -411,6 +427,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
                          "self_collision"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
+            layout.prop(settings, "collide_with")
         elif settings.role == "COLLIDER":
             layout.prop(settings, "collider_thickness")
             layout.prop(settings, "friction")
