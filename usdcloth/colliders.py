@@ -181,10 +181,7 @@ class DeviceColliders:
         self.analytic_ignored = wp.zeros((0, 0), dtype=int, device=device)
         self.mesh_ignored = wp.zeros((0, 0), dtype=int, device=device)
         if ignored is not None:
-            cloth_of = np.zeros(model.particle_count, dtype=np.int32)
-            for k, cloth in enumerate(model.cloths):
-                cloth_of[cloth.start:cloth.start + cloth.count] = k
-            self.particle_cloth = array(cloth_of, int)
+            self.particle_cloth = array(model.point_cloths(), int)
             is_mesh = np.array([c.shape == ColliderShape.MESH for c in model.colliders])
             if self.analytic:
                 self.analytic_ignored = array(ignored[:, ~is_mesh].astype(np.int32), int)

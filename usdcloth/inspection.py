@@ -52,16 +52,24 @@ def _describe_collider(collider: Collider, cloth_thickness: float) -> str:
     if collider.shape == ColliderShape.MESH:
         form = _mesh_form(collider.mesh_points, collider.mesh_triangles, mesh_join_gap(collider, cloth_thickness),
                           collider.mesh_volume)
-        dims = f"{len(collider.mesh_triangles)} triangles{''.join(f' ({note})' for note in collider.face_notes)}, {form}"
+        dims = f"{len(collider.mesh_triangles)} triangles{_face_notes(collider.face_notes)}, {form}"
     how = ["deforming"] if collider.deforming else ["animated"] if collider.animated else []
     if collider.skinned_by:
         how.append(f"skinned by UsdSkel's {collider.skinned_by}")
     motion = f" ({', '.join(how)})" if how else ""
-    filtered = (f"; no collision with {', '.join(collider.filtered_paths)} (physics:filteredPairs)"
-                if collider.filtered_paths else "")
     return (f"  collider {collider.path}: {collider.shape.name.lower().replace('_', ' ')}{motion} at ({centre}) m"
             f"{', ' + dims if dims else ''}; thickness {collider.thickness:.4g} m, friction {collider.friction:g}"
-            f"{filtered}")
+            f"{_no_collision_with(collider.filtered_paths)}")
+
+
+def _face_notes(notes: tuple) -> str:
+    """What the reader did to a mesh's faces (``face_notes``), each in parentheses ('' for none)."""
+    return "".join(f" ({note})" for note in notes)
+
+
+def _no_collision_with(paths: tuple) -> str:
+    """A cloth's or collider's filtered pairs (``filtered_paths``) for its line ('' for none)."""
+    return f"; no collision with {', '.join(paths)} (physics:filteredPairs)" if paths else ""
 
 
 def _points_inside(collider: Collider, points: np.ndarray) -> int:
@@ -118,7 +126,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         pins_follow = " (following the prim's animation)" if cloth.pin_animation is not None else ""
         lines.append(
             f"  cloth {cloth.path}: {len(cloth.points)} points, {len(cloth.triangles)} triangles"
-            f"{''.join(f' ({note})' for note in cloth.face_notes)}, "
+            f"{_face_notes(cloth.face_notes)}, "
             f"{len(cloth.pinned_points)} pinned{pins_follow}; density {cloth.density:g} kg/m^2, "
             f"stretch compliance {cloth.stretch_compliance:g} m/N, bend compliance {cloth.bend_compliance:g} m/N, "
             f"damping {cloth.damping:g} 1/s, thickness {cloth.thickness:.4g} m, friction {cloth.friction:g}"
@@ -126,8 +134,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                else "")
             + ("; self-collision" if cloth.self_collision else "")
             + _start_motion(cloth)
-            + (f"; no collision with {', '.join(cloth.filtered_paths)} (physics:filteredPairs)"
-               if cloth.filtered_paths else ""))
+            + _no_collision_with(cloth.filtered_paths))
     lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:
@@ -152,11 +159,10 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                 if collider.merged_paths:  # prims whose meshes meet: one surface to the cloth
                     lines.append(f"  one surface, meshes that meet along seams or gaps: "
                                  f"{', '.join(collider.merged_paths)}")
-                meeting = np.ones(model.particle_count, dtype=bool)  # the points of cloths that collide with it
-                if model.collision_ignored is not None:
-                    for cloth, ignores in zip(model.cloths, model.collision_ignored[:, j]):
-                        meeting[cloth.start:cloth.start + cloth.count] = not ignores
-                inside = _points_inside(collider, model.particle_position[meeting])
+                points = model.particle_position
+                if model.collision_ignored is not None:  # the points of the cloths that collide with it
+                    points = points[~model.collision_ignored[model.point_cloths(), j]]
+                inside = _points_inside(collider, points)
                 if inside:
                     scene.warnings.append(started_inside_warning(inside, collider.label))
         except UsdClothError as exc:

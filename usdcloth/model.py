@@ -199,6 +199,10 @@ class Model:
     def mesh_colliders(self) -> list[Collider]:
         return [c for c in self.colliders if c.shape == ColliderShape.MESH]
 
+    def point_cloths(self) -> np.ndarray:
+        """(particle_count,) int32: each point's cloth, its index in ``cloths``."""
+        return np.repeat(np.arange(len(self.cloths), dtype=np.int32), [c.count for c in self.cloths])
+
     def stretch_constraints(self) -> tuple[np.ndarray, np.ndarray]:
         """(points (s, 2), rest lengths (s,)) of the stretch constraints, for strain metrics."""
         mask = self.constraint_kind == STRETCH
