@@ -110,12 +110,15 @@ def add_ground(stage):
     return ground
 
 
-def set_substeps(stage, substeps: int):
+def set_substeps(stage, substeps: int, **settings):
     """Solver settings on a ClothSceneAPI prim: vertex-only XPBD with one
-    iteration needs small substeps where few points carry a lot of weight."""
-    settings = UsdGeom.Scope.Define(stage, "/World/ClothSettings").GetPrim()
-    settings.ApplyAPI("ClothSceneAPI")
-    settings.GetAttribute("cloth:substeps").Set(substeps)
+    iteration needs small substeps where few points carry a lot of weight. ``settings``: other
+    ClothSceneAPI attributes by their names after ``cloth:`` (maxStrain=0.1)."""
+    prim = UsdGeom.Scope.Define(stage, "/World/ClothSettings").GetPrim()
+    prim.ApplyAPI("ClothSceneAPI")
+    prim.GetAttribute("cloth:substeps").Set(substeps)
+    for name, value in settings.items():
+        prim.GetAttribute(f"cloth:{name}").Set(value)
 
 
 def make_flag():
@@ -143,9 +146,8 @@ def make_tablecloth():
                       "A 1.6 m tablecloth dropping onto a table (a solid Cube) with a ball (Sphere) on it, over a ground Plane.")
     cloth = add_cloth(stage, "/World/Tablecloth", 48, 48, 1.6, 1.6, pinned=[], density=0.2, friction=0.4)
     cloth.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.0, 1.15))
-    set_substeps(stage, 40)
     # Its landing on the table's rim stretches it most (ACCURACY.md): those frames run again.
-    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:maxStrain").Set(0.1)
+    set_substeps(stage, 40, maxStrain=0.1)
     table = UsdGeom.Cube.Define(stage, "/World/Table")
     table.CreateSizeAttr(1.0)
     # A solid block: vertex-only contacts cannot stop an edge wrapping a thin slab.
@@ -234,9 +236,8 @@ def make_rock():
 
     stage = new_stage("rock.usda", 1.0, "Y", (1, 72),
                       "A 1.2 m cloth dropped onto a rock, a static 11,760-triangle mesh collider (a payload).")
-    set_substeps(stage, 20)
     # The landing's stretch on the rock's crown is held by static friction: limit it after contact.
-    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:contactStrainLimit").Set(True)
+    set_substeps(stage, 20, contactStrainLimit=True)
     # A typeless def: the Mesh type comes with the payload.
     placed = stage.DefinePrim("/World/Rock")
     placed.GetPayloads().AddPayload("./assets/rock.usdc")
@@ -543,9 +544,8 @@ def make_cones():
         prim.GetPrim().ApplyAPI("ClothColliderAPI")
     add_dropped_cloth(stage, 40, 40, 1.2, 1.2, (0.0, 0.75, 0.0), density=0.15, friction=0.6)
     add_ground(stage)
-    set_substeps(stage, 40)
     # Its landing on the narrow tops stretches it most: those frames run again.
-    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:maxStrain").Set(0.1)
+    set_substeps(stage, 40, maxStrain=0.1)
     stage.GetRootLayer().Save()
 
 
