@@ -576,9 +576,35 @@ def make_proxy():
     stage.GetRootLayer().Save()
 
 
+def make_drop():
+    # A sheet carried broadside by its top edge on a crane's bar, driving along +x at 1.5 m/s, that
+    # lets go at frame 18 (cloth:releaseTime), 0.4 m short of a 0.6 m crate: until then its top row
+    # follows the bar (the pins follow their prim's animation); from there every point is simulated,
+    # flying on with the bar's velocity as it falls onto the crate and folds over it.
+    stage = new_stage("drop.usda", 1.0, "Y", (1, 72),
+                      "A 1 x 1 m sheet carried by its top edge at 1.5 m/s that lets go at frame 18 "
+                      "(cloth:releaseTime) and falls onto a crate: pinned points let go partway.")
+    columns = rows = 24
+    drive = UsdGeom.Xform.Define(stage, "/World/Crane").AddTranslateOp()
+    for frame in (1, 72):  # linear between: 1.5 m/s from the first frame
+        drive.Set(Gf.Vec3d(-1.74 + 1.5 * (frame - 1) / 24.0, 0.0, 0.0), frame)
+    sheet = add_cloth(stage, "/World/Crane/Sheet", columns, rows, 1.0, 1.0,
+                      pinned=range((rows - 1) * columns, rows * columns), density=0.15, friction=0.6,
+                      releaseTime=18.0)
+    sheet.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.5, 0.0))  # its top edge 2 m up, its hem 1 m
+    sheet.AddRotateYOp().Set(90.0)  # broadside to the way it is carried
+    crate = UsdGeom.Cube.Define(stage, "/World/Crate")
+    crate.CreateSizeAttr(0.6)
+    crate.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))
+    crate.GetPrim().ApplyAPI("ClothColliderAPI")
+    add_ground(stage)
+    set_substeps(stage, 20)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
           make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones,
-          make_proxy)
+          make_proxy, make_drop)
 
 if __name__ == "__main__":
     import sys

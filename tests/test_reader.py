@@ -839,7 +839,8 @@ def test_attributes_read_at_the_start_only_warn_where_their_animation_changes_th
     assert sorted(animated) == [
         "/Ball: radius is animated; only its value at the start frame (1) is used",
         "/Body: faceVertexIndices is animated; only its value at the start frame (1) is used",
-        "/Cloth: cloth:pinnedPoints is animated; only its value at the start frame (1) is used",
+        "/Cloth: cloth:pinnedPoints is animated; only its value at the start frame (1) is used; to let pins go "
+        "partway, set cloth:releaseTime (and cloth:releasedPoints)",
         "/Settings: cloth:substeps is animated; only its value at the start frame (1) is used",
     ]
     assert list(scene.cloths[0].pinned_points) == [30, 35] and scene.colliders[0].dimensions[0] == pytest.approx(0.1)

@@ -17,7 +17,7 @@ from usdcloth.simulate import simulate
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
                     "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085, "cones": 0.12,
-                    "proxy": 0.12}
+                    "proxy": 0.12, "drop": 0.12}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -102,11 +102,13 @@ def test_sample_runs_within_its_bounds(name, tmp_path):
     colliders = build_model(scene).colliders
     stage = Usd.Stage.Open(str(out))
     first, last = scene.stage.frames
-    for cloth in scene.cloths:
-        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(cloth.path))
+    for index, start_cloth in enumerate(scene.cloths):
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(start_cloth.path))
         assert len(mesh.GetPointsAttr().GetTimeSamples()) == last - first + 1
         moved = 0.0
         for time in list(range(first, last + 1, 8)) + [last]:
+            # Held as in the frame that ended at ``time``: points let go partway are free after it.
+            cloth = scene.released_at(max(time - first - 1, 0)).cloths[index]
             local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
             matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
             world = (local @ matrix[:3, :3] + matrix[3, :3]) * scene.stage.meters_per_unit
@@ -141,17 +143,29 @@ def validation_errors(stage):
             if e.GetType() == UsdValidation.ValidationErrorType.Error]
 
 
+def simulated_sample(name: str, prim: str, tmp_path):
+    """Simulate sample ``name`` on the CPU and return world(time): the cloth ``prim``'s
+    points at ``time`` in world space (stage units), read from the output."""
+    out = tmp_path / f"{name}.usdc"
+    simulate(str(SAMPLES / f"{name}.usda"), str(out), device="cpu")
+    stage = Usd.Stage.Open(str(out))
+    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(prim))
+
+    def world(time):
+        local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
+        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
+        return local @ matrix[:3, :3] + matrix[3, :3]
+
+    world.stage = stage  # held: its prims go with it
+    return world
+
+
 def test_the_crate_sample_keeps_its_cloth_inside_the_crate_on_its_floor(tmp_path):
     # The crate is one closed box mesh read as a shell: the cloth dropped inside it stays inside
     # (as a solid, the default for a closed mesh, it was pushed out through the lid in frame 2).
-    out = tmp_path / "crate.usdc"
-    simulate(str(SAMPLES / "crate.usda"), str(out), device="cpu")
-    stage = Usd.Stage.Open(str(out))  # held: its prims go with it
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    points = simulated_sample("crate", "/World/Cloth", tmp_path)
     for time in (1, 24, 48):
-        local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
-        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
-        world = local @ matrix[:3, :3] + matrix[3, :3]
+        world = points(time)
         inside = (np.abs(world[:, [0, 2]]) < 0.5 - 0.005 + 1e-4).all() and (world[:, 1] > 0.005 - 1e-4).all()
         assert inside and world[:, 1].max() < 0.6 - 0.005, time
     assert world[:, 1].min() < 0.006  # on the crate's floor
@@ -163,15 +177,10 @@ def test_the_roof_sample_keeps_its_cloth_above_its_16_panel_prims(tmp_path):
     # the contact distance (5 mm), less the gap where it rests over one (mesh_colliders.joined_mesh_colliders;
     # as 16 separate colliders the cloth went 2.42 cm through where they meet, 16.5% max strain).
     assert len(build_model(read_stage(str(SAMPLES / "roof.usda"))).mesh_colliders) == 1
-    out = tmp_path / "roof.usdc"
-    simulate(str(SAMPLES / "roof.usda"), str(out), device="cpu")
-    stage = Usd.Stage.Open(str(out))  # held: its prims go with it
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
+    points = simulated_sample("roof", "/World/Cloth", tmp_path)
     lowest = []
     for time in range(1, 49):
-        local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
-        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
-        world = local @ matrix[:3, :3] + matrix[3, :3]
+        world = points(time)
         over = (np.abs(world[:, 0]) < 1.0) & (np.abs(world[:, 2]) < 1.0)
         lowest.append((world[over, 1] - corrugated_roof_height(world[over, 0])).min())
     assert min(lowest) > 0.005 - 0.0005 - 1e-4 and lowest[-1] < 0.02  # above it, and landed on it
@@ -182,15 +191,20 @@ def test_the_arm_samples_towel_rides_up_with_the_skinned_forearm(tmp_path):
     # it 20 degrees about the elbow over frames 24 to 60. Read as the points UsdSkel draws, it carries
     # the towel up: about 0.6 m sin 20 = 0.21 m at the towel's middle (0.6 m from the elbow), less
     # the 6 cm it slides towards the elbow. Read as its bind pose, the towel would stay at its 0.99 m.
-    out = tmp_path / "arm.usdc"
-    simulate(str(SAMPLES / "arm.usda"), str(out), device="cpu")
-    stage = Usd.Stage.Open(str(out))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath("/World/Cloth"))
-
-    def heights(time):
-        matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
-        return (np.array(mesh.GetPointsAttr().Get(time), dtype=float) @ matrix[:3, :3] + matrix[3, :3])[:, 1]
-
-    before, after = heights(24), heights(72)
+    points = simulated_sample("arm", "/World/Cloth", tmp_path)
+    before, after = points(24)[:, 1], points(72)[:, 1]
     assert after.mean() - before.mean() > 0.15  # carried up
     assert after.min() > 0.9  # still over the arm, nothing fallen to the ground
+
+
+def test_the_drop_samples_sheet_flies_on_onto_the_crate_when_let_go(tmp_path):
+    # The crane carries the sheet at 1.5 m/s and lets go at frame 18 with the sheet 0.38-0.40 m
+    # short of the crate's near side (x = -0.3 m): dropped at rest from there it would fall beside
+    # the crate; flying on with the crane's velocity (1.5 m/s x 0.29 s of fall to the crate's top,
+    # 0.43 m) it lands on the crate and stays there.
+    world = simulated_sample("drop", "/World/Crane/Sheet", tmp_path)
+    let_go = world(18)
+    assert -0.72 < let_go[:, 0].min() and let_go[:, 0].max() < -0.67  # short of the crate, carried
+    end = world(72)
+    on_top = (np.abs(end[:, 0]) < 0.3) & (np.abs(end[:, 2]) < 0.3) & (end[:, 1] > 0.6)
+    assert on_top.mean() > 0.5, on_top.mean()

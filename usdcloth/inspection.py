@@ -104,6 +104,14 @@ def _start_motion(cloth) -> str:
     return f"; starts at up to {speed:.3g} m/s ({why})"
 
 
+def _letting_go(cloth, start_frame: int) -> str:
+    """When and how many of a cloth's pinned and attached points let go, for its line ('' for never)."""
+    if cloth.release_frame is None:
+        return ""
+    count = len(cloth.released_points)
+    return f"; {count} of them let{'s' if count == 1 else ''} go at frame {start_frame + cloth.release_frame}"
+
+
 def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, bool]:
     """Return (report text, ok). ``ok`` is False when the stage has problems."""
     options = options or ReadOptions()
@@ -134,6 +142,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                else "")
             + ("; self-collision" if cloth.self_collision else "")
             + _start_motion(cloth)
+            + _letting_go(cloth, info.frames[0])
             + _no_collision_with(cloth.filtered_paths))
     lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)

@@ -270,12 +270,52 @@ def _rigid_poses(matrices: np.ndarray, pose_times, meters_per_unit: float, reade
     return rotations, translations * meters_per_unit, scale, mirror
 
 
+def _read_release(reader: _PrimReader, pinned: np.ndarray, point_count: int, time_codes: np.ndarray,
+                  warnings: list[str]) -> tuple[int | None, np.ndarray]:
+    """When and which of a cloth's pinned and attached points let go (cloth:releaseTime,
+    cloth:releasedPoints): the index of the first frame of the run (``time_codes``; frame k
+    runs from time_codes[k] to time_codes[k + 1]) that starts at or after the release time,
+    0 where that is the start, and the points' indices (int32, sorted); (None, no points)
+    where none let go within the run. A released point neither pinned nor attached is an
+    error; a release after the last frame's start, or of a cloth that nothing holds, a
+    warning."""
+    none = (None, np.zeros(0, dtype=np.int32))
+    time = reader.value("cloth:releaseTime")
+    time = math.inf if time is None else float(time)
+    if math.isnan(time):
+        raise reader.error("must be a time code, or inf for never, got nan", "cloth:releaseTime")
+    held = np.union1d(pinned, _point_indices(reader, "cloth:attachedPoints", point_count)).astype(np.int32)
+    released = _point_indices(reader, "cloth:releasedPoints", point_count)
+    loose = np.setdiff1d(released, held)
+    if loose.size:
+        raise reader.error(f"point {loose[0]} is neither in cloth:pinnedPoints nor in cloth:attachedPoints, so it "
+                           "has nothing to let go of", "cloth:releasedPoints")
+    if time == math.inf:
+        if released.size:
+            warnings.append(f"{reader.path}: cloth:releasedPoints is set but cloth:releaseTime is not, so its "
+                            "points never let go")
+        return none
+    if not held.size:
+        warnings.append(f"{reader.path}: cloth:releaseTime is set but no point is pinned or attached, so nothing "
+                        "lets go")
+        return none
+    frame = int(np.searchsorted(time_codes[:-1], time, side="left"))
+    if frame == len(time_codes) - 1:
+        warnings.append(f"{reader.path}: cloth:releaseTime {time:g} is after the last frame's start "
+                        f"({time_codes[-2]:g}), so its points never let go")
+        return none
+    return frame, (released if released.size else held)
+
+
 def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_per_unit: float,
-                     warnings: list[str]):
-    """(attached points, target path, rotations, translations) of a cloth prim, or None."""
+                     warnings: list[str], let_go: np.ndarray | None = None):
+    """(attached points, target path, rotations, translations) of a cloth prim, or None;
+    ``let_go``: points left out of the attached ones (released at the start)."""
     from pxr import UsdGeom
 
     attached = _point_indices(reader, "cloth:attachedPoints", point_count)
+    if let_go is not None:
+        attached = np.setdiff1d(attached, let_go).astype(np.int32)
     relationship = reader.prim.GetRelationship("cloth:attachmentTarget")
     targets = relationship.GetForwardedTargets() if relationship else []
     if attached.size == 0:
@@ -315,8 +355,8 @@ _START_FRAME_ATTRIBUTES = ("radius", "radiusTop", "radiusBottom", "height", "siz
 def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> None:
     """Warn, naming them, of the prim's attributes that the reader takes at the start frame
     only (the cloth: namespace's and _START_FRAME_ATTRIBUTES) but whose time samples differ
-    from that value: an animated cloth:pinnedPoints releasing pins, a growing sphere's radius,
-    a mesh whose topology changes. (An export that samples every attribute at every frame with
+    from that value: an animated cloth:pinnedPoints releasing pins (pointed to cloth:releaseTime),
+    a growing sphere's radius, a mesh whose topology changes. (An export that samples every attribute at every frame with
     one value is not warned of.)"""
     changing = []
     for attribute in reader.prim.GetAttributes():
@@ -335,8 +375,11 @@ def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> No
     if changing:
         names = ", ".join(changing)
         verb, value = ("is", "its value") if len(changing) == 1 else ("are", "their values")
+        hint = ""
+        if {"cloth:pinnedPoints", "cloth:attachedPoints"} & set(changing):
+            hint = "; to let pins go partway, set cloth:releaseTime (and cloth:releasedPoints)"
         warnings.append(f"{reader.path}: {names} {verb} animated; only {value} at the start frame "
-                        f"({float(reader.time):g}) {'is' if len(changing) == 1 else 'are'} used")
+                        f"({float(reader.time):g}) {'is' if len(changing) == 1 else 'are'} used{hint}")
 
 
 def _beyond_round_off(change: np.ndarray, magnitude: float) -> bool:
@@ -535,8 +578,13 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
                                                       time_codes_per_second)
 
     pinned = _point_indices(reader, "cloth:pinnedPoints", len(points))
+    release_frame, released = _read_release(reader, pinned, len(points), time_codes, warnings)
+    if release_frame == 0:  # let go at or before the start: simulated from it
+        pinned = np.setdiff1d(pinned, released).astype(np.int32)
+        release_frame, released = None, np.zeros(0, dtype=np.int32)
     pin_animation = _pin_animation(reader, pinned, local_points, time_codes, pose_times, meters_per_unit)
-    attachment = _read_attachment(reader, len(points), pose_times, meters_per_unit, warnings)
+    attachment = _read_attachment(reader, len(points), pose_times, meters_per_unit, warnings,
+                                  let_go=released if release_frame is None else None)
     if velocities_source == "none" and attachment is not None and pinned.size == 0:
         velocities, velocities_source = _riding_velocities(reader, points, attachment[1], meters_per_unit,
                                                            time_codes_per_second)
@@ -558,6 +606,8 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
         friction=reader.number("cloth:friction", minimum=0.0),
         self_collision=bool(reader.value("cloth:selfCollision")) if self_collision is None else self_collision,
+        release_frame=release_frame,
+        released_points=released,
         world_from_local=world_from_local,
         authored_normals=tuple((attribute.GetName(), str(attribute.GetTypeName()))
                                for attribute in map(reader.prim.GetAttribute, ("normals", "primvars:normals"))

@@ -90,6 +90,13 @@ class FrameRefiner:
         """Positions [m] at the end of the last frame run, (n, 3) float32 (a host copy)."""
         return self._state[0]
 
+    def load_state(self, positions: np.ndarray, velocities: np.ndarray):
+        """Start the next frame from ``positions`` [m] and ``velocities`` [m/s] (as
+        ``Solver.velocities`` gives them; another model's of the same points: a run whose
+        points let go partway, ``simulate``)."""
+        self.solver.load_state(positions, velocities)
+        self._state = (self.solver.positions(), self.solver.velocities())
+
     def step_frame(self, index: int, frame: int) -> tuple[FrameMetrics, int]:
         """Run frame ``index`` (0-based in the run; ``frame`` its time code for the
         metrics) and leave its end state in ``solver`` (and ``positions``). Returns the
@@ -136,10 +143,19 @@ class FrameRefiner:
     def summary(self) -> str:
         """How many frames were kept at each factor and what the attempts cost, e.g. "9
         frames at 2x, 1 frame at 4x the substeps (max strain 5%; 1.40x the substeps run)"."""
-        refined = [(factor, count) for factor, count in self.frames_at.items() if factor > 1 and count]
-        if not refined:
-            return f"no frame past max strain {100 * self.max_strain:g}%"
-        parts = [f"{count} frame{'s' if count != 1 else ''} at {factor}x" for factor, count in refined]
-        plain = self.solver.substeps * sum(self.frames_at.values())  # what the run costs without a target
-        return (f"{', '.join(parts)} the substeps (max strain {100 * self.max_strain:g}%; "
-                f"{self.substeps_run / plain:.2f}x the substeps run)")
+        return refined_summary([self])
+
+
+def refined_summary(refiners: list[FrameRefiner]) -> str:
+    """``FrameRefiner.summary`` over the frames of ``refiners`` together (one target and
+    substeps; a run whose points let go partway has a refiner for each part)."""
+    frames_at = {factor: sum(refiner.frames_at[factor] for refiner in refiners) for factor in REFINE_FACTORS}
+    max_strain = refiners[0].max_strain
+    refined = [(factor, count) for factor, count in frames_at.items() if factor > 1 and count]
+    if not refined:
+        return f"no frame past max strain {100 * max_strain:g}%"
+    parts = [f"{count} frame{'s' if count != 1 else ''} at {factor}x" for factor, count in refined]
+    plain = refiners[0].solver.substeps * sum(frames_at.values())  # what the run costs without a target
+    substeps_run = sum(refiner.substeps_run for refiner in refiners)
+    return (f"{', '.join(parts)} the substeps (max strain {100 * max_strain:g}%; "
+            f"{substeps_run / plain:.2f}x the substeps run)")

@@ -7,6 +7,7 @@ units live on only in ``StageInfo`` for the writer to convert back.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -86,6 +87,11 @@ class PinAnimation:
         return PinAnimation(self.local_frames, self.world_from_local[::stride], self.meters_per_unit,
                             self.substeps // stride)
 
+    def of_points(self, kept: np.ndarray) -> PinAnimation:
+        """The same animation of the pinned points ``kept`` selects (a bool mask or indices
+        into its points, in their order)."""
+        return PinAnimation(self.local_frames[:, kept], self.world_from_local, self.meters_per_unit, self.substeps)
+
 
 @dataclass
 class ClothMesh:
@@ -121,6 +127,11 @@ class ClothMesh:
     # Where the prim's transform or points animate, where its pinned points are over the run:
     # they follow the animation, as a DCC's pins do (None: they stay where they start).
     pin_animation: PinAnimation | None = None
+    # Pinned or attached points that let go at the start of run frame release_frame (0-based,
+    # never 0: those let go at the start are read as free) and are simulated from then on
+    # (cloth:releaseTime, cloth:releasedPoints); None: none let go.
+    release_frame: int | None = None
+    released_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
     # World-from-local matrix (row-vector convention, stage units) at each output frame.
     world_from_local: np.ndarray = field(default_factory=lambda: np.eye(4)[None])
     # (name, value type) of the prim's authored normals ("normals", "primvars:normals"): the rest
@@ -269,6 +280,31 @@ class Scene:
     def frame_dt(self) -> float:
         """Seconds per frame (one time code)."""
         return 1.0 / self.stage.time_codes_per_second
+
+    @property
+    def release_frames(self) -> list[int]:
+        """The run's frames (0-based, sorted, each once) at whose start some cloth's points let go."""
+        return sorted({cloth.release_frame for cloth in self.cloths if cloth.release_frame is not None})
+
+    def released_at(self, frame: int) -> Scene:
+        """This scene as it runs from ``frame`` (0-based) on: each cloth whose points let go at
+        or before it with those points neither pinned nor attached (and its pins' animation
+        of the others alone). The same cloths, points and order, so that a state carries over."""
+        def released(cloth: ClothMesh) -> ClothMesh:
+            if cloth.release_frame is None or cloth.release_frame > frame:
+                return cloth
+            pinned_kept = ~np.isin(cloth.pinned_points, cloth.released_points)
+            attached_kept = ~np.isin(cloth.attached_points, cloth.released_points)
+            animation = cloth.pin_animation
+            if animation is not None:
+                animation = animation.of_points(pinned_kept) if pinned_kept.any() else None
+            return dataclasses.replace(cloth, pinned_points=cloth.pinned_points[pinned_kept],
+                                       attached_points=cloth.attached_points[attached_kept],
+                                       attachment_target=cloth.attachment_target if attached_kept.any() else None,
+                                       pin_animation=animation, release_frame=None,
+                                       released_points=np.zeros(0, dtype=np.int32))
+
+        return dataclasses.replace(self, cloths=[released(cloth) for cloth in self.cloths])
 
     @property
     def thickest_cloth(self) -> float:

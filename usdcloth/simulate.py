@@ -13,7 +13,7 @@ from .errors import UsdClothError
 from .metrics import FrameMetrics, MetricsProbe
 from .model import build_model
 from .reader import ReadOptions, read_stage
-from .refine import FrameRefiner
+from .refine import FrameRefiner, refined_summary
 from .scene import Scene, started_inside_warning
 from .solver import Solver
 from .clip_writer import cache_writer, clips_folder_for, remove_earlier_clips
@@ -149,6 +149,13 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     if progress is not None:
         progress(0, scene.stage.frames[1] - scene.stage.frames[0])
     model = build_model(scene)
+    first, last = scene.stage.frames
+    total = last - first
+    # Where points let go partway (cloth:releaseTime), a model for each part of the run, the
+    # points neither pinned nor attached from the part's first frame on: their colouring,
+    # long-range attachments and coarse levels change with them, so the part gets its own solver.
+    part_starts = [0] + [frame for frame in scene.release_frames if 0 < frame < total]
+    part_models = [model] + [build_model(scene.released_at(frame)) for frame in part_starts[1:]]
     scene_seconds = time.perf_counter() - scene_started  # ~12 s for a 1M-point grid on the CPU machine
     settings = scene.settings
     # The sidecar's residual C + alpha~ lambda needs lambdas the one-iteration solve skips.
@@ -157,25 +164,14 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
     # Device arrays, and kernels compiled where not cached (seconds on a fresh machine):
     # timed apart, so that ms/frame is the frames' own.
     setup_started = time.perf_counter()
-    refiner = probe = None
-    if settings.max_strain > 0:
-        refiner = FrameRefiner(model, max_strain=settings.max_strain, frame_dt=scene.frame_dt,
-                               substeps=settings.substeps, **solver_options)
-        solver = refiner.solver
-    else:
-        solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, **solver_options)
-        probe = MetricsProbe(solver, capacity=scene.stage.frames[1] - scene.stage.frames[0])
-    # The finer solvers of refined frames capture their graphs when first needed: the tablecloth
-    # sample's 4x one never steps, and its capture alone took ~3 s on the CPU.
-    for each in refiner.solvers if refiner is not None else [solver]:
-        each.prepare(capture=each is solver)
+    parts = [_RunPart(start, end - start, part_model, scene, settings, solver_options)
+             for start, end, part_model in zip(part_starts, part_starts[1:] + [total], part_models)]
+    solver = parts[0].solver
     # A failure anywhere below (a blow-up, Ctrl-C) removes the cache's temporary file.
     with cache_writer(scene, model, output_path, writers=writers, write_velocities=write_velocities) as writer:
-        if refiner is None:
+        if parts[0].refiner is None:
             writer.prepare_for(solver)  # the frames' device pass, where they take one
         setup_seconds = time.perf_counter() - setup_started  # the writer's kernel too, where it has one
-        first, last = scene.stage.frames
-        total = last - first
         writer.write_frame(0, model.particle_position, model.particle_velocity if write_velocities else None)
         started = time.perf_counter()
 
@@ -195,25 +191,31 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
                 if warn is not None:
                     warn(message)
 
-        if refiner is not None:
-            # Each frame's strain decides whether it runs again, so frames are not pipelined.
-            metrics = []
-            for index in range(1, total + 1):
-                frame_metrics, substeps = refiner.step_frame(index - 1, first + index)
-                metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
-                if index == 1:
-                    warn_of_starts_inside()
-                writer.write_frame(index, refiner.positions(), solver.velocities() if write_velocities else None)
-                written(index)
-        else:
-            # Metrics stay on the device until the end; velocities copy back with the points.
-            def after_step(index: int):
-                probe.record(index - 1, first + index)
-                if index == 1:  # one wait for the device, where a closed mesh is, in the whole run
-                    warn_of_starts_inside()
+        metrics = []
+        for before, part in zip([None] + parts, parts):
+            if before is not None:  # the state the part before ended in, its points let go
+                part.load_state(before.positions(), before.solver.velocities())
+            begin = part.start + 1  # the part's first frame in the run, 1 the first simulated
+            if part.refiner is not None:
+                # Each frame's strain decides whether it runs again, so frames are not pipelined.
+                for index in range(begin, begin + part.count):
+                    frame_metrics, substeps = part.refiner.step_frame(index - 1, first + index)
+                    metrics.append(dataclasses.replace(frame_metrics, substeps=substeps))
+                    if index == 1:
+                        warn_of_starts_inside()
+                    writer.write_frame(index, part.refiner.positions(),
+                                       part.solver.velocities() if write_velocities else None)
+                    written(index)
+            else:
+                # Metrics stay on the device until the part's end; velocities copy back with the points.
+                def after_step(index: int, part=part, begin=begin):
+                    part.probe.record(index - begin, first + index)
+                    if index == 1:  # one wait for the device, where a closed mesh is, in the whole run
+                        warn_of_starts_inside()
 
-            writer.write_frames(solver, total, after_step=after_step, progress=written)
-            metrics = probe.collect(substeps=settings.substeps)
+                part.solver.set_frame(part.start)
+                writer.write_frames(part.solver, part.count, after_step=after_step, progress=written, first=begin)
+                metrics += part.probe.collect(substeps=settings.substeps)
         tearing = tearing_warning(metrics, scene, tuple(path for path, _ in started_inside))
         if tearing is not None:
             scene.warnings.append(tearing)
@@ -237,7 +239,38 @@ def simulate(input_path: str, output_path: str, *, options: ReadOptions | None =
                             point_count=model.particle_count, cloth_count=len(model.cloths), seconds=seconds,
                             setup_seconds=setup_seconds, scene_seconds=scene_seconds,
                             metrics=metrics, warnings=scene.warnings,
-                            refined=refiner.summary() if refiner is not None else None, writers=writers)
+                            refined=(refined_summary([part.refiner for part in parts])
+                                     if parts[0].refiner is not None else None), writers=writers)
+
+
+class _RunPart:
+    """The frames ``start`` .. ``start`` + ``count`` - 1 of a run (0-based) that one model
+    steps (``simulate``: a run whose points let go partway has a part from each letting go):
+    its solver, and either its frame refiner (a max-strain target) or its metrics probe,
+    prepared, the part's first solver's frame graph captured."""
+
+    def __init__(self, start: int, count: int, model, scene: Scene, settings, solver_options: dict):
+        self.start, self.count = start, count
+        self.refiner = self.probe = None
+        if settings.max_strain > 0:
+            self.refiner = FrameRefiner(model, max_strain=settings.max_strain, frame_dt=scene.frame_dt,
+                                        substeps=settings.substeps, **solver_options)
+            self.solver = self.refiner.solver
+        else:
+            self.solver = Solver(model, frame_dt=scene.frame_dt, substeps=settings.substeps, **solver_options)
+            self.probe = MetricsProbe(self.solver, capacity=count)
+        # The finer solvers of refined frames capture their graphs when first needed: the tablecloth
+        # sample's 4x one never steps, and its capture alone took ~3 s on the CPU.
+        for each in self.refiner.solvers if self.refiner is not None else [self.solver]:
+            each.prepare(capture=each is self.solver)
+
+    def positions(self):
+        """Positions [m] at the end of the part's last frame stepped, (n, 3) float32 host copy."""
+        return self.refiner.positions() if self.refiner is not None else self.solver.positions()
+
+    def load_state(self, positions, velocities):
+        """Start the part from ``positions`` [m] and ``velocities`` [m/s] (``Solver.load_state``)."""
+        (self.refiner or self.solver).load_state(positions, velocities)
 
 
 def metrics_document(scene: Scene, metrics: list[FrameMetrics]) -> dict:

@@ -211,11 +211,12 @@ class Solver:
     def _half_step_velocities(self, velocities: np.ndarray) -> np.ndarray:
         """End-of-substep ``velocities`` [m/s], (n, 3), as the half-step velocities the
         solver holds, float32: v(-dt/2) = v - g dt / 2 for free points (free fall is then
-        exact), 0 for pinned and attached ones; g at the velocities' own precision (a
+        exact), as given for pinned and attached ones (their motion, which each substep sets
+        anew: ``integrate.update_point_velocity``); g at the velocities' own precision (a
         model's float64, or ``velocities``' float32, whose g dt / 2 this undoes)."""
         free = (self.model.particle_inv_mass > 0)[:, None]
         gravity = self.model.gravity.astype(velocities.dtype)
-        return np.where(free, velocities - 0.5 * self.dt * gravity, 0.0).astype(np.float32)
+        return np.where(free, velocities - 0.5 * self.dt * gravity, velocities).astype(np.float32)
 
     def _allocate_run_table(self, array):
         """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
@@ -546,7 +547,8 @@ class Solver:
                              [s.particle_position, s.particle_previous, s.particle_predicted, s.particle_velocity])
             else:
                 self._launch(integrate.update_velocities, self.model.particle_count,
-                             [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
+                             [self.device_model.particle_inv_mass, s.particle_position, s.particle_predicted,
+                              1.0 / self.dt], [s.particle_velocity])
 
     def _simulate_frame(self, first_frame: bool = False):
         for substep in range(self.substeps):
@@ -669,10 +671,11 @@ class Solver:
         return self._frame_end_velocities(self._host_velocities[slot].numpy())
 
     def step_frames_reading_back(self, frames: int, handle_frame, *, after_step=None, velocities: bool = False,
-                                 readback=None):
+                                 readback=None, first: int = 1):
         """Step ``frames`` frames and hand frame k's positions [m] to ``handle_frame(k,
         positions)`` (with ``velocities``, ``handle_frame(k, positions, velocities)``, the
-        velocities [m/s] as ``velocities`` gives them), k = 1 .. frames: positions a view
+        velocities [m/s] as ``velocities`` gives them), k = ``first`` .. ``first`` + frames - 1
+        (the frames' numbers in the run, 1 its first simulated frame): positions a view
         of a pinned host buffer, valid during the call (copy what is kept). ``after_step(k)``
         runs once frame k is queued. Pipelined: frame k copies back while frame k + 1 runs
         and the host handles frame k - 1. ``readback``, where given, takes the copy's place: ``readback.begin(k, device
@@ -691,7 +694,7 @@ class Solver:
                 handle_frame(index, positions)
 
         pending = None
-        for index in range(1, frames + 1):
+        for index in range(first, first + frames):
             self.step_frame()
             if after_step is not None:
                 after_step(index)
@@ -764,8 +767,9 @@ class Solver:
         return self._frame_end_velocities(self.state.particle_velocity.numpy())
 
     def _frame_end_velocities(self, velocity: np.ndarray) -> np.ndarray:
-        """End-of-substep velocities [m/s] from the half-step ones the solver holds (n, 3):
-        v + g dt / 2 for free points, 0 for the others; float32."""
+        """End-of-substep velocities [m/s] from those the solver holds (n, 3): v + g dt / 2
+        for free points (held at half steps), as held for pinned and attached ones (their
+        last substep's motion, ``integrate.update_point_velocity``); float32."""
         free = (self.model.particle_inv_mass > 0)[:, None]
-        return np.where(free, velocity + 0.5 * self.dt * self.model.gravity.astype(np.float32), 0.0).astype(
+        return np.where(free, velocity + 0.5 * self.dt * self.model.gravity.astype(np.float32), velocity).astype(
             np.float32)

@@ -517,8 +517,9 @@ class CacheWriter:
         check_finite(positions, self.model, self.scene.stage.path, self.scene.stage.frames[0] + frame.frame_index,
                      bound=self.max_world_coordinate(frame))
 
-    def write_frames(self, solver, frames: int, *, after_step=None, progress=None):
-        """Step ``solver`` ``frames`` frames and write frames 1 .. ``frames`` as they come,
+    def write_frames(self, solver, frames: int, *, after_step=None, progress=None, first: int = 1):
+        """Step ``solver`` ``frames`` frames and write frames ``first`` .. ``first`` + frames - 1
+        (1 the run's first simulated frame) as they come,
         each checked as ``write_frame`` does, pipelined (``Solver.step_frames_reading_back``;
         ``after_step(k)`` once frame k is queued, ``progress(k)`` once it is written). Where
         the solver runs on CUDA and no velocities are written, each frame goes into the
@@ -535,13 +536,14 @@ class CacheWriter:
                 self.write_frame(index, positions, velocities)
                 written(index)
 
-            solver.step_frames_reading_back(frames, handle, after_step=after_step, velocities=self.write_velocities)
+            solver.step_frames_reading_back(frames, handle, after_step=after_step, velocities=self.write_velocities,
+                                            first=first)
         else:
             def handle(index: int, done):
                 self.author_frame(self._frame_from_device(index, done))
                 written(index)
 
-            solver.step_frames_reading_back(frames, handle, after_step=after_step, readback=on_device)
+            solver.step_frames_reading_back(frames, handle, after_step=after_step, readback=on_device, first=first)
 
     # The device pass on the CPU too, and for small runs (tests: the kernel CUDA runs, on the CPU machine).
     device_points_on_cpu = False
