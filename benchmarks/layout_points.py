@@ -135,15 +135,9 @@ def anchored_packed(start: int, skip_unmoved: int, constraint_points: wp.array(d
 @wp.kernel
 def velocities_packed(points: wp.array(dtype=wp.vec4), predicted: wp.array(dtype=wp.vec3), inv_dt: float,
                       velocity: wp.array(dtype=wp.vec3)):
-    """The solver's velocity update (``integrate.update_point_velocity``) on packed points, the
-    inverse mass in w."""
+    """The solver's velocity update (``integrate.update_point_velocity``) on packed points."""
     tid = wp.tid()
-    point = points[tid]
-    moved = (xyz(point) - predicted[tid]) * inv_dt
-    if point[3] == 0.0:
-        velocity[tid] = moved
-    else:
-        velocity[tid] = velocity[tid] + moved
+    velocity[tid] = velocity[tid] + (xyz(points[tid]) - predicted[tid]) * inv_dt
 
 
 class LayoutFrame:
@@ -195,8 +189,7 @@ class LayoutFrame:
             if self.packed:
                 self._launch(velocities_packed, n, [self.points, self.predicted, 1.0 / dt, self.velocity])
             else:
-                self._launch(integrate.update_velocities, n,
-                             [m.particle_inv_mass, self.position, self.predicted, 1.0 / dt, self.velocity])
+                self._launch(integrate.update_velocities, n, [self.position, self.predicted, 1.0 / dt, self.velocity])
 
     def step_frame(self):
         """One frame; on CUDA the first call captures it as a graph and every call replays it."""

@@ -31,10 +31,10 @@ from usdcloth.solver import Solver
 
 # Bytes a launch moves per thread, counted once each (4 B a float or index, 12 B a vec3):
 # prediction reads v, w, damping, x and writes v, predicted, x; the velocity update reads
-# w, x, predicted, v and writes v; a constraint reads its two indices, two positions and two
+# x, predicted, v and writes v; a constraint reads its two indices, two positions and two
 # inverse masses, writes two positions, and reads its length (4 B), or two anchor
 # distances (8 B), and a compliant one with a lambda reads and writes it (8 B).
-BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 52, "solve_colour": 68,
+BYTES_PER_THREAD = {"predict_positions": 68, "update_velocities": 48, "solve_colour": 68,
                     "solve_anchored_colour": 72, "solve_compliant_colour": 76}
 OTHER_KERNELS = ("solve_small_runs_in_one_block", "collide_analytic", "collide_meshes",  # timed, bytes not counted
                  "solve_runs_in_tiles",  # its bytes: tile_bytes

@@ -598,7 +598,7 @@ def make_drop():
     crate.AddTranslateOp().Set(Gf.Vec3d(0.0, 0.3, 0.0))
     crate.GetPrim().ApplyAPI("ClothColliderAPI")
     add_ground(stage)
-    set_substeps(stage, 20)
+    set_substeps(stage, 20, maxStrain=0.1)  # the landing on the crate's edge runs again at more substeps
     stage.GetRootLayer().Save()
 
 

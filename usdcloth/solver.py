@@ -148,6 +148,10 @@ class Solver:
                                    if self.method == SolverMethod.JACOBI else None),
         )
         n = model.particle_count
+        # Kinematic points that move onto a pin's animation or a target every substep (the others stand still).
+        self._followed = np.zeros(n, dtype=bool)
+        for points in (model.attachment_point, model.surface_attachment_point, model.animated_pin_point):
+            self._followed[points] = True
         self.state = State(
             particle_position=array(model.particle_position.astype(np.float32), wp.vec3),
             particle_velocity=array(self._half_step_velocities(model.particle_velocity), wp.vec3),
@@ -211,12 +215,14 @@ class Solver:
     def _half_step_velocities(self, velocities: np.ndarray) -> np.ndarray:
         """End-of-substep ``velocities`` [m/s], (n, 3), as the half-step velocities the
         solver holds, float32: v(-dt/2) = v - g dt / 2 for free points (free fall is then
-        exact), as given for pinned and attached ones (their motion, which each substep sets
-        anew: ``integrate.update_point_velocity``); g at the velocities' own precision (a
-        model's float64, or ``velocities``' float32, whose g dt / 2 this undoes)."""
+        exact), as given for pinned and attached ones that follow an animation or target (their
+        motion, which each substep sets anew: ``attachments.held_motion``), 0 for those that
+        stand still; g at the velocities' own precision (a model's float64, or
+        ``velocities``' float32, whose g dt / 2 this undoes)."""
         free = (self.model.particle_inv_mass > 0)[:, None]
         gravity = self.model.gravity.astype(velocities.dtype)
-        return np.where(free, velocities - 0.5 * self.dt * gravity, velocities).astype(np.float32)
+        held = np.where(self._followed[:, None], velocities, 0.0)
+        return np.where(free, velocities - 0.5 * self.dt * gravity, held).astype(np.float32)
 
     def _allocate_run_table(self, array):
         """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
@@ -448,16 +454,17 @@ class Solver:
             self._launch(attachments.follow_targets, len(self.model.attachment_point),
                          [self.attachment_point, self.attachment_local, self.attachment_target,
                           self.attachment_poses.rotation, self.attachment_poses.translation, substep + 1],
-                         [s.particle_position])
+                         [s.particle_position, s.particle_velocity])
         if self.has_surface_attachments:
             c = self.colliders
             self._launch(attachments.follow_surfaces, len(self.model.surface_attachment_point),
                          [self.surface_point, self.surface_slot, c.mesh_id, self.binding_face, self.binding_uv,
                           self.binding_offset, c.mesh_poses.rotation, c.mesh_poses.translation, substep + 1],
-                         [s.particle_position])
+                         [s.particle_position, s.particle_velocity])
         if self.has_animated_pins:
             self._launch(attachments.follow_animation, len(self.model.animated_pin_point),
-                         [self.animated_pin_point, self.animated_pins.positions, substep + 1], [s.particle_position])
+                         [self.animated_pin_point, self.animated_pins.positions, substep + 1],
+                         [s.particle_position, s.particle_velocity])
 
     def _project(self):
         """``iterations`` passes of the distance constraints."""
@@ -547,8 +554,7 @@ class Solver:
                              [s.particle_position, s.particle_previous, s.particle_predicted, s.particle_velocity])
             else:
                 self._launch(integrate.update_velocities, self.model.particle_count,
-                             [self.device_model.particle_inv_mass, s.particle_position, s.particle_predicted,
-                              1.0 / self.dt], [s.particle_velocity])
+                             [s.particle_position, s.particle_predicted, 1.0 / self.dt], [s.particle_velocity])
 
     def _simulate_frame(self, first_frame: bool = False):
         for substep in range(self.substeps):
@@ -769,7 +775,7 @@ class Solver:
     def _frame_end_velocities(self, velocity: np.ndarray) -> np.ndarray:
         """End-of-substep velocities [m/s] from those the solver holds (n, 3): v + g dt / 2
         for free points (held at half steps), as held for pinned and attached ones (their
-        last substep's motion, ``integrate.update_point_velocity``); float32."""
+        last substep's motion, ``attachments.held_motion``; 0 where they stand still); float32."""
         free = (self.model.particle_inv_mass > 0)[:, None]
         return np.where(free, velocity + 0.5 * self.dt * self.model.gravity.astype(np.float32), velocity).astype(
             np.float32)

@@ -6,6 +6,15 @@ import warp as wp
 from .collide import pose_local
 
 
+@wp.func
+def held_motion(point: int, particle_velocity: wp.array(dtype=wp.vec3)):
+    """v = 0 for a point just moved onto its target (its prediction left x_predicted = x_prev,
+    inverse mass 0): the substep's velocity update, v + (x - x_predicted) / dt, then leaves it
+    v = (x - x_prev) / dt, the motion its pin or target gave it: its velocity where the cache
+    writes velocities, and where it lets go (cloth:releaseTime)."""
+    particle_velocity[point] = wp.vec3(0.0)
+
+
 @wp.kernel
 def follow_targets(
     attachment_point: wp.array(dtype=int),
@@ -15,12 +24,16 @@ def follow_targets(
     target_translation: wp.array2d(dtype=wp.vec3),
     row: int,
     particle_position: wp.array(dtype=wp.vec3),
+    particle_velocity: wp.array(dtype=wp.vec3),
 ):
     """x = R_row l + t_row: the point's start-frame offset l in its target's frame,
-    carried by the target's pose at pose-table row ``row`` (the substep's end)."""
+    carried by the target's pose at pose-table row ``row`` (the substep's end); v = 0, so
+    that the substep's velocity update leaves the motion (``held_motion``)."""
     a = wp.tid()
     t = attachment_target[a]
-    particle_position[attachment_point[a]] = target_rotation[row, t] * attachment_local[a] + target_translation[row, t]
+    point = attachment_point[a]
+    particle_position[point] = target_rotation[row, t] * attachment_local[a] + target_translation[row, t]
+    held_motion(point, particle_velocity)
 
 
 @wp.kernel
@@ -29,10 +42,13 @@ def follow_animation(
     positions: wp.array2d(dtype=wp.vec3),
     row: int,
     particle_position: wp.array(dtype=wp.vec3),
+    particle_velocity: wp.array(dtype=wp.vec3),
 ):
-    """x = the pinned point's authored world position at table row ``row`` (the substep's end)."""
+    """x = the pinned point's authored world position at table row ``row`` (the substep's
+    end); v = 0 (``held_motion``)."""
     j = wp.tid()
     particle_position[point[j]] = positions[row, j]
+    held_motion(point[j], particle_velocity)
 
 
 @wp.kernel
@@ -72,8 +88,10 @@ def follow_surfaces(
     mesh_translation: wp.array2d(dtype=wp.vec3),
     row: int,
     particle_position: wp.array(dtype=wp.vec3),
+    particle_velocity: wp.array(dtype=wp.vec3),
 ):
-    """x = R (c(f, u, v) + d n_f) + t on the deforming mesh as it is now."""
+    """x = R (c(f, u, v) + d n_f) + t on the deforming mesh as it is now; v = 0
+    (``held_motion``)."""
     a = wp.tid()
     slot = attachment_slot[a]
     mesh = mesh_id[slot]
@@ -81,3 +99,4 @@ def follow_surfaces(
     uv = binding_uv[a]
     local = wp.mesh_eval_position(mesh, face, uv[0], uv[1]) + wp.mesh_eval_face_normal(mesh, face) * binding_offset[a]
     particle_position[attachment_point[a]] = mesh_rotation[row, slot] * local + mesh_translation[row, slot]
+    held_motion(attachment_point[a], particle_velocity)

@@ -61,35 +61,26 @@ def predict_positions(
 @wp.func
 def update_point_velocity(
     tid: int,
-    particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
     inv_dt: float,
     particle_velocity: wp.array(dtype=wp.vec3),
 ):
-    """v = (x - x_prev) / dt, computed as v' + (x - x_predicted) / dt for a moving
-    point: the same value, but a point no constraint moved keeps v' bit for bit
-    instead of picking up the round-off of x / dt (float32 free fall stays exact).
-    A kinematic point (inverse mass 0, whose prediction left x_predicted = x_prev)
-    gets v = (x - x_prev) / dt, the motion its pin or attachment gave it over the
-    substep: its velocity where it is written out, and where it lets go."""
-    moved = (particle_position[tid] - particle_predicted[tid]) * inv_dt
-    if particle_inv_mass[tid] == 0.0:
-        particle_velocity[tid] = moved
-    else:
-        particle_velocity[tid] = particle_velocity[tid] + moved
+    """v = (x - x_prev) / dt, computed as v' + (x - x_predicted) / dt: the same
+    value, but a point no constraint moved keeps v' bit for bit instead of
+    picking up the round-off of x / dt (float32 free fall stays exact)."""
+    particle_velocity[tid] = particle_velocity[tid] + (particle_position[tid] - particle_predicted[tid]) * inv_dt
 
 
 @wp.kernel
 def update_velocities(
-    particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     particle_predicted: wp.array(dtype=wp.vec3),
     inv_dt: float,
     particle_velocity: wp.array(dtype=wp.vec3),
 ):
     """``update_point_velocity`` for every point."""
-    update_point_velocity(wp.tid(), particle_inv_mass, particle_position, particle_predicted, inv_dt, particle_velocity)
+    update_point_velocity(wp.tid(), particle_position, particle_predicted, inv_dt, particle_velocity)
 
 
 @wp.kernel
@@ -109,6 +100,6 @@ def update_velocities_then_predict(
     one after the other (the same positions bit for bit) with one read of x and v fewer and
     one launch fewer a substep."""
     tid = wp.tid()
-    update_point_velocity(tid, particle_inv_mass, particle_position, particle_predicted, inv_dt, particle_velocity)
+    update_point_velocity(tid, particle_position, particle_predicted, inv_dt, particle_velocity)
     predict_point(tid, particle_velocity, particle_inv_mass, particle_damping, gravity, dt, particle_position,
                   particle_previous, particle_predicted)

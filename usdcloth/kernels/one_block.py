@@ -385,7 +385,7 @@ def solve_substep_in_one_block(
     for i in range(lane, point_count, thread_count):
         particle_position[i] = xyz(load_point(points, i))
         if update_velocities != 0:
-            update_point_velocity(i, particle_inv_mass, particle_position, particle_predicted, inv_dt, particle_velocity)
+            update_point_velocity(i, particle_position, particle_predicted, inv_dt, particle_velocity)
 
 
 @wp.kernel(launch_bounds=(THREADS, 1))
