@@ -90,6 +90,15 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # is its filtered pair in the export (no run before it had one).
     assert data["fifth_filtered"] is False and data["sixth"] == ["FINISHED"]
     assert data["sixth_applied"] and data["sixth_filtered"] == [data["sixth_collider"]]
+    # Its pins let go at frame 2 (of the 3 the fourth run left): held where the plane puts them
+    # until then (fixed in the plane's space), free for the last frame: flying on with the plane,
+    # which its keyframes still move, they fall from it by 0.5 g (1/24 s)^2 = 8.5 mm, a little
+    # more with the cloth hanging from them.
+    places = {frame: np.array(points) for frame, points in data["sixth_pin_places"].items()}
+    assert data["sixth_release"] == 2.0 and len(places["1"]) > 0
+    np.testing.assert_allclose(places["2"], places["1"], atol=1e-5)
+    fall = places["1"][:, 2] - places["3"][:, 2]  # the stage's up is z, as Blender's
+    assert 0.008 < fall.min() and fall.max() < 0.012  # 9.1-9.3 mm when measured
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):
     # ``simulate --writers``' value clips, in blocks of 3 frames over 2 writers: Blender's own

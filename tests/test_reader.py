@@ -847,10 +847,10 @@ def test_attributes_read_at_the_start_only_warn_where_their_animation_changes_th
     assert scene.settings.substeps == 10
 
 
-def test_filtered_pairs_are_read_and_collision_groups_that_filter_a_cloth_warned_of(tmp_path):
-    # A cloth whose FilteredPairsAPI names a collider: read (tests/test_filtering.py runs them);
-    # a collision group holding the cloth that filters another group: one warning, since groups
-    # are not followed; a group that holds no cloth, none.
+def test_filtered_pairs_and_collision_groups_are_read(tmp_path):
+    # A cloth whose FilteredPairsAPI names a collider, and a collision group holding the cloth that
+    # filters the group holding the ball (and one that holds a box, filtering nothing): both read,
+    # as the paths of the colliders it does not meet (tests/test_filtering.py runs them), no warning.
     stage = new_stage(tmp_path / "s.usda")
     cloth = add_grid_cloth(stage, "/Cloth").GetPrim()
     ball = UsdGeom.Sphere.Define(stage, "/Ball").GetPrim()
@@ -861,12 +861,12 @@ def test_filtered_pairs_are_read_and_collision_groups_that_filter_a_cloth_warned
     props = UsdPhysics.CollisionGroup.Define(stage, "/Groups/Props")
     props.GetCollidersCollectionAPI().CreateIncludesRel().SetTargets([ball.GetPath()])
     cloths.CreateFilteredGroupsRel().SetTargets([props.GetPath()])
-    props.CreateFilteredGroupsRel().SetTargets([cloths.GetPath()])  # holds no cloth: no warning of its own
+    box = UsdGeom.Cube.Define(stage, "/Box").GetPrim()
+    box.ApplyAPI("ClothColliderAPI")
+    UsdPhysics.CollisionGroup.Define(stage, "/Groups/Boxes").GetCollidersCollectionAPI().CreateIncludesRel() \
+        .SetTargets([box.GetPath()])
     stage.GetRootLayer().Save()
     scene = read_stage(tmp_path / "s.usda")
-    assert scene.warnings == [
-        "/Groups/Cloths: a collision group holding /Cloth filters other groups (physics:filteredGroups), which "
-        "usdcloth does not follow; give the cloth physics:filteredPairs (FilteredPairsAPI) naming the colliders "
-        "it should not meet",
-    ]
+    assert scene.warnings == []
+    assert scene.cloths[0].group_filtered_paths == ("/Ball",)
     assert scene.cloths[0].filtered_paths == ("/Ball",) and scene.colliders[0].filtered_paths == ()

@@ -67,9 +67,10 @@ def _face_notes(notes: tuple) -> str:
     return "".join(f" ({note})" for note in notes)
 
 
-def _no_collision_with(paths: tuple) -> str:
-    """A cloth's or collider's filtered pairs (``filtered_paths``) for its line ('' for none)."""
-    return f"; no collision with {', '.join(paths)} (physics:filteredPairs)" if paths else ""
+def _no_collision_with(paths: tuple, why: str = "physics:filteredPairs") -> str:
+    """A cloth's or collider's filtered pairs (``filtered_paths``), or the colliders a cloth's
+    collision groups keep it from (``why`` "collision groups"), for its line ('' for none)."""
+    return f"; no collision with {', '.join(paths)} ({why})" if paths else ""
 
 
 def _points_inside(collider: Collider, points: np.ndarray) -> int:
@@ -143,7 +144,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + ("; self-collision" if cloth.self_collision else "")
             + _start_motion(cloth)
             + _letting_go(cloth, info.frames[0])
-            + _no_collision_with(cloth.filtered_paths))
+            + _no_collision_with(cloth.filtered_paths)
+            + _no_collision_with(cloth.group_filtered_paths, "collision groups"))
     lines.extend(_describe_collider(c, scene.thickest_cloth) for c in scene.colliders)
     problems = list(scene.problems)
     if scene.cloths and not problems:
@@ -163,7 +165,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             kept = {path for c in model.colliders for path in (c.merged_paths or (c.path,))}
             unmet = [c.path for c in scene.colliders if c.path not in kept]
             if unmet:  # every cloth's filtered pairs keep it from them: no collision pass for them
-                lines.append(f"  left out, no cloth collides with them (physics:filteredPairs): {', '.join(unmet)}")
+                lines.append(f"  left out, no cloth collides with them (filtered pairs or collision groups): {', '.join(unmet)}")
             for j, collider in enumerate(model.colliders):
                 if collider.merged_paths:  # prims whose meshes meet: one surface to the cloth
                     lines.append(f"  one surface, meshes that meet along seams or gaps: "

@@ -798,16 +798,19 @@ def filtered_pairs(cloths, colliders) -> np.ndarray | None:
     FilteredPairsAPI says: the cloth's physics:filteredPairs names the collider or a prim above it
     (each prim of a merged mesh's surface, its ``merged_paths``), or the collider's names the
     cloth or a prim above it (each prim of a merged surface's: its ``filtered_paths`` are those
-    its prims share). None where no pair is filtered (no work for a feature no prim asks
+    its prims share); or as its collision groups say (its ``group_filtered_paths``, each prim of
+    a merged surface). None where no pair is filtered (no work for a feature no prim asks
     for)."""
-    if not any(c.filtered_paths for c in cloths) and not any(c.filtered_paths for c in colliders):
+    if not any(c.filtered_paths or c.group_filtered_paths for c in cloths) \
+            and not any(c.filtered_paths for c in colliders):
         return None
     ignored = np.zeros((len(cloths), len(colliders)), dtype=bool)
     for i, cloth in enumerate(cloths):
+        kept_from = cloth.filtered_paths + cloth.group_filtered_paths
         for j, collider in enumerate(colliders):
             paths = collider.merged_paths or (collider.path,)
-            ignored[i, j] = ((bool(cloth.filtered_paths) and all(any(_at_or_under(p, target) for target in
-                                                                     cloth.filtered_paths) for p in paths))
+            ignored[i, j] = ((bool(kept_from) and all(any(_at_or_under(p, target) for target in kept_from)
+                                                      for p in paths))
                              or any(_at_or_under(cloth.path, target) for target in collider.filtered_paths))
     return ignored if ignored.any() else None
 

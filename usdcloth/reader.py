@@ -1096,24 +1096,43 @@ def _filtered_paths(prim) -> tuple:
     return tuple(str(path) for path in relationship.GetForwardedTargets()) if relationship else ()
 
 
-def _filtering_warnings(collision_groups, cloth_prims) -> list[str]:
-    """One warning for each CollisionGroup that holds a cloth and filters other groups: usdcloth
-    follows filtered pairs (FilteredPairsAPI), not collision groups, so such a cloth collides with
-    the other groups' colliders whatever the group says."""
+def _collision_group_filters(group_prims, cloths: list[ClothMesh], cloth_prims, collider_sources) -> None:
+    """Follow UsdPhysics collision groups (``group_prims``, PhysicsCollisionGroup prims): a cloth
+    and a collider do not collide where a group holding one (its collection:colliders) filters a
+    group holding the other. A group filters those its physics:filteredGroups names, or, with
+    physics:invertFilteredGroups, every group but those; groups of one physics:mergeGroup name
+    act as one group (their members and filters together; inverted where any of them is). Sets
+    each cloth's ``group_filtered_paths`` to the paths of the colliders its groups keep it from.
+    ``collider_sources``: (collider, the prim read for it), a PointInstancer's instances by their
+    prototype's prim. A prim in no group collides with everything. (Read here, not through
+    UsdPhysics.CollisionGroup.ComputeCollisionGroupTable: usd-core 26.11's table misplaces merged
+    groups, giving a filter against one merged group to an unrelated group.)"""
     from pxr import UsdPhysics
 
-    warnings = []
-    for group_prim in collision_groups:
-        group = UsdPhysics.CollisionGroup(group_prim)
-        if not group.GetFilteredGroupsRel().GetTargets():
-            continue
-        members = group.GetCollidersCollectionAPI().ComputeMembershipQuery()
-        held = [str(prim.GetPath()) for prim in cloth_prims if members.IsPathIncluded(prim.GetPath())]
-        if held:
-            warnings.append(f"{group_prim.GetPath()}: a collision group holding {', '.join(held[:3])} filters "
-                            "other groups (physics:filteredGroups), which usdcloth does not follow; give the cloth "
-                            "physics:filteredPairs (FilteredPairsAPI) naming the colliders it should not meet")
-    return warnings
+    groups = [UsdPhysics.CollisionGroup(prim) for prim in group_prims]
+    # Each group prim's logical group: its merge name, or its own path.
+    logical = {str(g.GetPath()): (g.GetMergeGroupNameAttr().Get() or str(g.GetPath())) for g in groups}
+    filtered, inverted = {}, {}
+    for group in groups:
+        key = logical[str(group.GetPath())]
+        targets = {logical[str(t)] for t in group.GetFilteredGroupsRel().GetTargets() if str(t) in logical}
+        filtered[key] = filtered.get(key, set()) | targets
+        inverted[key] = inverted.get(key, False) or bool(group.GetInvertFilteredGroupsAttr().Get())
+    members = [(logical[str(g.GetPath())], g.GetCollidersCollectionAPI().ComputeMembershipQuery()) for g in groups]
+
+    def groups_of(prim) -> set[str]:
+        return {key for key, query in members if query.IsPathIncluded(prim.GetPath())}
+
+    def blocks(a: str, b: str) -> bool:
+        return (b in filtered[a]) != inverted[a]
+
+    collider_groups = [(collider, groups_of(prim)) for collider, prim in collider_sources]
+    prims = {str(prim.GetPath()): prim for prim in cloth_prims}
+    for cloth in cloths:
+        mine = groups_of(prims[cloth.path])
+        cloth.group_filtered_paths = tuple(
+            collider.path for collider, theirs in collider_groups
+            if any(blocks(a, b) or blocks(b, a) for a in mine for b in theirs))
 
 
 def _prims_the_reader_needs(stage):
@@ -1206,7 +1225,6 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                            "(to keep other cloth off it, turn on cloth:selfCollision on both)"
                            for prim_path in both_apis]
     warnings += frame_warnings
-    warnings += _filtering_warnings(collision_groups, cloth_prims)
     problems: list[str] = []
 
     def attempt(read):
@@ -1230,22 +1248,25 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
                                                       time_codes, pose_times, time_codes_per_second, warnings,
                                                       _prototype_of(prim, prototypes), options.self_collision))
                           for prim in cloth_prims) if c is not None]
-    colliders = []
+    collider_sources = []  # (collider or None, the prim read for it)
     for prim in collider_prims:
         reader = _PrimReader(path, prim, start, worlds)
         prototype = _prototype_of(prim, prototypes)
         if prototype is None:
-            colliders.append(attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
-                                                            time_codes)))
+            collider_sources.append((attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
+                                                                    time_codes)), prim))
             continue
         # A prototype is drawn only at its instances: each is a collider; where it is defined, none.
         instances = attempt(lambda: _instances(prim, prototype, pose_times, reader)) or []
         if len(instances) > MANY_INSTANCED_COLLIDERS:
             warnings.append(f"{prim.GetPath()}: {len(instances)} instances from the PointInstancer <{prototype[1]}>, "
                             "each a collider that every cloth point tests in every collision pass (slow)")
-        colliders += [attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings, time_codes,
-                                                     instance)) for instance in instances]
-    colliders = [c for c in colliders if c is not None]
+        collider_sources += [(attempt(lambda: _read_collider(reader, meters_per_unit, pose_times, warnings,
+                                                             time_codes, instance)), prim) for instance in instances]
+    collider_sources = [(c, prim) for c, prim in collider_sources if c is not None]
+    colliders = [c for c, _ in collider_sources]
+    if collision_groups:
+        _collision_group_filters(collision_groups, cloths, cloth_prims, collider_sources)
     for cloth in cloths:
         _ride_a_deforming_target(cloth, colliders, pose_substeps, 1.0 / time_codes_per_second)
 

@@ -118,6 +118,9 @@ class ClothMesh:
     # The prims its UsdPhysics FilteredPairsAPI names (physics:filteredPairs): it collides with no
     # collider at or under one of these paths.
     filtered_paths: tuple = ()
+    # The colliders (their paths) that its UsdPhysics collision groups keep it from: a group of
+    # its filters one of theirs (physics:filteredGroups).
+    group_filtered_paths: tuple = ()
     # Points that follow attachment_target rigidly, with the target's pose
     # (rotation (K, 3, 3), translation (K, 3) [m]) at every substep boundary.
     attached_points: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))

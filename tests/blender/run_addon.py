@@ -6,7 +6,8 @@ once with the plane's location keyframed, whose pinned edge follows it, and the 
 deformed by an animated shape key, which the export bakes into its points; and once with a
 Mirror and a Subdivision Surface on the plane (the mirrored plane simulated, then subdivided),
 and a Subdivision Surface on the sphere, which collides as drawn; and once with the plane's
-Collide With collection empty, so that the sphere becomes its filtered pair.
+Collide With collection empty, so that the sphere becomes its filtered pair, and its pins let
+go at frame 2.
 
     BPY_PYTHON tests/blender/run_addon.py ZIP USDCLOTH_EXECUTABLE OUT.json
 """
@@ -151,8 +152,10 @@ scene.frame_set(3)
 subdivided_points = len(plane.evaluated_get(bpy.context.evaluated_depsgraph_get()).data.vertices)
 fifth_filtered = exported_cloth.HasRelationship("physics:filteredPairs")
 # A sixth run with the plane's Collide With collection empty (as the Cloth modifier's collision
-# collection): the sphere, a collider outside it, becomes the cloth's filtered pair in the export.
+# collection): the sphere, a collider outside it, becomes the cloth's filtered pair in the export;
+# and its pins let go at frame 2 of the 3 the fourth run left (cloth:releaseTime).
 plane.usdcloth.collide_with = bpy.data.collections.new("Nothing")
+plane.usdcloth.release_frame = 2
 sixth = bpy.ops.usdcloth.simulate()
 sixth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
 sixth_stage = Usd.Stage.Open(os.path.join(cache_folder, sixth_input))
@@ -160,12 +163,19 @@ sixth_cloth = next(prim for prim in sixth_stage.Traverse() if prim.HasAttribute(
 sixth_collider = next(prim for prim in sixth_stage.Traverse() if prim.HasAttribute("cloth:collider:friction"))
 sixth_filtered = [str(path) for path in sixth_cloth.GetRelationship("physics:filteredPairs").GetTargets()]
 sixth_applied = "PhysicsFilteredPairsAPI" in sixth_cloth.GetAppliedSchemas()
+sixth_release = sixth_cloth.GetAttribute("cloth:releaseTime").Get()
+# The pinned points in the sixth run's cache, as exported: where they are at frames 1, 2 and 3.
+sixth_pins = list(sixth_cloth.GetAttribute("cloth:pinnedPoints").Get())
+sixth_cache = Usd.Stage.Open(os.path.join(cache_folder, sixth_input.replace("_input.usdc", "_cloth.usdc")))
+sixth_points = UsdGeom.Mesh(sixth_cache.GetPrimAtPath(sixth_cloth.GetPath())).GetPointsAttr()
+sixth_pin_places = {frame: np.asarray(sixth_points.Get(frame))[sixth_pins].tolist() for frame in (1, 2, 3)}
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
                "fifth": sorted(fifth), "fifth_stack": fifth_stack, "fifth_filtered": fifth_filtered,
                "sixth": sorted(sixth), "sixth_filtered": sixth_filtered, "sixth_applied": sixth_applied,
-               "sixth_collider": str(sixth_collider.GetPath()), "exported_cloth_points": exported_cloth_points,
+               "sixth_collider": str(sixth_collider.GetPath()), "sixth_release": sixth_release,
+               "sixth_pin_places": sixth_pin_places, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
                "exported_pins": exported_pins,

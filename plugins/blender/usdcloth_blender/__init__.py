@@ -62,6 +62,9 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                                  description="Keep the cloth off itself and off other cloths with it on (slower)")
     pin_group: StringProperty(name="Pin group", description="Vertex group (weights over 0.5) of points held where "
                               "the object and its animation put them")
+    release_frame: IntProperty(name="Let go at frame", default=0, min=0,
+                               description="From this frame on the pinned points are simulated, flying on with "
+                                           "the motion their animation gave them (cloth:releaseTime); 0: never")
     collide_with: PointerProperty(
         name="Collide with", type=bpy.types.Collection,
         description="Only the colliders in this collection (as the Cloth modifier's collision collection); "
@@ -151,6 +154,8 @@ class UsdClothExportHook(bpy.types.USDHook):
                     pinned = [v.index for v in mesh.vertices
                               if any(g.group == group.index and g.weight > 0.5 for g in v.groups)]
                     author("cloth:pinnedPoints", Sdf.ValueTypeNames.IntArray, pinned)
+                if settings.release_frame > 0:
+                    author("cloth:releaseTime", Sdf.ValueTypeNames.Double, float(settings.release_frame))
             else:
                 prim.AddAppliedSchema("ClothColliderAPI")
                 author("cloth:collider:thickness", Sdf.ValueTypeNames.Float, settings.collider_thickness)
@@ -427,6 +432,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
                          "self_collision"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
+            layout.prop(settings, "release_frame")
             layout.prop(settings, "collide_with")
         elif settings.role == "COLLIDER":
             layout.prop(settings, "collider_thickness")
