@@ -187,3 +187,46 @@ def test_a_run_that_lets_go_writes_the_same_points_through_the_device_pass(tmp_p
     host, device = Usd.Stage.Open(str(tmp_path / "host.usdc")), Usd.Stage.Open(str(tmp_path / "device.usdc"))
     for time in range(1, 25):
         np.testing.assert_array_equal(world(device, "/Rig/Sheet", time), world(host, "/Rig/Sheet", time))
+
+
+def test_report_refuses_a_run_that_lets_go_and_takes_the_frames_before_it(tmp_path, run_cli):
+    # The report's sweep steps one model over every frame: letting go partway is not followed, so it
+    # says so and names the frames it can report (their end the release: nothing lets go in them).
+    source = carried_sheet_stage(tmp_path, release_time=10, pinned=range(20, 25))  # its top row: it swings
+    code, _, err = run_cli("report", source, "-o", tmp_path / "report", "--substeps", "2", "--iterations", "1")
+    assert code != 0 and "Traceback" not in err
+    assert "/Rig/Sheet: its points let go at frame 10 (cloth:releaseTime)" in err and "--frames 1:10" in err
+    assert not (tmp_path / "report").exists()
+    code, _, err = run_cli("report", source, "-o", tmp_path / "report", "--substeps", "2", "--iterations", "1",
+                           "--frames", "1:10", "--reference-substeps", "4")
+    assert code == 0, err
+
+
+def test_two_cloths_letting_go_at_two_frames_run_in_three_parts(tmp_path):
+    # Two carried sheets side by side, one let go at time 6, the other at 14: three models (both
+    # held, one held, none), each sheet's points riding the rig until its own release and in a
+    # rigid throw after it, as the one-sheet closed form says; the metrics run frame by frame.
+    stage = new_stage(tmp_path / "in.usda", frames=(1, 24))
+    drive = UsdGeom.Xform.Define(stage, "/Rig").AddTranslateOp()
+    for frame in (1, 24):
+        drive.Set(Gf.Vec3d(DRIVE * (frame - 1), 1.0, 0.0), frame)
+    for name, x, release_time in (("Early", -0.5, 6.0), ("Late", 0.5, 14.0)):
+        sheet = add_grid_cloth(stage, f"/Rig/{name}", 5, 5, size=0.4, damping=0.0,
+                               pinnedPoints=Vt.IntArray(list(range(25))))
+        sheet.AddTranslateOp().Set(Gf.Vec3d(x, 0.0, 0.0))
+        sheet.GetPrim().GetAttribute("cloth:releaseTime").Set(release_time)
+    stage.GetRootLayer().Save()
+    scene = read_stage(tmp_path / "in.usda")
+    assert scene.release_frames == [5, 13]
+    result = simulate(str(tmp_path / "in.usda"), str(tmp_path / "out.usdc"), device="cpu")
+    assert [m.frame for m in result.metrics] == list(range(2, 25))
+    out, authored = Usd.Stage.Open(str(tmp_path / "out.usdc")), Usd.Stage.Open(str(tmp_path / "in.usda"))
+    gravity = np.array([0.0, -9.81, 0.0])
+    for name, release in (("Early", 6), ("Late", 14)):
+        start = world(authored, f"/Rig/{name}", 1)
+        for time in (release - 1, release, release + 1, 24):
+            carried = DRIVE * (min(time, release) - 1)
+            s = max(time - release, 0) / 24.0
+            expected = start + [carried, 0.0, 0.0] + np.array([1.2, 0.0, 0.0]) * s + 0.5 * gravity * s * s
+            np.testing.assert_allclose(world(out, f"/Rig/{name}", time), expected, atol=2e-4,
+                                       err_msg=f"{name} at {time}")

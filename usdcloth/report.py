@@ -155,6 +155,12 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     if frame_count < 2:  # the first frame compiles and captures, so it is never timed
         raise UsdClothError(f"frames {first}:{last} step {frame_count} frame; the report times every frame after "
                             "the first, so it needs at least 2 (--frames A:B with B >= A + 2)", file=path)
+    if scene.release_frames:
+        letting_go = next(cloth for cloth in scene.cloths if cloth.release_frame is not None)
+        at = first + scene.release_frames[0]
+        raise UsdClothError(f"{letting_go.path}: its points let go at frame {at} (cloth:releaseTime), which the "
+                            f"report's runs do not follow: pass --frames {first}:{at} for the frames before it",
+                            file=path)
     model = build_model(scene)
     if model.has_moving_poses:
         undivided = [count for count in counts_run if reference_substeps % count]
