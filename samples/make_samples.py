@@ -602,9 +602,31 @@ def make_drop():
     stage.GetRootLayer().Save()
 
 
+def make_panels():
+    # A curtain sewn from two panels, each a prim of its own with its own fabric (a light voile above,
+    # a heavy border below), as a garment tool exports pattern pieces: the upper panel's bottom row and
+    # the lower panel's top row lie on one line, and cloth:weldCoincidentPoints on both stitches them
+    # there, one stitch a column. It hangs from its pinned top edge, released 40 degrees
+    # from hanging so that it swings; unstitched, the border would fall away.
+    stage = new_stage("panels.usda", 1.0, "Y", (1, 72),
+                      "A curtain of two panel prims (a light voile above a heavy border) stitched along their "
+                      "seam by cloth:weldCoincidentPoints, swinging from its pinned top edge.")
+    columns = 30
+    group = UsdGeom.Xform.Define(stage, "/World/Curtain")
+    group.AddTranslateOp().Set(Gf.Vec3d(0.0, 2.0, 0.0))
+    group.AddRotateXOp().Set(-40.0)  # about the top edge, towards +Z
+    for name, rows, height, top, density in (("Voile", 20, 0.6, 0.0, 0.08), ("Border", 11, 0.3, -0.6, 0.4)):
+        panel = add_cloth(stage, f"/World/Curtain/{name}", columns, rows, 0.9, height,
+                          pinned=range((rows - 1) * columns, rows * columns) if name == "Voile" else [],
+                          density=density, weldCoincidentPoints=True)
+        panel.AddTranslateOp().Set(Gf.Vec3d(0.0, top - 0.5 * height, 0.0))  # its top edge at ``top``
+    set_substeps(stage, 20)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
           make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones,
-          make_proxy, make_drop)
+          make_proxy, make_drop, make_panels)
 
 if __name__ == "__main__":
     import sys

@@ -642,7 +642,7 @@ def test_a_cloth_whose_panels_meet_on_points_of_their_own_is_read_with_a_warning
     else:
         assert warnings == ["/Cloth: 2 of its points lie exactly on others of its points (point 6 on point 1), whose "
                             "faces do not connect to theirs: the cloth is in pieces there and comes apart; weld them "
-                            "in the DCC where they are one seam"]
+                            "in the DCC where they are one seam, or set cloth:weldCoincidentPoints to stitch them"]
 
 
 @pytest.mark.parametrize("pinned", [False, True])

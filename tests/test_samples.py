@@ -17,7 +17,8 @@ from usdcloth.simulate import simulate
 MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape": 0.07, "rock": 0.12,
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
                     "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085, "cones": 0.12,
-                    "proxy": 0.12, "drop": 0.12}
+                    "proxy": 0.12, "drop": 0.12,
+                    "panels": 0.008}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -149,9 +150,9 @@ def simulated_sample(name: str, prim: str, tmp_path):
     out = tmp_path / f"{name}.usdc"
     simulate(str(SAMPLES / f"{name}.usda"), str(out), device="cpu")
     stage = Usd.Stage.Open(str(out))
-    mesh = UsdGeom.Mesh(stage.GetPrimAtPath(prim))
 
-    def world(time):
+    def world(time, of: str = prim):  # ``of``: another cloth prim of the sample
+        mesh = UsdGeom.Mesh(stage.GetPrimAtPath(of))
         local = np.array(mesh.GetPointsAttr().Get(time), dtype=float)
         matrix = np.array(mesh.ComputeLocalToWorldTransform(time)).reshape(4, 4)
         return local @ matrix[:3, :3] + matrix[3, :3]
@@ -208,3 +209,12 @@ def test_the_drop_samples_sheet_flies_on_onto_the_crate_when_let_go(tmp_path):
     end = world(72)
     on_top = (np.abs(end[:, 0]) < 0.3) & (np.abs(end[:, 2]) < 0.3) & (end[:, 1] > 0.6)
     assert on_top.mean() > 0.5, on_top.mean()
+
+
+def test_the_panels_samples_seam_stays_closed(tmp_path):
+    # The voile's bottom row and the border's top row, stitched (cloth:weldCoincidentPoints), stay
+    # on each other through the swing: the stitches are solved last in each pass.
+    world = simulated_sample("panels", "/World/Curtain/Voile", tmp_path)
+    for time in range(1, 73, 7):
+        border_top = world(time, of="/World/Curtain/Border")[300:330]
+        assert np.linalg.norm(world(time)[:30] - border_top, axis=1).max() < 1e-5, time

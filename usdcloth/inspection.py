@@ -7,7 +7,7 @@ import numpy as np
 from .errors import UsdClothError
 from .mesh_topology import oriented_across_seams
 from .mesh_colliders import mesh_join_gap
-from .model import ANCHORED, BEND, LONG_RANGE, STRETCH, TETHER, build_model
+from .model import ANCHORED, BEND, LONG_RANGE, STITCH, STRETCH, TETHER, build_model
 from .reader import ReadOptions, read_stage
 from .scene import Collider, ColliderShape, Scene, contact_strain_limit_runs, started_inside_warning
 from .launch_plan import describe_cuda_launches
@@ -152,10 +152,11 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         try:
             model = build_model(scene)
             sizes = np.diff(model.colour_offsets)
-            kinds = np.bincount(model.constraint_kind, minlength=TETHER + 1)
+            kinds = np.bincount(model.constraint_kind, minlength=STITCH + 1)
+            stitched = f", {kinds[STITCH]} seam stitches" if kinds[STITCH] else ""
             lines.append(f"  model: {model.particle_count} points, {model.constraint_count} constraints "
                          f"({kinds[STRETCH]} stretch, {kinds[BEND]} bending, {kinds[ANCHORED]} long-range up to anchors, "
-                         f"{kinds[TETHER]} tethers, {kinds[LONG_RANGE]} coarse-level) in "
+                         f"{kinds[TETHER]} tethers, {kinds[LONG_RANGE]} coarse-level{stitched}) in "
                          f"{model.colour_count} colours ({sizes.min()}..{sizes.max()} each), "
                          f"mass {model.particle_mass.sum():.4g} kg"
                          + (f"; edges and hinges coloured one grid direction at a time: "

@@ -20,6 +20,7 @@ from .errors import UsdClothError
 from .mesh_colliders import prepared_colliders
 from .mesh_topology import edge_adjacency
 from .scene import Collider, ColliderShape, PinAnimation, Scene
+from .stitches import WELD_TOLERANCE_EDGES, boundary_points, median_edge, seam_stitches
 
 STRETCH = 0
 BEND = 1
@@ -31,6 +32,9 @@ ANCHORED = 3
 # Unilateral too: a point's tether to its anchor, with a length of its own (Model.constraint_rest_length):
 # the shortest way over the rest surface that ``tethers`` can bound, not the tree's edge path.
 TETHER = 4
+# A zero-length distance constraint between coincident points of cloth that share no face (a seam
+# an export left unwelded, panels exported one prim each: cloth:weldCoincidentPoints, stitches.py).
+STITCH = 5
 UNILATERAL_KINDS = (LONG_RANGE, ANCHORED, TETHER)
 # From this many directed edges on (a grid of about 130^2 points, whose colouring is compiled too:
 # colouring.COMPILED_FROM), nearest_pins runs its search compiled (a Warp CPU kernel; the same
@@ -458,6 +462,117 @@ def long_range_pairs(parent: np.ndarray, distance: np.ndarray) -> tuple[np.ndarr
     return np.concatenate(pairs).astype(np.int32), np.concatenate(lengths), np.concatenate(levels)
 
 
+def anchored_long_range(points: np.ndarray, triangles: np.ndarray, edges: np.ndarray, hinges: np.ndarray,
+                        anchors: np.ndarray, edge_lengths: np.ndarray):
+    """A pinned or attached cloth's long-range attachments (``long_range_pairs`` up the
+    shortest-path tree to ``anchors``, ``nearest_pins``), the last pair of each point, to the
+    anchor itself, its tether with the tighter length (and maybe another anchor) of
+    ``tethers`` (flag sample, max strain over the run: 11.23% -> 7.73%, its cloth hanging off
+    the pin's diagonal): (pairs (m, 2), limits (m,) [m], levels (m,), kinds (m,) ANCHORED or
+    TETHER, every point's path length to its anchor (n,) [m], inf where none is reachable)."""
+    tree_anchor, anchor_distance, parent = nearest_pins(points, edges, anchors, edge_lengths)
+    pairs, limits, levels = long_range_pairs(parent, anchor_distance)
+    pair_kinds = np.full(len(pairs), ANCHORED, dtype=np.int8)
+    to_its_anchor = np.isin(pairs[:, 1], anchors)
+    if to_its_anchor.any():
+        tether_anchor, tether_length = tethers(points, triangles, edges, hinges, anchors, tree_anchor, edge_lengths)
+        tethered = pairs[to_its_anchor, 0]
+        pairs[to_its_anchor, 1] = tether_anchor[tethered]
+        limits[to_its_anchor] = tether_length[tethered]
+        pair_kinds[to_its_anchor] = TETHER
+    return pairs, limits, levels, pair_kinds, anchor_distance
+
+
+@dataclass
+class SeamGroup:
+    """Cloths stitched into one by seam stitches (cloth:weldCoincidentPoints): their points as
+    one mesh for the long-range attachments, which then span the seams (a lower panel hangs from
+    the pins of the one above it). ``place_of`` maps a model point to its place among the group's
+    points (-1 outside); ``long_range`` holds the group's (pairs as model points, limits [m],
+    levels, kinds), ``anchor_distance`` its points' path lengths to their anchors [m]."""
+
+    cloths: list[int]
+    place_of: np.ndarray
+    has_anchors: bool
+    anchor_distance: np.ndarray
+    long_range: tuple
+
+
+def _seams(cloths, topology) -> tuple[np.ndarray, dict[int, SeamGroup]]:
+    """The seam stitches between the points of the cloths with cloth:weldCoincidentPoints
+    (``stitches.seam_stitches`` over their boundary points, as model points (s, 2)) and, for
+    each cloth stitched to another, its ``SeamGroup`` (by cloth index)."""
+    offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
+    welded = [k for k, c in enumerate(cloths) if c.weld_coincident]
+    if not welded:
+        return np.zeros((0, 2), dtype=np.int64), {}
+    all_points = np.concatenate([c.points for c in cloths])
+    candidates, connected = [], set()
+    for k in welded:
+        edges = topology[k][0]
+        ends = boundary_points(cloths[k].triangles)
+        candidates.append(ends + offsets[k])
+        along = edges[np.isin(edges[:, 0], ends) & np.isin(edges[:, 1], ends)] + offsets[k]
+        connected.update(map(tuple, np.sort(along, axis=1).tolist()))
+    tolerance = WELD_TOLERANCE_EDGES * min(median_edge(cloths[k].points, cloths[k].triangles) for k in welded)
+    stitches = seam_stitches(all_points, np.concatenate(candidates), tolerance, connected)
+    # Cloths joined through stitches, by a union-find over the stitched pairs' cloths.
+    root = list(range(len(cloths)))
+
+    def find(k):
+        while root[k] != k:
+            root[k] = root[root[k]]
+            k = root[k]
+        return k
+
+    for a, b in (np.searchsorted(offsets, stitches, side="right") - 1).tolist():
+        root[find(a)] = find(b)
+    members: dict[int, list[int]] = {}
+    for k in range(len(cloths)):
+        members.setdefault(find(k), []).append(k)
+    groups = {}
+    for group in (g for g in members.values() if len(g) > 1):
+        points = np.concatenate([np.arange(offsets[k], offsets[k + 1]) for k in group])
+        place_of = np.full(len(all_points), -1, dtype=np.int64)
+        place_of[points] = np.arange(len(points))
+
+        def local(rows, k):
+            return place_of[rows + offsets[k]]
+
+        edges = np.concatenate([local(topology[k][0], k) for k in group]
+                               + [place_of[stitches[np.isin(stitches[:, 0], points)]]])
+        triangles = np.concatenate([local(cloths[k].triangles, k) for k in group])
+        hinges = np.concatenate([local(topology[k][1], k) for k in group])
+        group_points = all_points[points]
+        anchors = _moving_as_one([cloths[k] for k in group], [offsets[k] for k in group], place_of)
+        distance = np.full(len(points), np.inf)
+        long_range = None
+        if len(anchors):
+            lengths = point_distances(group_points, edges[:, 0], edges[:, 1])
+            pairs, limits, levels, pair_kinds, distance = anchored_long_range(group_points, triangles, edges, hinges,
+                                                                              anchors, lengths)
+            long_range = (points[pairs], limits, levels, pair_kinds)
+        seam_group = SeamGroup(group, place_of, len(anchors) > 0, distance, long_range)
+        groups.update({k: seam_group for k in group})
+    return stitches, groups
+
+
+def _moving_as_one(cloths, offsets, place_of) -> np.ndarray:
+    """The anchors of stitched ``cloths`` (their points at ``offsets`` in the model, as places
+    ``place_of``) for long-range attachments, which need anchors that move as one: all their
+    pinned points where none is attached, all attached ones where none is pinned and every
+    attached cloth has one target; else none."""
+    pinned = [place_of[c.pinned_points + o] for c, o in zip(cloths, offsets)]
+    attached = [place_of[c.attached_points + o] for c, o in zip(cloths, offsets)]
+    any_pinned, any_attached = any(len(p) for p in pinned), any(len(a) for a in attached)
+    targets = {c.attachment_target for c in cloths if len(c.attached_points)}
+    if any_pinned and not any_attached:
+        return np.concatenate(pinned)
+    if any_attached and not any_pinned and len(targets) == 1:
+        return np.concatenate(attached)
+    return np.zeros(0, dtype=np.int64)
+
+
 def movable_points_only(constraint_points: np.ndarray, inv_mass: np.ndarray) -> np.ndarray:
     """The constraints' points for colouring: each end that never moves (inverse mass 0:
     pinned or attached) replaced by -1, which ``colour_constraints`` takes for a point that
@@ -507,8 +622,19 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
                         if c.deforming}
     ranges = []
     by_direction_paths = []
+    topology = [edges_and_hinges(cloth.triangles) for cloth in scene.cloths]
+    stitches, seam_groups = _seams(scene.cloths, topology)
+
+    def append_long_range(pairs, limits, levels, pair_kinds):
+        constraint_points.append(pairs)
+        rest_lengths.append(limits)
+        compliances.append(np.zeros(len(pairs)))
+        kinds.append(pair_kinds)
+        directions.append(np.zeros(len(pairs), dtype=np.int8))
+        solve_groups.append((-levels).astype(np.int16))  # coarse levels first
+
     offset = 0
-    for cloth in scene.cloths:
+    for cloth_index, cloth in enumerate(scene.cloths):
         count = len(cloth.points)
         mass = vertex_masses(cloth.points, cloth.triangles, cloth.density)
         if not np.any(mass > 0):
@@ -535,7 +661,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             attached_target.append(np.full(len(cloth.attached_points), len(targets)))
             targets.append(AttachmentTarget(cloth.attachment_target, cloth.attachment_rotations,
                                             cloth.attachment_translations))
-        edges, hinges = edges_and_hinges(cloth.triangles)
+        edges, hinges = topology[cloth_index]
         edge_lengths = point_distances(cloth.points, edges[:, 0], edges[:, 1])  # [m]; the stretch rest lengths
         bends = hinges[:, 2:]
         hinge_points.append(hinges + offset)
@@ -547,28 +673,20 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         if len(cloth.attached_points) and len(cloth.pinned_points):
             anchors = np.zeros(0, dtype=np.int64)
         anchor_distance = np.full(count, np.inf)
-        if len(anchors):
-            tree_anchor, anchor_distance, parent = nearest_pins(cloth.points, edges, anchors, edge_lengths)
-            pairs, limits, levels = long_range_pairs(parent, anchor_distance)
-            # The hierarchy's last pair of a point, to the anchor itself, is its tether: it takes
-            # the tighter length (and maybe another anchor) of ``tethers`` (flag sample, max
-            # strain over the run: 11.23% -> 7.73%, its cloth hanging off the pin's diagonal).
-            pair_kinds = np.full(len(pairs), ANCHORED, dtype=np.int8)
-            to_its_anchor = np.isin(pairs[:, 1], anchors)
-            if to_its_anchor.any():
-                tether_anchor, tether_length = tethers(cloth.points, cloth.triangles, edges, hinges, anchors,
-                                                       tree_anchor, edge_lengths)
-                tethered = pairs[to_its_anchor, 0]
-                pairs[to_its_anchor, 1] = tether_anchor[tethered]
-                limits[to_its_anchor] = tether_length[tethered]
-                pair_kinds[to_its_anchor] = TETHER
-            constraint_points.append(pairs + offset)
-            rest_lengths.append(limits)
-            compliances.append(np.zeros(len(pairs)))
-            kinds.append(pair_kinds)
-            directions.append(np.zeros(len(pairs), dtype=np.int8))
-            solve_groups.append((-levels).astype(np.int16))  # coarse levels first
-        elif not len(cloth.pinned_points) and not len(cloth.attached_points):
+        seamed = seam_groups.get(cloth_index)  # stitched to other cloths: their attachments span the seams
+        if seamed is not None:
+            anchored = seamed.has_anchors
+            anchor_distance = seamed.anchor_distance[seamed.place_of[offset:offset + count]]
+            if cloth_index == seamed.cloths[0] and anchored:
+                pairs, limits, levels, pair_kinds = seamed.long_range
+                append_long_range(pairs, limits, levels, pair_kinds)
+        else:
+            anchored = len(anchors) > 0
+            if anchored:
+                pairs, limits, levels, pair_kinds, anchor_distance = anchored_long_range(
+                    cloth.points, cloth.triangles, edges, hinges, anchors, edge_lengths)
+                append_long_range(pairs + offset, limits, levels, pair_kinds)
+        if not anchored and not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
             # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
             # one value a level, so that each colour has one compliance).
@@ -586,7 +704,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
                                   level, targets, starts, corners, weights in
                                   prolongation_tables(cloth.points, edge, int(levels.max()),
                                                       level_representatives)]
-        by_direction = colour_by_direction == "all" or (colour_by_direction == "anchored" and len(anchors) > 0)
+        by_direction = colour_by_direction == "all" or (colour_by_direction == "anchored" and anchored)
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = edge_lengths if kind == STRETCH else point_distances(cloth.points, pairs[:, 0], pairs[:, 1])
@@ -613,6 +731,15 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         ranges.append(ClothRange(cloth.path, offset, count))
         offset += count
 
+    if len(stitches):
+        all_points = np.concatenate(positions)
+        constraint_points.append(stitches)
+        rest_lengths.append(point_distances(all_points, stitches[:, 0], stitches[:, 1]))
+        compliances.append(np.zeros(len(stitches)))
+        kinds.append(np.full(len(stitches), STITCH, dtype=np.int8))
+        directions.append(np.zeros(len(stitches), dtype=np.int8))
+        solve_groups.append(np.zeros(len(stitches), dtype=np.int16))
+
     # Constraints with both ends pinned can never move anything: drop them, from each part
     # before they are joined (only the parts that have such: the mesh's constraints along a
     # pinned edge; ~2.5 -> ~0.35 s for the 1M-point grid's 16M constraints).
@@ -635,8 +762,10 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     # tethers (to the anchor itself) go first (one colour: they share only the anchors),
     # so that the rest of the level pulls towards points already in place (hanging grid,
     # 10 x 1, end of the swing, mixed in -> first: 64^2 1.79% -> 1.49%, 256^2 4.49% -> 3.33%).
+    # Seam stitches last: closed at every pass's end, so that a seam does not open (the two-panel
+    # curtain hanging from one: 2.2 mm mixed in with the stretch, tests/test_stitches.py).
     to_anchor = kind == TETHER
-    group = distinct_row_ids([group, kind == ANCHORED, ~to_anchor, compliance, direction])
+    group = distinct_row_ids([group, kind == ANCHORED, ~to_anchor, kind == STITCH, compliance, direction])
     order, offsets = colour_in_groups(movable_points_only(points, inv_mass_all), group)
     if sort_within_colours:
         order = order[sorted_within_colours(points[order], offsets)]

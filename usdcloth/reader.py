@@ -22,6 +22,7 @@ from .mesh_reading import read_mesh_geometry
 from .scene import (MESH_VOLUMES, ClothMesh, Collider, ColliderShape, PinAnimation, Scene, SolverMethod,
                     SolverSettings, StageInfo)
 from .skinning import skinned_mesh
+from .stitches import cloths_meeting_unstitched
 
 CLOTH_API = "ClothAPI"
 COLLIDER_API = "ClothColliderAPI"
@@ -606,6 +607,7 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
         friction=reader.number("cloth:friction", minimum=0.0),
         self_collision=bool(reader.value("cloth:selfCollision")) if self_collision is None else self_collision,
+        weld_coincident=bool(reader.value("cloth:weldCoincidentPoints")),
         release_frame=release_frame,
         released_points=released,
         world_from_local=world_from_local,
@@ -618,17 +620,18 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
          cloth.attachment_translations) = attachment
     if cloth.self_collision:
         _warn_of_a_thick_self_collision(cloth, warnings)
-    _warn_of_loose_points(reader.path, local_points, triangles, pinned, warnings)
+    _warn_of_loose_points(reader.path, local_points, triangles, pinned, warnings, cloth.weld_coincident)
     return cloth
 
 
 def _warn_of_loose_points(path: str, points: np.ndarray, triangles: np.ndarray, pinned: np.ndarray,
-                          warnings: list[str]) -> None:
+                          warnings: list[str], welded: bool = False) -> None:
     """Warn where a cloth's points are on no face (hole faces left out) and not pinned: they
-    fall as free points, taking the extent with them (leftovers of modelling). And where its
-    faces use two points at exactly one position: they share no edge, so the cloth is in pieces
-    there and its panels come apart (a seam left unwelded, as an export that splits points at UV
-    seams or a set of panels combined into one mesh leaves it)."""
+    fall as free points, taking the extent with them (leftovers of modelling). And, unless
+    ``welded`` (cloth:weldCoincidentPoints stitches them), where its faces use two points at
+    exactly one position: they share no edge, so the cloth is in pieces there and its panels
+    come apart (a seam left unwelded, as an export that splits points at UV seams or a set of
+    panels combined into one mesh leaves it)."""
     used = np.zeros(len(points), dtype=bool)
     used[triangles.ravel()] = True
     unheld = ~used
@@ -639,11 +642,12 @@ def _warn_of_loose_points(path: str, points: np.ndarray, triangles: np.ndarray, 
                         "free points of the cloth's mean mass; delete them in the DCC, or pin them")
     first = first_at_each_position(points)
     unwelded = np.flatnonzero(used & used[first] & (first != np.arange(len(points))))
-    if unwelded.size:
+    if unwelded.size and not welded:
         k = unwelded[0]
         warnings.append(f"{path}: {unwelded.size} of its points lie exactly on others of its points (point {k} on "
                         f"point {first[k]}), whose faces do not connect to theirs: the cloth is in pieces there and "
-                        "comes apart; weld them in the DCC where they are one seam")
+                        "comes apart; weld them in the DCC where they are one seam, or set "
+                        "cloth:weldCoincidentPoints to stitch them")
 
 
 # Self-collision's contact distance (twice the thickness, cloth against cloth) past this many of
@@ -1269,6 +1273,9 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
         _collision_group_filters(collision_groups, cloths, cloth_prims, collider_sources)
     for cloth in cloths:
         _ride_a_deforming_target(cloth, colliders, pose_substeps, 1.0 / time_codes_per_second)
+    warnings += [f"{path}: {count} of its boundary points lie on {other}'s, but the two are not stitched: they "
+                 "come apart there; set cloth:weldCoincidentPoints on both to sew them"
+                 for path, other, count in cloths_meeting_unstitched(cloths)]
 
     warnings[:] = dict.fromkeys(warnings)  # a prototype's instances repeat its warnings word for word
     if not cloths and not problems:

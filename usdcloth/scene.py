@@ -109,6 +109,9 @@ class ClothMesh:
     thickness: float  # [m]
     friction: float  # [-]
     self_collision: bool = False
+    # cloth:weldCoincidentPoints: its points at one position that share no face (and those of other
+    # such cloths) are stitched together (stitches.py).
+    weld_coincident: bool = False
     # Where ``velocities`` come from: "authored" (the prim's velocities), "animation" (the motion
     # its animated transform or points give it at the start), "attachment" (riding rigidly with
     # its attachment target's motion at the start, where no pin holds it still) or "none" (zero).
