@@ -107,3 +107,24 @@ def test_boundary_points_are_the_points_on_edges_of_one_triangle(columns, rows):
     triangles = triangulate(counts, indices)
     inner = {r * columns + c for r in range(1, rows - 1) for c in range(1, columns - 1)}
     assert set(boundary_points(triangles).tolist()) == set(range(columns * rows)) - inner
+
+
+def test_stitched_panels_with_self_collision_meet_as_one_surface(tmp_path):
+    # The panels sample with cloth:selfCollision on both panels: their seam is one surface for the
+    # self-collision, the stitched points' triangles sharing the points they are stitched to. With
+    # each panel's own corners (before), the points beside the seam met the other panel's
+    # triangles as another layer's: 57.6% max strain and 143 edges through the cloth.
+    from conftest import SAMPLES
+
+    stage = Usd.Stage.Open(str(SAMPLES / "panels.usda"))
+    stage.GetRootLayer().Export(str(tmp_path / "s.usda"))
+    stage = Usd.Stage.Open(str(tmp_path / "s.usda"))
+    for path in ("/World/Curtain/Voile", "/World/Curtain/Border"):
+        stage.GetPrimAtPath(path).GetAttribute("cloth:selfCollision").Set(True)
+    stage.GetRootLayer().Save()
+    model = build_model(read_stage(str(tmp_path / "s.usda")))
+    border_top = np.arange(600 + 300, 600 + 330)  # stitched to the voile's bottom row
+    assert not np.isin(model.self_collision_triangles, border_top).any()
+    result = simulate(str(tmp_path / "s.usda"), str(tmp_path / "s.usdc"), device="cpu")
+    assert result.most_self_crossings == (0, None)
+    assert result.max_strain < 0.008  # 0.52%, as without self-collision

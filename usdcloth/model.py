@@ -557,6 +557,19 @@ def _seams(cloths, topology) -> tuple[np.ndarray, dict[int, SeamGroup]]:
     return stitches, groups
 
 
+def _seamed(triangles: np.ndarray, stitches: np.ndarray, point_count: int) -> np.ndarray:
+    """The self-colliding ``triangles`` with each stitched point replaced by the point it is
+    stitched to (the first at its place): across a seam, one surface with shared corners and
+    edges, so that no point meets the triangles beside it over the seam as another layer's
+    (a two-panel curtain with cloth:selfCollision: 57.6% max strain and 143 edges through the
+    cloth, with each panel's own corners)."""
+    if not len(stitches) or not len(triangles):
+        return triangles
+    root = np.arange(point_count)
+    root[stitches[:, 1]] = stitches[:, 0]
+    return root[triangles.astype(np.int64)]
+
+
 def _moving_as_one(cloths, offsets, place_of) -> np.ndarray:
     """The anchors of stitched ``cloths`` (their points at ``offsets`` in the model, as places
     ``place_of``) for long-range attachments, which need anchors that move as one: all their
@@ -801,7 +814,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         pose_substeps=scene.settings.pose_substeps,
         prolongation=merge_prolongation(prolongations, colour_level),
         cloths_by_direction=tuple(by_direction_paths),
-        self_collision_triangles=np.concatenate(self_collision_triangles or [np.zeros((0, 3))]).astype(
+        self_collision_triangles=_seamed(np.concatenate(self_collision_triangles or [np.zeros((0, 3))]), stitches,
+                                         len(inv_mass_all)).astype(
             np.int32).reshape(-1, 3),
     )
 
