@@ -1,7 +1,7 @@
 # Forty-fourth GPU run (forty-second session): the session's final tree (seam stitches, collision
 # groups, points that let go) against d753a49 (ab_session_pkg, carried), on one GPU machine after
 # the wheels' calls (../shared/device/README.md); from the repository root:
-# bash benchmarks/results/2026-12-25-gpu-panels/commands.sh
+# bash benchmarks/results/2026-12-25-h200-panels/commands.sh
 # Smoke run on the CPU: DEVICE=cpu SAMPLES_LIST="cape" with a python3 on PATH.
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache} PYTHONUNBUFFERED=1
 R=$PWD; S=$R/benchmarks/mesh_edges_ab; N=$OUT/caches; mkdir -p $N; DEVICE=${DEVICE:-cuda}
