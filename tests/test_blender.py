@@ -96,6 +96,7 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     # more with the cloth hanging from them.
     places = {frame: np.array(points) for frame, points in data["sixth_pin_places"].items()}
     assert data["sixth_release"] == 2.0 and len(places["1"]) > 0
+    assert data["fifth_weld"] is False and data["sixth_weld"] is True  # its Stitch seams box reached the stage
     np.testing.assert_allclose(places["2"], places["1"], atol=1e-5)
     fall = places["1"][:, 2] - places["3"][:, 2]  # the stage's up is z, as Blender's
     assert 0.008 < fall.min() and fall.max() < 0.012  # 9.1-9.3 mm when measured

@@ -156,6 +156,7 @@ fifth_filtered = exported_cloth.HasRelationship("physics:filteredPairs")
 # and its pins let go at frame 2 of the 3 the fourth run left (cloth:releaseTime).
 plane.usdcloth.collide_with = bpy.data.collections.new("Nothing")
 plane.usdcloth.release_frame = 2
+plane.usdcloth.weld_seams = True  # and its seams stitched (none to stitch: the Mirror merges its seam)
 sixth = bpy.ops.usdcloth.simulate()
 sixth_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
 sixth_stage = Usd.Stage.Open(os.path.join(cache_folder, sixth_input))
@@ -164,6 +165,8 @@ sixth_collider = next(prim for prim in sixth_stage.Traverse() if prim.HasAttribu
 sixth_filtered = [str(path) for path in sixth_cloth.GetRelationship("physics:filteredPairs").GetTargets()]
 sixth_applied = "PhysicsFilteredPairsAPI" in sixth_cloth.GetAppliedSchemas()
 sixth_release = sixth_cloth.GetAttribute("cloth:releaseTime").Get()
+fifth_weld, sixth_weld = (cloth.GetAttribute("cloth:weldCoincidentPoints").Get()
+                          for cloth in (exported_cloth, sixth_cloth))
 # The pinned points in the sixth run's cache, as exported: where they are at frames 1, 2 and 3.
 sixth_pins = list(sixth_cloth.GetAttribute("cloth:pinnedPoints").Get())
 sixth_cache = Usd.Stage.Open(os.path.join(cache_folder, sixth_input.replace("_input.usdc", "_cloth.usdc")))
@@ -175,6 +178,7 @@ with open(report_path, "w") as handle:
                "fifth": sorted(fifth), "fifth_stack": fifth_stack, "fifth_filtered": fifth_filtered,
                "sixth": sorted(sixth), "sixth_filtered": sixth_filtered, "sixth_applied": sixth_applied,
                "sixth_collider": str(sixth_collider.GetPath()), "sixth_release": sixth_release,
+               "fifth_weld": fifth_weld, "sixth_weld": sixth_weld,
                "sixth_pin_places": sixth_pin_places, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,

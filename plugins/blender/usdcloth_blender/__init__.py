@@ -62,6 +62,10 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                                  description="Keep the cloth off itself and off other cloths with it on (slower)")
     pin_group: StringProperty(name="Pin group", description="Vertex group (weights over 0.5) of points held where "
                               "the object and its animation put them")
+    weld_seams: BoolProperty(name="Stitch seams", default=False,
+                             description="Hold together points at one position whose faces do not connect (a "
+                                         "split seam), and this cloth's panels to other cloths with it on "
+                                         "(cloth:weldCoincidentPoints)")
     release_frame: IntProperty(name="Let go at frame", default=0, min=0,
                                description="From this frame on the pinned points are simulated, flying on with "
                                            "the motion their animation gave them (cloth:releaseTime); 0: never")
@@ -146,6 +150,7 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:thickness", Sdf.ValueTypeNames.Float, settings.thickness)
                 author("cloth:friction", Sdf.ValueTypeNames.Float, settings.friction)
                 author("cloth:selfCollision", Sdf.ValueTypeNames.Bool, settings.self_collision)
+                author("cloth:weldCoincidentPoints", Sdf.ValueTypeNames.Bool, settings.weld_seams)
                 group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
                 if group is not None:
                     # The points as exported: the mesh the modifiers before the simulation make (a
@@ -429,7 +434,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         layout.prop(settings, "role")
         if settings.role == "CLOTH":
             for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction",
-                         "self_collision"):
+                         "self_collision", "weld_seams"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
             layout.prop(settings, "release_frame")
