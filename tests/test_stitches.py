@@ -128,3 +128,26 @@ def test_stitched_panels_with_self_collision_meet_as_one_surface(tmp_path):
     result = simulate(str(tmp_path / "s.usda"), str(tmp_path / "s.usdc"), device="cpu")
     assert result.most_self_crossings == (0, None)
     assert result.max_strain < 0.008  # 0.52%, as without self-collision
+
+
+def test_a_seam_stays_closed_where_colliders_bring_the_contact_strain_limit(tmp_path):
+    # The panels sample with a ground Plane far below it: with a collider, each substep ends with the
+    # stretch limits and the colliders again (cloth:contactStrainLimit), and the seam's stitches run
+    # among those limits too. Without them there, the limits moved a stitched pair's two points
+    # apart: this swinging seam stood open by up to 0.15 mm at frame ends, and the same curtain
+    # let go onto the ground by 5.3 mm.
+    from conftest import SAMPLES
+
+    stage = Usd.Stage.Open(str(SAMPLES / "panels.usda"))
+    stage.GetRootLayer().Export(str(tmp_path / "s.usda"))
+    stage = Usd.Stage.Open(str(tmp_path / "s.usda"))
+    ground = UsdGeom.Plane.Define(stage, "/World/Ground")
+    ground.CreateAxisAttr("Y")
+    ground.GetPrim().ApplyAPI("ClothColliderAPI")
+    stage.GetRootLayer().Save()
+    result = simulate(str(tmp_path / "s.usda"), str(tmp_path / "s.usdc"), device="cpu")
+    assert result.max_strain < 0.008
+    out = Usd.Stage.Open(str(tmp_path / "s.usdc"))
+    for time in range(1, 73):
+        gap = world(out, "/World/Curtain/Voile", time)[:30] - world(out, "/World/Curtain/Border", time)[300:330]
+        assert np.linalg.norm(gap, axis=1).max() < 1e-5, time

@@ -13,7 +13,7 @@ import numpy as np
 
 from .colliders import DeviceColliders, PinTable, PoseTable
 from .launch_plan import DEFAULT_BLOCK_DIM, ConstraintRun, launch_plan, prolongation_points, solver_runs
-from .model import STRETCH, Model, is_unilateral
+from .model import STITCH, STRETCH, Model, is_unilateral
 from .scene import SolverMethod, contact_strain_limit_runs
 from .warp_runtime import init_warp, resolve_device
 
@@ -174,7 +174,7 @@ class Solver:
             # The stretch runs once more, as limits (solve_colour_as_limits: their own lengths, no copy).
             kind = model.constraint_kind if self.tiles is None else model.constraint_kind[self.tiles.order]
             self.stretch_limit_runs = [run for run in self.constraint_runs
-                                       if run.length_start >= 0 and kind[run.start] == STRETCH]
+                                       if run.length_start >= 0 and kind[run.start] in (STRETCH, STITCH)]
         self.self_collision = None
         if self.has_self_collision:
             from .self_collision import DeviceSelfCollision
