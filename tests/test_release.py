@@ -230,3 +230,36 @@ def test_two_cloths_letting_go_at_two_frames_run_in_three_parts(tmp_path):
             expected = start + [carried, 0.0, 0.0] + np.array([1.2, 0.0, 0.0]) * s + 0.5 * gravity * s * s
             np.testing.assert_allclose(world(out, f"/Rig/{name}", time), expected, atol=2e-4,
                                        err_msg=f"{name} at {time}")
+
+
+def test_points_attached_to_a_deforming_surface_carry_its_motion_and_let_go_of_it(tmp_path):
+    # The attachments test's box stretches 1.5x along x and rises 0.2 m over frames 1 to 7: a
+    # surface point starting at x0 moves at (0.5 x0, 0.2, 0) per 6 frames, (2 x0, 0.8, 0) m/s.
+    # Attached, the cloth's row 20-24 is written with that velocity; let go at time 4, it is
+    # simulated from there: by time 7 it is off the place the surface would have carried it to,
+    # tossed up by the box that keeps rising under it, and on or over its top.
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from test_attachments import deforming_body_stage
+
+    source = deforming_body_stage(tmp_path)
+    stage = Usd.Stage.Open(str(source))
+    stage.GetPrimAtPath("/Cloth").GetAttribute("cloth:releaseTime").Set(4.0)
+    stage.GetRootLayer().Save()
+    simulate(str(source), str(tmp_path / "out.usdc"), device="cpu", write_velocities=True)
+    out = Usd.Stage.Open(str(tmp_path / "out.usdc"))
+    start = world(out, "/Cloth", 1)[20:25]
+    mesh = UsdGeom.Mesh(out.GetPrimAtPath("/Cloth"))
+    to_world = np.array(mesh.ComputeLocalToWorldTransform(1)).reshape(4, 4)[:3, :3]  # velocities are local
+    for time in (2, 3, 4):
+        expected = np.stack([2.0 * start[:, 0], np.full(5, 0.8), np.zeros(5)], axis=1)
+        written = np.array(mesh.GetVelocitiesAttr().Get(time))[20:25] @ to_world
+        np.testing.assert_allclose(written, expected, atol=1e-3, err_msg=str(time))
+        surface = start * [1 + 0.5 * (time - 1) / 6, 1, 1] + [0, 0.2 * (time - 1) / 6, 0]
+        np.testing.assert_allclose(world(out, "/Cloth", time)[20:25], surface, atol=1e-4)
+    carried = start * [1.5, 1, 1] + [0, 0.2, 0]  # where the surface would have carried it by time 7
+    row = world(out, "/Cloth", 7)[20:25]
+    assert np.linalg.norm(row - carried, axis=1).max() > 0.01
+    assert row[:, 1].min() > 0.3 + 0.005 - 1e-4  # on or over the box's top, its contact distance away
