@@ -84,9 +84,16 @@ def test_an_unwelded_seam_inside_one_prim_is_stitched_without_a_warning(tmp_path
     assert sorted(map(tuple, model.constraint_points[model.constraint_kind == STITCH].tolist())) == [(1, 6), (2, 7)]
 
 
-def test_inspect_counts_the_seam_stitches(tmp_path, run_cli):
+def test_inspect_counts_the_seam_stitches_and_names_what_they_join(tmp_path, run_cli):
     code, out, _ = run_cli("inspect", two_panels_stage(tmp_path / "s.usda"))
     assert code == 0 and "coarse-level, 11 seam stitches)" in out
+    assert "  seam: /Top stitched to /Bottom at 11 points" in out
+    stage = new_stage(tmp_path / "one.usda")
+    points = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (2, 0, 0), (2, 1, 0), (1, 0, 0), (1, 1, 0)]
+    add_mesh(stage, "/Cloth", points, [4, 4], [0, 1, 2, 3, 6, 4, 5, 7], weldCoincidentPoints=True)
+    stage.GetRootLayer().Save()
+    code, out, _ = run_cli("inspect", tmp_path / "one.usda")
+    assert code == 0 and "  seam: /Cloth stitched to itself at 2 points" in out
 
 
 def test_seam_stitches_join_points_within_the_tolerance_each_to_the_first_of_its_place():

@@ -113,6 +113,19 @@ def _letting_go(cloth, start_frame: int) -> str:
     return f"; {count} of them let{'s' if count == 1 else ''} go at frame {start_frame + cloth.release_frame}"
 
 
+def _seams_between(model) -> list[str]:
+    """A line for each pair of cloths that seam stitches join (cloth:weldCoincidentPoints), with how
+    many points, and for each cloth stitched to itself (an unwelded seam in one mesh)."""
+    stitches = model.constraint_points[model.constraint_kind == STITCH]
+    if not len(stitches):
+        return []
+    cloth_of = model.point_cloths()[stitches]
+    pairs, counts = np.unique(np.sort(cloth_of, axis=1), axis=0, return_counts=True)
+    return [f"  seam: {model.cloths[a].path} stitched to "
+            f"{'itself' if a == b else model.cloths[b].path} at {count} point{'s' if count != 1 else ''}"
+            for (a, b), count in zip(pairs.tolist(), counts.tolist())]
+
+
 def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, bool]:
     """Return (report text, ok). ``ok`` is False when the stage has problems."""
     options = options or ReadOptions()
@@ -161,6 +174,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                          f"mass {model.particle_mass.sum():.4g} kg"
                          + (f"; edges and hinges coloured one grid direction at a time: "
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
+            lines.extend(_seams_between(model))
             if model.constraint_count:
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
             kept = {path for c in model.colliders for path in (c.merged_paths or (c.path,))}
