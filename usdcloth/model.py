@@ -20,7 +20,7 @@ from .errors import UsdClothError
 from .mesh_colliders import prepared_colliders
 from .mesh_topology import edge_adjacency
 from .scene import Collider, ColliderShape, PinAnimation, Scene
-from .stitches import WELD_TOLERANCE_EDGES, boundary_points, median_edge, seam_stitches
+from .stitches import boundary_coincidences
 
 STRETCH = 0
 BEND = 1
@@ -500,22 +500,14 @@ class SeamGroup:
 
 def _seams(cloths, topology) -> tuple[np.ndarray, dict[int, SeamGroup]]:
     """The seam stitches between the points of the cloths with cloth:weldCoincidentPoints
-    (``stitches.seam_stitches`` over their boundary points, as model points (s, 2)) and, for
+    (``stitches.boundary_coincidences``, as model points (s, 2)) and, for
     each cloth stitched to another, its ``SeamGroup`` (by cloth index)."""
-    offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
     welded = [k for k, c in enumerate(cloths) if c.weld_coincident]
     if not welded:
         return np.zeros((0, 2), dtype=np.int64), {}
+    offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
     all_points = np.concatenate([c.points for c in cloths])
-    candidates, connected = [], set()
-    for k in welded:
-        edges = topology[k][0]
-        ends = boundary_points(cloths[k].triangles)
-        candidates.append(ends + offsets[k])
-        along = edges[np.isin(edges[:, 0], ends) & np.isin(edges[:, 1], ends)] + offsets[k]
-        connected.update(map(tuple, np.sort(along, axis=1).tolist()))
-    tolerance = WELD_TOLERANCE_EDGES * min(median_edge(cloths[k].points, cloths[k].triangles) for k in welded)
-    stitches = seam_stitches(all_points, np.concatenate(candidates), tolerance, connected)
+    stitches, owners, _ = boundary_coincidences(cloths, welded, [edges for edges, _ in topology])
     # Cloths joined through stitches, by a union-find over the stitched pairs' cloths.
     root = list(range(len(cloths)))
 
@@ -525,7 +517,7 @@ def _seams(cloths, topology) -> tuple[np.ndarray, dict[int, SeamGroup]]:
             k = root[k]
         return k
 
-    for a, b in (np.searchsorted(offsets, stitches, side="right") - 1).tolist():
+    for a, b in owners.tolist():
         root[find(a)] = find(b)
     members: dict[int, list[int]] = {}
     for k in range(len(cloths)):
@@ -638,13 +630,18 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     topology = [edges_and_hinges(cloth.triangles) for cloth in scene.cloths]
     stitches, seam_groups = _seams(scene.cloths, topology)
 
-    def append_long_range(pairs, limits, levels, pair_kinds):
+    def add_constraints(pairs, rest, compliance, kind, *, direction=0, level=0):
+        """Append constraints: ``pairs`` (m, 2) as model points, rest lengths ``rest`` (m,) [m];
+        ``compliance`` [m/N], ``kind``, direction class (``direction_classes``) and coarse
+        ``level``, each one a constraint or one for all (a level solved before the one below
+        it: coarse levels first, the mesh's constraints at 0)."""
+        count = len(pairs)
         constraint_points.append(pairs)
-        rest_lengths.append(limits)
-        compliances.append(np.zeros(len(pairs)))
-        kinds.append(pair_kinds)
-        directions.append(np.zeros(len(pairs), dtype=np.int8))
-        solve_groups.append((-levels).astype(np.int16))  # coarse levels first
+        rest_lengths.append(rest)
+        compliances.append(np.full(count, compliance, dtype=np.float64))
+        kinds.append(np.full(count, kind, dtype=np.int8))
+        directions.append(np.full(count, direction, dtype=np.int8))
+        solve_groups.append(np.full(count, -np.asarray(level), dtype=np.int16))
 
     offset = 0
     for cloth_index, cloth in enumerate(scene.cloths):
@@ -692,13 +689,13 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             anchor_distance = seamed.anchor_distance[seamed.place_of[offset:offset + count]]
             if cloth_index == seamed.cloths[0] and anchored:
                 pairs, limits, levels, pair_kinds = seamed.long_range
-                append_long_range(pairs, limits, levels, pair_kinds)
+                add_constraints(pairs, limits, 0.0, pair_kinds, level=levels)
         else:
             anchored = len(anchors) > 0
             if anchored:
                 pairs, limits, levels, pair_kinds, anchor_distance = anchored_long_range(
                     cloth.points, cloth.triangles, edges, hinges, anchors, edge_lengths)
-                append_long_range(pairs + offset, limits, levels, pair_kinds)
+                add_constraints(pairs + offset, limits, 0.0, pair_kinds, level=levels)
         if not anchored and not len(cloth.pinned_points) and not len(cloth.attached_points):
             # Held by nothing but contact: coarse stretch limits between representatives,
             # as compliant as the 2^k edges a level-k pair spans (compliances add in series;
@@ -706,12 +703,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
             edge = float(np.median(edge_lengths))
             level_representatives = {}  # computed once, for the pairs and the prolongation
             pairs, limits, levels = free_long_range_pairs(cloth.points, cloth.triangles, edge, level_representatives)
-            constraint_points.append(pairs + offset)
-            rest_lengths.append(limits)
-            compliances.append(cloth.stretch_compliance * 2.0 ** levels)
-            kinds.append(np.full(len(pairs), LONG_RANGE, dtype=np.int8))
-            directions.append(np.zeros(len(pairs), dtype=np.int8))
-            solve_groups.append((-levels).astype(np.int16))
+            add_constraints(pairs + offset, limits, cloth.stretch_compliance * 2.0 ** levels, LONG_RANGE,
+                            level=levels)
             if len(levels) and scene.settings.coarse_prolongation:
                 prolongations += [(level, targets + offset, starts, corners + offset, weights) for
                                   level, targets, starts, corners, weights in
@@ -721,16 +714,12 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         for kind, pairs, compliance in ((STRETCH, edges, cloth.stretch_compliance),
                                         (BEND, bends, cloth.bend_compliance)):
             rest = edge_lengths if kind == STRETCH else point_distances(cloth.points, pairs[:, 0], pairs[:, 1])
-            constraint_points.append(pairs + offset)
-            rest_lengths.append(rest)
-            compliances.append(np.full(len(pairs), compliance))
-            kinds.append(np.full(len(pairs), kind, dtype=np.int8))
             # A kind's own classes (bending's after stretch's), so that the two never share a group.
             classes = direction_classes(pairs) if by_direction else np.zeros(len(pairs), dtype=np.int64)
-            directions.append((classes + (DIRECTION_CLASSES + 1) * (kind == BEND) * (classes > 0)).astype(np.int8))
+            add_constraints(pairs + offset, rest, compliance, kind,
+                            direction=classes + (DIRECTION_CLASSES + 1) * (kind == BEND) * (classes > 0))
             if classes.any() and cloth.path not in by_direction_paths:
                 by_direction_paths.append(cloth.path)
-            solve_groups.append(np.zeros(len(pairs), dtype=np.int16))
         if cloth.self_collision:
             self_collision_triangles.append(cloth.triangles + offset)
         positions.append(cloth.points)
@@ -746,12 +735,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
 
     if len(stitches):
         all_points = np.concatenate(positions)
-        constraint_points.append(stitches)
-        rest_lengths.append(point_distances(all_points, stitches[:, 0], stitches[:, 1]))
-        compliances.append(np.zeros(len(stitches)))
-        kinds.append(np.full(len(stitches), STITCH, dtype=np.int8))
-        directions.append(np.zeros(len(stitches), dtype=np.int8))
-        solve_groups.append(np.zeros(len(stitches), dtype=np.int16))
+        add_constraints(stitches, point_distances(all_points, stitches[:, 0], stitches[:, 1]), 0.0, STITCH)
 
     # Constraints with both ends pinned can never move anything: drop them, from each part
     # before they are joined (only the parts that have such: the mesh's constraints along a

@@ -56,19 +56,33 @@ def median_edge(points: np.ndarray, triangles: np.ndarray) -> float:
     return float(np.median(np.linalg.norm(sides, axis=2)))
 
 
+def boundary_coincidences(cloths, chosen: list[int], edges: list[np.ndarray] | None = None):
+    """Where the ``chosen`` cloths' (indices into ``cloths``) boundary points lie at one place
+    (``seam_stitches``, within WELD_TOLERANCE_EDGES of the chosen cloths' shortest median edge),
+    each stitched to the first at its place; with ``edges`` (each cloth's (e, 2) edges, by
+    index into ``cloths``), not two points an edge of their cloth already joins. Returns (pairs
+    (s, 2) as indices into all the cloths' points in order, each pair's cloths (s, 2), each
+    chosen cloth's boundary points by cloth index)."""
+    offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
+    boundaries = {k: boundary_points(cloths[k].triangles) for k in chosen}
+    connected = set()
+    for k, ends in boundaries.items() if edges is not None else ():
+        along = edges[k][np.isin(edges[k][:, 0], ends) & np.isin(edges[k][:, 1], ends)] + offsets[k]
+        connected.update(map(tuple, np.sort(along, axis=1).tolist()))
+    tolerance = WELD_TOLERANCE_EDGES * min(median_edge(cloths[k].points, cloths[k].triangles) for k in chosen)
+    candidates = np.concatenate([ends + offsets[k] for k, ends in boundaries.items()])
+    pairs = seam_stitches(np.concatenate([c.points for c in cloths]), candidates, tolerance, connected)
+    return pairs, np.searchsorted(offsets, pairs, side="right") - 1, boundaries
+
+
 def cloths_meeting_unstitched(cloths) -> list[tuple[str, str, int]]:
     """(path, other path, points) for each pair of cloth prims whose boundary points lie on each
-    other's (as ``seam_stitches`` finds them) without cloth:weldCoincidentPoints on both: panels
+    other's (``boundary_coincidences``) without cloth:weldCoincidentPoints on both: panels
     exported one prim each that come apart where they should be sewn. Not where the two share
     the whole boundary of either (a cloth laid exactly on another, a duplicate): no seam."""
     if len(cloths) < 2:
         return []
-    offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
-    boundaries = [boundary_points(c.triangles) for c in cloths]
-    candidates = np.concatenate([ends + offsets[k] for k, ends in enumerate(boundaries)])
-    tolerance = WELD_TOLERANCE_EDGES * min(median_edge(c.points, c.triangles) for c in cloths)
-    pairs = seam_stitches(np.concatenate([c.points for c in cloths]), candidates, tolerance)
-    owners = np.searchsorted(offsets, pairs, side="right") - 1
+    _, owners, boundaries = boundary_coincidences(cloths, list(range(len(cloths))))
     counts: dict[tuple[int, int], int] = {}
     for a, b in owners.tolist():
         if a != b and not (cloths[a].weld_coincident and cloths[b].weld_coincident):
