@@ -70,7 +70,7 @@ def test_a_stage_with_a_moving_collider_and_an_attachment_is_measured_against_th
 
 
 def test_moving_poses_need_substeps_that_divide_the_references(tmp_path):
-    with pytest.raises(UsdClothError, match=r"in.usda: the colliders or attachments move.*16 substeps a frame, "
+    with pytest.raises(UsdClothError, match=r"in.usda: the colliders, attachments or wind move.*16 substeps a frame, "
                                             r"which 3, 6 \(swept"):
         run_report(str(cape_rig_stage(tmp_path)), [3, 4, 6], [1], device="cpu", reference_substeps=16)
 

@@ -18,7 +18,7 @@ MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape"
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
                     "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085, "cones": 0.12,
                     "proxy": 0.12, "drop": 0.12,
-                    "panels": 0.008}
+                    "panels": 0.008, "laundry": 0.045}
 
 
 def mesh_signed_distance(collider, local, frame=0):

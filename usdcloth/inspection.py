@@ -113,6 +113,23 @@ def _letting_go(cloth, start_frame: int) -> str:
     return f"; {count} of them let{'s' if count == 1 else ''} go at frame {start_frame + cloth.release_frame}"
 
 
+def _air_drag(cloth) -> str:
+    """A cloth's drag in the air (cloth:normalDrag, cloth:tangentDrag), for its line ('' for none)."""
+    if cloth.normal_drag == 0 and cloth.tangent_drag == 0:
+        return ""
+    return f"; air drag {cloth.normal_drag:g} across its faces, {cloth.tangent_drag:g} along them"
+
+
+def _wind(wind: np.ndarray) -> str:
+    """The scene's wind (cloth:wind, (K, 3) [m/s]) for the stage's settings line ('' for still air)."""
+    if not np.any(wind != 0):
+        return ""
+    if len(wind) == 1:
+        return f"; wind ({', '.join(f'{v:.4g}' for v in wind[0])}) m/s"
+    speeds = np.linalg.norm(wind, axis=1)
+    return f"; wind time-sampled, {speeds.min():.4g} to {speeds.max():.4g} m/s"
+
+
 def _seams_between(model) -> list[str]:
     """A line for each pair of cloths that seam stitches join (cloth:weldCoincidentPoints), with how
     many points, and for each cloth stitched to itself (an unwelded seam in one mesh)."""
@@ -142,7 +159,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"{', no contact strain limit' if unlimited else ''}"
         f"{', coarse levels not carried down' if not settings.coarse_prolongation else ''}"
         f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x, 8x the substeps' if settings.max_strain > 0 else ''}"
-        f"); gravity ({gravity}) m/s^2",
+        f"); gravity ({gravity}) m/s^2{_wind(scene.wind)}",
     ]
     for cloth in scene.cloths:
         pins_follow = " (following the prim's animation)" if cloth.pin_animation is not None else ""
@@ -155,6 +172,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
             + ("; self-collision" if cloth.self_collision else "")
+            + _air_drag(cloth)
             + _start_motion(cloth)
             + _letting_go(cloth, info.frames[0])
             + _no_collision_with(cloth.filtered_paths)

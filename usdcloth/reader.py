@@ -348,6 +348,8 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 
 # What the reader takes at the start frame only, besides the cloth: namespace: a shape's size and
 # a mesh's topology. (Points, transforms and velocities are read where they animate.)
+# The cloth: attributes read at every substep, time samples and all.
+_ANIMATED_ATTRIBUTES = ("cloth:wind",)
 _START_FRAME_ATTRIBUTES = ("radius", "radiusTop", "radiusBottom", "height", "size", "axis", "faceVertexCounts",
                            "faceVertexIndices", "holeIndices", "orientation", "tetVertexIndices",
                            "surfaceFaceVertexIndices")
@@ -362,6 +364,8 @@ def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> No
     changing = []
     for attribute in reader.prim.GetAttributes():
         name = attribute.GetName()
+        if name in _ANIMATED_ATTRIBUTES:
+            continue
         if not (name.startswith("cloth:") or name in _START_FRAME_ATTRIBUTES) or attribute.GetNumTimeSamples() < 2:
             continue
         start = attribute.Get(reader.time)
@@ -606,6 +610,8 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         damping=reader.number("cloth:damping", minimum=0.0),
         thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
         friction=reader.number("cloth:friction", minimum=0.0),
+        normal_drag=reader.number("cloth:normalDrag", minimum=0.0),
+        tangent_drag=reader.number("cloth:tangentDrag", minimum=0.0),
         self_collision=bool(reader.value("cloth:selfCollision")) if self_collision is None else self_collision,
         weld_coincident=bool(reader.value("cloth:weldCoincidentPoints")),
         release_frame=release_frame,
@@ -976,6 +982,40 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
     return settings
 
 
+def _read_wind(stage, file: str, scene_prims, pose_times: np.ndarray, meters_per_unit: float) -> np.ndarray:
+    """The air's velocity [m/s] (cloth:wind on the ClothSceneAPI prim, stage units per second),
+    (K, 3): at each of ``pose_times`` where it is time-sampled, else one row (zeros without the prim)."""
+    if not scene_prims:
+        return np.zeros((1, 3))
+    reader = _PrimReader(file, scene_prims[0], stage.GetStartTimeCode())
+    attribute = reader.prim.GetAttribute("cloth:wind")
+    if not attribute:
+        return np.zeros((1, 3))
+    for time in attribute.GetTimeSamples():  # the authored samples, named by their own times
+        value = np.array(attribute.Get(time), dtype=np.float64)
+        if not np.isfinite(value).all():
+            raise reader.error(f"must be finite, got ({', '.join(f'{v:g}' for v in value)}) at time {time:g}",
+                               "cloth:wind")
+    times = pose_times if attribute.ValueMightBeTimeVarying() else pose_times[:1]
+    values = [attribute.Get(float(time)) for time in times]
+    if any(value is None for value in values):
+        raise reader.error("has no value", "cloth:wind")
+    wind = np.array(values, dtype=np.float64).reshape(-1, 3)
+    if not np.isfinite(wind).all():  # an unsampled default value
+        raise reader.error(f"must be finite, got ({', '.join(f'{v:g}' for v in wind[0])})", "cloth:wind")
+    if len(wind) > 1 and (wind == wind[0]).all():
+        wind = wind[:1]
+    return wind * meters_per_unit + 0.0  # + 0.0: no negative zeros in reports
+
+
+def _warn_of_still_cloth_in_wind(scene: Scene, scene_prims, warnings: list[str]) -> None:
+    """Warn where the wind blows but no cloth feels it (no cloth:normalDrag or cloth:tangentDrag)."""
+    if scene.cloths and np.any(scene.wind != 0) and not scene.has_air:
+        warnings.append(f"{scene_prims[0].GetPath()}: cloth:wind blows, but no cloth has cloth:normalDrag or "
+                        "cloth:tangentDrag, so it moves nothing; set cloth:normalDrag (about 1 for a sheet) on the "
+                        "cloth that should catch it")
+
+
 # More instances than this of a PointInstancer's colliders get a warning: each is a collider of
 # its own, which every cloth point tests in every collision pass.
 MANY_INSTANCED_COLLIDERS = 64
@@ -1286,5 +1326,8 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
 
     info = StageInfo(path=path, meters_per_unit=meters_per_unit, up_axis=up_axis,
                      time_codes_per_second=time_codes_per_second, frames=frames)
-    return Scene(stage=info, settings=settings, cloths=cloths, colliders=colliders, warnings=warnings,
-                 problems=problems)
+    wind = attempt(lambda: _read_wind(stage, path, scene_prims, pose_times, meters_per_unit))
+    scene = Scene(stage=info, settings=settings, cloths=cloths, colliders=colliders, warnings=warnings,
+                  problems=problems, wind=np.zeros((1, 3)) if wind is None else wind)
+    _warn_of_still_cloth_in_wind(scene, scene_prims, warnings)
+    return scene

@@ -4,7 +4,7 @@ It mirrors the Warp kernels step for step (predict with damping, coloured
 Gauss-Seidel XPBD distance constraints, long-range attachments, velocities)
 in double precision (the coarse levels of free cloth carried down too), so that running it with many more substeps than a
 setting under test gives a converged trajectory of our own model to measure
-that setting's error against. Colliders, attachments and self-collision are not mirrored:
+that setting's error against. Colliders, attachments, self-collision and the air are not mirrored:
 ``ReferenceSolver`` refuses scenes that have them (``usdcloth report`` takes the
 float32 solver itself at many substeps there).
 """
@@ -28,14 +28,14 @@ class ReferenceSolver:
     @staticmethod
     def mirrors(model: Model) -> bool:
         """Whether the model has only what this mirror steps: cloth and pins that stay (no
-        colliders, attachments, pins that follow an animation, or self-collision)."""
+        colliders, attachments, pins that follow an animation, self-collision or the air's drag)."""
         return not (model.colliders or len(model.attachment_point) or len(model.surface_attachment_point)
-                    or len(model.animated_pin_point) or len(model.self_collision_triangles))
+                    or len(model.animated_pin_point) or len(model.self_collision_triangles) or model.has_air)
 
     def __init__(self, model: Model, *, frame_dt: float, substeps: int, iterations: int = 1):
         if not self.mirrors(model):
             raise UsdClothError("the float64 reference handles cloth and pins only (no colliders, "
-                                "attachments or self-collision)")
+                                "attachments, self-collision or air drag)")
         self.model = model
         self.substeps, self.iterations = int(substeps), int(iterations)
         self.dt = frame_dt / self.substeps

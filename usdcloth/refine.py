@@ -54,7 +54,7 @@ def model_at(model: Model, substeps: int) -> Model:
     return dataclasses.replace(model, colliders=[subsampled(c) for c in model.colliders],
                                attachment_targets=[subsampled(t) for t in model.attachment_targets],
                                pin_animations=[a.subsampled(stride) for a in model.pin_animations],
-                               pose_substeps=substeps)
+                               wind=model.wind[::stride], pose_substeps=substeps)
 
 
 def solver_at(model: Model, substeps: int, **solver_options) -> Solver:

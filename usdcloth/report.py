@@ -101,7 +101,7 @@ def reference_precision_for(model: Model, method: str, requested: str, path: str
         return "float64" if mirrored else "float32"
     if requested == "float64" and not mirrored:
         raise UsdClothError("the float64 reference handles cloth and pins only, solved Gauss-Seidel (this stage "
-                            "has colliders, attachments or cloth:solver jacobi): use --reference-precision float32 "
+                            "has colliders, attachments, air drag or cloth:solver jacobi): use --reference-precision float32 "
                             "or auto", file=path)
     return requested
 
@@ -165,8 +165,8 @@ def run_report(path: str, substeps: list[int], iterations: list[int], *, device:
     if model.has_moving_poses:
         undivided = [count for count in counts_run if reference_substeps % count]
         if undivided:
-            raise UsdClothError(f"the colliders or attachments move, and their poses are sampled at the reference's "
-                                f"{reference_substeps} substeps a frame, which {', '.join(map(str, undivided))} "
+            raise UsdClothError(f"the colliders, attachments or wind move, and their poses are sampled at the "
+                                f"reference's {reference_substeps} substeps a frame, which {', '.join(map(str, undivided))} "
                                 "(swept, or a max-strain target's multiples) do not divide: pass "
                                 "--reference-substeps a common multiple", file=path)
     settings = scene.settings

@@ -109,6 +109,9 @@ class ClothMesh:
     thickness: float  # [m]
     friction: float  # [-]
     self_collision: bool = False
+    # cloth:normalDrag and cloth:tangentDrag [-]: the air's drag across and along its faces (kernels.air).
+    normal_drag: float = 0.0
+    tangent_drag: float = 0.0
     # cloth:weldCoincidentPoints: its points at one position that share no face (and those of other
     # such cloths) are stitched together (stitches.py).
     weld_coincident: bool = False
@@ -281,6 +284,14 @@ class Scene:
     colliders: list[Collider]
     warnings: list[str] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)  # filled only when not strict
+    # The air's velocity [m/s] (cloth:wind), (K, 3): at every substep boundary of the run
+    # (SolverSettings.pose_substeps a frame) where it is time-sampled, else one row.
+    wind: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+
+    @property
+    def has_air(self) -> bool:
+        """Whether some cloth feels the air (cloth:normalDrag or cloth:tangentDrag above 0)."""
+        return any(cloth.normal_drag > 0 or cloth.tangent_drag > 0 for cloth in self.cloths)
 
     @property
     def frame_dt(self) -> float:

@@ -110,6 +110,7 @@ class Solver:
         self.has_animated_pins = len(model.animated_pin_point) > 0
         # Kinematic points moved onto their place between the prediction and the constraints.
         self._follows = self.has_attachments or self.has_surface_attachments or self.has_animated_pins
+        self.has_air = model.has_air  # a drag pass before each prediction (kernels.air)
         self._graph = None
         self._prepared = False  # prepare() has loaded the kernel modules
         self.use_graph = use_graph
@@ -196,6 +197,14 @@ class Solver:
         if self.has_animated_pins:
             self.animated_pin_point = array(model.animated_pin_point, int)
             self.animated_pins = PinTable(wp, model.pin_animations, self.substeps, device)
+        if self.has_air:
+            from .air import WindTable, point_face_rings
+
+            face_start, face_others = point_face_rings(model.air_triangles, n)
+            self.point_face_start = array(face_start, int)
+            self.point_faces = array(face_others, wp.vec2i)
+            self.particle_drag = array(model.particle_drag.astype(np.float32), wp.vec2)
+            self.wind = WindTable(wp, model.wind, self.substeps, device)
         if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
         if self.tiles is not None:
@@ -441,12 +450,13 @@ class Solver:
 
     def _predict(self, substep: int, predicted: bool = False):
         """Prediction (but where the substep before ``predicted`` it, in its velocity update's
-        launch: ``_fuses_next_prediction``), then the attached points moved onto their targets'
-        poses."""
+        launch: ``_fuses_next_prediction``), after the air's drag where a cloth feels it
+        (``_drag_in_air``), then the attached points moved onto their targets' poses."""
         from .kernels import attachments, integrate
 
         m, s = self.device_model, self.state
         if not predicted:
+            self._drag_in_air(substep)
             self._launch(integrate.predict_positions, self.model.particle_count,
                          [s.particle_velocity, m.particle_inv_mass, m.particle_damping, self.gravity, self.dt],
                          [s.particle_position, s.particle_previous, s.particle_predicted])
@@ -465,6 +475,17 @@ class Solver:
             self._launch(attachments.follow_animation, len(self.model.animated_pin_point),
                          [self.animated_pin_point, self.animated_pins.positions, substep + 1],
                          [s.particle_position, s.particle_velocity])
+
+    def _drag_in_air(self, substep: int):
+        """The air's drag on the velocities before the prediction (``kernels.air``), where a cloth feels it."""
+        if not self.has_air:
+            return
+        from .kernels import air
+
+        s = self.state
+        self._launch(air.drag_in_air, self.model.particle_count,
+                     [self.point_face_start, self.point_faces, self.particle_drag, self.device_model.particle_inv_mass,
+                      s.particle_position, self.wind.values, substep, self.gravity, self.dt], [s.particle_velocity])
 
     def _project(self):
         """``iterations`` passes of the distance constraints."""
@@ -500,9 +521,12 @@ class Solver:
         of the first frame stepped (``DeviceColliders.first_frame_pending``)."""
         if self.one_block:
             # Attachments move their points between the prediction and the constraints.
-            if self._follows:
+            if self._follows or self.has_air:
                 with self._stage("prediction"):
-                    self._predict(substep)
+                    if self._follows:
+                        self._predict(substep)
+                    else:
+                        self._drag_in_air(substep)  # the block predicts after it
             with self._stage("constraints"):
                 self._solve_substep_in_one_block(predict=not self._follows, update_velocities=not self.has_contacts)
             if self.has_contacts:
@@ -519,8 +543,9 @@ class Solver:
         """Whether substep ``substep``'s velocity update also predicts the next substep (one
         launch, ``integrate.update_velocities_then_predict``): within a frame (its last substep
         ends with the velocities alone, for the frame's readback), off one block (which predicts
-        inside its own launch) and where ``fuse_velocities_and_prediction`` is on."""
-        return (self.fuse_velocities_and_prediction and not self.one_block
+        inside its own launch), without the air (whose drag comes between) and where
+        ``fuse_velocities_and_prediction`` is on."""
+        return (self.fuse_velocities_and_prediction and not self.one_block and not self.has_air
                 and 0 <= substep < self.substeps - 1)
 
     def _collide_and_update_velocities(self, substep: int, first_frame: bool = False):
@@ -562,7 +587,7 @@ class Solver:
 
     def kernel_modules(self) -> list:
         """The Warp modules this scene needs (only the features it uses)."""
-        from .kernels import attachments, constraints, integrate, jacobi, one_block
+        from .kernels import air, attachments, constraints, integrate, jacobi, one_block
 
         # One block predicts and updates velocities itself, unless attachments or contacts come between.
         modules = [integrate] if not self.one_block or self._follows or self.has_contacts else []
@@ -578,6 +603,8 @@ class Solver:
             modules.append(prolongation)
         if self._follows:
             modules.append(attachments)
+        if self.has_air:
+            modules.append(air)
         if self.has_colliders:
             modules.extend(self.colliders.kernel_modules())
         if self.has_self_collision:
@@ -627,6 +654,8 @@ class Solver:
             self.attachment_poses.refresh(self._frame_index)
         if self.has_animated_pins:
             self.animated_pins.upload(self._frame_index)
+        if self.has_air and self.wind.animated:
+            self.wind.upload(self._frame_index)
         self._frame_index += 1
         if self.awaits_capture:
             self.prepare()

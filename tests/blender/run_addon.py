@@ -172,6 +172,25 @@ sixth_pins = list(sixth_cloth.GetAttribute("cloth:pinnedPoints").Get())
 sixth_cache = Usd.Stage.Open(os.path.join(cache_folder, sixth_input.replace("_input.usdc", "_cloth.usdc")))
 sixth_points = UsdGeom.Mesh(sixth_cache.GetPrimAtPath(sixth_cloth.GetPath())).GetPointsAttr()
 sixth_pin_places = {frame: np.asarray(sixth_points.Get(frame))[sixth_pins].tolist() for frame in (1, 2, 3)}
+# A seventh run in a wind keyframed from still air at frame 1 to 3 m/s up at frame 3, the plane
+# with Air drag and Air friction: cloth:wind time-sampled at every frame as Blender evaluates it.
+plane.usdcloth.release_frame = 0
+plane.usdcloth.air_drag, plane.usdcloth.air_friction = 1.0, 0.05
+scene.usdcloth.wind = (0.0, 0.0, 0.0)
+scene.keyframe_insert("usdcloth.wind", frame=1)
+scene.usdcloth.wind = (0.0, 0.0, 3.0)
+scene.keyframe_insert("usdcloth.wind", frame=3)
+blender_wind = {}
+for frame in (1, 2, 3):
+    scene.frame_set(frame)
+    blender_wind[frame] = list(scene.usdcloth.wind)
+seventh = bpy.ops.usdcloth.simulate()
+seventh_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
+seventh_stage = Usd.Stage.Open(os.path.join(cache_folder, seventh_input))
+seventh_cloth = next(prim for prim in seventh_stage.Traverse() if prim.HasAttribute("cloth:density"))
+seventh_drag = [seventh_cloth.GetAttribute(name).Get() for name in ("cloth:normalDrag", "cloth:tangentDrag")]
+seventh_wind = seventh_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:wind")
+exported_wind = {frame: list(seventh_wind.Get(frame)) for frame in seventh_wind.GetTimeSamples()}
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
@@ -179,7 +198,8 @@ with open(report_path, "w") as handle:
                "sixth": sorted(sixth), "sixth_filtered": sixth_filtered, "sixth_applied": sixth_applied,
                "sixth_collider": str(sixth_collider.GetPath()), "sixth_release": sixth_release,
                "fifth_weld": fifth_weld, "sixth_weld": sixth_weld,
-               "sixth_pin_places": sixth_pin_places, "exported_cloth_points": exported_cloth_points,
+               "sixth_pin_places": sixth_pin_places, "seventh": sorted(seventh), "seventh_drag": seventh_drag,
+               "blender_wind": blender_wind, "exported_wind": exported_wind, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
                "exported_pins": exported_pins,

@@ -13,10 +13,12 @@ import subprocess
 import threading
 
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (BoolProperty, EnumProperty, FloatProperty, FloatVectorProperty, IntProperty, PointerProperty,
+                       StringProperty)
 
 MODIFIER_NAME = "usdcloth"
 EXPORTED_PATHS = {}  # object name -> its mesh prim's path in the last export
+WIND_SAMPLES = {}  # frame -> the scene's usdcloth wind there, where the scene animates (the last export's)
 ROLES = [("NONE", "None", "Not simulated by usdcloth"), ("CLOTH", "Cloth", "Simulated as cloth"),
          ("COLLIDER", "Collider", "Cloth collides with it")]
 
@@ -66,6 +68,12 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                              description="Hold together points at one position whose faces do not connect (a "
                                          "split seam), and this cloth's panels to other cloths with it on "
                                          "(cloth:weldCoincidentPoints)")
+    air_drag: FloatProperty(name="Air drag", default=0.0, min=0.0,
+                            description="Drag of the air (and the scene's Wind) across the faces: about 1 for a "
+                                        "sheet; 0: the air leaves the cloth alone (cloth:normalDrag)")
+    air_friction: FloatProperty(name="Air friction", default=0.0, min=0.0,
+                                description="Drag of the air along the faces: a few hundredths for woven cloth "
+                                            "(cloth:tangentDrag)")
     release_frame: IntProperty(name="Let go at frame", default=0, min=0,
                                description="From this frame on the pinned points are simulated, flying on with "
                                            "the motion their animation gave them (cloth:releaseTime); 0: never")
@@ -77,6 +85,9 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
 
 class UsdClothSceneSettings(bpy.types.PropertyGroup):
     substeps: IntProperty(name="Substeps", default=10, min=1)
+    wind: FloatVectorProperty(name="Wind", size=3, default=(0.0, 0.0, 0.0), subtype="VELOCITY", unit="VELOCITY",
+                              description="Velocity of the air in world axes, the same everywhere; keyframe it for "
+                                          "gusts. It moves cloth with Air drag or Air friction (cloth:wind)")
     max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
                               description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
                                           "2x, 4x, then 8x the substeps; 0 is off (cloth:maxStrain)")
@@ -113,7 +124,7 @@ class UsdClothExportHook(bpy.types.USDHook):
     def on_export(export_context):
         if not UsdClothExportHook.active:
             return True
-        from pxr import Sdf, UsdGeom
+        from pxr import Gf, Sdf, UsdGeom
 
         stage = export_context.get_stage()
         scene = bpy.context.scene
@@ -151,6 +162,8 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:friction", Sdf.ValueTypeNames.Float, settings.friction)
                 author("cloth:selfCollision", Sdf.ValueTypeNames.Bool, settings.self_collision)
                 author("cloth:weldCoincidentPoints", Sdf.ValueTypeNames.Bool, settings.weld_seams)
+                author("cloth:normalDrag", Sdf.ValueTypeNames.Float, settings.air_drag)
+                author("cloth:tangentDrag", Sdf.ValueTypeNames.Float, settings.air_friction)
                 group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
                 if group is not None:
                     # The points as exported: the mesh the modifiers before the simulation make (a
@@ -188,6 +201,12 @@ class UsdClothExportHook(bpy.types.USDHook):
             scene.usdcloth.coarse_prolongation)
         settings_prim.CreateAttribute("cloth:contactStrainLimit", Sdf.ValueTypeNames.Bool, False, uniform).Set(
             scene.usdcloth.contact_strain_limit)
+        wind = settings_prim.CreateAttribute("cloth:wind", Sdf.ValueTypeNames.Vector3f, False)  # may animate
+        if len(set(WIND_SAMPLES.values())) > 1:
+            for frame, value in WIND_SAMPLES.items():
+                wind.Set(Gf.Vec3f(*value), frame)
+        else:
+            wind.Set(Gf.Vec3f(*scene.usdcloth.wind))
         return True
 
 
@@ -261,6 +280,13 @@ def export_scene(scene, path: str):
     cloth object without the modifiers that apply to the simulated mesh (``after_the_simulation``)."""
     UsdClothExportHook.active = True
     EXPORTED_PATHS.clear()
+    WIND_SAMPLES.clear()
+    if scene.animation_data is not None:  # the wind at every frame, for its keyframes or drivers
+        current = scene.frame_current
+        for frame in range(scene.frame_start, scene.frame_end + 1):
+            scene.frame_set(frame)
+            WIND_SAMPLES[frame] = tuple(scene.usdcloth.wind)
+        scene.frame_set(current)
     # Left out of the export: the caches of earlier runs, and what applies to the simulated mesh.
     hidden = [m for m in (o.modifiers.get(MODIFIER_NAME) for o in cloth_objects(scene)) if m is not None]
     hidden += [m for o in cloth_objects(scene) for m in after_the_simulation(o)]
@@ -434,7 +460,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         layout.prop(settings, "role")
         if settings.role == "CLOTH":
             for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction",
-                         "self_collision", "weld_seams"):
+                         "self_collision", "weld_seams", "air_drag", "air_friction"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
             layout.prop(settings, "release_frame")
@@ -449,6 +475,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         frames.prop(context.scene, "frame_start", text="Start")
         frames.prop(context.scene, "frame_end", text="End")
         box.prop(scene, "substeps")
+        box.prop(scene, "wind")
         box.prop(scene, "max_strain")
         box.prop(scene, "coarse_prolongation")
         box.prop(scene, "contact_strain_limit")

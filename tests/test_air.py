@@ -1,0 +1,243 @@
+"""The air (cloth:wind, cloth:normalDrag, cloth:tangentDrag): closed-form motion of a flat sheet
+in still air and in wind, the implicit step that never reverses the flow, the wind read at every
+substep boundary, and no pass where no cloth feels the air."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import add_grid_cloth, new_stage
+from pxr import Gf, Usd, UsdPhysics
+
+from usdcloth.air import WindTable, point_face_rings
+from usdcloth.errors import UsdClothError
+from usdcloth.kernels import air
+from usdcloth.model import build_model
+from usdcloth.reader import read_stage
+from usdcloth.refine import model_at
+from usdcloth.solver import Solver
+from usdcloth.warp_runtime import init_warp
+
+DENSITY = 0.15  # [kg/m^2], the schema's fallback
+G = 9.81
+FPS = 24
+
+
+def air_stage(tmp_path, *, name="air.usda", up_axis="Y", gravity=True, wind=None, frames=(1, 48),
+              meters_per_unit=1.0, **cloth):
+    """A free 1 m square sheet in the XY plane (normal Z), no damping, ``cloth`` its other
+    cloth: attributes; ``wind`` a vector, or {time: vector}, on a PhysicsScene with ClothSceneAPI
+    (zero gravity where ``gravity`` is off)."""
+    path = tmp_path / name
+    stage = new_stage(path, up_axis=up_axis, frames=frames, meters_per_unit=meters_per_unit)
+    add_grid_cloth(stage, columns=6, rows=6, size=1.0 / meters_per_unit, damping=0.0, **cloth)
+    physics = UsdPhysics.Scene.Define(stage, "/Physics")
+    if not gravity:
+        physics.CreateGravityMagnitudeAttr(0.0)
+    physics.GetPrim().ApplyAPI("ClothSceneAPI")
+    if wind is not None:
+        attribute = physics.GetPrim().GetAttribute("cloth:wind")
+        for time, value in (wind.items() if isinstance(wind, dict) else [(None, wind)]):
+            attribute.Set(Gf.Vec3f(*map(float, value)), *(() if time is None else (time,)))
+    stage.GetRootLayer().Save()
+    return path
+
+
+def trajectory(path, substeps=10, frames=48, **solver_options) -> np.ndarray:
+    """Positions [m] at each frame's end, (frames, n, 3)."""
+    model = build_model(read_stage(str(path)))
+    solver = Solver(model, frame_dt=1.0 / FPS, substeps=substeps, device="cpu", **solver_options)
+    out = []
+    for _ in range(frames):
+        solver.step_frame()
+        out.append(solver.positions().astype(np.float64))
+    return np.array(out)
+
+
+def test_each_point_gets_the_other_corners_of_its_faces():
+    triangles = np.array([[0, 1, 2], [2, 1, 3], [3, 4, 2]])
+    start, others = point_face_rings(triangles, 6)
+    assert start.tolist() == [0, 1, 3, 6, 8, 9, 9]  # point 5 in no face
+    for point in range(6):
+        ring = others[start[point]:start[point + 1]]
+        faces = triangles[(triangles == point).any(axis=1)]
+        assert len(ring) == len(faces)
+        for (a, b), face in zip(ring.tolist(), faces.tolist()):
+            k = face.index(point)
+            assert (a, b) == (face[(k + 1) % 3], face[(k + 2) % 3])  # the face's winding after the point
+
+
+@pytest.mark.parametrize("drag", [1.0, 4.0])
+def test_a_sheet_falling_flat_follows_the_quadratic_drag_law(tmp_path, drag):
+    # dv/dt = g - k v^2, k = rho C / (2 density): v = v_t tanh(g t / v_t), fall = v_t^2 / g ln cosh(g t / v_t),
+    # v_t = sqrt(g / k). Z-up, so the sheet falls along its normal.
+    positions = trajectory(air_stage(tmp_path, up_axis="Z", normalDrag=drag))
+    terminal = np.sqrt(2 * DENSITY * G / (air.AIR_DENSITY * drag))
+    t = np.arange(1, 49) / FPS
+    fall = terminal ** 2 / G * np.log(np.cosh(G * t / terminal))
+    drop = -positions[:, :, 2]
+    assert np.ptp(drop, axis=1).max() < 1e-4  # flat: every point falls alike
+    np.testing.assert_allclose(drop.mean(axis=1), fall, rtol=1e-3)
+    # Settled: the last frame's fall is v_t / fps (to 1e-3; the drag's split about the gravity kick leaves O(dt^2)).
+    assert (drop[-1] - drop[-2]).mean() * FPS == pytest.approx(terminal, rel=1e-3)
+    assert terminal == pytest.approx(1.566, abs=1e-3) if drag == 1.0 else True
+
+
+def test_wind_carries_a_sheet_face_on_by_the_closed_form_first_order_in_the_substep(tmp_path):
+    # No gravity; wind w along the sheet's normal: the lag s = w - v obeys ds/dt = -k s^2, so
+    # s = w / (1 + k w t) and the sheet travels w t - ln(1 + k w t) / k.
+    w, drag = 5.0, 1.0
+    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), normalDrag=drag)
+    k = air.AIR_DENSITY * drag / (2 * DENSITY)
+    t = np.arange(1, 49) / FPS
+    travel = w * t - np.log1p(k * w * t) / k
+    errors = {}
+    for substeps in (10, 40):
+        positions = trajectory(path, substeps)
+        assert np.abs(positions[:, :, :2] - positions[:1, :, :2]).max() < 1e-6  # only along the wind, flat
+        assert np.ptp(positions[:, :, 2], axis=1).max() < 1e-5
+        errors[substeps] = np.abs(positions[:, :, 2].mean(axis=1) - travel).max()
+    assert errors[10] < 0.02 * travel[-1]  # 1 cm over 9 m
+    assert errors[40] / errors[10] == pytest.approx(0.25, abs=0.03)  # first order: 4x the substeps, 1/4 the error
+
+
+def test_tangential_drag_acts_along_the_faces_alone(tmp_path):
+    # The wind in the sheet's plane: the normal drag has nothing to push across, the tangential one
+    # carries it as the normal drag does face-on (k = rho C_t / (2 density)).
+    w, drag = 5.0, 0.5
+    path = air_stage(tmp_path, gravity=False, wind=(w, 0.0, 0.0), normalDrag=3.0, tangentDrag=drag)
+    positions = trajectory(path, 40)
+    k = air.AIR_DENSITY * drag / (2 * DENSITY)
+    t = np.arange(1, 49) / FPS
+    travel = w * t - np.log1p(k * w * t) / k
+    start = positions[0, :, 0] - positions[0, :, 0].mean()
+    assert np.abs(positions[:, :, 2]).max() == 0.0  # nothing across the faces
+    assert np.abs(positions[:, :, 0].mean(axis=1) - start.mean() - travel).max() < 0.01 * travel[-1]
+
+
+def test_the_drag_never_reverses_the_flow(tmp_path):
+    # A gale on a light sheet at one substep a frame: dt w rho |u| A / 2 ~ 10^2, where an explicit step
+    # would throw the sheet back upwind. The implicit one leaves it between rest and the wind.
+    w = 100.0
+    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), normalDrag=2.0, density=0.01)
+    positions = trajectory(path, substeps=1, frames=3)
+    speeds = np.diff(np.concatenate([np.zeros((1,) + positions.shape[1:]), positions]), axis=0)[:, :, 2] * FPS
+    assert (speeds > 0).all() and (speeds < w).all()
+    assert (np.diff(speeds.mean(axis=1)) > 0).all()  # gaining on the wind, never past it
+
+
+def test_drag_against_oblique_flow_pushes_along_the_normal():
+    # kernels.air.through_air alone: a face in the XY plane, flow at 45 degrees in XZ; normal drag only.
+    wp = init_warp()
+
+    @wp.kernel
+    def one_face(relative: wp.vec3, inv_mass: float, dt: float, out: wp.array(dtype=wp.vec3)):
+        drag = air.face_drag(wp.vec3(0.0, 0.0, 0.0), wp.vec3(1.0, 0.0, 0.0), wp.vec3(0.0, 1.0, 0.0), 1.0, 0.0)
+        out[0] = air.through_air(relative, drag, inv_mass, dt)
+
+    out = wp.zeros(1, dtype=wp.vec3, device="cpu")
+    relative = np.array([3.0, 0.0, 3.0])
+    inv_mass, dt = 2.0, 0.01
+    wp.launch(one_face, dim=1, inputs=[wp.vec3(*relative), inv_mass, dt], outputs=[out], device="cpu")
+    after = out.numpy()[0]
+    # Along the normal, u_n' = u_n / (1 + dt w rho |u| A / 6 ... ): |c| = 2 A = 1, so the factor is rho |u| dt w / 12 * 1.
+    factor = air.AIR_DENSITY / 12.0 * inv_mass * np.linalg.norm(relative) * dt
+    np.testing.assert_allclose(after, [3.0, 0.0, 3.0 / (1.0 + factor)], rtol=1e-6)
+
+
+def test_time_sampled_wind_is_read_at_every_substep_boundary(tmp_path):
+    # cm stage: 1000 cm/s from frame 11 on, from still air at frame 1, linear between.
+    path = air_stage(tmp_path, meters_per_unit=0.01, wind={1: (0, 0, 0), 11: (1000.0, 0, 0)}, frames=(1, 24),
+                     normalDrag=1.0)
+    scene = read_stage(str(path))
+    substeps = scene.settings.pose_substeps
+    assert not scene.warnings  # an animated cloth:wind is meant to animate
+    assert scene.wind.shape == (23 * substeps + 1, 3)
+    boundary = np.arange(23 * substeps + 1)
+    np.testing.assert_allclose(scene.wind[:, 0], np.minimum(boundary / (10 * substeps), 1.0) * 10.0, atol=1e-5)
+    wp = init_warp()
+    table = WindTable(wp, scene.wind, substeps, "cpu")
+    table.upload(5)
+    np.testing.assert_allclose(table.values.numpy(), scene.wind[5 * substeps:6 * substeps], atol=1e-6)
+    # A finer solver's model subsamples the winds as it does the poses.
+    model = build_model(scene)
+    assert model.has_moving_poses
+    np.testing.assert_array_equal(model_at(model, substeps).wind, model.wind)
+
+
+def test_stage_units_give_the_same_motion(tmp_path):
+    metres = trajectory(air_stage(tmp_path, name="m.usda", gravity=False, wind=(0.0, 0.0, 3.0), normalDrag=1.0),
+                        frames=12)
+    centimetres = trajectory(air_stage(tmp_path, name="cm.usda", meters_per_unit=0.01, gravity=False,
+                                       wind=(0.0, 0.0, 300.0), normalDrag=1.0), frames=12)
+    np.testing.assert_allclose(centimetres, metres, atol=1e-6)
+
+
+def test_one_block_and_a_launch_a_colour_move_the_same(tmp_path):
+    # Free cloth carries its coarse levels down from where each pass began, which the air moved
+    # away from the prediction.
+    path = air_stage(tmp_path, up_axis="Z", wind=(2.0, 0.0, 1.0), normalDrag=1.0, tangentDrag=0.1)
+    np.testing.assert_array_equal(trajectory(path, frames=6, one_block=True),
+                                  trajectory(path, frames=6, one_block=False))
+
+
+def test_jacobi_falls_at_the_same_terminal_speed(tmp_path):
+    positions = trajectory(air_stage(tmp_path, up_axis="Z", normalDrag=1.0), method="jacobi")
+    terminal = np.sqrt(2 * DENSITY * G / air.AIR_DENSITY)
+    assert (positions[-2, :, 2] - positions[-1, :, 2]).mean() * FPS == pytest.approx(terminal, rel=1e-3)
+
+
+def test_wind_without_drag_moves_nothing_and_costs_nothing(tmp_path):
+    windy = air_stage(tmp_path, name="windy.usda", wind=(4.0, 0.0, 0.0))
+    still = air_stage(tmp_path, name="still.usda")
+    scene = read_stage(str(windy))
+    assert scene.warnings == ["/Physics: cloth:wind blows, but no cloth has cloth:normalDrag or cloth:tangentDrag, "
+                              "so it moves nothing; set cloth:normalDrag (about 1 for a sheet) on the cloth that "
+                              "should catch it"]
+    model = build_model(scene)
+    assert not model.has_air
+    solver = Solver(model, frame_dt=1.0 / FPS, device="cpu")
+    assert air not in solver.kernel_modules()
+    np.testing.assert_array_equal(trajectory(windy, frames=6), trajectory(still, frames=6))
+
+
+@pytest.mark.parametrize("attribute, value, message", [
+    ("cloth:normalDrag", -1.0, "must be >= 0, got -1"),
+    ("cloth:tangentDrag", float("nan"), "must be finite"),
+])
+def test_a_bad_drag_is_named(tmp_path, attribute, value, message):
+    path = air_stage(tmp_path)
+    stage = Usd.Stage.Open(str(path))
+    stage.GetPrimAtPath("/Cloth").GetAttribute(attribute).Set(value)
+    stage.GetRootLayer().Save()
+    with pytest.raises(UsdClothError, match=f"<Cloth>.{attribute}: {message}".replace("<", "</")):
+        read_stage(str(path))
+
+
+def test_a_wind_that_is_not_finite_is_named_with_its_time(tmp_path, run_cli):
+    path = air_stage(tmp_path, wind={1: (0, 0, 0), 5: (float("inf"), 0, 0)}, normalDrag=1.0)
+    code, out, err = run_cli("simulate", str(path), "-o", str(tmp_path / "out.usd"))
+    assert code != 0 and not (tmp_path / "out.usd").exists()
+    assert len(err.strip().splitlines()) == 1
+    assert "/Physics" in err and "cloth:wind" in err and "must be finite" in err and "at time 5" in err
+
+
+def test_inspect_names_the_wind_and_each_cloths_drag(tmp_path, run_cli):
+    still = air_stage(tmp_path, name="still.usda", normalDrag=1.0, tangentDrag=0.05)
+    code, out, _ = run_cli("inspect", still)
+    assert code == 0 and "; air drag 1 across its faces, 0.05 along them" in out and "; wind" not in out
+    steady = air_stage(tmp_path, name="steady.usda", meters_per_unit=0.01, wind=(300.0, 0.0, -400.0), normalDrag=1.0)
+    code, out, _ = run_cli("inspect", steady)
+    assert code == 0 and "m/s^2; wind (3, 0, -4) m/s\n" in out
+    gusts = air_stage(tmp_path, name="gusts.usda", wind={1: (0, 0, 0), 12: (0, 6, 8)}, normalDrag=1.0)
+    code, out, _ = run_cli("inspect", gusts)
+    assert code == 0 and "; wind time-sampled, 0 to 10 m/s\n" in out
+
+
+def test_the_report_takes_the_float32_solver_as_its_reference_in_air(tmp_path):
+    from usdcloth.reference import ReferenceSolver
+
+    model = build_model(read_stage(str(air_stage(tmp_path, normalDrag=1.0))))
+    assert not ReferenceSolver.mirrors(model)  # the float64 mirror has no air
+    with pytest.raises(UsdClothError, match="no colliders, attachments, self-collision or air drag"):
+        ReferenceSolver(model, frame_dt=1.0 / FPS, substeps=10)

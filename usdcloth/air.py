@@ -1,0 +1,44 @@
+"""Air on the host side: each point's faces for the drag kernel (``kernels.air``) and the
+wind at each substep of a frame on the device (cloth:wind, cloth:normalDrag, cloth:tangentDrag)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def point_face_rings(triangles: np.ndarray, point_count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's faces as their other two corners: (start (point_count + 1,) int32, others
+    (3 t, 2) int32), point i's faces ``others[start[i]:start[i + 1]]``, in the faces' order, each
+    pair in its face's winding after i. ``triangles`` (t, 3) are point indices."""
+    triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    corners = triangles.reshape(-1)
+    others = np.stack([np.roll(triangles, -1, axis=1).reshape(-1), np.roll(triangles, -2, axis=1).reshape(-1)],
+                      axis=1)
+    order = np.argsort(corners, kind="stable")
+    start = np.concatenate([[0], np.cumsum(np.bincount(corners, minlength=point_count))])
+    return start.astype(np.int32), others[order].astype(np.int32)
+
+
+class WindTable:
+    """The wind [m/s] at the start of each substep of one frame, (substeps,) vec3 on the device,
+    read from ``wind`` (K, 3), its value at every substep boundary of the run (K = 1: one for
+    the whole run, uploaded once)."""
+
+    def __init__(self, wp, wind: np.ndarray, substeps: int, device):
+        self.wp = wp
+        self.wind = np.asarray(wind, dtype=np.float64).reshape(-1, 3)
+        self.substeps = substeps
+        self._host = wp.empty(substeps, dtype=wp.vec3, device="cpu")  # pageable staging, as PoseTable's
+        self.values = wp.zeros(substeps, dtype=wp.vec3, device=device)
+        self.upload(0)
+
+    @property
+    def animated(self) -> bool:
+        return len(self.wind) > 1
+
+    def upload(self, frame_index: int):
+        """Fill the table with frame ``frame_index``'s winds (0 = the first step; past the last
+        boundary, the last)."""
+        rows = np.minimum(np.arange(self.substeps) + frame_index * self.substeps, len(self.wind) - 1)
+        self._host.numpy()[:] = self.wind[rows]
+        self.wp.copy(self.values, self._host)
