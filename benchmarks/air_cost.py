@@ -1,9 +1,9 @@
-"""What the air's drag (cloth:normalDrag, cloth:tangentDrag, cloth:wind) costs a frame, on a device:
-the hanging grid (``usdcloth bench``'s, pinned along one edge) at each size in still air against
-the same grid with drag in a wind, ms/frame replayed from the frame graph (alternating, twice
-each), device bytes a point and max edge strain after the timed frames; and a free sheet falling
-flat in still air, its speed after 2 s against the closed-form terminal speed
-sqrt(2 density g / (rho_air C_n)).
+"""What the air (cloth:drag, cloth:lift, cloth:wind) costs a frame, on a device: the hanging grid
+(``usdcloth bench``'s, pinned along one edge) at each size in still air against the same grid in
+a wind with drag, and with drag and lift, ms/frame replayed from the frame graph (alternating,
+twice each), device bytes a point and max edge strain after the timed frames; and a free sheet
+falling flat in still air, its speed after 2 s against the closed-form terminal speed
+sqrt(2 density g / (rho_air C_D)).
 
     python benchmarks/air_cost.py --sizes 64,256,1024 --device cuda [--out results.json]
 """
@@ -22,11 +22,12 @@ from usdcloth.model import build_model
 from usdcloth.solver import Solver
 
 WIND = (0.0, 0.0, 3.0)  # [m/s], face-on to the grid as it hangs (in XY)
+LIFT = 0.3  # the lift coefficient of the third variant
 
 
-def windy(scene, normal_drag: float = 1.0, tangent_drag: float = 0.02, wind=WIND):
+def windy(scene, drag: float = 1.0, lift: float = 0.0, wind=WIND):
     """``scene`` with its cloths feeling the air and the wind blowing."""
-    cloths = [dataclasses.replace(c, normal_drag=normal_drag, tangent_drag=tangent_drag) for c in scene.cloths]
+    cloths = [dataclasses.replace(c, drag=drag, lift=lift) for c in scene.cloths]
     return dataclasses.replace(scene, cloths=cloths, wind=np.array([wind], dtype=np.float64))
 
 
@@ -39,7 +40,7 @@ def max_strain(model, positions: np.ndarray) -> float:
 def time_grid(size: int, device: str, frames: int) -> dict:
     still = build_scene("hanging", size, 0, 10, 1)
     solvers = {}
-    for name, scene in (("still", still), ("wind", windy(still))):
+    for name, scene in (("still", still), ("drag", windy(still)), ("lift", windy(still, lift=LIFT))):
         model = build_model(scene)
         solvers[name] = (model, Solver(model, frame_dt=1.0 / 24.0, substeps=10, device=device))
     times = {name: [] for name in solvers}
@@ -51,15 +52,16 @@ def time_grid(size: int, device: str, frames: int) -> dict:
         row[f"{name}_ms"] = times[name]
         row[f"{name}_bytes_per_point"] = _device_bytes(solver) / model.particle_count
         row[f"{name}_max_strain"] = max_strain(model, solver.positions())
-    row["ratio"] = min(times["wind"]) / min(times["still"])
+    row["drag_ratio"] = min(times["drag"]) / min(times["still"])
+    row["lift_ratio"] = min(times["lift"]) / min(times["still"])
     return row
 
 
-def falling_sheet(device: str, size: int = 32, normal_drag: float = 1.0) -> dict:
+def falling_sheet(device: str, size: int = 32, drag: float = 1.0) -> dict:
     """A free horizontal sheet (the bench grid's, 0.2 kg/m^2, no damping) falling 2 s in still air."""
     scene = build_scene("hanging", size, 0, 10, 1)
     cloth = dataclasses.replace(scene.cloths[0], pinned_points=np.zeros(0, dtype=np.int32), damping=0.0,
-                                normal_drag=normal_drag)
+                                drag=drag)
     scene = dataclasses.replace(scene, cloths=[cloth])
     model = build_model(scene)
     solver = Solver(model, frame_dt=1.0 / 24.0, substeps=10, device=device)
@@ -67,7 +69,7 @@ def falling_sheet(device: str, size: int = 32, normal_drag: float = 1.0) -> dict
     for _ in range(48):
         solver.step_frame()
         heights.append(float(solver.positions()[:, 1].mean()))
-    terminal = float(np.sqrt(2 * cloth.density * 9.81 / (AIR_DENSITY * normal_drag)))
+    terminal = float(np.sqrt(2 * cloth.density * 9.81 / (AIR_DENSITY * drag)))
     speed = (heights[-2] - heights[-1]) * 24.0
     return {"terminal_m_s": terminal, "last_frame_speed_m_s": speed, "relative_error": speed / terminal - 1.0}
 
@@ -81,13 +83,16 @@ def main():
     args = parser.parse_args()
     rows = [time_grid(int(size), args.device, args.frames) for size in args.sizes.split(",")]
     fall = falling_sheet(args.device)
-    print("| grid | still air ms/frame | drag in a wind ms/frame | ratio | B/point still, wind | max strain still, wind |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: |")
+    print(f"| grid | still air ms/frame | drag 1 ms/frame | and lift {LIFT:g} ms/frame | ratios | B/point still, air | "
+          "max strain still, drag, and lift |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
     for row in rows:
         print(f"| {row['size']}^2 | {' / '.join(f'{t:.3f}' for t in row['still_ms'])} | "
-              f"{' / '.join(f'{t:.3f}' for t in row['wind_ms'])} | {row['ratio']:.3f} | "
-              f"{row['still_bytes_per_point']:.0f}, {row['wind_bytes_per_point']:.0f} | "
-              f"{100 * row['still_max_strain']:.2f}%, {100 * row['wind_max_strain']:.2f}% |")
+              f"{' / '.join(f'{t:.3f}' for t in row['drag_ms'])} | {' / '.join(f'{t:.3f}' for t in row['lift_ms'])} | "
+              f"{row['drag_ratio']:.3f}, {row['lift_ratio']:.3f} | "
+              f"{row['still_bytes_per_point']:.0f}, {row['drag_bytes_per_point']:.0f} | "
+              f"{100 * row['still_max_strain']:.2f}%, {100 * row['drag_max_strain']:.2f}%, "
+              f"{100 * row['lift_max_strain']:.2f}% |")
     print(f"falling sheet: {fall['last_frame_speed_m_s']:.5f} m/s after 2 s against the terminal "
           f"{fall['terminal_m_s']:.5f} m/s ({100 * fall['relative_error']:+.3f}%)")
     if args.out:

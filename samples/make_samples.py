@@ -626,18 +626,18 @@ def make_panels():
 
 def make_laundry():
     # A bedsheet pegged to a washing line at its top corners and three pegs between, in a gusting
-    # wind that turns: cloth:wind time-sampled on the ClothSceneAPI prim, cloth:normalDrag and
-    # cloth:tangentDrag on the sheet. Still air for the first half second, so that it hangs first.
+    # wind that turns: cloth:wind time-sampled on the ClothSceneAPI prim, cloth:drag and cloth:lift
+    # on the sheet. Still air for the first half second, so that it hangs first.
     stage = new_stage("laundry.usda", 1.0, "Y", (1, 120),
                       "A 1.2 x 0.9 m bedsheet pegged to a washing line at five points, billowing in a gusting, "
-                      "turning wind (cloth:wind time-sampled, cloth:normalDrag on the sheet).")
+                      "turning wind (cloth:wind time-sampled, cloth:drag and cloth:lift on the sheet).")
     columns, rows = 25, 19
     top = (rows - 1) * columns
     pegs = [top + column for column in (0, 6, 12, 18, 24)]
     sheet = add_cloth(stage, "/World/Sheet", columns, rows, 1.2, 0.9, pinned=pegs, density=0.12,
-                      normalDrag=1.0, tangentDrag=0.02)
+                      drag=1.0, lift=0.3)
     sheet.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.35, 0.0))  # its top edge on the line, 1.8 m up
-    set_substeps(stage, 40)  # the gusts whip its free hem: 12.0% max strain at 20 substeps, 3.0% at 40
+    set_substeps(stage, 40)  # the gusts stretch it by its pegs: 6.1% max strain at 20 substeps, 2.9% at 40
     wind = UsdGeom.Scope(stage.GetPrimAtPath("/World/ClothSettings")).GetPrim().GetAttribute("cloth:wind")
     # (frame, speed [m/s], heading [degrees from +Z, towards +X]): gusts from the front, turning.
     for frame, speed, heading in ((1, 0.0, 0.0), (12, 0.0, 0.0), (30, 4.0, 0.0), (48, 1.5, 15.0),

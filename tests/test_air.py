@@ -1,11 +1,12 @@
-"""The air (cloth:wind, cloth:normalDrag, cloth:tangentDrag): closed-form motion of a flat sheet
-in still air and in wind, the implicit step that never reverses the flow, the wind read at every
-substep boundary, and no pass where no cloth feels the air."""
+"""The air (cloth:wind, cloth:drag, cloth:lift): closed-form motion of a flat sheet in still air
+and in wind, edge-on and at 45 degrees, the implicit drag that never reverses the flow, the wind
+read at every substep boundary, and no pass where no cloth feels the air."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import warp as wp
 from conftest import add_grid_cloth, new_stage
 from pxr import Gf, Usd, UsdPhysics
 
@@ -71,7 +72,7 @@ def test_each_point_gets_the_other_corners_of_its_faces():
 def test_a_sheet_falling_flat_follows_the_quadratic_drag_law(tmp_path, drag):
     # dv/dt = g - k v^2, k = rho C / (2 density): v = v_t tanh(g t / v_t), fall = v_t^2 / g ln cosh(g t / v_t),
     # v_t = sqrt(g / k). Z-up, so the sheet falls along its normal.
-    positions = trajectory(air_stage(tmp_path, up_axis="Z", normalDrag=drag))
+    positions = trajectory(air_stage(tmp_path, up_axis="Z", drag=drag))
     terminal = np.sqrt(2 * DENSITY * G / (air.AIR_DENSITY * drag))
     t = np.arange(1, 49) / FPS
     fall = terminal ** 2 / G * np.log(np.cosh(G * t / terminal))
@@ -87,7 +88,7 @@ def test_wind_carries_a_sheet_face_on_by_the_closed_form_first_order_in_the_subs
     # No gravity; wind w along the sheet's normal: the lag s = w - v obeys ds/dt = -k s^2, so
     # s = w / (1 + k w t) and the sheet travels w t - ln(1 + k w t) / k.
     w, drag = 5.0, 1.0
-    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), normalDrag=drag)
+    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), drag=drag)
     k = air.AIR_DENSITY * drag / (2 * DENSITY)
     t = np.arange(1, 49) / FPS
     travel = w * t - np.log1p(k * w * t) / k
@@ -101,54 +102,64 @@ def test_wind_carries_a_sheet_face_on_by_the_closed_form_first_order_in_the_subs
     assert errors[40] / errors[10] == pytest.approx(0.25, abs=0.03)  # first order: 4x the substeps, 1/4 the error
 
 
-def test_tangential_drag_acts_along_the_faces_alone(tmp_path):
-    # The wind in the sheet's plane: the normal drag has nothing to push across, the tangential one
-    # carries it as the normal drag does face-on (k = rho C_t / (2 density)).
-    w, drag = 5.0, 0.5
-    path = air_stage(tmp_path, gravity=False, wind=(w, 0.0, 0.0), normalDrag=3.0, tangentDrag=drag)
-    positions = trajectory(path, 40)
-    k = air.AIR_DENSITY * drag / (2 * DENSITY)
-    t = np.arange(1, 49) / FPS
-    travel = w * t - np.log1p(k * w * t) / k
-    start = positions[0, :, 0] - positions[0, :, 0].mean()
-    assert np.abs(positions[:, :, 2]).max() == 0.0  # nothing across the faces
-    assert np.abs(positions[:, :, 0].mean(axis=1) - start.mean() - travel).max() < 0.01 * travel[-1]
+def test_an_edge_on_wind_neither_drags_nor_lifts(tmp_path):
+    # The wind in the sheet's plane: no face is seen along it, and a face edge-on has no lift.
+    windy = air_stage(tmp_path, name="windy.usda", gravity=False, wind=(5.0, 0.0, 0.0), drag=3.0, lift=1.0)
+    still = air_stage(tmp_path, name="still.usda", gravity=False, drag=3.0, lift=1.0)
+    np.testing.assert_array_equal(trajectory(windy, frames=12), trajectory(still, frames=12))
+
+
+def test_a_sheet_at_45_degrees_to_the_wind_lifts_across_it(tmp_path):
+    # The air's pass of one substep from rest in a wind at 45 degrees to the sheet's normal, no
+    # gravity: the lift 1/2 rho C_L |w|^2 sin 45 cos 45 a unit of area pushes it across the wind, in
+    # the plane of the wind and the normal (+x for a normal tilted from the wind towards +x); the
+    # drag 1/2 rho C_D |w|^2 cos 45 (the face seen along the wind) along it.
+    w, lift, drag = 4.0, 0.8, 0.5
+    wind = w * np.array([-np.sqrt(0.5), 0.0, np.sqrt(0.5)])  # the sheet's normal is +z
+    path = air_stage(tmp_path, gravity=False, wind=tuple(wind), frames=(1, 2), drag=drag, lift=lift)
+    model = build_model(read_stage(str(path)))
+    solver = Solver(model, frame_dt=1.0 / FPS, substeps=1000, device="cpu", use_graph=False)
+    solver._drag_in_air(0)  # the air's pass alone, on the sheet at rest
+    velocity = solver.state.particle_velocity.numpy().astype(np.float64)
+    dt = 1.0 / (FPS * 1000)
+    across = np.array([np.sqrt(0.5), 0.0, np.sqrt(0.5)])  # the normal's part across the wind, unit
+    expected = dt / DENSITY * 0.5 * air.AIR_DENSITY * w ** 2 * (lift * 0.5 * across + drag * np.sqrt(0.5) * wind / w)
+    np.testing.assert_allclose(velocity, np.broadcast_to(expected, velocity.shape), rtol=2e-3, atol=1e-9)
 
 
 def test_the_drag_never_reverses_the_flow(tmp_path):
     # A gale on a light sheet at one substep a frame: dt w rho |u| A / 2 ~ 10^2, where an explicit step
     # would throw the sheet back upwind. The implicit one leaves it between rest and the wind.
     w = 100.0
-    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), normalDrag=2.0, density=0.01)
+    path = air_stage(tmp_path, gravity=False, wind=(0.0, 0.0, w), drag=2.0, density=0.01)
     positions = trajectory(path, substeps=1, frames=3)
     speeds = np.diff(np.concatenate([np.zeros((1,) + positions.shape[1:]), positions]), axis=0)[:, :, 2] * FPS
     assert (speeds > 0).all() and (speeds < w).all()
     assert (np.diff(speeds.mean(axis=1)) > 0).all()  # gaining on the wind, never past it
 
 
-def test_drag_against_oblique_flow_pushes_along_the_normal():
-    # kernels.air.through_air alone: a face in the XY plane, flow at 45 degrees in XZ; normal drag only.
-    wp = init_warp()
+@wp.kernel
+def _through_air_once(relative: wp.vec3, lift: wp.vec3, out: wp.array(dtype=wp.vec3)):
+    out[0] = air.through_air(relative, 0.0, lift, 0.0, 1.0e6, 2.0, 0.01)
 
-    @wp.kernel
-    def one_face(relative: wp.vec3, inv_mass: float, dt: float, out: wp.array(dtype=wp.vec3)):
-        drag = air.face_drag(wp.vec3(0.0, 0.0, 0.0), wp.vec3(1.0, 0.0, 0.0), wp.vec3(0.0, 1.0, 0.0), 1.0, 0.0)
-        out[0] = air.through_air(relative, drag, inv_mass, dt)
 
+def test_the_lift_only_turns_the_flow():
+    # kernels.air.through_air alone, a lift far past what one substep can take: the flow through
+    # the cloth keeps its speed, turned, where an explicit push would speed it up.
+    init_warp()
+    one_point = _through_air_once
     out = wp.zeros(1, dtype=wp.vec3, device="cpu")
-    relative = np.array([3.0, 0.0, 3.0])
-    inv_mass, dt = 2.0, 0.01
-    wp.launch(one_face, dim=1, inputs=[wp.vec3(*relative), inv_mass, dt], outputs=[out], device="cpu")
+    relative = np.array([3.0, 0.0, 4.0])
+    wp.launch(one_point, dim=1, inputs=[wp.vec3(*relative), wp.vec3(1.0, 0.0, 0.0)], outputs=[out], device="cpu")
     after = out.numpy()[0]
-    # Along the normal, u_n' = u_n / (1 + dt w rho |u| A / 6 ... ): |c| = 2 A = 1, so the factor is rho |u| dt w / 12 * 1.
-    factor = air.AIR_DENSITY / 12.0 * inv_mass * np.linalg.norm(relative) * dt
-    np.testing.assert_allclose(after, [3.0, 0.0, 3.0 / (1.0 + factor)], rtol=1e-6)
+    assert np.linalg.norm(after) == pytest.approx(5.0, rel=1e-6)
+    assert after[0] < -4.9  # turned almost onto -x, the lift's way
 
 
 def test_time_sampled_wind_is_read_at_every_substep_boundary(tmp_path):
     # cm stage: 1000 cm/s from frame 11 on, from still air at frame 1, linear between.
     path = air_stage(tmp_path, meters_per_unit=0.01, wind={1: (0, 0, 0), 11: (1000.0, 0, 0)}, frames=(1, 24),
-                     normalDrag=1.0)
+                     drag=1.0)
     scene = read_stage(str(path))
     substeps = scene.settings.pose_substeps
     assert not scene.warnings  # an animated cloth:wind is meant to animate
@@ -166,23 +177,23 @@ def test_time_sampled_wind_is_read_at_every_substep_boundary(tmp_path):
 
 
 def test_stage_units_give_the_same_motion(tmp_path):
-    metres = trajectory(air_stage(tmp_path, name="m.usda", gravity=False, wind=(0.0, 0.0, 3.0), normalDrag=1.0),
+    metres = trajectory(air_stage(tmp_path, name="m.usda", gravity=False, wind=(0.0, 0.0, 3.0), drag=1.0),
                         frames=12)
     centimetres = trajectory(air_stage(tmp_path, name="cm.usda", meters_per_unit=0.01, gravity=False,
-                                       wind=(0.0, 0.0, 300.0), normalDrag=1.0), frames=12)
+                                       wind=(0.0, 0.0, 300.0), drag=1.0), frames=12)
     np.testing.assert_allclose(centimetres, metres, atol=1e-6)
 
 
 def test_one_block_and_a_launch_a_colour_move_the_same(tmp_path):
     # Free cloth carries its coarse levels down from where each pass began, which the air moved
     # away from the prediction.
-    path = air_stage(tmp_path, up_axis="Z", wind=(2.0, 0.0, 1.0), normalDrag=1.0, tangentDrag=0.1)
+    path = air_stage(tmp_path, up_axis="Z", wind=(2.0, 0.0, 1.0), drag=1.0, lift=0.1)
     np.testing.assert_array_equal(trajectory(path, frames=6, one_block=True),
                                   trajectory(path, frames=6, one_block=False))
 
 
 def test_jacobi_falls_at_the_same_terminal_speed(tmp_path):
-    positions = trajectory(air_stage(tmp_path, up_axis="Z", normalDrag=1.0), method="jacobi")
+    positions = trajectory(air_stage(tmp_path, up_axis="Z", drag=1.0), method="jacobi")
     terminal = np.sqrt(2 * DENSITY * G / air.AIR_DENSITY)
     assert (positions[-2, :, 2] - positions[-1, :, 2]).mean() * FPS == pytest.approx(terminal, rel=1e-3)
 
@@ -191,9 +202,8 @@ def test_wind_without_drag_moves_nothing_and_costs_nothing(tmp_path):
     windy = air_stage(tmp_path, name="windy.usda", wind=(4.0, 0.0, 0.0))
     still = air_stage(tmp_path, name="still.usda")
     scene = read_stage(str(windy))
-    assert scene.warnings == ["/Physics: cloth:wind blows, but no cloth has cloth:normalDrag or cloth:tangentDrag, "
-                              "so it moves nothing; set cloth:normalDrag (about 1 for a sheet) on the cloth that "
-                              "should catch it"]
+    assert scene.warnings == ["/Physics: cloth:wind blows, but no cloth has cloth:drag or cloth:lift, so it moves "
+                              "nothing; set cloth:drag (about 1 for a sheet) on the cloth that should catch it"]
     model = build_model(scene)
     assert not model.has_air
     solver = Solver(model, frame_dt=1.0 / FPS, device="cpu")
@@ -202,8 +212,8 @@ def test_wind_without_drag_moves_nothing_and_costs_nothing(tmp_path):
 
 
 @pytest.mark.parametrize("attribute, value, message", [
-    ("cloth:normalDrag", -1.0, "must be >= 0, got -1"),
-    ("cloth:tangentDrag", float("nan"), "must be finite"),
+    ("cloth:drag", -1.0, "must be >= 0, got -1"),
+    ("cloth:lift", float("nan"), "must be finite"),
 ])
 def test_a_bad_drag_is_named(tmp_path, attribute, value, message):
     path = air_stage(tmp_path)
@@ -215,7 +225,7 @@ def test_a_bad_drag_is_named(tmp_path, attribute, value, message):
 
 
 def test_a_wind_that_is_not_finite_is_named_with_its_time(tmp_path, run_cli):
-    path = air_stage(tmp_path, wind={1: (0, 0, 0), 5: (float("inf"), 0, 0)}, normalDrag=1.0)
+    path = air_stage(tmp_path, wind={1: (0, 0, 0), 5: (float("inf"), 0, 0)}, drag=1.0)
     code, out, err = run_cli("simulate", str(path), "-o", str(tmp_path / "out.usd"))
     assert code != 0 and not (tmp_path / "out.usd").exists()
     assert len(err.strip().splitlines()) == 1
@@ -223,13 +233,13 @@ def test_a_wind_that_is_not_finite_is_named_with_its_time(tmp_path, run_cli):
 
 
 def test_inspect_names_the_wind_and_each_cloths_drag(tmp_path, run_cli):
-    still = air_stage(tmp_path, name="still.usda", normalDrag=1.0, tangentDrag=0.05)
+    still = air_stage(tmp_path, name="still.usda", drag=1.0, lift=0.05)
     code, out, _ = run_cli("inspect", still)
-    assert code == 0 and "; air drag 1 across its faces, 0.05 along them" in out and "; wind" not in out
-    steady = air_stage(tmp_path, name="steady.usda", meters_per_unit=0.01, wind=(300.0, 0.0, -400.0), normalDrag=1.0)
+    assert code == 0 and "; in the air: drag 1, lift 0.05" in out and "; wind" not in out
+    steady = air_stage(tmp_path, name="steady.usda", meters_per_unit=0.01, wind=(300.0, 0.0, -400.0), drag=1.0)
     code, out, _ = run_cli("inspect", steady)
     assert code == 0 and "m/s^2; wind (3, 0, -4) m/s\n" in out
-    gusts = air_stage(tmp_path, name="gusts.usda", wind={1: (0, 0, 0), 12: (0, 6, 8)}, normalDrag=1.0)
+    gusts = air_stage(tmp_path, name="gusts.usda", wind={1: (0, 0, 0), 12: (0, 6, 8)}, drag=1.0)
     code, out, _ = run_cli("inspect", gusts)
     assert code == 0 and "; wind time-sampled, 0 to 10 m/s\n" in out
 
@@ -237,7 +247,7 @@ def test_inspect_names_the_wind_and_each_cloths_drag(tmp_path, run_cli):
 def test_the_report_takes_the_float32_solver_as_its_reference_in_air(tmp_path):
     from usdcloth.reference import ReferenceSolver
 
-    model = build_model(read_stage(str(air_stage(tmp_path, normalDrag=1.0))))
+    model = build_model(read_stage(str(air_stage(tmp_path, drag=1.0))))
     assert not ReferenceSolver.mirrors(model)  # the float64 mirror has no air
     with pytest.raises(UsdClothError, match="no colliders, attachments, self-collision or air drag"):
         ReferenceSolver(model, frame_dt=1.0 / FPS, substeps=10)

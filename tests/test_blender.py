@@ -101,8 +101,8 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     fall = places["1"][:, 2] - places["3"][:, 2]  # the stage's up is z, as Blender's
     assert 0.008 < fall.min() and fall.max() < 0.012  # 9.1-9.3 mm when measured
     # The seventh run's keyframed Wind reaches the stage at every frame as Blender evaluates it,
-    # and its plane's Air drag and Air friction as cloth:normalDrag and cloth:tangentDrag.
-    assert data["seventh"] == ["FINISHED"] and data["seventh_drag"] == pytest.approx([1.0, 0.05])
+    # and its plane's Air drag and Air lift as cloth:drag and cloth:lift.
+    assert data["seventh"] == ["FINISHED"] and data["seventh_drag"] == pytest.approx([1.0, 0.25])
     assert sorted(data["exported_wind"]) == ["1.0", "2.0", "3.0"]
     for frame in (1, 2, 3):
         np.testing.assert_allclose(data["exported_wind"][f"{frame}.0"], data["blender_wind"][str(frame)], atol=1e-6)

@@ -1,5 +1,5 @@
 """Air on the host side: each point's faces for the drag kernel (``kernels.air``) and the
-wind at each substep of a frame on the device (cloth:wind, cloth:normalDrag, cloth:tangentDrag)."""
+wind at each substep of a frame on the device (cloth:wind, cloth:drag, cloth:lift)."""
 
 from __future__ import annotations
 

@@ -113,11 +113,11 @@ def _letting_go(cloth, start_frame: int) -> str:
     return f"; {count} of them let{'s' if count == 1 else ''} go at frame {start_frame + cloth.release_frame}"
 
 
-def _air_drag(cloth) -> str:
-    """A cloth's drag in the air (cloth:normalDrag, cloth:tangentDrag), for its line ('' for none)."""
-    if cloth.normal_drag == 0 and cloth.tangent_drag == 0:
+def _in_the_air(cloth) -> str:
+    """A cloth's drag and lift in the air (cloth:drag, cloth:lift), for its line ('' for none)."""
+    if cloth.drag == 0 and cloth.lift == 0:
         return ""
-    return f"; air drag {cloth.normal_drag:g} across its faces, {cloth.tangent_drag:g} along them"
+    return f"; in the air: drag {cloth.drag:g}, lift {cloth.lift:g}"
 
 
 def _wind(wind: np.ndarray) -> str:
@@ -172,7 +172,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
             + (f"; {len(cloth.attached_points)} attached to {cloth.attachment_target}" if cloth.attachment_target
                else "")
             + ("; self-collision" if cloth.self_collision else "")
-            + _air_drag(cloth)
+            + _in_the_air(cloth)
             + _start_motion(cloth)
             + _letting_go(cloth, info.frames[0])
             + _no_collision_with(cloth.filtered_paths)

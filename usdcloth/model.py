@@ -171,23 +171,23 @@ class Model:
     # The triangles of the cloths with cloth:selfCollision (t, 3), each point of them kept off
     # every one that is not its own (kernels.self_collide); none: no self-collision pass.
     self_collision_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int32))
-    # The air (kernels.air): each point's (cloth:normalDrag, cloth:tangentDrag) [-], (n, 2), zeros
-    # where the air leaves it alone; the triangles of the cloths it acts on (t, 3); and its
-    # velocity [m/s] (K, 3) at every substep boundary (pose_substeps a frame), or one row.
-    particle_drag: np.ndarray | None = None
+    # The air (kernels.air): each point's (cloth:drag, cloth:lift) [-], (n, 2), zeros where the
+    # air leaves it alone; the triangles of the cloths it acts on (t, 3); and its velocity [m/s]
+    # (K, 3) at every substep boundary (pose_substeps a frame), or one row.
+    particle_air: np.ndarray | None = None
     air_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int32))
     wind: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
             self.particle_anchor_distance = np.full(self.particle_count, np.inf)
-        if self.particle_drag is None:
-            self.particle_drag = np.zeros((self.particle_count, 2))
+        if self.particle_air is None:
+            self.particle_air = np.zeros((self.particle_count, 2))
 
     @property
     def has_air(self) -> bool:
-        """Whether the air acts on some point (a drag above 0 on a cloth with faces)."""
-        return len(self.air_triangles) > 0 and bool(np.any(self.particle_drag > 0))
+        """Whether the air acts on some point (a drag or lift above 0 on a cloth with faces)."""
+        return len(self.air_triangles) > 0 and bool(np.any(self.particle_air > 0))
 
     @property
     def has_moving_poses(self) -> bool:
@@ -634,7 +634,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
     hinge_points, hinge_rest_angles = [], []
     self_collision_triangles = []
     animated_pins, pin_animations = [], []
-    drag, air_triangles = [], []
+    air, air_triangles = [], []
     colliders = prepared_colliders(scene.colliders, scene.thickest_cloth)
     colliders, collision_ignored = _without_colliders_no_cloth_meets(scene.cloths, colliders)
     deforming_meshes = {c.path: k for k, c in enumerate(c for c in colliders if c.shape == ColliderShape.MESH)
@@ -736,8 +736,8 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
                 by_direction_paths.append(cloth.path)
         if cloth.self_collision:
             self_collision_triangles.append(cloth.triangles + offset)
-        drag.append(np.tile([cloth.normal_drag, cloth.tangent_drag], (count, 1)))
-        if cloth.normal_drag > 0 or cloth.tangent_drag > 0:
+        air.append(np.tile([cloth.drag, cloth.lift], (count, 1)))
+        if cloth.drag > 0 or cloth.lift > 0:
             air_triangles.append(cloth.triangles + offset)
         positions.append(cloth.points)
         velocities.append(cloth.velocities)
@@ -818,7 +818,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         self_collision_triangles=_seamed(np.concatenate(self_collision_triangles or [np.zeros((0, 3))]), stitches,
                                          len(inv_mass_all)).astype(
             np.int32).reshape(-1, 3),
-        particle_drag=np.concatenate(drag).astype(np.float64),
+        particle_air=np.concatenate(air).astype(np.float64),
         air_triangles=np.concatenate(air_triangles or [np.zeros((0, 3))]).astype(np.int32).reshape(-1, 3),
         wind=np.asarray(scene.wind, dtype=np.float64).reshape(-1, 3),
     )
@@ -1035,7 +1035,7 @@ def reorder_particles(model: Model, order: np.ndarray) -> Model:
         animated_pin_point=new_index[model.animated_pin_point].astype(np.int32),
         hinge_points=new_index[model.hinge_points].astype(np.int32).reshape(-1, 4),
         self_collision_triangles=new_index[model.self_collision_triangles].astype(np.int32).reshape(-1, 3),
-        particle_drag=model.particle_drag[order],
+        particle_air=model.particle_air[order],
         air_triangles=new_index[model.air_triangles].astype(np.int32).reshape(-1, 3),
         prolongation=None if model.prolongation is None else replace(
             model.prolongation, point=new_index[model.prolongation.point].astype(np.int32),

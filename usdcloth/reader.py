@@ -610,8 +610,8 @@ def _read_cloth(reader: _PrimReader, meters_per_unit: float, time_codes, pose_ti
         damping=reader.number("cloth:damping", minimum=0.0),
         thickness=DEFAULT_CLOTH_THICKNESS_M if thickness < 0 else thickness * meters_per_unit,
         friction=reader.number("cloth:friction", minimum=0.0),
-        normal_drag=reader.number("cloth:normalDrag", minimum=0.0),
-        tangent_drag=reader.number("cloth:tangentDrag", minimum=0.0),
+        drag=reader.number("cloth:drag", minimum=0.0),
+        lift=reader.number("cloth:lift", minimum=0.0),
         self_collision=bool(reader.value("cloth:selfCollision")) if self_collision is None else self_collision,
         weld_coincident=bool(reader.value("cloth:weldCoincidentPoints")),
         release_frame=release_frame,
@@ -1009,11 +1009,10 @@ def _read_wind(stage, file: str, scene_prims, pose_times: np.ndarray, meters_per
 
 
 def _warn_of_still_cloth_in_wind(scene: Scene, scene_prims, warnings: list[str]) -> None:
-    """Warn where the wind blows but no cloth feels it (no cloth:normalDrag or cloth:tangentDrag)."""
+    """Warn where the wind blows but no cloth feels it (no cloth:drag or cloth:lift)."""
     if scene.cloths and np.any(scene.wind != 0) and not scene.has_air:
-        warnings.append(f"{scene_prims[0].GetPath()}: cloth:wind blows, but no cloth has cloth:normalDrag or "
-                        "cloth:tangentDrag, so it moves nothing; set cloth:normalDrag (about 1 for a sheet) on the "
-                        "cloth that should catch it")
+        warnings.append(f"{scene_prims[0].GetPath()}: cloth:wind blows, but no cloth has cloth:drag or cloth:lift, "
+                        "so it moves nothing; set cloth:drag (about 1 for a sheet) on the cloth that should catch it")
 
 
 # More instances than this of a PointInstancer's colliders get a warning: each is a collider of

@@ -109,9 +109,9 @@ class ClothMesh:
     thickness: float  # [m]
     friction: float  # [-]
     self_collision: bool = False
-    # cloth:normalDrag and cloth:tangentDrag [-]: the air's drag across and along its faces (kernels.air).
-    normal_drag: float = 0.0
-    tangent_drag: float = 0.0
+    # cloth:drag and cloth:lift [-]: its faces' drag and lift in the air (kernels.air).
+    drag: float = 0.0
+    lift: float = 0.0
     # cloth:weldCoincidentPoints: its points at one position that share no face (and those of other
     # such cloths) are stitched together (stitches.py).
     weld_coincident: bool = False
@@ -290,8 +290,8 @@ class Scene:
 
     @property
     def has_air(self) -> bool:
-        """Whether some cloth feels the air (cloth:normalDrag or cloth:tangentDrag above 0)."""
-        return any(cloth.normal_drag > 0 or cloth.tangent_drag > 0 for cloth in self.cloths)
+        """Whether some cloth feels the air (cloth:drag or cloth:lift above 0)."""
+        return any(cloth.drag > 0 or cloth.lift > 0 for cloth in self.cloths)
 
     @property
     def frame_dt(self) -> float:

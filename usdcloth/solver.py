@@ -203,7 +203,7 @@ class Solver:
             face_start, face_others = point_face_rings(model.air_triangles, n)
             self.point_face_start = array(face_start, int)
             self.point_faces = array(face_others, wp.vec2i)
-            self.particle_drag = array(model.particle_drag.astype(np.float32), wp.vec2)
+            self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
             self.wind = WindTable(wp, model.wind, self.substeps, device)
         if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
@@ -477,14 +477,15 @@ class Solver:
                          [s.particle_position, s.particle_velocity])
 
     def _drag_in_air(self, substep: int):
-        """The air's drag on the velocities before the prediction (``kernels.air``), where a cloth feels it."""
+        """The air's drag and lift on the velocities before the prediction (``kernels.air``), where a
+        cloth feels them."""
         if not self.has_air:
             return
         from .kernels import air
 
         s = self.state
         self._launch(air.drag_in_air, self.model.particle_count,
-                     [self.point_face_start, self.point_faces, self.particle_drag, self.device_model.particle_inv_mass,
+                     [self.point_face_start, self.point_faces, self.particle_air, self.device_model.particle_inv_mass,
                       s.particle_position, self.wind.values, substep, self.gravity, self.dt], [s.particle_velocity])
 
     def _project(self):

@@ -173,9 +173,9 @@ sixth_cache = Usd.Stage.Open(os.path.join(cache_folder, sixth_input.replace("_in
 sixth_points = UsdGeom.Mesh(sixth_cache.GetPrimAtPath(sixth_cloth.GetPath())).GetPointsAttr()
 sixth_pin_places = {frame: np.asarray(sixth_points.Get(frame))[sixth_pins].tolist() for frame in (1, 2, 3)}
 # A seventh run in a wind keyframed from still air at frame 1 to 3 m/s up at frame 3, the plane
-# with Air drag and Air friction: cloth:wind time-sampled at every frame as Blender evaluates it.
+# with Air drag and Air lift: cloth:wind time-sampled at every frame as Blender evaluates it.
 plane.usdcloth.release_frame = 0
-plane.usdcloth.air_drag, plane.usdcloth.air_friction = 1.0, 0.05
+plane.usdcloth.air_drag, plane.usdcloth.air_lift = 1.0, 0.25
 scene.usdcloth.wind = (0.0, 0.0, 0.0)
 scene.keyframe_insert("usdcloth.wind", frame=1)
 scene.usdcloth.wind = (0.0, 0.0, 3.0)
@@ -188,7 +188,7 @@ seventh = bpy.ops.usdcloth.simulate()
 seventh_input = next(name for name in os.listdir(cache_folder) if name.endswith("_input.usdc"))
 seventh_stage = Usd.Stage.Open(os.path.join(cache_folder, seventh_input))
 seventh_cloth = next(prim for prim in seventh_stage.Traverse() if prim.HasAttribute("cloth:density"))
-seventh_drag = [seventh_cloth.GetAttribute(name).Get() for name in ("cloth:normalDrag", "cloth:tangentDrag")]
+seventh_drag = [seventh_cloth.GetAttribute(name).Get() for name in ("cloth:drag", "cloth:lift")]
 seventh_wind = seventh_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:wind")
 exported_wind = {frame: list(seventh_wind.Get(frame)) for frame in seventh_wind.GetTimeSamples()}
 with open(report_path, "w") as handle:

@@ -1,6 +1,7 @@
 # Forty-fifth GPU run (forty-third session): the air (cloth:wind, cloth:normalDrag, cloth:tangentDrag)
 # against 9666c13 (ab_session_pkg, carried), on one GPU machine after the wheels' calls
 # (../shared/device/README.md); from the repository root:
+# Ran at c7e4999, the air's first version (a push along each face's normal; its benchmarks/air_cost.py).
 # bash benchmarks/results/2026-12-25-h200-air/commands.sh
 # Smoke run on the CPU: DEVICE=cpu SAMPLES_LIST="cape" SIZES=32 with a python3 on PATH.
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache} PYTHONUNBUFFERED=1

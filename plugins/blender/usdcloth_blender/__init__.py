@@ -69,11 +69,11 @@ class UsdClothObjectSettings(bpy.types.PropertyGroup):
                                          "split seam), and this cloth's panels to other cloths with it on "
                                          "(cloth:weldCoincidentPoints)")
     air_drag: FloatProperty(name="Air drag", default=0.0, min=0.0,
-                            description="Drag of the air (and the scene's Wind) across the faces: about 1 for a "
-                                        "sheet; 0: the air leaves the cloth alone (cloth:normalDrag)")
-    air_friction: FloatProperty(name="Air friction", default=0.0, min=0.0,
-                                description="Drag of the air along the faces: a few hundredths for woven cloth "
-                                            "(cloth:tangentDrag)")
+                            description="Drag of the faces in the air (and the scene's Wind): about 1 for a sheet; "
+                                        "0: the air leaves the cloth alone (cloth:drag)")
+    air_lift: FloatProperty(name="Air lift", default=0.0, min=0.0,
+                            description="Lift of the faces across the flow, largest at 45 degrees to it: a few "
+                                        "tenths at most (cloth:lift)")
     release_frame: IntProperty(name="Let go at frame", default=0, min=0,
                                description="From this frame on the pinned points are simulated, flying on with "
                                            "the motion their animation gave them (cloth:releaseTime); 0: never")
@@ -87,7 +87,7 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
     substeps: IntProperty(name="Substeps", default=10, min=1)
     wind: FloatVectorProperty(name="Wind", size=3, default=(0.0, 0.0, 0.0), subtype="VELOCITY", unit="VELOCITY",
                               description="Velocity of the air in world axes, the same everywhere; keyframe it for "
-                                          "gusts. It moves cloth with Air drag or Air friction (cloth:wind)")
+                                          "gusts. It moves cloth with Air drag or Air lift (cloth:wind)")
     max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
                               description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
                                           "2x, 4x, then 8x the substeps; 0 is off (cloth:maxStrain)")
@@ -162,8 +162,8 @@ class UsdClothExportHook(bpy.types.USDHook):
                 author("cloth:friction", Sdf.ValueTypeNames.Float, settings.friction)
                 author("cloth:selfCollision", Sdf.ValueTypeNames.Bool, settings.self_collision)
                 author("cloth:weldCoincidentPoints", Sdf.ValueTypeNames.Bool, settings.weld_seams)
-                author("cloth:normalDrag", Sdf.ValueTypeNames.Float, settings.air_drag)
-                author("cloth:tangentDrag", Sdf.ValueTypeNames.Float, settings.air_friction)
+                author("cloth:drag", Sdf.ValueTypeNames.Float, settings.air_drag)
+                author("cloth:lift", Sdf.ValueTypeNames.Float, settings.air_lift)
                 group = obj.vertex_groups.get(settings.pin_group) if settings.pin_group else None
                 if group is not None:
                     # The points as exported: the mesh the modifiers before the simulation make (a
@@ -460,7 +460,7 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         layout.prop(settings, "role")
         if settings.role == "CLOTH":
             for name in ("density", "stretch_stiffness", "bend_stiffness", "damping", "thickness", "friction",
-                         "self_collision", "weld_seams", "air_drag", "air_friction"):
+                         "self_collision", "weld_seams", "air_drag", "air_lift"):
                 layout.prop(settings, name)
             layout.prop_search(settings, "pin_group", context.object, "vertex_groups")
             layout.prop(settings, "release_frame")
