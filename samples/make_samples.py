@@ -637,7 +637,7 @@ def make_laundry():
     sheet = add_cloth(stage, "/World/Sheet", columns, rows, 1.2, 0.9, pinned=pegs, density=0.12,
                       drag=1.0, lift=0.3)
     sheet.AddTranslateOp().Set(Gf.Vec3d(0.0, 1.35, 0.0))  # its top edge on the line, 1.8 m up
-    set_substeps(stage, 40)  # the gusts stretch it by its pegs: 6.1% max strain at 20 substeps, 2.9% at 40
+    set_substeps(stage, 40)  # the gusts stretch it by its pegs: 6.0% max strain at 20 substeps, 2.8% at 40
     wind = UsdGeom.Scope(stage.GetPrimAtPath("/World/ClothSettings")).GetPrim().GetAttribute("cloth:wind")
     # (frame, speed [m/s], heading [degrees from +Z, towards +X]): gusts from the front, turning.
     for frame, speed, heading in ((1, 0.0, 0.0), (12, 0.0, 0.0), (30, 4.0, 0.0), (48, 1.5, 15.0),

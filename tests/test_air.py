@@ -10,7 +10,7 @@ import warp as wp
 from conftest import add_grid_cloth, new_stage
 from pxr import Gf, Usd, UsdPhysics
 
-from usdcloth.air import WindTable, point_face_rings
+from usdcloth.air import PATCH_SIZE, WindTable, air_patches, point_face_rings
 from usdcloth.errors import UsdClothError
 from usdcloth.kernels import air
 from usdcloth.model import build_model
@@ -66,6 +66,30 @@ def test_each_point_gets_the_other_corners_of_its_faces():
         for (a, b), face in zip(ring.tolist(), faces.tolist()):
             k = face.index(point)
             assert (a, b) == (face[(k + 1) % 3], face[(k + 2) % 3])  # the face's winding after the point
+
+
+def test_patches_keep_to_one_cube_one_cloth_and_one_side_of_a_fold():
+    # A 0.2 m strip folded back on itself 1 cm apart (its two sides face apart), and a second cloth
+    # lying on its lower side: patches of the fold's two sides and of the two cloths never mix.
+    from usdcloth.shapes import quad_grid
+
+    from usdcloth.polygons import triangulate
+
+    points, counts, indices = quad_grid(9, 3, 0.2, 0.02)
+    flat = triangulate(counts, indices)
+    lower = points.copy()
+    upper = points * [1.0, 1.0, 0.0] + [0.0, 0.0, 0.01]
+    joined = np.concatenate([lower, upper, lower + [0.0, 0.0, -0.001]])
+    triangles = np.concatenate([flat, flat[:, ::-1] + len(points), flat + 2 * len(points)])  # the upper side turned over
+    cloth_of = np.repeat([0, 0, 1], len(points))
+    patch = air_patches(joined, triangles, cloth_of)
+    cells = np.floor((joined - joined.min(axis=0)) / PATCH_SIZE).astype(int)
+    facing = np.repeat([0, 1, 0], len(points))  # which way each point's faces face
+    for k in np.unique(patch):
+        members = patch == k
+        assert len(np.unique(cells[members], axis=0)) == 1
+        assert len(np.unique(cloth_of[members])) == 1 and len(np.unique(facing[members])) == 1
+    assert len(np.unique(patch)) == 3 * len(np.unique(cells[:len(points)], axis=0))  # 0.2 m: 4 cubes a layer
 
 
 @pytest.mark.parametrize("drag", [1.0, 4.0])

@@ -42,3 +42,29 @@ class WindTable:
         rows = np.minimum(np.arange(self.substeps) + frame_index * self.substeps, len(self.wind) - 1)
         self._host.numpy()[:] = self.wind[rows]
         self.wp.copy(self.values, self._host)
+
+
+# [m] Side of the patches whose orientation sizes the air's drag (``air_patches``): the drag
+# follows the cloth's tilt against the flow over patches this size, not each face's, whose
+# finest wrinkles the passes do not hold (ACCURACY.md, "The air").
+PATCH_SIZE = 0.05
+
+
+def air_patches(points: np.ndarray, triangles: np.ndarray, cloth_of: np.ndarray,
+                size: float = PATCH_SIZE) -> np.ndarray:
+    """Each point's patch (n,) int32, numbered from 0: the points of one cloth (``cloth_of``, (n,))
+    in one cube of side ``size`` [m] of rest space (``points`` (n, 3) [m]) whose rest normals (area
+    weighted over ``triangles`` (t, 3)) lean mostly the same way along the same axis: a fold's
+    two sides, facing apart, are two patches even within one cube."""
+    points = np.asarray(points, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
+    twice = np.cross(points[triangles[:, 1]] - points[triangles[:, 0]], points[triangles[:, 2]] - points[triangles[:, 0]])
+    normals = np.zeros_like(points)
+    for corner in range(3):
+        np.add.at(normals, triangles[:, corner], twice)
+    axis = np.argmax(np.abs(normals), axis=1)
+    side = 2 * axis + (normals[np.arange(len(points)), axis] < 0)
+    origin = points.min(axis=0) if len(points) else np.zeros(3)
+    cells = np.floor((points - origin) / size).astype(np.int64)
+    keys = np.column_stack([np.asarray(cloth_of, dtype=np.int64), side, cells])
+    return np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int32)

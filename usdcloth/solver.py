@@ -198,11 +198,17 @@ class Solver:
             self.animated_pin_point = array(model.animated_pin_point, int)
             self.animated_pins = PinTable(wp, model.pin_animations, self.substeps, device)
         if self.has_air:
-            from .air import WindTable, point_face_rings
+            from .air import WindTable, air_patches, point_face_rings
 
             face_start, face_others = point_face_rings(model.air_triangles, n)
             self.point_face_start = array(face_start, int)
             self.point_faces = array(face_others, wp.vec2i)
+            patch = air_patches(model.particle_position, model.air_triangles, model.point_cloths())
+            self.particle_patch = array(patch, int)
+            self.patch_points = array(np.argsort(patch, kind="stable").astype(np.int32), int)
+            self.patch_start = array(np.concatenate([[0], np.cumsum(np.bincount(patch))]).astype(np.int32), int)
+            self.patch_normal = wp.zeros(int(patch.max(initial=-1)) + 1, dtype=wp.vec3, device=device)
+            self.particle_area = wp.zeros(n, dtype=wp.vec3, device=device)
             self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
             self.wind = WindTable(wp, model.wind, self.substeps, device)
         if self.one_block or self.small_run_groups or self.tiles is not None:
@@ -483,9 +489,14 @@ class Solver:
             return
         from .kernels import air
 
-        s = self.state
-        self._launch(air.drag_in_air, self.model.particle_count,
-                     [self.point_face_start, self.point_faces, self.particle_air, self.device_model.particle_inv_mass,
+        s, n = self.state, self.model.particle_count
+        self._launch(air.area_vectors, n, [self.point_face_start, self.point_faces, s.particle_position],
+                     [self.particle_area])
+        self._launch(air.patch_normals, self.patch_normal.shape[0], [self.patch_start, self.patch_points,
+                                                                      self.particle_area], [self.patch_normal])
+        self._launch(air.drag_in_air, n,
+                     [self.point_face_start, self.point_faces, self.particle_patch, self.patch_normal,
+                      self.particle_area, self.particle_air, self.device_model.particle_inv_mass,
                       s.particle_position, self.wind.values, substep, self.gravity, self.dt], [s.particle_velocity])
 
     def _project(self):

@@ -1,26 +1,29 @@
-"""Air on cloth: the drag and lift of its faces in the wind (cloth:drag, cloth:lift, cloth:wind).
+"""Air on cloth: its drag and its faces' lift in the wind (cloth:drag, cloth:lift, cloth:wind).
 
-A face of area A and unit normal n whose corner moves at u relative to the air (û = u / |u|)
-pushes that corner with a third of
+A point moving at u relative to the air (û = u / |u|) feels the drag
 
-    drag   F_D = -1/2 rho_air C_D A |u . n| u                    (against the flow, as large as
-                                                                    the face seen along it)
-    lift   F_L = -1/2 rho_air C_L A (u . n) |u| (n - (n . û) û)   (across the flow, largest at
-                                                                    45 degrees, none face-on or
-                                                                    edge-on)
+    F_D = -1/2 rho_air C_D A |N . û| |u| u         (against the flow, as large as the point's
+                                                    patch of cloth seen along it)
 
-with C_D and C_L the cloth's. The drag's direction is the flow's, whatever the face's normal:
-pushed along each face's own normal (a flat plate's pressure), a 1024^2 sheet in a face-on 3 m/s
-wind tore at 10 substeps (630% strain) and a 256^2 one reached 118%, where along the flow they
-reached 211% and 9.7%. What is left of it is the drag's size following the faces' tilt against
-the flow, which fine cloth does not hold at few substeps (sized by the points' area whatever
-the flow's direction, the 1024^2 sheet held at 1.0%, but a sheet streaming edge-on out of the
-wind would then carry all of the wind's push: ACCURACY.md, "The air"). Summed over the point's
-faces, F_D = -(rho_air C_D / 12) |u| P u with P = sum_f |c_f . û| (c_f the face's twice-area
-vector), which the substep takes implicitly with |u| P held: u' = u / (1 + dt w rho_air C_D |u| P / 12)
-(w the point's inverse mass), so the drag slows the flow through the cloth and never reverses it.
-The lift is explicit and then scaled back where it would speed the point up relative to the air,
-so it only turns the flow; it follows the faces' normals, and so is kept to a few tenths.
+A its area (a third of its faces', along their mean normal: |sum_f c_f| / 6 with c_f a face's
+twice-area vector) and N the unit normal of its patch (``air.air_patches``: the points of a cube
+of ``air.PATCH_SIZE`` of rest space with their normals leaning one way, their area vectors
+summed); and each of its faces (area A_f, unit normal n) adds a third of the lift
+
+    F_L = -1/2 rho_air C_L A_f (u . n) |u| (n - (n . û) û)   (across the flow, largest for a face
+                                                              at 45 degrees to it, none face-on
+                                                              or edge-on)
+
+with C_D and C_L the cloth's. Face-on, the drag is a flat plate's, -1/2 rho_air C_D A |u| u; a
+sheet streaming out of the wind turns edge-on and sheds it. The drag's direction is the flow's,
+and its size follows the cloth's tilt over patches, not each face's: pushed along each face's
+normal (a plate's pressure) a 1024^2 sheet in a face-on 3 m/s wind tore at 10 substeps (630%
+strain), sized by each face seen along the flow it still did (211%), the fine wrinkles' tilt
+feeding the push (ACCURACY.md, "The air"). The drag is taken implicitly with |u| held:
+u' = u / (1 + dt w rho_air C_D |u| P / 12), P = |sum c| |N . û| (w the point's inverse mass), so it
+slows the flow through the cloth and never reverses it. The lift is explicit and then scaled
+back where it would speed the point up relative to the air, so it only turns the flow; it
+follows the faces' normals, and so is kept to a few tenths.
 """
 
 import warp as wp
@@ -46,7 +49,7 @@ def through_air(relative: wp.vec3, projected: float, lift: wp.vec3, drag_coeffic
                 lift_coefficient: float, inv_mass: float, dt: float):
     """The velocity relative to the air after a substep in it: u = ``relative`` [m/s] turned by the
     lift, u_L = u - dt w rho_air C_L |u|^2 L / 12 scaled back to |u| where longer, then slowed
-    by the drag, u' = u_L / (1 + dt w rho_air C_D |u| P / 12). P = ``projected`` = sum_f |c_f . û|
+    by the drag, u' = u_L / (1 + dt w rho_air C_D |u| P / 12). P = ``projected`` = |sum_f c_f| |N . û|
     and L = ``lift`` = sum_f ``face_lift`` over the point's faces [m^2] (twice their areas, hence
     1/12 = 1/2 x 1/2 (area) x 1/3 (a corner's share)); C_D = ``drag_coefficient``, C_L =
     ``lift_coefficient``, w = ``inv_mass`` [1/kg], dt [s]."""
@@ -60,9 +63,48 @@ def through_air(relative: wp.vec3, projected: float, lift: wp.vec3, drag_coeffic
 
 
 @wp.kernel
+def area_vectors(
+    point_face_start: wp.array(dtype=int),
+    point_faces: wp.array(dtype=wp.vec2i),
+    particle_position: wp.array(dtype=wp.vec3),
+    particle_area: wp.array(dtype=wp.vec3),
+):
+    """Each point's area vector [m^2]: sum_f c_f over its faces (``point_faces``, their other two
+    corners, from ``point_face_start[i]`` to ``point_face_start[i + 1]``), c_f = (b - x) x (c - x)."""
+    tid = wp.tid()
+    corner = particle_position[tid]
+    summed = wp.vec3(0.0)
+    for k in range(point_face_start[tid], point_face_start[tid + 1]):
+        others = point_faces[k]
+        summed += wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner)
+    particle_area[tid] = summed
+
+
+@wp.kernel
+def patch_normals(
+    patch_start: wp.array(dtype=int),
+    patch_points: wp.array(dtype=int),
+    particle_area: wp.array(dtype=wp.vec3),
+    patch_normal: wp.array(dtype=wp.vec3),
+):
+    """Each patch's unit normal: its points' area vectors (``area_vectors``) summed, normalised
+    (zero for a patch of no area); its points are ``patch_points[patch_start[p]:patch_start[p + 1]]``."""
+    tid = wp.tid()
+    summed = wp.vec3(0.0)
+    for k in range(patch_start[tid], patch_start[tid + 1]):
+        summed += particle_area[patch_points[k]]
+    if wp.length_sq(summed) > 0.0:
+        summed = wp.normalize(summed)
+    patch_normal[tid] = summed
+
+
+@wp.kernel
 def drag_in_air(
     point_face_start: wp.array(dtype=int),
     point_faces: wp.array(dtype=wp.vec2i),
+    particle_patch: wp.array(dtype=int),
+    patch_normal: wp.array(dtype=wp.vec3),
+    particle_area: wp.array(dtype=wp.vec3),
     particle_air: wp.array(dtype=wp.vec2),
     particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
@@ -74,7 +116,9 @@ def drag_in_air(
 ):
     """Before the prediction, each free point with faces in ``point_faces`` (its faces' other two
     corners, from ``point_face_start[i]`` to ``point_face_start[i + 1]``, at the substep's start
-    positions) changes its half-step velocity v [m/s] by u' - u: ``through_air`` of
+    positions; its area vector in ``particle_area`` and its patch's normal N in
+    ``patch_normal[particle_patch[i]]``, from ``area_vectors`` and ``patch_normals``) changes its
+    half-step velocity v [m/s] by u' - u: ``through_air`` of
     u = v + g dt / 2 - wind[substep], the velocity mid-way through the gravity kick the prediction
     gives (which keeps a falling sheet's terminal speed to O(dt^2)), with ``particle_air``'s
     (C_D, C_L). A change of velocity, not of position: it survives float32 round-off of
@@ -90,13 +134,12 @@ def drag_in_air(
         return
     direction = wp.normalize(relative)
     corner = particle_position[tid]
-    projected = float(0.0)
     lift = wp.vec3(0.0)
     for k in range(start, end):
         others = point_faces[k]
-        area = wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner)
-        projected += wp.abs(wp.dot(area, direction))
-        lift += face_lift(area, direction)
+        lift += face_lift(wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner),
+                          direction)
+    projected = wp.length(particle_area[tid]) * wp.abs(wp.dot(patch_normal[particle_patch[tid]], direction))
     coefficients = particle_air[tid]
     particle_velocity[tid] = particle_velocity[tid] + through_air(
         relative, projected, lift, coefficients[0], coefficients[1], inv_mass, dt) - relative
