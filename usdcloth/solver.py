@@ -198,19 +198,7 @@ class Solver:
             self.animated_pin_point = array(model.animated_pin_point, int)
             self.animated_pins = PinTable(wp, model.pin_animations, self.substeps, device)
         if self.has_air:
-            from .air import WindTable, air_patches, point_face_rings
-
-            face_start, face_others = point_face_rings(model.air_triangles, n)
-            self.point_face_start = array(face_start, int)
-            self.point_faces = array(face_others, wp.vec2i)
-            patch = air_patches(model.particle_position, model.air_triangles, model.point_cloths())
-            self.particle_patch = array(patch, int)
-            self.patch_points = array(np.argsort(patch, kind="stable").astype(np.int32), int)
-            self.patch_start = array(np.concatenate([[0], np.cumsum(np.bincount(patch))]).astype(np.int32), int)
-            self.patch_normal = wp.zeros(int(patch.max(initial=-1)) + 1, dtype=wp.vec3, device=device)
-            self.particle_area = wp.zeros(n, dtype=wp.vec3, device=device)
-            self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
-            self.wind = WindTable(wp, model.wind, self.substeps, device)
+            self._allocate_air(array)
         if self.one_block or self.small_run_groups or self.tiles is not None:
             self._allocate_run_table(array)
         if self.tiles is not None:
@@ -238,6 +226,25 @@ class Solver:
         gravity = self.model.gravity.astype(velocities.dtype)
         held = np.where(self._followed[:, None], velocities, 0.0)
         return np.where(free, velocities - 0.5 * self.dt * gravity, held).astype(np.float32)
+
+    def _allocate_air(self, array):
+        """The air's tables (``kernels.air``): each point's faces as their other two corners, its
+        patch and the patches' points (``air.air_patches``), the scratch of area vectors [m^2] and
+        patch normals each substep writes, the points' (cloth:drag, cloth:lift) and the wind table."""
+        from .air import WindTable, air_patches, point_face_rings
+
+        wp, model, n = self.wp, self.model, self.model.particle_count
+        face_start, face_others = point_face_rings(model.air_triangles, n)
+        self.point_face_start = array(face_start, int)
+        self.point_faces = array(face_others, wp.vec2i)
+        patch = air_patches(model.particle_position, model.air_triangles, model.point_cloths())
+        self.particle_patch = array(patch, int)
+        self.patch_points = array(np.argsort(patch, kind="stable").astype(np.int32), int)
+        self.patch_start = array(np.concatenate([[0], np.cumsum(np.bincount(patch))]).astype(np.int32), int)
+        self.patch_normal = wp.zeros(int(patch.max(initial=-1)) + 1, dtype=wp.vec3, device=self.device)
+        self.particle_area = wp.zeros(n, dtype=wp.vec3, device=self.device)
+        self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
+        self.wind = WindTable(wp, model.wind, self.substeps, self.device)
 
     def _allocate_run_table(self, array):
         """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
