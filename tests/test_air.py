@@ -260,6 +260,7 @@ def test_inspect_names_the_wind_and_each_cloths_drag(tmp_path, run_cli):
     still = air_stage(tmp_path, name="still.usda", drag=1.0, lift=0.05)
     code, out, _ = run_cli("inspect", still)
     assert code == 0 and "; in the air: drag 1, lift 0.05" in out and "; wind" not in out
+    assert "; the air's 3 launches a substep before the prediction" in out
     steady = air_stage(tmp_path, name="steady.usda", meters_per_unit=0.01, wind=(300.0, 0.0, -400.0), drag=1.0)
     code, out, _ = run_cli("inspect", steady)
     assert code == 0 and "m/s^2; wind (3, 0, -4) m/s\n" in out

@@ -194,7 +194,9 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             lines.extend(_seams_between(model))
             if model.constraint_count:
-                lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}")
+                air = ("; the air's 3 launches a substep before the prediction (area vectors, patch normals, drag "
+                       "and lift)" if model.has_air else "")
+                lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}{air}")
             kept = {path for c in model.colliders for path in (c.merged_paths or (c.path,))}
             unmet = [c.path for c in scene.colliders if c.path not in kept]
             if unmet:  # every cloth's filtered pairs keep it from them: no collision pass for them
