@@ -1,13 +1,15 @@
 """Which part of the air's drag the passes fail to hold on fine cloth: the hanging grid
 (``usdcloth bench``'s) in a 3 m/s wind face-on to where it hangs, 10 x 1, max and 99th-percentile
-edge strain over the run, with the drag's size taken four ways (each along the flow, C_D 1):
+edge strain over the run, with the drag's size taken five ways (each along the flow, C_D 1):
 
 - ``projected``: a point's faces seen along the flow, sum |c . u^| (as Warp's warp.sim sizes a
   triangle's drag);
 - ``mean-normal``: the point's area seen along the flow through its faces' mean normal, |(sum c) . u^|;
 - ``area``: the point's area whatever the flow's direction, |sum c| (no dependence on the normals'
   tilt against the flow);
-- ``rest``: the point's rest area, |sum c| at the start (no dependence on the cloth's shape at all).
+- ``rest``: the point's rest area, |sum c| at the start (no dependence on the cloth's shape at all);
+- ``patches``: the solver's own (``kernels.air``): the point's area seen along the flow through its
+  patch's normal, |sum c| |N . u^|.
 
     python benchmarks/air_variants.py --sizes 256,1024 --device cuda
 """
@@ -24,67 +26,21 @@ import usdcloth.kernels.air as air
 from air_cost import windy
 from air_hold import strains
 from usdcloth.bench import build_scene
-from usdcloth.model import build_model
+from usdcloth.model import build_model, cross_rows
 from usdcloth.solver import Solver
 
 
-@wp.kernel
-def drag_by_area(point_face_start: wp.array(dtype=int), point_faces: wp.array(dtype=wp.vec2i),
-                 particle_air: wp.array(dtype=wp.vec2), particle_inv_mass: wp.array(dtype=float),
-                 particle_position: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3), substep: int,
-                 gravity: wp.vec3, dt: float, particle_velocity: wp.array(dtype=wp.vec3)):
-    """``kernels.air.drag_in_air`` with the drag's size from |sum c| instead of sum |c . u^| (no lift)."""
-    tid = wp.tid()
-    inv_mass = particle_inv_mass[tid]
-    start = point_face_start[tid]
-    end = point_face_start[tid + 1]
-    if inv_mass == 0.0 or start == end:
-        return
-    relative = particle_velocity[tid] + 0.5 * dt * gravity - wind[substep]
-    if wp.length_sq(relative) == 0.0:
-        return
-    corner = particle_position[tid]
-    summed = wp.vec3(0.0)
-    for k in range(start, end):
-        others = point_faces[k]
-        summed += wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner)
-    particle_velocity[tid] = particle_velocity[tid] + air.through_air(
-        relative, wp.length(summed), wp.vec3(0.0), particle_air[tid][0], 0.0, inv_mass, dt) - relative
+PROJECTED, MEAN_NORMAL, AREA, REST = 0, 1, 2, 3
 
 
-@wp.kernel
-def drag_by_mean_normal(point_face_start: wp.array(dtype=int), point_faces: wp.array(dtype=wp.vec2i),
-                        particle_air: wp.array(dtype=wp.vec2), particle_inv_mass: wp.array(dtype=float),
-                        particle_position: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3), substep: int,
-                        gravity: wp.vec3, dt: float, particle_velocity: wp.array(dtype=wp.vec3)):
-    """``kernels.air.drag_in_air`` with the drag's size from |(sum c) . u^|, the point's area seen along the
-    flow through the mean normal of its faces (no lift)."""
-    tid = wp.tid()
-    inv_mass = particle_inv_mass[tid]
-    start = point_face_start[tid]
-    end = point_face_start[tid + 1]
-    if inv_mass == 0.0 or start == end:
-        return
-    relative = particle_velocity[tid] + 0.5 * dt * gravity - wind[substep]
-    if wp.length_sq(relative) == 0.0:
-        return
-    corner = particle_position[tid]
-    summed = wp.vec3(0.0)
-    for k in range(start, end):
-        others = point_faces[k]
-        summed += wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner)
-    particle_velocity[tid] = particle_velocity[tid] + air.through_air(
-        relative, wp.abs(wp.dot(summed, wp.normalize(relative))), wp.vec3(0.0), particle_air[tid][0], 0.0,
-        inv_mass, dt) - relative
-
-
-@wp.kernel
-def drag_by_projected_area(point_face_start: wp.array(dtype=int), point_faces: wp.array(dtype=wp.vec2i),
-                           particle_air: wp.array(dtype=wp.vec2), particle_inv_mass: wp.array(dtype=float),
-                           particle_position: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3),
-                           substep: int, gravity: wp.vec3, dt: float, particle_velocity: wp.array(dtype=wp.vec3)):
-    """The drag's size from sum |c . u^|, each face seen along the flow (as warp.sim's; no lift)."""
-    tid = wp.tid()
+@wp.func
+def sized_drag(tid: int, size_kind: int, point_face_start: wp.array(dtype=int),
+               point_faces: wp.array(dtype=wp.vec2i), particle_air: wp.array(dtype=wp.vec2),
+               particle_inv_mass: wp.array(dtype=float), particle_position: wp.array(dtype=wp.vec3),
+               wind: wp.array(dtype=wp.vec3), substep: int, gravity: wp.vec3, dt: float,
+               particle_velocity: wp.array(dtype=wp.vec3)):
+    """``kernels.air.drag_in_air``'s drag (no lift) with its size P taken as ``size_kind`` says:
+    PROJECTED sum |c . u^|, MEAN_NORMAL |(sum c) . u^|, AREA |sum c|, REST ``particle_air[i][1]``."""
     inv_mass = particle_inv_mass[tid]
     start = point_face_start[tid]
     end = point_face_start[tid + 1]
@@ -95,44 +51,49 @@ def drag_by_projected_area(point_face_start: wp.array(dtype=int), point_faces: w
         return
     direction = wp.normalize(relative)
     corner = particle_position[tid]
+    summed = wp.vec3(0.0)
     projected = float(0.0)
     for k in range(start, end):
         others = point_faces[k]
-        projected += wp.abs(wp.dot(wp.cross(particle_position[others[0]] - corner,
-                                            particle_position[others[1]] - corner), direction))
+        area = wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner)
+        summed += area
+        projected += wp.abs(wp.dot(area, direction))
+    size = projected
+    if size_kind == MEAN_NORMAL:
+        size = wp.abs(wp.dot(summed, direction))
+    elif size_kind == AREA:
+        size = wp.length(summed)
+    elif size_kind == REST:
+        size = particle_air[tid][1]
     particle_velocity[tid] = particle_velocity[tid] + air.through_air(
-        relative, projected, wp.vec3(0.0), particle_air[tid][0], 0.0, inv_mass, dt) - relative
+        relative, size, wp.vec3(0.0), particle_air[tid][0], 0.0, inv_mass, dt) - relative
 
 
-@wp.kernel
-def drag_by_rest_area(point_face_start: wp.array(dtype=int), point_faces: wp.array(dtype=wp.vec2i),
-                      particle_air: wp.array(dtype=wp.vec2), particle_inv_mass: wp.array(dtype=float),
-                      particle_position: wp.array(dtype=wp.vec3), wind: wp.array(dtype=wp.vec3), substep: int,
-                      gravity: wp.vec3, dt: float, particle_velocity: wp.array(dtype=wp.vec3)):
-    """``kernels.air.drag_in_air`` with the drag's size from the rest area, read from ``particle_air[i][1]``
-    (twice the point's rest area sum |c| there; no lift)."""
-    tid = wp.tid()
-    inv_mass = particle_inv_mass[tid]
-    if inv_mass == 0.0 or point_face_start[tid] == point_face_start[tid + 1]:
-        return
-    relative = particle_velocity[tid] + 0.5 * dt * gravity - wind[substep]
-    if wp.length_sq(relative) == 0.0:
-        return
-    particle_velocity[tid] = particle_velocity[tid] + air.through_air(
-        relative, particle_air[tid][1], wp.vec3(0.0), particle_air[tid][0], 0.0, inv_mass, dt) - relative
+def sized_drag_kernel(size_kind: int):
+    """A kernel of ``kernels.air.drag_in_air``'s inputs (the patches' unused) running ``sized_drag``."""
+
+    def kernel(point_face_start: wp.array(dtype=int), point_faces: wp.array(dtype=wp.vec2i),
+               particle_patch: wp.array(dtype=int), patch_normal: wp.array(dtype=wp.vec3),
+               particle_area: wp.array(dtype=wp.vec3), particle_air: wp.array(dtype=wp.vec2),
+               particle_inv_mass: wp.array(dtype=float), particle_position: wp.array(dtype=wp.vec3),
+               wind: wp.array(dtype=wp.vec3), substep: int, gravity: wp.vec3, dt: float,
+               particle_velocity: wp.array(dtype=wp.vec3)):
+        sized_drag(wp.tid(), size_kind, point_face_start, point_faces, particle_air, particle_inv_mass,
+                   particle_position, wind, substep, gravity, dt, particle_velocity)
+
+    return wp.Kernel(kernel, key=f"sized_drag_{size_kind}")
 
 
 def run(size: int, variant: str, frames: int, device: str) -> dict:
     model = build_model(windy(build_scene("hanging", size, 0, 10, 1)))
     solver = Solver(model, frame_dt=1.0 / 24.0, substeps=10, device=device, use_graph=False)
-    kernel = {"projected": drag_by_projected_area, "mean-normal": drag_by_mean_normal, "area": drag_by_area,
-              "rest": drag_by_rest_area}[variant]
+    kinds = {"projected": PROJECTED, "mean-normal": MEAN_NORMAL, "area": AREA, "rest": REST}
+    kernel = air.drag_in_air if variant == "patches" else sized_drag_kernel(kinds[variant])
     if variant == "rest":  # the rest area, where the lift's coefficient would be
         x, faces = model.particle_position, model.air_triangles
-        twice = np.cross(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]])  # the same from each corner
-        summed = np.zeros((model.particle_count, 3))
-        for corner in range(3):
-            np.add.at(summed, faces[:, corner], twice)
+        twice = np.repeat(cross_rows(x[faces[:, 1]] - x[faces[:, 0]], x[faces[:, 2]] - x[faces[:, 0]]), 3, axis=0)
+        summed = np.stack([np.bincount(faces.reshape(-1), weights=twice[:, k], minlength=model.particle_count)
+                           for k in range(3)], axis=1)
         rest = np.linalg.norm(summed, axis=1)
         table = np.stack([model.particle_air[:, 0], rest], axis=1).astype(np.float32)
         solver.particle_air = wp.array(table, dtype=wp.vec2, device=solver.device)

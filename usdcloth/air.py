@@ -56,15 +56,21 @@ def air_patches(points: np.ndarray, triangles: np.ndarray, cloth_of: np.ndarray,
     in one cube of side ``size`` [m] of rest space (``points`` (n, 3) [m]) whose rest normals (area
     weighted over ``triangles`` (t, 3)) lean mostly the same way along the same axis: a fold's
     two sides, facing apart, are two patches even within one cube."""
+    from .coarse_levels import cube_coordinates, cube_keys
+    from .model import cross_rows
+
     points = np.asarray(points, dtype=np.float64)
     triangles = np.asarray(triangles, dtype=np.int64).reshape(-1, 3)
-    twice = np.cross(points[triangles[:, 1]] - points[triangles[:, 0]], points[triangles[:, 2]] - points[triangles[:, 0]])
-    normals = np.zeros_like(points)
-    for corner in range(3):
-        np.add.at(normals, triangles[:, corner], twice)
+    if not len(points):
+        return np.zeros(0, dtype=np.int32)
+    a, b, c = (points[triangles[:, k]] for k in range(3))
+    twice = np.repeat(cross_rows(b - a, c - a), 3, axis=0)  # each face's twice-area vector, for each corner
+    corners = triangles.reshape(-1)
+    normals = np.stack([np.bincount(corners, weights=twice[:, k], minlength=len(points)) for k in range(3)], axis=1)
     axis = np.argmax(np.abs(normals), axis=1)
     side = 2 * axis + (normals[np.arange(len(points)), axis] < 0)
-    origin = points.min(axis=0) if len(points) else np.zeros(3)
-    cells = np.floor((points - origin) / size).astype(np.int64)
-    keys = np.column_stack([np.asarray(cloth_of, dtype=np.int64), side, cells])
-    return np.unique(keys, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int32)
+    cube = np.unique(cube_keys(np.floor(cube_coordinates(points, size)).astype(np.int64)), return_inverse=True)[1]
+    # One key a (cube, cloth, side): six sides a cloth.
+    cloths = int(np.max(cloth_of)) + 1
+    keys = (cube.reshape(-1).astype(np.int64) * cloths + np.asarray(cloth_of, dtype=np.int64)) * 6 + side
+    return np.unique(keys, return_inverse=True)[1].reshape(-1).astype(np.int32)

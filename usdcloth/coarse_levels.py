@@ -40,13 +40,13 @@ _OFFSETS = np.array([(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 0), (1, -1, 0), (1,
 CHORD_TOLERANCE = 0.01  # of the chord's length
 
 
-def _cube_keys(cells: np.ndarray) -> np.ndarray:
+def cube_keys(cells: np.ndarray) -> np.ndarray:
     """One int64 per integer cube coordinate (each coordinate in [-2^20, 2^20))."""
     shifted = cells + (1 << 20)
     return (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
 
 
-def _cube_coordinates(points: np.ndarray, spacing: float) -> np.ndarray:
+def cube_coordinates(points: np.ndarray, spacing: float) -> np.ndarray:
     """Each point's place in cubes of side ``spacing`` [m] from the points' lower corner (n, 3)."""
     return (points - points.min(axis=0)) / spacing
 
@@ -54,10 +54,10 @@ def _cube_coordinates(points: np.ndarray, spacing: float) -> np.ndarray:
 def representatives(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     """One point per occupied cube of side ``spacing`` [m] (the one nearest its
     centre). Returns (point indices, their integer cube coordinates (r, 3))."""
-    place = _cube_coordinates(points, spacing)
+    place = cube_coordinates(points, spacing)
     cells = np.floor(place).astype(np.int64)
     off_centre = np.linalg.norm(place - (cells + 0.5), axis=1)
-    keys = _cube_keys(cells)
+    keys = cube_keys(cells)
     order = np.lexsort((off_centre, keys))  # by cube, nearest the centre first
     first = np.ones(len(order), dtype=bool)
     first[1:] = keys[order][1:] != keys[order][:-1]
@@ -67,10 +67,10 @@ def representatives(points: np.ndarray, spacing: float) -> tuple[np.ndarray, np.
 
 def _find_cubes(cells: np.ndarray, wanted: np.ndarray) -> np.ndarray:
     """For each cube of ``wanted`` (w, 3), its row in ``cells`` (c, 3), or -1 where none."""
-    keys = _cube_keys(cells)
+    keys = cube_keys(cells)
     order = np.argsort(keys)
     sorted_keys = keys[order]
-    wanted_keys = _cube_keys(wanted)
+    wanted_keys = cube_keys(wanted)
     at = np.minimum(np.searchsorted(sorted_keys, wanted_keys), len(sorted_keys) - 1)
     return np.where(sorted_keys[at] == wanted_keys, order[at], -1)
 
@@ -205,7 +205,7 @@ def interpolation_weights(points: np.ndarray, spacing: float, targets: np.ndarra
     (t + 1,), corner representatives (c,), weights (c,)), the corners of target t at
     [starts[t], starts[t + 1])."""
     chosen, cells = level_representatives or representatives(points, spacing)
-    place = _cube_coordinates(points, spacing)[targets] - 0.5
+    place = cube_coordinates(points, spacing)[targets] - 0.5
     base = np.floor(place).astype(np.int64)
     fraction = place - base
     corner_rows, corner_weights = [], []

@@ -18,7 +18,7 @@ from .coarse_levels import covers_its_convex_hull, free_long_range_pairs, prolon
 from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .mesh_colliders import prepared_colliders
-from .mesh_topology import edge_adjacency
+from .mesh_topology import edge_adjacency, piece_labels
 from .scene import Collider, ColliderShape, PinAnimation, Scene
 from .stitches import boundary_coincidences
 
@@ -521,20 +521,11 @@ def _seams(cloths, topology) -> tuple[np.ndarray, dict[int, SeamGroup]]:
     offsets = np.concatenate([[0], np.cumsum([len(c.points) for c in cloths])]).astype(np.int64)
     all_points = np.concatenate([c.points for c in cloths])
     stitches, owners, _ = boundary_coincidences(cloths, welded, [edges for edges, _ in topology])
-    # Cloths joined through stitches, by a union-find over the stitched pairs' cloths.
-    root = list(range(len(cloths)))
-
-    def find(k):
-        while root[k] != k:
-            root[k] = root[root[k]]
-            k = root[k]
-        return k
-
-    for a, b in owners.tolist():
-        root[find(a)] = find(b)
+    # Cloths joined through stitches: the pieces of the stitched pairs' cloths.
+    piece = piece_labels(len(cloths), owners[:, 0], owners[:, 1])
     members: dict[int, list[int]] = {}
     for k in range(len(cloths)):
-        members.setdefault(find(k), []).append(k)
+        members.setdefault(int(piece[k]), []).append(k)
     groups = {}
     for group in (g for g in members.values() if len(g) > 1):
         points = np.concatenate([np.arange(offsets[k], offsets[k + 1]) for k in group])

@@ -348,11 +348,11 @@ def _read_attachment(reader: _PrimReader, point_count: int, pose_times, meters_p
 
 # What the reader takes at the start frame only, besides the cloth: namespace: a shape's size and
 # a mesh's topology. (Points, transforms and velocities are read where they animate.)
-# The cloth: attributes read at every substep, time samples and all.
-_ANIMATED_ATTRIBUTES = ("cloth:wind",)
 _START_FRAME_ATTRIBUTES = ("radius", "radiusTop", "radiusBottom", "height", "size", "axis", "faceVertexCounts",
                            "faceVertexIndices", "holeIndices", "orientation", "tetVertexIndices",
                            "surfaceFaceVertexIndices")
+# The cloth: attributes read at every substep, time samples and all.
+_ANIMATED_ATTRIBUTES = ("cloth:wind",)
 
 
 def _warn_of_animated_attributes(reader: _PrimReader, warnings: list[str]) -> None:

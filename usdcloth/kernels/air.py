@@ -133,13 +133,14 @@ def drag_in_air(
     if wp.length_sq(relative) == 0.0:
         return
     direction = wp.normalize(relative)
-    corner = particle_position[tid]
-    lift = wp.vec3(0.0)
-    for k in range(start, end):
-        others = point_faces[k]
-        lift += face_lift(wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner),
-                          direction)
-    projected = wp.length(particle_area[tid]) * wp.abs(wp.dot(patch_normal[particle_patch[tid]], direction))
     coefficients = particle_air[tid]
+    lift = wp.vec3(0.0)
+    if coefficients[1] != 0.0:  # the faces' own crosses again, for cloth with lift only
+        corner = particle_position[tid]
+        for k in range(start, end):
+            others = point_faces[k]
+            lift += face_lift(wp.cross(particle_position[others[0]] - corner, particle_position[others[1]] - corner),
+                              direction)
+    projected = wp.length(particle_area[tid]) * wp.abs(wp.dot(patch_normal[particle_patch[tid]], direction))
     particle_velocity[tid] = particle_velocity[tid] + through_air(
         relative, projected, lift, coefficients[0], coefficients[1], inv_mass, dt) - relative
