@@ -1,7 +1,8 @@
 """What the air (cloth:drag, cloth:lift, cloth:wind) costs a frame, on a device: the hanging grid
 (``usdcloth bench``'s, pinned along one edge) at each size in still air against the same grid in
 a wind with drag, and with drag and lift, ms/frame replayed from the frame graph (alternating,
-twice each), device bytes a point and max edge strain after the timed frames; and a free sheet
+twice each), device bytes a point, max edge strain after the timed frames and, on CUDA, the air's
+own kernels' device time a frame (CUDA events, launched eagerly); and a free sheet
 falling flat in still air, its speed after 2 s against the closed-form terminal speed
 sqrt(2 density g / (rho_air C_D)).
 
@@ -52,9 +53,31 @@ def time_grid(size: int, device: str, frames: int) -> dict:
         row[f"{name}_ms"] = times[name]
         row[f"{name}_bytes_per_point"] = _device_bytes(solver) / model.particle_count
         row[f"{name}_max_strain"] = max_strain(model, solver.positions())
+    if solvers["drag"][1].device.is_cuda:
+        row["air_kernel_ms"] = air_kernel_ms(solvers["drag"][1], frames=10)
     row["drag_ratio"] = min(times["drag"]) / min(times["still"])
     row["lift_ratio"] = min(times["lift"]) / min(times["still"])
     return row
+
+
+def air_kernel_ms(solver, frames: int) -> dict:
+    """Each of the air's kernels (``kernels.air``): its device time a frame [ms], summed over a
+    frame's substeps and averaged over ``frames`` frames launched eagerly."""
+    wp = solver.wp
+    names = ("area_vectors", "chunk_areas", "patch_normals", "drag_in_air")
+    with solver.launching_eagerly():
+        solver.step_frame()  # warm-up
+        wp.synchronize_device(solver.device)
+        wp.timing_begin(cuda_filter=wp.TIMING_KERNEL)
+        for _ in range(frames):
+            solver.step_frame()
+        results = wp.timing_end()
+    totals = {}
+    for result in results:
+        name = next((key for key in names if key in result.name), None)
+        if name is not None:
+            totals[name] = totals.get(name, 0.0) + result.elapsed / frames
+    return totals
 
 
 def falling_sheet(device: str, size: int = 32, drag: float = 1.0) -> dict:
@@ -93,6 +116,10 @@ def main():
               f"{row['still_bytes_per_point']:.0f}, {row['drag_bytes_per_point']:.0f} | "
               f"{100 * row['still_max_strain']:.2f}%, {100 * row['drag_max_strain']:.2f}%, "
               f"{100 * row['lift_max_strain']:.2f}% |")
+    for row in rows:
+        if "air_kernel_ms" in row:
+            print(f"{row['size']}^2, the air's kernels, ms a frame: "
+                  + ", ".join(f"{name} {ms:.3f}" for name, ms in row["air_kernel_ms"].items()))
     print(f"falling sheet: {fall['last_frame_speed_m_s']:.5f} m/s after 2 s against the terminal "
           f"{fall['terminal_m_s']:.5f} m/s ({100 * fall['relative_error']:+.3f}%)")
     if args.out:

@@ -10,7 +10,7 @@ import warp as wp
 from conftest import add_grid_cloth, new_stage
 from pxr import Gf, Usd, UsdPhysics
 
-from usdcloth.air import PATCH_SIZE, WindTable, air_patches, point_face_rings
+from usdcloth.air import PATCH_SIZE, WindTable, air_patches, patch_chunks, point_face_rings
 from usdcloth.errors import UsdClothError
 from usdcloth.kernels import air
 from usdcloth.model import build_model
@@ -90,6 +90,41 @@ def test_patches_keep_to_one_cube_one_cloth_and_one_side_of_a_fold():
         assert len(np.unique(cells[members], axis=0)) == 1
         assert len(np.unique(cloth_of[members])) == 1 and len(np.unique(facing[members])) == 1
     assert len(np.unique(patch)) == 3 * len(np.unique(cells[:len(points)], axis=0))  # 0.2 m: 4 cubes a layer
+
+
+def test_patch_chunks_split_each_patch_into_runs_no_longer_than_the_root_of_the_largest():
+    # Patches of 2,500 points (a 5 cm cube of the 1024^2 grid), 1, 37 and 64 points, shuffled.
+    counts = [2500, 1, 37, 64]
+    patch = np.random.default_rng(3).permutation(np.repeat(np.arange(len(counts)), counts))
+    chunks = patch_chunks(patch)
+    size = 50  # ceil(sqrt(2500))
+    assert sorted(chunks.points.tolist()) == list(range(len(patch)))
+    lengths = np.diff(chunks.chunk_start)
+    assert lengths.min() >= 1 and lengths.max() <= size
+    for p, count in enumerate(counts):
+        first, last = chunks.patch_chunk_start[p], chunks.patch_chunk_start[p + 1]
+        assert last - first == -(-count // size) <= size
+        members = chunks.points[chunks.chunk_start[first]:chunks.chunk_start[last]]
+        assert sorted(members.tolist()) == np.flatnonzero(patch == p).tolist()
+
+
+def test_chunk_and_patch_kernels_give_each_patch_its_summed_normal():
+    init_warp()
+    rng = np.random.default_rng(5)
+    patch = rng.permutation(np.repeat(np.arange(5), [300, 7, 1, 90, 40]))
+    area = rng.normal(size=(len(patch), 3)).astype(np.float32)
+    chunks = patch_chunks(patch)
+    chunk_area = wp.zeros(len(chunks.chunk_start) - 1, dtype=wp.vec3, device="cpu")
+    normal = wp.zeros(5, dtype=wp.vec3, device="cpu")
+    wp.launch(air.chunk_areas, dim=chunk_area.shape[0], device="cpu",
+              inputs=[wp.array(chunks.chunk_start, dtype=int, device="cpu"),
+                      wp.array(chunks.points, dtype=int, device="cpu"), wp.array(area, dtype=wp.vec3, device="cpu")],
+              outputs=[chunk_area])
+    wp.launch(air.patch_normals, dim=5, device="cpu",
+              inputs=[wp.array(chunks.patch_chunk_start, dtype=int, device="cpu"), chunk_area], outputs=[normal])
+    summed = np.stack([area[patch == p].astype(np.float64).sum(axis=0) for p in range(5)])
+    expected = summed / np.linalg.norm(summed, axis=1, keepdims=True)
+    assert np.abs(normal.numpy() - expected).max() < 1e-5
 
 
 @pytest.mark.parametrize("drag", [1.0, 4.0])
@@ -260,7 +295,8 @@ def test_inspect_names_the_wind_and_each_cloths_drag(tmp_path, run_cli):
     still = air_stage(tmp_path, name="still.usda", drag=1.0, lift=0.05)
     code, out, _ = run_cli("inspect", still)
     assert code == 0 and "; in the air: drag 1, lift 0.05" in out and "; wind" not in out
-    assert "; the air's 3 launches a substep before the prediction" in out
+    assert ("; the air's 4 launches a substep before the prediction (area vectors, chunks' sums, patch normals, "
+            "drag and lift)") in out
     steady = air_stage(tmp_path, name="steady.usda", meters_per_unit=0.01, wind=(300.0, 0.0, -400.0), drag=1.0)
     code, out, _ = run_cli("inspect", steady)
     assert code == 0 and "m/s^2; wind (3, 0, -4) m/s\n" in out

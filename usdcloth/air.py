@@ -1,7 +1,10 @@
-"""Air on the host side: each point's faces for the drag kernel (``kernels.air``) and the
-wind at each substep of a frame on the device (cloth:wind, cloth:drag, cloth:lift)."""
+"""Air on the host side: each point's faces and patch for the drag kernel (``kernels.air``), the
+patches' sums in two stages, and the wind at each substep of a frame on the device (cloth:wind,
+cloth:drag, cloth:lift)."""
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -74,3 +77,41 @@ def air_patches(points: np.ndarray, triangles: np.ndarray, cloth_of: np.ndarray,
     cloths = int(np.max(cloth_of)) + 1
     keys = (cube.reshape(-1).astype(np.int64) * cloths + np.asarray(cloth_of, dtype=np.int64)) * 6 + side
     return np.unique(keys, return_inverse=True)[1].reshape(-1).astype(np.int32)
+
+
+# What the solver launches a substep where a cloth feels the air, in order (``Solver._drag_in_air``).
+AIR_LAUNCHES = ("area vectors", "chunks' sums", "patch normals", "drag and lift")
+
+
+class PatchChunks(NamedTuple):
+    """A patch's points summed in two stages (``kernels.air.chunk_areas``, then ``patch_normals``):
+    ``points`` (n,) int32, the points in patch order; ``chunk_start`` (C + 1,) int32, chunk k the
+    points ``points[chunk_start[k]:chunk_start[k + 1]]``, every one inside one patch; and
+    ``patch_chunk_start`` (P + 1,) int32, patch p's chunks from ``patch_chunk_start[p]`` to
+    ``patch_chunk_start[p + 1]``. One thread summing a whole patch left the GPU nearly idle
+    (a 5 cm patch of a 1 mm grid holds 2,500 points; the 1024^2 grid's frame took 4.1x as long in
+    the air as in still air, BENCHMARKS.md); with chunks of about the square root of the largest
+    patch, each thread of either stage sums at most that many."""
+
+    points: np.ndarray
+    chunk_start: np.ndarray
+    patch_chunk_start: np.ndarray
+
+
+def patch_chunks(patch: np.ndarray) -> PatchChunks:
+    """``PatchChunks`` of the patches ``patch`` (n,) (each point's, numbered from 0, as
+    ``air_patches`` gives): chunks of ceil(sqrt(largest patch)) points (at least 8), the last of
+    each patch shorter."""
+    patch = np.asarray(patch, dtype=np.int64).reshape(-1)
+    counts = np.bincount(patch)
+    size = max(8, int(np.ceil(np.sqrt(counts.max(initial=0)))))
+    chunks = -(-counts // size)  # ceil
+    patch_chunk_start = np.concatenate([[0], np.cumsum(chunks)])
+    patch_start = np.concatenate([[0], np.cumsum(counts)])
+    # Chunk j of patch p starts j * size into the patch; the patches lie end to end, so each
+    # chunk ends where the next begins.
+    owner = np.repeat(np.arange(len(counts)), chunks)
+    within = np.arange(int(patch_chunk_start[-1])) - patch_chunk_start[owner]
+    chunk_start = np.concatenate([patch_start[owner] + within * size, [len(patch)]])
+    return PatchChunks(np.argsort(patch, kind="stable").astype(np.int32), chunk_start.astype(np.int32),
+                       patch_chunk_start.astype(np.int32))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .air import AIR_LAUNCHES
 from .errors import UsdClothError
 from .mesh_topology import oriented_across_seams
 from .mesh_colliders import mesh_join_gap
@@ -194,8 +195,8 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
                             f"{', '.join(model.cloths_by_direction)}" if model.cloths_by_direction else ""))
             lines.extend(_seams_between(model))
             if model.constraint_count:
-                air = ("; the air's 3 launches a substep before the prediction (area vectors, patch normals, drag "
-                       "and lift)" if model.has_air else "")
+                air = (f"; the air's {len(AIR_LAUNCHES)} launches a substep before the prediction "
+                       f"({', '.join(AIR_LAUNCHES)})" if model.has_air else "")
                 lines.append(f"  on CUDA: {describe_cuda_launches(model, settings.method, settings.iterations)}{air}")
             kept = {path for c in model.colliders for path in (c.merged_paths or (c.path,))}
             unmet = [c.path for c in scene.colliders if c.path not in kept]

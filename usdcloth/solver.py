@@ -231,7 +231,7 @@ class Solver:
         """The air's tables (``kernels.air``): each point's faces as their other two corners, its
         patch and the patches' points (``air.air_patches``), the scratch of area vectors [m^2] and
         patch normals each substep writes, the points' (cloth:drag, cloth:lift) and the wind table."""
-        from .air import WindTable, air_patches, point_face_rings
+        from .air import WindTable, air_patches, patch_chunks, point_face_rings
 
         wp, model, n = self.wp, self.model, self.model.particle_count
         face_start, face_others = point_face_rings(model.air_triangles, n)
@@ -239,9 +239,12 @@ class Solver:
         self.point_faces = array(face_others, wp.vec2i)
         patch = air_patches(model.particle_position, model.air_triangles, model.point_cloths())
         self.particle_patch = array(patch, int)
-        self.patch_points = array(np.argsort(patch, kind="stable").astype(np.int32), int)
-        self.patch_start = array(np.concatenate([[0], np.cumsum(np.bincount(patch))]).astype(np.int32), int)
-        self.patch_normal = wp.zeros(int(patch.max(initial=-1)) + 1, dtype=wp.vec3, device=self.device)
+        chunks = patch_chunks(patch)
+        self.patch_points = array(chunks.points, int)
+        self.chunk_start = array(chunks.chunk_start, int)
+        self.patch_chunk_start = array(chunks.patch_chunk_start, int)
+        self.chunk_area = wp.zeros(len(chunks.chunk_start) - 1, dtype=wp.vec3, device=self.device)
+        self.patch_normal = wp.zeros(len(chunks.patch_chunk_start) - 1, dtype=wp.vec3, device=self.device)
         self.particle_area = wp.zeros(n, dtype=wp.vec3, device=self.device)
         self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
         self.wind = WindTable(wp, model.wind, self.substeps, self.device)
@@ -499,8 +502,10 @@ class Solver:
         s, n = self.state, self.model.particle_count
         self._launch(air.area_vectors, n, [self.point_face_start, self.point_faces, s.particle_position],
                      [self.particle_area])
-        self._launch(air.patch_normals, self.patch_normal.shape[0], [self.patch_start, self.patch_points,
-                                                                      self.particle_area], [self.patch_normal])
+        self._launch(air.chunk_areas, self.chunk_area.shape[0], [self.chunk_start, self.patch_points,
+                                                                  self.particle_area], [self.chunk_area])
+        self._launch(air.patch_normals, self.patch_normal.shape[0], [self.patch_chunk_start, self.chunk_area],
+                     [self.patch_normal])
         self._launch(air.drag_in_air, n,
                      [self.point_face_start, self.point_faces, self.particle_patch, self.patch_normal,
                       self.particle_area, self.particle_air, self.device_model.particle_inv_mass,

@@ -81,18 +81,34 @@ def area_vectors(
 
 
 @wp.kernel
-def patch_normals(
-    patch_start: wp.array(dtype=int),
+def chunk_areas(
+    chunk_start: wp.array(dtype=int),
     patch_points: wp.array(dtype=int),
     particle_area: wp.array(dtype=wp.vec3),
-    patch_normal: wp.array(dtype=wp.vec3),
+    chunk_area: wp.array(dtype=wp.vec3),
 ):
-    """Each patch's unit normal: its points' area vectors (``area_vectors``) summed, normalised
-    (zero for a patch of no area); its points are ``patch_points[patch_start[p]:patch_start[p + 1]]``."""
+    """Each chunk's area vector [m^2]: the area vectors (``area_vectors``) of its points,
+    ``patch_points[chunk_start[k]:chunk_start[k + 1]]``, summed (``air.PatchChunks``)."""
     tid = wp.tid()
     summed = wp.vec3(0.0)
-    for k in range(patch_start[tid], patch_start[tid + 1]):
+    for k in range(chunk_start[tid], chunk_start[tid + 1]):
         summed += particle_area[patch_points[k]]
+    chunk_area[tid] = summed
+
+
+@wp.kernel
+def patch_normals(
+    patch_chunk_start: wp.array(dtype=int),
+    chunk_area: wp.array(dtype=wp.vec3),
+    patch_normal: wp.array(dtype=wp.vec3),
+):
+    """Each patch's unit normal: its chunks' area vectors (``chunk_areas``, from
+    ``patch_chunk_start[p]`` to ``patch_chunk_start[p + 1]``) summed, normalised (zero for a patch
+    of no area)."""
+    tid = wp.tid()
+    summed = wp.vec3(0.0)
+    for k in range(patch_chunk_start[tid], patch_chunk_start[tid + 1]):
+        summed += chunk_area[k]
     if wp.length_sq(summed) > 0.0:
         summed = wp.normalize(summed)
     patch_normal[tid] = summed
@@ -117,7 +133,7 @@ def drag_in_air(
     """Before the prediction, each free point with faces in ``point_faces`` (its faces' other two
     corners, from ``point_face_start[i]`` to ``point_face_start[i + 1]``, at the substep's start
     positions; its area vector in ``particle_area`` and its patch's normal N in
-    ``patch_normal[particle_patch[i]]``, from ``area_vectors`` and ``patch_normals``) changes its
+    ``patch_normal[particle_patch[i]]``, from ``area_vectors``, ``chunk_areas`` and ``patch_normals``) changes its
     half-step velocity v [m/s] by u' - u: ``through_air`` of
     u = v + g dt / 2 - wind[substep], the velocity mid-way through the gravity kick the prediction
     gives (which keeps a falling sheet's terminal speed to O(dt^2)), with ``particle_air``'s
