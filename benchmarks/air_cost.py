@@ -1,6 +1,6 @@
 """What the air (cloth:drag, cloth:lift, cloth:wind) costs a frame, on a device: the hanging grid
 (``usdcloth bench``'s, pinned along one edge) at each size in still air against the same grid in
-a wind with drag, and with drag and lift, ms/frame replayed from the frame graph (alternating,
+a wind with drag, with drag and lift, and with drag in a wind with eddies, ms/frame replayed from the frame graph (alternating,
 twice each), device bytes a point, max edge strain after the timed frames and, on CUDA, the air's
 own kernels' device time a frame (CUDA events, launched eagerly); and a free sheet
 falling flat in still air, its speed after 2 s against the closed-form terminal speed
@@ -20,16 +20,20 @@ import numpy as np
 from usdcloth.bench import _device_bytes, build_scene, graph_ms_per_frame
 from usdcloth.kernels.air import AIR_DENSITY
 from usdcloth.model import build_model
+from usdcloth.scene import Turbulence
 from usdcloth.solver import Solver
 
 WIND = (0.0, 0.0, 3.0)  # [m/s], face-on to the grid as it hangs (in XY)
 LIFT = 0.3  # the lift coefficient of the third variant
 
 
-def windy(scene, drag: float = 1.0, lift: float = 0.0, wind=WIND):
-    """``scene`` with its cloths feeling the air and the wind blowing."""
+EDDIES = Turbulence(intensity=0.3, eddy_size=0.5)  # the fourth variant's (cloth:windTurbulence etc.)
+
+
+def windy(scene, drag: float = 1.0, lift: float = 0.0, wind=WIND, turbulence: Turbulence = Turbulence()):
+    """``scene`` with its cloths feeling the air and the wind blowing, with ``turbulence``."""
     cloths = [dataclasses.replace(c, drag=drag, lift=lift) for c in scene.cloths]
-    return dataclasses.replace(scene, cloths=cloths, wind=np.array([wind], dtype=np.float64))
+    return dataclasses.replace(scene, cloths=cloths, wind=np.array([wind], dtype=np.float64), turbulence=turbulence)
 
 
 def max_strain(model, positions: np.ndarray) -> float:
@@ -41,7 +45,8 @@ def max_strain(model, positions: np.ndarray) -> float:
 def time_grid(size: int, device: str, frames: int) -> dict:
     still = build_scene("hanging", size, 0, 10, 1)
     solvers = {}
-    for name, scene in (("still", still), ("drag", windy(still)), ("lift", windy(still, lift=LIFT))):
+    for name, scene in (("still", still), ("drag", windy(still)), ("lift", windy(still, lift=LIFT)),
+                        ("eddies", windy(still, turbulence=EDDIES))):
         model = build_model(scene)
         solvers[name] = (model, Solver(model, frame_dt=1.0 / 24.0, substeps=10, device=device))
     times = {name: [] for name in solvers}
@@ -55,8 +60,10 @@ def time_grid(size: int, device: str, frames: int) -> dict:
         row[f"{name}_max_strain"] = max_strain(model, solver.positions())
     if solvers["drag"][1].device.is_cuda:
         row["air_kernel_ms"] = air_kernel_ms(solvers["drag"][1], frames=10)
+        row["eddies_kernel_ms"] = air_kernel_ms(solvers["eddies"][1], frames=10)
     row["drag_ratio"] = min(times["drag"]) / min(times["still"])
     row["lift_ratio"] = min(times["lift"]) / min(times["still"])
+    row["eddies_ratio"] = min(times["eddies"]) / min(times["still"])
     return row
 
 
@@ -106,20 +113,22 @@ def main():
     args = parser.parse_args()
     rows = [time_grid(int(size), args.device, args.frames) for size in args.sizes.split(",")]
     fall = falling_sheet(args.device)
-    print(f"| grid | still air ms/frame | drag 1 ms/frame | and lift {LIFT:g} ms/frame | ratios | B/point still, air | "
-          "max strain still, drag, and lift |")
-    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(f"| grid | still air ms/frame | drag 1 ms/frame | and lift {LIFT:g} ms/frame | drag and eddies "
+          f"{EDDIES.intensity:g} ({EDDIES.eddy_size:g} m) ms/frame | ratios | B/point still, air | "
+          "max strain still, drag, and lift, and eddies |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for row in rows:
-        print(f"| {row['size']}^2 | {' / '.join(f'{t:.3f}' for t in row['still_ms'])} | "
-              f"{' / '.join(f'{t:.3f}' for t in row['drag_ms'])} | {' / '.join(f'{t:.3f}' for t in row['lift_ms'])} | "
-              f"{row['drag_ratio']:.3f}, {row['lift_ratio']:.3f} | "
+        print(f"| {row['size']}^2 | " + " | ".join(" / ".join(f"{t:.3f}" for t in row[f"{name}_ms"])
+                                                 for name in ("still", "drag", "lift", "eddies"))
+              + f" | {row['drag_ratio']:.3f}, {row['lift_ratio']:.3f}, {row['eddies_ratio']:.3f} | "
               f"{row['still_bytes_per_point']:.0f}, {row['drag_bytes_per_point']:.0f} | "
-              f"{100 * row['still_max_strain']:.2f}%, {100 * row['drag_max_strain']:.2f}%, "
-              f"{100 * row['lift_max_strain']:.2f}% |")
+              + ", ".join(f"{100 * row[f'{name}_max_strain']:.2f}%" for name in ("still", "drag", "lift", "eddies"))
+              + " |")
     for row in rows:
-        if "air_kernel_ms" in row:
-            print(f"{row['size']}^2, the air's kernels, ms a frame: "
-                  + ", ".join(f"{name} {ms:.3f}" for name, ms in row["air_kernel_ms"].items()))
+        for key, label in (("air_kernel_ms", "drag"), ("eddies_kernel_ms", "drag and eddies")):
+            if key in row:
+                print(f"{row['size']}^2, {label}, the air's kernels, ms a frame: "
+                      + ", ".join(f"{name} {ms:.3f}" for name, ms in row[key].items()))
     print(f"falling sheet: {fall['last_frame_speed_m_s']:.5f} m/s after 2 s against the terminal "
           f"{fall['terminal_m_s']:.5f} m/s ({100 * fall['relative_error']:+.3f}%)")
     if args.out:

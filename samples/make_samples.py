@@ -647,9 +647,31 @@ def make_laundry():
     stage.GetRootLayer().Save()
 
 
+def make_bunting():
+    # Four flags sewn along their top edges to a line, in a breeze with eddies: the wind rises to
+    # 5 m/s over the first second, and cloth:windTurbulence gives it gusts that the wind carries
+    # along, so each flag lifts and falls in its own time instead of all four together.
+    stage = new_stage("bunting.usda", 1.0, "Y", (1, 120),
+                      "Four 30 x 40 cm flags sewn to a line in a 5 m/s breeze with eddies (cloth:windTurbulence "
+                      "0.35, cloth:windEddySize 0.5 m): the gusts run along the line, each flag in its own time.")
+    columns, rows = 10, 13  # points, 3.3 cm apart
+    top = (rows - 1) * columns
+    for k in range(4):
+        flag = add_cloth(stage, f"/World/Flag{k + 1}", columns, rows, 0.3, 0.4,
+                         pinned=range(top, top + columns), density=0.12, drag=1.0, lift=0.2)
+        flag.AddTranslateOp().Set(Gf.Vec3d(-0.6 + 0.4 * k, 1.6, 0.0))  # top edges on the line, 1.8 m up
+    # The gusts whip the hems: 10.9% max strain at 40 substeps alone, 4.5% at 80; frames past 5%
+    # run again at 2x (4.97% for 1.58x the substeps).
+    set_substeps(stage, 40, windTurbulence=0.35, windEddySize=0.5, maxStrain=0.05)
+    wind = stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:wind")
+    for frame, speed in ((1, 0.0), (24, 5.0)):  # from the front, rising, then steady
+        wind.Set(Gf.Vec3f(0.0, 0.0, speed), frame)
+    stage.GetRootLayer().Save()
+
+
 MAKERS = (make_flag, make_tablecloth, make_curtain, make_cape, make_rock, make_wave, make_hanging_grid, make_props,
           make_stones, make_layers, make_crate, make_roof, make_banner, make_arm, make_cones,
-          make_proxy, make_drop, make_panels, make_laundry)
+          make_proxy, make_drop, make_panels, make_laundry, make_bunting)
 
 if __name__ == "__main__":
     import sys

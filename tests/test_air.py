@@ -25,13 +25,14 @@ FPS = 24
 
 
 def air_stage(tmp_path, *, name="air.usda", up_axis="Y", gravity=True, wind=None, frames=(1, 48),
-              meters_per_unit=1.0, **cloth):
-    """A free 1 m square sheet in the XY plane (normal Z), no damping, ``cloth`` its other
-    cloth: attributes; ``wind`` a vector, or {time: vector}, on a PhysicsScene with ClothSceneAPI
-    (zero gravity where ``gravity`` is off)."""
+              meters_per_unit=1.0, eddies=None, columns=6, **cloth):
+    """A free 1 m square sheet in the XY plane (normal Z), ``columns`` x ``columns`` quads, no
+    damping, ``cloth`` its other cloth: attributes; ``wind`` a vector, or {time: vector}, on a
+    PhysicsScene with ClothSceneAPI (zero gravity where ``gravity`` is off), and ``eddies`` its
+    other attributes ({"cloth:windTurbulence": 0.3, ...})."""
     path = tmp_path / name
     stage = new_stage(path, up_axis=up_axis, frames=frames, meters_per_unit=meters_per_unit)
-    add_grid_cloth(stage, columns=6, rows=6, size=1.0 / meters_per_unit, damping=0.0, **cloth)
+    add_grid_cloth(stage, columns=columns, rows=columns, size=1.0 / meters_per_unit, damping=0.0, **cloth)
     physics = UsdPhysics.Scene.Define(stage, "/Physics")
     if not gravity:
         physics.CreateGravityMagnitudeAttr(0.0)
@@ -40,6 +41,8 @@ def air_stage(tmp_path, *, name="air.usda", up_axis="Y", gravity=True, wind=None
         attribute = physics.GetPrim().GetAttribute("cloth:wind")
         for time, value in (wind.items() if isinstance(wind, dict) else [(None, wind)]):
             attribute.Set(Gf.Vec3f(*map(float, value)), *(() if time is None else (time,)))
+    for attribute, value in (eddies or {}).items():
+        physics.GetPrim().GetAttribute(attribute).Set(value)
     stage.GetRootLayer().Save()
     return path
 
@@ -312,3 +315,141 @@ def test_the_report_takes_the_float32_solver_as_its_reference_in_air(tmp_path):
     assert not ReferenceSolver.mirrors(model)  # the float64 mirror has no air
     with pytest.raises(UsdClothError, match="no colliders, attachments, self-collision or air drag"):
         ReferenceSolver(model, frame_dt=1.0 / FPS, substeps=10)
+
+
+# --- The wind's eddies (cloth:windTurbulence, cloth:windEddySize, cloth:windSeed) ---------------
+
+@wp.kernel
+def sample_air(points: wp.array(dtype=wp.vec3), wind: wp.vec3, ridden: wp.vec3, intensity: float,
+               inverse_eddy_size: float, seed: int, out: wp.array(dtype=wp.vec3)):
+    tid = wp.tid()
+    out[tid] = air.turbulent_wind(wind, points[tid], ridden, intensity, inverse_eddy_size, seed)
+
+
+def air_at(points, wind, *, intensity=0.3, eddy_size=0.5, seed=0, ridden=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """The air's velocity [m/s] at ``points`` (n, 3) [m] (``kernels.air.turbulent_wind``), float64."""
+    init_warp()
+    out = wp.zeros(len(points), dtype=wp.vec3, device="cpu")
+    wp.launch(sample_air, dim=len(points), device="cpu",
+              inputs=[wp.array(np.asarray(points, dtype=np.float32), dtype=wp.vec3, device="cpu"),
+                      wp.vec3(*wind), wp.vec3(*ridden), intensity, 1.0 / eddy_size, seed], outputs=[out])
+    return out.numpy().astype(np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_eddies_have_the_asked_rms_on_each_axis_no_mean_and_no_divergence(seed):
+    wind, intensity = np.array([0.0, 0.0, 5.0]), 0.2
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(-10.0, 10.0, size=(200_000, 3))  # 40 eddies of 0.5 m each way
+    fluctuation = air_at(points, wind, intensity=intensity, seed=seed) - wind
+    rms = np.sqrt((fluctuation ** 2).mean(axis=0)) / (intensity * 5.0)
+    assert np.all(np.abs(rms - 1.0) < 0.02), rms
+    assert np.all(np.abs(fluctuation.mean(axis=0)) < 0.02 * intensity * 5.0)
+    # Central differences over 1 mm near the origin: the divergence is small beside each term.
+    near = rng.uniform(-0.5, 0.5, size=(2000, 3))
+    h = 1e-3
+    terms = np.stack([(air_at(near + h * axis, wind, seed=seed) - air_at(near - h * axis, wind, seed=seed))[:, k]
+                      / (2 * h) for k, axis in enumerate(np.eye(3))], axis=1)
+    divergence = terms.sum(axis=1)
+    assert np.sqrt((divergence ** 2).mean()) < 0.02 * np.sqrt((terms ** 2).mean())
+
+
+def test_the_eddies_ride_with_the_wind_and_scale_with_their_size():
+    from usdcloth.scene import Turbulence
+
+    wp_ = init_warp()
+    dt, substeps = 1.0 / 240.0, 10
+    steady = WindTable(wp_, np.array([[3.0, 0.0, 4.0]]), substeps, "cpu", dt, Turbulence(0.25, 0.5, 0))
+    assert steady.animated
+    steady.upload(2)
+    np.testing.assert_allclose(steady.eddies.numpy(), np.arange(20, 30)[:, None] * dt * np.array([3.0, 0.0, 4.0]) / 0.5,
+                               rtol=1e-6)
+    # A wind rising linearly from still air over 20 substeps, then steady: the trapezoid rule is exact.
+    ramp = np.minimum(np.arange(21), 20)[:, None] * np.array([[0.0, 0.0, 0.3]])
+    rising = WindTable(wp_, ramp, substeps, "cpu", dt, Turbulence(0.1, 2.0, 0))
+    times = np.arange(40) * dt
+    ridden = np.where(times <= 20 * dt, 0.3 / dt * times ** 2 / 2, 0.3 * 400 * dt / 2 + 6.0 * (times - 20 * dt))
+    np.testing.assert_allclose(rising.ridden(np.arange(40))[:, 2], ridden / 2.0, rtol=1e-9, atol=1e-12)
+    # Frozen eddies carried a distance X with the wind, and eddies twice the size over twice the distance.
+    points = np.random.default_rng(1).uniform(-1.0, 1.0, size=(500, 3))
+    carried = np.array([0.6, -0.2, 1.1])
+    np.testing.assert_allclose(air_at(points + carried, (0, 0, 5.0), ridden=carried / 0.5),
+                               air_at(points, (0, 0, 5.0)), atol=2e-5)
+    np.testing.assert_allclose(air_at(2 * points, (0, 0, 5.0), eddy_size=1.0), air_at(points, (0, 0, 5.0)),
+                               atol=1e-5)
+
+
+def test_the_drag_takes_the_wind_with_its_eddies_at_each_point(tmp_path):
+    # One substep's drag on a flat sheet at rest, without gravity: each point's velocity becomes
+    # V q |V_z| / (1 + q |V_z|), V the air at the point, q its drag per speed, which the
+    # uniform wind's change W q W_z / (1 + q W_z) gives.
+    wind = np.array([1.0, 0.0, 3.0])
+    eddies = {"cloth:windTurbulence": 0.4, "cloth:windEddySize": 0.2, "cloth:windSeed": 3}
+    changes = {}
+    for name, extra in (("uniform", {}), ("eddies", eddies)):
+        model = build_model(read_stage(str(air_stage(tmp_path, name=f"{name}.usda", up_axis="Z", gravity=False,
+                                                     wind=tuple(wind), eddies=extra, columns=16, drag=1.0))))
+        solver = Solver(model, frame_dt=1.0 / FPS, substeps=10, device="cpu")
+        assert np.all(solver.state.particle_velocity.numpy() == 0.0)
+        solver._drag_in_air(0)
+        changes[name] = solver.state.particle_velocity.numpy().astype(np.float64)
+        positions = model.particle_position
+    share = changes["uniform"][:, 2] / wind[2]
+    q = share / (wind[2] * (1.0 - share))
+    np.testing.assert_allclose(changes["uniform"], share[:, None] * wind, rtol=1e-5)
+    air_velocity = air_at(positions, wind, intensity=0.4, eddy_size=0.2, seed=3)
+    across = q * np.abs(air_velocity[:, 2])
+    expected = air_velocity * (across / (1.0 + across))[:, None]
+    assert np.abs(air_velocity - wind).max() > 0.5  # the eddies differ from point to point
+    np.testing.assert_allclose(changes["eddies"], expected, rtol=2e-4, atol=1e-6)
+
+
+def test_no_turbulence_is_the_uniform_wind_bit_for_bit_and_a_seed_repeats(tmp_path):
+    plain = trajectory(air_stage(tmp_path, name="plain.usda", wind=(0.0, 0.0, 3.0), drag=1.0), frames=6)
+    off = trajectory(air_stage(tmp_path, name="off.usda", wind=(0.0, 0.0, 3.0), drag=1.0,
+                               eddies={"cloth:windTurbulence": 0.0, "cloth:windEddySize": 0.3,
+                                       "cloth:windSeed": 5}), frames=6)
+    np.testing.assert_array_equal(off, plain)
+    gusty = {"cloth:windTurbulence": 0.3, "cloth:windEddySize": 0.3}
+    first = trajectory(air_stage(tmp_path, name="a.usda", wind=(0.0, 0.0, 3.0), drag=1.0, eddies=gusty), frames=6)
+    again = trajectory(air_stage(tmp_path, name="b.usda", wind=(0.0, 0.0, 3.0), drag=1.0, eddies=gusty), frames=6)
+    other = trajectory(air_stage(tmp_path, name="c.usda", wind=(0.0, 0.0, 3.0), drag=1.0,
+                                 eddies={**gusty, "cloth:windSeed": 1}), frames=6)
+    np.testing.assert_array_equal(again, first)
+    assert np.abs(other - first).max() > 1e-3 and np.abs(first - plain).max() > 1e-3
+
+
+def test_eddy_size_is_in_stage_units_and_negative_means_a_metre(tmp_path):
+    gusty = {"cloth:windTurbulence": 0.3}
+    metres = trajectory(air_stage(tmp_path, name="m.usda", gravity=False, wind=(0.0, 0.0, 3.0), drag=1.0,
+                                  eddies={**gusty, "cloth:windEddySize": 0.5}), frames=6)
+    centimetres = trajectory(air_stage(tmp_path, name="cm.usda", meters_per_unit=0.01, gravity=False,
+                                       wind=(0.0, 0.0, 300.0), drag=1.0,
+                                       eddies={**gusty, "cloth:windEddySize": 50.0}), frames=6)
+    # The noise turns the last bits of 1 / L (50 x 0.01 against 0.5) and of the converted points
+    # into a few um of motion.
+    np.testing.assert_allclose(centimetres, metres, atol=2e-5)
+    fallback = read_stage(str(air_stage(tmp_path, name="f.usda", wind=(0.0, 0.0, 3.0), drag=1.0, eddies=gusty)))
+    assert fallback.turbulence.eddy_size == 1.0 and fallback.turbulence.intensity == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("attribute, value, message", [
+    ("cloth:windTurbulence", -0.1, "must be >= 0, got -0.1"),
+    ("cloth:windTurbulence", float("nan"), "must be finite"),
+    ("cloth:windEddySize", 0.0, "must not be 0"),
+])
+def test_bad_eddies_are_named(tmp_path, run_cli, attribute, value, message):
+    path = air_stage(tmp_path, wind=(0.0, 0.0, 3.0), drag=1.0, eddies={attribute: value})
+    code, _, err = run_cli("simulate", str(path), "-o", str(tmp_path / "out.usd"))
+    assert code != 0 and not (tmp_path / "out.usd").exists()
+    assert len(err.strip().splitlines()) == 1
+    assert f"</Physics>.{attribute}: {message}" in err
+
+
+def test_eddies_without_wind_warn_and_inspect_names_them(tmp_path, run_cli):
+    still = read_stage(str(air_stage(tmp_path, name="still.usda", drag=1.0, eddies={"cloth:windTurbulence": 0.2})))
+    assert any("cloth:windTurbulence" in w and "no wind blows" in w for w in still.warnings)
+    path = air_stage(tmp_path, name="gusty.usda", wind=(0.0, 0.0, 3.0), drag=1.0,
+                     eddies={"cloth:windTurbulence": 0.2, "cloth:windEddySize": 0.4, "cloth:windSeed": 2})
+    code, out, _ = run_cli("inspect", path)
+    assert code == 0 and "; wind (0, 0, 3) m/s, turbulence 0.2 (eddies 0.4 m, seed 2)\n" in out

@@ -101,12 +101,13 @@ def test_the_extension_simulates_a_pinned_plane_over_a_sphere(tmp_path):
     fall = places["1"][:, 2] - places["3"][:, 2]  # the stage's up is z, as Blender's
     assert 0.008 < fall.min() and fall.max() < 0.012  # 9.1-9.3 mm when measured
     # The seventh run's keyframed Wind reaches the stage at every frame as Blender evaluates it,
-    # and its plane's Air drag and Air lift as cloth:drag and cloth:lift.
+    # and its plane's Air drag and Air lift as cloth:drag and cloth:lift, with the Wind's eddies.
     assert data["seventh"] == ["FINISHED"] and data["seventh_drag"] == pytest.approx([1.0, 0.25])
     assert sorted(data["exported_wind"]) == ["1.0", "2.0", "3.0"]
     for frame in (1, 2, 3):
         np.testing.assert_allclose(data["exported_wind"][f"{frame}.0"], data["blender_wind"][str(frame)], atol=1e-6)
     assert data["exported_wind"]["3.0"] == pytest.approx([0.0, 0.0, 3.0]) and data["exported_wind"]["1.0"] == [0, 0, 0]
+    assert data["exported_eddies"] == pytest.approx([0.3, 0.5, 4])  # Turbulence, Eddy size, Seed
 
 def test_blender_plays_a_clip_cache_as_it_plays_one_layer(tmp_path, monkeypatch):
     # ``simulate --writers``' value clips, in blocks of 3 frames over 2 writers: Blender's own

@@ -7,7 +7,7 @@ frame ends checked."""
 import numpy as np
 import pytest
 from conftest import SAMPLES, corrugated_roof_height
-from pxr import Usd, UsdGeom
+from pxr import Sdf, Usd, UsdGeom
 
 from usdcloth.model import build_model
 from usdcloth.reader import read_stage
@@ -18,7 +18,7 @@ MAX_STRAIN_BOUND = {"flag": 0.085, "tablecloth": 0.085, "curtain": 0.006, "cape"
                     "wave": 0.01, "hanging_grid": 0.04, "props": 0.025, "stones": 0.085, "layers": 0.10,
                     "crate": 0.085, "roof": 0.035, "banner": 0.006, "arm": 0.085, "cones": 0.12,
                     "proxy": 0.12, "drop": 0.12,
-                    "panels": 0.008, "laundry": 0.045}
+                    "panels": 0.008, "laundry": 0.045, "bunting": 0.06}
 
 
 def mesh_signed_distance(collider, local, frame=0):
@@ -218,3 +218,30 @@ def test_the_panels_samples_seam_stays_closed(tmp_path):
     for time in range(1, 73, 7):
         border_top = world(time, of="/World/Curtain/Border")[300:330]
         assert np.linalg.norm(world(time)[:30] - border_top, axis=1).max() < 1e-5, time
+
+
+def test_the_buntings_flags_rise_and_fall_each_in_its_own_time(tmp_path):
+    # The eddies (cloth:windTurbulence 0.35, 0.5 m) reach the four flags at different times: the
+    # spread of their hems' mean heights over the steady breeze's frames is several cm; in the
+    # same wind without eddies the four flags, alike, move nearly together.
+    def hem_spread(world) -> float:
+        """Mean over frames 48-120 of the standard deviation of the four flags' hem heights [m]."""
+        return float(np.mean([np.std([world(time, of=f"/World/Flag{k}")[:10, 1].mean() for k in range(1, 5)])
+                              for time in range(48, 121)]))
+
+    gusty = simulated_sample("bunting", "/World/Flag1", tmp_path)
+    still = tmp_path / "bunting_without_eddies.usda"
+    layer = Sdf.Layer.CreateNew(str(still))
+    layer.subLayerPaths.append(str(SAMPLES / "bunting.usda"))
+    layer.Save()
+    stage = Usd.Stage.Open(str(still))
+    stage.GetPrimAtPath("/World/ClothSettings").GetAttribute("cloth:windTurbulence").Set(0.0)
+    stage.GetRootLayer().Save()
+    out = tmp_path / "still.usdc"
+    simulate(str(still), str(out), device="cpu")
+    result = Usd.Stage.Open(str(out))
+
+    def steady(time, of):
+        return np.array(UsdGeom.Mesh(result.GetPrimAtPath(of)).GetPointsAttr().Get(time), dtype=float)
+
+    assert hem_spread(gusty) > 0.04 and hem_spread(steady) < 0.02

@@ -23,28 +23,52 @@ def point_face_rings(triangles: np.ndarray, point_count: int) -> tuple[np.ndarra
 
 
 class WindTable:
-    """The wind [m/s] at the start of each substep of one frame, (substeps,) vec3 on the device,
-    read from ``wind`` (K, 3), its value at every substep boundary of the run (K = 1: one for
-    the whole run, uploaded once)."""
+    """The wind [m/s] at the start of each substep of one frame, ``values`` (substeps,) vec3 on the
+    device, read from ``wind`` (K, 3), its value at every substep boundary of the run (K = 1: one
+    for the whole run, uploaded once); and where it has eddies (``turbulence``, a
+    ``scene.Turbulence``), how far they have ridden with it at each of those substeps, ``eddies``
+    (substeps,) vec3: X / L, X the integral of the wind over time since the run's start [m] by the
+    trapezoid rule over substeps of ``dt`` [s], L the eddy size [m]."""
 
-    def __init__(self, wp, wind: np.ndarray, substeps: int, device):
+    def __init__(self, wp, wind: np.ndarray, substeps: int, device, dt: float = 0.0, turbulence=None):
         self.wp = wp
         self.wind = np.asarray(wind, dtype=np.float64).reshape(-1, 3)
         self.substeps = substeps
+        self.turbulent = turbulence is not None and turbulence.intensity > 0
         self._host = wp.empty(substeps, dtype=wp.vec3, device="cpu")  # pageable staging, as PoseTable's
         self.values = wp.zeros(substeps, dtype=wp.vec3, device=device)
+        rows = substeps if self.turbulent else 1  # one unused row where still: the kernel takes an array
+        self._eddy_host = wp.empty(rows, dtype=wp.vec3, device="cpu")
+        self.eddies = wp.zeros(rows, dtype=wp.vec3, device=device)
+        if self.turbulent:
+            self.dt = dt
+            # How far the eddies have ridden at each of the K sampled boundaries; past the last, on at its wind.
+            self._rates = self.wind / turbulence.eddy_size  # d(X / L) / dt
+            steps = 0.5 * dt * (self._rates[1:] + self._rates[:-1])
+            self._sampled = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
         self.upload(0)
 
     @property
     def animated(self) -> bool:
-        return len(self.wind) > 1
+        """Whether each frame has a table of its own (a time-sampled wind, or eddies riding on it)."""
+        return len(self.wind) > 1 or self.turbulent
+
+    def ridden(self, boundaries: np.ndarray) -> np.ndarray:
+        """X / L (len(boundaries), 3) at substep boundaries ``boundaries`` (counted from the run's
+        start)."""
+        last = len(self.wind) - 1
+        beyond = np.maximum(np.asarray(boundaries) - last, 0)[:, None]
+        return self._sampled[np.minimum(boundaries, last)] + beyond * self.dt * self._rates[last]
 
     def upload(self, frame_index: int):
         """Fill the table with frame ``frame_index``'s winds (0 = the first step; past the last
-        boundary, the last)."""
-        rows = np.minimum(np.arange(self.substeps) + frame_index * self.substeps, len(self.wind) - 1)
-        self._host.numpy()[:] = self.wind[rows]
+        boundary, the last) and eddies."""
+        boundaries = np.arange(self.substeps) + frame_index * self.substeps
+        self._host.numpy()[:] = self.wind[np.minimum(boundaries, len(self.wind) - 1)]
         self.wp.copy(self.values, self._host)
+        if self.turbulent:
+            self._eddy_host.numpy()[:] = self.ridden(boundaries)
+            self.wp.copy(self.eddies, self._eddy_host)
 
 
 # [m] Side of the patches whose orientation sizes the air's drag (``air_patches``): the drag

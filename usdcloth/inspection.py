@@ -121,14 +121,20 @@ def _in_the_air(cloth) -> str:
     return f"; in the air: drag {cloth.drag:g}, lift {cloth.lift:g}"
 
 
-def _wind(wind: np.ndarray) -> str:
-    """The scene's wind (cloth:wind, (K, 3) [m/s]) for the stage's settings line ('' for still air)."""
+def _wind(wind: np.ndarray, turbulence) -> str:
+    """The scene's wind (cloth:wind, (K, 3) [m/s]) and its eddies (a ``scene.Turbulence``) for the
+    stage's settings line ('' for still air)."""
     if not np.any(wind != 0):
         return ""
     if len(wind) == 1:
-        return f"; wind ({', '.join(f'{v:.4g}' for v in wind[0])}) m/s"
-    speeds = np.linalg.norm(wind, axis=1)
-    return f"; wind time-sampled, {speeds.min():.4g} to {speeds.max():.4g} m/s"
+        text = f"; wind ({', '.join(f'{v:.4g}' for v in wind[0])}) m/s"
+    else:
+        speeds = np.linalg.norm(wind, axis=1)
+        text = f"; wind time-sampled, {speeds.min():.4g} to {speeds.max():.4g} m/s"
+    if turbulence.intensity > 0:
+        text += (f", turbulence {turbulence.intensity:g} (eddies {turbulence.eddy_size:.4g} m, "
+                 f"seed {turbulence.seed})")
+    return text
 
 
 def _seams_between(model) -> list[str]:
@@ -160,7 +166,7 @@ def inspect_report(path: str, options: ReadOptions | None = None) -> tuple[str, 
         f"{', no contact strain limit' if unlimited else ''}"
         f"{', coarse levels not carried down' if not settings.coarse_prolongation else ''}"
         f"{f', max strain {100 * settings.max_strain:g}%: frames past it run again at 2x, 4x, 8x the substeps' if settings.max_strain > 0 else ''}"
-        f"); gravity ({gravity}) m/s^2{_wind(scene.wind)}",
+        f"); gravity ({gravity}) m/s^2{_wind(scene.wind, scene.turbulence)}",
     ]
     for cloth in scene.cloths:
         pins_follow = " (following the prim's animation)" if cloth.pin_animation is not None else ""

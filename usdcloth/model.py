@@ -19,7 +19,7 @@ from .colouring import colour_constraints, colour_in_groups, colour_offsets
 from .errors import UsdClothError
 from .mesh_colliders import prepared_colliders
 from .mesh_topology import edge_adjacency, piece_labels
-from .scene import Collider, ColliderShape, PinAnimation, Scene
+from .scene import Collider, ColliderShape, PinAnimation, Scene, Turbulence
 from .stitches import boundary_coincidences
 
 STRETCH = 0
@@ -173,10 +173,11 @@ class Model:
     self_collision_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int32))
     # The air (kernels.air): each point's (cloth:drag, cloth:lift) [-], (n, 2), zeros where the
     # air leaves it alone; the triangles of the cloths it acts on (t, 3); and its velocity [m/s]
-    # (K, 3) at every substep boundary (pose_substeps a frame), or one row.
+    # (K, 3) at every substep boundary (pose_substeps a frame), or one row, with its eddies.
     particle_air: np.ndarray | None = None
     air_triangles: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.int32))
     wind: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    turbulence: Turbulence = field(default_factory=Turbulence)
 
     def __post_init__(self):
         if self.particle_anchor_distance is None:
@@ -812,6 +813,7 @@ def build_model(scene: Scene, *, sort_within_colours: bool = False,
         particle_air=np.concatenate(air).astype(np.float64),
         air_triangles=np.concatenate(air_triangles or [np.zeros((0, 3))]).astype(np.int32).reshape(-1, 3),
         wind=np.asarray(scene.wind, dtype=np.float64).reshape(-1, 3),
+        turbulence=scene.turbulence,
     )
 
 

@@ -20,7 +20,7 @@ from .errors import UsdClothError, tf_error_detail
 from .model import triangle_areas
 from .mesh_reading import read_mesh_geometry
 from .scene import (MESH_VOLUMES, ClothMesh, Collider, ColliderShape, PinAnimation, Scene, SolverMethod,
-                    SolverSettings, StageInfo)
+                    SolverSettings, StageInfo, Turbulence)
 from .skinning import skinned_mesh
 from .stitches import cloths_meeting_unstitched
 
@@ -982,12 +982,19 @@ def _resolve_settings(stage, file: str, options: ReadOptions, scene_prims, gravi
     return settings
 
 
-def _read_wind(stage, file: str, scene_prims, pose_times: np.ndarray, meters_per_unit: float) -> np.ndarray:
-    """The air's velocity [m/s] (cloth:wind on the ClothSceneAPI prim, stage units per second),
-    (K, 3): at each of ``pose_times`` where it is time-sampled, else one row (zeros without the prim)."""
+def _read_air(stage, file: str, scene_prims, pose_times: np.ndarray, meters_per_unit: float):
+    """The air on the ClothSceneAPI prim: its velocity [m/s] (cloth:wind, stage units per second),
+    (K, 3), at each of ``pose_times`` where it is time-sampled, else one row (zeros without the
+    prim), and its eddies (cloth:windTurbulence, cloth:windEddySize [stage units], cloth:windSeed)
+    as a ``Turbulence``."""
     if not scene_prims:
-        return np.zeros((1, 3))
+        return np.zeros((1, 3)), Turbulence()
     reader = _PrimReader(file, scene_prims[0], stage.GetStartTimeCode())
+    return _read_wind(reader, pose_times, meters_per_unit), _read_turbulence(reader, meters_per_unit)
+
+
+def _read_wind(reader: _PrimReader, pose_times: np.ndarray, meters_per_unit: float) -> np.ndarray:
+    """cloth:wind [m/s], (K, 3) (``_read_air``)."""
     attribute = reader.prim.GetAttribute("cloth:wind")
     if not attribute:
         return np.zeros((1, 3))
@@ -1008,11 +1015,33 @@ def _read_wind(stage, file: str, scene_prims, pose_times: np.ndarray, meters_per
     return wind * meters_per_unit + 0.0  # + 0.0: no negative zeros in reports
 
 
-def _warn_of_still_cloth_in_wind(scene: Scene, scene_prims, warnings: list[str]) -> None:
-    """Warn where the wind blows but no cloth feels it (no cloth:drag or cloth:lift)."""
+# [m] The wind's largest eddies where cloth:windEddySize is negative (its fallback).
+DEFAULT_EDDY_SIZE = 1.0
+
+
+def _read_turbulence(reader: _PrimReader, meters_per_unit: float) -> Turbulence:
+    """cloth:windTurbulence, cloth:windEddySize (in metres) and cloth:windSeed (``_read_air``);
+    a stage written before them has none."""
+    if not reader.prim.GetAttribute("cloth:windTurbulence"):
+        return Turbulence()
+    intensity = reader.number("cloth:windTurbulence", minimum=0.0)
+    size = reader.number("cloth:windEddySize")
+    if size == 0.0:
+        raise reader.error("must not be 0 (a size in stage units, or negative for 1 m)", "cloth:windEddySize")
+    seed = reader.value("cloth:windSeed")
+    return Turbulence(intensity=intensity, eddy_size=DEFAULT_EDDY_SIZE if size < 0 else size * meters_per_unit,
+                      seed=int(seed or 0))
+
+
+def _warn_of_air_that_moves_nothing(scene: Scene, scene_prims, warnings: list[str]) -> None:
+    """Warn where the wind blows but no cloth feels it (no cloth:drag or cloth:lift), and where
+    eddies are asked of no wind."""
     if scene.cloths and np.any(scene.wind != 0) and not scene.has_air:
         warnings.append(f"{scene_prims[0].GetPath()}: cloth:wind blows, but no cloth has cloth:drag or cloth:lift, "
                         "so it moves nothing; set cloth:drag (about 1 for a sheet) on the cloth that should catch it")
+    if scene.turbulence.intensity > 0 and not np.any(scene.wind != 0):
+        warnings.append(f"{scene_prims[0].GetPath()}: cloth:windTurbulence is a fraction of cloth:wind's speed, "
+                        "and no wind blows, so it stirs nothing; set cloth:wind")
 
 
 # More instances than this of a PointInstancer's colliders get a warning: each is a collider of
@@ -1325,8 +1354,9 @@ def read_stage(path: str, options: ReadOptions | None = None) -> Scene:
 
     info = StageInfo(path=path, meters_per_unit=meters_per_unit, up_axis=up_axis,
                      time_codes_per_second=time_codes_per_second, frames=frames)
-    wind = attempt(lambda: _read_wind(stage, path, scene_prims, pose_times, meters_per_unit))
+    wind, turbulence = attempt(lambda: _read_air(stage, path, scene_prims, pose_times, meters_per_unit)) or (
+        np.zeros((1, 3)), Turbulence())
     scene = Scene(stage=info, settings=settings, cloths=cloths, colliders=colliders, warnings=warnings,
-                  problems=problems, wind=np.zeros((1, 3)) if wind is None else wind)
-    _warn_of_still_cloth_in_wind(scene, scene_prims, warnings)
+                  problems=problems, wind=wind, turbulence=turbulence)
+    _warn_of_air_that_moves_nothing(scene, scene_prims, warnings)
     return scene

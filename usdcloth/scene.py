@@ -276,6 +276,17 @@ class SolverSettings:
         return self.finest_substeps or self.substeps * (REFINE_FACTORS[-1] if self.max_strain > 0 else 1)
 
 
+@dataclass(frozen=True)
+class Turbulence:
+    """The wind's eddies (cloth:windTurbulence, cloth:windEddySize, cloth:windSeed): the
+    fluctuation's RMS on each axis as a fraction of the wind's speed (0: none), the largest
+    eddies' size [m] and the field's seed (``kernels.air.turbulent_wind``)."""
+
+    intensity: float = 0.0
+    eddy_size: float = 1.0
+    seed: int = 0
+
+
 @dataclass
 class Scene:
     stage: StageInfo
@@ -287,6 +298,7 @@ class Scene:
     # The air's velocity [m/s] (cloth:wind), (K, 3): at every substep boundary of the run
     # (SolverSettings.pose_substeps a frame) where it is time-sampled, else one row.
     wind: np.ndarray = field(default_factory=lambda: np.zeros((1, 3)))
+    turbulence: Turbulence = field(default_factory=Turbulence)
 
     @property
     def has_air(self) -> bool:

@@ -247,7 +247,7 @@ class Solver:
         self.patch_normal = wp.zeros(len(chunks.patch_chunk_start) - 1, dtype=wp.vec3, device=self.device)
         self.particle_area = wp.zeros(n, dtype=wp.vec3, device=self.device)
         self.particle_air = array(model.particle_air.astype(np.float32), wp.vec2)
-        self.wind = WindTable(wp, model.wind, self.substeps, self.device)
+        self.wind = WindTable(wp, model.wind, self.substeps, self.device, self.dt, model.turbulence)
 
     def _allocate_run_table(self, array):
         """The constraint runs as a ``one_block.RunTable`` for the one-block kernels
@@ -509,7 +509,9 @@ class Solver:
         self._launch(air.drag_in_air, n,
                      [self.point_face_start, self.point_faces, self.particle_patch, self.patch_normal,
                       self.particle_area, self.particle_air, self.device_model.particle_inv_mass,
-                      s.particle_position, self.wind.values, substep, self.gravity, self.dt], [s.particle_velocity])
+                      s.particle_position, self.wind.values, self.wind.eddies, self.model.turbulence.intensity,
+                      1.0 / self.model.turbulence.eddy_size, self.model.turbulence.seed, substep, self.gravity,
+                      self.dt], [s.particle_velocity])
 
     def _project(self):
         """``iterations`` passes of the distance constraints."""

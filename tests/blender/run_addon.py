@@ -180,6 +180,7 @@ scene.usdcloth.wind = (0.0, 0.0, 0.0)
 scene.keyframe_insert("usdcloth.wind", frame=1)
 scene.usdcloth.wind = (0.0, 0.0, 3.0)
 scene.keyframe_insert("usdcloth.wind", frame=3)
+scene.usdcloth.wind_turbulence, scene.usdcloth.wind_eddy_size, scene.usdcloth.wind_seed = 0.3, 0.5, 4
 blender_wind = {}
 for frame in (1, 2, 3):
     scene.frame_set(frame)
@@ -191,6 +192,8 @@ seventh_cloth = next(prim for prim in seventh_stage.Traverse() if prim.HasAttrib
 seventh_drag = [seventh_cloth.GetAttribute(name).Get() for name in ("cloth:drag", "cloth:lift")]
 seventh_wind = seventh_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute("cloth:wind")
 exported_wind = {frame: list(seventh_wind.Get(frame)) for frame in seventh_wind.GetTimeSamples()}
+exported_eddies = [seventh_stage.GetPrimAtPath("/usdcloth_settings").GetAttribute(name).Get()
+                   for name in ("cloth:windTurbulence", "cloth:windEddySize", "cloth:windSeed")]
 with open(report_path, "w") as handle:
     json.dump({"result": sorted(result), "again": sorted(again), "third": sorted(third), "fourth": sorted(fourth),
                "moved_world": moved_world, "sphere_point_samples": sphere_point_samples,
@@ -199,7 +202,7 @@ with open(report_path, "w") as handle:
                "sixth_collider": str(sixth_collider.GetPath()), "sixth_release": sixth_release,
                "fifth_weld": fifth_weld, "sixth_weld": sixth_weld,
                "sixth_pin_places": sixth_pin_places, "seventh": sorted(seventh), "seventh_drag": seventh_drag,
-               "blender_wind": blender_wind, "exported_wind": exported_wind, "exported_cloth_points": exported_cloth_points,
+               "blender_wind": blender_wind, "exported_wind": exported_wind, "exported_eddies": exported_eddies, "exported_cloth_points": exported_cloth_points,
                "subdivided_points": subdivided_points, "cage_points": len(plane.data.vertices),
                "sphere_points": sphere_points, "exported_sphere_points": exported_sphere_points,
                "exported_pins": exported_pins,

@@ -30,6 +30,26 @@ import warp as wp
 
 # [kg/m^3]: air at sea level and 20 C.
 AIR_DENSITY = wp.constant(1.2)
+# Each axis's RMS of wp.curlnoise over 3-space at two octaves (lacunarity 2, gain 0.5), over
+# 400,000 random points and four seeds: 0.785-0.789, mean 0 to 0.003 (tests/test_air.py checks it).
+CURL_NOISE_RMS = wp.constant(0.787)
+EDDY_OCTAVES = wp.constant(wp.uint32(2))
+
+
+@wp.func
+def turbulent_wind(wind: wp.vec3, position: wp.vec3, ridden: wp.vec3, intensity: float, inverse_eddy_size: float,
+                   seed: int):
+    """The air's velocity [m/s] at ``position`` [m]: the mean ``wind`` W plus its eddies,
+    I |W| / 0.787 curl((x - X) / L): Warp's curl noise (divergence free, two octaves) normalised to
+    an RMS of I |W| on each axis, I = ``intensity``, L = 1 / ``inverse_eddy_size`` [m], and
+    ``ridden`` = X / L, how far the eddies have ridden with the wind since the run's start
+    (``air.WindTable``): frozen eddies carried by the mean wind (Taylor's hypothesis); ``seed``
+    picks the field."""
+    if intensity == 0.0:
+        return wind
+    at = position * inverse_eddy_size - ridden
+    return wind + (intensity * wp.length(wind) / CURL_NOISE_RMS) * wp.curlnoise(wp.rand_init(seed), at, EDDY_OCTAVES,
+                                                                                 2.0, 0.5)
 
 
 @wp.func
@@ -125,6 +145,10 @@ def drag_in_air(
     particle_inv_mass: wp.array(dtype=float),
     particle_position: wp.array(dtype=wp.vec3),
     wind: wp.array(dtype=wp.vec3),
+    eddies: wp.array(dtype=wp.vec3),
+    turbulence: float,
+    inverse_eddy_size: float,
+    seed: int,
     substep: int,
     gravity: wp.vec3,
     dt: float,
@@ -135,9 +159,10 @@ def drag_in_air(
     positions; its area vector in ``particle_area`` and its patch's normal N in
     ``patch_normal[particle_patch[i]]``, from ``area_vectors``, ``chunk_areas`` and ``patch_normals``) changes its
     half-step velocity v [m/s] by u' - u: ``through_air`` of
-    u = v + g dt / 2 - wind[substep], the velocity mid-way through the gravity kick the prediction
-    gives (which keeps a falling sheet's terminal speed to O(dt^2)), with ``particle_air``'s
-    (C_D, C_L). A change of velocity, not of position: it survives float32 round-off of
+    u = v + g dt / 2 - w, the velocity mid-way through the gravity kick the prediction gives (which
+    keeps a falling sheet's terminal speed to O(dt^2)), with ``particle_air``'s (C_D, C_L); w the
+    air's velocity at the point, ``wind[substep]`` with its eddies where ``turbulence`` is above 0
+    (``turbulent_wind`` at ``eddies[substep]``). A change of velocity, not of position: it survives float32 round-off of
     positions far from the origin."""
     tid = wp.tid()
     inv_mass = particle_inv_mass[tid]
@@ -145,7 +170,9 @@ def drag_in_air(
     end = point_face_start[tid + 1]
     if inv_mass == 0.0 or start == end:
         return
-    relative = particle_velocity[tid] + 0.5 * dt * gravity - wind[substep]
+    air = turbulent_wind(wind[substep], particle_position[tid], eddies[wp.min(substep, eddies.shape[0] - 1)],
+                         turbulence, inverse_eddy_size, seed)
+    relative = particle_velocity[tid] + 0.5 * dt * gravity - air
     if wp.length_sq(relative) == 0.0:
         return
     direction = wp.normalize(relative)

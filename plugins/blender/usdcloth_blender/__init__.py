@@ -88,6 +88,14 @@ class UsdClothSceneSettings(bpy.types.PropertyGroup):
     wind: FloatVectorProperty(name="Wind", size=3, default=(0.0, 0.0, 0.0), subtype="VELOCITY", unit="VELOCITY",
                               description="Velocity of the air in world axes, the same everywhere; keyframe it for "
                                           "gusts. It moves cloth with Air drag or Air lift (cloth:wind)")
+    wind_turbulence: FloatProperty(name="Turbulence", default=0.0, min=0.0, soft_max=1.0, precision=2,
+                                   description="Eddies in the Wind: each axis's RMS gust as a fraction of its "
+                                               "speed (0.1 open country, 0.2-0.4 among buildings), carried along "
+                                               "by it; 0 is none (cloth:windTurbulence)")
+    wind_eddy_size: FloatProperty(name="Eddy size", default=1.0, min=0.001, subtype="DISTANCE", unit="LENGTH",
+                                  description="Size of the Wind's largest eddies (cloth:windEddySize)")
+    wind_seed: IntProperty(name="Seed", default=0, min=0,
+                           description="Another seed, another gust pattern of the same strength (cloth:windSeed)")
     max_strain: FloatProperty(name="Max strain", default=0.0, min=0.0, precision=3,
                               description="Frames whose largest edge stretch passes this (0.05 is 5%) run again at "
                                           "2x, 4x, then 8x the substeps; 0 is off (cloth:maxStrain)")
@@ -207,6 +215,12 @@ class UsdClothExportHook(bpy.types.USDHook):
                 wind.Set(Gf.Vec3f(*value), frame)
         else:
             wind.Set(Gf.Vec3f(*scene.usdcloth.wind))
+        settings_prim.CreateAttribute("cloth:windTurbulence", Sdf.ValueTypeNames.Float, False, uniform).Set(
+            scene.usdcloth.wind_turbulence)
+        settings_prim.CreateAttribute("cloth:windEddySize", Sdf.ValueTypeNames.Float, False, uniform).Set(
+            scene.usdcloth.wind_eddy_size)
+        settings_prim.CreateAttribute("cloth:windSeed", Sdf.ValueTypeNames.Int, False, uniform).Set(
+            scene.usdcloth.wind_seed)
         return True
 
 
@@ -476,6 +490,10 @@ class USDCLOTH_PT_physics(bpy.types.Panel):
         frames.prop(context.scene, "frame_end", text="End")
         box.prop(scene, "substeps")
         box.prop(scene, "wind")
+        eddies = box.row(align=True)
+        eddies.prop(scene, "wind_turbulence")
+        eddies.prop(scene, "wind_eddy_size")
+        eddies.prop(scene, "wind_seed")
         box.prop(scene, "max_strain")
         box.prop(scene, "coarse_prolongation")
         box.prop(scene, "contact_strain_limit")
