@@ -201,26 +201,20 @@ class UsdClothExportHook(bpy.types.USDHook):
                 prim.CreateRelationship("physics:filteredPairs", False).SetTargets(ignored)
         settings_prim = stage.DefinePrim("/usdcloth_settings", "Scope")
         settings_prim.AddAppliedSchema("ClothSceneAPI")
-        settings_prim.CreateAttribute("cloth:substeps", Sdf.ValueTypeNames.Int, False, uniform).Set(
-            scene.usdcloth.substeps)
-        settings_prim.CreateAttribute("cloth:maxStrain", Sdf.ValueTypeNames.Float, False, uniform).Set(
-            scene.usdcloth.max_strain)
-        settings_prim.CreateAttribute("cloth:coarseProlongation", Sdf.ValueTypeNames.Bool, False, uniform).Set(
-            scene.usdcloth.coarse_prolongation)
-        settings_prim.CreateAttribute("cloth:contactStrainLimit", Sdf.ValueTypeNames.Bool, False, uniform).Set(
-            scene.usdcloth.contact_strain_limit)
-        wind = settings_prim.CreateAttribute("cloth:wind", Sdf.ValueTypeNames.Vector3f, False)  # may animate
+        names = Sdf.ValueTypeNames
+        for attribute, type_name, setting in (
+                ("cloth:substeps", names.Int, "substeps"), ("cloth:maxStrain", names.Float, "max_strain"),
+                ("cloth:coarseProlongation", names.Bool, "coarse_prolongation"),
+                ("cloth:contactStrainLimit", names.Bool, "contact_strain_limit"),
+                ("cloth:windTurbulence", names.Float, "wind_turbulence"),
+                ("cloth:windEddySize", names.Float, "wind_eddy_size"), ("cloth:windSeed", names.Int, "wind_seed")):
+            settings_prim.CreateAttribute(attribute, type_name, False, uniform).Set(getattr(scene.usdcloth, setting))
+        wind = settings_prim.CreateAttribute("cloth:wind", names.Vector3f, False)  # may animate
         if len(set(WIND_SAMPLES.values())) > 1:
             for frame, value in WIND_SAMPLES.items():
                 wind.Set(Gf.Vec3f(*value), frame)
         else:
             wind.Set(Gf.Vec3f(*scene.usdcloth.wind))
-        settings_prim.CreateAttribute("cloth:windTurbulence", Sdf.ValueTypeNames.Float, False, uniform).Set(
-            scene.usdcloth.wind_turbulence)
-        settings_prim.CreateAttribute("cloth:windEddySize", Sdf.ValueTypeNames.Float, False, uniform).Set(
-            scene.usdcloth.wind_eddy_size)
-        settings_prim.CreateAttribute("cloth:windSeed", Sdf.ValueTypeNames.Int, False, uniform).Set(
-            scene.usdcloth.wind_seed)
         return True
 
 

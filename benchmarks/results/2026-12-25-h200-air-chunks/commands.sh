@@ -5,7 +5,7 @@
 # a frame and a point, with and without eddies, each of its kernels, the laundry and bunting
 # samples, and the grid in the wind at 10 x 1 against the fiftieth run's. On one GPU machine after the
 # wheels' calls (../shared/device/README.md), from the repository root:
-# bash benchmarks/results/2026-12-25-gpu-air-chunks/commands.sh
+# bash benchmarks/results/2026-12-25-h200-air-chunks/commands.sh
 # Smoke run on the CPU: DEVICE=cpu SIZES=32 HOLD_SIZES=32 FRAMES=12 with a python3 on PATH.
 export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/warpcache} PYTHONUNBUFFERED=1
 R=$PWD; DEVICE=${DEVICE:-cuda}
