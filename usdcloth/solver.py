@@ -229,8 +229,9 @@ class Solver:
 
     def _allocate_air(self, array):
         """The air's tables (``kernels.air``): each point's faces as their other two corners, its
-        patch and the patches' points (``air.air_patches``), the scratch of area vectors [m^2] and
-        patch normals each substep writes, the points' (cloth:drag, cloth:lift) and the wind table."""
+        patch (``air.air_patches``) and the patches' points in chunks (``air.patch_chunks``), the
+        scratch of area vectors [m^2], chunk sums and patch normals each substep writes, the points'
+        (cloth:drag, cloth:lift) and the wind table with its eddies (``air.WindTable``)."""
         from .air import WindTable, air_patches, patch_chunks, point_face_rings
 
         wp, model, n = self.wp, self.model, self.model.particle_count
