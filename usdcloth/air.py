@@ -28,20 +28,22 @@ class WindTable:
     for the whole run, uploaded once); and where it has eddies (``turbulence``, a
     ``scene.Turbulence``), how far they have ridden with it at each of those substeps, ``eddies``
     (substeps,) vec3: X / L, X the integral of the wind over time since the run's start [m] by the
-    trapezoid rule over substeps of ``dt`` [s], L the eddy size [m]."""
+    trapezoid rule over substeps of ``dt`` [s], L the eddy size [m] (zeros without eddies); and
+    ``eddy_arguments``, the drag kernel's (intensity, 1 / L [1/m], seed), intensity 0 without."""
 
     def __init__(self, wp, wind: np.ndarray, substeps: int, device, dt: float = 0.0, turbulence=None):
         self.wp = wp
         self.wind = np.asarray(wind, dtype=np.float64).reshape(-1, 3)
         self.substeps = substeps
         self.turbulent = turbulence is not None and turbulence.intensity > 0
+        self.dt = dt
         self._host = wp.empty(substeps, dtype=wp.vec3, device="cpu")  # pageable staging, as PoseTable's
         self.values = wp.zeros(substeps, dtype=wp.vec3, device=device)
-        rows = substeps if self.turbulent else 1  # one unused row where still: the kernel takes an array
-        self._eddy_host = wp.empty(rows, dtype=wp.vec3, device="cpu")
-        self.eddies = wp.zeros(rows, dtype=wp.vec3, device=device)
+        self._eddy_host = wp.empty(substeps, dtype=wp.vec3, device="cpu")
+        self.eddies = wp.zeros(substeps, dtype=wp.vec3, device=device)
+        self.eddy_arguments = ((turbulence.intensity, 1.0 / turbulence.eddy_size, turbulence.seed) if self.turbulent
+                               else (0.0, 1.0, 0))
         if self.turbulent:
-            self.dt = dt
             # How far the eddies have ridden at each of the K sampled boundaries; past the last, on at its wind.
             self._rates = self.wind / turbulence.eddy_size  # d(X / L) / dt
             steps = 0.5 * dt * (self._rates[1:] + self._rates[:-1])

@@ -510,9 +510,8 @@ class Solver:
         self._launch(air.drag_in_air, n,
                      [self.point_face_start, self.point_faces, self.particle_patch, self.patch_normal,
                       self.particle_area, self.particle_air, self.device_model.particle_inv_mass,
-                      s.particle_position, self.wind.values, self.wind.eddies, self.model.turbulence.intensity,
-                      1.0 / self.model.turbulence.eddy_size, self.model.turbulence.seed, substep, self.gravity,
-                      self.dt], [s.particle_velocity])
+                      s.particle_position, self.wind.values, self.wind.eddies, *self.wind.eddy_arguments, substep,
+                      self.gravity, self.dt], [s.particle_velocity])
 
     def _project(self):
         """``iterations`` passes of the distance constraints."""

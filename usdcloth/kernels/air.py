@@ -170,8 +170,7 @@ def drag_in_air(
     end = point_face_start[tid + 1]
     if inv_mass == 0.0 or start == end:
         return
-    air = turbulent_wind(wind[substep], particle_position[tid], eddies[wp.min(substep, eddies.shape[0] - 1)],
-                         turbulence, inverse_eddy_size, seed)
+    air = turbulent_wind(wind[substep], particle_position[tid], eddies[substep], turbulence, inverse_eddy_size, seed)
     relative = particle_velocity[tid] + 0.5 * dt * gravity - air
     if wp.length_sq(relative) == 0.0:
         return
